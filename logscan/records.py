@@ -1,0 +1,261 @@
+"""Frozen records shared by every stage of logscan.
+
+This module sits at the bottom of the package: it imports nothing of logscan,
+so every stage can depend on it without creating cycles. Times are integer
+nanoseconds everywhere (log time unless a field says otherwise); images are
+``uint8`` RGB arrays of shape ``(H, W, 3)``; boxes are pixel ``(x0, y0, x1, y1)``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+#: The role a topic plays for logscan, decided from its message type and name.
+TopicRole = Literal["camera", "perception", "task", "scene", "groundtruth", "outcome", "other"]
+
+#: A verdict's label. ``undetermined`` means the model's answer could not be parsed.
+VerdictLabel = Literal["normal", "anomaly", "undetermined"]
+
+Box = tuple[float, float, float, float]
+
+
+@dataclass(frozen=True, slots=True)
+class TopicInfo:
+    """One topic (channel) of a log, as discovery reports it."""
+
+    name: str
+    msgtype: str
+    count: int
+    start_ns: int | None
+    end_ns: int | None
+    role: TopicRole = "other"
+    encoding: str = ""
+
+    @property
+    def rate_hz(self) -> float | None:
+        """Mean message rate over the topic's span, or ``None`` for fewer than two messages."""
+        if self.count < 2 or self.start_ns is None or self.end_ns is None:
+            return None
+        span = self.end_ns - self.start_ns
+        return (self.count - 1) * 1e9 / span if span > 0 else None
+
+
+@dataclass(frozen=True, slots=True)
+class LogInfo:
+    """What discovery knows about one log without decoding its payloads."""
+
+    path: str
+    format: str  # "mcap-ros2", "mcap-ros1", "mcap-protobuf", "mcap-json", "ros1-bag", "ros2-bag", "ros2-db3"
+    start_ns: int | None
+    end_ns: int | None
+    topics: tuple[TopicInfo, ...]
+    warnings: tuple[str, ...] = ()
+
+    @property
+    def duration_s(self) -> float:
+        if self.start_ns is None or self.end_ns is None:
+            return 0.0
+        return (self.end_ns - self.start_ns) / 1e9
+
+    def topics_with_role(self, role: TopicRole) -> tuple[TopicInfo, ...]:
+        return tuple(t for t in self.topics if t.role == role)
+
+
+@dataclass(frozen=True, slots=True)
+class Message:
+    """A decoded message of any format.
+
+    ``data`` supports attribute access whatever the source encoding (rosbags and
+    mcap-ros2 objects, protobuf messages, JSON wrapped in a namespace).
+    """
+
+    topic: str
+    msgtype: str
+    log_time_ns: int
+    data: Any
+
+
+@dataclass(frozen=True, slots=True, eq=False)
+class Frame:
+    """One sampled camera frame.
+
+    ``digest`` is the SHA-256 of the raw message payload: the content address
+    every cache entry derived from this frame is keyed by. ``encoded`` keeps the
+    original compressed bytes (JPEG/PNG) when the source had them, so outputs
+    need not re-encode.
+    """
+
+    log: str
+    topic: str
+    t_ns: int
+    image: np.ndarray
+    digest: str
+    stamp_ns: int | None = None
+    encoded: bytes | None = None
+    encoded_format: str | None = None  # "jpeg" | "png" | None
+
+    @property
+    def height(self) -> int:
+        return int(self.image.shape[0])
+
+    @property
+    def width(self) -> int:
+        return int(self.image.shape[1])
+
+
+@dataclass(frozen=True, slots=True)
+class SceneObject:
+    """One object of a scene description."""
+
+    label: str
+    predicate: str = ""
+    box: Box | None = None
+    score: float | None = None
+    attributes: Mapping[str, str] = field(default_factory=dict)
+
+    @property
+    def phrase(self) -> str:
+        """The object as the prompt shows it, e.g. ``stop sign on a billboard``."""
+        return f"{self.label} {self.predicate}".strip()
+
+
+@dataclass(frozen=True, slots=True)
+class SceneDescription:
+    """A frame turned into text: ordered objects plus optional task context.
+
+    ``context`` holds task information (for manipulation, e.g.
+    ``{"task": "put the purple blocks in a green bowl", "block_color": "purple",
+    "bowl_color": "green"}``). ``source`` names the describer that produced it.
+    An empty ``objects`` tuple is an explicit "nothing observed", not a skip.
+    """
+
+    objects: tuple[SceneObject, ...]
+    source: str
+    context: Mapping[str, str] = field(default_factory=dict)
+    t_ns: int | None = None
+
+    @property
+    def lines(self) -> tuple[str, ...]:
+        return tuple(o.phrase for o in self.objects)
+
+    @property
+    def text(self) -> str:
+        """Rendered description: one object per line, ``-`` bullets."""
+        return "\n".join(f"- {line}" for line in self.lines)
+
+    def digest(self) -> str:
+        """Content hash of what a text detector or the LLM sees."""
+        h = hashlib.sha256()
+        for line in self.lines:
+            h.update(line.encode())
+            h.update(b"\n")
+        for k in sorted(self.context):
+            h.update(f"{k}={self.context[k]}\n".encode())
+        return h.hexdigest()
+
+
+@dataclass(frozen=True, slots=True)
+class ObjectVerdict:
+    """The LLM's judgement of one object."""
+
+    object: str
+    reasoning: str
+    anomaly: bool
+
+
+@dataclass(frozen=True, slots=True)
+class Verdict:
+    """The LLM monitor's answer for one description.
+
+    ``score`` is in [0, 1]: the probability of the anomaly label from logprobs
+    where available, else the anomaly vote fraction of an order ensemble, else
+    1.0/0.0 from the label; ``None`` when undetermined.
+    """
+
+    label: VerdictLabel
+    score: float | None
+    objects: tuple[ObjectVerdict, ...] = ()
+    raw: str = ""
+    backend: str = ""
+    model: str = ""
+    cached: bool = False
+    error: str | None = None
+
+    @property
+    def reasons(self) -> tuple[str, ...]:
+        return tuple(f"{o.object}: {o.reasoning}" for o in self.objects if o.anomaly)
+
+
+@dataclass(frozen=True, slots=True)
+class DetectorScore:
+    """One detector's output for one frame."""
+
+    detector: str
+    score: float
+    threshold: float
+    flag: bool
+
+
+@dataclass(frozen=True, slots=True)
+class FrameResult:
+    """Everything logscan concluded about one sampled frame."""
+
+    log: str
+    topic: str
+    t_ns: int
+    digest: str
+    description: SceneDescription | None
+    scores: tuple[DetectorScore, ...] = ()
+    verdict: Verdict | None = None
+    fused_flag: bool = False
+    interval_id: int | None = None
+
+    def score_of(self, detector: str) -> DetectorScore | None:
+        for s in self.scores:
+            if s.detector == detector:
+                return s
+        return None
+
+    @property
+    def flagged_by(self) -> tuple[str, ...]:
+        return tuple(s.detector for s in self.scores if s.flag)
+
+
+@dataclass(frozen=True, slots=True)
+class Interval:
+    """A run of flagged frames of one camera of one log."""
+
+    id: int
+    log: str
+    topic: str
+    start_ns: int
+    end_ns: int
+    n_frames: int
+    detectors: tuple[str, ...]
+    peak_t_ns: int
+    peak_score: float
+    reasons: tuple[str, ...] = ()
+
+    @property
+    def duration_s(self) -> float:
+        return (self.end_ns - self.start_ns) / 1e9
+
+
+def as_plain(value: Any) -> Any:
+    """Convert records (recursively) to JSON-ready builtins; arrays are dropped."""
+    if isinstance(value, np.ndarray):
+        return None
+    if hasattr(value, "__dataclass_fields__"):
+        return {k: as_plain(getattr(value, k)) for k in value.__dataclass_fields__}
+    if isinstance(value, Mapping):
+        return {str(k): as_plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [as_plain(v) for v in value]
+    if isinstance(value, np.generic):
+        return value.item()
+    return value
