@@ -1,0 +1,30 @@
+"""``logscan fit``: fit every detector on nominal logs into a versioned bundle."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from logscan.cli._common import console, one_line_errors
+from logscan.config import load_config
+from logscan.models import fit_models
+
+
+def fit_command(
+    nominal: Annotated[Path, typer.Argument(exists=True, file_okay=False, help="Folder of nominal logs.")],
+    out: Annotated[Path, typer.Option("--out", "-o", help="Models folder to write.")],
+    config: Annotated[Path | None, typer.Option("--config", "-c", exists=True, dir_okay=False)] = None,
+    detectors: Annotated[str | None, typer.Option(help="Comma-separated detector names.")] = None,
+) -> None:
+    """Fit the detectors on nominal logs (one bundle per profile found)."""
+    with one_line_errors():
+        cfg = load_config(config, {"scan.detectors": detectors.split(",") if detectors else None})
+        written = fit_models(cfg, nominal, out)
+    for profile, path in written.items():
+        console.print(f"{profile}: {path}")
+
+
+def register(app: typer.Typer) -> None:
+    app.command("fit")(fit_command)

@@ -1,0 +1,109 @@
+"""``logscan scan``: the batch job."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+from rich.table import Table
+
+from logscan.cli._common import console, err_console, one_line_errors, warn
+from logscan.config import load_config
+from logscan.pipeline import Progress as PipelineProgress
+from logscan.pipeline import Scanner, default_out
+
+
+class RichProgress(PipelineProgress):
+    """Progress bars per log on stderr."""
+
+    def __init__(self, progress: Progress) -> None:
+        self.p = progress
+        self.task: Any = None
+
+    def log_started(self, name: str, frames_expected: int) -> None:
+        self.task = self.p.add_task(name, total=frames_expected)
+
+    def frames_done(self, n: int) -> None:
+        if self.task is not None:
+            self.p.advance(self.task, n)
+
+    def log_finished(self, name: str, error: str | None) -> None:
+        if self.task is not None:
+            task = self.p.tasks[self.task]
+            self.p.update(self.task, total=task.completed, description=name + (" [red]failed" if error else ""))
+        if error:
+            err_console.print(f"[red]error:[/red] {name}: {error}", highlight=False, soft_wrap=True)
+        self.task = None
+
+
+def llm_overrides(llm: str | None, llm_model: str | None) -> dict[str, Any]:
+    """``--llm local|none|openai|URL`` as config overrides."""
+    out: dict[str, Any] = {}
+    if llm:
+        if llm.startswith(("http://", "https://")):
+            out["llm.backend"] = "openai"
+            out["llm.base_url"] = llm
+        else:
+            out["llm.backend"] = llm
+    if llm_model:
+        out["llm.model"] = llm_model
+    return out
+
+
+def scan_command(
+    path: Annotated[Path, typer.Argument(exists=True, help="Log directory (or one log) to scan.")],
+    config: Annotated[Path | None, typer.Option("--config", "-c", exists=True, dir_okay=False, help="logscan.toml")] = None,
+    out: Annotated[Path | None, typer.Option("--out", "-o", help="Run directory (default reports/<dir name>).")] = None,
+    nominal: Annotated[Path | None, typer.Option(exists=True, file_okay=False, help="Nominal logs to fit the detectors on.")] = None,
+    models: Annotated[Path | None, typer.Option(exists=True, file_okay=False, help="Bundles written by `logscan fit`.")] = None,
+    detectors: Annotated[str | None, typer.Option(help="Comma-separated detector names.")] = None,
+    llm: Annotated[str | None, typer.Option(help="LLM backend: local, none, openai, or an OpenAI-compatible base URL.")] = None,
+    llm_model: Annotated[str | None, typer.Option(help="Model name for the OpenAI-compatible backend.")] = None,
+    profile: Annotated[str | None, typer.Option(help="driving, manipulation or auto.")] = None,
+    rate: Annotated[float | None, typer.Option(help="Sampling rate in Hz (default 2).")] = None,
+    cascade: Annotated[bool | None, typer.Option("--cascade/--no-cascade", help="Ask the LLM only where fast detectors say it is worth it.")] = None,
+    cache: Annotated[Path | None, typer.Option(help="Cache file (default .logscan-cache/cache.sqlite).")] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+) -> None:
+    """Scan a log directory: sample, describe, detect, fuse, and write results, recordings and a report."""
+    overrides: dict[str, Any] = {
+        "scan.nominal": str(nominal) if nominal else None,
+        "scan.models": str(models) if models else None,
+        "scan.detectors": [d.strip() for d in detectors.split(",") if d.strip()] if detectors else None,
+        "scan.profile": profile,
+        "scan.rate_hz": rate,
+        "scan.cache": str(cache) if cache else None,
+        "llm.cascade": cascade,
+        **llm_overrides(llm, llm_model),
+    }
+    with one_line_errors():
+        cfg = load_config(config, overrides)
+        run_dir = out or default_out(path)
+        with Progress(
+            TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+            console=err_console, transient=False, disable=as_json,
+        ) as bars:
+            run = Scanner(cfg, path, run_dir, progress=RichProgress(bars)).run()
+    s = run.summary
+    for w in s.get("warnings", []):
+        warn(w)
+    if as_json:
+        typer.echo(json.dumps({"run": str(run.dir), **s}, indent=2))
+    else:
+        t = Table(title=f"logscan scan {path}", show_header=False)
+        for key in ("logs", "logs_failed", "frames", "frames_flagged", "intervals", "detector_computations",
+                    "detector_cache_hits", "llm_requests", "llm_cache_hits", "llm_skipped_by_cascade",
+                    "llm_undetermined", "corrupt_frames", "wall_s"):
+            t.add_row(key.replace("_", " "), str(s.get(key, "")))
+        t.add_row("judged by", ", ".join(run.meta.get("models", [])) or "-")
+        console.print(t)
+        console.print(f"report: {run.dir / 'index.html'}")
+    if s.get("logs_failed"):
+        raise typer.Exit(1)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("scan")(scan_command)

@@ -1,0 +1,232 @@
+"""Scan configuration: ``logscan.toml`` plus command-line overrides.
+
+Every CLI option of ``logscan scan`` has a key here, so a team can check a
+config into its repository and run the same scan everywhere. Profiles
+(``driving``, ``manipulation``) pick the prompt template and the detectors;
+``auto`` picks per log by what it carries (a ``/task`` topic means
+manipulation).
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, is_dataclass, replace
+from pathlib import Path
+from typing import Any, Literal
+
+from logscan.errors import ConfigError
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+Profile = Literal["driving", "manipulation"]
+PROFILES: tuple[Profile, ...] = ("driving", "manipulation")
+
+
+@dataclass(frozen=True)
+class DescribeConfig:
+    describer: str = "annotations"
+    #: Perception topic to describe from; empty = pick the exact (non-"noisy") one.
+    topic: str = ""
+    tolerance_ms: float = 100.0
+    #: Extra keyword options for the describer (e.g. owlvit weights path, vlm endpoint).
+    options: Mapping[str, Any] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
+class LLMConfig:
+    #: "local" (embedded GGUF), "openai" (any OpenAI-compatible server) or "none".
+    backend: str = "local"
+    base_url: str = ""
+    model: str = ""
+    #: Name of the environment variable that holds the API key (never the key itself).
+    api_key_env: str = "OPENAI_API_KEY"
+    model_path: str = ""
+    concurrency: int = 8
+    timeout_s: float = 60.0
+    max_retries: int = 4
+    temperature: float = 0.0
+    ensemble: int = 0
+    #: Ask the LLM only where a fast detector flags or the description is novel.
+    cascade: bool = False
+    #: A frame counts as novel for the cascade when a text detector's score exceeds
+    #: ``cascade_margin`` x its threshold.
+    cascade_margin: float = 0.8
+
+
+@dataclass(frozen=True)
+class FusionConfig:
+    mode: Literal["any", "k_of_n", "weighted"] = "any"
+    k: int = 2
+    weights: Mapping[str, float] = field(default_factory=dict)
+    weighted_threshold: float = 0.5
+    #: Detectors whose flags are fused; empty = the profile's default.
+    detectors: tuple[str, ...] = ()
+
+
+@dataclass(frozen=True)
+class IntervalConfig:
+    max_gap_frames: int = 1
+    min_frames: int = 1
+
+
+@dataclass(frozen=True)
+class ProfileConfig:
+    detectors: tuple[str, ...]
+    fused: tuple[str, ...]
+
+
+DEFAULT_PROFILES: Mapping[str, ProfileConfig] = {
+    # Driving: the paper's image baselines beside the text detectors.
+    "driving": ProfileConfig(
+        detectors=("embedding", "mahalanobis", "scod"), fused=("embedding", "llm")
+    ),
+    # Manipulation: the paper's autoencoder baseline beside the text detectors.
+    "manipulation": ProfileConfig(detectors=("embedding", "autoencoder"), fused=("embedding", "llm")),
+}
+
+
+@dataclass(frozen=True)
+class ScanConfig:
+    rate_hz: float = 2.0
+    profile: Literal["driving", "manipulation", "auto"] = "auto"
+    time_source: Literal["log", "header"] = "log"
+    #: Camera topics to scan; empty = every camera topic.
+    cameras: tuple[str, ...] = ()
+    #: Detectors to run; empty = the profile's default.
+    detectors: tuple[str, ...] = ()
+    nominal: str = ""
+    models: str = ""
+    cache: str = ".logscan-cache/cache.sqlite"
+    batch_size: int = 32
+    seed: int = 0
+    thumbnails: bool = True
+    recordings: bool = True
+    report: bool = True
+    describe: DescribeConfig = field(default_factory=DescribeConfig)
+    llm: LLMConfig = field(default_factory=LLMConfig)
+    fusion: FusionConfig = field(default_factory=FusionConfig)
+    intervals: IntervalConfig = field(default_factory=IntervalConfig)
+    profiles: Mapping[str, ProfileConfig] = field(default_factory=lambda: dict(DEFAULT_PROFILES))
+
+    def detectors_for(self, profile: str) -> tuple[str, ...]:
+        if self.detectors:
+            return tuple(d for d in self.detectors if d != "llm")
+        return self.profiles[profile].detectors
+
+    def fused_for(self, profile: str) -> tuple[str, ...]:
+        return self.fusion.detectors or self.profiles[profile].fused
+
+    def to_dict(self) -> dict[str, Any]:
+        return _plain(self)
+
+
+def _plain(value: Any) -> Any:
+    if is_dataclass(value) and not isinstance(value, type):
+        return {f.name: _plain(getattr(value, f.name)) for f in fields(value)}
+    if isinstance(value, Mapping):
+        return {str(k): _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_plain(v) for v in value]
+    return value
+
+
+_SECTIONS = {
+    "describe": DescribeConfig,
+    "llm": LLMConfig,
+    "fusion": FusionConfig,
+    "intervals": IntervalConfig,
+}
+
+
+def _build(cls: type, data: Mapping[str, Any], where: str) -> Any:
+    known = {f.name: f for f in fields(cls)}
+    kwargs: dict[str, Any] = {}
+    for key, value in data.items():
+        if key not in known:
+            raise ConfigError(f"{where}: unknown setting {key!r} (known: {', '.join(sorted(known))})")
+        if isinstance(value, list):
+            value = tuple(value)
+        kwargs[key] = value
+    try:
+        return cls(**kwargs)
+    except TypeError as err:
+        raise ConfigError(f"{where}: {err}") from err
+
+
+def config_from_mapping(data: Mapping[str, Any], where: str = "config") -> ScanConfig:
+    """Build a :class:`ScanConfig` from a parsed TOML mapping (``[scan]`` + sections)."""
+    data = dict(data)
+    top: dict[str, Any] = dict(data.pop("scan", {}))
+    for name, cls in _SECTIONS.items():
+        if name in data:
+            top[name] = _build(cls, data.pop(name), f"{where} [{name}]")
+    if "profiles" in data:
+        profiles = dict(DEFAULT_PROFILES)
+        for pname, pdata in data.pop("profiles").items():
+            base = profiles.get(pname, ProfileConfig(detectors=("embedding",), fused=("embedding",)))
+            profiles[pname] = replace(base, **{k: tuple(v) for k, v in pdata.items()})
+        top["profiles"] = profiles
+    if data:
+        raise ConfigError(f"{where}: unknown section(s) {', '.join(sorted(data))}")
+    cfg = _build(ScanConfig, top, f"{where} [scan]")
+    validate(cfg, where)
+    return cfg
+
+
+def load_config(path: Path | None = None, overrides: Mapping[str, Any] | None = None) -> ScanConfig:
+    """Read ``path`` (TOML) if given, then apply dotted ``overrides`` (``"llm.backend": "openai"``)."""
+    data: dict[str, Any] = {}
+    where = "defaults"
+    if path is not None:
+        where = repr(str(path))
+        try:
+            data = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+        except FileNotFoundError as err:
+            raise ConfigError(f"{where}: config file not found") from err
+        except tomllib.TOMLDecodeError as err:
+            raise ConfigError(f"{where}: invalid TOML: {err}") from err
+    for dotted, value in (overrides or {}).items():
+        if value is None:
+            continue
+        section, _, key = dotted.rpartition(".")
+        target = data.setdefault(section or "scan", {})
+        target[key] = value
+    return config_from_mapping(data, where)
+
+
+def validate(cfg: ScanConfig, where: str = "config") -> None:
+    if cfg.rate_hz <= 0:
+        raise ConfigError(f"{where}: rate_hz must be > 0, got {cfg.rate_hz!r}")
+    if cfg.profile not in (*PROFILES, "auto"):
+        raise ConfigError(f"{where}: profile must be driving, manipulation or auto, got {cfg.profile!r}")
+    if cfg.time_source not in ("log", "header"):
+        raise ConfigError(f"{where}: time_source must be 'log' or 'header', got {cfg.time_source!r}")
+    if cfg.llm.backend not in ("local", "openai", "none"):
+        raise ConfigError(f"{where}: llm.backend must be local, openai or none, got {cfg.llm.backend!r}")
+    if cfg.llm.backend == "openai" and not cfg.llm.base_url:
+        raise ConfigError(f"{where}: llm.backend = 'openai' needs llm.base_url")
+    if cfg.fusion.mode not in ("any", "k_of_n", "weighted"):
+        raise ConfigError(f"{where}: fusion.mode must be any, k_of_n or weighted, got {cfg.fusion.mode!r}")
+    if cfg.batch_size < 1:
+        raise ConfigError(f"{where}: batch_size must be >= 1, got {cfg.batch_size!r}")
+    if cfg.nominal and cfg.models:
+        raise ConfigError(f"{where}: give either nominal or models, not both")
+
+
+__all__ = [
+    "DEFAULT_PROFILES",
+    "PROFILES",
+    "DescribeConfig",
+    "FusionConfig",
+    "IntervalConfig",
+    "LLMConfig",
+    "ProfileConfig",
+    "ScanConfig",
+    "config_from_mapping",
+    "load_config",
+    "validate",
+]

@@ -1,0 +1,227 @@
+"""Fitted detector bundles: collect nominal data, fit, store by fingerprint, load.
+
+``logscan fit NOMINAL --out MODELS`` writes one bundle per profile;
+``logscan scan --models MODELS`` loads them, and ``--nominal DIR`` (or a
+``nominal/`` folder inside the scanned tree) fits on the fly. Bundles fitted on
+the fly are stored under the cache folder by the fingerprint of the nominal
+data and the detector settings, so an unchanged nominal set is fitted once.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import logging
+import shutil
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import cv2
+import numpy as np
+
+from logscan import __version__
+from logscan.cache import Cache
+from logscan.config import ScanConfig
+from logscan.errors import DetectorError, LogscanError
+from logscan.records import LogInfo, Message, SceneDescription
+
+log = logging.getLogger("logscan")
+
+#: Frames wider than this are downscaled before any image detector sees them
+#: (at fit and at score time alike), which bounds memory for HD cameras.
+MAX_DETECTOR_WIDTH = 640
+
+
+def profile_of(info: LogInfo) -> str:
+    """``manipulation`` when the log carries a task instruction, else ``driving``."""
+    return "manipulation" if info.topics_with_role("task") else "driving"
+
+
+def prepare_image(image: np.ndarray) -> np.ndarray:
+    h, w = image.shape[:2]
+    if w <= MAX_DETECTOR_WIDTH:
+        return image
+    scale = MAX_DETECTOR_WIDTH / w
+    return cv2.resize(image, (MAX_DETECTOR_WIDTH, max(1, round(h * scale))), interpolation=cv2.INTER_AREA)
+
+
+@dataclass
+class NominalData:
+    profile: str
+    images: list[np.ndarray]
+    descriptions: list[SceneDescription]
+    logs: list[str]
+    fingerprint: str
+
+
+def collect_nominal(cfg: ScanConfig, nominal_dir: Path, profile: str) -> NominalData:
+    """Sample and describe every log of ``profile`` under ``nominal_dir``."""
+    from logscan.describe import DescribeContext, make_describer
+    from logscan.logs import find_logs, open_log, sample_frames
+
+    d = cfg.describe
+    describer = make_describer(d.describer, topic=d.topic, tolerance_ms=d.tolerance_ms, **dict(d.options))
+    images: list[np.ndarray] = []
+    descriptions: list[SceneDescription] = []
+    used: list[str] = []
+    h = hashlib.sha256()
+    for path in find_logs(nominal_dir):
+        try:
+            with open_log(path) as lg:
+                info = lg.info
+                if profile_of(info) != profile:
+                    continue
+                ctx_topics = [t.name for t in info.topics if t.role in ("perception", "task", "scene")]
+                messages: dict[str, list[Message]] = {t: [] for t in ctx_topics}
+                if ctx_topics:
+                    for msg in lg.messages(topics=ctx_topics):
+                        messages[msg.topic].append(msg)
+                context = DescribeContext(info=info, messages=messages)
+                for cam in info.topics_with_role("camera"):
+                    if cfg.cameras and cam.name not in cfg.cameras:
+                        continue
+                    frames = list(
+                        sample_frames(lg, cam.name, rate_hz=cfg.rate_hz, time_source=cfg.time_source)
+                    )
+                    if not frames:
+                        continue
+                    descs = describer.describe(frames, context)
+                    for f, desc in zip(frames, descs, strict=True):
+                        images.append(prepare_image(f.image))
+                        descriptions.append(desc)
+                        h.update(f.digest.encode())
+                        h.update(desc.digest().encode())
+        except LogscanError as err:
+            log.warning("nominal log %s skipped: %s", path, err)
+            continue
+        used.append(str(path))
+    h.update(repr((profile, cfg.detectors_for(profile), cfg.seed, cfg.rate_hz, d.describer, __version__)).encode())
+    return NominalData(profile, images, descriptions, used, h.hexdigest())
+
+
+class ModelStore:
+    """Per-profile detector bundles for one scan, built on first use."""
+
+    def __init__(self, cfg: ScanConfig, cache: Cache) -> None:
+        self.cfg = cfg
+        self.cache = cache
+        self._bundles: dict[str, Any] = {}
+        self._nominal: Path | None = None
+
+    def nominal_dir(self, root: Path) -> Path | None:
+        """The nominal set: ``--nominal`` if given, else a ``nominal/`` folder inside ``root``."""
+        if self.cfg.models:
+            self._nominal = None
+        elif self.cfg.nominal:
+            self._nominal = Path(self.cfg.nominal)
+        elif root.is_dir() and (root / "nominal").is_dir():
+            self._nominal = root / "nominal"
+        return self._nominal
+
+    def loaded(self) -> dict[str, Any]:
+        return dict(self._bundles)
+
+    def bundle(self, profile: str) -> Any | None:
+        if profile not in self._bundles:
+            self._bundles[profile] = self._get(profile)
+        return self._bundles[profile]
+
+    def _get(self, profile: str) -> Any | None:
+        from logscan.detectors import DetectorBundle
+
+        if self.cfg.models:
+            path = Path(self.cfg.models) / profile
+            if not path.is_dir():
+                log.warning("no %s bundle in %s: detectors skipped for %s logs", profile, self.cfg.models, profile)
+                return None
+            return DetectorBundle.load(path)
+        if self._nominal is None:
+            return None
+        data = collect_nominal(self.cfg, self._nominal, profile)
+        if not data.images:
+            log.warning("no nominal %s logs under %s: detectors skipped", profile, self._nominal)
+            return None
+        store = Path(self.cfg.cache).parent / "models" / f"{profile}-{data.fingerprint[:20]}"
+        if store.is_dir():
+            try:
+                return DetectorBundle.load(store)
+            except (DetectorError, OSError) as err:
+                log.warning("cached bundle %s unusable (%s): refitting", store, err)
+        bundle = fit_profile(self.cfg, data)
+        save_bundle_atomic(bundle, store)
+        return bundle
+
+    def describe_models(self) -> list[str]:
+        kinds = set()
+        for bundle in self._bundles.values():
+            if bundle is None:
+                continue
+            for det in bundle.detectors.values():
+                kinds.add(det.kind)
+        out = []
+        if "image" in kinds:
+            out.append("EfficientNet-Lite0 (ImageNet) backbone for image detectors")
+        if "text" in kinds:
+            out.append("all-MiniLM-L6-v2 sentence embeddings for text detectors")
+        return out
+
+
+def fit_profile(cfg: ScanConfig, data: NominalData) -> Any:
+    from logscan.detectors import fit_bundle
+
+    names: Sequence[str] = cfg.detectors_for(data.profile)
+    log.info("fitting %s on %d nominal frames of %s", ", ".join(names), len(data.images), data.profile)
+    return fit_bundle(
+        names,
+        images=np.stack(data.images) if _same_shape(data.images) else data.images,
+        descriptions=data.descriptions,
+        seed=cfg.seed,
+        fingerprint=data.fingerprint,
+    )
+
+
+def _same_shape(images: Sequence[np.ndarray]) -> bool:
+    return len({im.shape for im in images}) == 1
+
+
+def save_bundle_atomic(bundle: Any, dest: Path) -> None:
+    """Save into a temp folder beside ``dest`` and rename: never a half-written bundle."""
+    dest.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", dir=dest.parent))
+    try:
+        bundle.save(tmp)
+        if dest.exists():
+            shutil.rmtree(dest)
+        tmp.rename(dest)
+    finally:
+        if tmp.exists():
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+def fit_models(cfg: ScanConfig, nominal_dir: Path, out: Path) -> dict[str, Path]:
+    """``logscan fit``: fit one bundle per profile found under ``nominal_dir``."""
+    written: dict[str, Path] = {}
+    for profile in cfg.profiles:
+        data = collect_nominal(cfg, nominal_dir, profile)
+        if not data.images:
+            continue
+        bundle = fit_profile(cfg, data)
+        save_bundle_atomic(bundle, out / profile)
+        written[profile] = out / profile
+    if not written:
+        raise LogscanError(f"{str(nominal_dir)!r}: no nominal logs with a camera found")
+    return written
+
+
+__all__ = [
+    "MAX_DETECTOR_WIDTH",
+    "ModelStore",
+    "NominalData",
+    "collect_nominal",
+    "fit_models",
+    "prepare_image",
+    "profile_of",
+    "save_bundle_atomic",
+]

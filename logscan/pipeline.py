@@ -1,0 +1,663 @@
+"""``logscan scan``: discover -> sample -> describe -> detect -> fuse -> intervals -> outputs.
+
+The pipeline owns everything the stages must not: the cache, batching,
+concurrency, progress and resume. Each log is scanned on its own (a broken log
+is reported in one line and the batch goes on); frames are streamed in batches
+so memory does not grow with log length; every stage result is cached by the
+content it came from, so a second scan of an unchanged tree recomputes nothing
+and a killed scan resumes where it stopped.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import time
+import uuid
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from itertools import islice
+from pathlib import Path
+from typing import Any, TypeVar
+
+import numpy as np
+import pandas as pd
+
+from logscan import __version__
+from logscan._io import atomic_write_text
+from logscan.cache import Cache, make_key
+from logscan.config import ScanConfig, load_config
+from logscan.errors import ConfigError, LogscanError
+from logscan.models import ModelStore, prepare_image, profile_of
+from logscan.records import (
+    DetectorScore,
+    Frame,
+    FrameResult,
+    Interval,
+    LogInfo,
+    Message,
+    SceneDescription,
+    Verdict,
+)
+
+log = logging.getLogger("logscan")
+T = TypeVar("T")
+
+#: Namespaces of the shared cache.
+NS_DESCRIBE = "describe"
+NS_DETECT = "detect"
+
+
+def _batched(items: Iterable[T], n: int) -> Iterator[list[T]]:
+    it = iter(items)
+    while batch := list(islice(it, n)):
+        yield batch
+
+
+def log_id(path: Path, root: Path) -> str:
+    """A log's name in results: its path relative to the scanned root (POSIX)."""
+    try:
+        rel = path.resolve().relative_to(root.resolve())
+    except ValueError:
+        return path.name
+    return rel.as_posix() if str(rel) != "." else path.name
+
+
+def slug(text: str) -> str:
+    keep = [c if c.isalnum() or c in "-_." else "_" for c in text.strip("/")]
+    return "".join(keep) or "log"
+
+
+# --------------------------------------------------------------------------- progress
+class Progress:
+    """What the pipeline reports while it runs; the CLI renders it with rich."""
+
+    def log_started(self, name: str, frames_expected: int) -> None: ...
+    def frames_done(self, n: int) -> None: ...
+    def stage(self, name: str) -> None: ...
+    def log_finished(self, name: str, error: str | None) -> None: ...
+
+
+@dataclass
+class ScanSummary:
+    logs: int = 0
+    logs_failed: int = 0
+    frames: int = 0
+    frames_flagged: int = 0
+    intervals: int = 0
+    detector_computations: int = 0
+    detector_cache_hits: int = 0
+    describe_computations: int = 0
+    llm_requests: int = 0
+    llm_cache_hits: int = 0
+    llm_skipped_by_cascade: int = 0
+    llm_undetermined: int = 0
+    corrupt_frames: int = 0
+    errors: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    wall_s: float = 0.0
+
+    def as_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+@dataclass
+class Run:
+    """A finished scan: the same tables the CLI writes, as pandas DataFrames."""
+
+    dir: Path
+    frames: pd.DataFrame
+    intervals: pd.DataFrame
+    meta: dict[str, Any]
+
+    @property
+    def summary(self) -> dict[str, Any]:
+        return dict(self.meta.get("summary", {}))
+
+    @classmethod
+    def load(cls, run_dir: Path | str) -> Run:
+        run_dir = Path(run_dir)
+        meta_path = run_dir / "run.json"
+        if not meta_path.is_file():
+            raise LogscanError(f"{str(run_dir)!r}: not a logscan run directory (no run.json)")
+        meta = json.loads(meta_path.read_text(encoding="utf-8"))
+        frames = pd.read_parquet(run_dir / "results.parquet")
+        intervals = pd.read_parquet(run_dir / "intervals.parquet")
+        return cls(run_dir, frames, intervals, meta)
+
+
+# --------------------------------------------------------------------------- scanner
+class Scanner:
+    """Runs one scan of a directory (or a single log) into a run directory."""
+
+    def __init__(
+        self,
+        cfg: ScanConfig,
+        root: Path,
+        out: Path,
+        *,
+        progress: Progress | None = None,
+        cache: Cache | None = None,
+    ) -> None:
+        self.cfg = cfg
+        self.root = Path(root)
+        self.out = Path(out)
+        self.progress = progress or Progress()
+        self.cache = cache if cache is not None else Cache(Path(cfg.cache))
+        self.summary = ScanSummary()
+        self.models = ModelStore(cfg, self.cache)
+        self._describer: Any = None
+        self._monitors: dict[str, Any] = {}
+        self._backend: Any = None
+        self._llm_models: set[str] = set()
+
+    # -- stage objects, built lazily (a scan of zero logs loads no model) ---------------
+    def describer(self) -> Any:
+        if self._describer is None:
+            from logscan.describe import make_describer
+
+            d = self.cfg.describe
+            self._describer = make_describer(
+                d.describer, topic=d.topic, tolerance_ms=d.tolerance_ms, **dict(d.options)
+            )
+        return self._describer
+
+    def monitor(self, profile: str) -> Any | None:
+        if self.cfg.llm.backend == "none":
+            return None
+        if profile not in self._monitors:
+            from logscan.llm import Monitor, make_backend
+
+            llm = self.cfg.llm
+            if self._backend is None:
+                opts: dict[str, Any] = {}
+                if llm.backend == "openai":
+                    opts = {
+                        "base_url": llm.base_url,
+                        "model": llm.model,
+                        "api_key_env": llm.api_key_env,
+                        "timeout_s": llm.timeout_s,
+                        "max_retries": llm.max_retries,
+                        "concurrency": llm.concurrency,
+                    }
+                elif llm.model_path:
+                    opts = {"model_path": llm.model_path}
+                self._backend = make_backend(llm.backend, **opts)
+            self._monitors[profile] = Monitor(
+                self._backend,
+                profile=profile,
+                cache=self.cache,
+                ensemble=llm.ensemble,
+                temperature=llm.temperature,
+                concurrency=llm.concurrency,
+            )
+        return self._monitors[profile]
+
+    # -- the scan -------------------------------------------------------------------------
+    def run(self) -> Run:
+        from logscan.logs import find_logs
+
+        start = time.perf_counter()
+        nominal_dir = self.models.nominal_dir(self.root)
+        paths = [p for p in find_logs(self.root) if not _inside(p, nominal_dir)]
+        self.summary.logs = len(paths)
+        self.out.mkdir(parents=True, exist_ok=True)
+        all_results: list[FrameResult] = []
+        all_intervals: list[Interval] = []
+        thumbs: dict[tuple[str, str, int], str] = {}
+        rrds: dict[str, str] = {}
+        logs_meta: dict[str, dict[str, Any]] = {}
+        for path in paths:
+            name = log_id(path, self.root)
+            try:
+                results, intervals, info, profile = self.scan_log(
+                    path, name, first_interval_id=len(all_intervals), thumbs=thumbs, rrds=rrds
+                )
+            except LogscanError as err:
+                self.summary.logs_failed += 1
+                self.summary.errors.append(f"{name}: {err}")
+                self.progress.log_finished(name, str(err))
+                continue
+            except Exception as err:  # one bad log never stops the batch
+                self.summary.logs_failed += 1
+                self.summary.errors.append(f"{name}: unexpected {type(err).__name__}: {err}")
+                log.exception("unexpected error scanning %s", name)
+                self.progress.log_finished(name, str(err))
+                continue
+            all_results.extend(results)
+            all_intervals.extend(intervals)
+            logs_meta[name] = {
+                "format": info.format,
+                "duration_s": info.duration_s,
+                "profile": profile,
+                "frames": len(results),
+                "flagged": sum(r.fused_flag for r in results),
+                "intervals": len(intervals),
+            }
+            self.progress.log_finished(name, None)
+        self.summary.frames = len(all_results)
+        self.summary.frames_flagged = sum(r.fused_flag for r in all_results)
+        self.summary.intervals = len(all_intervals)
+        for mon in self._monitors.values():
+            st = mon.stats
+            self.summary.llm_requests += int(getattr(st, "requests", 0))
+            self.summary.llm_cache_hits += int(getattr(st, "cache_hits", 0))
+            self.summary.llm_undetermined += int(getattr(st, "undetermined", 0))
+        self.summary.wall_s = round(time.perf_counter() - start, 3)
+        return self.write_outputs(all_results, all_intervals, thumbs, rrds, logs_meta)
+
+    def scan_log(
+        self,
+        path: Path,
+        name: str,
+        *,
+        first_interval_id: int,
+        thumbs: dict[tuple[str, str, int], str],
+        rrds: dict[str, str],
+    ) -> tuple[list[FrameResult], list[Interval], LogInfo, str]:
+        from logscan.describe import DescribeContext
+        from logscan.intervals import build_intervals
+        from logscan.logs import open_log, sample_frames
+
+        cfg = self.cfg
+        with open_log(path) as lg:
+            info: LogInfo = lg.info
+            for w in info.warnings:
+                self.summary.warnings.append(f"{name}: {w}")
+            profile = profile_of(info) if cfg.profile == "auto" else cfg.profile
+            cameras = [
+                t for t in info.topics_with_role("camera") if not cfg.cameras or t.name in cfg.cameras
+            ]
+            if not cameras:
+                raise LogscanError(f"{str(path)!r}: no camera topic to scan")
+            expected = sum(
+                max(1, int((t.end_ns - t.start_ns) / 1e9 * cfg.rate_hz) + 1)
+                for t in cameras
+                if t.start_ns is not None and t.end_ns is not None
+            )
+            self.progress.log_started(name, expected)
+            ctx_topics = [t.name for t in info.topics if t.role in ("perception", "task", "scene")]
+            messages: dict[str, list[Message]] = {t: [] for t in ctx_topics}
+            if ctx_topics:
+                for msg in lg.messages(topics=ctx_topics):
+                    messages[msg.topic].append(msg)
+            context = DescribeContext(info=info, messages=messages)
+            bundle = self.models.bundle(profile)
+            det_names = [d for d in cfg.detectors_for(profile) if bundle is not None and d in bundle.detectors]
+            writer = self._open_writer(name, rrds)
+            rows: list[tuple[str, int, str, SceneDescription, dict[str, float]]] = []
+            try:
+                for cam in cameras:
+                    stream = sample_frames(
+                        lg, cam.name, rate_hz=cfg.rate_hz, time_source=cfg.time_source
+                    )
+                    for batch in _batched(stream, cfg.batch_size):
+                        descs = self.describe(batch, context)
+                        scores = self.detect(bundle, det_names, batch, descs)
+                        for i, (frame, desc) in enumerate(zip(batch, descs, strict=True)):
+                            fs = {d: float(scores[d][i]) for d in scores}
+                            rows.append((frame.topic, frame.t_ns, frame.digest, desc, fs))
+                            if cfg.thumbnails:
+                                from logscan.outputs.thumbs import write_thumbnail
+
+                                thumbs[(name, frame.topic, frame.t_ns)] = write_thumbnail(
+                                    self.out, replace(frame, log=name)
+                                )
+                            if writer is not None:
+                                writer.add_frame(replace(frame, log=name), desc, None)
+                        self.progress.frames_done(len(batch))
+                    stats = getattr(stream, "stats", None)
+                    if stats is not None:
+                        self.summary.corrupt_frames += int(getattr(stats, "corrupt", 0))
+                verdicts = self.judge(profile, bundle, rows)
+                results = self.fuse(name, profile, bundle, det_names, rows, verdicts)
+                results, intervals = build_intervals(
+                    results,
+                    max_gap_frames=cfg.intervals.max_gap_frames,
+                    min_frames=cfg.intervals.min_frames,
+                    first_id=first_interval_id,
+                )
+                if writer is not None:
+                    writer.finish(results, intervals)
+                    writer = None
+            finally:
+                if writer is not None:
+                    writer.__exit__(None, None, None)
+        return results, intervals, info, profile
+
+    # -- stages -----------------------------------------------------------------------------
+    def describe(self, frames: Sequence[Frame], context: Any) -> list[SceneDescription]:
+        describer = self.describer()
+        if not getattr(describer, "expensive", False):
+            self.summary.describe_computations += len(frames)
+            return list(describer.describe(frames, context))
+        fp = getattr(describer, "fingerprint", describer.name)
+        keys = [make_key(NS_DESCRIBE, fp, f.digest) for f in frames]
+        out: list[SceneDescription | None] = []
+        missing: list[int] = []
+        for i, key in enumerate(keys):
+            hit = self.cache.get_json(NS_DESCRIBE, key)
+            out.append(description_from_json(hit) if hit is not None else None)
+            if hit is None:
+                missing.append(i)
+        if missing:
+            fresh = describer.describe([frames[i] for i in missing], context)
+            self.summary.describe_computations += len(missing)
+            for i, desc in zip(missing, fresh, strict=True):
+                out[i] = desc
+                self.cache.put_json(NS_DESCRIBE, keys[i], description_to_json(desc))
+        return [d for d in out if d is not None]
+
+    def detect(
+        self,
+        bundle: Any,
+        names: Sequence[str],
+        frames: Sequence[Frame],
+        descs: Sequence[SceneDescription],
+    ) -> dict[str, np.ndarray]:
+        """Score a batch with every detector, through the cache."""
+        out: dict[str, np.ndarray] = {}
+        if bundle is None or not names:
+            return out
+        image_names = [n for n in names if bundle.detectors[n].kind == "image"]
+        text_names = [n for n in names if bundle.detectors[n].kind == "text"]
+        for kind, dnames, inputs in (
+            ("image", image_names, frames),
+            ("text", text_names, descs),
+        ):
+            if not dnames:
+                continue
+            content = [f.digest for f in frames] if kind == "image" else [d.digest() for d in descs]
+            keys = {n: [make_key(NS_DETECT, bundle.fingerprint, n, c) for c in content] for n in dnames}
+            values = {n: np.full(len(content), np.nan) for n in dnames}
+            missing: set[int] = set()
+            for n in dnames:
+                for i, key in enumerate(keys[n]):
+                    hit = self.cache.get_json(NS_DETECT, key)
+                    if hit is None:
+                        missing.add(i)
+                    else:
+                        values[n][i] = float(hit)
+            todo = sorted(missing)
+            self.summary.detector_cache_hits += (len(content) - len(todo)) * len(dnames)
+            if todo:
+                self.summary.detector_computations += len(todo) * len(dnames)
+                if kind == "image":
+                    images = [prepare_image(frames[i].image) for i in todo]
+                    fresh = bundle.score_images(images, names=dnames)
+                else:
+                    batch = [descs[i] for i in todo]
+                    fresh = {n: bundle.score(n, batch) for n in dnames}
+                for n in dnames:
+                    arr = np.asarray(fresh[n], dtype=np.float64)
+                    values[n][todo] = arr
+                    self.cache.put_many(
+                        NS_DETECT,
+                        [(keys[n][i], json.dumps(float(v)).encode()) for i, v in zip(todo, arr, strict=True)],
+                    )
+            out.update(values)
+        return out
+
+    def judge(
+        self,
+        profile: str,
+        bundle: Any,
+        rows: Sequence[tuple[str, int, str, SceneDescription, dict[str, float]]],
+    ) -> list[Verdict | None]:
+        monitor = self.monitor(profile)
+        if monitor is None or not rows:
+            return [None] * len(rows)
+        ask = list(range(len(rows)))
+        if self.cfg.llm.cascade and bundle is not None:
+            ask = [i for i, row in enumerate(rows) if self._worth_asking(bundle, row[4])]
+            self.summary.llm_skipped_by_cascade += len(rows) - len(ask)
+        verdicts: list[Verdict | None] = [None] * len(rows)
+        answered = monitor.judge([rows[i][3] for i in ask])
+        for i, v in zip(ask, answered, strict=True):
+            verdicts[i] = v
+            if v.model:
+                self._llm_models.add(f"{v.backend}:{v.model}")
+        return verdicts
+
+    def _worth_asking(self, bundle: Any, scores: Mapping[str, float]) -> bool:
+        margin = self.cfg.llm.cascade_margin
+        for name, score in scores.items():
+            det = bundle.detectors[name]
+            thr = float(det.threshold_)
+            if np.isnan(score):
+                return True
+            if score > thr:
+                return True
+            if det.kind == "text" and score > margin * thr:
+                return True
+        return False
+
+    def fuse(
+        self,
+        name: str,
+        profile: str,
+        bundle: Any,
+        det_names: Sequence[str],
+        rows: Sequence[tuple[str, int, str, SceneDescription, dict[str, float]]],
+        verdicts: Sequence[Verdict | None],
+    ) -> list[FrameResult]:
+        from logscan.intervals import fuse
+
+        fused_names = [d for d in self.cfg.fused_for(profile) if d in det_names or d == "llm"]
+        n = len(rows)
+        flags: dict[str, np.ndarray] = {}
+        ratio: dict[str, np.ndarray] = {}
+        per_frame: list[list[DetectorScore]] = [[] for _ in range(n)]
+        for d in det_names:
+            thr = float(bundle.detectors[d].threshold_)
+            s = np.array([row[4].get(d, np.nan) for row in rows], dtype=np.float64)
+            f = np.nan_to_num(s, nan=-np.inf) > thr
+            flags[d], ratio[d] = f, s / thr if thr else s
+            for i in range(n):
+                per_frame[i].append(DetectorScore(d, float(s[i]), thr, bool(f[i])))
+        if "llm" in fused_names:
+            flags["llm"] = np.array([v is not None and v.label == "anomaly" for v in verdicts])
+            ratio["llm"] = np.array(
+                [(v.score if v is not None and v.score is not None else 0.0) / 0.5 for v in verdicts]
+            )
+        use = {d: flags[d] for d in fused_names if d in flags}
+        if use:
+            fusion = self.cfg.fusion
+            fused = fuse(
+                use,
+                {d: ratio[d] for d in use},
+                mode=fusion.mode,
+                k=fusion.k,
+                weights=dict(fusion.weights) or None,
+                weighted_threshold=fusion.weighted_threshold,
+            )
+        else:
+            fused = np.zeros(n, dtype=bool)
+        return [
+            FrameResult(
+                log=name,
+                topic=row[0],
+                t_ns=row[1],
+                digest=row[2],
+                description=row[3],
+                scores=tuple(per_frame[i]),
+                verdict=verdicts[i],
+                fused_flag=bool(fused[i]),
+            )
+            for i, row in enumerate(rows)
+        ]
+
+    # -- outputs ----------------------------------------------------------------------------
+    def _open_writer(self, name: str, rrds: dict[str, str]) -> Any | None:
+        if not self.cfg.recordings:
+            return None
+        from logscan.outputs.rerun import RecordingWriter
+
+        rel = f"recordings/{slug(name)}.rrd"
+        rrds[name] = rel
+        writer = RecordingWriter(
+            self.out / rel, log_name=name, recording_id=str(uuid.uuid4()), application_id="logscan"
+        )
+        writer.__enter__()
+        return writer
+
+    def write_outputs(
+        self,
+        results: list[FrameResult],
+        intervals: list[Interval],
+        thumbs: Mapping[tuple[str, str, int], str],
+        rrds: Mapping[str, str],
+        logs_meta: Mapping[str, Any],
+    ) -> Run:
+        from logscan.outputs.tables import intervals_frame, results_frame, write_parquet
+
+        frames_df = results_frame(results)
+        if len(frames_df):
+            frames_df["thumb"] = [
+                thumbs.get((r.log, r.topic, r.t_ns), "") for r in results
+            ]
+        intervals_df = intervals_frame(intervals)
+        write_parquet(frames_df, self.out / "results.parquet")
+        write_parquet(intervals_df, self.out / "intervals.parquet")
+        meta = self.meta(rrds, logs_meta)
+        atomic_write_text(self.out / "run.json", json.dumps(meta, indent=2, default=str))
+        if self.cfg.report:
+            from logscan.outputs.html import write_report
+
+            write_report(self.out, frames_df, intervals_df, meta)
+        return Run(self.out, frames_df, intervals_df, meta)
+
+    def meta(self, rrds: Mapping[str, str], logs_meta: Mapping[str, Any]) -> dict[str, Any]:
+        cfg = self.cfg
+        detectors: dict[str, Any] = {}
+        for profile, bundle in self.models.loaded().items():
+            if bundle is None:
+                continue
+            for d in cfg.detectors_for(profile):
+                if d in bundle.detectors:
+                    det = bundle.detectors[d]
+                    detectors.setdefault(d, {})[profile] = {
+                        "threshold": float(det.threshold_),
+                        "kind": det.kind,
+                        "fingerprint": bundle.fingerprint,
+                    }
+        llm_models = sorted(self._llm_models)
+        note = ""
+        if cfg.llm.backend == "local":
+            note = (
+                "Judged by a small embedded model (SmolLM2-135M by default): it often gives the same "
+                "label to normal and anomalous scenes; treat its verdicts as weak evidence and point "
+                "llm.base_url at a capable OpenAI-compatible server for the paper's results."
+            )
+        return {
+            "logscan_version": __version__,
+            "root": str(self.root.resolve()),
+            "out": str(self.out.resolve()),
+            "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+            "config": cfg.to_dict(),
+            "detectors": detectors,
+            "fused": {p: list(cfg.fused_for(p)) for p in cfg.profiles},
+            "llm": {
+                "backend": cfg.llm.backend,
+                "models": llm_models,
+                "cascade": cfg.llm.cascade,
+            },
+            "llm_note": note,
+            "models": self.models.describe_models() + llm_models,
+            "rrd": dict(rrds),
+            "logs": dict(logs_meta),
+            "summary": self.summary.as_dict(),
+        }
+
+
+def _inside(path: Path, parent: Path | None) -> bool:
+    if parent is None:
+        return False
+    try:
+        path.resolve().relative_to(parent.resolve())
+    except ValueError:
+        return False
+    return True
+
+
+# --------------------------------------------------------------------------- serialisation
+def description_to_json(desc: SceneDescription) -> dict[str, Any]:
+    return {
+        "source": desc.source,
+        "t_ns": desc.t_ns,
+        "context": dict(desc.context),
+        "objects": [
+            {
+                "label": o.label,
+                "predicate": o.predicate,
+                "box": list(o.box) if o.box is not None else None,
+                "score": o.score,
+                "attributes": dict(o.attributes),
+            }
+            for o in desc.objects
+        ],
+    }
+
+
+def description_from_json(data: Mapping[str, Any]) -> SceneDescription:
+    from logscan.records import SceneObject
+
+    return SceneDescription(
+        objects=tuple(
+            SceneObject(
+                label=o["label"],
+                predicate=o.get("predicate", ""),
+                box=tuple(o["box"]) if o.get("box") is not None else None,  # type: ignore[arg-type]
+                score=o.get("score"),
+                attributes=dict(o.get("attributes") or {}),
+            )
+            for o in data.get("objects", [])
+        ),
+        source=data.get("source", ""),
+        context=dict(data.get("context") or {}),
+        t_ns=data.get("t_ns"),
+    )
+
+
+# --------------------------------------------------------------------------- API
+def default_out(root: Path) -> Path:
+    return Path("reports") / slug(Path(root).resolve().name)
+
+
+def scan(
+    path: Path | str,
+    config: ScanConfig | Path | str | Mapping[str, Any] | None = None,
+    *,
+    out: Path | str | None = None,
+    progress: Progress | None = None,
+) -> Run:
+    """Scan ``path`` (a log directory or one log) and return the :class:`Run`.
+
+    ``config`` is a :class:`ScanConfig`, a path to ``logscan.toml``, or a mapping of
+    dotted overrides (``{"llm.backend": "none", "rate_hz": 2.0}``).
+    """
+    root = Path(path)
+    if not root.exists():
+        raise ConfigError(f"{str(root)!r}: no such file or directory")
+    if isinstance(config, ScanConfig):
+        cfg = config
+    elif isinstance(config, (str, Path)):
+        cfg = load_config(Path(config))
+    else:
+        cfg = load_config(None, config)
+    return Scanner(cfg, root, Path(out) if out else default_out(root), progress=progress).run()
+
+
+__all__ = [
+    "Progress",
+    "Run",
+    "ScanSummary",
+    "Scanner",
+    "default_out",
+    "description_from_json",
+    "description_to_json",
+    "log_id",
+    "scan",
+    "slug",
+]
+
