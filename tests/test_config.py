@@ -1,0 +1,80 @@
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from logscan.config import ScanConfig, load_config
+from logscan.errors import ConfigError
+
+
+def test_load_config_defaults_are_the_papers_protocol() -> None:
+    cfg = load_config()
+    assert cfg.rate_hz == 2.0
+    assert cfg.profile == "auto"
+    assert cfg.llm.backend == "local"
+    assert cfg.detectors_for("driving") == ("embedding", "mahalanobis", "scod")
+    assert cfg.detectors_for("manipulation") == ("embedding", "autoencoder")
+
+
+def test_load_config_reads_toml_and_applies_overrides(tmp_path: Path) -> None:
+    path = tmp_path / "logscan.toml"
+    path.write_text(
+        """
+[scan]
+rate_hz = 4.0
+detectors = ["embedding"]
+
+[llm]
+backend = "openai"
+base_url = "http://127.0.0.1:8000/v1"
+model = "qwen"
+api_key_env = "MY_KEY"
+
+[fusion]
+mode = "k_of_n"
+k = 2
+
+[profiles.driving]
+fused = ["embedding"]
+"""
+    )
+    cfg = load_config(path, {"scan.rate_hz": 1.0, "llm.model": None})
+    assert cfg.rate_hz == 1.0  # the command line wins
+    assert cfg.llm.model == "qwen"  # None means "not given"
+    assert cfg.llm.api_key_env == "MY_KEY"
+    assert cfg.detectors_for("driving") == ("embedding",)
+    assert cfg.fusion.mode == "k_of_n"
+    assert cfg.fused_for("driving") == ("embedding",)
+    assert cfg.fused_for("manipulation") == ("embedding", "llm")
+
+
+@pytest.mark.parametrize(
+    ("text", "match"),
+    [
+        ("[scan]\nrate = 2\n", "unknown setting 'rate'"),
+        ("[nonsense]\nx = 1\n", "unknown section"),
+        ("[scan]\nrate_hz = -1\n", "rate_hz must be > 0"),
+        ("[llm]\nbackend = 'openai'\n", "needs llm.base_url"),
+        ("[scan\n", "invalid TOML"),
+    ],
+)
+def test_load_config_rejects_bad_files_naming_the_file(tmp_path: Path, text: str, match: str) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text(text)
+    with pytest.raises(ConfigError, match=match) as info:
+        load_config(path)
+    assert "bad.toml" in str(info.value)
+
+
+def test_load_config_missing_file_is_a_config_error(tmp_path: Path) -> None:
+    with pytest.raises(ConfigError, match="not found"):
+        load_config(tmp_path / "absent.toml")
+
+
+def test_scan_config_to_dict_is_json_ready() -> None:
+    import json
+
+    data = ScanConfig().to_dict()
+    assert json.loads(json.dumps(data))["llm"]["backend"] == "local"
+    assert "api_key" not in json.dumps(data).replace("api_key_env", "")
