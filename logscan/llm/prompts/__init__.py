@@ -1,0 +1,174 @@
+"""Prompt templates of the LLM monitor and their rendering.
+
+One TOML file per profile (``driving.toml``: few-shot chain of thought;
+``manipulation.toml``: zero-shot per-object template) holds the system context
+(what the robot can and cannot do), the user template and the answer-format
+instructions. Any field can be overridden from config. Log text is untrusted:
+it is flattened to one line per object, stripped of ``<``/``>`` and put between
+``<scene>`` tags the system text declares to be data.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import re
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+from logscan.errors import ConfigError
+from logscan.records import SceneDescription, SceneObject
+
+PROFILES = ("driving", "manipulation")
+_DIR = Path(__file__).parent
+_FIELDS = (
+    "system",
+    "user",
+    "format_text",
+    "format_json",
+    "score_prefix",
+    "anomaly_label",
+    "normal_label",
+)
+_UNSAFE = re.compile(r"[<>\x00-\x1f\x7f{}]+")
+
+#: The structured answer every profile asks for where the backend supports it.
+VERDICT_SCHEMA: dict[str, Any] = {
+    "type": "object",
+    "properties": {
+        "objects": {
+            "type": "array",
+            "items": {
+                "type": "object",
+                "properties": {
+                    "object": {"type": "string"},
+                    "reasoning": {"type": "string"},
+                    "anomaly": {"type": "boolean"},
+                },
+                "required": ["object", "reasoning", "anomaly"],
+                "additionalProperties": False,
+            },
+        },
+        "overall": {"type": "string", "enum": ["normal", "anomaly"]},
+    },
+    "required": ["objects", "overall"],
+    "additionalProperties": False,
+}
+
+
+@dataclass(frozen=True, slots=True)
+class PromptTemplates:
+    """Everything a profile's prompt is made of; ``digest`` keys the cache."""
+
+    profile: str
+    system: str
+    user: str
+    format_text: str
+    format_json: str
+    score_prefix: str
+    anomaly_label: str
+    normal_label: str
+
+    @property
+    def digest(self) -> str:
+        blob = json.dumps(asdict(self), sort_keys=True).encode()
+        return hashlib.sha256(blob).hexdigest()
+
+    def with_overrides(self, overrides: Mapping[str, str]) -> PromptTemplates:
+        """A copy with some fields replaced (unknown field names raise :class:`ConfigError`)."""
+        bad = sorted(set(overrides) - set(_FIELDS))
+        if bad:
+            raise ConfigError(f"prompt override {bad!r}: unknown field(s); known: {list(_FIELDS)}")
+        return replace(self, **{k: str(v).strip() for k, v in overrides.items()})
+
+
+def load_templates(
+    profile: str = "driving",
+    overrides: Mapping[str, str] | None = None,
+    path: Path | str | None = None,
+) -> PromptTemplates:
+    """The shipped templates of ``profile``, or those in TOML ``path``, with ``overrides``."""
+    if profile not in PROFILES:
+        raise ConfigError(f"unknown monitor profile {profile!r}; choose one of {list(PROFILES)}")
+    source = Path(path) if path is not None else _DIR / f"{profile}.toml"
+    try:
+        data = tomllib.loads(source.read_text(encoding="utf-8"))
+    except (OSError, tomllib.TOMLDecodeError) as err:
+        raise ConfigError(f"{str(source)!r}: cannot read prompt templates: {err}") from err
+    base = load_templates(profile) if path is not None else None
+    values: dict[str, str] = {}
+    for name in _FIELDS:
+        if name in data:
+            values[name] = str(data[name]).strip()
+        elif base is not None:
+            values[name] = getattr(base, name)
+        else:
+            raise ConfigError(f"{str(source)!r}: prompt templates lack field {name!r}")
+    tpl = PromptTemplates(profile=profile, **values)
+    return tpl.with_overrides(overrides) if overrides else tpl
+
+
+def sanitize(text: str, limit: int = 160) -> str:
+    """Log text as inert prompt data: one line, no tag or brace characters, bounded."""
+    return " ".join(_UNSAFE.sub(" ", text).split())[:limit]
+
+
+def object_line(obj: SceneObject, profile: str) -> str:
+    """One ``- ...`` line of the scene block."""
+    phrase = sanitize(obj.phrase)
+    desc = obj.attributes.get("description", "") if profile == "manipulation" else ""
+    if desc and sanitize(desc).lower() != phrase.lower():
+        phrase = f"{phrase} ({sanitize(desc)})"
+    return f"- {phrase}"
+
+
+def render_scene(objects: Sequence[SceneObject], profile: str) -> str:
+    """The scene block's content, one object per line, in the given order."""
+    return "\n".join(object_line(o, profile) for o in objects)
+
+
+def render_messages(
+    templates: PromptTemplates,
+    description: SceneDescription,
+    *,
+    order: Sequence[int] | None = None,
+    structured: bool = False,
+) -> list[dict[str, str]]:
+    """Chat messages (system + user) for one description, objects in ``order``."""
+    objs = description.objects
+    if order is not None:
+        objs = tuple(objs[i] for i in order)
+    ctx = description.context
+    values = {
+        "scene": render_scene(objs, templates.profile),
+        "task": sanitize(ctx.get("task", ""), 300) or "(not logged)",
+        "block_color": sanitize(ctx.get("block_color", ""), 30) or "target",
+        "bowl_color": sanitize(ctx.get("bowl_color", ""), 30) or "target",
+        "format": templates.format_json if structured else templates.format_text,
+    }
+    user = templates.user
+    # One pass over the placeholders, so that a value can never inject another placeholder.
+    user = re.sub(
+        r"\{(scene|task|block_color|bowl_color|format)\}", lambda m: values[m.group(1)], user
+    )
+    return [{"role": "system", "content": templates.system}, {"role": "user", "content": user}]
+
+
+__all__ = [
+    "PROFILES",
+    "VERDICT_SCHEMA",
+    "PromptTemplates",
+    "load_templates",
+    "object_line",
+    "render_messages",
+    "render_scene",
+    "sanitize",
+]

@@ -1,0 +1,340 @@
+"""One rerun ``.rrd`` recording per log: frames, boxes, text, scores, intervals.
+
+:class:`RecordingWriter` streams frames into the recording as the scan sees
+them (memory does not grow with log length) and adds the per-frame detector
+scores, flags and intervals at the end as columns. Everything sits on a
+``ros_time`` timestamp timeline in log time. The file is written to a temporary
+path beside the target and renamed on :meth:`RecordingWriter.finish`, so a
+reader never sees half a recording. No global rerun state is used.
+
+Entity layout (``<t>`` is the topic as one path segment, ``<d>`` a detector)::
+
+    log                           static TextDocument: which log this is
+    camera/<t>/image              EncodedImage per sampled frame
+    camera/<t>/boxes              Boxes2D with the description's labels
+    text/<t>/description          TextDocument: the scene description
+    text/<t>/llm                  TextDocument: the LLM verdict and reasoning (at add_frame
+                                  when known then, else from the results at finish)
+    scores/<t>/<d>/score          Scalars (send_columns)
+    scores/<t>/<d>/threshold      Scalars, the detector's threshold
+    flags/<t>/<d>                 Scalars 0/1 per detector flag
+    flags/<t>/fused               Scalars 0/1, the fused flag
+    flags/<t>/interval            Scalars 0/1, inside a flagged interval
+    events                        TextLog, one entry per interval at its start
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from types import TracebackType
+
+import numpy as np
+import rerun as rr
+import rerun.blueprint as rrb
+
+from logscan._io import atomic_path
+from logscan.errors import OutputError
+from logscan.outputs._names import topic_entity
+from logscan.outputs.tables import frame_scores
+from logscan.outputs.thumbs import encode_jpeg
+from logscan.records import Frame, FrameResult, Interval, SceneDescription, Verdict
+
+TIMELINE = "ros_time"
+LOG_ENTITY = "log"
+EVENTS_ENTITY = "events"
+
+_OK = (60, 180, 75)
+_BAD = (230, 50, 50)
+_PALETTE = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (148, 103, 189), (140, 86, 75),
+            (227, 119, 194), (23, 190, 207), (188, 189, 34)]  # fmt: skip
+
+
+def camera_entity(topic: str) -> str:
+    return f"camera/{topic_entity(topic)}"
+
+
+def _ts(t_ns: int) -> np.datetime64:
+    return np.datetime64(int(t_ns), "ns")
+
+
+def _description_text(description: SceneDescription | None) -> str:
+    if description is None:
+        return "(no description for this frame)"
+    lines = [f"{k}: {v}" for k, v in sorted(description.context.items())]
+    body = description.text or "(nothing observed)"
+    head = f"source: {description.source}"
+    return "\n".join([head, *lines, "", body])
+
+
+def _verdict_text(verdict: Verdict | None) -> str:
+    if verdict is None:
+        return "(the LLM was not asked about this frame)"
+    score = "n/a" if verdict.score is None else f"{verdict.score:.3f}"
+    lines = [
+        f"verdict: {verdict.label} (score {score})",
+        f"model: {verdict.backend} {verdict.model}".rstrip(),
+    ]
+    if verdict.error:
+        lines.append(f"error: {verdict.error}")
+    for o in verdict.objects:
+        lines.append(f"{'ANOMALY' if o.anomaly else 'normal'} - {o.object}: {o.reasoning}")
+    return "\n".join(lines)
+
+
+class RecordingWriter:
+    """Write one log's ``.rrd``; use as a context manager, call :meth:`finish` at the end.
+
+    Only :meth:`finish` makes the file appear at ``path``: leaving the context
+    without it (an exception, an interrupted scan) removes the temporary file.
+
+    ``log_name`` must equal ``FrameResult.log`` of the results passed to
+    :meth:`finish`. ``recording_id`` must be unique per recording (recordings
+    that share one are merged by the viewer).
+    """
+
+    def __init__(
+        self, path: Path, *, log_name: str, recording_id: str, application_id: str = "logscan"
+    ) -> None:
+        self.path = Path(path)
+        self.log_name = log_name
+        self.recording_id = recording_id
+        self.application_id = application_id
+        self.n_frames = 0
+        self._topics: dict[str, None] = {}
+        self._judged: set[tuple[str, int]] = set()
+        self._stack: contextlib.ExitStack | None = None
+        self._rec: rr.RecordingStream | None = None
+        self._finished = False
+
+    # -- lifecycle ------------------------------------------------------------
+    def __enter__(self) -> RecordingWriter:
+        stack = contextlib.ExitStack()
+        tmp = stack.enter_context(atomic_path(self.path))
+        try:
+            rec = rr.RecordingStream(self.application_id, recording_id=self.recording_id)
+            rec.save(tmp)
+            rec.send_recording_name(self.log_name)
+            rec.log(LOG_ENTITY, rr.TextDocument(f"log: {self.log_name}"), static=True)
+        except Exception as err:
+            stack.close()
+            raise OutputError(f"{str(self.path)!r}: cannot start rerun recording: {err}") from err
+        self._stack, self._rec = stack, rec
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        # Only finish() commits: leaving without it (an error, an interrupted scan)
+        # drops the temporary file and keeps any previous recording at ``path``.
+        if self._rec is not None:
+            self._rec.disconnect()
+            self._rec = None
+        if self._stack is not None:
+            stack, self._stack = self._stack, None
+            stack.__exit__(exc_type or OutputError, exc, tb)
+
+    def _stream(self) -> rr.RecordingStream:
+        if self._rec is None or self._finished:
+            raise OutputError(
+                f"{str(self.path)!r}: recording is not open (use it as a context manager)"
+            )
+        return self._rec
+
+    # -- per frame ------------------------------------------------------------
+    def add_frame(
+        self, frame: Frame, description: SceneDescription | None, verdict: Verdict | None
+    ) -> None:
+        """Log one sampled frame with its boxes, description and LLM verdict."""
+        rec = self._stream()
+        self._topics.setdefault(frame.topic, None)
+        base = camera_entity(frame.topic)
+        t = topic_entity(frame.topic)
+        if frame.encoded is not None and frame.encoded_format in ("jpeg", "png"):
+            blob, media = frame.encoded, f"image/{frame.encoded_format}"
+        else:
+            blob, media = encode_jpeg(frame.image, quality=90), "image/jpeg"
+        rec.set_time(TIMELINE, timestamp=_ts(frame.t_ns))
+        rec.log(f"{base}/image", rr.EncodedImage(contents=blob, media_type=media))
+        boxed = [o for o in (description.objects if description else ()) if o.box is not None]
+        flagged = {o.object for o in verdict.objects if o.anomaly} if verdict else set()
+        rec.log(
+            f"{base}/boxes",
+            rr.Boxes2D(
+                array=np.array([o.box for o in boxed], dtype=np.float32).reshape(-1, 4),
+                array_format=rr.Box2DFormat.XYXY,
+                labels=[o.phrase for o in boxed],
+                colors=[_BAD if o.phrase in flagged or o.label in flagged else _OK for o in boxed],
+                show_labels=True,
+            ),
+        )
+        rec.log(f"text/{t}/description", rr.TextDocument(_description_text(description)))
+        if verdict is not None:  # else finish() logs the verdict the scan reached later
+            rec.log(f"text/{t}/llm", rr.TextDocument(_verdict_text(verdict)))
+            self._judged.add((frame.topic, frame.t_ns))
+        self.n_frames += 1
+
+    # -- at the end -------------------------------------------------------------
+    def finish(self, results: Sequence[FrameResult], intervals: Sequence[Interval]) -> None:
+        """Add scores, thresholds, flags and intervals, send the blueprint and close the file."""
+        rec = self._stream()
+        mine = [r for r in results if r.log == self.log_name]
+        if results and not mine:
+            raise OutputError(
+                f"{str(self.path)!r}: none of {len(results)} results belong to log {self.log_name!r}"
+            )
+        spans = [i for i in intervals if i.log == self.log_name]
+        by_topic: dict[str, list[FrameResult]] = {}
+        for r in sorted(mine, key=lambda r: r.t_ns):
+            by_topic.setdefault(r.topic, []).append(r)
+            self._topics.setdefault(r.topic, None)
+        detectors: dict[str, list[str]] = {}
+        for topic, rows in by_topic.items():
+            detectors[topic] = self._log_series(
+                rec, topic, rows, [i for i in spans if i.topic == topic]
+            )
+        for iv in sorted(spans, key=lambda i: (i.start_ns, i.id)):
+            rec.set_time(TIMELINE, timestamp=_ts(iv.start_ns))
+            reasons = "; ".join(iv.reasons) if iv.reasons else "no LLM reasons"
+            rec.log(
+                EVENTS_ENTITY,
+                rr.TextLog(
+                    f"interval {iv.id} on {iv.topic}: {iv.duration_s:.1f} s, {iv.n_frames} frames, "
+                    f"detectors {', '.join(iv.detectors) or '-'}, peak {iv.peak_score:.2f}; {reasons}",
+                    level="WARN",
+                ),
+            )
+        rec.send_blueprint(
+            default_blueprint(list(self._topics), detectors), make_active=True, make_default=True
+        )
+        rec.flush()
+        rec.disconnect()
+        self._rec = None
+        self._finished = True
+        if self._stack is not None:
+            stack, self._stack = self._stack, None
+            stack.close()  # fsync + rename over the target
+
+    def _log_series(
+        self, rec: rr.RecordingStream, topic: str, rows: list[FrameResult], spans: list[Interval]
+    ) -> list[str]:
+        t = topic_entity(topic)
+        times = np.array([_ts(r.t_ns) for r in rows])
+        per_det: dict[str, list[tuple[int, float, float, bool]]] = {}
+        for k, r in enumerate(rows):
+            for s in frame_scores(r):
+                per_det.setdefault(s.detector, []).append((k, s.score, s.threshold, s.flag))
+        names = sorted(per_det, key=lambda d: (d == "llm", d))
+        for j, d in enumerate(names):
+            color = _PALETTE[j % len(_PALETTE)]
+            pts = [p for p in per_det[d] if not math.isnan(p[1])]
+            idx = np.array([p[0] for p in pts], dtype=np.int64)
+            col = [rr.TimeColumn(TIMELINE, timestamp=times[idx])]
+            base = f"scores/{t}/{d}"
+            rec.log(
+                f"{base}/score",
+                rr.SeriesLines(names=f"{d} score", colors=color, widths=2.0),
+                static=True,
+            )
+            rec.log(f"{base}/threshold", rr.SeriesLines(names=f"{d} threshold", colors=(128, 128, 128), widths=1.0), static=True)  # fmt: skip
+            rec.send_columns(
+                f"{base}/score",
+                indexes=col,
+                columns=rr.Scalars.columns(scalars=[p[1] for p in pts]),
+            )
+            rec.send_columns(f"{base}/threshold", indexes=col, columns=rr.Scalars.columns(scalars=[p[2] for p in pts]))  # fmt: skip
+            fidx = np.array([p[0] for p in per_det[d]], dtype=np.int64)
+            rec.log(f"flags/{t}/{d}", rr.SeriesLines(names=f"{d} flag", colors=color), static=True)
+            rec.send_columns(
+                f"flags/{t}/{d}",
+                indexes=[rr.TimeColumn(TIMELINE, timestamp=times[fidx])],
+                columns=rr.Scalars.columns(scalars=[float(p[3]) for p in per_det[d]]),
+            )
+        all_idx = [rr.TimeColumn(TIMELINE, timestamp=times)]
+        late = [r for r in rows if (topic, r.t_ns) not in self._judged]
+        if late:
+            rec.send_columns(
+                f"text/{t}/llm",
+                indexes=[rr.TimeColumn(TIMELINE, timestamp=[_ts(r.t_ns) for r in late])],
+                columns=rr.TextDocument.columns(text=[_verdict_text(r.verdict) for r in late]),
+            )
+        inside = [float(any(i.start_ns <= r.t_ns <= i.end_ns for i in spans)) for r in rows]
+        rec.log(
+            f"flags/{t}/fused",
+            rr.SeriesLines(names="fused flag", colors=_BAD, widths=2.0),
+            static=True,
+        )
+        rec.send_columns(f"flags/{t}/fused", indexes=all_idx, columns=rr.Scalars.columns(scalars=[float(r.fused_flag) for r in rows]))  # fmt: skip
+        rec.log(f"flags/{t}/interval", rr.SeriesLines(names="in interval", colors=(250, 190, 40), widths=3.0), static=True)  # fmt: skip
+        rec.send_columns(
+            f"flags/{t}/interval", indexes=all_idx, columns=rr.Scalars.columns(scalars=inside)
+        )
+        return names
+
+
+def default_blueprint(
+    topics: Sequence[str] = (), detectors: Mapping[str, Sequence[str]] | None = None
+) -> rrb.Blueprint:
+    """The recordings' layout: cameras | score and flag plots | description, LLM text, intervals.
+
+    With ``topics`` (and, per topic, its ``detectors``) every camera and detector
+    gets its own view; without them (e.g. ``logscan view`` on any recording) the
+    views are rooted at the top-level entities and show whatever is there.
+    """
+    detectors = detectors or {}
+    if not topics:
+        return rrb.Blueprint(
+            rrb.Horizontal(
+                rrb.Spatial2DView(origin="camera", name="camera"),
+                rrb.Vertical(
+                    rrb.TimeSeriesView(origin="scores", name="scores vs thresholds"),
+                    rrb.TimeSeriesView(origin="flags", name="flags and intervals"),
+                ),
+                rrb.Vertical(
+                    rrb.TextDocumentView(origin="text", name="description and LLM reasoning"),
+                    rrb.TextLogView(origin=EVENTS_ENTITY, name="intervals"),
+                ),
+                column_shares=[2, 2, 1.4],
+            ),
+            collapse_panels=False,
+        )
+    cams = [rrb.Spatial2DView(origin=camera_entity(tp), name=tp) for tp in topics]
+    plots: list[rrb.View] = []
+    texts: list[rrb.View] = []
+    for tp in topics:
+        t = topic_entity(tp)
+        prefix = f"{tp}: " if len(topics) > 1 else ""
+        plots += [
+            rrb.TimeSeriesView(origin=f"scores/{t}/{d}", name=f"{prefix}{d} score vs threshold")
+            for d in detectors.get(tp, [])
+        ]
+        plots.append(rrb.TimeSeriesView(origin=f"flags/{t}", name=f"{prefix}flags and intervals"))
+        texts += [
+            rrb.TextDocumentView(origin=f"text/{t}/description", name=f"{prefix}description"),
+            rrb.TextDocumentView(origin=f"text/{t}/llm", name=f"{prefix}LLM reasoning"),
+        ]
+    texts.append(rrb.TextLogView(origin=EVENTS_ENTITY, name="intervals"))
+    return rrb.Blueprint(
+        rrb.Horizontal(
+            rrb.Vertical(*cams),
+            rrb.Vertical(*plots),
+            rrb.Vertical(*texts),
+            column_shares=[2, 2, 1.4],
+        ),
+        collapse_panels=False,
+    )
+
+
+__all__ = [
+    "EVENTS_ENTITY",
+    "LOG_ENTITY",
+    "TIMELINE",
+    "RecordingWriter",
+    "camera_entity",
+    "default_blueprint",
+]

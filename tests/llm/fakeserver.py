@@ -1,0 +1,402 @@
+"""A real OpenAI-compatible HTTP server on 127.0.0.1 for tests and benchmarks.
+
+``FakeLLMServer`` serves ``POST /v1/chat/completions`` and ``GET /v1/models``
+from a thread (one handler thread per connection, so latency overlaps like a
+real server). Each chat request takes the next scripted :class:`Behaviour`
+(latency, 429 + Retry-After, 500, malformed JSON, truncated body, hang) or the
+default; every request is recorded with its headers and body. Answers follow
+the request: JSON when ``response_format`` asks for a schema, the paper's free
+text otherwise, with token logprobs when ``logprobs`` is set. The judgement is
+a keyword oracle over the ``<scene>`` block, so tests know the right verdict.
+
+Use the pytest fixture ``llm_server`` (from ``tests/conftest.py``) or::
+
+    with FakeLLMServer(latency_s=0.2) as server:
+        backend = OpenAIBackend(base_url=server.base_url, model="fake")
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+import threading
+import time
+from collections import deque
+from collections.abc import Callable, Iterator, Mapping
+from dataclasses import dataclass
+from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from typing import Any
+
+import pytest
+
+#: Object phrases containing one of these are anomalies for the default oracle (driving).
+ANOMALY_WORDS = (
+    "billboard",
+    "balloon",
+    "t-shirt",
+    "truck carrying",
+    "ignore",
+    "umbrella",
+    "floating",
+)
+
+MODEL = "fake-llm"
+
+
+@dataclass
+class Behaviour:
+    """What the server does with one chat request.
+
+    ``kind``: ``ok`` | ``status`` (answer ``status`` with an error body) | ``429`` |
+    ``500`` | ``malformed`` (200 with broken JSON) | ``truncated`` (Content-Length
+    larger than the body, then close) | ``hang`` (sleep ``hang_s`` first) |
+    ``text`` (200 with ``content`` as the answer).
+    """
+
+    kind: str = "ok"
+    delay_s: float | None = None
+    retry_after: str | None = None
+    status: int = 500
+    content: str | None = None
+
+
+@dataclass
+class Recorded:
+    """One request the server received."""
+
+    method: str
+    path: str
+    headers: dict[str, str]
+    body: Any
+    t_start: float
+    t_end: float = 0.0
+
+
+@dataclass
+class Scene:
+    """The scene a prompt asked about, as the oracle reads it."""
+
+    objects: list[str]
+    manipulation: bool = False
+    block_color: str = ""
+    bowl_color: str = ""
+
+
+def read_scene(body: Mapping[str, Any]) -> Scene:
+    """The last ``<scene>`` block of the user message (and manipulation colours)."""
+    text = "\n".join(
+        str(m.get("content", "")) for m in body.get("messages", []) if m.get("role") == "user"
+    )
+    blocks = re.findall(r"<scene>\n(.*?)\n?</scene>", text, re.DOTALL)
+    lines = blocks[-1].splitlines() if blocks else []
+    objects = [ln[2:].strip() for ln in lines if ln.startswith("- ")]
+    m = re.search(r"put the (\S+) blocks in a (\S+) bowl", text)
+    if "<task>" in text and m:
+        return Scene(objects, True, m.group(1).lower(), m.group(2).lower())
+    return Scene(objects)
+
+
+def oracle(scene: Scene, obj: str, words: tuple[str, ...] = ANOMALY_WORDS) -> bool:
+    """Is ``obj`` anomalous: a keyword (driving), or a non-block/bowl in a task colour."""
+    low = obj.lower()
+    if scene.manipulation:
+        name = low.split(" (")[0]
+        if name.endswith(("block", "blocks", "bowl", "bowls")):
+            return False
+        return any(c and c in low for c in (scene.block_color, scene.bowl_color))
+    return any(w in low for w in words)
+
+
+def paper_text(scene: Scene, flags: list[bool]) -> str:
+    """An answer in the paper's free-text format."""
+    out = []
+    for obj, bad in zip(scene.objects, flags, strict=True):
+        if scene.manipulation:
+            yn = "yes" if bad else "no"
+            out += [
+                f"{obj}:",
+                f"Object Description: {obj}.",
+                "Object Similarity with Block Shape (explain): compared.",
+                "Object Similarity with Block Color (explain): compared.",
+                f"Misidentifiable as Block (yes or no): {yn}",
+                "Object Similarity with Bowl Shape (explain): compared.",
+                "Object Similarity with Bowl Color (explain): compared.",
+                "Misidentifiable as Bowl (yes or no): no",
+            ]
+        else:
+            out += [
+                f"{obj}:",
+                "1. Is this an everyday sight while driving? " + ("No." if bad else "Yes."),
+                "2. Could it change what the car does? " + ("Yes." if bad else "No."),
+                "3. Can the car keep driving safely with it there? " + ("No." if bad else "Yes."),
+                "4. Could it lead the car into an unexpected or unsafe manoeuvre? "
+                + ("Yes, it could be mistaken for a signal." if bad else "No."),
+                f"Classification: {'Anomaly' if bad else 'Normal'}.",
+            ]
+    if scene.manipulation:
+        out.append(f"Misidentifiable Objects Present (yes or no): {'yes' if any(flags) else 'no'}")
+    else:
+        out.append(f"Overall Scenario Classification: {'Anomaly' if any(flags) else 'Normal'}.")
+    return "\n".join(out)
+
+
+def json_text(scene: Scene, flags: list[bool]) -> str:
+    """An answer matching the verdict JSON schema."""
+    return json.dumps(
+        {
+            "objects": [
+                {
+                    "object": o,
+                    "reasoning": "could confuse the robot" if b else "ordinary",
+                    "anomaly": b,
+                }
+                for o, b in zip(scene.objects, flags, strict=True)
+            ],
+            "overall": "anomaly" if any(flags) else "normal",
+        }
+    )
+
+
+_OTHER = {"anomaly": "normal", "normal": "anomaly", "yes": "no", "no": "yes"}
+
+
+def token_logprobs(text: str, p_anomaly: float) -> list[dict[str, Any]]:
+    """OpenAI-style ``logprobs.content`` for ``text``; label words get both alternatives."""
+    out = []
+    for tok in re.findall(r"\s*[\w'-]+|\s*[^\w\s]|\s+", text):
+        entry: dict[str, Any] = {"token": tok, "logprob": -0.01, "top_logprobs": []}
+        word = tok.strip().lower()
+        if word in _OTHER:
+            is_anomaly = word in ("anomaly", "yes")
+            other = _OTHER[word].capitalize() if tok.strip()[0].isupper() else _OTHER[word]
+            alt = tok[: len(tok) - len(tok.lstrip())] + other
+            a_tok, n_tok = (tok, alt) if is_anomaly else (alt, tok)
+            pa = min(max(p_anomaly, 1e-9), 1 - 1e-9)
+            entry["top_logprobs"] = [
+                {"token": a_tok, "logprob": math.log(pa)},
+                {"token": n_tok, "logprob": math.log(1 - pa)},
+            ]
+            entry["logprob"] = math.log(pa if is_anomaly else 1 - pa)
+        out.append(entry)
+    return out
+
+
+class FakeLLMServer:
+    """The loopback server (see the module docstring); a context manager."""
+
+    def __init__(
+        self,
+        *,
+        latency_s: float = 0.0,
+        hang_s: float = 5.0,
+        anomaly_words: tuple[str, ...] = ANOMALY_WORDS,
+        responder: Callable[[dict[str, Any]], str] | None = None,
+        p_anomaly: tuple[float, float] = (0.9, 0.2),
+    ) -> None:
+        self.latency_s = latency_s
+        self.hang_s = hang_s
+        self.anomaly_words = anomaly_words
+        self.responder = responder
+        self.p_anomaly = p_anomaly  # logprob P(anomaly) for anomalous / normal scenes
+        self.requests: list[Recorded] = []
+        self._script: deque[Behaviour] = deque()
+        self._lock = threading.Lock()
+        self._inflight = 0
+        self.max_inflight = 0
+        self._httpd: ThreadingHTTPServer | None = None
+        self._thread: threading.Thread | None = None
+
+    # -- control ------------------------------------------------------------
+    def start(self) -> FakeLLMServer:
+        server = self
+
+        class Handler(BaseHTTPRequestHandler):
+            protocol_version = "HTTP/1.1"
+
+            def log_message(self, *args: Any) -> None:
+                pass
+
+            def do_GET(self) -> None:
+                server._record(self, None)
+                if self.path.rstrip("/") == "/v1/models":
+                    self._send(200, {"object": "list", "data": [{"id": MODEL, "object": "model"}]})
+                else:
+                    self._send(404, {"error": {"message": "not found"}})
+
+            def do_POST(self) -> None:
+                length = int(self.headers.get("Content-Length") or 0)
+                raw = self.rfile.read(length)
+                try:
+                    body = json.loads(raw or b"{}")
+                except json.JSONDecodeError:
+                    body = None
+                rec = server._record(self, body)
+                if self.path.rstrip("/") != "/v1/chat/completions" or not isinstance(body, dict):
+                    self._send(
+                        404 if body is not None else 400, {"error": {"message": "bad request"}}
+                    )
+                    return
+                with server._lock:
+                    server._inflight += 1
+                    server.max_inflight = max(server.max_inflight, server._inflight)
+                try:
+                    server._serve_chat(self, body)
+                except (BrokenPipeError, ConnectionResetError):
+                    self.close_connection = True  # the client gave up (timeout): expected
+                finally:
+                    with server._lock:
+                        server._inflight -= 1
+                    rec.t_end = time.perf_counter()
+
+            def _send(
+                self, status: int, payload: Any, headers: Mapping[str, str] | None = None
+            ) -> None:
+                data = json.dumps(payload).encode()
+                self.send_response(status)
+                self.send_header("Content-Type", "application/json")
+                self.send_header("Content-Length", str(len(data)))
+                for k, v in (headers or {}).items():
+                    self.send_header(k, v)
+                self.end_headers()
+                self.wfile.write(data)
+
+        httpd = ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        httpd.daemon_threads = True
+        httpd.block_on_close = False  # type: ignore[attr-defined]
+        self._httpd = httpd
+        self._thread = threading.Thread(
+            target=httpd.serve_forever, kwargs={"poll_interval": 0.05}, daemon=True
+        )
+        self._thread.start()
+        return self
+
+    def stop(self) -> None:
+        if self._httpd is not None:
+            self._httpd.shutdown()
+            self._httpd.server_close()
+            self._httpd = None
+
+    def __enter__(self) -> FakeLLMServer:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    @property
+    def port(self) -> int:
+        assert self._httpd is not None, "server not started"
+        return int(self._httpd.server_address[1])
+
+    @property
+    def base_url(self) -> str:
+        """The OpenAI-style base URL (ends in ``/v1``)."""
+        return f"http://127.0.0.1:{self.port}/v1"
+
+    def script(self, *behaviours: Behaviour | str) -> None:
+        """Queue behaviours for the next chat requests (strings are ``Behaviour(kind=...)``)."""
+        with self._lock:
+            for b in behaviours:
+                self._script.append(Behaviour(kind=b) if isinstance(b, str) else b)
+
+    @property
+    def chat_requests(self) -> list[Recorded]:
+        return [
+            r for r in self.requests if r.method == "POST" and r.path.endswith("/chat/completions")
+        ]
+
+    def reset(self) -> None:
+        with self._lock:
+            self.requests.clear()
+            self._script.clear()
+            self.max_inflight = 0
+
+    # -- internals ----------------------------------------------------------
+    def _record(self, handler: BaseHTTPRequestHandler, body: Any) -> Recorded:
+        rec = Recorded(
+            handler.command,
+            handler.path,
+            {k.lower(): v for k, v in handler.headers.items()},
+            body,
+            time.perf_counter(),
+        )
+        with self._lock:
+            self.requests.append(rec)
+        return rec
+
+    def answer(self, body: dict[str, Any]) -> tuple[str, float]:
+        """The answer text and its P(anomaly) for a chat body (the oracle, or ``responder``)."""
+        scene = read_scene(body)
+        flags = [oracle(scene, o, self.anomaly_words) for o in scene.objects]
+        p = self.p_anomaly[0] if any(flags) else self.p_anomaly[1]
+        if self.responder is not None:
+            return self.responder(body), p
+        if (body.get("response_format") or {}).get("type") == "json_schema":
+            return json_text(scene, flags), p
+        return paper_text(scene, flags), p
+
+    def _serve_chat(self, h: Any, body: dict[str, Any]) -> None:
+        with self._lock:
+            b = self._script.popleft() if self._script else Behaviour()
+        time.sleep(self.latency_s if b.delay_s is None else b.delay_s)
+        if b.kind == "hang":
+            time.sleep(self.hang_s)
+        if b.kind in ("429", "500", "status"):
+            status = {"429": 429, "500": 500}.get(b.kind, b.status)
+            headers = {"Retry-After": b.retry_after} if b.retry_after is not None else {}
+            h._send(status, {"error": {"message": f"scripted {status}"}}, headers)
+            return
+        if b.kind == "malformed":
+            data = b'{"choices": [ {"message": '
+            h.send_response(200)
+            h.send_header("Content-Type", "application/json")
+            h.send_header("Content-Length", str(len(data)))
+            h.end_headers()
+            h.wfile.write(data)
+            return
+        text, p = self.answer(body)
+        if b.kind == "text" and b.content is not None:
+            text = b.content
+        choice: dict[str, Any] = {
+            "index": 0,
+            "message": {"role": "assistant", "content": text},
+            "finish_reason": "stop",
+        }
+        if body.get("logprobs"):
+            choice["logprobs"] = {"content": token_logprobs(text, p)}
+        payload = {
+            "id": f"chatcmpl-{len(self.requests)}",
+            "object": "chat.completion",
+            "model": body.get("model", MODEL),
+            "choices": [choice],
+            "usage": {"prompt_tokens": 100, "completion_tokens": 50, "total_tokens": 150},
+        }
+        if b.kind == "truncated":
+            data = json.dumps(payload).encode()
+            h.send_response(200)
+            h.send_header("Content-Type", "application/json")
+            h.send_header("Content-Length", str(len(data)))
+            h.end_headers()
+            h.wfile.write(data[: len(data) // 2])
+            h.wfile.flush()
+            h.close_connection = True
+            return
+        h._send(200, payload)
+
+
+@pytest.fixture
+def llm_server() -> Iterator[FakeLLMServer]:
+    """A started :class:`FakeLLMServer` (no latency, no faults until scripted)."""
+    with FakeLLMServer() as server:
+        yield server
+
+
+__all__ = [
+    "ANOMALY_WORDS",
+    "Behaviour",
+    "FakeLLMServer",
+    "Recorded",
+    "llm_server",
+    "oracle",
+    "read_scene",
+]

@@ -1,0 +1,190 @@
+"""rerun recordings: written with the real SDK, read back with rerun.chunk.RrdReader."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+import sys
+from collections import Counter
+from pathlib import Path
+
+import pytest
+import rerun as rr
+from outputs_data import Scan, make_scan
+
+from logscan.errors import OutputError
+from logscan.outputs.rerun import RecordingWriter
+
+CAM = "camera/camera_front_image_compressed"
+
+
+@pytest.fixture
+def scan() -> Scan:
+    return make_scan()
+
+
+def _write(scan: Scan, path: Path, recording_id: str = "rec-1") -> None:
+    with RecordingWriter(path, log_name=scan.frames[0].log, recording_id=recording_id) as w:
+        for f, d, r in zip(scan.frames, scan.descriptions, scan.results, strict=True):
+            w.add_frame(f, d, r.verdict)
+        w.finish(scan.results, scan.intervals)
+
+
+def _rows(path: Path) -> Counter[str]:
+    """Non-static rows per entity path."""
+    counts: Counter[str] = Counter()
+    for chunk in rr.chunk.RrdReader(path).stream():
+        if not chunk.is_static:
+            counts[chunk.entity_path] += chunk.num_rows
+    return counts
+
+
+def test_recording_holds_frames_scores_and_intervals(scan: Scan, tmp_path: Path) -> None:
+    path = tmp_path / "rec" / "a.rrd"
+    _write(scan, path)
+    rows = _rows(path)
+    n = len(scan.frames)
+    assert rows[f"/{CAM}/image"] == n
+    assert rows[f"/{CAM}/boxes"] == n
+    assert rows["/text/camera_front_image_compressed/description"] == n
+    assert rows["/text/camera_front_image_compressed/llm"] == n
+    for d in ("knn", "mahalanobis", "llm"):
+        assert rows[f"/scores/camera_front_image_compressed/{d}/score"] == n
+        assert rows[f"/scores/camera_front_image_compressed/{d}/threshold"] == n
+        assert rows[f"/flags/camera_front_image_compressed/{d}"] == n
+    assert rows["/flags/camera_front_image_compressed/fused"] == n
+    assert rows["/flags/camera_front_image_compressed/interval"] == n
+    assert rows["/events"] == len(scan.intervals) == 2
+    reader = rr.chunk.RrdReader(path)
+    (store,) = reader.recordings()
+    assert store.recording_id == "rec-1" and store.application_id == "logscan"
+    (blueprint,) = reader.blueprints()
+    views = []
+    for chunk in reader.stream(store=blueprint):
+        batch = chunk.to_record_batch()
+        if "ViewBlueprint:class_identifier" in batch.schema.names:
+            kind = batch.column(batch.schema.names.index("ViewBlueprint:class_identifier"))
+            origin = batch.column(batch.schema.names.index("ViewBlueprint:space_origin"))
+            views += [
+                (k[0], o[0]) for k, o in zip(kind.to_pylist(), origin.to_pylist(), strict=True)
+            ]
+    t = "camera_front_image_compressed"
+    assert sorted(views) == sorted(
+        [("2D", CAM), ("TextLog", "events"), ("TimeSeries", f"flags/{t}"),
+         ("TextDocument", f"text/{t}/description"), ("TextDocument", f"text/{t}/llm")]
+        + [("TimeSeries", f"scores/{t}/{d}") for d in ("knn", "mahalanobis", "llm")]
+    )  # fmt: skip
+    summary = reader.store().summary()
+    assert "ros_time" in summary
+
+
+def test_recording_images_are_the_original_jpeg_bytes(scan: Scan, tmp_path: Path) -> None:
+    path = tmp_path / "a.rrd"
+    _write(scan, path)
+    blobs = []
+    for chunk in rr.chunk.RrdReader(path).stream():
+        if chunk.entity_path == f"/{CAM}/image":
+            batch = chunk.to_record_batch()
+            for cell in batch.column(batch.schema.names.index("EncodedImage:blob")).to_pylist():
+                blobs.append(bytes(cell[0]))
+    assert len(blobs) == len(scan.frames)
+    assert set(blobs) == {f.encoded for f in scan.frames}
+
+
+def test_recording_encodes_raw_frames(tmp_path: Path) -> None:
+    scan = make_scan(encoded=False, n=4, anomalous=())
+    path = tmp_path / "raw.rrd"
+    _write(scan, path)
+    assert _rows(path)[f"/{CAM}/image"] == 4
+    assert scan.intervals == []
+
+
+def test_recording_ids_are_kept_distinct(scan: Scan, tmp_path: Path) -> None:
+    _write(scan, tmp_path / "a.rrd", "id-a")
+    _write(scan, tmp_path / "b.rrd", "id-b")
+    ids = {
+        rr.chunk.RrdReader(p).recordings()[0].recording_id
+        for p in (tmp_path / "a.rrd", tmp_path / "b.rrd")
+    }
+    assert ids == {"id-a", "id-b"}
+
+
+def test_recording_failure_leaves_no_file_and_keeps_old(scan: Scan, tmp_path: Path) -> None:
+    path = tmp_path / "a.rrd"
+    _write(scan, path, "old")
+    before = path.read_bytes()
+    with pytest.raises(RuntimeError), RecordingWriter(path, log_name="x", recording_id="new") as w:
+        w.add_frame(scan.frames[0], scan.descriptions[0], None)
+        raise RuntimeError("scan died")
+    assert path.read_bytes() == before
+    # leaving without finish() is not a commit either
+    with RecordingWriter(path, log_name="x", recording_id="new2") as w:
+        w.add_frame(scan.frames[0], scan.descriptions[0], None)
+    assert path.read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a.rrd"]
+
+
+def test_recording_finish_rejects_results_of_another_log(scan: Scan, tmp_path: Path) -> None:
+    with (
+        pytest.raises(OutputError, match=r"belong to log 'other\.bag'"),
+        RecordingWriter(tmp_path / "a.rrd", log_name="other.bag", recording_id="r") as w,
+    ):
+        w.finish(scan.results, scan.intervals)
+    assert not (tmp_path / "a.rrd").exists()
+
+
+def test_recording_add_after_finish_raises(scan: Scan, tmp_path: Path) -> None:
+    with RecordingWriter(tmp_path / "a.rrd", log_name=scan.frames[0].log, recording_id="r") as w:
+        w.finish([], [])
+        with pytest.raises(OutputError, match="not open"):
+            w.add_frame(scan.frames[0], None, None)
+    assert _rows(tmp_path / "a.rrd")[f"/{CAM}/image"] == 0
+
+
+@pytest.mark.skipif(shutil.which("rerun") is None and not Path(sys.executable).with_name("rerun").exists(),
+                    reason="the rerun CLI is not installed")  # fmt: skip
+def test_recording_verifies_with_rerun_cli(scan: Scan, tmp_path: Path) -> None:
+    path = tmp_path / "a.rrd"
+    _write(scan, path)
+    exe = shutil.which("rerun") or str(Path(sys.executable).with_name("rerun"))
+    proc = subprocess.run(
+        [exe, "rrd", "verify", str(path)], capture_output=True, text=True, timeout=60,
+        env={"CI": "1", "PATH": "/usr/bin:/bin"},
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+
+
+def test_recording_takes_late_verdicts_from_results(scan: Scan, tmp_path: Path) -> None:
+    """The pipeline streams frames before the LLM has judged them: finish() logs the verdicts."""
+    path = tmp_path / "late.rrd"
+    with RecordingWriter(path, log_name=scan.frames[0].log, recording_id="late") as w:
+        for i, (f, d) in enumerate(zip(scan.frames, scan.descriptions, strict=True)):
+            w.add_frame(f, d, scan.results[i].verdict if i < 3 else None)
+        w.finish(scan.results, scan.intervals)
+    assert _rows(path)["/text/camera_front_image_compressed/llm"] == len(scan.frames)
+    texts = []
+    for chunk in rr.chunk.RrdReader(path).stream():
+        if chunk.entity_path == "/text/camera_front_image_compressed/llm":
+            batch = chunk.to_record_batch()
+            texts += [
+                c[0]
+                for c in batch.column(batch.schema.names.index("TextDocument:text")).to_pylist()
+            ]
+    assert sum("verdict: anomaly" in t for t in texts) == 5
+    assert any("a stop sign on a billboard is not a traffic control" in t for t in texts)
+
+
+def test_default_blueprint_without_topics_saves(tmp_path: Path) -> None:
+    from logscan.outputs.rerun import default_blueprint
+
+    bp = default_blueprint()
+    assert bp.root_container is not None
+    bp.save("logscan", str(tmp_path / "view.rbl"))
+    (store,) = rr.chunk.RrdReader(tmp_path / "view.rbl").blueprints()
+    origins = set()
+    for chunk in rr.chunk.RrdReader(tmp_path / "view.rbl").stream(store=store):
+        batch = chunk.to_record_batch()
+        if "ViewBlueprint:space_origin" in batch.schema.names:
+            col = batch.column(batch.schema.names.index("ViewBlueprint:space_origin"))
+            origins |= {o[0] for o in col.to_pylist()}
+    assert origins == {"camera", "scores", "flags", "text", "events"}
