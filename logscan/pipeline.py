@@ -607,7 +607,7 @@ def description_from_json(data: Mapping[str, Any]) -> SceneDescription:
             SceneObject(
                 label=o["label"],
                 predicate=o.get("predicate", ""),
-                box=tuple(o["box"]) if o.get("box") is not None else None,  # type: ignore[arg-type]
+                box=tuple(o["box"]) if o.get("box") is not None else None,
                 score=o.get("score"),
                 attributes=dict(o.get("attributes") or {}),
             )
@@ -645,7 +645,12 @@ def scan(
         cfg = load_config(Path(config))
     else:
         cfg = load_config(None, config)
-    return Scanner(cfg, root, Path(out) if out else default_out(root), progress=progress).run()
+    run_dir = Path(out) if out else default_out(root)
+    if cfg.executor == "ray":  # optional extra: imported only when asked for
+        from logscan.distributed import run_ray
+
+        return run_ray(cfg, root, run_dir, progress=progress)
+    return Scanner(cfg, root, run_dir, progress=progress).run()
 
 
 __all__ = [

@@ -7,7 +7,7 @@ import shutil
 import subprocess
 import sys
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any
 
 import typer
 
@@ -41,11 +41,11 @@ def interval_blueprint(rrd: Path, start_ns: int, end_ns: int, out: Path) -> Path
         time_selection=rrb.components.AbsoluteTimeRange(start_ns, end_ns),
     )
     full = _with_panel(bp, panel)
-    full.save("logscan", str(out))  # type: ignore[attr-defined]
+    full.save("logscan", str(out))
     return out
 
 
-def _with_panel(bp: object, panel: object) -> object:
+def _with_panel(bp: Any, panel: Any) -> Any:
     import rerun.blueprint as rrb
 
     root = getattr(bp, "root_container", None)
