@@ -8,7 +8,14 @@ from pathlib import Path
 from logscan.errors import ConfigError, LogscanError
 from logscan.pipeline import Run, slug
 
-_UNITS = {"ns": 1, "us": 1_000, "ms": 1_000_000, "s": 1_000_000_000, "m": 60_000_000_000, "min": 60_000_000_000}
+_UNITS = {
+    "ns": 1,
+    "us": 1_000,
+    "ms": 1_000_000,
+    "s": 1_000_000_000,
+    "m": 60_000_000_000,
+    "min": 60_000_000_000,
+}
 
 
 def parse_duration(text: str) -> int:

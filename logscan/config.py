@@ -85,7 +85,9 @@ DEFAULT_PROFILES: Mapping[str, ProfileConfig] = {
         detectors=("embedding", "mahalanobis", "scod"), fused=("embedding", "llm")
     ),
     # Manipulation: the paper's autoencoder baseline beside the text detectors.
-    "manipulation": ProfileConfig(detectors=("embedding", "autoencoder"), fused=("embedding", "llm")),
+    "manipulation": ProfileConfig(
+        detectors=("embedding", "autoencoder"), fused=("embedding", "llm")
+    ),
 }
 
 
@@ -106,6 +108,10 @@ class ScanConfig:
     thumbnails: bool = True
     recordings: bool = True
     report: bool = True
+    #: Where per-log compute runs: "local" (this process) or "ray" (a Ray cluster).
+    executor: Literal["local", "ray"] = "local"
+    #: Ray cluster for ``executor = "ray"``: "" starts a local one, "auto", or "ray://host:10001".
+    ray_address: str = ""
     describe: DescribeConfig = field(default_factory=DescribeConfig)
     llm: LLMConfig = field(default_factory=LLMConfig)
     fusion: FusionConfig = field(default_factory=FusionConfig)
@@ -147,7 +153,9 @@ def _build(cls: type, data: Mapping[str, Any], where: str) -> Any:
     kwargs: dict[str, Any] = {}
     for key, value in data.items():
         if key not in known:
-            raise ConfigError(f"{where}: unknown setting {key!r} (known: {', '.join(sorted(known))})")
+            raise ConfigError(
+                f"{where}: unknown setting {key!r} (known: {', '.join(sorted(known))})"
+            )
         if isinstance(value, list):
             value = tuple(value)
         kwargs[key] = value
@@ -167,7 +175,9 @@ def config_from_mapping(data: Mapping[str, Any], where: str = "config") -> ScanC
     if "profiles" in data:
         profiles = dict(DEFAULT_PROFILES)
         for pname, pdata in data.pop("profiles").items():
-            base = profiles.get(pname, ProfileConfig(detectors=("embedding",), fused=("embedding",)))
+            base = profiles.get(
+                pname, ProfileConfig(detectors=("embedding",), fused=("embedding",))
+            )
             profiles[pname] = replace(base, **{k: tuple(v) for k, v in pdata.items()})
         top["profiles"] = profiles
     if data:
@@ -202,17 +212,32 @@ def validate(cfg: ScanConfig, where: str = "config") -> None:
     if cfg.rate_hz <= 0:
         raise ConfigError(f"{where}: rate_hz must be > 0, got {cfg.rate_hz!r}")
     if cfg.profile not in (*PROFILES, "auto"):
-        raise ConfigError(f"{where}: profile must be driving, manipulation or auto, got {cfg.profile!r}")
+        raise ConfigError(
+            f"{where}: profile must be driving, manipulation or auto, got {cfg.profile!r}"
+        )
     if cfg.time_source not in ("log", "header"):
-        raise ConfigError(f"{where}: time_source must be 'log' or 'header', got {cfg.time_source!r}")
+        raise ConfigError(
+            f"{where}: time_source must be 'log' or 'header', got {cfg.time_source!r}"
+        )
     if cfg.llm.backend not in ("local", "openai", "none"):
-        raise ConfigError(f"{where}: llm.backend must be local, openai or none, got {cfg.llm.backend!r}")
+        raise ConfigError(
+            f"{where}: llm.backend must be local, openai or none, got {cfg.llm.backend!r}"
+        )
     if cfg.llm.backend == "openai" and not cfg.llm.base_url:
         raise ConfigError(f"{where}: llm.backend = 'openai' needs llm.base_url")
     if cfg.fusion.mode not in ("any", "k_of_n", "weighted"):
-        raise ConfigError(f"{where}: fusion.mode must be any, k_of_n or weighted, got {cfg.fusion.mode!r}")
+        raise ConfigError(
+            f"{where}: fusion.mode must be any, k_of_n or weighted, got {cfg.fusion.mode!r}"
+        )
     if cfg.batch_size < 1:
         raise ConfigError(f"{where}: batch_size must be >= 1, got {cfg.batch_size!r}")
+    if cfg.executor not in ("local", "ray"):
+        raise ConfigError(f"{where}: executor must be 'local' or 'ray', got {cfg.executor!r}")
+    addr = cfg.ray_address
+    if addr and addr != "auto" and not addr.startswith("ray://") and ":" not in addr:
+        raise ConfigError(
+            f"{where}: ray_address must be 'auto', 'ray://host:port' or 'host:port', got {cfg.ray_address!r}"
+        )
     if cfg.nominal and cfg.models:
         raise ConfigError(f"{where}: give either nominal or models, not both")
 

@@ -44,7 +44,9 @@ def prepare_image(image: np.ndarray) -> np.ndarray:
     if w <= MAX_DETECTOR_WIDTH:
         return image
     scale = MAX_DETECTOR_WIDTH / w
-    return cv2.resize(image, (MAX_DETECTOR_WIDTH, max(1, round(h * scale))), interpolation=cv2.INTER_AREA)
+    return cv2.resize(
+        image, (MAX_DETECTOR_WIDTH, max(1, round(h * scale))), interpolation=cv2.INTER_AREA
+    )
 
 
 @dataclass
@@ -62,7 +64,9 @@ def collect_nominal(cfg: ScanConfig, nominal_dir: Path, profile: str) -> Nominal
     from logscan.logs import find_logs, open_log, sample_frames
 
     d = cfg.describe
-    describer = make_describer(d.describer, topic=d.topic, tolerance_ms=d.tolerance_ms, **dict(d.options))
+    describer = make_describer(
+        d.describer, topic=d.topic, tolerance_ms=d.tolerance_ms, **dict(d.options)
+    )
     images: list[np.ndarray] = []
     descriptions: list[SceneDescription] = []
     used: list[str] = []
@@ -73,7 +77,9 @@ def collect_nominal(cfg: ScanConfig, nominal_dir: Path, profile: str) -> Nominal
                 info = lg.info
                 if profile_of(info) != profile:
                     continue
-                ctx_topics = [t.name for t in info.topics if t.role in ("perception", "task", "scene")]
+                ctx_topics = [
+                    t.name for t in info.topics if t.role in ("perception", "task", "scene")
+                ]
                 messages: dict[str, list[Message]] = {t: [] for t in ctx_topics}
                 if ctx_topics:
                     for msg in lg.messages(topics=ctx_topics):
@@ -83,7 +89,9 @@ def collect_nominal(cfg: ScanConfig, nominal_dir: Path, profile: str) -> Nominal
                     if cfg.cameras and cam.name not in cfg.cameras:
                         continue
                     frames = list(
-                        sample_frames(lg, cam.name, rate_hz=cfg.rate_hz, time_source=cfg.time_source)
+                        sample_frames(
+                            lg, cam.name, rate_hz=cfg.rate_hz, time_source=cfg.time_source
+                        )
                     )
                     if not frames:
                         continue
@@ -97,7 +105,11 @@ def collect_nominal(cfg: ScanConfig, nominal_dir: Path, profile: str) -> Nominal
             log.warning("nominal log %s skipped: %s", path, err)
             continue
         used.append(str(path))
-    h.update(repr((profile, cfg.detectors_for(profile), cfg.seed, cfg.rate_hz, d.describer, __version__)).encode())
+    h.update(
+        repr(
+            (profile, cfg.detectors_for(profile), cfg.seed, cfg.rate_hz, d.describer, __version__)
+        ).encode()
+    )
     return NominalData(profile, images, descriptions, used, h.hexdigest())
 
 
@@ -134,7 +146,12 @@ class ModelStore:
         if self.cfg.models:
             path = Path(self.cfg.models) / profile
             if not path.is_dir():
-                log.warning("no %s bundle in %s: detectors skipped for %s logs", profile, self.cfg.models, profile)
+                log.warning(
+                    "no %s bundle in %s: detectors skipped for %s logs",
+                    profile,
+                    self.cfg.models,
+                    profile,
+                )
                 return None
             return DetectorBundle.load(path)
         if self._nominal is None:
@@ -172,7 +189,9 @@ def fit_profile(cfg: ScanConfig, data: NominalData) -> Any:
     from logscan.detectors import fit_bundle
 
     names: Sequence[str] = cfg.detectors_for(data.profile)
-    log.info("fitting %s on %d nominal frames of %s", ", ".join(names), len(data.images), data.profile)
+    log.info(
+        "fitting %s on %d nominal frames of %s", ", ".join(names), len(data.images), data.profile
+    )
     return fit_bundle(
         names,
         images=np.stack(data.images) if _same_shape(data.images) else data.images,

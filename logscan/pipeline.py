@@ -266,7 +266,9 @@ class Scanner:
                 self.summary.warnings.append(f"{name}: {w}")
             profile = profile_of(info) if cfg.profile == "auto" else cfg.profile
             cameras = [
-                t for t in info.topics_with_role("camera") if not cfg.cameras or t.name in cfg.cameras
+                t
+                for t in info.topics_with_role("camera")
+                if not cfg.cameras or t.name in cfg.cameras
             ]
             if not cameras:
                 raise LogscanError(f"{str(path)!r}: no camera topic to scan")
@@ -283,7 +285,11 @@ class Scanner:
                     messages[msg.topic].append(msg)
             context = DescribeContext(info=info, messages=messages)
             bundle = self.models.bundle(profile)
-            det_names = [d for d in cfg.detectors_for(profile) if bundle is not None and d in bundle.detectors]
+            det_names = [
+                d
+                for d in cfg.detectors_for(profile)
+                if bundle is not None and d in bundle.detectors
+            ]
             writer = self._open_writer(name, rrds)
             rows: list[tuple[str, int, str, SceneDescription, dict[str, float]]] = []
             try:
@@ -361,14 +367,13 @@ class Scanner:
             return out
         image_names = [n for n in names if bundle.detectors[n].kind == "image"]
         text_names = [n for n in names if bundle.detectors[n].kind == "text"]
-        for kind, dnames, inputs in (
-            ("image", image_names, frames),
-            ("text", text_names, descs),
-        ):
+        for kind, dnames in (("image", image_names), ("text", text_names)):
             if not dnames:
                 continue
             content = [f.digest for f in frames] if kind == "image" else [d.digest() for d in descs]
-            keys = {n: [make_key(NS_DETECT, bundle.fingerprint, n, c) for c in content] for n in dnames}
+            keys = {
+                n: [make_key(NS_DETECT, bundle.fingerprint, n, c) for c in content] for n in dnames
+            }
             values = {n: np.full(len(content), np.nan) for n in dnames}
             missing: set[int] = set()
             for n in dnames:
@@ -393,7 +398,10 @@ class Scanner:
                     values[n][todo] = arr
                     self.cache.put_many(
                         NS_DETECT,
-                        [(keys[n][i], json.dumps(float(v)).encode()) for i, v in zip(todo, arr, strict=True)],
+                        [
+                            (keys[n][i], json.dumps(float(v)).encode())
+                            for i, v in zip(todo, arr, strict=True)
+                        ],
                     )
             out.update(values)
         return out
@@ -458,7 +466,10 @@ class Scanner:
         if "llm" in fused_names:
             flags["llm"] = np.array([v is not None and v.label == "anomaly" for v in verdicts])
             ratio["llm"] = np.array(
-                [(v.score if v is not None and v.score is not None else 0.0) / 0.5 for v in verdicts]
+                [
+                    (v.score if v is not None and v.score is not None else 0.0) / 0.5
+                    for v in verdicts
+                ]
             )
         use = {d: flags[d] for d in fused_names if d in flags}
         if use:
@@ -513,9 +524,7 @@ class Scanner:
 
         frames_df = results_frame(results)
         if len(frames_df):
-            frames_df["thumb"] = [
-                thumbs.get((r.log, r.topic, r.t_ns), "") for r in results
-            ]
+            frames_df["thumb"] = [thumbs.get((r.log, r.topic, r.t_ns), "") for r in results]
         intervals_df = intervals_frame(intervals)
         write_parquet(frames_df, self.out / "results.parquet")
         write_parquet(intervals_df, self.out / "intervals.parquet")
@@ -665,4 +674,3 @@ __all__ = [
     "scan",
     "slug",
 ]
-

@@ -30,7 +30,9 @@ def rebuild_report(run_dir: Path) -> Path:
     from logscan.outputs.html import write_report
 
     run = Run.load(run_dir)
-    return write_report(run_dir, run.frames, run.intervals, run.meta, extra_sections=eval_sections(run_dir))
+    return write_report(
+        run_dir, run.frames, run.intervals, run.meta, extra_sections=eval_sections(run_dir)
+    )
 
 
 __all__ = ["eval_sections", "rebuild_report"]

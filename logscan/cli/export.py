@@ -14,9 +14,15 @@ from logscan.clips import export_clips, parse_duration
 def export_command(
     run: Annotated[Path, typer.Argument(exists=True, file_okay=False, help="A run directory.")],
     fmt: Annotated[str | None, typer.Option("--format", "-f", help="csv, json or parquet.")] = None,
-    clips: Annotated[bool, typer.Option("--clips", help="Write an MCAP clip of every flagged interval.")] = False,
-    pad: Annotated[str, typer.Option(help="Padding around each interval, e.g. 10s, 500ms.")] = "10s",
-    out: Annotated[Path | None, typer.Option("--out", "-o", help="Output folder (default: inside the run).")] = None,
+    clips: Annotated[
+        bool, typer.Option("--clips", help="Write an MCAP clip of every flagged interval.")
+    ] = False,
+    pad: Annotated[
+        str, typer.Option(help="Padding around each interval, e.g. 10s, 500ms.")
+    ] = "10s",
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="Output folder (default: inside the run).")
+    ] = None,
 ) -> None:
     """Export a run's tables, or extract the event clips of its intervals."""
     if not fmt and not clips:

@@ -13,9 +13,13 @@ from logscan.models import fit_models
 
 
 def fit_command(
-    nominal: Annotated[Path, typer.Argument(exists=True, file_okay=False, help="Folder of nominal logs.")],
+    nominal: Annotated[
+        Path, typer.Argument(exists=True, file_okay=False, help="Folder of nominal logs.")
+    ],
     out: Annotated[Path, typer.Option("--out", "-o", help="Models folder to write.")],
-    config: Annotated[Path | None, typer.Option("--config", "-c", exists=True, dir_okay=False)] = None,
+    config: Annotated[
+        Path | None, typer.Option("--config", "-c", exists=True, dir_okay=False)
+    ] = None,
     detectors: Annotated[str | None, typer.Option(help="Comma-separated detector names.")] = None,
 ) -> None:
     """Fit the detectors on nominal logs (one bundle per profile found)."""

@@ -33,7 +33,11 @@ class RichProgress(PipelineProgress):
     def log_finished(self, name: str, error: str | None) -> None:
         if self.task is not None:
             task = self.p.tasks[self.task]
-            self.p.update(self.task, total=task.completed, description=name + (" [red]failed" if error else ""))
+            self.p.update(
+                self.task,
+                total=task.completed,
+                description=name + (" [red]failed" if error else ""),
+            )
         if error:
             err_console.print(f"[red]error:[/red] {name}: {error}", highlight=False, soft_wrap=True)
         self.task = None
@@ -55,27 +59,64 @@ def llm_overrides(llm: str | None, llm_model: str | None) -> dict[str, Any]:
 
 def scan_command(
     path: Annotated[Path, typer.Argument(exists=True, help="Log directory (or one log) to scan.")],
-    config: Annotated[Path | None, typer.Option("--config", "-c", exists=True, dir_okay=False, help="logscan.toml")] = None,
-    out: Annotated[Path | None, typer.Option("--out", "-o", help="Run directory (default reports/<dir name>).")] = None,
-    nominal: Annotated[Path | None, typer.Option(exists=True, file_okay=False, help="Nominal logs to fit the detectors on.")] = None,
-    models: Annotated[Path | None, typer.Option(exists=True, file_okay=False, help="Bundles written by `logscan fit`.")] = None,
+    config: Annotated[
+        Path | None,
+        typer.Option("--config", "-c", exists=True, dir_okay=False, help="logscan.toml"),
+    ] = None,
+    out: Annotated[
+        Path | None, typer.Option("--out", "-o", help="Run directory (default reports/<dir name>).")
+    ] = None,
+    nominal: Annotated[
+        Path | None,
+        typer.Option(exists=True, file_okay=False, help="Nominal logs to fit the detectors on."),
+    ] = None,
+    models: Annotated[
+        Path | None,
+        typer.Option(exists=True, file_okay=False, help="Bundles written by `logscan fit`."),
+    ] = None,
     detectors: Annotated[str | None, typer.Option(help="Comma-separated detector names.")] = None,
-    llm: Annotated[str | None, typer.Option(help="LLM backend: local, none, openai, or an OpenAI-compatible base URL.")] = None,
-    llm_model: Annotated[str | None, typer.Option(help="Model name for the OpenAI-compatible backend.")] = None,
+    llm: Annotated[
+        str | None,
+        typer.Option(help="LLM backend: local, none, openai, or an OpenAI-compatible base URL."),
+    ] = None,
+    llm_model: Annotated[
+        str | None, typer.Option(help="Model name for the OpenAI-compatible backend.")
+    ] = None,
     profile: Annotated[str | None, typer.Option(help="driving, manipulation or auto.")] = None,
     rate: Annotated[float | None, typer.Option(help="Sampling rate in Hz (default 2).")] = None,
-    cascade: Annotated[bool | None, typer.Option("--cascade/--no-cascade", help="Ask the LLM only where fast detectors say it is worth it.")] = None,
-    cache: Annotated[Path | None, typer.Option(help="Cache file (default .logscan-cache/cache.sqlite).")] = None,
+    cascade: Annotated[
+        bool | None,
+        typer.Option(
+            "--cascade/--no-cascade",
+            help="Ask the LLM only where fast detectors say it is worth it.",
+        ),
+    ] = None,
+    cache: Annotated[
+        Path | None, typer.Option(help="Cache file (default .logscan-cache/cache.sqlite).")
+    ] = None,
+    executor: Annotated[
+        str | None, typer.Option(help="Where to compute: local (default) or ray.")
+    ] = None,
+    address: Annotated[
+        str | None,
+        typer.Option(
+            help="Ray cluster for --executor ray: auto or ray://host:10001 (default: start a local one)."
+        ),
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
     """Scan a log directory: sample, describe, detect, fuse, and write results, recordings and a report."""
     overrides: dict[str, Any] = {
         "scan.nominal": str(nominal) if nominal else None,
         "scan.models": str(models) if models else None,
-        "scan.detectors": [d.strip() for d in detectors.split(",") if d.strip()] if detectors else None,
+        "scan.detectors": [d.strip() for d in detectors.split(",") if d.strip()]
+        if detectors
+        else None,
         "scan.profile": profile,
         "scan.rate_hz": rate,
         "scan.cache": str(cache) if cache else None,
+        "scan.executor": executor,
+        "scan.ray_address": address,
         "llm.cascade": cascade,
         **llm_overrides(llm, llm_model),
     }
@@ -83,10 +124,20 @@ def scan_command(
         cfg = load_config(config, overrides)
         run_dir = out or default_out(path)
         with Progress(
-            TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
-            console=err_console, transient=False, disable=as_json,
+            TextColumn("{task.description}"),
+            BarColumn(),
+            MofNCompleteColumn(),
+            TimeElapsedColumn(),
+            console=err_console,
+            transient=False,
+            disable=as_json,
         ) as bars:
-            run = Scanner(cfg, path, run_dir, progress=RichProgress(bars)).run()
+            if cfg.executor == "ray":
+                from logscan.distributed import run_ray
+
+                run = run_ray(cfg, path, run_dir, progress=RichProgress(bars))
+            else:
+                run = Scanner(cfg, path, run_dir, progress=RichProgress(bars)).run()
     s = run.summary
     for w in s.get("warnings", []):
         warn(w)
@@ -94,9 +145,21 @@ def scan_command(
         typer.echo(json.dumps({"run": str(run.dir), **s}, indent=2))
     else:
         t = Table(title=f"logscan scan {path}", show_header=False)
-        for key in ("logs", "logs_failed", "frames", "frames_flagged", "intervals", "detector_computations",
-                    "detector_cache_hits", "llm_requests", "llm_cache_hits", "llm_skipped_by_cascade",
-                    "llm_undetermined", "corrupt_frames", "wall_s"):
+        for key in (
+            "logs",
+            "logs_failed",
+            "frames",
+            "frames_flagged",
+            "intervals",
+            "detector_computations",
+            "detector_cache_hits",
+            "llm_requests",
+            "llm_cache_hits",
+            "llm_skipped_by_cascade",
+            "llm_undetermined",
+            "corrupt_frames",
+            "wall_s",
+        ):
             t.add_row(key.replace("_", " "), str(s.get(key, "")))
         t.add_row("judged by", ", ".join(run.meta.get("models", [])) or "-")
         console.print(t)

@@ -65,7 +65,9 @@ def resolve(target: Path, interval: int | None) -> tuple[Path, tuple[int, int] |
         return target / rrds[0], None
     rows = run.intervals[run.intervals["id"] == interval]
     if rows.empty:
-        raise LogscanError(f"{str(target)!r}: no interval {interval} (run has {len(run.intervals)})")
+        raise LogscanError(
+            f"{str(target)!r}: no interval {interval} (run has {len(run.intervals)})"
+        )
     row = rows.iloc[0]
     rel = run.meta.get("rrd", {}).get(row["log"])
     if not rel:
@@ -76,7 +78,9 @@ def resolve(target: Path, interval: int | None) -> tuple[Path, tuple[int, int] |
 def view_command(
     target: Annotated[Path, typer.Argument(exists=True, help="A run directory or an .rrd file.")],
     interval: Annotated[int | None, typer.Option(help="Select this interval's time range.")] = None,
-    dry_run: Annotated[bool, typer.Option(help="Print the viewer command instead of running it.")] = False,
+    dry_run: Annotated[
+        bool, typer.Option(help="Print the viewer command instead of running it.")
+    ] = False,
 ) -> None:
     """Open the rerun viewer on a recording (analytics disabled)."""
     with one_line_errors():

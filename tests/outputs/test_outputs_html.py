@@ -4,21 +4,17 @@ from __future__ import annotations
 
 import base64
 import hashlib
-import os
 import re
-import shutil
-import subprocess
 from html.parser import HTMLParser
 from pathlib import Path
 
 import pytest
+from browser_util import artifacts_dir, needs_chromium
+from browser_util import chromium as _chromium
 from outputs_data import EVIL_LABEL, EVIL_LOG, EVIL_REASON, Report, build_report
 
 from logscan.outputs.html import log_page_relpath, write_report
 from logscan.outputs.tables import intervals_frame, results_frame
-
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
-needs_chromium = pytest.mark.skipif(CHROMIUM is None, reason="headless chromium is not installed")
 
 
 class _Page(HTMLParser):
@@ -150,27 +146,6 @@ def test_report_without_thumbnails_says_so(tmp_path: Path) -> None:
 
 
 # -- headless Chromium ------------------------------------------------------------------
-def _chromium(url: str, tmp: Path, *extra: str) -> tuple[str, list[str]]:
-    assert CHROMIUM is not None
-    proc = subprocess.run(
-        [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-         "--disable-background-networking", "--disable-component-update", "--disable-sync",
-         f"--user-data-dir={tmp / 'chromium-profile'}", "--enable-logging=stderr", "--v=0",
-         "--window-size=1280,900", *extra, url],
-        capture_output=True, text=True, timeout=90,
-    )  # fmt: skip
-    assert proc.returncode == 0, proc.stderr[-2000:]
-    console = [ln for ln in proc.stderr.splitlines() if ":CONSOLE" in ln or "Uncaught" in ln]
-    return proc.stdout, console
-
-
-def _artifacts(tmp_path: Path) -> Path:
-    root = os.environ.get("LOGSCAN_TEST_ARTIFACTS")
-    out = Path(root) if root else tmp_path / "artifacts"
-    out.mkdir(parents=True, exist_ok=True)
-    return out
-
-
 @needs_chromium
 @pytest.mark.browser
 @pytest.mark.slow
@@ -181,7 +156,7 @@ def test_report_renders_in_chromium_without_console_errors(report: Report, tmp_p
         assert 'data-ok="1"' in dom, "the report's script did not run"
         assert 'data-broken-images="0"' in dom, "a thumbnail did not load"
         assert 'data-sortable="ready"' in dom
-    out = _artifacts(tmp_path)
+    out = artifacts_dir(tmp_path)
     for name, page in (("report-index.png", report.index),
                        ("report-log.png", report.run_dir / log_page_relpath("driving/run_a.mcap"))):  # fmt: skip
         _, console = _chromium(page.as_uri(), tmp_path, f"--screenshot={out / name}")

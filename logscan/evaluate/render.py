@@ -1,0 +1,411 @@
+"""Evaluation results as terminal tables (rich) and as an HTML fragment with ROC plots.
+
+The HTML is self-contained: escaped text, inline SVG, no external assets, so
+the report writer can embed it as a section and ``eval.html`` can stand alone.
+"""
+
+from __future__ import annotations
+
+import html
+from collections.abc import Sequence
+
+from rich import box
+from rich.table import Table
+
+from logscan.evaluate.curves import ScoreCurve
+from logscan.evaluate.protocol import Column, Counts
+from logscan.evaluate.result import EvalResult
+
+_LABELS = {
+    "nominal_stop_sign": "Stop signs",
+    "nominal_traffic_light": "Traffic lights",
+    "anomalous_stop_sign": "Stop signs",
+    "anomalous_traffic_light": "Traffic lights",
+    "strange_object": "Strange objects",
+    "nominal_total": "Total",
+    "anomalous_total": "Total",
+    "total": "Total",
+    "baseline": "Baseline",
+    "neutral_distractor": "Neutral distractor",
+    "semantic_distractor": "Semantic distractor",
+}
+
+_RATES = ("tpr", "fnr", "tnr", "fpr")
+
+#: Terminal column headers, short enough for an 80-column table.
+_SHORT = {
+    "nominal_stop_sign": "nom\nstop",
+    "nominal_traffic_light": "nom\nlight",
+    "nominal_total": "nom\ntotal",
+    "anomalous_stop_sign": "anom\nstop",
+    "anomalous_traffic_light": "anom\nlight",
+    "strange_object": "anom\nodd",
+    "anomalous_total": "anom\ntotal",
+    "total": "all\ntotal",
+}
+
+
+def column_label(key: str) -> str:
+    """Display name of a driving column or manipulation variant."""
+    return _LABELS.get(key, key.replace("_", " "))
+
+
+def column_group(col: Column) -> str:
+    """The header group a driving column sits under."""
+    if col.key == "total":
+        return ""
+    if col.group == "nominal" or col.key == "nominal_total":
+        return "Nominal episodes"
+    return "Anomalous episodes"
+
+
+def fmt_rate(value: float | None) -> str:
+    return "N/A" if value is None else f"{value:.2f}"
+
+
+def _count_rows(truth: dict[str, Counts], columns: Sequence[Column]) -> list[tuple[str, list[str]]]:
+    rows = [
+        ("Semantic anomalies", [str(truth[c.key].anomalies) for c in columns]),
+        ("Nominal observations", [str(truth[c.key].nominal) for c in columns]),
+        ("Logs", [str(c.n_logs) for c in columns]),
+    ]
+    if any(truth[c.key].unobserved for c in columns):
+        rows.append(("Unobserved intervals", [str(truth[c.key].unobserved) for c in columns]))
+    return rows
+
+
+# -- terminal ------------------------------------------------------------------------
+
+
+_TERSE = {"Semantic anomalies": "anomalies", "Nominal observations": "nominal obs", "Logs": "logs",
+          "Unobserved intervals": "unobserved"}  # fmt: skip
+
+
+def driving_rich_table(result: EvalResult) -> Table | None:
+    """Tables 1/3 in one: ground-truth counts, then TPR/FNR/TNR/FPR per detector.
+
+    Scenario columns without any log are left out here (JSON and HTML keep
+    the paper's full layout) so the table fits a terminal.
+    """
+    dt = result.driving
+    if dt is None:
+        return None
+    cols = [c for c in dt.columns if c.n_logs or c.group == "total"]
+    table = Table(
+        title="Tables 1/3 (driving): interval TP/FN, step TN/FP",
+        box=box.SIMPLE_HEAD,
+        pad_edge=False,
+    )
+    table.add_column("", no_wrap=True)
+    for c in cols:
+        table.add_column(_SHORT.get(c.key, c.key.replace("_", " ")), justify="right", min_width=4)
+    for name, values in _count_rows(dict(dt.truth), cols):
+        table.add_row(_TERSE.get(name, name), *values)
+    table.add_section()
+    for d in result.detectors:
+        cells = dt.detectors[d]
+        for i, rate in enumerate(_RATES):
+            table.add_row(
+                f"{d} {rate.upper()}",
+                *(fmt_rate(getattr(cells[c.key], rate)) for c in cols),
+                end_section=i == len(_RATES) - 1,
+            )
+    return table
+
+
+def manipulation_rich_tables(result: EvalResult) -> list[Table]:
+    """Table 5 (detection rate per variant) and Table 6 (detections vs task outcome)."""
+    mt = result.manipulation
+    if mt is None:
+        return []
+    rates = Table(title="Table 5: detection rate", box=box.SIMPLE_HEAD)
+    rates.add_column("variant")
+    rates.add_column("episodes", justify="right")
+    for d in result.detectors:
+        rates.add_column(d, justify="right")
+    for v in mt.variants:
+        n = mt.detectors[result.detectors[0]][v].episodes if result.detectors else 0
+        rates.add_row(
+            column_label(v), str(n), *(fmt_rate(mt.detectors[d][v].rate) for d in result.detectors)
+        )
+    conf = Table(title="Table 6: detections vs task outcome", box=box.SIMPLE_HEAD)
+    conf.add_column("variant")
+    conf.add_column("outcome")
+    for d in result.detectors:
+        conf.add_column(f"{d}\ndetected", justify="right")
+        conf.add_column(f"{d}\nmissed", justify="right")
+    for v in mt.variants:
+        outcomes = sorted({o for d in result.detectors for o in mt.detectors[d][v].confusion})
+        for i, o in enumerate(outcomes):
+            cells: list[str] = []
+            for d in result.detectors:
+                block = mt.detectors[d][v].confusion.get(o, {"detected": 0, "missed": 0})
+                cells += [str(block["detected"]), str(block["missed"])]
+            conf.add_row(
+                column_label(v) if i == 0 else "",
+                f"task {o}",
+                *cells,
+                end_section=i == len(outcomes) - 1,
+            )
+    return [rates, conf]
+
+
+def curves_rich_table(result: EvalResult) -> Table | None:
+    """AUROC / AUPRC per detector and domain, with the threshold's operating point."""
+    if not result.curves:
+        return None
+    table = Table(
+        title="Threshold-free: AUROC / AUPRC, threshold operating point",
+        box=box.SIMPLE_HEAD,
+        pad_edge=False,
+    )
+    for name in ("detector", "domain", "pos", "neg", "AUROC", "AUPRC", "thr", "op FPR", "op TPR"):
+        left = name in ("detector", "domain")
+        table.add_column(name, justify="left" if left else "right", no_wrap=left)
+    for c in result.curves:
+        thr = "N/A" if c.threshold is None else f"{c.threshold:.3g}"
+        table.add_row(
+            c.detector, c.domain, str(c.positives), str(c.negatives),
+            fmt_rate(c.auroc), fmt_rate(c.auprc), thr, fmt_rate(c.op_fpr), fmt_rate(c.op_tpr),
+        )  # fmt: skip
+    return table
+
+
+def rich_tables(result: EvalResult) -> list[Table]:
+    """Every terminal table of ``result``, in report order."""
+    out: list[Table] = []
+    t = driving_rich_table(result)
+    if t is not None:
+        out.append(t)
+    out += manipulation_rich_tables(result)
+    t = curves_rich_table(result)
+    if t is not None:
+        out.append(t)
+    return out
+
+
+def summary_lines(result: EvalResult) -> list[str]:
+    """One sentence per ranking: best detector, ties, and its margin over the next one."""
+    lines = []
+    for key, r in result.summary.items():
+        if not r:
+            continue
+        tied = f", tied with {', '.join(r['tied_with'])}" if r.get("tied_with") else ""
+        margin = "" if r["margin"] is None else f", {r['margin']:+.2f} over {r['runner_up']}"
+        lines.append(f"{key}: best {r['best']}{tied} ({r['criterion']} = {r['value']:.2f}{margin})")
+    return lines
+
+
+# -- HTML ------------------------------------------------------------------------------
+
+_E = html.escape
+
+
+def roc_svg(curve: ScoreCurve, size: int = 220) -> str:
+    """Inline SVG ROC plot with the diagonal, the curve and the operating point marked."""
+    pad = 30
+    w = size - 2 * pad
+
+    def xy(fpr: float, tpr: float) -> str:
+        return f"{pad + fpr * w:.1f},{pad + (1 - tpr) * w:.1f}"
+
+    pts = " ".join(xy(f, t) for f, t in zip(curve.fpr, curve.tpr, strict=True))
+    auc = fmt_rate(curve.auroc)
+    parts = [
+        f'<svg class="roc" xmlns="http://www.w3.org/2000/svg" width="{size}" height="{size}" '
+        f'viewBox="0 0 {size} {size}" role="img" aria-label="{_E(f"ROC {curve.detector} {curve.domain}")}">',
+        f'<rect x="{pad}" y="{pad}" width="{w}" height="{w}" fill="none" stroke="#888"/>',
+        f'<line x1="{pad}" y1="{pad + w}" x2="{pad + w}" y2="{pad}" stroke="#bbb" stroke-dasharray="4 3"/>',
+        f'<polyline fill="none" stroke="#1f77b4" stroke-width="2" points="{pts}"/>',
+        f'<text x="{size / 2}" y="{size - 6}" text-anchor="middle" font-size="11">FPR</text>',
+        f'<text x="10" y="{size / 2}" text-anchor="middle" font-size="11" '
+        f'transform="rotate(-90 10 {size / 2})">TPR</text>',
+        f'<text x="{size / 2}" y="18" text-anchor="middle" font-size="12">'
+        f"{_E(curve.detector)} ({_E(curve.domain)}) AUROC {auc}</text>",
+        f'<text x="{pad}" y="{pad + w + 12}" text-anchor="middle" font-size="9">0</text>',
+        f'<text x="{pad + w}" y="{pad + w + 12}" text-anchor="middle" font-size="9">1</text>',
+        f'<text x="{pad - 5}" y="{pad + 3}" text-anchor="end" font-size="9">1</text>',
+    ]
+    if curve.op_fpr is not None and curve.op_tpr is not None:
+        x, y = xy(curve.op_fpr, curve.op_tpr).split(",")
+        thr = "" if curve.threshold is None else f" threshold {curve.threshold:.4g}"
+        parts.append(
+            f'<circle class="op" cx="{x}" cy="{y}" r="5" fill="#d62728">'
+            f"<title>operating point{_E(thr)}: FPR {curve.op_fpr:.2f}, TPR {curve.op_tpr:.2f}</title></circle>"
+        )
+    parts.append("</svg>")
+    return "".join(parts)
+
+
+def _html_table(head: Sequence[Sequence[tuple[str, int]]], rows: Sequence[Sequence[str]]) -> str:
+    out = ['<table class="eval">', "<thead>"]
+    for line in head:
+        out.append(
+            "<tr>"
+            + "".join(f'<th colspan="{span}">{_E(text)}</th>' for text, span in line)
+            + "</tr>"
+        )
+    out.append("</thead><tbody>")
+    for row in rows:
+        out.append("<tr>" + "".join(f"<td>{_E(cell)}</td>" for cell in row) + "</tr>")
+    out.append("</tbody></table>")
+    return "".join(out)
+
+
+def _driving_html(result: EvalResult) -> str:
+    dt = result.driving
+    if dt is None:
+        return ""
+    groups: list[tuple[str, int]] = [("", 2)]
+    for c in dt.columns:
+        g = column_group(c) or "Total"
+        if groups[-1][0] == g:
+            groups[-1] = (g, groups[-1][1] + 1)
+        else:
+            groups.append((g, 1))
+    head = [groups, [("detector", 1), ("", 1), *((column_label(c.key), 1) for c in dt.columns)]]
+    rows = [["", name, *cells] for name, cells in _count_rows(dict(dt.truth), dt.columns)]
+    for d in result.detectors:
+        for i, rate in enumerate(_RATES):
+            rows.append(
+                [
+                    d if i == 0 else "",
+                    rate.upper(),
+                    *(fmt_rate(getattr(dt.detectors[d][c.key], rate)) for c in dt.columns),
+                ]
+            )
+    return "<h3>Driving (paper Tables 1 and 3)</h3>" + _html_table(head, rows)
+
+
+def _manipulation_html(result: EvalResult) -> str:
+    mt = result.manipulation
+    if mt is None or not result.detectors:
+        return ""
+    dets = result.detectors
+    head = [[("variant", 1), ("episodes", 1), *((d, 1) for d in dets)]]
+    rows = [
+        [
+            column_label(v),
+            str(mt.detectors[dets[0]][v].episodes),
+            *(fmt_rate(mt.detectors[d][v].rate) for d in dets),
+        ]
+        for v in mt.variants
+    ]
+    out = "<h3>Manipulation detection rate (paper Table 5)</h3>" + _html_table(head, rows)
+    head2 = [
+        [("", 2), *((d, 2) for d in dets)],
+        [
+            ("variant", 1),
+            ("outcome", 1),
+            *(x for _ in dets for x in (("detected", 1), ("missed", 1))),
+        ],
+    ]
+    rows2 = []
+    for v in mt.variants:
+        outcomes = sorted({o for d in dets for o in mt.detectors[d][v].confusion})
+        for i, o in enumerate(outcomes):
+            row = [column_label(v) if i == 0 else "", f"task {o}"]
+            for d in dets:
+                block = mt.detectors[d][v].confusion.get(o, {"detected": 0, "missed": 0})
+                row += [str(block["detected"]), str(block["missed"])]
+            rows2.append(row)
+    return out + "<h3>Detections vs task outcome (paper Table 6)</h3>" + _html_table(head2, rows2)
+
+
+def _curves_html(result: EvalResult) -> str:
+    if not result.curves:
+        return ""
+    head = [
+        [
+            (n, 1)
+            for n in (
+                "detector",
+                "domain",
+                "pos",
+                "neg",
+                "AUROC",
+                "AUPRC",
+                "threshold",
+                "op FPR",
+                "op TPR",
+            )
+        ]
+    ]
+    rows = [
+        [
+            c.detector,
+            f"{c.domain} ({c.unit})",
+            str(c.positives),
+            str(c.negatives),
+            fmt_rate(c.auroc),
+            fmt_rate(c.auprc),
+            "N/A" if c.threshold is None else f"{c.threshold:.4g}",
+            fmt_rate(c.op_fpr),
+            fmt_rate(c.op_tpr),
+        ]
+        for c in result.curves
+    ]
+    plots = "".join(f'<figure class="roc">{roc_svg(c)}</figure>' for c in result.curves)
+    return (
+        "<h3>Threshold-free metrics</h3>"
+        + _html_table(head, rows)
+        + '<p class="note">Red dot: the operating point the detector\'s threshold chose.</p>'
+        + f'<div class="rocs">{plots}</div>'
+    )
+
+
+def render_eval_html(result: EvalResult) -> str:
+    """The evaluation as an HTML fragment: tables and inline SVG ROC plots, all text escaped."""
+    m = result.match
+    notes = [
+        f"Ground truth: {result.groundtruth_source or 'unknown'}; {len(m.matched)} log(s) matched."
+    ]
+    if m.unmatched:
+        notes.append(f"Without ground truth (skipped): {', '.join(m.unmatched)}.")
+    if m.missing:
+        notes.append(f"Ground truth without results: {', '.join(m.missing)}.")
+    notes += summary_lines(result)
+    body = "".join(f"<p>{_E(n)}</p>" for n in notes)
+    return (
+        '<section class="logscan-eval">'
+        + body
+        + _driving_html(result)
+        + _manipulation_html(result)
+        + _curves_html(result)
+        + "</section>"
+    )
+
+
+_CSS = """
+body{font-family:system-ui,sans-serif;margin:2em;color:#222}
+table.eval{border-collapse:collapse;margin:1em 0;font-size:14px}
+table.eval th,table.eval td{border:1px solid #ccc;padding:3px 8px;text-align:right}
+table.eval td:first-child,table.eval td:nth-child(2){text-align:left}
+table.eval thead th{background:#f3f3f3}
+div.rocs{display:flex;flex-wrap:wrap;gap:12px}
+figure.roc{margin:0}
+p.note{color:#555;font-size:13px}
+"""
+
+
+def render_eval_page(result: EvalResult, title: str = "logscan evaluation") -> str:
+    """A standalone HTML page around :func:`render_eval_html`, with its own inline CSS."""
+    return (
+        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
+        f"<title>{_E(title)}</title><style>{_CSS}</style></head><body>"
+        f"<h1>{_E(title)}</h1><p>{_E(result.run)}</p>{render_eval_html(result)}</body></html>\n"
+    )
+
+
+__all__ = [
+    "column_label",
+    "curves_rich_table",
+    "driving_rich_table",
+    "fmt_rate",
+    "manipulation_rich_tables",
+    "render_eval_html",
+    "render_eval_page",
+    "rich_tables",
+    "roc_svg",
+    "summary_lines",
+]

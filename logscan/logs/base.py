@@ -1,0 +1,169 @@
+"""Shared pieces of the log readers: the raw record, the reader protocol, topic roles.
+
+A reader is lazy (``__init__`` only checks the path; ``open``/``__enter__`` does
+the I/O) and separates reading from decoding: ``raw_messages`` yields payload
+bytes, ``decode`` turns one into an attribute-access object, and image decoding
+lives apart in :mod:`logscan.logs.images`.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from types import SimpleNamespace
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from logscan.records import LogInfo, Message, TopicRole
+
+#: Message types logscan can turn into an image, in ROS 2 spelling for ROS types.
+CAMERA_TYPES = frozenset(
+    {
+        "sensor_msgs/msg/Image",
+        "sensor_msgs/msg/CompressedImage",
+        "foxglove.CompressedImage",
+        "foxglove.RawImage",
+        "foxglove_msgs/msg/CompressedImage",
+        "foxglove_msgs/msg/RawImage",
+    }
+)
+
+#: Message types that carry perception output whatever their topic.
+PERCEPTION_TYPES = frozenset(
+    {
+        "vision_msgs/msg/Detection2DArray",
+        "vision_msgs/msg/Detection3DArray",
+        "foxglove.ImageAnnotations",
+        "foxglove.SceneUpdate",
+        "foxglove_msgs/msg/ImageAnnotations",
+        "foxglove_msgs/msg/SceneUpdate",
+    }
+)
+
+
+@dataclass(frozen=True, slots=True)
+class RawMessage:
+    """One undecoded message with everything needed to re-write it elsewhere."""
+
+    topic: str
+    msgtype: str
+    log_time_ns: int
+    publish_time_ns: int
+    data: bytes
+    message_encoding: str
+    schema_name: str
+    schema_encoding: str
+    schema_data: bytes
+
+
+@runtime_checkable
+class LogReader(Protocol):
+    """What every format reader offers (see docs/architecture.md, ``logs/``).
+
+    ``indexed`` is true when ``message_times`` comes from an index without
+    reading payloads; sampling then fetches only the chosen messages.
+    """
+
+    path: Path
+    indexed: bool
+
+    @property
+    def info(self) -> LogInfo: ...
+
+    def open(self) -> None: ...
+
+    def close(self) -> None: ...
+
+    def __enter__(self) -> LogReader: ...
+
+    def __exit__(self, *exc: object) -> None: ...
+
+    def raw_messages(
+        self,
+        topics: Iterable[str] | None = None,
+        start_ns: int | None = None,
+        end_ns: int | None = None,
+    ) -> Iterator[RawMessage]: ...
+
+    def messages(
+        self,
+        topics: Iterable[str] | None = None,
+        start_ns: int | None = None,
+        end_ns: int | None = None,
+    ) -> Iterator[Message]: ...
+
+    def decode(self, raw: RawMessage) -> Any: ...
+
+    def message_times(self, topic: str) -> np.ndarray: ...
+
+    def fetch(self, topic: str, indices: Sequence[int]) -> Iterator[tuple[int, RawMessage]]: ...
+
+
+def normalize_msgtype(name: str) -> str:
+    """Spell ROS types the ROS 2 way (``sensor_msgs/Image`` -> ``sensor_msgs/msg/Image``)."""
+    parts = name.split("/")
+    if len(parts) == 2 and all(parts):
+        return f"{parts[0]}/msg/{parts[1]}"
+    return name
+
+
+def ros1_msgtype(name: str) -> str:
+    """Spell a ROS type the ROS 1 way (``pkg/msg/T`` -> ``pkg/T``)."""
+    parts = name.split("/")
+    if len(parts) == 3 and parts[1] == "msg":
+        return f"{parts[0]}/{parts[2]}"
+    return name
+
+
+def topic_role(topic: str, msgtype: str) -> TopicRole:
+    """Decide a topic's role from its type first, then its name (architecture conventions)."""
+    t = normalize_msgtype(msgtype)
+    if t in CAMERA_TYPES:
+        return "camera"
+    if t in PERCEPTION_TYPES or topic == "/perception" or topic.startswith("/perception/"):
+        return "perception"
+    if topic == "/task" or topic.endswith("/task"):
+        return "task"
+    if topic.startswith("/scene/"):
+        return "scene"
+    if topic.startswith("/groundtruth/"):
+        return "groundtruth"
+    if topic == "/episode/outcome":
+        return "outcome"
+    return "other"
+
+
+def to_namespace(value: Any) -> Any:
+    """Wrap decoded JSON (dicts, lists) recursively so fields read as attributes."""
+    if isinstance(value, Mapping):
+        return SimpleNamespace(**{str(k): to_namespace(v) for k, v in value.items()})
+    if isinstance(value, list):
+        return [to_namespace(v) for v in value]
+    return value
+
+
+def decode_json(data: bytes) -> Any:
+    """Decode a JSON-encoded message payload into a namespace."""
+    return to_namespace(json.loads(data))
+
+
+def in_window(t: int, start_ns: int | None, end_ns: int | None) -> bool:
+    """True when ``t`` lies in the inclusive window ``[start_ns, end_ns]``."""
+    return (start_ns is None or t >= start_ns) and (end_ns is None or t <= end_ns)
+
+
+__all__ = [
+    "CAMERA_TYPES",
+    "PERCEPTION_TYPES",
+    "LogReader",
+    "RawMessage",
+    "decode_json",
+    "in_window",
+    "normalize_msgtype",
+    "ros1_msgtype",
+    "to_namespace",
+    "topic_role",
+]

@@ -1,0 +1,75 @@
+"""Find logs under a directory and open any of them with the right reader.
+
+``FORMATS`` is the reader registry (rosbags-style): ``"dir"`` for ROS 2 bag
+folders, otherwise keyed by file suffix. Tests and plugins may swap entries.
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable
+from pathlib import Path
+
+from logscan.errors import LogReadError
+from logscan.logs.bag_reader import RosbagLog
+from logscan.logs.base import LogReader
+from logscan.logs.mcap_reader import McapLog
+
+#: Reader classes by suffix; ``"dir"`` is a ROS 2 bag folder (has ``metadata.yaml``).
+FORMATS: dict[str, Callable[[Path], LogReader]] = {
+    ".mcap": McapLog,
+    ".bag": RosbagLog,
+    ".db3": RosbagLog,
+    "dir": RosbagLog,
+}
+
+
+def is_bag_dir(path: Path) -> bool:
+    """A ROS 2 bag folder: a directory with a ``metadata.yaml``."""
+    return path.is_dir() and (path / "metadata.yaml").is_file()
+
+
+def find_logs(root: Path | str) -> list[Path]:
+    """Every log under ``root`` (files and ROS 2 bag folders), sorted.
+
+    Files inside a bag folder belong to that bag and are not listed apart;
+    hidden files (such as logscan's own temporary files) are skipped.
+    """
+    root = Path(root)
+    if not root.exists():
+        raise LogReadError(f"{str(root)!r}: no such file or directory")
+    if root.is_file() or is_bag_dir(root):
+        return [root]
+    found: list[Path] = []
+    for dirpath, dirnames, filenames in os.walk(root):
+        here = Path(dirpath)
+        keep = []
+        for d in sorted(dirnames):
+            if d.startswith("."):
+                continue
+            if is_bag_dir(here / d):
+                found.append(here / d)
+            else:
+                keep.append(d)
+        dirnames[:] = keep
+        found.extend(
+            here / f
+            for f in filenames
+            if not f.startswith(".") and Path(f).suffix in FORMATS and Path(f).suffix != "dir"
+        )
+    return sorted(found)
+
+
+def open_log(path: Path | str) -> LogReader:
+    """A lazy reader for ``path``; use it as a context manager (``with open_log(p) as log``)."""
+    p = Path(path)
+    if not p.exists():
+        raise LogReadError(f"{str(p)!r}: no such file or directory")
+    key = "dir" if p.is_dir() else p.suffix.lower()
+    reader = FORMATS.get(key)
+    if reader is None:
+        raise LogReadError(f"{str(p)!r}: unknown log format (suffix {p.suffix!r})")
+    return reader(p)
+
+
+__all__ = ["FORMATS", "find_logs", "is_bag_dir", "open_log"]

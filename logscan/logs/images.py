@@ -1,0 +1,152 @@
+"""Turn any camera message into one ``uint8`` RGB ``(H, W, 3)`` array.
+
+Handles ``sensor_msgs/Image`` (rgb8, bgr8, rgba8, bgra8, mono8, mono16, bayer_*),
+``sensor_msgs/CompressedImage`` (JPEG/PNG, also ``"bgr8; jpeg compressed bgr8"``
+style formats), and ``foxglove.CompressedImage`` / ``foxglove.RawImage`` from
+protobuf or JSON (base64 ``data``). The compressed container is recognised by its
+magic bytes first, the format string second, so mislabelled streams still decode.
+"""
+
+from __future__ import annotations
+
+import base64
+from typing import Any, NamedTuple
+
+import cv2
+import numpy as np
+
+from logscan.errors import DecodeError
+
+_JPEG = b"\xff\xd8"
+_PNG = b"\x89PNG\r\n\x1a\n"
+
+#: ROS Bayer pattern -> OpenCV demosaic code (OpenCV names the pattern one pixel shifted).
+_BAYER = {
+    "bayer_rggb8": cv2.COLOR_BayerBG2RGB,
+    "bayer_bggr8": cv2.COLOR_BayerRG2RGB,
+    "bayer_gbrg8": cv2.COLOR_BayerGR2RGB,
+    "bayer_grbg8": cv2.COLOR_BayerGB2RGB,
+}
+_CHANNELS = {"rgb8": 3, "bgr8": 3, "rgba8": 4, "bgra8": 4, "mono8": 1, "8uc1": 1, "8uc3": 3}
+
+
+class DecodedImage(NamedTuple):
+    """An RGB image plus the original compressed bytes when there were any."""
+
+    image: np.ndarray
+    encoded: bytes | None
+    encoded_format: str | None
+
+
+def _as_bytes(data: Any) -> bytes:
+    if isinstance(data, str):  # foxglove JSON: base64 text
+        return base64.b64decode(data)
+    if isinstance(data, np.ndarray):
+        return data.tobytes()
+    if isinstance(data, list):
+        return bytes(data)
+    return bytes(data)
+
+
+def _container(blob: bytes, fmt: str) -> tuple[str, int]:
+    """Return ``(kind, offset)`` of the compressed image inside ``blob``."""
+    if blob.startswith(_JPEG):
+        return "jpeg", 0
+    if blob.startswith(_PNG):
+        return "png", 0
+    if blob[12:20] == _PNG:  # compressedDepth: 12-byte depth header, then PNG
+        return "png", 12
+    f = fmt.lower()
+    if "jpeg" in f or "jpg" in f:
+        return "jpeg", 0
+    if "png" in f:
+        return "png", 0
+    raise DecodeError(f"unsupported compressed image format {fmt!r} (no JPEG/PNG signature)")
+
+
+def decode_compressed(blob: bytes, fmt: str = "") -> DecodedImage:
+    """Decode JPEG/PNG bytes to RGB; grey and 16-bit images are brought to 8-bit RGB."""
+    kind, off = _container(blob, fmt)
+    buf = np.frombuffer(blob, dtype=np.uint8, offset=off)
+    flags = cv2.IMREAD_COLOR if kind == "jpeg" else cv2.IMREAD_UNCHANGED
+    img = cv2.imdecode(buf, flags) if len(buf) else None
+    if img is None:
+        raise DecodeError(f"corrupt {kind} image ({len(blob)} bytes, format {fmt!r})")
+    return DecodedImage(_to_rgb8(img, "bgr"), blob, kind)
+
+
+def _to_rgb8(img: np.ndarray, order: str) -> np.ndarray:
+    if img.dtype == np.uint16:
+        img = (img >> 8).astype(np.uint8)
+    elif img.dtype != np.uint8:
+        raise DecodeError(f"unsupported pixel type {img.dtype}")
+    if img.ndim == 2:
+        return cv2.cvtColor(img, cv2.COLOR_GRAY2RGB)
+    ch = img.shape[2]
+    if ch == 1:
+        return cv2.cvtColor(img[:, :, 0], cv2.COLOR_GRAY2RGB)
+    if ch == 3:
+        return cv2.cvtColor(img, cv2.COLOR_BGR2RGB) if order == "bgr" else np.ascontiguousarray(img)
+    if ch == 4:
+        return cv2.cvtColor(img, cv2.COLOR_BGRA2RGB if order == "bgr" else cv2.COLOR_RGBA2RGB)
+    raise DecodeError(f"unsupported channel count {ch}")
+
+
+def decode_raw(
+    data: Any, width: int, height: int, encoding: str, step: int = 0, bigendian: bool = False
+) -> np.ndarray:
+    """Decode an uncompressed ``sensor_msgs/Image``-style buffer to RGB."""
+    enc = encoding.lower()
+    blob = _as_bytes(data)
+    if width <= 0 or height <= 0:
+        raise DecodeError(f"bad image size {width}x{height}")
+    if enc in ("mono16", "16uc1"):
+        bpp, ch = 2, 1
+    elif enc in _CHANNELS or enc in _BAYER:
+        bpp = ch = _CHANNELS.get(enc, 1)
+    else:
+        raise DecodeError(f"unsupported image encoding {encoding!r}")
+    row = width * bpp
+    step = step or row
+    if step < row or len(blob) < step * (height - 1) + row:
+        raise DecodeError(
+            f"image data too short: {len(blob)} bytes for {width}x{height} {encoding}"
+        )
+    if len(blob) < step * height:  # last row may omit its padding
+        blob = blob + bytes(step * height - len(blob))
+    rows = np.frombuffer(blob, dtype=np.uint8, count=step * height)
+    pix = rows.reshape(height, step)[:, :row]
+    if bpp == 2:
+        dtype = np.dtype(">u2" if bigendian else "<u2")
+        img16 = np.ascontiguousarray(pix).view(dtype).reshape(height, width).astype(np.uint16)
+        return _to_rgb8(img16, "rgb")
+    img = np.ascontiguousarray(pix).reshape(height, width, ch)
+    if enc in _BAYER:
+        return cv2.cvtColor(img[:, :, 0], _BAYER[enc])
+    order = "bgr" if enc.startswith("bgr") or enc == "8uc3" else "rgb"
+    return _to_rgb8(img, order)
+
+
+def decode_image(msg: Any, msgtype: str = "") -> DecodedImage:
+    """Decode any supported camera message object (attribute access) to RGB.
+
+    Raises :class:`DecodeError` (without a file name; callers add it) when the
+    message is corrupt or of an unknown encoding.
+    """
+    try:
+        if hasattr(msg, "format") and not hasattr(msg, "encoding"):
+            return decode_compressed(_as_bytes(msg.data), str(msg.format))
+        if hasattr(msg, "encoding") and hasattr(msg, "width"):
+            big = bool(getattr(msg, "is_bigendian", False))
+            img = decode_raw(
+                msg.data, int(msg.width), int(msg.height), str(msg.encoding), int(msg.step), big
+            )
+            return DecodedImage(img, None, None)
+    except DecodeError:
+        raise
+    except (ValueError, TypeError, AttributeError, cv2.error) as err:
+        raise DecodeError(f"cannot decode {msgtype or type(msg).__name__} image: {err}") from err
+    raise DecodeError(f"{msgtype or type(msg).__name__!r} is not an image message")
+
+
+__all__ = ["DecodedImage", "decode_compressed", "decode_image", "decode_raw"]

@@ -1,0 +1,170 @@
+"""Low-level MCAP pieces for :mod:`logscan.logs.mcap_reader`: record layout, lazy
+chunk decompression and the per-schema payload decoders (mcap's decoder
+factories for ROS 2 CDR, ROS 1 and protobuf; JSON into namespaces).
+"""
+
+from __future__ import annotations
+
+import functools
+import importlib
+import io
+import struct
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+from mcap.data_stream import ReadDataStream
+from mcap.records import Channel, Schema
+
+from logscan.errors import DecodeError
+from logscan.logs.base import decode_json
+
+MAGIC = b"\x89MCAP0\r\n"
+OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
+OP_MESSAGE_INDEX, OP_CHUNK_INDEX, OP_STATISTICS, OP_DATA_END = 7, 8, 11, 15
+FOOTER_LEN = 1 + 8 + 20
+U64 = struct.Struct("<Q")
+REC = struct.Struct("<BQ")
+MSG = struct.Struct("<HIQQ")  # channel_id, sequence, log_time, publish_time
+CHUNK_CACHE = 2
+_FEED = 1 << 18  # compressed bytes handed to a decompressor at a time
+
+
+#: Decoders by (encoding, schema): building one parses the schema (~15 ms for a ROS 2
+#: image type), so they are shared by every log with the same schema in this process.
+_DECODERS: dict[tuple[str, str, str, bytes], Callable[[bytes], Any]] = {}
+
+
+@functools.cache
+def _zstd() -> Any:
+    """The zstd module: stdlib ``compression.zstd`` (3.14+) or its backport."""
+    try:
+        return importlib.import_module("compression.zstd")
+    except ImportError:
+        return importlib.import_module("backports.zstd")
+
+
+class Inflater:
+    """Decompresses one chunk lazily, only as far as the messages asked for so far.
+
+    A sampled message sits on average half-way into its chunk, so stopping at
+    its end saves about half of the decompression a whole-chunk read costs.
+    """
+
+    def __init__(
+        self,
+        compression: str,
+        start: int,
+        length: int,
+        size: int,
+        read: Callable[[int, int], bytes],
+    ) -> None:
+        if compression == "zstd":
+            self._dec: Any = _zstd().ZstdDecompressor()
+        elif compression == "lz4":
+            import lz4.frame
+
+            self._dec = lz4.frame.LZ4FrameDecompressor()
+        else:
+            raise ValueError(f"unsupported chunk compression {compression!r}")
+        self.compression = compression
+        self._read = read
+        self._pos, self._end = start, start + length
+        self.size = size
+        self.buf = bytearray()
+
+    def upto(self, end: int) -> bytearray:
+        """The decompressed bytes, at least the first ``end`` of them (or all there are).
+
+        Input is fed in small pieces so that only the compressed bytes needed are
+        touched (the decompressors would otherwise copy the whole chunk in).
+        """
+        end = min(end, self.size)
+        dec = self._dec
+        while len(self.buf) < end and not getattr(dec, "eof", False):
+            piece = b""
+            if dec.needs_input:
+                if self._pos >= self._end:
+                    break
+                piece = self._read(self._pos, min(_FEED, self._end - self._pos))
+                self._pos += len(piece)
+            try:
+                out = dec.decompress(piece, max_length=end - len(self.buf))
+            except Exception as err:  # zstd/lz4 raise their own error types on bad data
+                raise ValueError(f"corrupt {self.compression} chunk: {err}") from err
+            if not out and not piece:
+                break
+            self.buf += out
+        return self.buf
+
+
+def parse_record(cls: Any, body: bytes | memoryview) -> Any:
+    return cls.read(ReadDataStream(io.BytesIO(bytes(body))))
+
+
+def decoder_for(path: Path, ch: Channel, schema: Schema | None) -> Callable[[bytes], Any]:
+    """The (process-wide cached) payload decoder for a channel's encoding and schema."""
+    enc = ch.message_encoding
+    if enc == "json":
+        return decode_json
+    key = (enc, schema.name, schema.encoding, bytes(schema.data)) if schema else (enc, "", "", b"")
+    cached = _DECODERS.get(key)
+    if cached is None:
+        cached = _DECODERS[key] = _make_decoder(path, ch, enc, schema)
+    return cached
+
+
+def _make_decoder(
+    path: Path, ch: Channel, enc: str, schema: Schema | None
+) -> Callable[[bytes], Any]:
+    factory: Any = None
+    if enc == "cdr":
+        from mcap_ros2.decoder import DecoderFactory as Ros2Factory
+
+        factory = Ros2Factory()
+    elif enc == "ros1":
+        from mcap_ros1.decoder import DecoderFactory as Ros1Factory
+
+        factory = Ros1Factory()
+    elif enc == "protobuf":
+        from mcap_protobuf.decoder import DecoderFactory as PbFactory
+
+        factory = PbFactory()
+    dec = None
+    if factory is not None:
+        try:
+            dec = factory.decoder_for(enc, schema)
+        except Exception as err:  # factories raise anything on bad schemas
+            raise DecodeError(
+                f"{str(path)!r}: unusable schema {schema.name if schema else None!r} "
+                f"for topic {ch.topic!r}: {err}"
+            ) from err
+    if dec is None:
+        raise DecodeError(
+            f"{str(path)!r}: unknown message encoding {enc!r} "
+            f"(schema {schema.encoding if schema else 'none'!r}) on topic {ch.topic!r}"
+        )
+    return dec
+
+
+__all__ = [
+    "CHUNK_CACHE",
+    "FOOTER_LEN",
+    "MAGIC",
+    "MSG",
+    "OP_CHANNEL",
+    "OP_CHUNK",
+    "OP_CHUNK_INDEX",
+    "OP_DATA_END",
+    "OP_FOOTER",
+    "OP_HEADER",
+    "OP_MESSAGE",
+    "OP_MESSAGE_INDEX",
+    "OP_SCHEMA",
+    "OP_STATISTICS",
+    "REC",
+    "U64",
+    "Inflater",
+    "decoder_for",
+    "parse_record",
+]

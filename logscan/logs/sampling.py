@@ -1,0 +1,227 @@
+"""Sample camera frames on a fixed-rate grid and decode only the chosen ones.
+
+The grid is anchored at the topic's first message: grid time ``g_k = t0 + k*P``
+owns the half-open window ``[g_k - P/2, g_k + P/2)``; the message nearest to
+``g_k`` in that window is chosen (the earlier one on a tie). Windows are
+disjoint, so no message is chosen twice, and an empty window stays empty:
+nothing is invented across a gap in the stream.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+import numpy as np
+
+from logscan.errors import DecodeError, LogReadError
+from logscan.logs.base import LogReader, RawMessage
+from logscan.logs.images import decode_image
+from logscan.records import Frame
+
+TimeSource = Literal["log", "header"]
+
+
+@dataclass(slots=True)
+class SampleStats:
+    """What one sampling pass did: frames kept, corrupt frames skipped, gaps met."""
+
+    topic: str = ""
+    rate_hz: float = 2.0
+    messages: int = 0
+    sampled: int = 0
+    empty_slots: int = 0
+    gaps: int = 0
+    corrupt: list[tuple[int, str]] = field(default_factory=list)
+
+    @property
+    def skipped(self) -> int:
+        return len(self.corrupt)
+
+
+def period_ns(rate_hz: float) -> int:
+    """The grid period in integer nanoseconds."""
+    if not rate_hz > 0:
+        raise ValueError(f"sampling rate must be positive, got {rate_hz!r}")
+    return max(1, round(1e9 / rate_hz))
+
+
+def _slots(times: np.ndarray, t0: int, period: int) -> np.ndarray:
+    return (times - (t0 - period // 2)) // period
+
+
+def select_sample_indices(times: Sequence[int] | np.ndarray, rate_hz: float = 2.0) -> np.ndarray:
+    """Indices into ``times`` of the messages a ``rate_hz`` grid chooses, in time order.
+
+    ``times`` need not be sorted (header stamps may not be); ties keep input order.
+    """
+    t = np.asarray(times, dtype=np.int64)
+    if t.size == 0:
+        return np.empty(0, dtype=np.int64)
+    order = np.argsort(t, kind="stable")
+    ts = t[order]
+    period = period_ns(rate_hz)
+    slot = _slots(ts, int(ts[0]), period)
+    grid = int(ts[0]) + slot * period
+    dist = np.abs(ts - grid)
+    # within each slot pick the smallest distance, earliest position on ties
+    key = np.lexsort((np.arange(ts.size), dist, slot))
+    first = np.ones(ts.size, dtype=bool)
+    first[1:] = slot[key][1:] != slot[key][:-1]
+    chosen = np.sort(key[first])
+    return order[chosen]
+
+
+def _gap_counts(slots: np.ndarray) -> tuple[int, int]:
+    """Empty grid slots between used ones, and how many runs of them (gaps) there are."""
+    if slots.size < 2:
+        return 0, 0
+    jumps = np.diff(np.unique(slots)) - 1
+    return int(jumps.sum()), int((jumps > 0).sum())
+
+
+def _stamp_ns(msg: Any) -> int | None:
+    """Header stamp of a decoded message (ROS 1/2, foxglove protobuf or JSON), if any."""
+    header = getattr(msg, "header", None)
+    stamp = (
+        getattr(header, "stamp", None) if header is not None else getattr(msg, "timestamp", None)
+    )
+    if stamp is None:
+        return None
+    for s_name, ns_name in (
+        ("sec", "nanosec"),
+        ("secs", "nsecs"),
+        ("seconds", "nanos"),
+        ("sec", "nsec"),
+    ):
+        if hasattr(stamp, s_name) and hasattr(stamp, ns_name):
+            return int(getattr(stamp, s_name)) * 1_000_000_000 + int(getattr(stamp, ns_name))
+    return None
+
+
+def _frame(
+    log: LogReader, raw: RawMessage, stats: SampleStats, decoded: Any = None
+) -> Frame | None:
+    try:
+        msg = decoded if decoded is not None else log.decode(raw)
+        img = decode_image(msg, raw.msgtype)
+    except DecodeError as err:
+        text = str(err)
+        if str(log.path) not in text:
+            text = f"{str(log.path)!r}: {raw.topic} @ {raw.log_time_ns}: {text}"
+        stats.corrupt.append((raw.log_time_ns, text))
+        return None
+    stats.sampled += 1
+    return Frame(
+        log=str(log.path),
+        topic=raw.topic,
+        t_ns=raw.log_time_ns,
+        image=img.image,
+        digest=hashlib.sha256(raw.data).hexdigest(),
+        stamp_ns=_stamp_ns(msg),
+        encoded=img.encoded,
+        encoded_format=img.encoded_format,
+    )
+
+
+def _stream_select(
+    log: LogReader, topic: str, period: int, stats: SampleStats
+) -> Iterator[RawMessage]:
+    """One pass over a topic, keeping the nearest message per slot (same rule as above)."""
+    t0: int | None = None
+    best: RawMessage | None = None
+    best_slot = best_dist = 0
+    last_slot: int | None = None
+    for raw in log.raw_messages([topic]):
+        stats.messages += 1
+        t = raw.log_time_ns
+        if t0 is None:
+            t0 = t
+        slot = (t - (t0 - period // 2)) // period
+        dist = abs(t - (t0 + slot * period))
+        if best is not None and slot == best_slot:
+            if dist < best_dist:
+                best, best_dist = raw, dist
+            continue
+        if best is not None:
+            yield best
+        if last_slot is not None and slot > last_slot + 1:
+            stats.empty_slots += slot - last_slot - 1
+            stats.gaps += 1
+        best, best_slot, best_dist, last_slot = raw, slot, dist, slot
+    if best is not None:
+        yield best
+
+
+def sample_frames(
+    log: LogReader,
+    topic: str,
+    rate_hz: float = 2.0,
+    time_source: TimeSource = "log",
+    stats: SampleStats | None = None,
+) -> Iterator[Frame]:
+    """Yield the ``rate_hz`` sample of a camera topic as decoded frames, in time order.
+
+    Corrupt frames are skipped and recorded in ``stats`` (pass one to read them).
+    With ``time_source="header"`` the grid runs on header stamps; ``Frame.t_ns``
+    stays the log time and ``Frame.stamp_ns`` holds the stamp.
+    """
+    st = stats if stats is not None else SampleStats()
+    st.topic, st.rate_hz = topic, rate_hz
+    period = period_ns(rate_hz)
+    if time_source == "log" and not log.indexed:
+        for raw in _stream_select(log, topic, period, st):
+            frame = _frame(log, raw, st)
+            if frame is not None:
+                yield frame
+        return
+    if time_source == "log":
+        times = log.message_times(topic)
+        positions = np.arange(times.size, dtype=np.int64)
+    elif time_source == "header":
+        times, positions = _header_stamps(log, topic, st)
+    else:
+        raise ValueError(f"time_source must be 'log' or 'header', got {time_source!r}")
+    st.messages = int(times.size)
+    chosen = positions[select_sample_indices(times, rate_hz)]
+    if times.size:
+        st.empty_slots, st.gaps = _gap_counts(_slots(np.sort(times), int(times.min()), period))
+    rank = {int(i): k for k, i in enumerate(chosen)}
+    frames: list[Frame | None] = [None] * len(chosen)
+    for i, raw in log.fetch(topic, sorted(rank)):
+        frame = _frame(log, raw, st)
+        if time_source == "log":
+            if frame is not None:
+                yield frame
+        else:
+            frames[rank[i]] = frame
+    for f in frames:
+        if f is not None:
+            yield f
+
+
+def _header_stamps(log: LogReader, topic: str, st: SampleStats) -> tuple[np.ndarray, np.ndarray]:
+    """Header stamps of a topic's messages and their positions (undecodable ones left out)."""
+    stamps: list[int] = []
+    positions: list[int] = []
+    seen = 0
+    for i, raw in enumerate(log.raw_messages([topic])):
+        seen += 1
+        try:
+            stamp = _stamp_ns(log.decode(raw))
+        except DecodeError as err:
+            st.corrupt.append((raw.log_time_ns, str(err)))
+            continue
+        if stamp is not None:
+            stamps.append(stamp)
+            positions.append(i)
+    if seen and not stamps and not st.corrupt:
+        raise LogReadError(
+            f"{str(log.path)!r}: topic {topic!r} has no messages with a header stamp"
+        )
+    return np.asarray(stamps, dtype=np.int64), np.asarray(positions, dtype=np.int64)
+
+
+__all__ = ["SampleStats", "TimeSource", "period_ns", "sample_frames", "select_sample_indices"]

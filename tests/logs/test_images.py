@@ -1,0 +1,118 @@
+"""Image decoding: every raw encoding, compressed formats, foxglove JSON, corrupt data."""
+
+from __future__ import annotations
+
+import base64
+from types import SimpleNamespace
+
+import cv2
+import numpy as np
+import pytest
+
+from logscan.errors import DecodeError
+from logscan.logs import decode_image
+from logscan.logs.images import decode_raw
+
+RNG = np.random.default_rng(3)
+RGB = RNG.integers(0, 256, size=(6, 8, 3), dtype=np.uint8)
+
+
+def _raw(
+    encoding: str, data: bytes | np.ndarray, step: int, w: int = 8, h: int = 6
+) -> SimpleNamespace:
+    return SimpleNamespace(
+        header=None, height=h, width=w, encoding=encoding, is_bigendian=0, step=step, data=data
+    )
+
+
+@pytest.mark.parametrize(
+    ("encoding", "pixels"),
+    [
+        ("rgb8", RGB),
+        ("bgr8", RGB[:, :, ::-1]),
+        ("rgba8", np.dstack([RGB, np.full(RGB.shape[:2], 255, np.uint8)])),
+        ("bgra8", np.dstack([RGB[:, :, ::-1], np.zeros(RGB.shape[:2], np.uint8)])),
+    ],
+)
+def test_decode_image_colour_encodings_give_rgb(encoding: str, pixels: np.ndarray) -> None:
+    flat = np.ascontiguousarray(pixels).reshape(-1)
+    out = decode_image(_raw(encoding, flat, 8 * pixels.shape[2]))
+    assert out.image.dtype == np.uint8 and np.array_equal(out.image, RGB)
+    assert out.encoded is None
+
+
+def test_decode_image_mono_encodings_and_row_padding() -> None:
+    grey = RGB[:, :, 0]
+    padded = np.zeros((6, 12), np.uint8)
+    padded[:, :8] = grey
+    out = decode_image(_raw("mono8", padded.reshape(-1), 12)).image
+    assert np.array_equal(out, np.dstack([grey] * 3))
+    g16 = grey.astype(np.uint16) * 256 + 77
+    out16 = decode_image(_raw("mono16", g16.astype("<u2").tobytes(), 16)).image
+    assert np.array_equal(out16[:, :, 1], grey)
+    big = SimpleNamespace(
+        height=6,
+        width=8,
+        encoding="mono16",
+        is_bigendian=1,
+        step=16,
+        data=g16.astype(">u2").tobytes(),
+    )
+    assert np.array_equal(decode_image(big).image[:, :, 2], grey)
+
+
+@pytest.mark.parametrize("pattern", ["rggb", "bggr", "gbrg", "grbg"])
+def test_decode_image_bayer_patterns_recover_flat_colour(pattern: str) -> None:
+    colour = {"r": 200, "g": 120, "b": 40}
+    mosaic = np.zeros((8, 8), np.uint8)
+    for dy in (0, 1):
+        for dx in (0, 1):
+            mosaic[dy::2, dx::2] = colour[pattern[2 * dy + dx]]
+    img = decode_image(_raw(f"bayer_{pattern}8", mosaic.reshape(-1), 8, w=8, h=8)).image
+    assert np.abs(img[2:6, 2:6].astype(int) - [200, 120, 40]).max() <= 2
+
+
+@pytest.mark.parametrize(
+    "fmt", ["jpeg", "png", "bgr8; jpeg compressed bgr8", "rgb8; png compressed", ""]
+)
+def test_decode_image_compressed_formats(fmt: str) -> None:
+    ext = ".png" if "png" in fmt else ".jpg"
+    ok, buf = cv2.imencode(ext, cv2.cvtColor(RGB, cv2.COLOR_RGB2BGR))
+    assert ok
+    out = decode_image(SimpleNamespace(header=None, format=fmt, data=buf.tobytes()))
+    assert out.encoded == buf.tobytes() and out.encoded_format == ext.strip(".").replace(
+        "jpg", "jpeg"
+    )
+    expected = (
+        RGB
+        if ext == ".png"
+        else cv2.cvtColor(cv2.imdecode(buf, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+    )
+    assert np.array_equal(out.image, expected)
+
+
+def test_decode_image_foxglove_json_base64_and_numpy_data() -> None:
+    _, buf = cv2.imencode(".png", cv2.cvtColor(RGB, cv2.COLOR_RGB2BGR))
+    msg = SimpleNamespace(
+        timestamp=None, format="png", data=base64.b64encode(buf.tobytes()).decode()
+    )
+    assert np.array_equal(decode_image(msg, "foxglove.CompressedImage").image, RGB)
+    raw = SimpleNamespace(
+        width=8, height=6, encoding="rgb8", step=24, data=base64.b64encode(RGB.tobytes()).decode()
+    )
+    assert np.array_equal(decode_image(raw, "foxglove.RawImage").image, RGB)
+    arr = SimpleNamespace(format="png", data=np.frombuffer(buf.tobytes(), np.uint8))
+    assert np.array_equal(decode_image(arr).image, RGB)
+
+
+def test_decode_image_corrupt_or_unknown_raises_decode_error() -> None:
+    with pytest.raises(DecodeError, match="corrupt jpeg"):
+        decode_image(SimpleNamespace(format="jpeg", data=b"\xff\xd8\xff\xe0nonsense"))
+    with pytest.raises(DecodeError, match="unsupported compressed image format 'webp'"):
+        decode_image(SimpleNamespace(format="webp", data=b"RIFF...."))
+    with pytest.raises(DecodeError, match="unsupported image encoding 'yuv422'"):
+        decode_image(_raw("yuv422", b"\x00" * 96, 16))
+    with pytest.raises(DecodeError, match="too short"):
+        decode_raw(b"\x00" * 10, 8, 6, "rgb8", 24)
+    with pytest.raises(DecodeError, match="not an image"):
+        decode_image(SimpleNamespace(data="hello"), "std_msgs/msg/String")

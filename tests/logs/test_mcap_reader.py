@@ -1,0 +1,228 @@
+"""MCAP reader: the conformance idea (chunks, summary, index, padding) and bad input."""
+
+from __future__ import annotations
+
+import struct
+from pathlib import Path
+from typing import Any
+
+import pytest
+from logfiles import CAM, T0, TASK, jpeg, times_at, write_mcap_cdr
+from mcap.reader import make_reader
+from mcap.stream_reader import StreamReader
+from mcap.writer import CompressionType, IndexType
+from mcap.writer import Writer as McapWriter
+
+import logscan.logs.mcap_reader as mr
+from logscan.errors import DecodeError, LogReadError
+from logscan.logs import SampleStats, open_log, sample_frames
+from logscan.logs.mcap_reader import McapLog
+
+VARIANTS: dict[str, dict[str, Any]] = {
+    "chunked-none": {},
+    "chunked-zstd": {"compression": CompressionType.ZSTD},
+    "chunked-lz4": {"compression": CompressionType.LZ4},
+    "one-big-chunk": {"chunk_size": 1 << 30},
+    "unchunked": {"use_chunking": False},
+    "no-message-index": {"index_types": IndexType.CHUNK},
+    "no-index": {"index_types": IndexType.NONE},
+    "no-repeated-channels": {"repeat_channels": False, "repeat_schemas": False},
+    "no-summary": {
+        "index_types": IndexType.NONE,
+        "repeat_channels": False,
+        "repeat_schemas": False,
+        "use_statistics": False,
+        "use_summary_offsets": False,
+    },
+}
+INDEXED = {"chunked-none", "chunked-zstd", "chunked-lz4", "one-big-chunk"}
+
+
+def _reference(path: Path) -> list[tuple[str, int, bytes]]:
+    """Every message as mcap's own stream reader sees it, in log-time order."""
+    channels: dict[int, str] = {}
+    out = []
+    for rec in StreamReader(str(path)).records:
+        if type(rec).__name__ == "Channel":
+            channels[rec.id] = rec.topic  # type: ignore[attr-defined]
+        elif type(rec).__name__ == "Message":
+            out.append((channels[rec.channel_id], rec.log_time, rec.data))  # type: ignore[attr-defined]
+    return sorted(out, key=lambda m: m[1])
+
+
+@pytest.mark.parametrize("variant", sorted(VARIANTS))
+def test_mcap_variants_read_every_message_like_mcap(variant: str, tmp_path: Path) -> None:
+    path = write_mcap_cdr(tmp_path / f"{variant}.mcap", times_at(30, 2), **VARIANTS[variant])
+    with McapLog(path) as log:
+        got = [(r.topic, r.log_time_ns, r.data) for r in log.raw_messages()]
+        assert log.indexed == (variant in INDEXED)
+        assert log.info.warnings == ()
+        frames = list(sample_frames(log, CAM))
+    assert got == _reference(path)
+    assert len(got) == 61
+    assert [f.t_ns - T0 for f in frames] == [
+        0,
+        500_000_000,
+        1_000_000_000,
+        1_500_000_000,
+        1_966_666_667,
+    ]
+
+
+def test_mcap_padded_records_are_skipped_by_length(tmp_path: Path) -> None:
+    src = write_mcap_cdr(tmp_path / "plain.mcap", times_at(30, 1), **VARIANTS["no-summary"])
+    blob = src.read_bytes()
+    out, pos = bytearray(blob[:8]), 8
+    while pos < len(blob) - 8:
+        op, length = struct.unpack_from("<BQ", blob, pos)
+        body = blob[pos + 9 : pos + 9 + length]
+        pad = b"\x00" * 7 if op in (mr.OP_HEADER, mr.OP_SCHEMA, mr.OP_CHANNEL, mr.OP_CHUNK) else b""
+        out += struct.pack("<BQ", op, length + len(pad)) + body + pad
+        pos += 9 + length
+    out += blob[-8:]
+    padded = tmp_path / "padded.mcap"
+    padded.write_bytes(bytes(out))
+    with McapLog(padded) as log:
+        got = [(r.topic, r.log_time_ns, r.data) for r in log.raw_messages()]
+    assert got == _reference(src) and len(got) == 31
+
+
+def test_mcap_fetch_reads_uncompressed_messages_without_decompressing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    path = write_mcap_cdr(tmp_path / "a.mcap", times_at(30, 4))
+    calls: list[str] = []
+    real = mr.Inflater.__init__
+
+    def counting(self: mr.Inflater, c: str, *args: Any) -> None:
+        calls.append(c)
+        real(self, c, *args)
+
+    monkeypatch.setattr(mr.Inflater, "__init__", counting)
+    with McapLog(path) as log:
+        assert len(list(sample_frames(log, CAM))) == 9
+    assert calls == []
+
+
+def test_mcap_fetch_decompresses_each_needed_chunk_once(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    path = write_mcap_cdr(
+        tmp_path / "z.mcap", times_at(30, 4), compression=CompressionType.ZSTD, chunk_size=3000
+    )
+    with McapLog(path) as log:
+        n_chunks = len(log._chunks)
+        wanted = {
+            int(log._index[cid][i, 1])
+            for cid, ch in log._channels.items()
+            if ch.topic == CAM
+            for i in [*range(0, 120, 15), 119]
+        }
+    calls: list[str] = []
+    real = mr.Inflater.__init__
+
+    def counting(self: mr.Inflater, c: str, *args: Any) -> None:
+        calls.append(c)
+        real(self, c, *args)
+
+    monkeypatch.setattr(mr.Inflater, "__init__", counting)
+    with McapLog(path) as log:
+        frames = list(sample_frames(log, CAM))
+    assert len(frames) == 9
+    assert len(calls) == len(wanted) < n_chunks
+    assert set(calls) == {"zstd"}
+
+
+def test_mcap_truncated_file_recovers_readable_messages_with_warning(tmp_path: Path) -> None:
+    path = write_mcap_cdr(tmp_path / "t.mcap", times_at(30, 4), compression=CompressionType.ZSTD)
+    whole = len(_reference(path))
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(path.read_bytes()[: int(path.stat().st_size * 0.6)])
+    with open_log(cut) as log:
+        assert not log.indexed
+        (warning,) = log.info.warnings
+        got = list(log.raw_messages())
+        frames = list(sample_frames(log, CAM))
+    assert (
+        "cut.mcap" in warning
+        and "truncated" in warning
+        and f"recovered {len(got)} messages" in warning
+    )
+    assert 0 < len(got) < whole
+    assert len(frames) >= 2
+
+
+def test_mcap_empty_and_non_mcap_files_fail_with_one_line(tmp_path: Path) -> None:
+    (tmp_path / "empty.mcap").write_bytes(b"")
+    (tmp_path / "text.mcap").write_text("hello, not a log\n")
+    with pytest.raises(LogReadError, match=r"empty\.mcap.*empty file"):
+        open_log(tmp_path / "empty.mcap").open()
+    with pytest.raises(LogReadError, match=r"text\.mcap.*not an MCAP file"):
+        open_log(tmp_path / "text.mcap").open()
+
+
+def test_mcap_unknown_encoding_raises_decode_error_and_counts_frames(tmp_path: Path) -> None:
+    path = tmp_path / "odd.mcap"
+    with open(path, "wb") as fh:
+        w = McapWriter(fh, compression=CompressionType.NONE)
+        w.start(profile="", library="test")
+        sid = w.register_schema("sensor_msgs/msg/CompressedImage", "weird", b"?")
+        cid = w.register_channel(CAM, "flatbuffer", sid)
+        for t in times_at(10, 1):
+            w.add_message(cid, t, b"\x00\x01", t)
+        w.finish()
+    stats = SampleStats()
+    with open_log(path) as log:
+        with pytest.raises(DecodeError, match=r"odd\.mcap.*unknown message encoding 'flatbuffer'"):
+            next(log.messages())
+        assert list(sample_frames(log, CAM, stats=stats)) == []
+    assert stats.skipped == 3 and "flatbuffer" in stats.corrupt[0][1]
+
+
+def test_mcap_corrupt_image_message_is_skipped_and_counted(tmp_path: Path) -> None:
+    from logscan.logs.typestore import ros2_typestore
+
+    ts = ros2_typestore()
+    typ = "sensor_msgs/msg/CompressedImage"
+    path = tmp_path / "bad.mcap"
+    with open(path, "wb") as fh:
+        w = McapWriter(fh, compression=CompressionType.NONE)
+        w.start(profile="ros2", library="test")
+        sid = w.register_schema(typ, "ros2msg", ts.generate_msgdef(typ, ros_version=2)[0].encode())
+        cid = w.register_channel(CAM, "cdr", sid)
+        Img, Hdr, Time = (
+            ts.types[n] for n in (typ, "std_msgs/msg/Header", "builtin_interfaces/msg/Time")
+        )
+        for i, t in enumerate(times_at(2, 3)):
+            data = b"\xff\xd8garbage" if i == 2 else jpeg(i)
+            import numpy as np
+
+            msg = Img(
+                header=Hdr(stamp=Time(sec=0, nanosec=0), frame_id=""),
+                format="jpeg",
+                data=np.frombuffer(data, np.uint8),
+            )
+            w.add_message(cid, t, bytes(ts.serialize_cdr(msg, typ)), t)
+        w.add_message(cid, T0 + 3_000_000_000, b"\x00\x01\x00", T0 + 3_000_000_000)  # broken CDR
+        w.finish()
+    stats = SampleStats()
+    with open_log(path) as log:
+        frames = list(sample_frames(log, CAM, 2.0, stats=stats))
+    assert [f.t_ns - T0 for f in frames] == [
+        0,
+        500_000_000,
+        1_500_000_000,
+        2_000_000_000,
+        2_500_000_000,
+    ]
+    assert stats.sampled == 5 and stats.skipped == 2
+    assert all("bad.mcap" in reason for _, reason in stats.corrupt)
+    assert "corrupt jpeg" in stats.corrupt[0][1]
+
+
+def test_mcap_reader_matches_make_reader_on_topic_filter(tmp_path: Path) -> None:
+    path = write_mcap_cdr(tmp_path / "f.mcap", times_at(30, 1), compression=CompressionType.LZ4)
+    with open(path, "rb") as fh:
+        ref = [(c.topic, m.log_time) for _, c, m in make_reader(fh).iter_messages(topics=[TASK])]
+    with McapLog(path) as log:
+        assert [(r.topic, r.log_time_ns) for r in log.raw_messages([TASK])] == ref
