@@ -59,7 +59,9 @@ fused = ["embedding"]
         ("[scan\n", "invalid TOML"),
     ],
 )
-def test_load_config_rejects_bad_files_naming_the_file(tmp_path: Path, text: str, match: str) -> None:
+def test_load_config_rejects_bad_files_naming_the_file(
+    tmp_path: Path, text: str, match: str
+) -> None:
     path = tmp_path / "bad.toml"
     path.write_text(text)
     with pytest.raises(ConfigError, match=match) as info:

@@ -33,7 +33,7 @@ from logscan.evaluate import (
     truth_from_topic,
 )
 from logscan.evaluate.groundtruth import GROUNDTRUTH_TOPIC, OUTCOME_TOPIC
-from logscan.evaluate.render import summary_lines
+from logscan.evaluate.render import name_list, summary_lines
 
 
 def load_run(run_dir: Path) -> tuple[pd.DataFrame, dict[str, Any], pd.DataFrame]:
@@ -228,9 +228,9 @@ def eval_command(
     m = result.match
     console.print(f"ground truth: {result.groundtruth_source} ({len(m.matched)} log(s) matched)")
     if m.unmatched:
-        warn(f"{len(m.unmatched)} scanned log(s) have no ground truth: {', '.join(m.unmatched)}")
+        warn(f"{len(m.unmatched)} scanned log(s) have no ground truth: {name_list(m.unmatched)}")
     if m.missing:
-        warn(f"{len(m.missing)} ground-truth log(s) are not in the run: {', '.join(m.missing)}")
+        warn(f"{len(m.missing)} ground-truth log(s) are not in the run: {name_list(m.missing)}")
     for table in rich_tables(result):
         console.print(table)
     for line in summary_lines(result):

@@ -31,6 +31,7 @@ _LABELS = {
 }
 
 _RATES = ("tpr", "fnr", "tnr", "fpr")
+_DOMAIN = {"driving": "drive", "manipulation": "manip"}
 
 #: Terminal column headers, short enough for an 80-column table.
 _SHORT = {
@@ -57,6 +58,12 @@ def column_group(col: Column) -> str:
     if col.group == "nominal" or col.key == "nominal_total":
         return "Nominal episodes"
     return "Anomalous episodes"
+
+
+def name_list(names: Sequence[str], most: int = 6) -> str:
+    """``a, b, c`` — cut to ``most`` names with a count of the rest."""
+    shown = ", ".join(names[:most])
+    return shown if len(names) <= most else f"{shown}, … (+{len(names) - most} more)"
 
 
 def fmt_rate(value: float | None) -> str:
@@ -128,24 +135,28 @@ def manipulation_rich_tables(result: EvalResult) -> list[Table]:
         rates.add_row(
             column_label(v), str(n), *(fmt_rate(mt.detectors[d][v].rate) for d in result.detectors)
         )
-    conf = Table(title="Table 6: detections vs task outcome", box=box.SIMPLE_HEAD)
-    conf.add_column("variant")
-    conf.add_column("outcome")
-    for d in result.detectors:
-        conf.add_column(f"{d}\ndetected", justify="right")
-        conf.add_column(f"{d}\nmissed", justify="right")
+    outcomes = [
+        o
+        for o in ("success", "failure", "unknown")
+        if any(o in mt.detectors[d][v].confusion for d in result.detectors for v in mt.variants)
+    ]
+    conf = Table(title="Table 6: detections vs task outcome", box=box.SIMPLE_HEAD, pad_edge=False)
+    conf.add_column("variant", no_wrap=True)
+    conf.add_column("detector", no_wrap=True)
+    for o in outcomes:
+        conf.add_column(f"{o}\ndetected", justify="right")
+        conf.add_column(f"{o}\nmissed", justify="right")
     for v in mt.variants:
-        outcomes = sorted({o for d in result.detectors for o in mt.detectors[d][v].confusion})
-        for i, o in enumerate(outcomes):
+        for i, d in enumerate(result.detectors):
             cells: list[str] = []
-            for d in result.detectors:
+            for o in outcomes:
                 block = mt.detectors[d][v].confusion.get(o, {"detected": 0, "missed": 0})
                 cells += [str(block["detected"]), str(block["missed"])]
             conf.add_row(
                 column_label(v) if i == 0 else "",
-                f"task {o}",
+                d,
                 *cells,
-                end_section=i == len(outcomes) - 1,
+                end_section=i == len(result.detectors) - 1,
             )
     return [rates, conf]
 
@@ -165,7 +176,7 @@ def curves_rich_table(result: EvalResult) -> Table | None:
     for c in result.curves:
         thr = "N/A" if c.threshold is None else f"{c.threshold:.3g}"
         table.add_row(
-            c.detector, c.domain, str(c.positives), str(c.negatives),
+            c.detector, _DOMAIN.get(c.domain, c.domain), str(c.positives), str(c.negatives),
             fmt_rate(c.auroc), fmt_rate(c.auprc), thr, fmt_rate(c.op_fpr), fmt_rate(c.op_tpr),
         )  # fmt: skip
     return table
@@ -221,7 +232,7 @@ def roc_svg(curve: ScoreCurve, size: int = 220) -> str:
         f'<text x="10" y="{size / 2}" text-anchor="middle" font-size="11" '
         f'transform="rotate(-90 10 {size / 2})">TPR</text>',
         f'<text x="{size / 2}" y="18" text-anchor="middle" font-size="12">'
-        f"{_E(curve.detector)} ({_E(curve.domain)}) AUROC {auc}</text>",
+        f"{_E(curve.detector)}: AUROC {auc}</text>",
         f'<text x="{pad}" y="{pad + w + 12}" text-anchor="middle" font-size="9">0</text>',
         f'<text x="{pad + w}" y="{pad + w + 12}" text-anchor="middle" font-size="9">1</text>',
         f'<text x="{pad - 5}" y="{pad + 3}" text-anchor="end" font-size="9">1</text>',
@@ -345,7 +356,10 @@ def _curves_html(result: EvalResult) -> str:
         ]
         for c in result.curves
     ]
-    plots = "".join(f'<figure class="roc">{roc_svg(c)}</figure>' for c in result.curves)
+    plots = "".join(
+        f'<figure class="roc">{roc_svg(c)}<figcaption>{_E(c.domain)}, per {_E(c.unit)}</figcaption></figure>'
+        for c in result.curves
+    )
     return (
         "<h3>Threshold-free metrics</h3>"
         + _html_table(head, rows)
@@ -361,9 +375,9 @@ def render_eval_html(result: EvalResult) -> str:
         f"Ground truth: {result.groundtruth_source or 'unknown'}; {len(m.matched)} log(s) matched."
     ]
     if m.unmatched:
-        notes.append(f"Without ground truth (skipped): {', '.join(m.unmatched)}.")
+        notes.append(f"Without ground truth (skipped): {name_list(m.unmatched)}.")
     if m.missing:
-        notes.append(f"Ground truth without results: {', '.join(m.missing)}.")
+        notes.append(f"Ground truth without results: {name_list(m.missing)}.")
     notes += summary_lines(result)
     body = "".join(f"<p>{_E(n)}</p>" for n in notes)
     return (
@@ -384,6 +398,7 @@ table.eval td:first-child,table.eval td:nth-child(2){text-align:left}
 table.eval thead th{background:#f3f3f3}
 div.rocs{display:flex;flex-wrap:wrap;gap:12px}
 figure.roc{margin:0}
+figure.roc figcaption{font-size:12px;color:#555;text-align:center}
 p.note{color:#555;font-size:13px}
 """
 
@@ -403,6 +418,7 @@ __all__ = [
     "driving_rich_table",
     "fmt_rate",
     "manipulation_rich_tables",
+    "name_list",
     "render_eval_html",
     "render_eval_page",
     "rich_tables",

@@ -169,3 +169,29 @@ def test_eval_command_reads_groundtruth_topic(tmp_path: Path) -> None:
 def test_eval_command_help_lists_options(flag: str) -> None:
     res = runner.invoke(app, ["eval", flag])
     assert res.exit_code == 0 and "--groundtruth" in res.output and "--json" in res.output
+
+
+def test_truth_from_logs_reads_json_encoded_mcap(tmp_path: Path) -> None:
+    from mcap.writer import Writer
+
+    from logscan.cli.eval import truth_from_logs
+
+    path = tmp_path / "strange_object_07.mcap"
+    with open(path, "wb") as fh:
+        w = Writer(fh)
+        w.start(profile="", library="logscan-tests")
+        schema = w.register_schema("GroundTruth", "jsonschema", b'{"type": "object"}')
+        chan = w.register_channel("/groundtruth/anomaly", "json", schema)
+        for i in range(6):
+            t = T0 + i * S // 2
+            doc = {
+                "stamp_ns": t,
+                "in_view": 1 <= i <= 3,
+                "kind": "elephant" if 1 <= i <= 3 else None,
+            }
+            w.add_message(chan, t, json.dumps(doc).encode(), t)
+        w.finish()
+    truth = truth_from_logs(tmp_path, ["strange_object_07.mcap"])
+    lt = truth.logs["strange_object_07.mcap"]
+    assert (lt.domain, lt.scenario) == ("driving", "strange_object")
+    assert lt.anomaly_intervals == ((T0 + S // 2, T0 + 3 * S // 2),)

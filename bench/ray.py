@@ -1,0 +1,186 @@
+"""Benchmark: the same scan on the local executor and on a local Ray cluster.
+
+    python bench/ray.py                      # 6 generated driving logs, MiniLM detector, fake LLM
+    python bench/ray.py --logs sample_logs --llm none --workers 2
+
+Each scan runs in a fresh interpreter (so both pay their own imports and model
+loads), cold (empty cache) and then warm (same cache). The Ray run starts a
+local cluster with ``--workers`` CPUs. Prints a table and writes the numbers as
+JSON (``--json-out``). The default LLM is the loopback fake server of
+``tests/llm/fakeserver.py`` with ``--latency`` seconds per answer, standing in
+for a remote vLLM server; ``--llm none`` measures detectors only.
+
+This file is named like the ``ray`` package: it never imports ray itself, and
+the scans run in child interpreters that do not have this folder on their path.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+HERE = Path(__file__).resolve().parent
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != HERE]  # never shadow `ray`
+REPO = HERE.parent
+
+CHILD = r"""
+import json, sys, time
+from logscan.config import load_config
+mode, root, out, overrides = sys.argv[1], sys.argv[2], sys.argv[3], json.loads(sys.argv[4])
+cfg = load_config(None, overrides)
+t = time.perf_counter()
+if mode == "ray":
+    from logscan.distributed import RayOptions, run_ray
+    run = run_ray(cfg, root, out, options=RayOptions(local_num_cpus=int(sys.argv[5])))
+else:
+    from logscan.pipeline import Scanner
+    run = Scanner(cfg, root, out).run()
+print("RESULT " + json.dumps({"scan_s": time.perf_counter() - t, "summary": run.summary,
+      "executor": run.meta.get("executor")}, default=str))
+"""
+
+
+def make_tree(root: Path, n_logs: int, duration_s: float) -> Path:
+    """Write ``n_logs`` driving logs plus two nominal ones with the sample generator."""
+    from logscan.samples.generate import generate_log
+    from logscan.samples.scenarios import SAMPLE_SET
+
+    base = [s for s in SAMPLE_SET if s.name.startswith("drive/")]
+    drive = [
+        s if i < len(base) else dataclasses.replace(s, name=f"{s.name}_r{i}", seed=s.seed + i)
+        for i, s in ((i, base[i % len(base)]) for i in range(n_logs))
+    ]
+    nominal = [s for s in SAMPLE_SET if s.name.startswith("nominal/drive_")][:2]
+    for spec in (*drive, *nominal):
+        generate_log(dataclasses.replace(spec, duration_s=duration_s), root)
+    return root
+
+
+def run_child(
+    mode: str, root: Path, out: Path, overrides: dict[str, Any], workers: int
+) -> dict[str, Any]:
+    env = dict(os.environ, OPENAI_API_KEY=os.environ.get("OPENAI_API_KEY", "bench-key"))
+    args = [
+        sys.executable,
+        "-c",
+        CHILD,
+        mode,
+        str(root),
+        str(out),
+        json.dumps(overrides),
+        str(workers),
+    ]
+    t = time.perf_counter()
+    proc = subprocess.run(args, capture_output=True, text=True, env=env, cwd=tempfile.gettempdir())
+    wall = time.perf_counter() - t
+    if proc.returncode != 0:
+        raise SystemExit(f"{mode} scan failed (exit {proc.returncode}):\n{proc.stderr[-3000:]}")
+    line = next(ln for ln in proc.stdout.splitlines() if ln.startswith("RESULT "))
+    result: dict[str, Any] = json.loads(line[len("RESULT ") :])
+    result["process_s"] = wall
+    return result
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--logs", type=Path, help="log tree to scan (default: generate one)")
+    ap.add_argument("--n-logs", type=int, default=6)
+    ap.add_argument("--duration", type=float, default=12.0, help="seconds per generated log")
+    ap.add_argument("--llm", choices=("fake", "none"), default="fake")
+    ap.add_argument("--latency", type=float, default=0.2, help="fake LLM seconds per answer")
+    ap.add_argument("--concurrency", type=int, default=4, help="llm.concurrency (global on Ray)")
+    ap.add_argument("--detectors", default="embedding")
+    ap.add_argument("--workers", type=int, default=2, help="CPUs of the local Ray cluster")
+    ap.add_argument("--json-out", type=Path, default=None)
+    args = ap.parse_args(argv)
+
+    from logscan._io import atomic_write_text
+
+    work = Path(tempfile.mkdtemp(prefix="logscan-bench-ray-"))
+    root = (
+        args.logs.resolve() if args.logs else make_tree(work / "logs", args.n_logs, args.duration)
+    )
+    overrides: dict[str, Any] = {
+        "scan.detectors": [d for d in args.detectors.split(",") if d],
+        "llm.backend": "none",
+    }
+    server = None
+    if args.llm == "fake":
+        sys.path.insert(0, str(REPO / "tests" / "llm"))
+        from fakeserver import FakeLLMServer
+
+        server = FakeLLMServer(latency_s=args.latency).start()
+        overrides.update(
+            {
+                "llm.backend": "openai",
+                "llm.base_url": server.base_url,
+                "llm.model": "fake-llm",
+                "llm.concurrency": args.concurrency,
+            }
+        )
+    rows: dict[str, dict[str, Any]] = {}
+    try:
+        for mode in ("local", "ray"):
+            cache = work / f"cache-{mode}" / "cache.sqlite"
+            for phase in ("cold", "warm"):
+                ov = {**overrides, "scan.cache": str(cache)}
+                if server is not None:
+                    server.reset()
+                res = run_child(mode, root, work / f"run-{mode}-{phase}", ov, args.workers)
+                if server is not None:
+                    res["server_max_inflight"] = server.max_inflight
+                    res["server_requests"] = len(server.chat_requests)
+                rows[f"{mode}/{phase}"] = res
+                ex = res.get("executor") or {}
+                split = ""
+                if ex:
+                    tasks = sorted(ex["task_s"].values())
+                    split = (
+                        f"  [fit {ex['fit_s']:.1f} s, compute {ex['compute_s'] - ex['fit_s']:.1f} s, "
+                        f"assemble {res['scan_s'] - ex['compute_s']:.1f} s; median task "
+                        f"{tasks[len(tasks) // 2]:.2f} s, slowest {tasks[-1]:.2f} s]"
+                    )
+                print(
+                    f"{mode:5s} {phase}: scan {res['scan_s']:7.2f} s  process {res['process_s']:7.2f} s  "
+                    f"frames {res['summary']['frames']}  det {res['summary']['detector_computations']}  "
+                    f"llm {res['summary']['llm_requests']}{split}",
+                    flush=True,
+                )
+    finally:
+        if server is not None:
+            server.stop()
+    ratio = {p: rows[f"ray/{p}"]["scan_s"] / rows[f"local/{p}"]["scan_s"] for p in ("cold", "warm")}
+    print(
+        f"ray/local wall ratio: cold {ratio['cold']:.2f}  warm {ratio['warm']:.2f}  (<1 = Ray faster)"
+    )
+    print(
+        f"machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f}. On one small machine "
+        "this measures Ray's overhead (cluster start, one torch import + model load per worker, "
+        "the driver's assembly pass), not scaling: two workers share the same cores the local "
+        "executor already uses."
+    )
+    report = {
+        "root": str(root),
+        "cpus": os.cpu_count(),
+        "loadavg_1m": os.getloadavg()[0],
+        "workers": args.workers,
+        "llm": args.llm,
+        "latency_s": args.latency if args.llm == "fake" else None,
+        "ratio_ray_over_local": ratio,
+        "runs": rows,
+    }
+    if args.json_out:
+        atomic_write_text(args.json_out, json.dumps(report, indent=2, default=str))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
