@@ -51,7 +51,9 @@ class LLMConfig:
     temperature: float = 0.0
     ensemble: int = 0
     #: Ask the LLM only where a fast detector flags or the description is novel.
-    cascade: bool = False
+    #: ``None`` (the default) means: on for the embedded ``local`` model, whose
+    #: ~1 s per description would dominate a scan, off for a server.
+    cascade: bool | None = None
     #: A frame counts as novel for the cascade when a text detector's score exceeds
     #: ``cascade_margin`` x its threshold.
     cascade_margin: float = 0.8
@@ -125,6 +127,13 @@ class ScanConfig:
 
     def fused_for(self, profile: str) -> tuple[str, ...]:
         return self.fusion.detectors or self.profiles[profile].fused
+
+    @property
+    def cascade(self) -> bool:
+        """Whether the LLM stage runs as a cascade behind the fast detectors."""
+        if self.llm.cascade is None:
+            return self.llm.backend == "local"
+        return self.llm.cascade
 
     def to_dict(self) -> dict[str, Any]:
         return _plain(self)

@@ -54,6 +54,9 @@ class NominalData:
     profile: str
     images: list[np.ndarray]
     descriptions: list[SceneDescription]
+    #: The log each frame came from: calibration holds out whole logs, so the
+    #: 95 % threshold is measured on nominal data the detector has not seen.
+    groups: list[str]
     logs: list[str]
     fingerprint: str
 
@@ -69,6 +72,7 @@ def collect_nominal(cfg: ScanConfig, nominal_dir: Path, profile: str) -> Nominal
     )
     images: list[np.ndarray] = []
     descriptions: list[SceneDescription] = []
+    groups: list[str] = []
     used: list[str] = []
     h = hashlib.sha256()
     for path in find_logs(nominal_dir):
@@ -99,6 +103,7 @@ def collect_nominal(cfg: ScanConfig, nominal_dir: Path, profile: str) -> Nominal
                     for f, desc in zip(frames, descs, strict=True):
                         images.append(prepare_image(f.image))
                         descriptions.append(desc)
+                        groups.append(str(path))
                         h.update(f.digest.encode())
                         h.update(desc.digest().encode())
         except LogscanError as err:
@@ -110,7 +115,7 @@ def collect_nominal(cfg: ScanConfig, nominal_dir: Path, profile: str) -> Nominal
             (profile, cfg.detectors_for(profile), cfg.seed, cfg.rate_hz, d.describer, __version__)
         ).encode()
     )
-    return NominalData(profile, images, descriptions, used, h.hexdigest())
+    return NominalData(profile, images, descriptions, groups, used, h.hexdigest())
 
 
 class ModelStore:
@@ -196,6 +201,8 @@ def fit_profile(cfg: ScanConfig, data: NominalData) -> Any:
         names,
         images=np.stack(data.images) if _same_shape(data.images) else data.images,
         descriptions=data.descriptions,
+        groups=data.groups,
+        image_groups=data.groups,
         seed=cfg.seed,
         fingerprint=data.fingerprint,
     )

@@ -416,7 +416,7 @@ class Scanner:
         if monitor is None or not rows:
             return [None] * len(rows)
         ask = list(range(len(rows)))
-        if self.cfg.llm.cascade and bundle is not None:
+        if self.cfg.cascade and bundle is not None:
             ask = [i for i, row in enumerate(rows) if self._worth_asking(bundle, row[4])]
             self.summary.llm_skipped_by_cascade += len(rows) - len(ask)
         verdicts: list[Verdict | None] = [None] * len(rows)
@@ -569,7 +569,7 @@ class Scanner:
             "llm": {
                 "backend": cfg.llm.backend,
                 "models": llm_models,
-                "cascade": cfg.llm.cascade,
+                "cascade": cfg.cascade,
             },
             "llm_note": note,
             "models": self.models.describe_models() + llm_models,

@@ -15,7 +15,8 @@ from the task text:
   ``block_color``/``bowl_color`` -> "purple block", "green bowl"): for each
   object unlike anything nominal (novelty above ``novelty_gate``), how much more
   it resembles this task's target ("purple block") than the same noun in any
-  other colour met in nominal task contexts ("red block", ...), clipped at 0.
+  other colour met in nominal task contexts ("red block", ...), plus the same
+  contrast for the colour word alone ("purple" vs "red", ...), clipped at 0.
   A distractor that looks like what the robot must grasp is anomalous; an
   unfamiliar but unrelated one is not, and nominal frames score exactly 0.
 """
@@ -56,9 +57,8 @@ def minilm_path() -> Path:
 class TextEncoder:
     """Sentence embeddings (mean-pooled MiniLM, L2-normalised) with a per-process memo."""
 
-    def __init__(self, model_path: str | None = None, batch_size: int = 64) -> None:
+    def __init__(self, model_path: str | None = None) -> None:
         self.model_path = Path(model_path) if model_path else minilm_path()
-        self.batch_size = batch_size
         self._memo: dict[str, np.ndarray] = {}
         self._lock = threading.Lock()
         self._model: Any = None
@@ -85,16 +85,18 @@ class TextEncoder:
             todo = sorted({t for t in texts if t not in self._memo})
             if todo:
                 self._load()
-                for start in range(0, len(todo), self.batch_size):
-                    chunk = todo[start : start + self.batch_size]
-                    enc = self._tokenizer(chunk, padding=True, truncation=True, return_tensors="pt")
+                # One text per forward pass: with padding, a text's vector would vary
+                # (~1e-7) with whatever shared its batch, so a resumed scan would not
+                # reproduce a fresh one bit for bit. Texts are memoised, so this costs
+                # little (the distinct phrases of a fleet are few).
+                for text in todo:
+                    enc = self._tokenizer([text], truncation=True, return_tensors="pt")
                     with torch.no_grad():
                         hidden = self._model(**enc).last_hidden_state
                     mask = enc["attention_mask"].unsqueeze(-1).to(hidden.dtype)
                     pooled = (hidden * mask).sum(1) / mask.sum(1).clamp_min(1e-9)
                     pooled = torch.nn.functional.normalize(pooled, dim=1)
-                    for text, vec in zip(chunk, pooled.numpy(), strict=True):
-                        self._memo[text] = vec.astype(np.float32)
+                    self._memo[text] = pooled[0].numpy().astype(np.float32)
             if not texts:
                 return np.zeros((0, 384), dtype=np.float32)
             return np.stack([self._memo[t] for t in texts])
@@ -222,10 +224,19 @@ class EmbeddingDetector(BaseDetector):
             out += _knn_distance(emb, self.scene_bank_, self.k_scene)
         return out
 
-    def _alternatives(self, target: str) -> list[str]:
-        """The same noun in every other colour met in nominal task contexts."""
+    def _contrast(self, emb: np.ndarray, target: str) -> np.ndarray:
+        """How much more each object resembles ``target`` than the same noun in any other
+        nominal colour, plus the same contrast for the bare colour word."""
+        enc = self.encoder()
         colour, _, noun = target.rpartition(" ")
-        return [f"{c} {noun}" for c in self.colours_ if c != colour]
+        others = [c for c in self.colours_ if c != colour]
+        total = np.zeros(emb.shape[0], dtype=np.float64)
+        for own, alts in ((target, [f"{c} {noun}" for c in others]), (colour, others)):
+            sim = emb @ enc.encode([own])[0].astype(np.float64)
+            if alts:
+                sim = sim - (emb @ enc.encode(alts).T.astype(np.float64)).max(axis=1)
+            total += sim
+        return total
 
     def _target_scores(self, descs: Sequence[SceneDescription]) -> np.ndarray:
         enc = self.encoder()
@@ -241,13 +252,7 @@ class EmbeddingDetector(BaseDetector):
             if not novel.any():
                 continue
             emb = enc.encode([t for t, m in zip(texts, novel, strict=True) if m]).astype(np.float64)
-            best = -np.inf
-            for target in targets:
-                own = emb @ enc.encode([target])[0].astype(np.float64)
-                alts = self._alternatives(target)
-                if alts:
-                    own = own - (emb @ enc.encode(alts).T.astype(np.float64)).max(axis=1)
-                best = max(best, float(own.max()))
+            best = max(float(self._contrast(emb, t).max()) for t in targets)
             out[i] = max(0.0, best)
         return out
 

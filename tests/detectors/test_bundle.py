@@ -1,0 +1,125 @@
+"""fit_bundle / DetectorBundle: cross-fitted thresholds, shared features, versioned save/load."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import TEST_IMAGE_SIZE
+
+from logscan.detectors import DetectorBundle, fit_bundle, nominal_fingerprint
+from logscan.detectors.bundle import calibration_split
+from logscan.errors import DetectorError
+from logscan.records import SceneDescription, SceneObject
+
+CONFIG = {
+    "mahalanobis": {"image_size": TEST_IMAGE_SIZE},
+    "autoencoder": {"size": 32, "epochs": 5},
+}
+
+
+def _descs(n: int) -> list[SceneDescription]:
+    words = ["car ahead", "truck parked", "pedestrian crossing", "stop sign", "traffic light"]
+    return [
+        SceneDescription((SceneObject(words[i % 5]), SceneObject(words[(i * 3 + 1) % 5])), "t")
+        for i in range(n)
+    ]
+
+
+@pytest.fixture(scope="module")
+def bundle(image_sets: dict[str, np.ndarray]) -> DetectorBundle:
+    images = image_sets["train"]
+    return fit_bundle(
+        ["mahalanobis", "autoencoder", "embedding"],
+        images=images,
+        descriptions=_descs(len(images)),
+        seed=0,
+        config=CONFIG,
+        image_groups=[f"log{i // 20}" for i in range(len(images))],
+    )
+
+
+def test_bundle_thresholds_come_from_held_out_scores(
+    bundle: DetectorBundle, image_sets: dict[str, np.ndarray]
+) -> None:
+    det = bundle["mahalanobis"]
+    images = image_sets["train"]
+    cal = calibration_split(len(images), 0.25, [f"log{i // 20}" for i in range(len(images))])
+    # The threshold is the 95 % quantile of the deployed model's scores on frames it never saw.
+    assert det.threshold_ == pytest.approx(np.quantile(det.score(images[cal]), 0.95))
+    assert bundle.info["mahalanobis"]["n_calibration"] == len(cal) == 20
+    assert bundle.info["mahalanobis"]["n_nominal"] == len(images)
+    # The kNN text detector is refitted on everything: every nominal phrase is known.
+    assert bundle.info["embedding"]["refit_on_all"] is True
+    assert bundle.score("embedding", _descs(len(images))).max() == pytest.approx(0.0, abs=1e-6)
+
+
+def test_bundle_score_images_shares_features_and_matches_detectors(
+    bundle: DetectorBundle, image_sets: dict[str, np.ndarray]
+) -> None:
+    probe = image_sets["ood"][:6]
+    scores = bundle.score_images(probe)
+    assert set(scores) == {"mahalanobis", "autoencoder"}
+    np.testing.assert_allclose(scores["mahalanobis"], bundle.score("mahalanobis", probe), rtol=1e-9)
+    np.testing.assert_array_equal(scores["autoencoder"], bundle.score("autoencoder", probe))
+    only = bundle.score_images(list(probe), names=["autoencoder"])
+    assert list(only) == ["autoencoder"]
+    assert set(bundle.score_descriptions(_descs(3))) == {"embedding"}
+
+
+def test_bundle_save_load_round_trip(
+    bundle: DetectorBundle, image_sets: dict[str, np.ndarray], tmp_path: Path
+) -> None:
+    bundle.save(tmp_path / "b")
+    manifest = json.loads((tmp_path / "b" / "manifest.json").read_text())
+    assert manifest["format_version"] == 1
+    assert manifest["fingerprint"] == bundle.fingerprint
+    assert {"logscan", "torch", "scikit-learn", "numpy"} <= set(manifest["versions"])
+    assert manifest["detectors"]["mahalanobis"]["config"]["image_size"] == TEST_IMAGE_SIZE
+    assert manifest["detectors"]["autoencoder"]["threshold"] == bundle.thresholds["autoencoder"]
+    back = DetectorBundle.load(tmp_path / "b")
+    assert back.thresholds == bundle.thresholds and back.fingerprint == bundle.fingerprint
+    probe = image_sets["ood"][:4]
+    for name, scores in bundle.score_images(probe).items():
+        np.testing.assert_array_equal(back.score_images(probe)[name], scores)
+    np.testing.assert_array_equal(
+        back.score("embedding", _descs(5)), bundle.score("embedding", _descs(5))
+    )
+
+
+def test_bundle_load_rejects_missing_or_future_manifest(tmp_path: Path) -> None:
+    with pytest.raises(DetectorError, match="not a detector bundle"):
+        DetectorBundle.load(tmp_path)
+    (tmp_path / "manifest.json").write_text(json.dumps({"format_version": 99}))
+    with pytest.raises(DetectorError, match="bundle format 99"):
+        DetectorBundle.load(tmp_path)
+
+
+def test_nominal_fingerprint_tracks_data(image_sets: dict[str, np.ndarray]) -> None:
+    imgs = image_sets["train"][:5]
+    a = nominal_fingerprint(imgs, _descs(5))
+    assert a == nominal_fingerprint(list(imgs), _descs(5))
+    changed = imgs.copy()
+    changed[0, 0, 0, 0] ^= 1
+    assert nominal_fingerprint(changed, _descs(5)) != a
+    assert nominal_fingerprint(imgs, _descs(4)) != a
+
+
+def test_fit_bundle_errors_name_the_cause(image_sets: dict[str, np.ndarray]) -> None:
+    with pytest.raises(DetectorError, match="unknown detector 'nope'"):
+        fit_bundle(["nope"], images=image_sets["train"], descriptions=None)
+    with pytest.raises(DetectorError, match="needs nominal descriptions"):
+        fit_bundle(["embedding"], images=image_sets["train"], descriptions=None)
+    with pytest.raises(DetectorError, match="needs nominal images"):
+        fit_bundle(["autoencoder"], images=None, descriptions=_descs(3))
+
+
+def test_calibration_split_keeps_groups_whole() -> None:
+    groups = ["a"] * 4 + ["b"] * 3 + ["c"] * 5 + ["d"] * 2 + ["e"] * 4
+    cal = calibration_split(len(groups), 0.25, groups)
+    held = {groups[i] for i in cal}
+    assert held and all((groups[j] in held) == (j in cal) for j in range(len(groups)))
+    blocks = calibration_split(40, 0.25, None)
+    assert 8 <= len(blocks) <= 12 and blocks.min() < 10 and blocks.max() >= 30

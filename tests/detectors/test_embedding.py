@@ -1,0 +1,157 @@
+"""The fast text-embedding detector on real MiniLM embeddings of synthetic descriptions."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from sklearn.metrics import roc_auc_score
+
+from logscan.detectors import EmbeddingDetector
+from logscan.detectors.embedding import object_text, shared_encoder, task_targets
+from logscan.errors import DetectorError
+from logscan.records import SceneDescription, SceneObject
+
+# Test vocabulary only: the detector itself knows none of these words.
+NOMINAL_OBJECTS = [
+    ("car", "parked at the curb"), ("car", "driving ahead"), ("truck", "in the next lane"),
+    ("pedestrian", "on the sidewalk"), ("stop sign", "at the intersection"),
+    ("traffic light", "showing red"), ("traffic light", "showing green"), ("cyclist", "in the bike lane"),
+    ("bus", "at the bus stop"), ("tree", "beside the road"),
+]  # fmt: skip
+ODD_OBJECTS = [
+    ("stop sign", "painted on a billboard"), ("elephant", "walking on the road"),
+    ("traffic light", "lying on a truck bed"), ("sailboat", "in the middle of the street"),
+    ("piano", "on the crosswalk"), ("airplane", "parked on the highway"),
+]  # fmt: skip
+
+
+def _scene(rng: np.random.Generator, odd: bool) -> SceneDescription:
+    idx = rng.choice(len(NOMINAL_OBJECTS), size=int(rng.integers(2, 5)), replace=False)
+    objs = [SceneObject(*NOMINAL_OBJECTS[i]) for i in idx]
+    if odd:
+        objs.insert(
+            int(rng.integers(0, len(objs))),
+            SceneObject(*ODD_OBJECTS[int(rng.integers(len(ODD_OBJECTS)))]),
+        )
+    return SceneDescription(tuple(objs), "test")
+
+
+def _scenes(n: int, seed: int, odd: bool = False) -> list[SceneDescription]:
+    rng = np.random.default_rng(seed)
+    return [_scene(rng, odd) for _ in range(n)]
+
+
+@pytest.fixture(scope="module")
+def driving() -> EmbeddingDetector:
+    return EmbeddingDetector().fit(_scenes(150, 0))
+
+
+def test_encoder_unit_vectors_and_memo() -> None:
+    enc = shared_encoder()
+    a = enc.encode(["a red car", "a red car", "an elephant"])
+    assert a.shape == (3, 384) and a.dtype == np.float32
+    np.testing.assert_allclose(np.linalg.norm(a, axis=1), 1.0, rtol=1e-5)
+    np.testing.assert_array_equal(a[0], a[1])
+    assert float(a[0] @ a[2]) < 0.9
+
+
+def test_embedding_separates_unusual_objects(driving: EmbeddingDetector) -> None:
+    nominal, odd = driving.score(_scenes(100, 1)), driving.score(_scenes(60, 2, odd=True))
+    assert nominal.dtype == np.float64
+    auc = roc_auc_score(np.r_[np.zeros(len(nominal)), np.ones(len(odd))], np.r_[nominal, odd])
+    assert auc > 0.9
+
+
+@pytest.mark.parametrize("level", ["object", "scene", "both"])
+def test_embedding_levels_score_unusual_higher(level: str) -> None:
+    det = EmbeddingDetector(level=level).fit(_scenes(150, 0))
+    assert det.score(_scenes(40, 2, odd=True)).mean() > det.score(_scenes(40, 1)).mean()
+
+
+def test_embedding_threshold_false_positives_on_unseen_nominal() -> None:
+    # Scene level: held-out nominal scenes are new combinations of known objects.
+    det = EmbeddingDetector(level="scene").fit(_scenes(120, 0))
+    det.calibrate(det.score(_scenes(200, 1)))
+    fpr = det.flag(det.score(_scenes(300, 3))).mean()
+    assert 0.01 <= fpr <= 0.10
+
+
+def test_embedding_save_load_identical(driving: EmbeddingDetector, tmp_path: Path) -> None:
+    driving.calibrate(driving.score(_scenes(50, 1)))
+    driving.save(tmp_path / "emb")
+    back = EmbeddingDetector.load(tmp_path / "emb")
+    probe = _scenes(30, 5, odd=True)
+    np.testing.assert_array_equal(back.score(probe), driving.score(probe))
+    assert back.threshold_ == driving.threshold_
+
+
+def test_embedding_fit_is_deterministic() -> None:
+    probe = _scenes(20, 5, odd=True)
+    a = EmbeddingDetector().fit(_scenes(60, 0)).score(probe)
+    b = EmbeddingDetector().fit(_scenes(60, 0)).score(probe)
+    np.testing.assert_array_equal(a, b)
+
+
+def test_embedding_empty_description_scores_zero(driving: EmbeddingDetector) -> None:
+    assert driving.score([SceneDescription((), "test")]).tolist() == [0.0]
+
+
+def test_embedding_rejects_non_descriptions(driving: EmbeddingDetector) -> None:
+    with pytest.raises(DetectorError, match="expected SceneDescription"):
+        driving.score(["a car"])  # type: ignore[list-item]
+    with pytest.raises(DetectorError, match="not fitted"):
+        EmbeddingDetector().score(_scenes(1, 0))
+
+
+# -- manipulation: resemblance to the task's targets --------------------------------------------
+COLOURS = ["red", "green", "blue", "yellow", "purple", "white"]
+
+
+def _manip(block: str, bowl: str, extra: SceneObject | None = None) -> SceneDescription:
+    objs = [
+        SceneObject(f"{block} block", attributes={"description": f"a small {block} cube"}),
+        SceneObject(f"{bowl} bowl", attributes={"description": f"a round {bowl} bowl"}),
+    ]
+    if extra is not None:
+        objs.append(extra)
+    ctx = {
+        "task": f"put the {block} blocks in a {bowl} bowl",
+        "block_color": block,
+        "bowl_color": bowl,
+    }
+    return SceneDescription(tuple(objs), "test", ctx)
+
+
+def test_task_targets_from_context() -> None:
+    assert task_targets({"block_color": "purple", "bowl_color": "green"}) == (
+        "purple block",
+        "green bowl",
+    )
+    assert task_targets({}) == ()
+    assert (
+        object_text(SceneObject("cup", attributes={"description": "a red cup"})) == "cup: a red cup"
+    )
+
+
+def test_embedding_flags_lookalike_not_unrelated_distractor() -> None:
+    nominal = [_manip(b, w) for b in COLOURS for w in COLOURS if b != w]
+    det = EmbeddingDetector().fit(nominal)
+    det.calibrate(det.score(nominal))
+    lookalike = SceneObject("toy brick", attributes={"description": "a small purple plastic cube"})
+    unrelated = SceneObject(
+        "sandal", attributes={"description": "a black leather sandal with straps"}
+    )
+    scores = det.score(
+        [
+            _manip("purple", "green", lookalike),
+            _manip("red", "yellow", unrelated),
+            _manip("white", "blue"),
+        ]
+    )
+    assert scores[2] == 0.0  # nominal task objects alone, even in an unseen pairing
+    assert scores[0] > 0.0 and det.flag(scores)[0]
+    assert not det.flag(scores)[1]
+    # The same look-alike is harmless when the task is about other colours.
+    assert det.score([_manip("red", "yellow", lookalike)])[0] < scores[0]
