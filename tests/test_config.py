@@ -80,3 +80,10 @@ def test_scan_config_to_dict_is_json_ready() -> None:
     data = ScanConfig().to_dict()
     assert json.loads(json.dumps(data))["llm"]["backend"] == "local"
     assert "api_key" not in json.dumps(data).replace("api_key_env", "")
+
+
+def test_cascade_defaults_on_for_the_embedded_model_only() -> None:
+    assert load_config().cascade is True  # local backend: ~1 s per description
+    assert load_config(None, {"llm.backend": "openai", "llm.base_url": "http://127.0.0.1:1/v1"}).cascade is False
+    assert load_config(None, {"llm.cascade": False}).cascade is False
+    assert load_config(None, {"llm.backend": "openai", "llm.base_url": "http://x/v1", "llm.cascade": True}).cascade is True
