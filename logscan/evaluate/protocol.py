@@ -296,7 +296,11 @@ def _outcome(success: bool | None) -> str:
 def evaluate_manipulation(
     logs: Mapping[str, tuple[pd.DataFrame, LogTruth]], detectors: Sequence[str]
 ) -> ManipulationTable:
-    """Per episode, detected = any valid step flagged; aggregate per variant."""
+    """Per episode, detected = any valid step flagged; aggregate per variant.
+
+    An episode on which a detector scored no step (it does not run in that domain,
+    or a cascade never asked it) is left out of that detector's counts.
+    """
     present = {t.scenario for _, t in logs.values()}
     variants = (
         *(v for v in MANIPULATION_SCENARIOS if v in present),
@@ -308,7 +312,10 @@ def evaluate_manipulation(
             v: {"episodes": 0, "detected": 0, "confusion": {}} for v in variants
         }
         for steps, truth in logs.values():
-            hit = bool((step_flags(steps, d) & step_valid(steps, d)).any())
+            valid = step_valid(steps, d)
+            if not valid.any():  # the detector did not run on this episode: unobserved
+                continue
+            hit = bool((step_flags(steps, d) & valid).any())
             cell = cells[truth.scenario]
             cell["episodes"] += 1
             cell["detected"] += int(hit)

@@ -197,16 +197,18 @@ def test_evaluate_manipulation_rates_and_confusion() -> None:
     assert res.summary["manipulation"]["value"] == pytest.approx(2 / 3 - 1 / 2)
 
 
-def test_evaluate_manipulation_unscored_episode_is_not_detected() -> None:
+def test_evaluate_manipulation_unscored_episode_is_left_out() -> None:
     results, truth = _manipulation_case()
     mask = results["log"] == "manip/baseline_02.mcap"
     results.loc[mask, "score_a"] = np.nan  # the detector never ran on this episode
     res = evaluate(results, truth)
     assert res.manipulation is not None
     assert res.manipulation.detectors["a"]["baseline"].detected == 0
+    assert res.manipulation.detectors["a"]["baseline"].episodes == 1  # of 2: one unobserved
     assert (
         res.manipulation.detectors["fused"]["baseline"].detected == 1
     )  # fused has no score column
+    assert res.manipulation.detectors["fused"]["baseline"].episodes == 2
     curve = next(c for c in res.curves if c.detector == "a")
     assert curve.positives + curve.negatives == 6  # the unscored episode is left out
 
