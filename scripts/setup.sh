@@ -23,7 +23,7 @@ if ! "$VPY" -c "import llama_cpp" 2>/dev/null; then
   fi
 fi
 extras=local
-[ $dev = 1 ] && extras=local,dev
+[ $dev = 1 ] && extras=local,ray,dev
 "$VPY" -m pip install -q --find-links "$WHEELS" -e ".[${extras}]"
 if [ $dev = 1 ] && ! command -v chromium >/dev/null 2>&1; then
   if command -v apt-get >/dev/null 2>&1; then

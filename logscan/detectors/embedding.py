@@ -140,6 +140,10 @@ def _names(label: str, target: str) -> bool:
     return re.search(r"\b" + r"\s+".join(words) + r"(?:e?s)?\b", label.lower()) is not None
 
 
+#: Cosine distances are rounded to this many decimals (see ``_knn_distance``).
+DISTANCE_DECIMALS = 5
+
+
 def _knn_distance(queries: np.ndarray, bank: np.ndarray, k: int) -> np.ndarray:
     """Mean cosine distance of each (unit) query to its k nearest (unit) bank vectors."""
     if queries.shape[0] == 0:
@@ -147,7 +151,12 @@ def _knn_distance(queries: np.ndarray, bank: np.ndarray, k: int) -> np.ndarray:
     dist = 1.0 - np.clip(queries.astype(np.float64) @ bank.T.astype(np.float64), -1.0, 1.0)
     kk = max(1, min(k, bank.shape[0]))
     part = np.partition(dist, kk - 1, axis=1)[:, :kk]
-    return np.asarray(part.mean(axis=1), dtype=np.float64)
+    # float32 embeddings carry ~1e-7 of noise that depends on torch's thread count:
+    # without rounding, a phrase identical to a nominal one could score 9e-8 in one
+    # process and 6e-8 in another, and cross a ~0 threshold. Distances are rounded to
+    # DISTANCE_DECIMALS, far below any semantic difference (different phrases differ
+    # by > 1e-2), so identical texts score exactly 0 everywhere.
+    return np.round(part.mean(axis=1), DISTANCE_DECIMALS).astype(np.float64)
 
 
 class EmbeddingDetector(BaseDetector):
@@ -261,9 +270,9 @@ class EmbeddingDetector(BaseDetector):
         self._check_fitted()
         descs = _as_descriptions(batch, self.name)
         if self.mode == "novelty":
-            return self._novelty_scores(descs)
+            return np.round(self._novelty_scores(descs), DISTANCE_DECIMALS)
         if self.mode == "target":
-            return self._target_scores(descs)
+            return np.round(self._target_scores(descs), DISTANCE_DECIMALS)
         with_targets = np.array([bool(task_targets(d.context)) for d in descs], dtype=bool)
         out = np.zeros(len(descs), dtype=np.float64)
         if (~with_targets).any():
@@ -274,7 +283,7 @@ class EmbeddingDetector(BaseDetector):
             out[with_targets] = self._target_scores(
                 [d for d, t in zip(descs, with_targets, strict=True) if t]
             )
-        return out
+        return np.round(out, DISTANCE_DECIMALS)
 
     # -- persistence --------------------------------------------------------
     def _state_arrays(self) -> dict[str, np.ndarray]:
