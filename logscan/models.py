@@ -128,10 +128,10 @@ class ModelStore:
         self._nominal: Path | None = None
 
     def nominal_dir(self, root: Path) -> Path | None:
-        """The nominal set: ``--nominal`` if given, else a ``nominal/`` folder inside ``root``."""
-        if self.cfg.models:
-            self._nominal = None
-        elif self.cfg.nominal:
+        """The nominal set, which is never scanned itself: ``--nominal`` if given,
+        else a ``nominal/`` folder inside ``root``. Detectors are fitted on it unless
+        ``--models`` gives fitted bundles."""
+        if self.cfg.nominal:
             self._nominal = Path(self.cfg.nominal)
         elif root.is_dir() and (root / "nominal").is_dir():
             self._nominal = root / "nominal"

@@ -91,7 +91,9 @@ def tree(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def first(tree: Path, server: FakeLLMServer, tmp_path_factory: pytest.TempPathFactory) -> logscan.Run:
+def first(
+    tree: Path, server: FakeLLMServer, tmp_path_factory: pytest.TempPathFactory
+) -> logscan.Run:
     tmp = tmp_path_factory.mktemp("scan")
     os.environ["LOGSCAN_TEST_KEY"] = "sk-test-SECRET-4242"
     server.reset()
@@ -109,8 +111,20 @@ def test_scan_writes_one_row_per_sampled_frame(first: logscan.Run) -> None:
     per_log = frames.groupby("log").size()
     assert per_log["drive/anomalous_stop_sign_01.mcap"] in range(40, 54)
     assert per_log["manip/semantic_distractor_01.mcap"] in range(18, 26)
-    assert frames.groupby("log")["t_ns"].apply(lambda t: t.diff().dropna().median()).between(0.45e9, 0.55e9).all()
-    for col in ("description", "score_embedding", "flag_embedding", "score_llm", "flag_fused", "interval_id"):
+    assert (
+        frames.groupby("log")["t_ns"]
+        .apply(lambda t: t.diff().dropna().median())
+        .between(0.45e9, 0.55e9)
+        .all()
+    )
+    for col in (
+        "description",
+        "score_embedding",
+        "flag_embedding",
+        "score_llm",
+        "flag_fused",
+        "interval_id",
+    ):
         assert col in frames.columns
     assert first.summary["logs_failed"] == 0
     on_disk = pd.read_parquet(first.dir / "results.parquet")
@@ -119,8 +133,10 @@ def test_scan_writes_one_row_per_sampled_frame(first: logscan.Run) -> None:
 
 @pytest.mark.slow
 def test_scan_flags_the_billboard_interval(first: logscan.Run) -> None:
-    truth = json.loads((SAMPLES / "groundtruth.json").read_text())["logs"]["drive/anomalous_stop_sign_01.mcap"]
-    (start, end), = truth["anomaly_intervals"]
+    truth = json.loads((SAMPLES / "groundtruth.json").read_text())["logs"][
+        "drive/anomalous_stop_sign_01.mcap"
+    ]
+    ((start, end),) = truth["anomaly_intervals"]
     iv = first.intervals[first.intervals["log"] == "drive/anomalous_stop_sign_01.mcap"]
     assert len(iv) >= 1
     assert (iv["start_ns"] <= end).any() and (iv["end_ns"] >= start).any()
@@ -156,7 +172,9 @@ def test_scan_keeps_the_api_key_out_of_every_file(first: logscan.Run) -> None:
 
 
 @pytest.mark.slow
-def test_rescan_of_unchanged_tree_computes_nothing(first: logscan.Run, tree: Path, server: FakeLLMServer) -> None:
+def test_rescan_of_unchanged_tree_computes_nothing(
+    first: logscan.Run, tree: Path, server: FakeLLMServer
+) -> None:
     tmp = Path(first.meta["_tmp"])
     before = len(server.chat_requests)
     again = logscan.scan(tree, tmp / "logscan.toml", out=tmp / "run-again")
@@ -206,17 +224,22 @@ def test_export_clips_hold_every_topic_over_the_padded_window(first: logscan.Run
     assert max(times) <= int(iv["end_ns"]) + 2_000_000_000
 
 
-def logscan_open(path: Path):  # noqa: ANN201 - a context manager
+def logscan_open(path: Path):
     from logscan.logs import open_log
 
     return open_log(path)
 
 
 @pytest.mark.slow
-def test_scan_killed_mid_way_resumes_to_identical_results(first: logscan.Run, tree: Path, tmp_path: Path) -> None:
+def test_scan_killed_mid_way_resumes_to_identical_results(
+    first: logscan.Run, tree: Path, tmp_path: Path
+) -> None:
     cfg = (Path(first.meta["_tmp"]) / "logscan.toml").read_text()
     cfg = cfg.replace(str(Path(first.meta["_tmp"]) / "cache"), str(tmp_path / "cache"))
     (tmp_path / "logscan.toml").write_text(cfg)
+    # The resumed scan must reproduce the first one: give it the same fitted detectors
+    # (bundles live beside the cache) but none of the first scan's cached results.
+    shutil.copytree(Path(first.meta["_tmp"]) / "cache" / "models", tmp_path / "cache" / "models")
     cmd = [sys.executable, "-m", "logscan.cli", "scan", str(tree), "-c", str(tmp_path / "logscan.toml"),
            "--out", str(tmp_path / "run"), "--json"]  # fmt: skip
     env = dict(os.environ)
@@ -229,9 +252,11 @@ def test_scan_killed_mid_way_resumes_to_identical_results(first: logscan.Run, tr
         time.sleep(0.5)
         if cache.exists():
             try:
-                n = sqlite3.connect(cache, timeout=1).execute(
-                    "SELECT COUNT(*) FROM entries WHERE namespace='detect'"
-                ).fetchone()[0]
+                n = (
+                    sqlite3.connect(cache, timeout=1)
+                    .execute("SELECT COUNT(*) FROM entries WHERE namespace='detect'")
+                    .fetchone()[0]
+                )
             except sqlite3.Error:
                 continue
             if n > 40:
@@ -244,21 +269,85 @@ def test_scan_killed_mid_way_resumes_to_identical_results(first: logscan.Run, tr
     assert done.returncode == 0, done.stderr[-2000:]
     resumed = pd.read_parquet(tmp_path / "run" / "results.parquet")
     cols = [c for c in first.frames.columns if c not in ("thumb", "llm_cached")]
-    pd.testing.assert_frame_equal(first.frames[cols].reset_index(drop=True), resumed[cols].reset_index(drop=True))
+    pd.testing.assert_frame_equal(
+        first.frames[cols].reset_index(drop=True), resumed[cols].reset_index(drop=True)
+    )
 
 
 @pytest.mark.slow
-def test_scan_reports_a_broken_log_in_one_line_and_goes_on(first: logscan.Run, tree: Path, tmp_path: Path) -> None:
+def test_scan_reports_a_broken_log_in_one_line_and_goes_on(
+    first: logscan.Run, tree: Path, tmp_path: Path
+) -> None:
     root = tmp_path / "logs"
     shutil.copytree(tree, root)
     (root / "drive" / "empty.mcap").write_bytes(b"")
     (root / "drive" / "notes.bag").write_text("not a bag")
     cfg = Path(first.meta["_tmp"]) / "logscan.toml"
-    result = CliRunner().invoke(app, ["scan", str(root), "-c", str(cfg), "--out", str(tmp_path / "run"), "--json"])
+    result = CliRunner().invoke(
+        app, ["scan", str(root), "-c", str(cfg), "--out", str(tmp_path / "run"), "--json"]
+    )
     assert result.exit_code == 1
-    summary = json.loads(result.stdout[result.stdout.index("{"):])
+    summary = json.loads(result.stdout[result.stdout.index("{") :])
     assert summary["logs_failed"] == 2
     assert summary["logs"] == len(LOGS) + 2
     errors = summary["errors"]
     assert any("empty.mcap" in e for e in errors) and any("notes.bag" in e for e in errors)
     assert all("\n" not in e for e in errors)
+
+
+@pytest.mark.slow
+def test_changed_fusion_setting_recomputes_no_detector_or_llm(
+    first: logscan.Run, tree: Path, server: FakeLLMServer
+) -> None:
+    tmp = Path(first.meta["_tmp"])
+    cfg = (tmp / "logscan.toml").read_text().replace("[fusion]", '[fusion]\nmode = "k_of_n"\nk = 2')
+    (tmp / "kofn.toml").write_text(cfg)
+    before = len(server.chat_requests)
+    run = logscan.scan(tree, tmp / "kofn.toml", out=tmp / "run-kofn")
+    assert run.summary["detector_computations"] == 0
+    assert len(server.chat_requests) == before
+    both = first.frames["flag_embedding"] & first.frames["flag_llm"]
+    assert list(run.frames["flag_fused"]) == list(both)
+
+
+@pytest.mark.slow
+def test_report_command_rebuilds_the_html_from_results(first: logscan.Run) -> None:
+    index = first.dir / "index.html"
+    index.unlink()
+    result = CliRunner().invoke(app, ["report", str(first.dir)])
+    assert result.exit_code == 0, result.output
+    assert "drive/anomalous_stop_sign_01.mcap" in index.read_text()
+
+
+@pytest.mark.slow
+def test_view_command_selects_the_interval_in_a_blueprint(first: logscan.Run) -> None:
+    iv = first.intervals.iloc[0]
+    result = CliRunner().invoke(
+        app, ["view", str(first.dir), "--interval", str(int(iv["id"])), "--dry-run"]
+    )
+    assert result.exit_code == 0, result.output
+    parts = result.output.split()
+    assert parts[1].endswith(".rrd") and parts[2].endswith(f".interval{int(iv['id'])}.rbl")
+    assert Path(parts[2]).stat().st_size > 0
+    missing = CliRunner().invoke(app, ["view", str(first.dir), "--interval", "999", "--dry-run"])
+    assert missing.exit_code == 1 and "no interval 999" in missing.output
+
+
+@pytest.mark.slow
+def test_fit_then_scan_with_models_matches_fitting_on_the_fly(
+    first: logscan.Run, tree: Path, tmp_path: Path
+) -> None:
+    cfg = Path(first.meta["_tmp"]) / "logscan.toml"
+    result = CliRunner().invoke(
+        app, ["fit", str(tree / "nominal"), "--out", str(tmp_path / "models"), "-c", str(cfg)]
+    )
+    assert result.exit_code == 0, result.output
+    manifest = json.loads((tmp_path / "models" / "driving" / "manifest.json").read_text())
+    assert {"embedding", "mahalanobis"} <= set(manifest["detectors"])
+    run = logscan.scan(
+        tree, {"scan.models": str(tmp_path / "models"), "scan.detectors": ["embedding", "mahalanobis"],
+               "llm.backend": "none", "scan.cache": str(tmp_path / "cache.sqlite")},
+        out=tmp_path / "run",
+    )  # fmt: skip
+    for d in ("embedding", "mahalanobis"):
+        assert list(run.frames[f"flag_{d}"]) == list(first.frames[f"flag_{d}"]), d

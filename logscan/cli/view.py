@@ -11,7 +11,7 @@ from typing import Annotated, Any
 
 import typer
 
-from logscan.cli._common import console, fail, one_line_errors
+from logscan.cli._common import fail, one_line_errors
 from logscan.errors import LogscanError
 from logscan.pipeline import Run
 
@@ -91,7 +91,7 @@ def view_command(
             cmd.append(str(bp))
     env = dict(os.environ, RERUN_ANALYTICS="0", CI=os.environ.get("CI", "1"))
     if dry_run:
-        console.print(" ".join(cmd))
+        typer.echo(" ".join(cmd))
         return
     try:
         subprocess.run([cmd[0], "analytics", "disable"], env=env, check=False, capture_output=True)
