@@ -94,9 +94,10 @@ def make_long_log(src: Path, dst: Path, times: int) -> None:
             + 100_000_000
         )
         messages = list(reader.iter_messages())
+        profile = reader.get_header().profile
     with open(dst, "wb") as out:
         w = Writer(out)
-        w.start(profile=reader.get_header().profile, library="logscan-bench")
+        w.start(profile=profile, library="logscan-bench")
         schema_ids: dict[int, int] = {}
         channel_ids: dict[int, int] = {}
         for sid, schema in summary.schemas.items():
@@ -147,19 +148,26 @@ def main() -> None:
         )
         print(f"ratio first/warm : {cold / warm:7.1f}x")
 
-        # Memory vs length: one log, then the same log 10x as long; fitted models are reused
-        # from the cache so only the scan itself is measured.
+        # Memory vs length: one log, then the same log 10x as long. Both scans compute
+        # every stage (each gets a fresh result cache) but share the fitted models, so
+        # only the scan itself is measured.
         one = tmp / "len1"
         ten = tmp / "len10"
         one.mkdir()
         ten.mkdir()
         shutil.copy(args.long_log, one / "drive.mcap")
         make_long_log(args.long_log, ten / "drive.mcap", 10)
-        nominal = ["--nominal", str(args.root / "nominal")]
-        mem_extra = [*extra, *nominal]
-        peak_rss(one, tmp / "warmup", cache, mem_extra)  # fit (or load) models once
-        rss1, t1 = peak_rss(one, tmp / "run-len1", cache, mem_extra)
-        rss10, t10 = peak_rss(ten, tmp / "run-len10", cache, mem_extra)
+        mem_extra = [*extra, "--nominal", str(args.root / "nominal")]
+        models = tmp / "fit" / "models"
+        peak_rss(one, tmp / "warmup", tmp / "fit" / "cache.sqlite", mem_extra)  # fit once
+        measured = {}
+        for name, root in (("1x", one), ("10x", ten)):
+            cache_dir = tmp / f"cache-{name}"
+            shutil.copytree(models, cache_dir / "models")
+            measured[name] = peak_rss(
+                root, tmp / f"run-{name}", cache_dir / "cache.sqlite", mem_extra
+            )
+        (rss1, t1), (rss10, t10) = measured["1x"], measured["10x"]
         print(f"peak RSS 1x log  : {rss1:7d} MiB  ({t1:.1f} s)")
         print(f"peak RSS 10x log : {rss10:7d} MiB  ({t10:.1f} s)")
         print(f"ratio 10x/1x     : {rss10 / rss1:7.2f}x (memory), {t10 / t1:.1f}x (time)")

@@ -136,7 +136,9 @@ class Cache:
             (namespace, key, value, time.time()),
         )
 
-    def put_many(self, namespace: str, items: Iterator[tuple[str, bytes]] | list[tuple[str, bytes]]) -> None:
+    def put_many(
+        self, namespace: str, items: Iterator[tuple[str, bytes]] | list[tuple[str, bytes]]
+    ) -> None:
         """Store several entries in one transaction."""
         rows = list(items)
         if self._memory is not None:

@@ -14,7 +14,7 @@ import json
 import logging
 import time
 import uuid
-from collections.abc import Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, replace
 from itertools import islice
 from pathlib import Path
@@ -43,9 +43,33 @@ from logscan.records import (
 log = logging.getLogger("logscan")
 T = TypeVar("T")
 
+#: One sampled frame between the stages: (topic, t_ns, digest, description, scores).
+FrameRow = tuple[str, int, str, SceneDescription, dict[str, float]]
+
 #: Namespaces of the shared cache.
 NS_DESCRIBE = "describe"
 NS_DETECT = "detect"
+
+
+def _libc_trim() -> Callable[[], Any] | None:
+    """glibc's ``malloc_trim``, where there is one.
+
+    torch's CPU kernels allocate and free large, differently sized buffers per
+    batch; glibc keeps the freed memory in its arenas, so without a trim a scan's
+    RSS grew with log length (564 -> 1954 MiB for a log 10x as long) although
+    nothing was retained. Trimming after each batch keeps it flat.
+    """
+    try:
+        import ctypes
+
+        libc = ctypes.CDLL("libc.so.6")
+        trim = libc.malloc_trim
+    except (OSError, AttributeError):
+        return None
+    return lambda: trim(0)
+
+
+_TRIM = _libc_trim()
 
 
 def _batched(items: Iterable[T], n: int) -> Iterator[list[T]]:
@@ -291,7 +315,7 @@ class Scanner:
                 if bundle is not None and d in bundle.detectors
             ]
             writer = self._open_writer(name, rrds)
-            rows: list[tuple[str, int, str, SceneDescription, dict[str, float]]] = []
+            rows: list[FrameRow] = []
             try:
                 for cam in cameras:
                     stream = sample_frames(
@@ -312,6 +336,9 @@ class Scanner:
                             if writer is not None:
                                 writer.add_frame(replace(frame, log=name), desc, None)
                         self.progress.frames_done(len(batch))
+                        del batch, descs, scores
+                        if _TRIM is not None:
+                            _TRIM()
                     stats = getattr(stream, "stats", None)
                     if stats is not None:
                         self.summary.corrupt_frames += int(getattr(stats, "corrupt", 0))
@@ -410,7 +437,7 @@ class Scanner:
         self,
         profile: str,
         bundle: Any,
-        rows: Sequence[tuple[str, int, str, SceneDescription, dict[str, float]]],
+        rows: Sequence[FrameRow],
     ) -> list[Verdict | None]:
         monitor = self.monitor(profile)
         if monitor is None or not rows:
@@ -446,7 +473,7 @@ class Scanner:
         profile: str,
         bundle: Any,
         det_names: Sequence[str],
-        rows: Sequence[tuple[str, int, str, SceneDescription, dict[str, float]]],
+        rows: Sequence[FrameRow],
         verdicts: Sequence[Verdict | None],
     ) -> list[FrameResult]:
         from logscan.intervals import fuse
@@ -663,6 +690,7 @@ def scan(
 
 
 __all__ = [
+    "FrameRow",
     "Progress",
     "Run",
     "ScanSummary",

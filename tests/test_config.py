@@ -84,6 +84,16 @@ def test_scan_config_to_dict_is_json_ready() -> None:
 
 def test_cascade_defaults_on_for_the_embedded_model_only() -> None:
     assert load_config().cascade is True  # local backend: ~1 s per description
-    assert load_config(None, {"llm.backend": "openai", "llm.base_url": "http://127.0.0.1:1/v1"}).cascade is False
+    assert (
+        load_config(
+            None, {"llm.backend": "openai", "llm.base_url": "http://127.0.0.1:1/v1"}
+        ).cascade
+        is False
+    )
     assert load_config(None, {"llm.cascade": False}).cascade is False
-    assert load_config(None, {"llm.backend": "openai", "llm.base_url": "http://x/v1", "llm.cascade": True}).cascade is True
+    assert (
+        load_config(
+            None, {"llm.backend": "openai", "llm.base_url": "http://x/v1", "llm.cascade": True}
+        ).cascade
+        is True
+    )

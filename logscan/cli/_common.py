@@ -25,7 +25,9 @@ def fail(message: str, code: int = 1) -> typer.Exit:
 
 
 def warn(message: str) -> None:
-    err_console.print(f"[yellow]warning:[/yellow] {message}", markup=True, highlight=False, soft_wrap=True)
+    err_console.print(
+        f"[yellow]warning:[/yellow] {message}", markup=True, highlight=False, soft_wrap=True
+    )
 
 
 @contextmanager

@@ -46,8 +46,8 @@ from logscan.distributed.worker import (
 )
 from logscan.errors import ConfigError, LogscanError
 from logscan.models import profile_of
-from logscan.pipeline import Progress, Run, _inside, log_id
-from logscan.records import FrameResult, SceneDescription, Verdict
+from logscan.pipeline import FrameRow, Progress, Run, _inside, log_id
+from logscan.records import FrameResult, Verdict
 
 log = logging.getLogger("logscan")
 
@@ -112,7 +112,7 @@ class _AssembleScanner(LimitedScanner):
         profile: str,
         bundle: Any,
         det_names: Sequence[str],
-        rows: Sequence[tuple[str, int, str, SceneDescription, dict[str, float]]],
+        rows: Sequence[FrameRow],
         verdicts: Sequence[Verdict | None],
     ) -> list[FrameResult]:
         # A verdict a worker asked the LLM for is "not cached", as in a cold local scan.
