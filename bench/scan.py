@@ -27,20 +27,13 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 
 
+def scan_cmd(root: Path, out: Path, cache: Path, extra: list[str]) -> list[str]:
+    return [sys.executable, "-m", "logscan.cli", "scan", str(root), "--out", str(out),
+            "--cache", str(cache), "--json", *extra]  # fmt: skip
+
+
 def run_scan(root: Path, out: Path, cache: Path, extra: list[str]) -> tuple[float, dict]:
-    cmd = [
-        sys.executable,
-        "-m",
-        "logscan.cli",
-        "scan",
-        str(root),
-        "--out",
-        str(out),
-        "--cache",
-        str(cache),
-        "--json",
-        *extra,
-    ]
+    cmd = scan_cmd(root, out, cache, extra)
     t0 = time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     wall = time.perf_counter() - t0
@@ -53,19 +46,7 @@ def peak_rss(root: Path, out: Path, cache: Path, extra: list[str]) -> tuple[int,
     """Max RSS (MiB) and wall time of one scan in a child process (wait4 accounting)."""
     import os
 
-    cmd = [
-        sys.executable,
-        "-m",
-        "logscan.cli",
-        "scan",
-        str(root),
-        "--out",
-        str(out),
-        "--cache",
-        str(cache),
-        "--json",
-        *extra,
-    ]
+    cmd = scan_cmd(root, out, cache, extra)
     t0 = time.perf_counter()
     pid = os.fork()
     if pid == 0:  # child

@@ -28,12 +28,18 @@ from rosbags.rosbag1.reader import RecordType, decompressors, read_bytes, read_u
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
 
 from logscan.errors import DecodeError, LogReadError
-from logscan.logs.base import RawMessage, in_window, normalize_msgtype, ros1_msgtype, topic_role
+from logscan.logs.base import (
+    RawMessage,
+    ReaderBase,
+    normalize_msgtype,
+    ros1_msgtype,
+    topic_role,
+)
 from logscan.logs.typestore import ros1_typestore, ros2_typestore
-from logscan.records import LogInfo, Message, TopicInfo
+from logscan.records import LogInfo, TopicInfo
 
 
-class RosbagLog:
+class RosbagLog(ReaderBase):
     """A lazy reader of one ROS 1 bag, ROS 2 bag folder or bare ``.db3``."""
 
     def __init__(self, path: Path | str) -> None:
@@ -56,13 +62,6 @@ class RosbagLog:
         self._dbs: list[sqlite3.Connection] = []
         self._topic_rows: dict[str, tuple[np.ndarray, list[Any]]] = {}
         self._chunk: tuple[Any, io.BytesIO | None] = (None, None)
-
-    def __enter__(self) -> RosbagLog:
-        self.open()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
 
     def open(self) -> None:
         """Open the bag (reads its header, connections and index)."""
@@ -231,17 +230,6 @@ class RosbagLog:
         stop = None if end_ns is None else end_ns + 1
         for conn, t, data in self._guarded(self._r().messages(conns, start=start_ns, stop=stop)):
             yield self._raw(conn, t, data)
-
-    def messages(
-        self,
-        topics: Iterable[str] | None = None,
-        start_ns: int | None = None,
-        end_ns: int | None = None,
-    ) -> Iterator[Message]:
-        """Decoded messages in time order."""
-        for raw in self.raw_messages(topics, start_ns, end_ns):
-            if in_window(raw.log_time_ns, start_ns, end_ns):
-                yield Message(raw.topic, raw.msgtype, raw.log_time_ns, self.decode(raw))
 
     def decode(self, raw: RawMessage) -> Any:
         """Deserialise one payload with the bag's type store."""

@@ -13,11 +13,14 @@ from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import SimpleNamespace
-from typing import Any, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from logscan.records import LogInfo, Message, TopicRole
+
+if TYPE_CHECKING:
+    from typing_extensions import Self
 
 #: Message types logscan can turn into an image, in ROS 2 spelling for ROS types.
 CAMERA_TYPES = frozenset(
@@ -155,11 +158,54 @@ def in_window(t: int, start_ns: int | None, end_ns: int | None) -> bool:
     return (start_ns is None or t >= start_ns) and (end_ns is None or t <= end_ns)
 
 
+class ReaderBase:
+    """What every reader shares: context-manager use and decoded ``messages()``.
+
+    Subclasses provide ``open``, ``close``, ``raw_messages`` and ``decode``.
+    """
+
+    def open(self) -> None:
+        raise NotImplementedError
+
+    def close(self) -> None:
+        raise NotImplementedError
+
+    def raw_messages(
+        self,
+        topics: Iterable[str] | None = None,
+        start_ns: int | None = None,
+        end_ns: int | None = None,
+    ) -> Iterator[RawMessage]:
+        raise NotImplementedError
+
+    def decode(self, raw: RawMessage) -> Any:
+        raise NotImplementedError
+
+    def __enter__(self) -> Self:
+        self.open()
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    def messages(
+        self,
+        topics: Iterable[str] | None = None,
+        start_ns: int | None = None,
+        end_ns: int | None = None,
+    ) -> Iterator[Message]:
+        """Decoded messages in time order (see :meth:`raw_messages`)."""
+        for raw in self.raw_messages(topics, start_ns, end_ns):
+            if in_window(raw.log_time_ns, start_ns, end_ns):
+                yield Message(raw.topic, raw.msgtype, raw.log_time_ns, self.decode(raw))
+
+
 __all__ = [
     "CAMERA_TYPES",
     "PERCEPTION_TYPES",
     "LogReader",
     "RawMessage",
+    "ReaderBase",
     "decode_json",
     "in_window",
     "normalize_msgtype",

@@ -27,7 +27,7 @@ import numpy as np
 from mcap.records import Channel, ChunkIndex, Schema, Statistics
 
 from logscan.errors import DecodeError, LogReadError
-from logscan.logs.base import RawMessage, in_window, normalize_msgtype, topic_role
+from logscan.logs.base import RawMessage, ReaderBase, normalize_msgtype, topic_role
 from logscan.logs.mcap_records import (
     CHUNK_CACHE,
     FOOTER_LEN,
@@ -49,14 +49,14 @@ from logscan.logs.mcap_records import (
     decoder_for,
     parse_record,
 )
-from logscan.records import LogInfo, Message, TopicInfo
+from logscan.records import LogInfo, TopicInfo
 
 
 class _IndexUnusable(Exception):
     """The summary/index cannot be trusted; fall back to a linear scan."""
 
 
-class McapLog:
+class McapLog(ReaderBase):
     """A lazy, indexed reader of one ``.mcap`` file (any profile)."""
 
     indexed: bool
@@ -71,13 +71,6 @@ class McapLog:
         self.indexed = False
 
     # -- lifecycle ----------------------------------------------------------
-    def __enter__(self) -> McapLog:
-        self.open()
-        return self
-
-    def __exit__(self, *exc: object) -> None:
-        self.close()
-
     def open(self) -> None:
         """Map the file, read the header and build the per-channel message index."""
         if self._mm is not None:
@@ -443,17 +436,6 @@ class McapLog:
 
     def _decoder_for(self, ch: Channel) -> Callable[[bytes], Any]:
         return decoder_for(self.path, ch, self._schemas.get(ch.schema_id))
-
-    def messages(
-        self,
-        topics: Iterable[str] | None = None,
-        start_ns: int | None = None,
-        end_ns: int | None = None,
-    ) -> Iterator[Message]:
-        """Decoded messages in time order (see :meth:`raw_messages`)."""
-        for raw in self.raw_messages(topics, start_ns, end_ns):
-            if in_window(raw.log_time_ns, start_ns, end_ns):
-                yield Message(raw.topic, raw.msgtype, raw.log_time_ns, self.decode(raw))
 
     # -- info ---------------------------------------------------------------
     def _format(self) -> str:
