@@ -57,14 +57,15 @@ def _stamp(t: int) -> dict[str, int]:
     return {"sec": t // 1_000_000_000, "nanosec": t % 1_000_000_000}
 
 
-def _ros2_msgs(times: Sequence[int], raw: bool) -> list[tuple[str, str, int, Any]]:
-    """(topic, type, t, rosbags message) for a ROS 2 typestore."""
-    ts = ros2_typestore()
+def _camera_msgs(times: Sequence[int], raw: bool, *, ros1: bool) -> list[tuple[str, str, int, Any]]:
+    """(topic, type, t, rosbags message) from the ROS 1 or ROS 2 typestore."""
+    ts = ros1_typestore() if ros1 else ros2_typestore()
     Time = ts.types["builtin_interfaces/msg/Time"]
     Header = ts.types["std_msgs/msg/Header"]
     out: list[tuple[str, str, int, Any]] = []
     for i, t in enumerate(times):
-        hdr = Header(stamp=Time(**_stamp(t)), frame_id="cam")
+        seq = {"seq": i} if ros1 else {}  # only the ROS 1 header has a sequence number
+        hdr = Header(**seq, stamp=Time(**_stamp(t)), frame_id="cam")
         if raw:
             img = ts.types["sensor_msgs/msg/Image"](
                 header=hdr,
@@ -85,37 +86,12 @@ def _ros2_msgs(times: Sequence[int], raw: bool) -> list[tuple[str, str, int, Any
     return sorted(out, key=lambda x: x[2])
 
 
+def _ros2_msgs(times: Sequence[int], raw: bool) -> list[tuple[str, str, int, Any]]:
+    return _camera_msgs(times, raw, ros1=False)
+
+
 def _ros1_msgs(times: Sequence[int], raw: bool) -> list[tuple[str, str, int, Any]]:
-    ts = ros1_typestore()
-    Time = ts.types["builtin_interfaces/msg/Time"]
-    Header = ts.types["std_msgs/msg/Header"]
-    out: list[tuple[str, str, int, Any]] = []
-    for i, t in enumerate(times):
-        hdr = Header(seq=i, stamp=Time(**_stamp(t)), frame_id="cam")
-        if raw:
-            img = ts.types["sensor_msgs/msg/Image"](
-                header=hdr,
-                height=H,
-                width=W,
-                encoding="rgb8",
-                is_bigendian=0,
-                step=W * 3,
-                data=rgb(i).reshape(-1),
-            )
-            out.append((RAW_CAM, "sensor_msgs/msg/Image", t, img))
-        else:
-            data = np.frombuffer(jpeg(i), dtype=np.uint8)
-            img = ts.types["sensor_msgs/msg/CompressedImage"](header=hdr, format="jpeg", data=data)
-            out.append((CAM, "sensor_msgs/msg/CompressedImage", t, img))
-    out.append(
-        (
-            TASK,
-            "std_msgs/msg/String",
-            times[0] if times else T0,
-            ts.types["std_msgs/msg/String"](data="a task"),
-        )
-    )
-    return sorted(out, key=lambda x: x[2])
+    return _camera_msgs(times, raw, ros1=True)
 
 
 def write_mcap_cdr(
