@@ -241,35 +241,23 @@ class DriveWorld:
             (180, 180, 190),
             (30, 120, 60),
         ]
+        # kind, nearest start (m), width, height, speed range (m/s)
+        vehicles = (("truck", 20, 2.5, 3.4, (5, 9)), ("car", 15, 1.9, 1.5, (4, 10)))
         for _ in range(n_cars):
-            if rng.random() < 0.25:
-                self._add(
-                    Thing(
-                        "truck",
-                        ADJ_X,
-                        float(rng.uniform(20, length)),
-                        2.5,
-                        3.4,
-                        speed=float(rng.uniform(5, 9)),
-                        label="truck",
-                        predicate="on the road",
-                        color=colors[int(rng.integers(len(colors)))],
-                    )
+            kind, near, w, h, (vmin, vmax) = vehicles[0] if rng.random() < 0.25 else vehicles[1]
+            self._add(
+                Thing(
+                    kind,
+                    ADJ_X,
+                    float(rng.uniform(near, length)),
+                    w,
+                    h,
+                    speed=float(rng.uniform(vmin, vmax)),
+                    label=kind,
+                    predicate="on the road",
+                    color=colors[int(rng.integers(len(colors)))],
                 )
-            else:
-                self._add(
-                    Thing(
-                        "car",
-                        ADJ_X,
-                        float(rng.uniform(15, length)),
-                        1.9,
-                        1.5,
-                        speed=float(rng.uniform(4, 10)),
-                        label="car",
-                        predicate="on the road",
-                        color=colors[int(rng.integers(len(colors)))],
-                    )
-                )
+            )
         # parked car on the right kerb now and then
         if rng.random() < 0.7:
             self._add(
