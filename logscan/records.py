@@ -21,6 +21,16 @@ TopicRole = Literal["camera", "perception", "task", "scene", "groundtruth", "out
 #: A verdict's label. ``undetermined`` means the model's answer could not be parsed.
 VerdictLabel = Literal["normal", "anomaly", "undetermined"]
 
+#: What a describer could see of a frame.
+#: ``described``: a perception message (or a model) matched and listed objects;
+#: ``empty``: a message matched and listed no objects (an observed empty scene);
+#: ``unmatched``: the log has perception for this camera but no message lies within tolerance;
+#: ``no_source``: the log has no perception for this camera at all.
+#: Only ``described`` and ``empty`` frames are *observed*: text detectors and the LLM score
+#: nothing else, and fusion never counts an unobserved frame as normal.
+DescriptionState = Literal["described", "empty", "unmatched", "no_source"]
+OBSERVED_STATES: frozenset[str] = frozenset({"described", "empty"})
+
 Box = tuple[float, float, float, float]
 
 
@@ -117,6 +127,9 @@ class SceneObject:
     box: Box | None = None
     score: float | None = None
     attributes: Mapping[str, str] = field(default_factory=dict)
+    #: The perception stack's tracking id (``vision_msgs/Detection2D.id``): never part of the
+    #: phrase; kept for temporal consistency and as rerun's instance key.
+    track_id: str | None = None
 
     @property
     def phrase(self) -> str:
@@ -131,13 +144,23 @@ class SceneDescription:
     ``context`` holds task information (for manipulation, e.g.
     ``{"task": "put the purple blocks in a green bowl", "block_color": "purple",
     "bowl_color": "green"}``). ``source`` names the describer that produced it.
-    An empty ``objects`` tuple is an explicit "nothing observed", not a skip.
+    ``state`` says what the describer could see (:data:`DescriptionState`): an empty
+    ``objects`` tuple is an observed empty scene only when ``state == "empty"``;
+    ``unmatched`` / ``no_source`` descriptions are unobserved. ``topic`` is the
+    perception topic the objects came from, where there is one.
     """
 
     objects: tuple[SceneObject, ...]
     source: str
     context: Mapping[str, str] = field(default_factory=dict)
     t_ns: int | None = None
+    state: DescriptionState = "described"
+    topic: str | None = None
+
+    @property
+    def observed(self) -> bool:
+        """Whether text detectors and the LLM may judge this description."""
+        return self.state in OBSERVED_STATES
 
     @property
     def lines(self) -> tuple[str, ...]:
@@ -157,6 +180,30 @@ class SceneDescription:
         for k in sorted(self.context):
             h.update(f"{k}={self.context[k]}\n".encode())
         return h.hexdigest()
+
+
+@dataclass(frozen=True, slots=True)
+class PerceptionLink:
+    """How one camera of a log is described: which source, associated how, matched how.
+
+    ``topic`` is ``None`` when no logged perception describes the camera (then
+    ``association == "none"``) or when a model describes it from pixels
+    (``association == "model"``, ``source`` names the describer). ``lag_ns`` is the
+    measured median delay of the perception's log time behind the frame's (``None``
+    when unmeasured); ``tolerance_ns`` the largest offset a match may have;
+    ``match_by`` whether frames are matched on message stamps or causally on log time.
+    ``warnings`` are one-line notes about this camera's perception (e.g. an
+    ambiguous association), each naming the log and the topic.
+    """
+
+    camera: str
+    topic: str | None
+    source: str
+    association: Literal["topic", "frame_id", "name", "pattern", "single", "model", "none"]
+    match_by: Literal["stamp", "log_time", "none"] = "none"
+    lag_ns: int | None = None
+    tolerance_ns: int = 0
+    warnings: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True, slots=True)
