@@ -8,16 +8,33 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
+from logscan.errors import OutputError
+
+#: Characters of the target's name kept in the temporary file's name (255 is the usual limit).
+_TMP_NAME = 64
+
 
 @contextmanager
 def atomic_path(path: Path | str) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; rename it over ``path`` on success.
 
-    On an exception the temporary file is removed and ``path`` is untouched.
+    On an exception the temporary file is removed and ``path`` is untouched. A path
+    that cannot exist (NUL byte, a name too long) or a folder that cannot be made is
+    an :class:`OutputError` naming the path, before anything is written.
     """
     target = Path(path)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".tmp", dir=target.parent)
+    if "\x00" in str(target):
+        raise OutputError(f"{str(target)!r}: path contains a NUL byte")
+    if any(len(os.fsencode(part)) > 255 for part in target.parts):
+        raise OutputError(f"{str(target)[:200]!r}...: a path component is over 255 bytes")
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(
+            prefix=f".{target.name[:_TMP_NAME]}.", suffix=".tmp", dir=target.parent
+        )
+    except (OSError, ValueError) as err:
+        cause = getattr(err, "strerror", None) or err
+        raise OutputError(f"{str(target)!r}: cannot write here: {cause}") from err
     os.close(fd)
     tmp_path = Path(tmp)
     # mkstemp creates 0600; give the file the mode a plain open() would (0666 & ~umask),

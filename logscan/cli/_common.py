@@ -9,6 +9,7 @@ from typing import TypeVar
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 
 from logscan.errors import LogscanError
 
@@ -18,15 +19,28 @@ console = Console()
 err_console = Console(stderr=True)
 
 
+def _line(message: str) -> str:
+    """Untrusted text (topic names, causes) as one line of literal text for rich."""
+    return escape(" ".join(message.split()))
+
+
+def error(message: str) -> None:
+    """Print ``message`` as one error line (newlines folded, markup characters literal)."""
+    err_console.print(
+        f"[red]error:[/red] {_line(message)}", markup=True, highlight=False, soft_wrap=True
+    )
+
+
 def fail(message: str, code: int = 1) -> typer.Exit:
     """Print ``message`` as one error line and return the exit to raise."""
-    err_console.print(f"[red]error:[/red] {message}", markup=True, highlight=False, soft_wrap=True)
+    error(message)
     return typer.Exit(code)
 
 
 def warn(message: str) -> None:
+    """Print ``message`` as one warning line (newlines folded, markup characters literal)."""
     err_console.print(
-        f"[yellow]warning:[/yellow] {message}", markup=True, highlight=False, soft_wrap=True
+        f"[yellow]warning:[/yellow] {_line(message)}", markup=True, highlight=False, soft_wrap=True
     )
 
 

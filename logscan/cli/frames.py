@@ -7,8 +7,8 @@ from typing import Annotated
 
 import typer
 
-from logscan.cli._common import console, fail, one_line_errors, warn
-from logscan.logs.export import export_frames
+from logscan.cli._common import console, error, fail, one_line_errors, warn
+from logscan.logs.export import corrupt_summary, export_frames
 
 
 def frames_command(
@@ -25,12 +25,19 @@ def frames_command(
         bool, typer.Option("--header-time", help="Sample on header stamps instead of log time.")
     ] = False,
 ) -> None:
-    """Sample camera frames at RATE Hz and write them as <topic>/<t_ns>.jpg|png plus index.csv."""
+    """Sample camera frames at RATE Hz and write them as <topic>/<t_ns>.jpg|png plus index.csv.
+
+    Exits 1 when a camera could not be read or has no good frame (the others are
+    still written); corrupt frames are reported in one line per log.
+    """
     with one_line_errors():
         result = export_frames(log, out, topic or None, rate, "header" if header_time else "log")
+    for w in result.warnings:
+        warn(w)
+    summary = corrupt_summary(log, result.stats)
+    if summary is not None:
+        warn(summary)
     for st in result.stats:
-        for _, reason in st.corrupt:
-            warn(f"skipped frame: {reason}")
         console.print(
             f"{st.topic}: {st.sampled} frames of {st.messages} messages at {st.rate_hz:g} Hz"
             f" ({st.gaps} gaps, {st.skipped} corrupt)",
@@ -40,8 +47,12 @@ def frames_command(
     console.print(
         f"wrote {result.files} images and {result.index}", highlight=False, soft_wrap=True
     )
+    for problem in result.errors:
+        error(problem)
     if not result.stats:
         raise fail(f"{str(log)!r}: no camera topics")
+    if result.errors:
+        raise typer.Exit(1)
 
 
 def register(app: typer.Typer) -> None:

@@ -9,9 +9,10 @@ from typing import Annotated, Any
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.table import Table
 
-from logscan.cli._common import console, err_console, one_line_errors, warn
+from logscan.cli._common import console, error, one_line_errors, warn
 from logscan.logs.export import InfoResult, read_infos
 from logscan.records import LogInfo, as_plain
 
@@ -28,7 +29,7 @@ def _info_json(info: LogInfo) -> dict[str, Any]:
 
 def _print_table(info: LogInfo) -> None:
     span = f"{info.duration_s:.1f} s" if info.start_ns is not None else "empty"
-    console.print(f"[bold]{info.path}[/bold]  {info.format}  {span}", highlight=False)
+    console.print(f"[bold]{escape(info.path)}[/bold]  {info.format}  {span}", highlight=False)
     rows = [
         (
             t.name,
@@ -46,7 +47,7 @@ def _print_table(info: LogInfo) -> None:
             col, justify="right" if k in (2, 3) else "left", min_width=widest, no_wrap=True
         )
     for row in rows:
-        table.add_row(*row)
+        table.add_row(*(escape(cell) for cell in row))  # names from the log are literal text
     wide = Console(width=max(console.width, table_width(rows)), highlight=False)
     wide.print(table)  # never cut topic or type names
     console.print()
@@ -70,7 +71,7 @@ def info_command(
         results: list[InfoResult] = read_infos(path)
     for r in results:
         if r.error is not None:
-            err_console.print(f"[red]error:[/red] {r.error}", highlight=False, soft_wrap=True)
+            error(r.error)
         elif r.info is not None:
             for w in r.info.warnings:
                 warn(w)

@@ -13,43 +13,74 @@ store (ROS 2 Humble plus ``vision_msgs``) for bags that stored none.
 from __future__ import annotations
 
 import io
-import os
 import sqlite3
+import struct
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from rosbags.highlevel import AnyReader
+from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.interfaces import Connection
+from rosbags.rosbag1 import ReaderError as Bag1ReaderError
 from rosbags.rosbag1.reader import Header as Bag1Header
 from rosbags.rosbag1.reader import Reader as Bag1Reader
-from rosbags.rosbag1.reader import RecordType, decompressors, read_bytes, read_uint32
+from rosbags.rosbag1.reader import RecordType, decompressors
+from rosbags.rosbag2 import ReaderError as Bag2ReaderError
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
+from rosbags.serde import SerdeError
+from rosbags.typesys import TypesysError
 
 from logscan.errors import DecodeError, LogReadError
 from logscan.logs.base import (
     RawMessage,
     ReaderBase,
     normalize_msgtype,
+    one_line,
     ros1_msgtype,
     topic_role,
 )
 from logscan.logs.typestore import ros1_typestore, ros2_typestore
 from logscan.records import LogInfo, TopicInfo
 
+#: What rosbags, sqlite3, the bz2/lz4 decompressors and numpy raise on damaged bags.
+FOREIGN_ERRORS: tuple[type[BaseException], ...] = (
+    AnyReaderError,
+    Bag1ReaderError,
+    Bag2ReaderError,
+    TypesysError,
+    SerdeError,
+    sqlite3.Error,
+    OSError,  # bz2 raises OSError on bad data
+    RuntimeError,  # lz4 raises RuntimeError on bad data
+    EOFError,
+    struct.error,
+    KeyError,
+    IndexError,
+    ValueError,
+    UnicodeDecodeError,
+    OverflowError,
+    MemoryError,
+    AttributeError,
+    TypeError,
+    AssertionError,
+)
+
 
 class RosbagLog(ReaderBase):
     """A lazy reader of one ROS 1 bag, ROS 2 bag folder or bare ``.db3``."""
 
-    def __init__(self, path: Path | str) -> None:
+    def __init__(self, path: Path | str, parts: Sequence[Path] | None = None) -> None:
+        """``parts``: the ``.db3`` files of a split bag folder that lost its ``metadata.yaml``."""
         self.path = Path(path)
         if not self.path.exists():
             raise LogReadError(f"{str(self.path)!r}: no such file or directory")
         self.is_ros1 = self.path.suffix == ".bag"
+        self._parts = list(parts or [])
+        self._warnings: list[str] = []
         if self.path.is_dir():
             self.format = "ros2-bag"
-            if not (self.path / "metadata.yaml").is_file():
+            if not self._parts and not (self.path / "metadata.yaml").is_file():
                 raise LogReadError(
                     f"{str(self.path)!r}: folder without metadata.yaml is not a ROS 2 bag"
                 )
@@ -70,12 +101,26 @@ class RosbagLog(ReaderBase):
         if self.path.is_file() and self.path.stat().st_size == 0:
             raise LogReadError(f"{str(self.path)!r}: empty file (0 bytes)")
         store = ros1_typestore() if self.is_ros1 else ros2_typestore()
+        paths = self._parts or [self.path]
         try:
-            reader = AnyReader([self.path], default_typestore=store)
+            reader = AnyReader(paths, default_typestore=store)
             reader.open()
-        except Exception as err:  # rosbags raises several unrelated types on bad input
-            raise LogReadError(f"{str(self.path)!r}: not a readable {self.format}: {err}") from err
+        except MemoryError as err:
+            raise LogReadError(
+                f"{str(self.path)!r}: not a readable {self.format}: "
+                "a record length beyond any plausible size"
+            ) from err
+        except FOREIGN_ERRORS as err:
+            raise LogReadError(
+                f"{str(self.path)!r}: not a readable {self.format}: {one_line(err)}"
+            ) from err
         self._reader = reader
+        if self._parts:
+            names = ", ".join(p.name for p in self._parts)
+            self._warnings.append(
+                f"{str(self.path)!r}: no metadata.yaml; read {len(self._parts)} split files "
+                f"({names}) as one bag"
+            )
         try:
             self._setup_index(reader)
         except (sqlite3.Error, AttributeError, OSError):
@@ -123,7 +168,12 @@ class RosbagLog(ReaderBase):
     def info(self) -> LogInfo:
         """The topic table; for ROS 2 storages built by one pass over the messages."""
         if self._info is None:
-            self._info = self._make_info()
+            try:
+                self._info = self._make_info()
+            except FOREIGN_ERRORS as err:
+                raise LogReadError(
+                    f"{str(self.path)!r}: unreadable {self.format} index: {one_line(err)}"
+                ) from err
         return self._info
 
     def _topic_times(self) -> dict[str, tuple[int, int | None, int | None]]:
@@ -174,6 +224,7 @@ class RosbagLog(ReaderBase):
             start_ns=min(starts) if starts else None,
             end_ns=max(ends) if ends else None,
             topics=tuple(topics),
+            warnings=tuple(self._warnings),
         )
 
     # -- reading ------------------------------------------------------------
@@ -182,10 +233,12 @@ class RosbagLog(ReaderBase):
     ) -> Iterator[tuple[Connection, int, bytes]]:
         try:
             yield from it
-        except LogReadError:
-            raise
-        except Exception as err:
-            raise LogReadError(f"{str(self.path)!r}: read failed: {err}") from err
+        except MemoryError as err:
+            raise LogReadError(
+                f"{str(self.path)!r}: read failed: implausible record length"
+            ) from err
+        except FOREIGN_ERRORS as err:
+            raise LogReadError(f"{str(self.path)!r}: read failed: {one_line(err)}") from err
 
     def _connections(self, topics: Iterable[str] | None) -> list[Connection]:
         reader = self._r()
@@ -199,7 +252,10 @@ class RosbagLog(ReaderBase):
             return ros1_msgtype(conn.msgtype), "ros1msg", conn.msgdef.data.encode()
         data = self._msgdefs.get(conn.msgtype)
         if data is None:
-            text, _ = self._r().typestore.generate_msgdef(conn.msgtype, ros_version=2)
+            try:
+                text, _ = self._r().typestore.generate_msgdef(conn.msgtype, ros_version=2)
+            except FOREIGN_ERRORS:  # a type the store cannot describe: no definition to carry
+                text = ""
             data = self._msgdefs[conn.msgtype] = text.encode()
         return conn.msgtype, "ros2msg", data
 
@@ -235,7 +291,7 @@ class RosbagLog(ReaderBase):
         """Deserialise one payload with the bag's type store."""
         try:
             return self._r().deserialize(raw.data, raw.msgtype)
-        except Exception as err:
+        except Exception as err:  # deserialisers raise anything on bad bytes
             raise DecodeError(
                 f"{str(self.path)!r}: cannot decode {raw.topic!r} message at {raw.log_time_ns}: {err}"
             ) from err
@@ -272,25 +328,35 @@ class RosbagLog(ReaderBase):
         if self.indexed:
             try:
                 return self._index_rows(topic)[0].copy()
-            except (sqlite3.Error, AttributeError) as err:
-                raise LogReadError(f"{str(self.path)!r}: unreadable index: {err}") from err
+            except FOREIGN_ERRORS as err:
+                raise LogReadError(
+                    f"{str(self.path)!r}: unreadable index: {one_line(err)}"
+                ) from err
         conns = self._connections([topic])
         if not conns:
             raise LogReadError(f"{str(self.path)!r}: no topic {topic!r}")
         times = [t for _, t, _ in self._guarded(self._r().messages(conns))]
         return np.asarray(times, dtype=np.int64)
 
-    def fetch(self, topic: str, indices: Sequence[int]) -> Iterator[tuple[int, RawMessage]]:
-        """Yield ``(i, message)`` for positions in ``message_times(topic)``, reading only those."""
+    def fetch(
+        self, topic: str, indices: Sequence[int]
+    ) -> Iterator[tuple[int, RawMessage | LogReadError]]:
+        """Yield ``(i, message)`` for positions in ``message_times(topic)``, reading only those.
+
+        A message that cannot be read is yielded as its :class:`LogReadError`.
+        """
         wanted = sorted({int(i) for i in indices})
         if not wanted:
             return
         if not self.indexed:
             yield from self._fetch_by_pass(topic, wanted)
             return
-        times, where = self._index_rows(topic)
         try:
-            for i in wanted:
+            times, where = self._index_rows(topic)
+        except FOREIGN_ERRORS as err:
+            raise LogReadError(f"{str(self.path)!r}: unreadable index: {one_line(err)}") from err
+        for i in wanted:
+            try:
                 if self.is_ros1:
                     owner, conn, entry = where[i]
                     data = self._read_ros1(owner, entry)
@@ -301,38 +367,49 @@ class RosbagLog(ReaderBase):
                         .execute("SELECT data FROM messages WHERE id = ?", (rid,))
                         .fetchone()
                     )
-                    if row is None:
-                        raise LogReadError(f"{str(self.path)!r}: message row {rid} vanished")
+                    if row is None or not isinstance(row[0], bytes | bytearray | memoryview):
+                        raise ValueError(f"message row {rid} is missing or not a BLOB")
                     data = row[0]
-                yield i, self._raw(conn, int(times[i]), data)
-        except (sqlite3.Error, OSError, KeyError, ValueError) as err:
-            raise LogReadError(f"{str(self.path)!r}: read failed: {err}") from err
+                msg: RawMessage | LogReadError = self._raw(conn, int(times[i]), data)
+            except FOREIGN_ERRORS as err:
+                msg = LogReadError(
+                    f"{str(self.path)!r}: {topic} @ {int(times[i])}: unreadable message: "
+                    f"{one_line(err)}"
+                )
+            yield i, msg
 
     def _read_ros1(self, owner: Any, entry: Any) -> bytes:
-        """One message record at its index offset; a compressed chunk is inflated once."""
+        """One message record at its index offset; a compressed chunk is inflated once.
+
+        Every length read from the bag is checked against the chunk before reading.
+        """
         chunk = owner.chunks[entry.chunk_pos]
         if chunk.decompressor is decompressors["none"]:
             bio: Any = owner.bio
-            bio.seek(chunk.datapos + entry.offset)
+            base, limit = chunk.datapos, chunk.datasize
         else:
             key = (id(owner), entry.chunk_pos)
             if self._chunk[0] != key or self._chunk[1] is None:
-                owner.bio.seek(chunk.datapos)
-                self._chunk = (
-                    key,
-                    io.BytesIO(chunk.decompressor(read_bytes(owner.bio, chunk.datasize))),
-                )
+                self._chunk = (key, None)
+                raw = _read_at(owner.bio, chunk.datapos, chunk.datasize, self._file_size(owner))
+                self._chunk = (key, io.BytesIO(chunk.decompressor(raw)))
             bio = self._chunk[1]
-            bio.seek(entry.offset)
+            base, limit = 0, len(bio.getbuffer())
+        pos = entry.offset
         while True:
-            header = Bag1Header.read(bio)
-            op = header.get_uint8("op")
-            if op != RecordType.CONNECTION:
+            hlen = _u32_at(bio, base + pos, base + limit)
+            header = Bag1Header.read(io.BytesIO(_read_at(bio, base + pos, 4 + hlen, base + limit)))
+            pos += 4 + hlen
+            dlen = _u32_at(bio, base + pos, base + limit)
+            if header.get_uint8("op") != RecordType.CONNECTION:
                 break
-            bio.seek(read_uint32(bio), os.SEEK_CUR)
-        if op != RecordType.MSGDATA:
+            pos += 4 + dlen
+        if header.get_uint8("op") != RecordType.MSGDATA:
             raise ValueError(f"no message record at chunk {entry.chunk_pos} offset {entry.offset}")
-        return bytes(read_bytes(bio, read_uint32(bio)))
+        return _read_at(bio, base + pos + 4, dlen, base + limit)
+
+    def _file_size(self, owner: Any) -> int:
+        return Path(owner.path).stat().st_size
 
     def _fetch_by_pass(self, topic: str, wanted: list[int]) -> Iterator[tuple[int, RawMessage]]:
         conns = self._connections([topic])
@@ -347,4 +424,20 @@ class RosbagLog(ReaderBase):
                     return
 
 
-__all__ = ["RosbagLog"]
+def _read_at(bio: Any, pos: int, n: int, limit: int) -> bytes:
+    """``n`` bytes at ``pos``, refusing a length that runs past ``limit`` before reading."""
+    if pos < 0 or n < 0 or pos + n > limit:
+        raise ValueError(f"record of {n} bytes at {pos} runs past byte {limit}")
+    bio.seek(pos)
+    data = bio.read(n)
+    if len(data) != n:
+        raise ValueError(f"file ends inside the record at {pos}")
+    return bytes(data)
+
+
+def _u32_at(bio: Any, pos: int, limit: int) -> int:
+    (n,) = struct.unpack("<I", _read_at(bio, pos, 4, limit))
+    return int(n)
+
+
+__all__ = ["FOREIGN_ERRORS", "RosbagLog"]

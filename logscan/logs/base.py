@@ -17,6 +17,7 @@ from typing import TYPE_CHECKING, Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from logscan.errors import LogReadError
 from logscan.records import LogInfo, Message, TopicRole
 
 if TYPE_CHECKING:
@@ -68,6 +69,10 @@ class LogReader(Protocol):
 
     ``indexed`` is true when ``message_times`` comes from an index without
     reading payloads; sampling then fetches only the chosen messages.
+    ``message_times`` is an integer array in time order (``uint64`` for MCAP,
+    ``int64`` for ROS storages). ``fetch`` yields a message it cannot read as its
+    :class:`LogReadError` (the caller counts it and goes on); every other reader
+    failure raises a :class:`LogReadError` naming the file.
     """
 
     path: Path
@@ -102,7 +107,9 @@ class LogReader(Protocol):
 
     def message_times(self, topic: str) -> np.ndarray: ...
 
-    def fetch(self, topic: str, indices: Sequence[int]) -> Iterator[tuple[int, RawMessage]]: ...
+    def fetch(
+        self, topic: str, indices: Sequence[int]
+    ) -> Iterator[tuple[int, RawMessage | LogReadError]]: ...
 
 
 def normalize_msgtype(name: str) -> str:
@@ -151,6 +158,21 @@ def to_namespace(value: Any) -> Any:
 def decode_json(data: bytes) -> Any:
     """Decode a JSON-encoded message payload into a namespace."""
     return to_namespace(json.loads(data))
+
+
+U64_MAX = (1 << 64) - 1
+
+
+def clamp_u64(t: int) -> int:
+    """``t`` clamped into the unsigned 64-bit range of MCAP times."""
+    return min(max(int(t), 0), U64_MAX)
+
+
+def one_line(err: BaseException, limit: int = 300) -> str:
+    """A foreign exception as one short line: its first non-empty line, or its type."""
+    text = next((ln.strip() for ln in str(err).splitlines() if ln.strip()), "")
+    text = text if text else type(err).__name__
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 def in_window(t: int, start_ns: int | None, end_ns: int | None) -> bool:
@@ -203,12 +225,15 @@ class ReaderBase:
 __all__ = [
     "CAMERA_TYPES",
     "PERCEPTION_TYPES",
+    "U64_MAX",
     "LogReader",
     "RawMessage",
     "ReaderBase",
+    "clamp_u64",
     "decode_json",
     "in_window",
     "normalize_msgtype",
+    "one_line",
     "ros1_msgtype",
     "to_namespace",
     "topic_role",

@@ -11,22 +11,50 @@ from collections.abc import Callable
 from pathlib import Path
 
 from logscan.errors import LogReadError
+from logscan.logs.bag_mcap import McapBag, read_metadata, split_parts
 from logscan.logs.bag_reader import RosbagLog
 from logscan.logs.base import LogReader
 from logscan.logs.mcap_reader import McapLog
 
-#: Reader classes by suffix; ``"dir"`` is a ROS 2 bag folder (has ``metadata.yaml``).
+
+def open_bag_dir(path: Path) -> LogReader:
+    """The reader for a ROS 2 bag folder, chosen by its storage.
+
+    MCAP storage goes to logscan's own MCAP reader (:class:`McapBag`); sqlite3 and
+    compressed bags to rosbags. A folder of split files without a usable
+    ``metadata.yaml`` is read as one bag (with a warning).
+    """
+    if (path / "metadata.yaml").is_file():
+        try:
+            meta = read_metadata(path)
+        except LogReadError:
+            parts = split_parts(path) or sorted(path.glob("*.mcap"))
+            if parts and all(p.suffix == ".mcap" for p in parts):
+                return McapBag(path, parts)
+            raise
+        if meta.storage == "mcap" and not meta.compression_mode:
+            return McapBag(path)
+        return RosbagLog(path)
+    parts = split_parts(path)
+    if parts and parts[0].suffix == ".mcap":
+        return McapBag(path, parts)
+    if parts:
+        return RosbagLog(path, parts)
+    raise LogReadError(f"{str(path)!r}: folder without metadata.yaml is not a ROS 2 bag")
+
+
+#: Reader classes by suffix; ``"dir"`` is a ROS 2 bag folder (``metadata.yaml`` or split files).
 FORMATS: dict[str, Callable[[Path], LogReader]] = {
     ".mcap": McapLog,
     ".bag": RosbagLog,
     ".db3": RosbagLog,
-    "dir": RosbagLog,
+    "dir": open_bag_dir,
 }
 
 
 def is_bag_dir(path: Path) -> bool:
-    """A ROS 2 bag folder: a directory with a ``metadata.yaml``."""
-    return path.is_dir() and (path / "metadata.yaml").is_file()
+    """A ROS 2 bag folder: a directory with a ``metadata.yaml``, or split files without one."""
+    return path.is_dir() and ((path / "metadata.yaml").is_file() or bool(split_parts(path)))
 
 
 def find_logs(root: Path | str) -> list[Path]:
@@ -72,4 +100,4 @@ def open_log(path: Path | str) -> LogReader:
     return reader(p)
 
 
-__all__ = ["FORMATS", "find_logs", "is_bag_dir", "open_log"]
+__all__ = ["FORMATS", "find_logs", "is_bag_dir", "open_bag_dir", "open_log"]

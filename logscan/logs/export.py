@@ -9,8 +9,10 @@ the sampled frames of a log as image files named by timestamp plus an
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
-from collections.abc import Sequence
+import re
+from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -50,16 +52,53 @@ def read_infos(root: Path | str) -> list[InfoResult]:
 
 @dataclass(slots=True)
 class ExportResult:
-    """What ``export_frames`` wrote."""
+    """What ``export_frames`` wrote, and per topic what went wrong (one line each)."""
 
     index: Path
     files: int = 0
     stats: list[SampleStats] = field(default_factory=list)
+    errors: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
 
 
-def topic_slug(topic: str) -> str:
-    """A directory name for a topic (``/camera/front/image`` -> ``camera_front_image``)."""
-    return topic.strip("/").replace("/", "_") or "root"
+#: Longest directory name built from a topic (file systems allow 255 bytes).
+_SLUG_MAX = 80
+_UNSAFE = re.compile(r"[^A-Za-z0-9._-]+")
+
+
+def topic_slug(topic: str, taken: Collection[str] = ()) -> str:
+    """A safe, unique directory name for a topic (``/camera/front/image`` -> ``camera_front_image``).
+
+    Anything but letters, digits, ``.``, ``_`` and ``-`` (``/``, NUL, spaces...)
+    becomes ``_``; a leading dot is dropped; a name longer than 80 characters, or
+    one already in ``taken``, gets a short hash of the topic so it stays unique.
+    """
+    slug = _UNSAFE.sub("_", topic.strip("/")).lstrip(".") or "root"
+    tag = hashlib.sha1(topic.encode("utf-8", "surrogatepass")).hexdigest()[:8]
+    if len(slug) > _SLUG_MAX:
+        slug = f"{slug[:_SLUG_MAX]}-{tag}"
+    if slug in taken:
+        slug = f"{slug}-{tag}"
+    return slug
+
+
+def corrupt_summary(
+    log_path: Path | str, stats: Sequence[SampleStats], first: int = 3
+) -> str | None:
+    """One line for a log's corrupt frames: count per topic, first timestamps, first reason."""
+    bad = [st for st in stats if st.corrupt]
+    if not bad:
+        return None
+    parts = []
+    for st in bad:
+        times = ", ".join(str(t) for t, _ in st.corrupt[:first])
+        more = ", ..." if len(st.corrupt) > first else ""
+        parts.append(f"{st.topic}: {len(st.corrupt)} at t_ns {times}{more}")
+    total = sum(len(st.corrupt) for st in bad)
+    reason = bad[0].corrupt[0][1].replace("\n", " ")
+    return (
+        f"{str(log_path)!r}: skipped {total} corrupt frame(s) ({'; '.join(parts)}); first: {reason}"
+    )
 
 
 def _image_bytes(frame: Frame) -> tuple[bytes, str]:
@@ -80,26 +119,47 @@ def export_frames(
     rate_hz: float = 2.0,
     time_source: TimeSource = "log",
 ) -> ExportResult:
-    """Write the ``rate_hz`` sample of each camera topic (all cameras if ``topics`` is None)."""
+    """Write the ``rate_hz`` sample of each camera topic (all cameras if ``topics`` is None).
+
+    A topic that fails to read, or yields no good frame, is an entry in
+    ``errors``; the other topics are still written, and so is ``index.csv``.
+    """
     out = Path(out_dir)
     result = ExportResult(index=out / "index.csv")
     rows: list[tuple[str, int, str]] = []
     with open_log(log_path) as log:
+        result.warnings = list(log.info.warnings)
         cameras = [t.name for t in log.info.topics_with_role("camera")]
         wanted = list(topics) if topics else cameras
         known = {t.name for t in log.info.topics}
+        slugs: set[str] = set()
         for topic in wanted:
             if topic not in known:
                 raise LogReadError(
                     f"{str(log_path)!r}: no topic {topic!r} (cameras: {', '.join(cameras) or 'none'})"
                 )
+            slug = topic_slug(topic, slugs)
+            slugs.add(slug)
             stats = SampleStats()
-            for frame in sample_frames(log, topic, rate_hz, time_source, stats):
-                data, ext = _image_bytes(frame)
-                rel = f"{topic_slug(topic)}/{frame.t_ns}.{ext}"
-                atomic_write_bytes(out / rel, data)
-                rows.append((topic, frame.t_ns, rel))
             result.stats.append(stats)
+            names: set[str] = set()
+            try:
+                for frame in sample_frames(log, topic, rate_hz, time_source, stats):
+                    data, ext = _image_bytes(frame)
+                    name, k = f"{frame.t_ns}.{ext}", 1
+                    while name in names:  # header-time sampling may pick equal log times
+                        name, k = f"{frame.t_ns}-{k}.{ext}", k + 1
+                    names.add(name)
+                    atomic_write_bytes(out / slug / name, data)
+                    rows.append((topic, frame.t_ns, f"{slug}/{name}"))
+            except LogReadError as err:
+                result.errors.append(str(err))
+                continue
+            if stats.sampled == 0:
+                result.errors.append(
+                    f"{str(log_path)!r}: camera {topic!r} has no good frame "
+                    f"({stats.messages} messages, {stats.skipped} corrupt)"
+                )
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\n")
     writer.writerow(["topic", "t_ns", "file"])
@@ -109,4 +169,11 @@ def export_frames(
     return result
 
 
-__all__ = ["ExportResult", "InfoResult", "export_frames", "read_infos", "topic_slug"]
+__all__ = [
+    "ExportResult",
+    "InfoResult",
+    "corrupt_summary",
+    "export_frames",
+    "read_infos",
+    "topic_slug",
+]

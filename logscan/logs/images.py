@@ -10,6 +10,9 @@ magic bytes first, the format string second, so mislabelled streams still decode
 from __future__ import annotations
 
 import base64
+import os
+import tempfile
+import threading
 from typing import Any, NamedTuple
 
 import cv2
@@ -64,12 +67,78 @@ def _container(blob: bytes, fmt: str) -> tuple[str, int]:
     raise DecodeError(f"unsupported compressed image format {fmt!r} (no JPEG/PNG signature)")
 
 
+#: Openings of the messages libjpeg/libpng print for damaged data (decoding still "succeeds").
+_CODEC_WARNINGS = (
+    "Corrupt JPEG data",
+    "Premature end of JPEG file",
+    "Invalid SOS parameters",
+    "Invalid JPEG file structure",
+    "Bogus ",
+    "Inconsistent progression",
+    "Warning:",
+    "libpng warning",
+    "libpng error",
+)
+#: OpenCV's own log lines about a failed decode (the result is None then): swallowed too.
+_CV_LOG = ("[ WARN:", "[ERROR:", "[ INFO:")
+_FD_LOCK = threading.Lock()
+_sink: int | None = None
+
+
+def _sink_fd() -> int:
+    global _sink
+    if _sink is None:
+        fd, name = tempfile.mkstemp(prefix=".logscan-codec-")
+        os.unlink(name)
+        _sink = fd
+    return _sink
+
+
+def _imdecode_quiet(buf: np.ndarray, flags: int) -> tuple[np.ndarray | None, list[str]]:
+    """``cv2.imdecode`` with the C library's stderr messages captured, not printed.
+
+    fd 2 points at a private file for the duration of the call; what other threads
+    wrote meanwhile is passed on to the real stderr afterwards.
+    """
+    with _FD_LOCK:
+        sink = _sink_fd()
+        try:
+            saved = os.dup(2)
+        except OSError:  # no stderr at all: nothing to capture
+            return cv2.imdecode(buf, flags), []
+        try:
+            os.dup2(sink, 2)
+            try:
+                img = cv2.imdecode(buf, flags)
+            finally:
+                os.dup2(saved, 2)
+            size = os.fstat(sink).st_size
+            text = os.pread(sink, size, 0).decode("utf-8", "replace") if size else ""
+            if size:
+                os.ftruncate(sink, 0)
+                os.lseek(sink, 0, os.SEEK_SET)
+        finally:
+            os.close(saved)
+    lines = text.splitlines(keepends=True)
+    ours = [ln.strip() for ln in lines if ln.strip().startswith(_CODEC_WARNINGS)]
+    other = [ln for ln in lines if not ln.strip().startswith(_CODEC_WARNINGS + _CV_LOG)]
+    if "".join(other).strip():
+        os.write(2, "".join(other).encode())
+    return img, ours
+
+
 def decode_compressed(blob: bytes, fmt: str = "") -> DecodedImage:
-    """Decode JPEG/PNG bytes to RGB; grey and 16-bit images are brought to 8-bit RGB."""
+    """Decode JPEG/PNG bytes to RGB; grey and 16-bit images are brought to 8-bit RGB.
+
+    A frame the codec calls damaged (a libjpeg "Corrupt JPEG data" warning, even
+    when it returns pixels) is a :class:`DecodeError` quoting the codec's words.
+    """
     kind, off = _container(blob, fmt)
     buf = np.frombuffer(blob, dtype=np.uint8, offset=off)
     flags = cv2.IMREAD_COLOR if kind == "jpeg" else cv2.IMREAD_UNCHANGED
-    img = cv2.imdecode(buf, flags) if len(buf) else None
+    img, warnings = _imdecode_quiet(buf, flags) if len(buf) else (None, [])
+    if warnings:
+        raise DecodeError(f"corrupt {kind} image ({len(blob)} bytes): {warnings[0]}")
     if img is None:
         raise DecodeError(f"corrupt {kind} image ({len(blob)} bytes, format {fmt!r})")
     return DecodedImage(_to_rgb8(img, "bgr"), blob, kind)

@@ -17,57 +17,51 @@ from __future__ import annotations
 import io
 import mmap
 import os
-import struct
 from collections import OrderedDict
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-from mcap.records import Channel, ChunkIndex, Schema, Statistics
+from mcap.records import Channel, Schema
 
 from logscan.errors import DecodeError, LogReadError
-from logscan.logs.base import RawMessage, ReaderBase, normalize_msgtype, topic_role
+from logscan.logs.base import RawMessage, ReaderBase, clamp_u64, normalize_msgtype, topic_role
+from logscan.logs.mcap_index import NO_CHUNK, PARSE_ERRORS, McapIndexer
 from logscan.logs.mcap_records import (
     CHUNK_CACHE,
-    FOOTER_LEN,
     MAGIC,
     MSG,
-    OP_CHANNEL,
-    OP_CHUNK,
-    OP_CHUNK_INDEX,
-    OP_DATA_END,
-    OP_FOOTER,
-    OP_HEADER,
     OP_MESSAGE,
-    OP_MESSAGE_INDEX,
-    OP_SCHEMA,
-    OP_STATISTICS,
     REC,
     U64,
     Inflater,
     decoder_for,
-    parse_record,
+    typestore_decoder,
 )
 from logscan.records import LogInfo, TopicInfo
 
-
-class _IndexUnusable(Exception):
-    """The summary/index cannot be trusted; fall back to a linear scan."""
+_HEAD = 9 + MSG.size  # opcode, length, channel id, sequence, log and publish time
 
 
-class McapLog(ReaderBase):
-    """A lazy, indexed reader of one ``.mcap`` file (any profile)."""
+class McapLog(McapIndexer, ReaderBase):
+    """A lazy, indexed reader of one ``.mcap`` file (any profile).
+
+    ``type_hints`` (topic -> ROS type, e.g. from a bag's ``metadata.yaml``) name
+    the type of channels whose schema is missing or empty; such ``cdr`` channels
+    are decoded with logscan's ROS 2 type store.
+    """
 
     indexed: bool
 
-    def __init__(self, path: Path | str) -> None:
+    def __init__(self, path: Path | str, type_hints: Mapping[str, str] | None = None) -> None:
         self.path = Path(path)
         if not self.path.is_file():
             raise LogReadError(f"{str(self.path)!r}: not a file")
         self._mm: mmap.mmap | None = None
         self._fh: io.BufferedReader | None = None
         self._info: LogInfo | None = None
+        self._hints = dict(type_hints or {})
         self.indexed = False
 
     # -- lifecycle ----------------------------------------------------------
@@ -78,8 +72,12 @@ class McapLog(ReaderBase):
         size = self.path.stat().st_size
         if size == 0:
             raise LogReadError(f"{str(self.path)!r}: empty file (0 bytes)")
-        self._fh = open(self.path, "rb")  # noqa: SIM115 - closed in close()
-        self._mm = mmap.mmap(self._fh.fileno(), 0, access=mmap.ACCESS_READ)
+        try:
+            self._fh = open(self.path, "rb")  # noqa: SIM115 - closed in close()
+            self._mm = mmap.mmap(self._fh.fileno(), 0, access=mmap.ACCESS_READ)
+        except (OSError, ValueError) as err:
+            self.close()
+            raise LogReadError(f"{str(self.path)!r}: cannot open: {err}") from err
         self._size = size
         if self._mm[:8] != MAGIC:
             self.close()
@@ -90,17 +88,13 @@ class McapLog(ReaderBase):
         self._chunks: list[tuple[int, str, int, int]] = []  # records start, compression, len, usize
         self._cache: OrderedDict[int, Inflater] = OrderedDict()
         self._decoders: dict[int, Callable[[bytes], Any]] = {}
-        self._profile = self._read_header()
         try:
-            self._index_from_summary()
-            self.indexed = True
-        except _IndexUnusable as why:
-            self._chunks, self._channels, self._schemas = [], {}, {}
-            self._linear_scan()
-            self.indexed = False
-            if str(why) and not self._warnings:  # a truncation warning already says why
-                self._warnings.append(f"{str(self.path)!r}: {why}; read by linear scan")
-        self._info = self._make_info()
+            self._profile = self._read_header()
+            self.indexed = self._build_index()
+            self._info = self._make_info()
+        except BaseException:
+            self.close()
+            raise
 
     def close(self) -> None:
         self._cache = OrderedDict()
@@ -117,177 +111,13 @@ class McapLog(ReaderBase):
             raise LogReadError(f"{str(self.path)!r}: reader is not open")
         return self._info
 
-    # -- index building -----------------------------------------------------
-    def _record_at(self, pos: int, limit: int) -> tuple[int, int, int]:
-        """Return ``(opcode, body_start, body_end)`` of the record at ``pos`` or raise EOFError."""
-        if pos + 9 > limit:
-            raise EOFError(pos)
-        op, length = REC.unpack_from(self._mm_(), pos)
-        end = pos + 9 + length
-        if end > limit:
-            raise EOFError(pos)
-        return op, pos + 9, end
-
-    def _mm_(self) -> mmap.mmap:
-        if self._mm is None:
-            raise LogReadError(f"{str(self.path)!r}: reader is not open")
-        return self._mm
-
-    def _read_header(self) -> str:
-        try:
-            op, b0, _ = self._record_at(8, self._size)
-        except EOFError:
-            raise LogReadError(f"{str(self.path)!r}: truncated MCAP (no header record)") from None
-        if op != OP_HEADER:
-            raise LogReadError(f"{str(self.path)!r}: MCAP does not start with a header record")
-        (n,) = struct.unpack_from("<I", self._mm_(), b0)
-        return bytes(self._mm_()[b0 + 4 : b0 + 4 + n]).decode("utf-8", "replace")
-
-    def _index_from_summary(self) -> None:
-        mm = self._mm_()
-        if self._size < 8 + FOOTER_LEN + 8 or mm[-8:] != MAGIC:
-            raise _IndexUnusable("no footer (truncated or still being written)")
-        fpos = self._size - 8 - FOOTER_LEN
-        op, length = REC.unpack_from(mm, fpos)
-        if op != OP_FOOTER or length != 20:
-            raise _IndexUnusable("bad footer record")
-        (summary_start,) = U64.unpack_from(mm, fpos + 9)
-        if summary_start == 0:
-            raise _IndexUnusable("")  # no summary written: a plain linear read, no warning
-        if not 8 <= summary_start <= fpos:
-            raise _IndexUnusable(f"summary offset {summary_start} outside the file")
-        chunk_indexes: list[ChunkIndex] = []
-        pos = summary_start
-        try:
-            while pos < fpos:
-                op, b0, b1 = self._record_at(pos, fpos)
-                if op == OP_SCHEMA:
-                    s = parse_record(Schema, mm[b0:b1])
-                    self._schemas[s.id] = s
-                elif op == OP_CHANNEL:
-                    c = parse_record(Channel, mm[b0:b1])
-                    self._channels[c.id] = c
-                elif op == OP_CHUNK_INDEX:
-                    chunk_indexes.append(parse_record(ChunkIndex, mm[b0:b1]))
-                elif op == OP_STATISTICS:
-                    self._stats = parse_record(Statistics, mm[b0:b1])
-                pos = b1
-        except (EOFError, struct.error, UnicodeDecodeError, ValueError) as err:
-            raise _IndexUnusable(f"unreadable summary ({type(err).__name__})") from None
-        if not chunk_indexes:
-            raise _IndexUnusable("")  # unchunked file: messages are found by one scan
-        per_channel: dict[int, list[np.ndarray]] = {}
-        for ci in sorted(chunk_indexes, key=lambda c: c.chunk_start_offset):
-            self._add_chunk_from_index(ci, per_channel)
-        self._finish_index(per_channel)
-
-    def _add_chunk_from_index(
-        self, ci: ChunkIndex, per_channel: dict[int, list[np.ndarray]]
-    ) -> None:
-        mm = self._mm_()
-        if ci.chunk_start_offset + ci.chunk_length > self._size:
-            raise _IndexUnusable(f"chunk at {ci.chunk_start_offset} outside the file")
-        if not ci.message_index_offsets and ci.uncompressed_size > 0:
-            raise _IndexUnusable("")  # valid but unindexed: scan quietly
-        op, b0, _ = self._record_at(ci.chunk_start_offset, self._size)
-        if op != OP_CHUNK:
-            raise _IndexUnusable(f"no chunk record at offset {ci.chunk_start_offset}")
-        records_start = self._chunk_records_start(b0)
-        chunk_no = len(self._chunks)
-        self._chunks.append(
-            (records_start, ci.compression, ci.compressed_size, ci.uncompressed_size)
-        )
-        for cid, offset in ci.message_index_offsets.items():
-            if cid not in self._channels:
-                raise _IndexUnusable("")  # channels not repeated in the summary: scan quietly
-            op, m0, _ = self._record_at(offset, self._size)
-            if op != OP_MESSAGE_INDEX:
-                raise _IndexUnusable(f"no message index at offset {offset}")
-            (n,) = struct.unpack_from("<I", mm, m0 + 2)
-            entries = np.frombuffer(mm, dtype="<u8", count=n // 8, offset=m0 + 6).reshape(-1, 2)
-            block = np.empty((len(entries), 3), dtype=np.int64)
-            block[:, 0] = entries[:, 0]
-            block[:, 1] = chunk_no
-            block[:, 2] = entries[:, 1]
-            per_channel.setdefault(cid, []).append(block)
-
-    def _chunk_records_start(self, body: int) -> int:
-        (clen,) = struct.unpack_from("<I", self._mm_(), body + 28)
-        return body + 32 + clen + 8
-
-    def _finish_index(self, per_channel: dict[int, list[np.ndarray]]) -> None:
-        """Sort each channel's ``(log_time, chunk, offset)`` rows by time, keeping file order on ties."""
-        self._index: dict[int, np.ndarray] = {}
-        for cid in self._channels:
-            blocks = per_channel.get(cid)
-            arr = np.concatenate(blocks) if blocks else np.empty((0, 3), dtype=np.int64)
-            order = np.lexsort((arr[:, 2], arr[:, 1], arr[:, 0]))
-            self._index[cid] = arr[order]
-
-    def _linear_scan(self) -> None:
-        """Walk every record once, noting where each message is; recover from truncation."""
-        mm = self._mm_()
-        rows: dict[int, list[tuple[int, int, int]]] = {}
-        pos = 8
-        try:
-            while pos < self._size:
-                op, b0, b1 = self._record_at(pos, self._size)
-                if op == OP_CHUNK:
-                    (usize,) = U64.unpack_from(mm, b0 + 16)
-                    (clen,) = struct.unpack_from("<I", mm, b0 + 28)
-                    comp = bytes(mm[b0 + 32 : b0 + 32 + clen]).decode()
-                    rstart = b0 + 32 + clen + 8
-                    (rlen,) = U64.unpack_from(mm, rstart - 8)
-                    chunk_no = len(self._chunks)
-                    self._chunks.append((rstart, comp, rlen, usize))
-                    data = self._chunk_data(chunk_no)
-                    self._scan_records(memoryview(data), 0, len(data), chunk_no, rows)
-                elif op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE):
-                    self._scan_records(memoryview(mm), pos, b1, -1, rows)
-                elif op in (OP_DATA_END, OP_FOOTER):
-                    break
-                pos = b1
-        except (EOFError, struct.error, ValueError, UnicodeDecodeError) as err:
-            count = sum(len(v) for v in rows.values())
-            why = "truncated" if isinstance(err, EOFError) else f"corrupt ({err})"
-            self._warnings.append(
-                f"{str(self.path)!r}: {why} at byte {pos} of {self._size}; recovered {count} messages"
-            )
-        per_channel = {cid: [np.array(r, dtype=np.int64).reshape(-1, 3)] for cid, r in rows.items()}
-        self._finish_index(per_channel)
-
-    def _scan_records(
-        self,
-        buf: memoryview,
-        pos: int,
-        end: int,
-        chunk_no: int,
-        rows: dict[int, list[tuple[int, int, int]]],
-    ) -> None:
-        while pos < end:
-            if pos + 9 > end:
-                raise EOFError(pos)
-            op, length = REC.unpack_from(buf, pos)
-            b0, b1 = pos + 9, pos + 9 + length
-            if b1 > end:
-                raise EOFError(pos)
-            if op == OP_SCHEMA:
-                s = parse_record(Schema, buf[b0:b1])
-                self._schemas[s.id] = s
-            elif op == OP_CHANNEL:
-                c = parse_record(Channel, buf[b0:b1])
-                self._channels[c.id] = c
-            elif op == OP_MESSAGE:
-                cid, _, log_time, _ = MSG.unpack_from(buf, b0)
-                if cid in self._channels:
-                    rows.setdefault(cid, []).append((log_time, chunk_no, pos))
-            pos = b1
-
     # -- fetching -----------------------------------------------------------
     def _pread(self, pos: int, n: int) -> bytes:
         """``n`` bytes at ``pos`` by a positioned read (no mapped pages stay resident)."""
         if self._fh is None:
             raise LogReadError(f"{str(self.path)!r}: reader is not open")
+        if pos < 0 or n < 0 or pos + n > self._size:
+            raise ValueError(f"read of {n} bytes at {pos} runs past the end of the file")
         data = os.pread(self._fh.fileno(), n, pos)
         if len(data) < n:
             raise ValueError(f"file ends at {pos + len(data)}, record needs {pos + n}")
@@ -312,32 +142,45 @@ class McapLog(ReaderBase):
     def _read_message(self, cid: int, chunk_no: int, offset: int) -> RawMessage:
         try:
             return self._read_message_at(cid, chunk_no, offset)
-        except (ValueError, struct.error) as err:
-            raise LogReadError(
-                f"{str(self.path)!r}: unreadable message in chunk {chunk_no}: {err}"
-            ) from err
+        except (*PARSE_ERRORS, OSError) as err:
+            where = f"at byte {offset}" if chunk_no == NO_CHUNK else f"in chunk {chunk_no}"
+            raise LogReadError(f"{str(self.path)!r}: unreadable message {where}: {err}") from err
 
     def _read_message_at(self, cid: int, chunk_no: int, offset: int) -> RawMessage:
-        """Read one message record: ``pread`` where it lies as-is in the file, else inflate."""
-        if chunk_no < 0 or self._chunks[chunk_no][1] == "":
-            pos = offset if chunk_no < 0 else self._chunks[chunk_no][0] + offset
-            head = self._pread(pos, 31)
-            op, length = REC.unpack_from(head, 0)
-            if op != OP_MESSAGE or length < 22:
+        """Read one message record: ``pread`` where it lies as-is in the file, else inflate.
+
+        The record's length is checked against its chunk (or the file) before the read.
+        """
+        if chunk_no == NO_CHUNK or self._chunks[chunk_no][1] == "":
+            if chunk_no == NO_CHUNK:
+                base, limit = 0, self._size
+            else:
+                base, limit = self._chunks[chunk_no][0], self._chunks[chunk_no][2]
+            if offset + _HEAD > limit:
                 raise ValueError(f"no message record at offset {offset}")
+            pos = base + offset
+            head = self._pread(pos, _HEAD)
+            op, length = REC.unpack_from(head, 0)
+            if op != OP_MESSAGE or length < MSG.size or offset + 9 + length > limit:
+                raise ValueError(f"no message record at offset {offset} (length {length})")
             _, _, log_time, publish_time = MSG.unpack_from(head, 9)
-            data = self._pread(pos + 31, length - 22)
+            data = self._pread(pos + _HEAD, length - MSG.size)
         else:
+            usize = self._chunks[chunk_no][3]
+            if offset + _HEAD > usize:
+                raise ValueError(f"no message record at offset {offset}")
             buf = self._chunk_data(chunk_no, offset + 9)
             if len(buf) < offset + 9:
                 raise ValueError(f"chunk ends before offset {offset}")
             (length,) = U64.unpack_from(buf, offset + 1)
+            if length < MSG.size or offset + 9 + length > usize:
+                raise ValueError(f"no message record at offset {offset} (length {length})")
             buf = self._chunk_data(chunk_no, offset + 9 + length)
             op, length = REC.unpack_from(buf, offset)
             if op != OP_MESSAGE or offset + 9 + length > len(buf):
                 raise ValueError(f"no message record at offset {offset}")
             _, _, log_time, publish_time = MSG.unpack_from(buf, offset + 9)
-            data = bytes(memoryview(buf)[offset + 31 : offset + 9 + length])
+            data = bytes(memoryview(buf)[offset + _HEAD : offset + 9 + length])
         ch = self._channels[cid]
         schema = self._schemas.get(ch.schema_id)
         return RawMessage(
@@ -355,7 +198,8 @@ class McapLog(ReaderBase):
     def _msgtype(self, ch: Channel) -> str:
         schema = self._schemas.get(ch.schema_id)
         if schema is None or not schema.name:
-            return ch.message_encoding or "unknown"
+            hint = self._hints.get(ch.topic)
+            return normalize_msgtype(hint) if hint else ch.message_encoding or "unknown"
         return normalize_msgtype(schema.name) if schema.encoding.startswith("ros") else schema.name
 
     def _channel_ids(self, topic: str) -> list[int]:
@@ -376,15 +220,24 @@ class McapLog(ReaderBase):
         return rows[order], cids[order]
 
     def message_times(self, topic: str) -> np.ndarray:
-        """Log times (ns, int64) of a topic's messages in time order, from the index."""
+        """Log times (ns, ``uint64``) of a topic's messages in time order, from the index."""
         return self._rows(topic)[0][:, 0].copy()
 
-    def fetch(self, topic: str, indices: Sequence[int]) -> Iterator[tuple[int, RawMessage]]:
-        """Yield ``(i, message)`` for the given positions in ``message_times(topic)``."""
+    def fetch(
+        self, topic: str, indices: Sequence[int]
+    ) -> Iterator[tuple[int, RawMessage | LogReadError]]:
+        """Yield ``(i, message)`` for the given positions in ``message_times(topic)``.
+
+        A message that cannot be read (damaged chunk or record) is yielded as its
+        :class:`LogReadError` so that the caller counts it and goes on.
+        """
         rows, cids = self._rows(topic)
         for i in indices:
             _, chunk_no, offset = rows[i]
-            yield int(i), self._read_message(int(cids[i]), int(chunk_no), int(offset))
+            try:
+                yield int(i), self._read_message(int(cids[i]), int(chunk_no), int(offset))
+            except LogReadError as err:
+                yield int(i), err
 
     def raw_messages(
         self,
@@ -401,9 +254,11 @@ class McapLog(ReaderBase):
             rows = self._index[cid]
             keep = np.ones(len(rows), dtype=bool)
             if start_ns is not None:
-                keep &= rows[:, 0] >= start_ns
+                keep &= rows[:, 0] >= clamp_u64(start_ns)
             if end_ns is not None:
-                keep &= rows[:, 0] <= end_ns
+                keep &= rows[:, 0] <= clamp_u64(end_ns)
+                if end_ns < 0:
+                    keep[:] = False
             blocks.append(rows[keep])
             cid_blocks.append(np.full(int(keep.sum()), cid, dtype=np.int64))
         if not blocks:
@@ -435,7 +290,13 @@ class McapLog(ReaderBase):
         raise DecodeError(f"{str(self.path)!r}: no channel for topic {raw.topic!r}")
 
     def _decoder_for(self, ch: Channel) -> Callable[[bytes], Any]:
-        return decoder_for(self.path, ch, self._schemas.get(ch.schema_id))
+        schema = self._schemas.get(ch.schema_id)
+        if ch.message_encoding == "cdr" and (schema is None or not schema.data):
+            name = schema.name if schema is not None and schema.name else self._hints.get(ch.topic)
+            dec = typestore_decoder(name) if name else None
+            if dec is not None:
+                return dec
+        return decoder_for(self.path, ch, schema)
 
     # -- info ---------------------------------------------------------------
     def _format(self) -> str:

@@ -114,6 +114,22 @@ def decoder_for(path: Path, ch: Channel, schema: Schema | None) -> Callable[[byt
     return cached
 
 
+def typestore_decoder(msgtype: str) -> Callable[[bytes], Any] | None:
+    """A CDR decoder from logscan's ROS 2 type store, for channels without a stored schema."""
+    from logscan.logs.base import normalize_msgtype
+    from logscan.logs.typestore import ros2_typestore
+
+    store = ros2_typestore()
+    name = normalize_msgtype(msgtype)
+    if name not in store.types:
+        return None
+
+    def decode(data: bytes) -> Any:
+        return store.deserialize_cdr(data, name)
+
+    return decode
+
+
 def _make_decoder(
     path: Path, ch: Channel, enc: str, schema: Schema | None
 ) -> Callable[[bytes], Any]:
@@ -167,4 +183,5 @@ __all__ = [
     "Inflater",
     "decoder_for",
     "parse_record",
+    "typestore_decoder",
 ]

@@ -45,27 +45,66 @@ def period_ns(rate_hz: float) -> int:
     """The grid period in integer nanoseconds."""
     if not rate_hz > 0:
         raise ValueError(f"sampling rate must be positive, got {rate_hz!r}")
-    return max(1, round(1e9 / rate_hz))
+    return min(max(1, round(1e9 / rate_hz)), 1 << 63)
+
+
+def as_times(times: Sequence[int] | np.ndarray) -> np.ndarray:
+    """Integer nanoseconds as ``int64``, or ``uint64`` where a time is 2**63 or more."""
+    t = np.asarray(times)
+    if t.dtype.kind in "iu" and t.dtype.itemsize <= 8:
+        return t if t.dtype in (np.int64, np.uint64) else t.astype(np.int64)
+    if t.size == 0:
+        return np.empty(0, dtype=np.int64)
+    try:
+        return np.asarray(times, dtype=np.int64)
+    except OverflowError:
+        try:
+            return np.asarray(times, dtype=np.uint64)
+        except OverflowError:
+            raise ValueError("times outside the 64-bit range") from None
+
+
+def _offsets(ts: np.ndarray, t0: int) -> np.ndarray:
+    """``ts - t0`` as ``uint64`` without overflow (``ts >= t0``, any 64-bit range)."""
+    if ts.dtype == np.uint64:
+        return ts - np.uint64(t0)
+    # int64: flip the sign bit to map order-preservingly onto uint64, then subtract
+    flip = np.uint64(1 << 63)
+    return (ts.view(np.uint64) ^ flip) - (np.array([t0], dtype=np.int64).view(np.uint64) ^ flip)
+
+
+def _slot_dist(ts: np.ndarray, t0: int, period: int) -> tuple[np.ndarray, np.ndarray]:
+    """Grid slot of each (sorted, >= ``t0``) time and its distance to the slot's grid time.
+
+    Slot ``k`` owns ``[t0 + k*P - P/2, t0 + k*P + P/2)``; computed on unsigned offsets
+    so that times anywhere in the 64-bit range neither overflow nor wrap.
+    """
+    rel = _offsets(ts, t0)
+    p = np.uint64(period)
+    q, r = rel // p, rel % p
+    up = r >= np.uint64(period - period // 2)
+    slot = q + up.astype(np.uint64)
+    dist = np.where(up, p - r, r)
+    return slot, dist
 
 
 def _slots(times: np.ndarray, t0: int, period: int) -> np.ndarray:
-    return (times - (t0 - period // 2)) // period
+    return _slot_dist(times, t0, period)[0]
 
 
 def select_sample_indices(times: Sequence[int] | np.ndarray, rate_hz: float = 2.0) -> np.ndarray:
     """Indices into ``times`` of the messages a ``rate_hz`` grid chooses, in time order.
 
     ``times`` need not be sorted (header stamps may not be); ties keep input order.
+    Any 64-bit times work, signed or unsigned, up to the ends of the range.
     """
-    t = np.asarray(times, dtype=np.int64)
+    t = as_times(times)
     if t.size == 0:
         return np.empty(0, dtype=np.int64)
     order = np.argsort(t, kind="stable")
     ts = t[order]
     period = period_ns(rate_hz)
-    slot = _slots(ts, int(ts[0]), period)
-    grid = int(ts[0]) + slot * period
-    dist = np.abs(ts - grid)
+    slot, dist = _slot_dist(ts, int(ts[0]), period)
     # within each slot pick the smallest distance, earliest position on ties
     key = np.lexsort((np.arange(ts.size), dist, slot))
     first = np.ones(ts.size, dtype=bool)
@@ -78,7 +117,7 @@ def _gap_counts(slots: np.ndarray) -> tuple[int, int]:
     """Empty grid slots between used ones, and how many runs of them (gaps) there are."""
     if slots.size < 2:
         return 0, 0
-    jumps = np.diff(np.unique(slots)) - 1
+    jumps = np.diff(np.unique(slots)) - np.uint64(1)
     return int(jumps.sum()), int((jumps > 0).sum())
 
 
@@ -185,12 +224,17 @@ def sample_frames(
     else:
         raise ValueError(f"time_source must be 'log' or 'header', got {time_source!r}")
     st.messages = int(times.size)
-    chosen = positions[select_sample_indices(times, rate_hz)]
+    sel = select_sample_indices(times, rate_hz)
+    chosen = positions[sel]
+    when = {int(positions[j]): int(times[j]) for j in sel}
     if times.size:
         st.empty_slots, st.gaps = _gap_counts(_slots(np.sort(times), int(times.min()), period))
     rank = {int(i): k for k, i in enumerate(chosen)}
     frames: list[Frame | None] = [None] * len(chosen)
     for i, raw in log.fetch(topic, sorted(rank)):
+        if isinstance(raw, LogReadError):  # a damaged chunk or record: count it, go on
+            st.corrupt.append((when[int(i)], str(raw)))
+            continue
         frame = _frame(log, raw, st)
         if time_source == "log":
             if frame is not None:
@@ -214,14 +258,25 @@ def _header_stamps(log: LogReader, topic: str, st: SampleStats) -> tuple[np.ndar
         except DecodeError as err:
             st.corrupt.append((raw.log_time_ns, str(err)))
             continue
-        if stamp is not None:
+        if stamp is not None and -(1 << 63) <= stamp < (1 << 64):
             stamps.append(stamp)
             positions.append(i)
     if seen and not stamps and not st.corrupt:
         raise LogReadError(
             f"{str(log.path)!r}: topic {topic!r} has no messages with a header stamp"
         )
-    return np.asarray(stamps, dtype=np.int64), np.asarray(positions, dtype=np.int64)
+    if stamps and min(stamps) < 0 and max(stamps) >= 1 << 63:
+        raise LogReadError(
+            f"{str(log.path)!r}: topic {topic!r} header stamps span more than 64 bits"
+        )
+    return as_times(stamps), np.asarray(positions, dtype=np.int64)
 
 
-__all__ = ["SampleStats", "TimeSource", "period_ns", "sample_frames", "select_sample_indices"]
+__all__ = [
+    "SampleStats",
+    "TimeSource",
+    "as_times",
+    "period_ns",
+    "sample_frames",
+    "select_sample_indices",
+]

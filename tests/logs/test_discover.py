@@ -123,12 +123,14 @@ def test_logs_package_all_matches_its_exports() -> None:
     assert all(hasattr(pkg, name) for name in pkg.__all__)
     public = {n for n in vars(pkg) if not n.startswith("_") and n not in ("annotations",)}
     submodules = {
+        "bag_mcap",
         "base",
         "bag_reader",
         "clip",
         "discover",
         "export",
         "images",
+        "mcap_index",
         "mcap_reader",
         "mcap_records",
         "sampling",

@@ -14,6 +14,7 @@ from mcap.writer import CompressionType, IndexType
 from mcap.writer import Writer as McapWriter
 
 import logscan.logs.mcap_reader as mr
+import logscan.logs.mcap_records as mrec
 from logscan.errors import DecodeError, LogReadError
 from logscan.logs import SampleStats, open_log, sample_frames
 from logscan.logs.mcap_reader import McapLog
@@ -76,7 +77,11 @@ def test_mcap_padded_records_are_skipped_by_length(tmp_path: Path) -> None:
     while pos < len(blob) - 8:
         op, length = struct.unpack_from("<BQ", blob, pos)
         body = blob[pos + 9 : pos + 9 + length]
-        pad = b"\x00" * 7 if op in (mr.OP_HEADER, mr.OP_SCHEMA, mr.OP_CHANNEL, mr.OP_CHUNK) else b""
+        pad = (
+            b"\x00" * 7
+            if op in (mrec.OP_HEADER, mrec.OP_SCHEMA, mrec.OP_CHANNEL, mrec.OP_CHUNK)
+            else b""
+        )
         out += struct.pack("<BQ", op, length + len(pad)) + body + pad
         pos += 9 + length
     out += blob[-8:]

@@ -16,7 +16,7 @@ def test_reader_info_reports_format_topics_counts_and_roles(kind: str, tmp_path:
     path = make_log(kind, tmp_path, times_at(30, 2))
     with open_log(path) as log:
         assert isinstance(log, LogReader)
-        assert log.indexed == (kind != "ros2-bag-mcap")  # rosbags' MCAP storage is read in one pass
+        assert log.indexed  # ROS 2 MCAP storage too: logscan's own MCAP reader, not rosbags
         info = log.info
     assert info.format == EXPECTED_FORMAT[kind]
     topics = {t.name: t for t in info.topics}
