@@ -48,16 +48,16 @@ def _int(v: Any) -> int | None:
 
 def read_metadata(folder: Path) -> BagMetadata:
     """Parse ``folder/metadata.yaml``; raise :class:`LogReadError` with one line if unusable."""
-    from ruamel.yaml import YAML
-    from ruamel.yaml.error import YAMLError
+    import yaml  # PyYAML (with libyaml): ~100x faster than rosbags' pure-Python ruamel here
 
+    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
     path = folder / "metadata.yaml"
     try:
         text = path.read_bytes()
         if len(text) > 64 << 20:
             raise ValueError(f"{len(text)} bytes is too large for a metadata.yaml")
-        doc = YAML(typ="safe", pure=True).load(text)
-    except (OSError, ValueError, YAMLError, RecursionError) as err:
+        doc = yaml.load(text, Loader=loader)  # a safe loader
+    except (OSError, ValueError, yaml.YAMLError, RecursionError) as err:
         raise LogReadError(f"{str(path)!r}: unreadable metadata.yaml: {one_line(err)}") from err
     info = doc.get("rosbag2_bagfile_information") if isinstance(doc, dict) else None
     if not isinstance(info, dict):
@@ -245,7 +245,9 @@ class McapBag(ReaderBase):
             ks = self._topic_logs(topic)
             per = [self._logs[k].message_times(topic) for k in ks]
             times = np.concatenate(per)
-            part = np.concatenate([np.full(len(t), k, dtype=np.int64) for k, t in zip(ks, per, strict=False)])
+            part = np.concatenate(
+                [np.full(len(t), k, dtype=np.int64) for k, t in zip(ks, per, strict=False)]
+            )
             local = np.concatenate([np.arange(len(t), dtype=np.int64) for t in per])
             order = np.argsort(times, kind="stable")
             hit = self._times[topic] = (times[order], part[order], local[order])

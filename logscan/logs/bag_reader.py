@@ -19,6 +19,7 @@ from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
+import apsw  # rosbags' sqlite3 storage reads through apsw
 import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.interfaces import Connection
@@ -51,6 +52,7 @@ FOREIGN_ERRORS: tuple[type[BaseException], ...] = (
     TypesysError,
     SerdeError,
     sqlite3.Error,
+    apsw.Error,
     OSError,  # bz2 raises OSError on bad data
     RuntimeError,  # lz4 raises RuntimeError on bad data
     EOFError,
@@ -260,6 +262,11 @@ class RosbagLog(ReaderBase):
         return conn.msgtype, "ros2msg", data
 
     def _raw(self, conn: Connection, t: int, data: bytes) -> RawMessage:
+        if not isinstance(data, bytes | bytearray | memoryview):
+            raise LogReadError(
+                f"{str(self.path)!r}: {conn.topic} @ {t}: message data is "
+                f"{type(data).__name__}, not bytes"
+            )
         name, enc, schema = self._schema(conn)
         return RawMessage(
             topic=conn.topic,

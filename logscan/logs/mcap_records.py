@@ -5,6 +5,7 @@ factories for ROS 2 CDR, ROS 1 and protobuf; JSON into namespaces).
 
 from __future__ import annotations
 
+import contextlib
 import functools
 import importlib
 import io
@@ -149,7 +150,12 @@ def _make_decoder(
     dec = None
     if factory is not None:
         try:
-            dec = factory.decoder_for(enc, schema)
+            # mcap_ros2 prints "Error with: ..." on a bad schema; the DecodeError says it
+            with (
+                contextlib.redirect_stdout(io.StringIO()),
+                contextlib.redirect_stderr(io.StringIO()),
+            ):
+                dec = factory.decoder_for(enc, schema)
         except Exception as err:  # factories raise anything on bad schemas
             raise DecodeError(
                 f"{str(path)!r}: unusable schema {schema.name if schema else None!r} "

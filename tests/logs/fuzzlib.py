@@ -34,6 +34,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 MEMORY_LIMIT = 3 << 30  # bytes of address space a worker may map
+HANG = "!hang"
 
 # -- seeds -------------------------------------------------------------------
 
@@ -232,7 +233,7 @@ def _blob(rng: random.Random, db: Path) -> None:
                     (rng.randrange(1, 400), rid),
                 )
             elif how == 2:
-                con.execute("UPDATE messages SET data = NULL WHERE id = ?", (rid,))
+                con.execute("UPDATE messages SET data = 'text' WHERE id = ?", (rid,))
             else:
                 con.execute(
                     "UPDATE messages SET timestamp = ? WHERE id = ?",
@@ -367,6 +368,8 @@ def worker_main() -> None:
     sys.stdout.write("ready\n")
     sys.stdout.flush()
     for line in sys.stdin:
+        if line.strip() == HANG:  # lets a test check that a hang is caught
+            time.sleep(3600)
         outcome, detail = classify(Path(line.strip()))
         sys.stdout.write(json.dumps([outcome, detail]) + "\n")
         sys.stdout.flush()
