@@ -35,11 +35,10 @@ builtin_interfaces/Time stamp
 char[16] client_gid
 int64 sequence_number
 ================================================================================
-MSG: example_interfaces/AddTwoInts_Request
+SRV: example_interfaces/srv/AddTwoInts
 int64 a
 int64 b
-================================================================================
-MSG: example_interfaces/AddTwoInts_Response
+---
 int64 sum
 """
 SERVICE_TOPIC = "/add_two_ints/_service_event"
