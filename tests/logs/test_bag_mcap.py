@@ -50,7 +50,7 @@ def test_rosbag2_mcap_service_event_topic_rosbags_cannot_parse_is_read(tmp_path:
     from rosbags.highlevel import AnyReader
 
     bag = write_rosbag2_mcap(tmp_path / "rewriter_a", times_at(10, 1), service_events=10)
-    with pytest.raises(Exception, match="(?i)pars"), AnyReader([bag]) as reader:
+    with pytest.raises(Exception, match=r"(?i)pars"), AnyReader([bag]) as reader:
         list(reader.messages())  # the reason logscan does not read these bags through rosbags
     with open_log(bag) as log:
         counts = {t.name: t.count for t in log.info.topics}

@@ -1,0 +1,171 @@
+"""``logscan info`` on damaged logs: one line per bad log naming it, exit 1, the batch goes on."""
+
+from __future__ import annotations
+
+import json
+import sqlite3
+import struct
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+import pytest
+from typer.testing import CliRunner
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "logs"))
+
+from logfiles import CAM, times_at, write_db3, write_mcap_cdr, write_mcap_ros2, write_ros1_bag
+from mcap.writer import CompressionType
+from ros2bags import write_rosbag2_mcap
+
+from logscan.cli import app
+
+runner = CliRunner()
+
+
+def _flip(path: Path, pos: int, data: bytes) -> Path:
+    blob = bytearray(path.read_bytes())
+    blob[pos : pos + len(data)] = data
+    path.write_bytes(bytes(blob))
+    return path
+
+
+def _bag_lengths(path: Path) -> list[int]:
+    """Offsets of the header-length fields of a ROS 1 bag's records."""
+    data = path.read_bytes()
+    pos, out = data.index(b"\n") + 1, []
+    while pos + 4 <= len(data):
+        (hlen,) = struct.unpack_from("<I", data, pos)
+        (dlen,) = struct.unpack_from("<I", data, pos + 4 + hlen)
+        out.append(pos)
+        pos += 8 + hlen + dlen
+    return out
+
+
+def _bad_not_mcap(d: Path) -> Path:
+    p = d / "text.mcap"
+    p.write_text("hello, not a log\n")
+    return p
+
+
+def _bad_truncated_header(d: Path) -> Path:
+    p = write_mcap_cdr(d / "cut.mcap", times_at(10, 1))
+    p.write_bytes(p.read_bytes()[:12])
+    return p
+
+
+def _bad_ros1_huge_header(d: Path) -> Path:
+    p = write_ros1_bag(d / "huge.bag", times_at(10, 1))
+    return _flip(p, _bag_lengths(p)[0], struct.pack("<I", 0xFFFFFFF0))  # a 4 GiB bag header
+
+
+def _bad_ros1_garbage(d: Path) -> Path:
+    p = write_ros1_bag(d / "junk.bag", times_at(10, 1))
+    return _flip(p, 13, b"\x00" * 64)
+
+
+def _bad_db3_pages(d: Path) -> Path:
+    p = write_db3(d / "pages.db3", times_at(10, 1))
+    blob = bytearray(p.read_bytes())
+    blob[4096:] = b"\xa5" * (len(blob) - 4096)  # every page after the first scrambled
+    p.write_bytes(bytes(blob))
+    return p
+
+
+def _bad_zero(d: Path) -> Path:
+    p = d / "zero.bag"
+    p.write_bytes(b"")
+    return p
+
+
+def _bad_bag_folder_no_files(d: Path) -> Path:
+    bag = write_rosbag2_mcap(d / "gone", times_at(10, 1))
+    (bag / "gone_0.mcap").unlink()
+    return bag
+
+
+def _bad_bag_folder_metadata(d: Path) -> Path:
+    bag = d / "onlymeta"
+    bag.mkdir()
+    (bag / "metadata.yaml").write_text("rosbag2_bagfile_information: [unclosed\n")
+    return bag
+
+
+BAD: dict[str, tuple[Callable[[Path], Path], str]] = {
+    "not-mcap": (_bad_not_mcap, "not an MCAP"),
+    "truncated-header": (_bad_truncated_header, "no header record"),
+    "ros1-huge-header": (_bad_ros1_huge_header, "not a readable ros1-bag"),
+    "ros1-garbage": (_bad_ros1_garbage, "not a readable ros1-bag"),
+    "db3-pages": (_bad_db3_pages, "ros2-db3"),
+    "zero-bytes": (_bad_zero, "empty file"),
+    "bag-folder-no-files": (_bad_bag_folder_no_files, "no readable bag file"),
+    "bag-folder-bad-metadata": (_bad_bag_folder_metadata, "unreadable metadata.yaml"),
+}
+
+
+def _good(root: Path) -> None:
+    write_mcap_ros2(root / "drive.mcap", times_at(30, 1))
+    write_ros1_bag(root / "arm.bag", times_at(15, 1))
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_info_bad_log_is_one_line_naming_it_and_the_batch_goes_on(
+    case: str, tmp_path: Path
+) -> None:
+    root = tmp_path / "logs"
+    root.mkdir()
+    _good(root)
+    make, cause = BAD[case]
+    bad = make(root)
+    res = runner.invoke(app, ["info", str(root), "--json"])
+    assert res.exit_code == 1, res.output
+    assert isinstance(res.exception, SystemExit) and "Traceback" not in res.output
+    lines = res.stderr.splitlines()
+    errors = [ln for ln in lines if ln.startswith("error:")]
+    assert len(errors) == 1 and bad.name in errors[0] and cause in errors[0], res.stderr
+    assert "unexpected" not in errors[0]
+    assert all(ln.startswith(("error:", "warning:")) for ln in lines), res.stderr
+    doc = json.loads(res.stdout)
+    assert sorted(Path(d["path"]).name for d in doc["logs"]) == ["arm.bag", "drive.mcap"]
+
+
+def test_info_damaged_summary_falls_back_to_the_scan_with_a_warning(tmp_path: Path) -> None:
+    p = write_mcap_cdr(tmp_path / "sum.mcap", times_at(30, 1), compression=CompressionType.ZSTD)
+    size = p.stat().st_size
+    (summary_start,) = struct.unpack_from("<Q", p.read_bytes(), size - 8 - 29 + 9)
+    _flip(p, summary_start + 9 + 2, b"\xff\xff\xff\x7f")  # a schema name length past the end
+    res = runner.invoke(app, ["info", str(p), "--json"])
+    assert res.exit_code == 0, res.output
+    (line,) = res.stderr.splitlines()
+    assert line.startswith("warning:") and "sum.mcap" in line and "linear scan" in line
+    cam = next(t for t in json.loads(res.stdout)["logs"][0]["topics"] if t["name"] == CAM)
+    assert cam["count"] == 30
+
+
+def test_info_rosbag2_mcap_folder_counts_match_its_metadata(tmp_path: Path) -> None:
+    bag = write_rosbag2_mcap(tmp_path / "talker", times_at(20, 1), splits=2)
+    res = runner.invoke(app, ["info", str(bag), "--json"])
+    assert res.exit_code == 0 and res.stderr == "", res.output
+    (log,) = json.loads(res.stdout)["logs"]
+    assert log["format"] == "ros2-bag" and {t["name"]: t["count"] for t in log["topics"]}[CAM] == 20
+
+
+def test_info_prints_names_with_markup_characters_literally(tmp_path: Path) -> None:
+    p = tmp_path / "odd[bold].mcap"
+    p.write_text("not a log")
+    res = runner.invoke(app, ["info", str(tmp_path)])
+    assert res.exit_code == 1
+    (line,) = res.stderr.splitlines()
+    assert "odd[bold].mcap" in line
+
+
+def test_info_sqlite_message_with_text_payload_is_not_a_crash(tmp_path: Path) -> None:
+    p = write_db3(tmp_path / "text.db3", times_at(10, 1))
+    con = sqlite3.connect(p)
+    con.execute("UPDATE messages SET data = 'text'")
+    con.commit()
+    con.close()
+    res = runner.invoke(app, ["frames", str(p), "--out", str(tmp_path / "out")])
+    assert res.exit_code == 1 and "Traceback" not in res.output
+    errors = [ln for ln in res.stderr.splitlines() if ln.startswith("error:")]
+    assert errors and all("text.db3" in ln for ln in errors), res.stderr
