@@ -116,3 +116,20 @@ def test_decode_image_corrupt_or_unknown_raises_decode_error() -> None:
         decode_raw(b"\x00" * 10, 8, 6, "rgb8", 24)
     with pytest.raises(DecodeError, match="not an image"):
         decode_image(SimpleNamespace(data="hello"), "std_msgs/msg/String")
+
+
+def test_decode_compressed_damaged_jpeg_is_corrupt_and_libjpeg_is_captured(
+    capfd: pytest.CaptureFixture[str],
+) -> None:
+    from logscan.logs.images import decode_compressed
+
+    img = np.random.default_rng(1).integers(0, 255, (96, 128, 3), dtype=np.uint8)
+    blob = bytearray(cv2.imencode(".jpg", img)[1].tobytes())
+    mid = len(blob) // 2
+    blob[mid : mid + 20] = b"\xff\xd0" * 10  # libjpeg still returns pixels, with a warning
+    assert cv2.imdecode(np.frombuffer(bytes(blob), np.uint8), cv2.IMREAD_COLOR) is not None
+    capfd.readouterr()
+    with pytest.raises(DecodeError, match=r"corrupt jpeg image.*Corrupt JPEG data"):
+        decode_compressed(bytes(blob))
+    assert decode_compressed(bytes(cv2.imencode(".jpg", img)[1])).image.shape == (96, 128, 3)
+    assert "Corrupt JPEG" not in capfd.readouterr().err

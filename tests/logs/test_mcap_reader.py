@@ -6,6 +6,7 @@ import struct
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pytest
 from logfiles import CAM, T0, TASK, jpeg, times_at, write_mcap_cdr
 from mcap.reader import make_reader
@@ -16,7 +17,7 @@ from mcap.writer import Writer as McapWriter
 import logscan.logs.mcap_reader as mr
 import logscan.logs.mcap_records as mrec
 from logscan.errors import DecodeError, LogReadError
-from logscan.logs import SampleStats, open_log, sample_frames
+from logscan.logs import SampleStats, open_log, sample_frames, select_sample_indices
 from logscan.logs.mcap_reader import McapLog
 
 VARIANTS: dict[str, dict[str, Any]] = {
@@ -231,3 +232,115 @@ def test_mcap_reader_matches_make_reader_on_topic_filter(tmp_path: Path) -> None
         ref = [(c.topic, m.log_time) for _, c, m in make_reader(fh).iter_messages(topics=[TASK])]
     with McapLog(path) as log:
         assert [(r.topic, r.log_time_ns) for r in log.raw_messages([TASK])] == ref
+
+
+def _records(blob: bytes, start: int = 8) -> list[tuple[int, int, int]]:
+    out, pos = [], start
+    while pos + 9 <= len(blob):
+        op, n = struct.unpack_from("<BQ", blob, pos)
+        if pos + 9 + n > len(blob):
+            break
+        out.append((op, pos, n))
+        pos += 9 + n
+    return out
+
+
+def _summary_records(blob: bytes) -> list[tuple[int, int, int]]:
+    (start,) = struct.unpack_from("<Q", blob, len(blob) - 8 - 29 + 9)
+    return _records(blob, start)
+
+
+def _patched(tmp_path: Path, name: str, blob: bytearray) -> Path:
+    out = tmp_path / name
+    out.write_bytes(bytes(blob))
+    return out
+
+
+@pytest.mark.parametrize(
+    "damage",
+    ["schema-end-of-file", "message-index-offset-past-eof", "message-index-length", "chunk-length"],
+)
+def test_mcap_damaged_index_falls_back_to_the_scan_with_a_warning(
+    damage: str, tmp_path: Path
+) -> None:
+    src = write_mcap_cdr(tmp_path / "src.mcap", times_at(30, 1), compression=CompressionType.LZ4)
+    blob = bytearray(src.read_bytes())
+    summary = _summary_records(blob)
+    if damage == "schema-end-of-file":  # mcap's EndOfFile (an McapError, not an EOFError)
+        _, pos, _ = next(r for r in summary if r[0] == 3)
+        struct.pack_into("<I", blob, pos + 9 + 2, 0x7FFFFFFF)
+    elif damage == "message-index-offset-past-eof":
+        _, pos, _ = next(r for r in summary if r[0] == 8)
+        struct.pack_into("<Q", blob, pos + 9 + 32 + 4 + 2, 1 << 40)
+    elif damage == "message-index-length":
+        _, pos, _ = next(r for r in _records(blob) if r[0] == 7)
+        struct.pack_into("<I", blob, pos + 9 + 2, 17)
+    else:
+        _, pos, _ = next(r for r in summary if r[0] == 8)
+        struct.pack_into("<Q", blob, pos + 9 + 24, 1 << 62)
+    bad = _patched(tmp_path, "bad.mcap", blob)
+    with McapLog(bad) as log:
+        (warning,) = log.info.warnings
+        got = [(r.topic, r.log_time_ns, r.data) for r in log.raw_messages()]
+        assert not log.indexed
+    assert "bad.mcap" in warning and "linear scan" in warning and "\n" not in warning
+    assert got == _reference(src)
+
+
+def test_mcap_scan_skips_a_damaged_chunk_with_a_count(tmp_path: Path) -> None:
+    src = write_mcap_cdr(
+        tmp_path / "src.mcap",
+        times_at(30, 2),
+        compression=CompressionType.ZSTD,
+        **VARIANTS["no-summary"],
+    )
+    blob = bytearray(src.read_bytes())
+    chunks = [r for r in _records(blob) if r[0] == 6]
+    _, pos, n = chunks[1]
+    blob[pos + 9 + 60 : pos + 9 + n] = b"\xee" * (n - 60)
+    bad = _patched(tmp_path, "bad.mcap", blob)
+    with McapLog(bad) as log:
+        (warning,) = log.info.warnings
+        got = list(log.raw_messages())
+        frames = list(sample_frames(log, CAM))
+    assert "skipped 1 damaged chunk(s)" in warning and f"byte {pos}" in warning
+    assert 0 < len(got) < len(_reference(src)) and len(frames) >= 2
+
+
+def test_mcap_message_length_past_its_chunk_is_a_counted_unreadable_frame(tmp_path: Path) -> None:
+    src = write_mcap_cdr(tmp_path / "src.mcap", times_at(10, 1))
+    blob = bytearray(src.read_bytes())
+    _, cpos, _ = next(r for r in _records(blob) if r[0] == 6)
+    (clen,) = struct.unpack_from("<I", blob, cpos + 9 + 28)
+    inner = _records(blob, cpos + 9 + 32 + clen + 8)
+    _, mpos, _ = next(r for r in inner if r[0] == 5)
+    struct.pack_into("<Q", blob, mpos + 1, (1 << 63) + 5)  # would be an 8 EiB pread
+    bad = _patched(tmp_path, "bad.mcap", blob)
+    stats = SampleStats()
+    with McapLog(bad) as log:
+        assert log.indexed
+        frames = list(sample_frames(log, CAM, stats=stats))
+    assert len(frames) == 2 and stats.skipped == 1
+    assert "bad.mcap" in stats.corrupt[0][1] and "length" in stats.corrupt[0][1]
+
+
+@pytest.mark.parametrize("chunked", [True, False])
+def test_mcap_log_times_beyond_int64_are_read_and_sampled(chunked: bool, tmp_path: Path) -> None:
+    base = (1 << 64) - 10_000_000_000  # 10 s before the end of the uint64 range
+    times = [base + k * 100_000_000 for k in range(100)]  # 10 Hz up to 2**64 - 1 s
+    path = tmp_path / "late.mcap"
+    with open(path, "wb") as fh:
+        w = McapWriter(fh, compression=CompressionType.NONE, use_chunking=chunked)
+        w.start(profile="", library="test")
+        cid = w.register_channel("/x", "json", 0)
+        for t in times:
+            w.add_message(cid, t, b"{}", t)
+        w.finish()
+    with McapLog(path) as log:
+        got = log.message_times("/x")
+        topic = log.info.topics[0]
+        assert got.dtype == np.uint64 and got.tolist() == times
+        assert topic.start_ns == times[0] and topic.end_ns == times[-1]
+        assert [r.log_time_ns for r in log.raw_messages(["/x"], times[-2], None)] == times[-2:]
+    chosen = select_sample_indices(got, 2.0)
+    assert chosen.tolist() == [*range(0, 100, 5), 99]

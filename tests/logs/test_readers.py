@@ -2,11 +2,22 @@
 
 from __future__ import annotations
 
+import struct
 from pathlib import Path
 
 import numpy as np
 import pytest
-from logfiles import CAM, EXPECTED_FORMAT, RAW_CAM, T0, TASK, level, make_log, times_at
+from logfiles import (
+    CAM,
+    EXPECTED_FORMAT,
+    RAW_CAM,
+    T0,
+    TASK,
+    level,
+    make_log,
+    times_at,
+    write_ros1_bag,
+)
 
 from logscan.errors import LogReadError
 from logscan.logs import LogReader, SampleStats, open_log, sample_frames
@@ -127,3 +138,36 @@ def test_ros1_bag_unsorted_chunks_sample_in_time_order(
     assert [f.t_ns for f in frames] == [times[i] for i in (0, 15, 30, 45, 59)]
     # frame i of the shuffled write carries level(position written), so check by digest order instead
     assert len({f.digest for f in frames}) == 5
+
+
+def _bag_chunks(blob: bytes) -> list[tuple[int, int, int]]:
+    """``(header start, data start, data length)`` of each chunk record (op 5) of a ROS 1 bag."""
+    pos, out = blob.index(b"\n") + 1, []
+    while pos + 4 <= len(blob):
+        (hlen,) = struct.unpack_from("<I", blob, pos)
+        header = blob[pos + 4 : pos + 4 + hlen]
+        (dlen,) = struct.unpack_from("<I", blob, pos + 4 + hlen)
+        if b"op=\x05" in header:
+            out.append((pos, pos + 8 + hlen, dlen))
+        pos += 8 + hlen + dlen
+    return out
+
+
+@pytest.mark.parametrize("compression", [None, "lz4", "bz2"])
+def test_ros1_damaged_chunk_frames_are_counted_not_raised(
+    compression: str | None, tmp_path: Path
+) -> None:
+    path = write_ros1_bag(tmp_path / "d.bag", times_at(10, 3), False, compression, 2048)
+    blob = bytearray(path.read_bytes())
+    _, data, n = _bag_chunks(bytes(blob))[2]
+    if compression is None:  # the first record's header length: 4 GiB
+        struct.pack_into("<I", blob, data, 0xFFFFFFF0)
+    else:
+        blob[data + 16 : data + n] = b"\x5a" * (n - 16)
+    path.write_bytes(bytes(blob))
+    stats = SampleStats()
+    with open_log(path) as log:
+        assert log.indexed
+        frames = list(sample_frames(log, CAM, 2.0, stats=stats))
+    assert stats.skipped >= 1 and len(frames) + stats.skipped == 7
+    assert all("d.bag" in text and "\n" not in text for _, text in stats.corrupt)

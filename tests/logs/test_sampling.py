@@ -177,3 +177,43 @@ def test_sample_frames_decodes_only_the_chosen_messages(
         frames = list(sample_frames(log, CAM, 2.0))
     assert len(frames) == 9 and len(images) == 9
     assert payloads == [f.t_ns for f in frames]
+
+
+def _reference_choice(times: list[int], rate_hz: float) -> list[int]:
+    """The grid rule in plain Python integers (no 64-bit arithmetic at all)."""
+    period = round(1e9 / rate_hz)
+    order = sorted(range(len(times)), key=lambda i: (times[i], i))
+    t0 = times[order[0]]
+    best: dict[int, tuple[int, int]] = {}
+    for i in order:
+        slot = (times[i] - (t0 - period // 2)) // period
+        dist = abs(times[i] - (t0 + slot * period))
+        if slot not in best or dist < best[slot][0]:
+            best[slot] = (dist, i)
+    return [best[s][1] for s in sorted(best)]
+
+
+@pytest.mark.parametrize(
+    ("start", "dtype"),
+    [
+        ((1 << 64) - 20_000_000_000, np.uint64),  # the last 20 s of MCAP's uint64 range
+        ((1 << 63) - 10_000_000_000, np.uint64),  # across 2**63 (int64 would wrap)
+        (-(1 << 63), np.int64),  # the start of a ROS 2 (int64) range
+        ((1 << 63) - 20_000_000_000, np.int64),  # its end
+    ],
+)
+def test_select_sample_indices_is_exact_at_the_ends_of_the_64_bit_range(
+    start: int, dtype: type
+) -> None:
+    rng = np.random.default_rng(7)
+    offsets = np.sort(rng.integers(0, 19_999_999_999, size=300)).tolist()
+    times = [start + o for o in offsets]
+    got = select_sample_indices(np.array(times, dtype=dtype), 2.0)
+    assert got.tolist() == _reference_choice(times, 2.0)
+
+
+def test_select_sample_indices_full_uint64_span_does_not_overflow() -> None:
+    times = [0, 1, 10**18, (1 << 63), (1 << 64) - 1]
+    assert select_sample_indices(np.array(times, dtype=np.uint64), 1e-9).tolist() == (
+        _reference_choice(times, 1e-9)
+    )
