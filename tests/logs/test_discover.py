@@ -137,3 +137,17 @@ def test_logs_package_all_matches_its_exports() -> None:
         "typestore",
     }
     assert public - submodules == set(pkg.__all__)
+
+
+def test_split_db3_files_without_metadata_read_as_one_log_with_a_warning(tmp_path: Path) -> None:
+    first, second = times_at(10, 1), times_at(10, 1, start=times_at(10, 2)[10])
+    run = tmp_path / "run"
+    run.mkdir()
+    write_db3(run / "run_1.db3", second)
+    write_db3(run / "run_0.db3", first)
+    assert find_logs(tmp_path) == [run]
+    with open_log(run) as log:
+        (warning,) = log.info.warnings
+        cam = next(t for t in log.info.topics if t.name == CAM)
+        assert cam.count == 20 and log.message_times(CAM).tolist() == first + second
+    assert "no metadata.yaml" in warning and "2 split files" in warning
