@@ -13,6 +13,7 @@ rejects it with its own one-line error naming the file.
 from __future__ import annotations
 
 import argparse
+import signal
 import sys
 import tempfile
 import time
@@ -24,6 +25,22 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "tests" / "logs"
 import fuzzlib
 
 
+def report(
+    results: list[tuple[fuzzlib.Mutant, str, str, float]], wall: float, args: argparse.Namespace
+) -> str:
+    """The outcome tables (per mutation, per format) with the run's size and limits."""
+    head = (
+        f"{len(results)} mutants, seed {args.seed}, {wall:.0f} s "
+        f"({1000 * wall / max(1, len(results)):.1f} ms each), timeout {args.timeout:g} s, "
+        f"RLIMIT_AS {fuzzlib.MEMORY_LIMIT >> 20} MiB"
+    )
+    return "\n\n".join([head, fuzzlib.table(results, "op"), fuzzlib.table(results, "kind")])
+
+
+def _interrupt(*_: object) -> None:
+    raise KeyboardInterrupt
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--mutants", type=int, default=50_000)
@@ -31,20 +48,29 @@ def main() -> int:
     ap.add_argument("--timeout", type=float, default=20.0, help="seconds per mutant")
     ap.add_argument("--workdir", type=Path, default=None)
     ap.add_argument("--keep", action="store_true", help="keep every mutant, not only failures")
+    ap.add_argument(
+        "--checkpoint", type=Path, default=None, help="rewrite the tables here every 1000 mutants"
+    )
     args = ap.parse_args()
+    signal.signal(signal.SIGTERM, _interrupt)
     with tempfile.TemporaryDirectory(prefix="logscan-fuzz-") as tmp:
         work = args.workdir or Path(tmp)
         t0 = time.perf_counter()
-        results = fuzzlib.run_campaign(work, args.mutants, args.seed, args.timeout, args.keep)
-        wall = time.perf_counter() - t0
-        print(
-            f"{len(results)} mutants, seed {args.seed}, {wall:.0f} s "
-            f"({1000 * wall / max(1, len(results)):.1f} ms each), timeout {args.timeout:g} s, "
-            f"RLIMIT_AS {fuzzlib.MEMORY_LIMIT >> 20} MiB\n"
-        )
-        print(fuzzlib.table(results, "op"))
-        print()
-        print(fuzzlib.table(results, "kind"))
+        results: list[tuple[fuzzlib.Mutant, str, str, float]] = []
+
+        def progress(done: list[tuple[fuzzlib.Mutant, str, str, float]]) -> None:
+            if args.checkpoint is not None and len(done) % 1000 == 0:
+                args.checkpoint.write_text(report(done, time.perf_counter() - t0, args) + "\n")
+
+        try:
+            fuzzlib.run_campaign(
+                work, args.mutants, args.seed, args.timeout, args.keep, results, progress
+            )
+        except KeyboardInterrupt:
+            print(f"interrupted after {len(results)} of {args.mutants} mutants")
+        if not results:
+            return 1
+        print(report(results, time.perf_counter() - t0, args))
         slowest = max(results, key=lambda r: r[3])
         print(f"\nslowest mutant: {slowest[3]:.2f} s ({slowest[0].kind}, {slowest[0].op})")
         failures = [r for r in results if fuzzlib.is_failure(r[1])]

@@ -424,24 +424,36 @@ class Worker:
 
 
 def run_campaign(
-    workdir: Path, count: int, seed: int, timeout: float, keep: bool = False
+    workdir: Path,
+    count: int,
+    seed: int,
+    timeout: float,
+    keep: bool = False,
+    results: list[tuple[Mutant, str, str, float]] | None = None,
+    progress: Callable[[list[tuple[Mutant, str, str, float]]], None] | None = None,
 ) -> list[tuple[Mutant, str, str, float]]:
-    """Make seeds, then generate, run and delete ``count`` mutants one by one."""
+    """Make seeds, then generate, run and delete ``count`` mutants one by one.
+
+    Results are appended to ``results`` as they come (so an interrupted run keeps
+    them); failing mutants are kept on disk for a rerun.
+    """
     seeds = make_seeds(workdir / "seeds")
     out = workdir / "mutants"
     out.mkdir(parents=True, exist_ok=True)
     worker = Worker()
-    results = []
+    results = [] if results is None else results
     try:
         for m in mutants(seeds, out, count, seed):
             t0 = time.perf_counter()
             outcome, detail = worker.run(m.path, timeout)
             results.append((m, outcome, detail, time.perf_counter() - t0))
-            if not keep and not outcome.startswith(("foreign", "timeout", "crashed", "bad")):
+            if not keep and not is_failure(outcome):
                 if m.path.is_dir():
                     shutil.rmtree(m.path)
                 else:
                     m.path.unlink()
+            if progress is not None:
+                progress(results)
     finally:
         worker.stop()
     return results

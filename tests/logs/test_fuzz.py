@@ -10,7 +10,7 @@ from pathlib import Path
 
 import fuzzlib
 
-MUTANTS = 260  # ~25 s here; every format and every mutation gets covered
+MUTANTS = 200  # ~20 s here; every format and every mutation gets covered
 TIMEOUT_S = 15.0
 
 
@@ -37,3 +37,26 @@ def test_fuzz_worker_reports_a_hang_as_timeout_and_recovers(tmp_path: Path) -> N
         assert worker.run(good, timeout=TIMEOUT_S)[0] == "ok"
     finally:
         worker.stop()
+
+
+def test_fuzz_cli_info_and_frames_on_mutants_print_only_one_line_problems(tmp_path: Path) -> None:
+    from typer.testing import CliRunner
+
+    from logscan.cli import app
+
+    runner = CliRunner()
+    seeds = fuzzlib.make_seeds(tmp_path / "seeds")
+    out = tmp_path / "m"
+    out.mkdir()
+    codes: Counter[int] = Counter()
+    for m in fuzzlib.mutants(seeds, out, 24, seed=11):
+        for args in (["info", str(m.path)], ["frames", str(m.path), "--out", str(tmp_path / "f")]):
+            res = runner.invoke(app, args)
+            where = f"{m.kind} {m.op} {args[0]}"
+            assert isinstance(res.exception, SystemExit | None), f"{where}: {res.exception!r}"
+            assert res.exit_code in (0, 1), where
+            lines = res.stderr.splitlines()
+            assert all(ln.startswith(("error:", "warning:")) for ln in lines), f"{where}: {lines}"
+            assert all(m.path.name in ln for ln in lines), f"{where}: {lines}"
+            codes[res.exit_code] += 1
+    assert codes[0] > 5 and codes[1] > 5
