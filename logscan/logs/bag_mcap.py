@@ -113,6 +113,22 @@ def split_parts(folder: Path) -> list[Path]:
     return [parts[k] for k in sorted(parts)]
 
 
+def count_warnings(path: Path, meta: BagMetadata, topics: Sequence[TopicInfo]) -> list[str]:
+    """Where what was read differs from what ``metadata.yaml`` claims, one line each."""
+    read = {t.name: t.count for t in topics}
+    out = []
+    for name in sorted(set(meta.topic_counts) | set(read)):
+        claimed, got = meta.topic_counts.get(name), read.get(name, 0)
+        if claimed is not None and claimed != got:
+            out.append(
+                f"{str(path)!r}: metadata.yaml says {claimed} messages on {name!r}, read {got}"
+            )
+    total = sum(read.values())
+    if meta.message_count is not None and meta.message_count != total and not out:
+        out.append(f"{str(path)!r}: metadata.yaml says {meta.message_count} messages, read {total}")
+    return out
+
+
 class McapBag(ReaderBase):
     """A ROS 2 bag folder of ``.mcap`` files, read as one log (format ``ros2-bag``)."""
 
@@ -199,7 +215,7 @@ class McapBag(ReaderBase):
             for name, (t, n, lo, hi) in sorted(merged.items())
         )
         if meta is not None:
-            warnings += self._count_warnings(meta, topics)
+            warnings += count_warnings(self.path, meta, topics)
         starts = [t.start_ns for t in topics if t.start_ns is not None]
         ends = [t.end_ns for t in topics if t.end_ns is not None]
         return LogInfo(
@@ -210,24 +226,6 @@ class McapBag(ReaderBase):
             topics=topics,
             warnings=tuple(warnings),
         )
-
-    def _count_warnings(self, meta: BagMetadata, topics: Sequence[TopicInfo]) -> list[str]:
-        """Where what was read differs from what ``metadata.yaml`` claims, one line each."""
-        read = {t.name: t.count for t in topics}
-        out = []
-        for name in sorted(set(meta.topic_counts) | set(read)):
-            claimed, got = meta.topic_counts.get(name), read.get(name, 0)
-            if claimed is not None and claimed != got:
-                out.append(
-                    f"{str(self.path)!r}: metadata.yaml says {claimed} messages on {name!r}, "
-                    f"read {got}"
-                )
-        total = sum(read.values())
-        if meta.message_count is not None and meta.message_count != total and not out:
-            out.append(
-                f"{str(self.path)!r}: metadata.yaml says {meta.message_count} messages, read {total}"
-            )
-        return out
 
     # -- reading ------------------------------------------------------------
     def _topic_logs(self, topic: str) -> list[int]:
@@ -292,4 +290,4 @@ class McapBag(ReaderBase):
         raise LogReadError(f"{str(self.path)!r}: no topic {raw.topic!r}")
 
 
-__all__ = ["BagMetadata", "McapBag", "read_metadata", "split_parts"]
+__all__ = ["BagMetadata", "McapBag", "count_warnings", "read_metadata", "split_parts"]

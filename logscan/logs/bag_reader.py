@@ -33,6 +33,7 @@ from rosbags.serde import SerdeError
 from rosbags.typesys import TypesysError
 
 from logscan.errors import DecodeError, LogReadError
+from logscan.logs.bag_mcap import count_warnings, read_metadata
 from logscan.logs.base import (
     RawMessage,
     ReaderBase,
@@ -218,6 +219,12 @@ class RosbagLog(ReaderBase):
             count, lo, hi = times.get(name, (0, None, None))
             enc = "ros1" if self.is_ros1 else "cdr"
             topics.append(TopicInfo(name, msgtype, count, lo, hi, topic_role(name, msgtype), enc))
+        warnings = list(self._warnings)
+        if self.path.is_dir() and not self._parts:
+            try:
+                warnings += count_warnings(self.path, read_metadata(self.path), topics)
+            except LogReadError as err:
+                warnings.append(str(err))
         starts = [t.start_ns for t in topics if t.start_ns is not None]
         ends = [t.end_ns for t in topics if t.end_ns is not None]
         return LogInfo(
@@ -226,7 +233,7 @@ class RosbagLog(ReaderBase):
             start_ns=min(starts) if starts else None,
             end_ns=max(ends) if ends else None,
             topics=tuple(topics),
-            warnings=tuple(self._warnings),
+            warnings=tuple(warnings),
         )
 
     # -- reading ------------------------------------------------------------

@@ -56,6 +56,9 @@ PARSE_ERRORS: tuple[type[BaseException], ...] = (
     OverflowError,
     MemoryError,
 )
+#: Bounds on a chunk's claimed uncompressed size (an allocation is never larger).
+MAX_CHUNK = 1 << 32
+MAX_RATIO = 2000
 _MSG_HEAD = 9 + MSG.size  # opcode + length + channel/sequence/log/publish time
 
 
@@ -187,6 +190,8 @@ class McapIndexer:
             raise _DamagedChunk(f"unsupported compression {comp!r}")
         if comp == "" and usize != rlen:
             raise _DamagedChunk(f"uncompressed chunk of {rlen} bytes claims {usize}")
+        if usize > min(MAX_CHUNK, MAX_RATIO * rlen + (1 << 20)):
+            raise _DamagedChunk(f"implausible uncompressed size {usize} for {rlen} bytes")
         return rstart, comp, rlen, usize
 
     def _add_chunk_from_index(

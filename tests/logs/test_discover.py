@@ -151,3 +151,15 @@ def test_split_db3_files_without_metadata_read_as_one_log_with_a_warning(tmp_pat
         cam = next(t for t in log.info.topics if t.name == CAM)
         assert cam.count == 20 and log.message_times(CAM).tolist() == first + second
     assert "no metadata.yaml" in warning and "2 split files" in warning
+
+
+def test_sqlite_bag_read_short_of_its_metadata_count_is_a_warning(tmp_path: Path) -> None:
+    bag = write_ros2_bag(tmp_path / "bag", times_at(10, 1))
+    meta = yaml.safe_load((bag / "metadata.yaml").read_text())
+    for t in meta["rosbag2_bagfile_information"]["topics_with_message_count"]:
+        t["message_count"] += 5
+    (bag / "metadata.yaml").write_text(yaml.safe_dump(meta))
+    with open_log(bag) as log:
+        warnings = log.info.warnings
+    assert len(warnings) == 2 and all("metadata.yaml says" in w for w in warnings)
+    assert any(f"on {CAM!r}, read 10" in w for w in warnings)
