@@ -32,7 +32,7 @@ def report(
     head = (
         f"{len(results)} mutants, seed {args.seed}, {wall:.0f} s "
         f"({1000 * wall / max(1, len(results)):.1f} ms each), timeout {args.timeout:g} s, "
-        f"RLIMIT_AS {fuzzlib.MEMORY_LIMIT >> 20} MiB"
+        f"RLIMIT_AS {fuzzlib.MEMORY_LIMIT >> 20} MiB, {args.workers} worker(s)"
     )
     return "\n\n".join([head, fuzzlib.table(results, "op"), fuzzlib.table(results, "kind")])
 
@@ -47,6 +47,7 @@ def main() -> int:
     ap.add_argument("--seed", type=int, default=1)
     ap.add_argument("--timeout", type=float, default=20.0, help="seconds per mutant")
     ap.add_argument("--workdir", type=Path, default=None)
+    ap.add_argument("--workers", type=int, default=1, help="worker processes in parallel")
     ap.add_argument("--keep", action="store_true", help="keep every mutant, not only failures")
     ap.add_argument(
         "--checkpoint", type=Path, default=None, help="rewrite the tables here every 1000 mutants"
@@ -64,7 +65,14 @@ def main() -> int:
 
         try:
             fuzzlib.run_campaign(
-                work, args.mutants, args.seed, args.timeout, args.keep, results, progress
+                work,
+                args.mutants,
+                args.seed,
+                args.timeout,
+                args.keep,
+                results,
+                progress,
+                args.workers,
             )
         except KeyboardInterrupt:
             print(f"interrupted after {len(results)} of {args.mutants} mutants")

@@ -26,6 +26,7 @@ import sqlite3
 import struct
 import subprocess
 import sys
+import threading
 import time
 from collections import Counter
 from collections.abc import Callable, Iterator
@@ -431,31 +432,56 @@ def run_campaign(
     keep: bool = False,
     results: list[tuple[Mutant, str, str, float]] | None = None,
     progress: Callable[[list[tuple[Mutant, str, str, float]]], None] | None = None,
+    workers: int = 1,
 ) -> list[tuple[Mutant, str, str, float]]:
-    """Make seeds, then generate, run and delete ``count`` mutants one by one.
+    """Make seeds, then generate, run and delete ``count`` mutants.
 
-    Results are appended to ``results`` as they come (so an interrupted run keeps
-    them); failing mutants are kept on disk for a rerun.
+    ``workers`` bounded worker processes read mutants in parallel (the set of
+    mutants depends only on ``seed``). Results are appended to ``results`` as they
+    come, so an interrupted run keeps them; failing mutants stay on disk.
     """
     seeds = make_seeds(workdir / "seeds")
     out = workdir / "mutants"
     out.mkdir(parents=True, exist_ok=True)
-    worker = Worker()
     results = [] if results is None else results
+    source = mutants(seeds, out, count, seed)
+    lock = threading.Lock()
+    stop = threading.Event()
+
+    def drive(worker: Worker) -> None:
+        try:
+            while not stop.is_set():
+                with lock:
+                    m = next(source, None)
+                if m is None:
+                    return
+                t0 = time.perf_counter()
+                outcome, detail = worker.run(m.path, timeout)
+                if not keep and not is_failure(outcome):
+                    if m.path.is_dir():
+                        shutil.rmtree(m.path)
+                    else:
+                        m.path.unlink()
+                with lock:
+                    results.append((m, outcome, detail, time.perf_counter() - t0))
+                    if progress is not None:
+                        progress(results)
+        finally:
+            worker.stop()
+
+    threads = [
+        threading.Thread(target=drive, args=(Worker(),), daemon=True) for _ in range(workers)
+    ]
+    for t in threads:
+        t.start()
     try:
-        for m in mutants(seeds, out, count, seed):
-            t0 = time.perf_counter()
-            outcome, detail = worker.run(m.path, timeout)
-            results.append((m, outcome, detail, time.perf_counter() - t0))
-            if not keep and not is_failure(outcome):
-                if m.path.is_dir():
-                    shutil.rmtree(m.path)
-                else:
-                    m.path.unlink()
-            if progress is not None:
-                progress(results)
+        for t in threads:
+            while t.is_alive():
+                t.join(0.5)
     finally:
-        worker.stop()
+        stop.set()
+        for t in threads:
+            t.join()
     return results
 
 
