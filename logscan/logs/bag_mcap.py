@@ -168,6 +168,10 @@ class McapBag(ReaderBase):
         hints = meta.topic_types if meta else {}
         errors: list[str] = []
         for f in files:
+            rel = Path(f).relative_to(self.path) if Path(f).is_relative_to(self.path) else None
+            if rel is None or ".." in rel.parts:
+                errors.append(f"{str(f)!r}: listed in metadata.yaml but outside the bag folder")
+                continue
             if not f.is_file():
                 errors.append(f"{str(f)!r}: listed in metadata.yaml but missing")
                 continue

@@ -132,3 +132,18 @@ def test_rosbag2_mcap_times_are_uint64_and_fetch_crosses_parts(tmp_path: Path) -
         got = [(i, m.log_time_ns) for i, m in log.fetch(CAM, [19, 0, 10, 9])]
     assert times.dtype == np.uint64
     assert got == [(i, int(times[i])) for i in (0, 9, 10, 19)]
+
+
+def test_rosbag2_mcap_metadata_cannot_point_outside_the_folder(tmp_path: Path) -> None:
+    bag = write_rosbag2_mcap(tmp_path / "bag", times_at(10, 1))
+    elsewhere = write_rosbag2_mcap(tmp_path / "other", times_at(10, 1)) / "other_0.mcap"
+    doc = yaml.safe_load((bag / "metadata.yaml").read_text())
+    doc["rosbag2_bagfile_information"]["relative_file_paths"] += [
+        "../other/other_0.mcap",
+        str(elsewhere),
+    ]
+    (bag / "metadata.yaml").write_text(yaml.safe_dump(doc))
+    with open_log(bag) as log:
+        outside = [w for w in log.info.warnings if "outside the bag folder" in w]
+        assert next(t.count for t in log.info.topics if t.name == CAM) == 10
+    assert len(outside) == 2
