@@ -114,6 +114,10 @@ class ScanConfig:
     executor: Literal["local", "ray"] = "local"
     #: Ray cluster for ``executor = "ray"``: "" starts a local one, "auto", or "ray://host:10001".
     ray_address: str = ""
+    #: A camera with perception observed on fewer than this share of its sampled
+    #: frames gets a coverage warning; with ``strict`` the log fails instead.
+    min_coverage: float = 0.9
+    strict: bool = False
     describe: DescribeConfig = field(default_factory=DescribeConfig)
     llm: LLMConfig = field(default_factory=LLMConfig)
     fusion: FusionConfig = field(default_factory=FusionConfig)
@@ -247,6 +251,8 @@ def validate(cfg: ScanConfig, where: str = "config") -> None:
         raise ConfigError(
             f"{where}: ray_address must be 'auto', 'ray://host:port' or 'host:port', got {cfg.ray_address!r}"
         )
+    if not 0.0 <= cfg.min_coverage <= 1.0:
+        raise ConfigError(f"{where}: min_coverage must be in [0, 1], got {cfg.min_coverage!r}")
     if cfg.nominal and cfg.models:
         raise ConfigError(f"{where}: give either nominal or models, not both")
 

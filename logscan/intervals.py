@@ -15,13 +15,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Collection, Mapping, Sequence
 from typing import Literal
 
 import numpy as np
 
 from logscan.errors import ConfigError
-from logscan.records import DetectorScore, FrameResult, Interval
+from logscan.records import DetectorScore, FrameResult, Interval, Verdict
 
 #: The name under which the LLM monitor's verdict appears among the detectors.
 LLM_DETECTOR = "llm"
@@ -106,6 +106,131 @@ def fuse(
     return np.asarray((wsum > 0) & (mean >= weighted_threshold), dtype=bool)
 
 
+def fuse_observed(
+    flags: Mapping[str, np.ndarray],
+    observed: Mapping[str, np.ndarray],
+    scores_over_threshold: Mapping[str, np.ndarray] | None = None,
+    *,
+    mode: Literal["any", "k_of_n", "weighted"] = "any",
+    k: int = 2,
+    weights: Mapping[str, float] | None = None,
+    weighted_threshold: float = 0.5,
+) -> list[bool | None]:
+    """:func:`fuse` over the detectors that *observed* each frame; ``None`` where none did.
+
+    ``observed[d]`` marks the frames detector ``d`` scored (a finite score, or a
+    determined LLM verdict). A detector that did not observe a frame neither flags
+    it nor votes on it (its flag counts as not raised, its ratio as missing); the
+    fused flag of a frame no fused detector observed is ``None`` (unobserved), never
+    ``False``: logscan does not call a frame normal that nothing looked at.
+    """
+    names = list(flags)
+    if not names:
+        raise ConfigError("fuse_observed: no detector flags given; nothing to fuse")
+    n = len(np.asarray(flags[names[0]]).reshape(-1))
+    seen = np.zeros(n, dtype=bool)
+    masked: dict[str, np.ndarray] = {}
+    ratios: dict[str, np.ndarray] = {}
+    for d in names:
+        ok = np.asarray(observed[d], dtype=bool).reshape(-1)
+        if ok.shape[0] != n:
+            raise ConfigError(
+                f"fuse_observed: observed mask of detector {d!r} has {ok.shape[0]} frames, expected {n}"
+            )
+        seen |= ok
+        masked[d] = np.asarray(flags[d], dtype=bool).reshape(-1) & ok
+        if scores_over_threshold is not None and d in scores_over_threshold:
+            r = np.asarray(scores_over_threshold[d], dtype=float).reshape(-1)
+        else:  # a hard vote (1 or 0) that can still be left out where unobserved
+            r = masked[d].astype(float) * 2.0
+        ratios[d] = np.where(ok, r, np.nan)
+    fused = fuse(
+        masked,
+        ratios,
+        mode=mode,
+        k=k,
+        weights=weights,
+        weighted_threshold=weighted_threshold,
+    )
+    return [bool(f) if s else None for f, s in zip(fused, seen, strict=True)]
+
+
+def fuse_frames(
+    scores: Sequence[Mapping[str, float]],
+    no_source: Sequence[bool],
+    verdicts: Sequence[Verdict | None],
+    thresholds: Mapping[str, float],
+    *,
+    fused: Sequence[str],
+    image_detectors: Sequence[str] = (),
+    known: Collection[str] = (),
+    mode: Literal["any", "k_of_n", "weighted"] = "any",
+    k: int = 2,
+    weights: Mapping[str, float] | None = None,
+    weighted_threshold: float = 0.5,
+) -> tuple[list[tuple[DetectorScore, ...]], list[bool | None]]:
+    """Per frame, the detector scores it got and its fused flag (``None``: unobserved).
+
+    ``scores[i]`` maps detector names (those of ``thresholds``) to frame ``i``'s raw
+    score (NaN: not scored); ``fused`` names the fused detectors (``llm`` among them
+    where the LLM fuses). The observers of a frame are the fused detectors that
+    scored it: a finite score, or for ``llm`` a verdict of ``normal`` / ``anomaly``
+    (never ``undetermined``, never a frame it was not asked about). For a
+    ``no_source`` frame (its camera has no perception) the ``image_detectors`` join
+    the fused set, so a camera-only log is judged from its pixels. The fused flag
+    is the fusion rule over the observers (:func:`fuse_observed`), ``None`` where
+    none observed the frame. A ``weights`` entry naming a fused detector a frame
+    lacks is dropped for it; one naming a detector not in ``known`` still fails.
+    """
+    n = len(scores)
+    flags: dict[str, np.ndarray] = {}
+    ratios: dict[str, np.ndarray] = {}
+    valid: dict[str, np.ndarray] = {}
+    per_frame: list[list[DetectorScore]] = [[] for _ in range(n)]
+    for d, thr in thresholds.items():
+        s = np.array([row.get(d, np.nan) for row in scores], dtype=np.float64)
+        ok = ~np.isnan(s)
+        f = np.nan_to_num(s, nan=-np.inf) > thr
+        flags[d], ratios[d], valid[d] = f, s / thr if thr else s, ok
+        for i in np.flatnonzero(ok):
+            per_frame[i].append(DetectorScore(d, float(s[i]), float(thr), bool(f[i])))
+    if LLM_DETECTOR in fused:
+        valid[LLM_DETECTOR] = np.array(
+            [v is not None and v.label in ("normal", "anomaly") for v in verdicts], dtype=bool
+        )
+        flags[LLM_DETECTOR] = np.array(
+            [v is not None and v.label == "anomaly" for v in verdicts], dtype=bool
+        )
+        ratios[LLM_DETECTOR] = np.array(
+            [np.nan if v is None or v.score is None else v.score / LLM_THRESHOLD for v in verdicts],
+            dtype=np.float64,
+        )
+    base = [d for d in fused if d in flags]
+    extra = [d for d in image_detectors if d in flags and d not in base]
+    groups: dict[tuple[str, ...], list[int]] = {}
+    for i in range(n):
+        groups.setdefault(tuple(base + extra if no_source[i] else base), []).append(i)
+    out: list[bool | None] = [None] * n
+    known_names = {*known, *thresholds, *fused}
+    for names, idx in groups.items():
+        if not names:
+            continue  # no fused detector at all: these frames stay unobserved
+        sel = np.array(idx, dtype=np.int64)
+        w = {d: x for d, x in (weights or {}).items() if d in names or d not in known_names}
+        got = fuse_observed(
+            {d: flags[d][sel] for d in names},
+            {d: valid[d][sel] for d in names},
+            {d: ratios[d][sel] for d in names},
+            mode=mode,
+            k=k if set(names) <= set(base) else min(k, len(names)),
+            weights=w or None,
+            weighted_threshold=weighted_threshold,
+        )
+        for i, f in zip(idx, got, strict=True):
+            out[i] = f
+    return [tuple(p) for p in per_frame], out
+
+
 def ratio(score: float, threshold: float) -> float:
     """How far ``score`` is past ``threshold``: ``score / threshold`` (1.0 at the threshold).
 
@@ -131,7 +256,7 @@ def effective_scores(result: FrameResult) -> tuple[DetectorScore, ...]:
 
 
 def _make_interval(iid: int, frames: Sequence[FrameResult]) -> Interval:
-    flagged = [r for r in frames if r.fused_flag]
+    flagged = [r for r in frames if r.fused_flag is True]
     fired: set[str] = set()
     peak_t, peak = flagged[0].t_ns, -math.inf
     for r in flagged:
@@ -171,6 +296,9 @@ def build_intervals(
 ) -> tuple[list[FrameResult], list[Interval]]:
     """Group runs of ``fused_flag`` frames into intervals, per ``(log, topic)`` in time order.
 
+    Only ``fused_flag is True`` flags; unobserved frames (``None``) bridge a gap like
+    unflagged ones but never start or end an interval.
+
     Two flagged frames with at most ``max_gap_frames`` unflagged frames between
     them belong to one interval; the bridged frames belong to it too. An
     interval spans its first to its last flagged frame; ``n_frames`` counts every
@@ -191,7 +319,7 @@ def build_intervals(
     next_id = first_id
     for key in sorted(groups):
         order = sorted(groups[key], key=lambda i: results[i].t_ns)
-        flagged_pos = [p for p, i in enumerate(order) if results[i].fused_flag]
+        flagged_pos = [p for p, i in enumerate(order) if results[i].fused_flag is True]
         runs: list[list[int]] = []
         for p in flagged_pos:
             if runs and p - runs[-1][-1] - 1 <= max_gap_frames:
@@ -223,5 +351,7 @@ __all__ = [
     "build_intervals",
     "effective_scores",
     "fuse",
+    "fuse_frames",
+    "fuse_observed",
     "ratio",
 ]

@@ -14,7 +14,7 @@ import logging
 import shutil
 import tempfile
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -49,8 +49,19 @@ def prepare_image(image: np.ndarray) -> np.ndarray:
     )
 
 
+#: Fewer observed nominal descriptions than this and the text detectors are not fitted.
+MIN_NOMINAL_DESCRIPTIONS = 4
+
+
 @dataclass
 class NominalData:
+    """Nominal frames of one profile: every sampled image, and the *observed* descriptions.
+
+    A frame the describer could not see (``unmatched`` / ``no_source``) adds its
+    image but no description: the text detectors must not learn "nothing there"
+    as the nominal scene. ``frames`` counts all sampled frames.
+    """
+
     profile: str
     images: list[np.ndarray]
     descriptions: list[SceneDescription]
@@ -59,12 +70,16 @@ class NominalData:
     groups: list[str]
     logs: list[str]
     fingerprint: str
+    #: The log of each observed description (``groups`` is per image).
+    description_groups: list[str] = field(default_factory=list)
+    corrupt_frames: int = 0
 
 
 def collect_nominal(cfg: ScanConfig, nominal_dir: Path, profile: str) -> NominalData:
     """Sample and describe every log of ``profile`` under ``nominal_dir``."""
     from logscan.describe import DescribeContext, make_describer
     from logscan.logs import find_logs, open_log, sample_frames
+    from logscan.logs.sampling import SampleStats
 
     d = cfg.describe
     describer = make_describer(
@@ -73,7 +88,9 @@ def collect_nominal(cfg: ScanConfig, nominal_dir: Path, profile: str) -> Nominal
     images: list[np.ndarray] = []
     descriptions: list[SceneDescription] = []
     groups: list[str] = []
+    desc_groups: list[str] = []
     used: list[str] = []
+    corrupt = 0
     h = hashlib.sha256()
     for path in find_logs(nominal_dir):
         try:
@@ -92,20 +109,37 @@ def collect_nominal(cfg: ScanConfig, nominal_dir: Path, profile: str) -> Nominal
                 for cam in info.topics_with_role("camera"):
                     if cfg.cameras and cam.name not in cfg.cameras:
                         continue
+                    stats = SampleStats()
                     frames = list(
                         sample_frames(
-                            lg, cam.name, rate_hz=cfg.rate_hz, time_source=cfg.time_source
+                            lg,
+                            cam.name,
+                            rate_hz=cfg.rate_hz,
+                            time_source=cfg.time_source,
+                            stats=stats,
                         )
                     )
+                    if stats.corrupt:
+                        corrupt += len(stats.corrupt)
+                        log.warning(
+                            "nominal log %s: %d undecodable frame(s) on %s skipped (first: %s)",
+                            path,
+                            len(stats.corrupt),
+                            cam.name,
+                            stats.corrupt[0][1],
+                        )
                     if not frames:
                         continue
                     descs = describer.describe(frames, context)
                     for f, desc in zip(frames, descs, strict=True):
                         images.append(prepare_image(f.image))
-                        descriptions.append(desc)
                         groups.append(str(path))
                         h.update(f.digest.encode())
-                        h.update(desc.digest().encode())
+                        h.update(desc.state.encode())
+                        if desc.observed:
+                            descriptions.append(desc)
+                            desc_groups.append(str(path))
+                            h.update(desc.digest().encode())
         except LogscanError as err:
             log.warning("nominal log %s skipped: %s", path, err)
             continue
@@ -115,7 +149,9 @@ def collect_nominal(cfg: ScanConfig, nominal_dir: Path, profile: str) -> Nominal
             (profile, cfg.detectors_for(profile), cfg.seed, cfg.rate_hz, d.describer, __version__)
         ).encode()
     )
-    return NominalData(profile, images, descriptions, groups, used, h.hexdigest())
+    return NominalData(
+        profile, images, descriptions, groups, used, h.hexdigest(), desc_groups, corrupt
+    )
 
 
 class ModelStore:
@@ -126,6 +162,8 @@ class ModelStore:
         self.cache = cache
         self._bundles: dict[str, Any] = {}
         self._nominal: Path | None = None
+        #: One-line notes for the scan summary (e.g. text detectors skipped).
+        self.notes: list[str] = []
 
     def nominal_dir(self, root: Path) -> Path | None:
         """The nominal set, which is never scanned itself: ``--nominal`` if given,
@@ -165,13 +203,16 @@ class ModelStore:
         if not data.images:
             log.warning("no nominal %s logs under %s: detectors skipped", profile, self._nominal)
             return None
+        names, note = fitted_names(self.cfg, data)
+        if note:
+            self.notes.append(note)
         store = Path(self.cfg.cache).parent / "models" / f"{profile}-{data.fingerprint[:20]}"
         if store.is_dir():
             try:
                 return DetectorBundle.load(store)
             except (DetectorError, OSError) as err:
                 log.warning("cached bundle %s unusable (%s): refitting", store, err)
-        bundle = fit_profile(self.cfg, data)
+        bundle = fit_profile(self.cfg, data, names)
         save_bundle_atomic(bundle, store)
         return bundle
 
@@ -190,10 +231,36 @@ class ModelStore:
         return out
 
 
-def fit_profile(cfg: ScanConfig, data: NominalData) -> Any:
+def fitted_names(cfg: ScanConfig, data: NominalData) -> tuple[list[str], str | None]:
+    """The profile's detectors that the nominal data can fit, and a note on those it cannot.
+
+    Text detectors need observed descriptions: a camera-only nominal set (no
+    perception) fits the image detectors alone, with one note saying so.
+    """
+    from logscan.detectors.registry import get_detector
+
+    names = list(cfg.detectors_for(data.profile))
+    if len(data.descriptions) >= MIN_NOMINAL_DESCRIPTIONS:
+        return names, None
+    text = [n for n in names if getattr(get_detector(n), "kind", "image") == "text"]
+    if not text:
+        return names, None
+    note = (
+        f"nominal {data.profile} logs ({len(data.logs)}) have {len(data.descriptions)} described "
+        f"frames of {len(data.images)} (no perception to describe them): text detectors "
+        f"{', '.join(text)} not fitted; image detectors fitted on the images alone"
+    )
+    log.warning(note)
+    return [n for n in names if n not in text], note
+
+
+def fit_profile(cfg: ScanConfig, data: NominalData, names: Sequence[str] | None = None) -> Any:
     from logscan.detectors import fit_bundle
 
-    names: Sequence[str] = cfg.detectors_for(data.profile)
+    if names is None:
+        names = fitted_names(cfg, data)[0]
+    if not names:
+        raise LogscanError(f"no detector can be fitted on the nominal {data.profile} logs")
     log.info(
         "fitting %s on %d nominal frames of %s", ", ".join(names), len(data.images), data.profile
     )
@@ -201,7 +268,7 @@ def fit_profile(cfg: ScanConfig, data: NominalData) -> Any:
         names,
         images=np.stack(data.images) if _same_shape(data.images) else data.images,
         descriptions=data.descriptions,
-        groups=data.groups,
+        groups=data.description_groups or None,
         image_groups=data.groups,
         seed=cfg.seed,
         fingerprint=data.fingerprint,
@@ -226,14 +293,23 @@ def save_bundle_atomic(bundle: Any, dest: Path) -> None:
             shutil.rmtree(tmp, ignore_errors=True)
 
 
-def fit_models(cfg: ScanConfig, nominal_dir: Path, out: Path) -> dict[str, Path]:
-    """``logscan fit``: fit one bundle per profile found under ``nominal_dir``."""
+def fit_models(
+    cfg: ScanConfig, nominal_dir: Path, out: Path, notes: list[str] | None = None
+) -> dict[str, Path]:
+    """``logscan fit``: fit one bundle per profile found under ``nominal_dir``.
+
+    ``notes`` (if given) receives one line per profile whose text detectors were
+    skipped (a camera-only nominal set).
+    """
     written: dict[str, Path] = {}
     for profile in cfg.profiles:
         data = collect_nominal(cfg, nominal_dir, profile)
         if not data.images:
             continue
-        bundle = fit_profile(cfg, data)
+        names, note = fitted_names(cfg, data)
+        if note and notes is not None:
+            notes.append(note)
+        bundle = fit_profile(cfg, data, names)
         save_bundle_atomic(bundle, out / profile)
         written[profile] = out / profile
     if not written:
@@ -243,10 +319,12 @@ def fit_models(cfg: ScanConfig, nominal_dir: Path, out: Path) -> dict[str, Path]
 
 __all__ = [
     "MAX_DETECTOR_WIDTH",
+    "MIN_NOMINAL_DESCRIPTIONS",
     "ModelStore",
     "NominalData",
     "collect_nominal",
     "fit_models",
+    "fitted_names",
     "prepare_image",
     "profile_of",
     "save_bundle_atomic",

@@ -27,18 +27,26 @@ from logscan import __version__
 from logscan._io import atomic_write_text
 from logscan.cache import Cache, make_key
 from logscan.config import ScanConfig, load_config
+from logscan.coverage import (
+    CoverageError,
+    corrupt_warning,
+    count_coverage,
+    coverage_warnings,
+    images_only_note,
+)
 from logscan.errors import ConfigError, LogscanError
 from logscan.models import ModelStore, prepare_image, profile_of
 from logscan.records import (
-    DetectorScore,
     Frame,
     FrameResult,
     Interval,
     LogInfo,
     Message,
+    PerceptionLink,
     SceneDescription,
     Verdict,
 )
+from logscan.scan_codec import description_from_json, description_to_json
 
 log = logging.getLogger("logscan")
 T = TypeVar("T")
@@ -114,10 +122,23 @@ class ScanSummary:
     llm_requests: int = 0
     llm_cache_hits: int = 0
     llm_skipped_by_cascade: int = 0
+    #: Frames the LLM was not asked about because no perception described them.
+    llm_skipped_unobserved: int = 0
     llm_undetermined: int = 0
     corrupt_frames: int = 0
+    #: Description states of the sampled frames (``described`` + ``empty`` = observed).
+    frames_described: int = 0
+    frames_empty: int = 0
+    frames_unmatched: int = 0
+    frames_no_source: int = 0
+    #: Frames no fused detector observed (``flag_fused`` is null): never counted as normal.
+    frames_unobserved: int = 0
+    #: Logs with a camera that has no perception (judged from images only).
+    logs_images_only: int = 0
     errors: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
+    #: One-line notes that are not problems (e.g. "judged from images only").
+    notes: list[str] = field(default_factory=list)
     wall_s: float = 0.0
 
     def as_dict(self) -> dict[str, Any]:
@@ -173,6 +194,8 @@ class Scanner:
         self._monitors: dict[str, Any] = {}
         self._backend: Any = None
         self._llm_models: set[str] = set()
+        #: Per log, what ``scan_log`` learned besides its results (coverage, corrupt frames).
+        self._log_extra: dict[str, dict[str, Any]] = {}
 
     # -- stage objects, built lazily (a scan of zero logs loads no model) ---------------
     def describer(self) -> Any:
@@ -254,12 +277,20 @@ class Scanner:
                 "duration_s": info.duration_s,
                 "profile": profile,
                 "frames": len(results),
-                "flagged": sum(r.fused_flag for r in results),
+                "flagged": sum(r.fused_flag is True for r in results),
+                "unobserved": sum(r.fused_flag is None for r in results),
                 "intervals": len(intervals),
+                **self._log_extra.pop(name, {}),
             }
             self.progress.log_finished(name, None)
+        self.summary.notes.extend(self.models.notes)
         self.summary.frames = len(all_results)
-        self.summary.frames_flagged = sum(r.fused_flag for r in all_results)
+        self.summary.frames_flagged = sum(r.fused_flag is True for r in all_results)
+        self.summary.frames_unobserved = sum(r.fused_flag is None for r in all_results)
+        for r in all_results:
+            state = r.description.state if r.description is not None else "no_source"
+            key = f"frames_{state}"
+            setattr(self.summary, key, getattr(self.summary, key, 0) + 1)
         self.summary.intervals = len(all_intervals)
         for mon in self._monitors.values():
             st = mon.stats
@@ -281,6 +312,7 @@ class Scanner:
         from logscan.describe import DescribeContext
         from logscan.intervals import build_intervals
         from logscan.logs import open_log, sample_frames
+        from logscan.logs.sampling import SampleStats
 
         cfg = self.cfg
         with open_log(path) as lg:
@@ -307,6 +339,7 @@ class Scanner:
                 for msg in lg.messages(topics=ctx_topics):
                     messages[msg.topic].append(msg)
             context = DescribeContext(info=info, messages=messages)
+            links = self.links(name, context)
             bundle = self.models.bundle(profile)
             det_names = [
                 d
@@ -315,10 +348,12 @@ class Scanner:
             ]
             writer = self._open_writer(name, rrds)
             rows: list[FrameRow] = []
+            corrupt: dict[str, int] = {}
             try:
                 for cam in cameras:
+                    stats = SampleStats()
                     stream = sample_frames(
-                        lg, cam.name, rate_hz=cfg.rate_hz, time_source=cfg.time_source
+                        lg, cam.name, rate_hz=cfg.rate_hz, time_source=cfg.time_source, stats=stats
                     )
                     for batch in _batched(stream, cfg.batch_size):
                         descs = self.describe(batch, context)
@@ -338,9 +373,12 @@ class Scanner:
                         del batch, descs, scores
                         if _TRIM is not None:
                             _TRIM()
-                    stats = getattr(stream, "stats", None)
-                    if stats is not None:
-                        self.summary.corrupt_frames += int(getattr(stats, "corrupt", 0))
+                    corrupt[cam.name] = len(stats.corrupt)
+                    self.summary.corrupt_frames += len(stats.corrupt)
+                    line = corrupt_warning(name, cam.name, stats.corrupt)
+                    if line:
+                        self.summary.warnings.append(line)
+                self.check_coverage(name, [c.name for c in cameras], rows, links, corrupt, bundle)
                 verdicts = self.judge(profile, bundle, rows)
                 results = self.fuse(name, profile, bundle, det_names, rows, verdicts)
                 results, intervals = build_intervals(
@@ -356,6 +394,51 @@ class Scanner:
                 if writer is not None:
                     writer.__exit__(None, None, None)
         return results, intervals, info, profile
+
+    # -- coverage ---------------------------------------------------------------------------
+    def links(self, name: str, context: Any) -> dict[str, PerceptionLink]:
+        """How the describer ties each camera to its perception (describers that say so)."""
+        describer = self.describer()
+        if not hasattr(describer, "links"):
+            return {}
+        out: dict[str, PerceptionLink] = {}
+        for link in describer.links(context):
+            out[link.camera] = link
+            for w in link.warnings:
+                self.summary.warnings.append(w if name in w else f"{name}: {w}")
+        return out
+
+    def check_coverage(
+        self,
+        name: str,
+        cameras: Sequence[str],
+        rows: Sequence[FrameRow],
+        links: Mapping[str, PerceptionLink],
+        corrupt: Mapping[str, int],
+        bundle: Any,
+    ) -> None:
+        """Count description states per camera; warn (or, ``strict``, fail) below min coverage."""
+        cov = count_coverage(cameras, ((r[0], r[3]) for r in rows), links, corrupt)
+        self._log_extra[name] = {
+            "corrupt_frames": sum(corrupt.values()),
+            "cameras": {c: v.to_json() for c, v in cov.items()},
+        }
+        lines = coverage_warnings(name, cov, self.cfg.min_coverage)
+        if lines and self.cfg.strict:
+            raise CoverageError(
+                f"strict coverage check failed: {lines[0].removeprefix(name + ': ')}"
+            )
+        self.summary.warnings.extend(lines)
+        image_dets = [
+            d
+            for d, det in (bundle.detectors.items() if bundle is not None else ())
+            if det.kind == "image"
+        ]
+        note = images_only_note(name, cov, image_dets)
+        if note:
+            self.summary.logs_images_only += 1
+            self.summary.notes.append(note)
+            self._log_extra[name]["judged_from"] = "images"
 
     # -- stages -----------------------------------------------------------------------------
     def describe(self, frames: Sequence[Frame], context: Any) -> list[SceneDescription]:
@@ -387,46 +470,52 @@ class Scanner:
         frames: Sequence[Frame],
         descs: Sequence[SceneDescription],
     ) -> dict[str, np.ndarray]:
-        """Score a batch with every detector, through the cache."""
+        """Score a batch with every detector, through the cache.
+
+        Text detectors score only observed descriptions: an unobserved frame
+        (``unmatched`` / ``no_source``) gets NaN from them, never the score of an empty text.
+        """
         out: dict[str, np.ndarray] = {}
         if bundle is None or not names:
             return out
         image_names = [n for n in names if bundle.detectors[n].kind == "image"]
         text_names = [n for n in names if bundle.detectors[n].kind == "text"]
+        observed = [i for i, d in enumerate(descs) if d.observed]
         for kind, dnames in (("image", image_names), ("text", text_names)):
             if not dnames:
                 continue
-            content = [f.digest for f in frames] if kind == "image" else [d.digest() for d in descs]
+            rows = list(range(len(frames))) if kind == "image" else observed
+            content = [frames[i].digest if kind == "image" else descs[i].digest() for i in rows]
             keys = {
                 n: [make_key(NS_DETECT, bundle.fingerprint, n, c) for c in content] for n in dnames
             }
-            values = {n: np.full(len(content), np.nan) for n in dnames}
+            values = {n: np.full(len(frames), np.nan) for n in dnames}
             missing: set[int] = set()
             for n in dnames:
-                for i, key in enumerate(keys[n]):
+                for j, key in enumerate(keys[n]):
                     hit = self.cache.get_json(NS_DETECT, key)
                     if hit is None:
-                        missing.add(i)
+                        missing.add(j)
                     else:
-                        values[n][i] = float(hit)
+                        values[n][rows[j]] = float(hit)
             todo = sorted(missing)
             self.summary.detector_cache_hits += (len(content) - len(todo)) * len(dnames)
             if todo:
                 self.summary.detector_computations += len(todo) * len(dnames)
                 if kind == "image":
-                    images = [prepare_image(frames[i].image) for i in todo]
+                    images = [prepare_image(frames[rows[j]].image) for j in todo]
                     fresh = bundle.score_images(images, names=dnames)
                 else:
-                    batch = [descs[i] for i in todo]
+                    batch = [descs[rows[j]] for j in todo]
                     fresh = {n: bundle.score(n, batch) for n in dnames}
                 for n in dnames:
                     arr = np.asarray(fresh[n], dtype=np.float64)
-                    values[n][todo] = arr
+                    values[n][[rows[j] for j in todo]] = arr
                     self.cache.put_many(
                         NS_DETECT,
                         [
-                            (keys[n][i], json.dumps(float(v)).encode())
-                            for i, v in zip(todo, arr, strict=True)
+                            (keys[n][j], json.dumps(float(v)).encode())
+                            for j, v in zip(todo, arr, strict=True)
                         ],
                     )
             out.update(values)
@@ -438,15 +527,22 @@ class Scanner:
         bundle: Any,
         rows: Sequence[FrameRow],
     ) -> list[Verdict | None]:
+        """Ask the LLM about the observed frames (behind the cascade, where it is on).
+
+        An unobserved frame is never sent: the LLM would judge an empty text as a
+        normal scene. It keeps no verdict and counts in ``llm_skipped_unobserved``.
+        """
         monitor = self.monitor(profile)
         if monitor is None or not rows:
             return [None] * len(rows)
-        ask = list(range(len(rows)))
+        ask = [i for i, row in enumerate(rows) if row[3].observed]
+        self.summary.llm_skipped_unobserved += len(rows) - len(ask)
         if self.cfg.cascade and bundle is not None:
-            ask = [i for i, row in enumerate(rows) if self._worth_asking(bundle, row[4])]
-            self.summary.llm_skipped_by_cascade += len(rows) - len(ask)
+            worth = [i for i in ask if self._worth_asking(bundle, rows[i][4])]
+            self.summary.llm_skipped_by_cascade += len(ask) - len(worth)
+            ask = worth
         verdicts: list[Verdict | None] = [None] * len(rows)
-        answered = monitor.judge([rows[i][3] for i in ask])
+        answered = monitor.judge([rows[i][3] for i in ask]) if ask else []
         for i, v in zip(ask, answered, strict=True):
             verdicts[i] = v
             if v.model:
@@ -475,41 +571,34 @@ class Scanner:
         rows: Sequence[FrameRow],
         verdicts: Sequence[Verdict | None],
     ) -> list[FrameResult]:
-        from logscan.intervals import fuse
+        """One fused flag per frame over the fused detectors that observed it.
 
-        fused_names = [d for d in self.cfg.fused_for(profile) if d in det_names or d == "llm"]
-        n = len(rows)
-        flags: dict[str, np.ndarray] = {}
-        ratio: dict[str, np.ndarray] = {}
-        per_frame: list[list[DetectorScore]] = [[] for _ in range(n)]
-        for d in det_names:
-            thr = float(bundle.detectors[d].threshold_)
-            s = np.array([row[4].get(d, np.nan) for row in rows], dtype=np.float64)
-            f = np.nan_to_num(s, nan=-np.inf) > thr
-            flags[d], ratio[d] = f, s / thr if thr else s
-            for i in range(n):
-                per_frame[i].append(DetectorScore(d, float(s[i]), thr, bool(f[i])))
-        if "llm" in fused_names:
-            flags["llm"] = np.array([v is not None and v.label == "anomaly" for v in verdicts])
-            ratio["llm"] = np.array(
-                [
-                    (v.score if v is not None and v.score is not None else 0.0) / 0.5
-                    for v in verdicts
-                ]
-            )
-        use = {d: flags[d] for d in fused_names if d in flags}
-        if use:
-            fusion = self.cfg.fusion
-            fused = fuse(
-                use,
-                {d: ratio[d] for d in use},
-                mode=fusion.mode,
-                k=fusion.k,
-                weights=dict(fusion.weights) or None,
-                weighted_threshold=fusion.weighted_threshold,
-            )
-        else:
-            fused = np.zeros(n, dtype=bool)
+        The observers of a frame are the fused detectors that scored it (a finite
+        score; for ``llm`` a verdict of ``normal`` or ``anomaly``, never
+        ``undetermined``). For a ``no_source`` frame (a camera without perception)
+        the profile's image detectors join the fused set, so a camera-only log is
+        judged from its pixels. ``fused_flag`` is the fusion rule over the
+        observers, and ``None`` (unobserved) where no fused detector observed the
+        frame: an unmatched frame is never a fused ``False``.
+        """
+        from logscan.intervals import fuse_frames
+
+        base = [d for d in self.cfg.fused_for(profile) if d in det_names or d == "llm"]
+        dets = {d: bundle.detectors[d] for d in det_names}
+        fusion = self.cfg.fusion
+        per_frame, fused = fuse_frames(
+            [row[4] for row in rows],
+            [row[3].state == "no_source" for row in rows],
+            verdicts,
+            {d: float(det.threshold_) for d, det in dets.items()},
+            fused=base,
+            image_detectors=[d for d, det in dets.items() if det.kind == "image"],
+            known={*det_names, *self.cfg.fused_for(profile), "llm"},
+            mode=fusion.mode,
+            k=fusion.k,
+            weights=dict(fusion.weights) or None,
+            weighted_threshold=fusion.weighted_threshold,
+        )
         return [
             FrameResult(
                 log=name,
@@ -519,7 +608,7 @@ class Scanner:
                 description=row[3],
                 scores=tuple(per_frame[i]),
                 verdict=verdicts[i],
-                fused_flag=bool(fused[i]),
+                fused_flag=fused[i],
             )
             for i, row in enumerate(rows)
         ]
@@ -613,45 +702,6 @@ def _inside(path: Path, parent: Path | None) -> bool:
     except ValueError:
         return False
     return True
-
-
-# --------------------------------------------------------------------------- serialisation
-def description_to_json(desc: SceneDescription) -> dict[str, Any]:
-    return {
-        "source": desc.source,
-        "t_ns": desc.t_ns,
-        "context": dict(desc.context),
-        "objects": [
-            {
-                "label": o.label,
-                "predicate": o.predicate,
-                "box": list(o.box) if o.box is not None else None,
-                "score": o.score,
-                "attributes": dict(o.attributes),
-            }
-            for o in desc.objects
-        ],
-    }
-
-
-def description_from_json(data: Mapping[str, Any]) -> SceneDescription:
-    from logscan.records import SceneObject
-
-    return SceneDescription(
-        objects=tuple(
-            SceneObject(
-                label=o["label"],
-                predicate=o.get("predicate", ""),
-                box=tuple(o["box"]) if o.get("box") is not None else None,
-                score=o.get("score"),
-                attributes=dict(o.get("attributes") or {}),
-            )
-            for o in data.get("objects", [])
-        ),
-        source=data.get("source", ""),
-        context=dict(data.get("context") or {}),
-        t_ns=data.get("t_ns"),
-    )
 
 
 # --------------------------------------------------------------------------- API

@@ -259,7 +259,8 @@ class FrameResult:
     description: SceneDescription | None
     scores: tuple[DetectorScore, ...] = ()
     verdict: Verdict | None = None
-    fused_flag: bool = False
+    #: ``True`` flagged, ``False`` judged normal, ``None`` unobserved (no fused detector saw it).
+    fused_flag: bool | None = False
     interval_id: int | None = None
 
     def score_of(self, detector: str) -> DetectorScore | None:

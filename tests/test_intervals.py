@@ -217,3 +217,76 @@ def test_effective_scores_adds_llm_once() -> None:
     assert extra.detector == "llm" and extra.flag and math.isnan(extra.score)
     own = FrameResult("a", "/c", 0, "d", None, (DetectorScore("llm", 0.4, 0.3, True),), v)
     assert effective_scores(own) == own.scores
+
+
+# -- observers: a frame no fused detector saw is unobserved, never normal -----------------
+def test_fuse_observed_is_none_where_no_detector_observed() -> None:
+    from logscan.intervals import fuse_observed
+
+    flags = {"a": np.array([1, 0, 0, 1], bool), "b": np.array([0, 0, 1, 1], bool)}
+    seen = {"a": np.array([1, 1, 0, 0], bool), "b": np.array([0, 1, 0, 1], bool)}
+    # frame 2: b "flags" but did not observe it -> nobody observed it -> None, not a flag
+    assert fuse_observed(flags, seen) == [True, False, None, True]
+
+
+def test_fuse_observed_unobserved_votes_leave_k_of_n_and_weighted_alone() -> None:
+    from logscan.intervals import fuse_observed
+
+    flags = {"a": np.array([1, 1], bool), "b": np.array([1, 0], bool)}
+    seen = {"a": np.array([1, 1], bool), "b": np.array([0, 1], bool)}
+    assert fuse_observed(flags, seen, mode="k_of_n", k=2) == [False, False]
+    ratios = {"a": np.array([1.6, 1.6]), "b": np.array([5.0, 0.0])}
+    # weighted: frame 0 is a's soft vote alone (0.8); frame 1 averages 0.8 and 0 -> 0.4
+    out = fuse_observed(flags, seen, ratios, mode="weighted", weighted_threshold=0.5)
+    assert out == [True, False]
+
+
+def _verdict(label: str, score: float | None) -> Verdict:
+    return Verdict(label, score)  # type: ignore[arg-type]
+
+
+def test_fuse_frames_never_counts_an_undetermined_or_unasked_llm_as_normal() -> None:
+    from logscan.intervals import fuse_frames
+
+    nan = float("nan")
+    scores = [{"emb": nan}, {"emb": nan}, {"emb": 0.1}, {"emb": nan}]
+    verdicts = [None, _verdict("undetermined", None), None, _verdict("normal", 0.1)]
+    per_frame, fused = fuse_frames(
+        scores, [False] * 4, verdicts, {"emb": 1.0}, fused=["emb", "llm"]
+    )
+    assert fused == [None, None, False, False]
+    assert [len(p) for p in per_frame] == [0, 0, 1, 0]  # NaN scores are not stored
+
+
+def test_fuse_frames_lets_image_detectors_judge_frames_without_perception() -> None:
+    from logscan.intervals import fuse_frames
+
+    nan = float("nan")
+    scores = [{"emb": nan, "maha": 3.0}, {"emb": nan, "maha": 0.2}, {"emb": nan, "maha": 3.0}]
+    no_source = [True, True, False]
+    _, fused = fuse_frames(
+        scores, no_source, [None] * 3, {"emb": 1.0, "maha": 1.0},
+        fused=["emb", "llm"], image_detectors=["maha"], weights={"llm": 2.0},
+    )  # fmt: skip
+    # frames 0/1 have no perception: maha judges them; frame 2 is unmatched: unobserved
+    assert fused == [True, False, None]
+    with pytest.raises(ConfigError, match="unknown"):
+        fuse_frames(
+            scores, no_source, [None] * 3, {"emb": 1.0, "maha": 1.0},
+            fused=["emb"], image_detectors=["maha"], mode="weighted", weights={"embx": 1.0},
+        )  # fmt: skip
+
+
+def test_build_intervals_never_starts_an_interval_on_unobserved_frames() -> None:
+    rs = _results("x..x")
+    rs = [rs[0], replace_flag(rs[1], None), replace_flag(rs[2], None), rs[3]]
+    _, ivs = build_intervals(rs, max_gap_frames=0)
+    assert len(ivs) == 2
+    only = [replace_flag(r, None) for r in _results("..")]
+    assert build_intervals(only)[1] == []
+
+
+def replace_flag(r: FrameResult, flag: bool | None) -> FrameResult:
+    import dataclasses
+
+    return dataclasses.replace(r, fused_flag=flag)

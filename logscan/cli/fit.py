@@ -6,8 +6,9 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+from rich.markup import escape
 
-from logscan.cli._common import console, one_line_errors
+from logscan.cli._common import console, err_console, one_line_errors
 from logscan.config import load_config
 from logscan.models import fit_models
 
@@ -25,7 +26,10 @@ def fit_command(
     """Fit the detectors on nominal logs (one bundle per profile found)."""
     with one_line_errors():
         cfg = load_config(config, {"scan.detectors": detectors.split(",") if detectors else None})
-        written = fit_models(cfg, nominal, out)
+        notes: list[str] = []
+        written = fit_models(cfg, nominal, out, notes)
+    for note in notes:
+        err_console.print(f"[cyan]note:[/cyan] {escape(note)}", highlight=False, soft_wrap=True)
     for profile, path in written.items():
         console.print(f"{profile}: {path}")
 

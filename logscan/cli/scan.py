@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
@@ -103,6 +104,13 @@ def scan_command(
             help="Ray cluster for --executor ray: auto or ray://host:10001 (default: start a local one)."
         ),
     ] = None,
+    strict: Annotated[
+        bool,
+        typer.Option(
+            "--strict",
+            help="Fail a log (exit code 1) when perception covers under 90 % of a camera's frames.",
+        ),
+    ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
     """Scan a log directory: sample, describe, detect, fuse, and write results, recordings and a report."""
@@ -118,6 +126,7 @@ def scan_command(
         "scan.executor": executor,
         "scan.ray_address": address,
         "llm.cascade": cascade,
+        "scan.strict": True if strict else None,
         **llm_overrides(llm, llm_model),
     }
     with one_line_errors():
@@ -140,7 +149,9 @@ def scan_command(
                 run = Scanner(cfg, path, run_dir, progress=RichProgress(bars)).run()
     s = run.summary
     for w in s.get("warnings", []):
-        warn(w)
+        warn(escape(w))
+    for n in s.get("notes", []):
+        err_console.print(f"[cyan]note:[/cyan] {escape(n)}", highlight=False, soft_wrap=True)
     if as_json:
         typer.echo(json.dumps({"run": str(run.dir), **s}, indent=2))
     else:
@@ -150,12 +161,16 @@ def scan_command(
             "logs_failed",
             "frames",
             "frames_flagged",
+            "frames_unobserved",
+            "frames_unmatched",
+            "frames_no_source",
             "intervals",
             "detector_computations",
             "detector_cache_hits",
             "llm_requests",
             "llm_cache_hits",
             "llm_skipped_by_cascade",
+            "llm_skipped_unobserved",
             "llm_undetermined",
             "corrupt_frames",
             "wall_s",
@@ -163,9 +178,44 @@ def scan_command(
             t.add_row(key.replace("_", " "), str(s.get(key, "")))
         t.add_row("judged by", ", ".join(run.meta.get("models", [])) or "-")
         console.print(t)
+        cov = coverage_table(run.meta.get("logs", {}))
+        if cov is not None:
+            console.print(cov)
         console.print(f"report: {run.dir / 'index.html'}")
     if s.get("logs_failed"):
         raise typer.Exit(1)
+
+
+def coverage_table(logs: dict[str, Any]) -> Table | None:
+    """Per log and camera: description states and coverage (fully covered cameras summed up)."""
+    t = Table(title="perception coverage (2 Hz frames)")
+    for col in ("log", "camera", "perception", "described", "empty", "unmatched", "no source",
+                "coverage", "lag"):  # fmt: skip
+        t.add_column(col, justify="left" if col in ("log", "camera", "perception") else "right")
+    full = 0
+    for name, meta in logs.items():
+        for cam, c in (meta.get("cameras") or {}).items():
+            if c.get("coverage") == 1.0:
+                full += 1
+                continue
+            cov = c.get("coverage")
+            lag = c.get("lag_ms")
+            t.add_row(
+                escape(name),
+                escape(cam),
+                escape(c.get("perception_topic") or "-"),
+                str(c.get("described", 0)),
+                str(c.get("empty", 0)),
+                str(c.get("unmatched", 0)),
+                str(c.get("no_source", 0)),
+                "-" if cov is None else f"{100 * cov:.0f} %",
+                "-" if lag is None else f"{lag:.0f} ms",
+            )
+    if not t.row_count and not full:
+        return None
+    if full:
+        t.caption = f"{full} camera(s) of other logs: every sampled frame described"
+    return t
 
 
 def register(app: typer.Typer) -> None:

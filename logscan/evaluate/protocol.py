@@ -4,7 +4,11 @@ Driving (Tables 1 and 3 of Elhafsi et al.): each ground-truth anomaly interval
 of a log is one true positive when any sampled step inside it is flagged, else
 one false negative; every sampled step outside all anomaly intervals is one
 true negative or false positive. An interval that contains no sampled step is
-*unobserved*: counted apart, neither TP nor FN. Manipulation (Tables 5 and 6):
+*unobserved*: counted apart, neither TP nor FN. A step a detector did not
+observe (no score, e.g. a text detector on a frame no perception described, or
+a null fused flag) counts neither as TN nor as FP but apart, in
+``unobserved_steps``; an interval none of whose steps it observed is
+unobserved for it. Manipulation (Tables 5 and 6):
 an episode is detected when any of its steps is flagged; detection rates per
 task variant and a detected/missed x success/failure confusion. Pure: a results
 DataFrame and ground truth in, records out.
@@ -46,6 +50,8 @@ class Counts:
     unobserved: int = 0
     tn: int = 0
     fp: int = 0
+    #: Sampled steps outside anomaly intervals the detector did not observe.
+    unobserved_steps: int = 0
 
     @property
     def anomalies(self) -> int:
@@ -80,6 +86,7 @@ class Counts:
             self.unobserved + other.unobserved,
             self.tn + other.tn,
             self.fp + other.fp,
+            self.unobserved_steps + other.unobserved_steps,
         )
 
     def to_json(self) -> dict[str, Any]:
@@ -89,6 +96,7 @@ class Counts:
             "tp": self.tp,
             "fn": self.fn,
             "unobserved": self.unobserved,
+            "unobserved_steps": self.unobserved_steps,
             "tn": self.tn,
             "fp": self.fp,
             "tpr": self.tpr,
@@ -135,10 +143,12 @@ def count_log(
             tp += 1
         else:
             fn += 1
-    outside = ~in_intervals(t, intervals) & ok
+    out_all = ~in_intervals(t, intervals)
+    outside = out_all & ok
     fp = int((f & outside).sum())
     tn = int(outside.sum()) - fp
-    return Counts(tp=tp, fn=fn, unobserved=unobserved, tn=tn, fp=fp)
+    unseen = int((out_all & ~ok).sum())
+    return Counts(tp=tp, fn=fn, unobserved=unobserved, tn=tn, fp=fp, unobserved_steps=unseen)
 
 
 # -- results frames --------------------------------------------------------------
@@ -159,10 +169,14 @@ def step_flags(df: pd.DataFrame, detector: str) -> np.ndarray:
 
 
 def step_valid(df: pd.DataFrame, detector: str) -> np.ndarray:
+    """Steps the detector observed: a score, or (``fused``, no score column) a non-null flag."""
     name = f"score_{detector}"
-    if name not in df.columns:
-        return np.ones(len(df), dtype=bool)
-    return np.asarray(pd.to_numeric(df[name], errors="coerce").notna().to_numpy(), dtype=bool)
+    if name in df.columns:
+        return np.asarray(pd.to_numeric(df[name], errors="coerce").notna().to_numpy(), dtype=bool)
+    flag = f"flag_{detector}"
+    if flag in df.columns:
+        return ~np.asarray(df[flag].isna().to_numpy(), dtype=bool)
+    return np.ones(len(df), dtype=bool)
 
 
 def step_scores(df: pd.DataFrame, detector: str) -> np.ndarray:

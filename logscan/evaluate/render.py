@@ -7,7 +7,7 @@ the report writer can embed it as a section and ``eval.html`` can stand alone.
 from __future__ import annotations
 
 import html
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 from rich import box
 from rich.table import Table
@@ -70,6 +70,13 @@ def fmt_rate(value: float | None) -> str:
     return "N/A" if value is None else f"{value:.2f}"
 
 
+def _unobserved_cells(cells: Mapping[str, Counts], columns: Sequence[Column]) -> list[str] | None:
+    """``intervals/steps`` the detector did not observe per column, or ``None`` if it saw all."""
+    if not any(cells[c.key].unobserved or cells[c.key].unobserved_steps for c in columns):
+        return None
+    return [f"{cells[c.key].unobserved}/{cells[c.key].unobserved_steps}" for c in columns]
+
+
 def _count_rows(truth: dict[str, Counts], columns: Sequence[Column]) -> list[tuple[str, list[str]]]:
     rows = [
         ("Semantic anomalies", [str(truth[c.key].anomalies) for c in columns]),
@@ -111,12 +118,15 @@ def driving_rich_table(result: EvalResult) -> Table | None:
     table.add_section()
     for d in result.detectors:
         cells = dt.detectors[d]
+        unobs = _unobserved_cells(cells, cols)
         for i, rate in enumerate(_RATES):
             table.add_row(
                 f"{d} {rate.upper()}",
                 *(fmt_rate(getattr(cells[c.key], rate)) for c in cols),
-                end_section=i == len(_RATES) - 1,
+                end_section=i == len(_RATES) - 1 and unobs is None,
             )
+        if unobs is not None:
+            table.add_row(f"{d} unobs iv/steps", *unobs, end_section=True)
     return table
 
 
@@ -285,6 +295,9 @@ def _driving_html(result: EvalResult) -> str:
                     *(fmt_rate(getattr(dt.detectors[d][c.key], rate)) for c in dt.columns),
                 ]
             )
+        unobs = _unobserved_cells(dt.detectors[d], dt.columns)
+        if unobs is not None:
+            rows.append(["", "unobserved (intervals/steps)", *unobs])
     return "<h3>Driving (paper Tables 1 and 3)</h3>" + _html_table(head, rows)
 
 

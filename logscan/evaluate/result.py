@@ -94,7 +94,14 @@ class EvalResult:
 
 
 def _counts(d: Mapping[str, Any]) -> Counts:
-    return Counts(tp=d["tp"], fn=d["fn"], unobserved=d["unobserved"], tn=d["tn"], fp=d["fp"])
+    return Counts(
+        tp=d["tp"],
+        fn=d["fn"],
+        unobserved=d["unobserved"],
+        tn=d["tn"],
+        fp=d["fp"],
+        unobserved_steps=int(d.get("unobserved_steps", 0)),
+    )
 
 
 def result_from_json(data: Mapping[str, Any]) -> EvalResult:

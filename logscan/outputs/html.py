@@ -27,6 +27,7 @@ import pandas as pd
 from logscan._io import atomic_write_text
 from logscan.errors import OutputError
 from logscan.outputs._names import slug
+from logscan.outputs.coverage_html import coverage_table, flagged_count, notices, unobserved_count
 from logscan.outputs.tables import detector_names
 from logscan.outputs.timeline import timeline_svg
 
@@ -218,11 +219,12 @@ def _index(
     logs: list[str],
     extra_sections: Sequence[tuple[str, str]],
 ) -> str:
-    n_flag = int(frames["flag_fused"].astype(bool).sum()) if "flag_fused" in frames.columns else 0
+    n_flag = flagged_count(frames)
     cards = [("logs", len(logs)), ("frames", len(frames)), ("flagged frames", n_flag),
-             ("intervals", len(intervals))]  # fmt: skip
+             ("unobserved frames", unobserved_count(frames)), ("intervals", len(intervals))]  # fmt: skip
     card_html = "".join(
-        f'<div class="card{" alert" if k == "intervals" and v else ""}"><div class="n">{v}</div><div class="k">{k}</div></div>'
+        f'<div class="card{" alert" if k == "intervals" and v else ""}{" grey" if k.startswith("unobs") else ""}">'
+        f'<div class="n">{v}</div><div class="k">{k}</div></div>'
         for k, v in cards
     )
     judged = [("detectors", meta.get("detectors", detector_names(frames))),
@@ -234,7 +236,7 @@ def _index(
     for log in logs:
         sel = frames[frames["log"] == log] if len(frames) else frames
         n_iv = int((intervals["log"] == log).sum()) if len(intervals) else 0
-        flagged = int(sel["flag_fused"].astype(bool).sum()) if len(sel) else 0
+        flagged = flagged_count(sel)
         span = (int(sel["t_ns"].max()) - int(sel["t_ns"].min())) / 1e9 if len(sel) else 0.0
         cams = sorted(set(sel["topic"].astype(str))) if len(sel) else []
         rrd = (meta.get("rrd") or {}).get(log)
@@ -265,6 +267,8 @@ def _index(
         f'<section class="cards">{card_html}</section>',
         f'<section id="judged"><h2>Who judged</h2><dl class="kv">{judged_html}</dl>{note_html}</section>',
         f'<section id="logs"><h2>Logs</h2>{logs_html}</section>',
+        f'<section id="coverage"><h2>What logscan could see</h2>{notices(meta)}'
+        f"{coverage_table(meta, logs)}</section>",
         f'<section id="intervals"><h2>Flagged intervals</h2>'
         f"{_intervals_table(intervals, frames, link_prefix='', show_log=True)}</section>",
     ]
@@ -379,12 +383,15 @@ def _log_page(
         svg = timeline_svg(tsel, tivs, dets, start_ns=start or 0)
         timelines.append(f'<div class="timeline"><h3>{esc(topic)}</h3>{svg}'
                          '<div class="legend">Each strip: one detector\'s score (line), its threshold '
-                         "(dashed), flagged frames (red dots); shaded: flagged intervals; bottom: fused flag.</div></div>")  # fmt: skip
+                         "(dashed), flagged frames (red dots); shaded orange: flagged intervals; shaded grey: "
+                         "frames no perception described (unobserved); bottom: fused flag (red: flagged, "
+                         "grey: no fused detector observed the frame).</div></div>")  # fmt: skip
     cards = [
         _interval_card(iv, sel, start, run_dir, rrd)
         for iv in (ivs.sort_values("id").to_dict("records") if len(ivs) else [])
     ]
-    n_flag = int(sel["flag_fused"].astype(bool).sum()) if len(sel) else 0
+    n_flag = flagged_count(sel)
+    n_unobs = unobserved_count(sel)
     open_html = (
         f"<pre>{esc('rerun ' + rrd)}</pre>"
         if rrd
@@ -392,13 +399,15 @@ def _log_page(
     )
     body = [
         f"<section><h2>Open in rerun</h2>{open_html}<pre>{esc(f'logscan view {run_dir}')}</pre></section>",
+        f'<section id="coverage"><h2>What logscan could see</h2>{notices(meta, log)}'
+        f"{coverage_table(meta, [log], show_log=False)}</section>",
         f"<section><h2>Score timeline</h2>{''.join(timelines) or '<p class=empty>No frames.</p>'}</section>",
         f"<section><h2>Intervals</h2>{_intervals_table(ivs, frames, link_prefix='../', show_log=False)}"
         f"{''.join(cards)}</section>",
     ]
     header = (
         '<a href="../index.html">&larr; all logs</a>'
-        f'<h1>{esc(log)}</h1><div class="sub">{len(sel)} frames · {n_flag} flagged · '
+        f'<h1>{esc(log)}</h1><div class="sub">{len(sel)} frames · {n_flag} flagged · {n_unobs} unobserved · '
         f"{_plural(len(ivs), 'interval')}</div>"
     )
     return _page(f"logscan · {log}", header, "\n".join(body))

@@ -18,7 +18,9 @@ Entity layout (``<t>`` is the topic as one path segment, ``<d>`` a detector)::
     scores/<t>/<d>/score          Scalars (send_columns)
     scores/<t>/<d>/threshold      Scalars, the detector's threshold
     flags/<t>/<d>                 Scalars 0/1 per detector flag
-    flags/<t>/fused               Scalars 0/1, the fused flag
+    flags/<t>/fused               Scalars 0/1, the fused flag (only frames a fused detector observed)
+    flags/<t>/unobserved          Scalars 1, grey, at frames no fused detector observed
+    camera/<t>/boxes              (at unobserved frames: one grey box over the whole image, labelled why)
     flags/<t>/interval            Scalars 0/1, inside a flagged interval
     events                        TextLog, one entry per interval at its start
 """
@@ -48,6 +50,7 @@ EVENTS_ENTITY = "events"
 
 _OK = (60, 180, 75)
 _BAD = (230, 50, 50)
+_GREY = (150, 150, 150)
 _PALETTE = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (148, 103, 189), (140, 86, 75),
             (227, 119, 194), (23, 190, 207), (188, 189, 34)]  # fmt: skip
 
@@ -64,9 +67,16 @@ def _description_text(description: SceneDescription | None) -> str:
     if description is None:
         return "(no description for this frame)"
     lines = [f"{k}: {v}" for k, v in sorted(description.context.items())]
-    body = description.text or "(nothing observed)"
+    if description.state == "unmatched":
+        body = f"UNOBSERVED: no message of {description.topic or 'the perception topic'} matched this frame"
+    elif description.state == "no_source":
+        body = "UNOBSERVED: the log has no perception for this camera (judged from images only)"
+    else:
+        body = description.text or "(observed: an empty scene)"
     head = f"source: {description.source}"
-    return "\n".join([head, *lines, "", body])
+    if description.topic:
+        head += f" ({description.topic})"
+    return "\n".join([head, f"state: {description.state}", *lines, "", body])
 
 
 def _verdict_text(verdict: Verdict | None) -> str:
@@ -163,6 +173,28 @@ class RecordingWriter:
         rec.log(f"{base}/image", rr.EncodedImage(contents=blob, media_type=media))
         boxed = [o for o in (description.objects if description else ()) if o.box is not None]
         flagged = {o.object for o in verdict.objects if o.anomaly} if verdict else set()
+        if description is not None and not description.observed:
+            why = "no perception matched" if description.state == "unmatched" else "no perception"
+            rec.log(
+                f"{base}/boxes",
+                rr.Boxes2D(
+                    array=np.array([[0, 0, frame.width, frame.height]], dtype=np.float32),
+                    array_format=rr.Box2DFormat.XYXY,
+                    labels=[f"unobserved: {why}"],
+                    colors=[_GREY],
+                    show_labels=True,
+                ),
+            )
+        else:
+            self._log_boxes(rec, base, boxed, flagged)
+        rec.log(f"text/{t}/description", rr.TextDocument(_description_text(description)))
+        if verdict is not None:  # else finish() logs the verdict the scan reached later
+            rec.log(f"text/{t}/llm", rr.TextDocument(_verdict_text(verdict)))
+            self._judged.add((frame.topic, frame.t_ns))
+        self.n_frames += 1
+
+    @staticmethod
+    def _log_boxes(rec: rr.RecordingStream, base: str, boxed: list, flagged: set) -> None:
         rec.log(
             f"{base}/boxes",
             rr.Boxes2D(
@@ -173,11 +205,6 @@ class RecordingWriter:
                 show_labels=True,
             ),
         )
-        rec.log(f"text/{t}/description", rr.TextDocument(_description_text(description)))
-        if verdict is not None:  # else finish() logs the verdict the scan reached later
-            rec.log(f"text/{t}/llm", rr.TextDocument(_verdict_text(verdict)))
-            self._judged.add((frame.topic, frame.t_ns))
-        self.n_frames += 1
 
     # -- at the end -------------------------------------------------------------
     def finish(self, results: Sequence[FrameResult], intervals: Sequence[Interval]) -> None:
@@ -269,7 +296,28 @@ class RecordingWriter:
             rr.SeriesLines(names="fused flag", colors=_BAD, widths=2.0),
             static=True,
         )
-        rec.send_columns(f"flags/{t}/fused", indexes=all_idx, columns=rr.Scalars.columns(scalars=[float(r.fused_flag) for r in rows]))  # fmt: skip
+        seen = [k for k, r in enumerate(rows) if r.fused_flag is not None]
+        unseen = [k for k, r in enumerate(rows) if r.fused_flag is None]
+        rec.send_columns(
+            f"flags/{t}/fused",
+            indexes=[rr.TimeColumn(TIMELINE, timestamp=times[np.array(seen, dtype=np.int64)])],
+            columns=rr.Scalars.columns(scalars=[float(bool(rows[k].fused_flag)) for k in seen]),
+        )
+        if unseen:
+            rec.log(
+                f"flags/{t}/unobserved",
+                rr.SeriesPoints(
+                    names="unobserved", colors=_GREY, markers="square", marker_sizes=3.0
+                ),
+                static=True,
+            )
+            rec.send_columns(
+                f"flags/{t}/unobserved",
+                indexes=[
+                    rr.TimeColumn(TIMELINE, timestamp=times[np.array(unseen, dtype=np.int64)])
+                ],
+                columns=rr.Scalars.columns(scalars=[0.5] * len(unseen)),
+            )
         rec.log(f"flags/{t}/interval", rr.SeriesLines(names="in interval", colors=(250, 190, 40), widths=3.0), static=True)  # fmt: skip
         rec.send_columns(
             f"flags/{t}/interval", indexes=all_idx, columns=rr.Scalars.columns(scalars=inside)

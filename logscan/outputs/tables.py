@@ -5,7 +5,11 @@ One row per sampled frame (``results.parquet``) and one per interval
 interval detectors and reasons) are JSON strings, so that every export format
 (CSV included) holds them losslessly. Per detector ``d`` there are
 ``score_<d>`` (float, NaN where it did not run), ``threshold_<d>`` and
-``flag_<d>`` (nullable boolean). The LLM appears as detector ``llm`` whenever a
+``flag_<d>`` (nullable boolean: null where the detector did not score the
+frame). ``description_state`` says what the describer could see
+(``described``, ``empty``, ``unmatched``, ``no_source``) and
+``perception_topic`` which topic described the frame; ``flag_fused`` is a
+nullable boolean, null where no fused detector observed the frame. The LLM appears as detector ``llm`` whenever a
 verdict exists (score ``Verdict.score``, threshold 0.5, flag ``label ==
 "anomaly"``), unless the frame already carries a ``DetectorScore`` named
 ``llm``, which then wins. :func:`results_from_frame` inverts
@@ -45,10 +49,14 @@ BASE_COLUMNS = (
     "digest",
     "description",
     "describer",
+    "description_state",
+    "perception_topic",
     "description_t_ns",
     "objects",
     "context",
 )
+#: Base columns older runs may lack (read back as ``described`` / no topic).
+OPTIONAL_COLUMNS = ("description_state", "perception_topic")
 #: Trailing columns of the results table, in order.
 LLM_COLUMNS = (
     "llm_label",
@@ -110,6 +118,8 @@ def _object_json(o: SceneObject) -> dict[str, Any]:
     }
     if o.attributes:
         d["attributes"] = dict(o.attributes)
+    if o.track_id is not None:
+        d["track_id"] = o.track_id
     return d
 
 
@@ -138,6 +148,8 @@ def results_frame(results: Sequence[FrameResult]) -> pd.DataFrame:
         cols["digest"].append(r.digest)
         cols["description"].append(None if desc is None else desc.text)
         cols["describer"].append(None if desc is None else desc.source)
+        cols["description_state"].append(None if desc is None else desc.state)
+        cols["perception_topic"].append(None if desc is None else desc.topic)
         cols["description_t_ns"].append(None if desc is None else desc.t_ns)
         cols["objects"].append(
             None if desc is None else _dumps([_object_json(o) for o in desc.objects])
@@ -167,21 +179,21 @@ def results_frame(results: Sequence[FrameResult]) -> pd.DataFrame:
         cols["llm_raw"].append(None if v is None else v.raw)
         cols["llm_error"].append(None if v is None else v.error)
         cols["llm_cached"].append(None if v is None else bool(v.cached))
-        cols["flag_fused"].append(bool(r.fused_flag))
+        cols["flag_fused"].append(None if r.fused_flag is None else bool(r.fused_flag))
         cols["interval_id"].append(r.interval_id)
     df = pd.DataFrame(cols)
     df["t_ns"] = df["t_ns"].astype("int64")
     df["description_t_ns"] = df["description_t_ns"].astype("Int64")
     df["interval_id"] = df["interval_id"].astype("Int64")
-    df["flag_fused"] = df["flag_fused"].astype(bool)
+    df["flag_fused"] = df["flag_fused"].astype("boolean")
     df["llm_cached"] = df["llm_cached"].astype("boolean")
     df["llm_score"] = df["llm_score"].astype("float64")
     for d in names:
         df[f"score_{d}"] = df[f"score_{d}"].astype("float64")
         df[f"threshold_{d}"] = df[f"threshold_{d}"].astype("float64")
         df[f"flag_{d}"] = df[f"flag_{d}"].astype("boolean")
-    for c in ("log", "topic", "digest", "description", "describer", "objects", "context",
-              "llm_label", "llm_reasoning", "llm_model", "llm_backend", "llm_raw", "llm_error"):  # fmt: skip
+    for c in ("log", "topic", "digest", "description", "describer", "description_state",
+              "perception_topic", "objects", "context", "llm_label", "llm_reasoning", "llm_model", "llm_backend", "llm_raw", "llm_error"):  # fmt: skip
         df[c] = df[c].astype("string")
     return df
 
@@ -205,16 +217,21 @@ def _description(row: Any) -> SceneDescription | None:
             box=None if o.get("box") is None else tuple(float(x) for x in o["box"]),  # type: ignore[arg-type]
             score=o.get("score"),
             attributes=dict(o.get("attributes", {})),
+            track_id=o.get("track_id"),
         )
         for o in json.loads(row["objects"])
     )
     context = {} if _na(row["context"]) else json.loads(row["context"])
     t = _opt(row["description_t_ns"])
+    state = _opt(row.get("description_state"))
+    topic = _opt(row.get("perception_topic"))
     return SceneDescription(
         objects=objects,
         source=str(_opt(row["describer"]) or ""),
         context=context,
         t_ns=None if t is None else int(t),
+        state=str(state) if state is not None else "described",  # type: ignore[arg-type]
+        topic=None if topic is None else str(topic),
     )
 
 
@@ -245,7 +262,11 @@ def _same(a: DetectorScore, b: DetectorScore) -> bool:
 
 def results_from_frame(df: pd.DataFrame) -> list[FrameResult]:
     """Rebuild the frame results of a results table (the inverse of :func:`results_frame`)."""
-    missing = [c for c in (*BASE_COLUMNS, *LLM_COLUMNS, *TAIL_COLUMNS) if c not in df.columns]
+    missing = [
+        c
+        for c in (*BASE_COLUMNS, *LLM_COLUMNS, *TAIL_COLUMNS)
+        if c not in df.columns and c not in OPTIONAL_COLUMNS
+    ]
     if missing:
         raise OutputError(f"results table lacks columns {missing!r}")
     names = detector_names(df)
@@ -271,7 +292,7 @@ def results_from_frame(df: pd.DataFrame) -> list[FrameResult]:
                 description=_description(row),
                 scores=tuple(scores),
                 verdict=verdict,
-                fused_flag=bool(row["flag_fused"]),
+                fused_flag=None if _na(row["flag_fused"]) else bool(row["flag_fused"]),
                 interval_id=None if iid is None else int(iid),
             )
         )
@@ -349,6 +370,7 @@ __all__ = [
     "INTERVAL_COLUMNS",
     "JSON_COLUMNS",
     "LLM_COLUMNS",
+    "OPTIONAL_COLUMNS",
     "TAIL_COLUMNS",
     "detector_names",
     "frame_scores",

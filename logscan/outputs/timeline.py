@@ -2,7 +2,10 @@
 
 One strip per detector with its raw score, its threshold and its flagged frames,
 the flagged intervals shaded across all strips, and the fused flag at the
-bottom. Geometry uses only SVG presentation attributes, so the report's strict
+bottom. Frames logscan could not see are grey: frames no perception described
+(``description_state`` ``unmatched`` / ``no_source``) are shaded grey across
+the strips, a score line breaks where a detector did not score, and the fused
+row marks unobserved frames (``flag_fused`` null) grey, flagged ones red. Geometry uses only SVG presentation attributes, so the report's strict
 Content-Security-Policy (no inline ``style=``) still renders it.
 """
 
@@ -22,6 +25,8 @@ STRIP = 62
 GAP = 10
 AXIS = 26
 FUSED = 16
+GREY = "#9aa0a6"
+UNOBSERVED_STATES = ("unmatched", "no_source")
 _COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#9467bd", "#8c564b", "#e377c2", "#17becf", "#bcbd22"]
 
 
@@ -38,6 +43,40 @@ def _ticks(lo: float, hi: float, n: int = 8) -> list[float]:
     step = next(m * mag for m in (1, 2, 5, 10) if m * mag >= raw)
     first = math.ceil(lo / step) * step
     return [first + i * step for i in range(int((hi - first) / step) + 1)]
+
+
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """``(first, last)`` index pairs of the runs of True in ``mask``."""
+    out: list[tuple[int, int]] = []
+    start = None
+    for i, m in enumerate(mask):
+        if m and start is None:
+            start = i
+        elif not m and start is not None:
+            out.append((start, i - 1))
+            start = None
+    if start is not None:
+        out.append((start, len(mask) - 1))
+    return out
+
+
+def unobserved_mask(frames: pd.DataFrame) -> np.ndarray:
+    """Frames whose description is unobserved (no perception matched / none exists)."""
+    if "description_state" not in frames.columns:
+        return np.zeros(len(frames), dtype=bool)
+    return np.asarray(frames["description_state"].isin(UNOBSERVED_STATES).to_numpy(), dtype=bool)
+
+
+def fused_states(frames: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+    """``(flagged, unobserved)`` masks of the fused flag (null = unobserved)."""
+    if "flag_fused" not in frames.columns:
+        n = len(frames)
+        return np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+    col = frames["flag_fused"].astype("boolean")
+    return (
+        np.asarray(col.fillna(False).to_numpy(dtype=bool), dtype=bool),
+        np.asarray(col.isna().to_numpy(), dtype=bool),
+    )
 
 
 def timeline_svg(
@@ -63,6 +102,12 @@ def timeline_svg(
            f'font-family="system-ui, sans-serif" font-size="11">']  # fmt: skip
     out.append(f"<title>score timeline, {len(t)} frames</title>")
     bottom = len(dets) * (STRIP + GAP) + FUSED
+    half = (t1 - t0) / max(len(t) - 1, 1) / 2 if len(t) > 1 else 0.25
+    for a_i, b_i in _runs(unobserved_mask(frames)):
+        a, b = x(max(t[a_i] - half, t0)), x(min(t[b_i] + half, t1))
+        n_un = b_i - a_i + 1
+        out.append(f'<rect x="{a:.1f}" y="0" width="{max(b - a, 2.0):.1f}" height="{bottom}" fill="{GREY}" '
+                   f'fill-opacity="0.22"><title>unobserved: {n_un} frame(s) no perception described</title></rect>')  # fmt: skip
     for iv in intervals.to_dict("records") if len(intervals) else []:
         a = x((int(iv["start_ns"]) - start_ns) / 1e9)
         b = x((int(iv["end_ns"]) - start_ns) / 1e9)
@@ -110,22 +155,31 @@ def timeline_svg(
                 f'<text x="{LEFT - 8}" y="{top + 32}" text-anchor="end" fill="#5b6577">thr {th:.3g}</text>'
             )
         ok = ~np.isnan(s)
-        pts = " ".join(f"{x(tv):.1f},{y(sv):.1f}" for tv, sv in zip(t[ok], s[ok], strict=True))
-        if pts:
-            out.append(
-                f'<polyline points="{pts}" fill="none" stroke="{color}" stroke-width="1.6"/>'
+        for a_i, b_i in _runs(ok):  # the line breaks where the detector did not score
+            seg = slice(a_i, b_i + 1)
+            pts = " ".join(
+                f"{x(tv):.1f},{y(sv):.1f}" for tv, sv in zip(t[seg], s[seg], strict=True)
             )
+            if a_i == b_i:
+                out.append(
+                    f'<circle cx="{x(t[a_i]):.1f}" cy="{y(s[a_i]):.1f}" r="1.6" fill="{color}"/>'
+                )
+            else:
+                out.append(
+                    f'<polyline points="{pts}" fill="none" stroke="{color}" stroke-width="1.6"/>'
+                )
         for tv, sv in zip(t[ok & fl], s[ok & fl], strict=True):
             out.append(f'<circle cx="{x(tv):.1f}" cy="{y(sv):.1f}" r="2.6" fill="#c62828"/>')
     ftop = len(dets) * (STRIP + GAP)
     out.append(
         f'<text x="{LEFT - 8}" y="{ftop + 11}" text-anchor="end" fill="#5b6577">fused flag</text>'
     )
-    fused = (
-        frames["flag_fused"].astype(bool).to_numpy()
-        if "flag_fused" in frames.columns
-        else np.zeros(len(t), bool)
-    )
+    fused, unseen = fused_states(frames)
+    for tv in t[unseen]:
+        out.append(
+            f'<rect x="{x(tv) - 1:.1f}" y="{ftop + 2}" width="2.5" height="{FUSED - 4}" fill="{GREY}">'
+            "<title>unobserved</title></rect>"
+        )
     for tv in t[fused]:
         out.append(
             f'<rect x="{x(tv) - 1:.1f}" y="{ftop + 2}" width="2.5" height="{FUSED - 4}" fill="#c62828"/>'
@@ -145,4 +199,4 @@ def timeline_svg(
     return "".join(out)
 
 
-__all__ = ["timeline_svg"]
+__all__ = ["GREY", "UNOBSERVED_STATES", "fused_states", "timeline_svg", "unobserved_mask"]

@@ -62,8 +62,10 @@ def test_count_log_interval_with_single_sampled_step() -> None:
 def test_count_log_unscored_steps_count_nowhere() -> None:
     t = _t(0, 0.5, 1, 1.5)
     valid = np.array([True, False, False, True])
-    # the interval's only step is unscored -> unobserved; the unscored outside step is skipped
-    assert count_log(t, _flags(4, 1, 2), [(STEP, STEP)], valid) == Counts(unobserved=1, tn=2)
+    # the interval's only step is unscored -> unobserved; the unscored outside step is counted apart
+    assert count_log(t, _flags(4, 1, 2), [(STEP, STEP)], valid) == Counts(
+        unobserved=1, tn=2, unobserved_steps=1
+    )
 
 
 def test_count_log_shape_mismatch_raises() -> None:

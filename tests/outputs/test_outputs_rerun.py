@@ -188,3 +188,42 @@ def test_default_blueprint_without_topics_saves(tmp_path: Path) -> None:
             col = batch.column(batch.schema.names.index("ViewBlueprint:space_origin"))
             origins |= {o[0] for o in col.to_pylist()}
     assert origins == {"camera", "scores", "flags", "text", "events"}
+
+
+def test_recording_marks_unobserved_frames_grey(scan: Scan, tmp_path: Path) -> None:
+    import dataclasses
+
+    from logscan.records import SceneDescription
+
+    unseen = {2, 3, 4}
+    descs = [
+        SceneDescription((), "annotations", state="unmatched", topic="/perception/objects")
+        if i in unseen
+        else d
+        for i, d in enumerate(scan.descriptions)
+    ]
+    results = [
+        dataclasses.replace(r, description=descs[i], verdict=None, fused_flag=None)
+        if i in unseen
+        else r
+        for i, r in enumerate(scan.results)
+    ]
+    path = tmp_path / "u.rrd"
+    with RecordingWriter(path, log_name=scan.frames[0].log, recording_id="u") as w:
+        for f, d, r in zip(scan.frames, descs, results, strict=True):
+            w.add_frame(f, d, r.verdict)
+        w.finish(results, scan.intervals)
+    rows = _rows(path)
+    t = "camera_front_image_compressed"
+    n = len(scan.frames)
+    assert rows[f"/flags/{t}/fused"] == n - len(unseen)  # no fused value where nothing observed
+    assert rows[f"/flags/{t}/unobserved"] == len(unseen)
+    assert rows[f"/{CAM}/boxes"] == n  # the grey "unobserved" box over the whole image
+    texts = []
+    for chunk in rr.chunk.RrdReader(path).stream():
+        if chunk.entity_path == f"/text/{t}/description":
+            batch = chunk.to_record_batch()
+            for name in batch.schema.names:
+                if name.endswith("TextDocument:text"):
+                    texts += [v[0] for v in batch.column(batch.schema.names.index(name)).to_pylist()]
+    assert sum("UNOBSERVED" in x for x in texts) == len(unseen), texts

@@ -118,3 +118,38 @@ def test_write_parquet_is_atomic_on_failure(tmp_path: Path) -> None:
         write_parquet(bad, path)
     assert read_parquet(path)["a"].tolist() == [1]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["results.parquet"]
+
+
+def test_results_keep_description_state_topic_track_ids_and_unobserved_fused(
+    tmp_path: Path,
+) -> None:
+    seen = SceneDescription(
+        (SceneObject("car", "ahead", track_id="trk-17"),), "annotations",
+        state="described", topic="/perception/front/scene",
+    )  # fmt: skip
+    unmatched = SceneDescription(
+        (), "annotations", state="unmatched", topic="/perception/front/scene"
+    )
+    nosrc = SceneDescription((), "annotations", state="no_source")
+    rows = [
+        FrameResult("y.db3", "/c", 1, "a", seen, (DetectorScore("emb", 0.2, 1.0, False),),
+                    fused_flag=False),
+        FrameResult("y.db3", "/c", 2, "b", unmatched, (), fused_flag=None),
+        FrameResult("y.db3", "/c", 3, "c", nosrc, (DetectorScore("maha", 3.0, 1.0, True),),
+                    fused_flag=True),
+    ]  # fmt: skip
+    df = results_frame(rows)
+    assert list(df["description_state"]) == ["described", "unmatched", "no_source"]
+    assert df["perception_topic"].iloc[0] == "/perception/front/scene"
+    assert pd.isna(df["perception_topic"].iloc[2])
+    assert str(df["flag_fused"].dtype) == "boolean" and pd.isna(df["flag_fused"].iloc[1])
+    assert json.loads(df["objects"].iloc[0])[0]["track_id"] == "trk-17"
+    assert "trk-17" not in df["description"].iloc[0]
+    write_parquet(df, tmp_path / "r.parquet")
+    assert results_from_frame(read_parquet(tmp_path / "r.parquet")) == rows
+
+
+def test_results_from_an_older_table_without_state_columns_read_as_described() -> None:
+    df = results_frame(_edge_results()).drop(columns=["description_state", "perception_topic"])
+    back = results_from_frame(df)
+    assert back[1].description is not None and back[1].description.state == "described"
