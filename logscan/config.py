@@ -29,11 +29,29 @@ PROFILES: tuple[Profile, ...] = ("driving", "manipulation")
 @dataclass(frozen=True)
 class DescribeConfig:
     describer: str = "annotations"
-    #: Perception topic to describe from; empty = pick the exact (non-"noisy") one.
+    #: Perception topic to describe from; empty = per camera its own (exact, non-"noisy")
+    #: perception; ``/perception/{camera}/scene`` names one per camera.
     topic: str = ""
-    tolerance_ms: float = 100.0
+    #: Largest offset of a perception match; 0 = derived per camera from the log
+    #: (camera and perception periods, measured lag).
+    tolerance_ms: float = 0.0
+    #: Label map for numeric class ids: one name per line (line k = id k) or ``id name`` pairs.
+    labels: str = ""
+    #: ``[describe.json]``: dotted paths of JSON perception fields (``label = "obj.type"``;
+    #: keys label, predicate, score, box, track_id, objects, stamp, camera) and ``box_format``.
+    json: Mapping[str, Any] = field(default_factory=dict)
     #: Extra keyword options for the describer (e.g. owlvit weights path, vlm endpoint).
     options: Mapping[str, Any] = field(default_factory=dict)
+
+    def describer_options(self) -> dict[str, Any]:
+        """Keyword options for ``make_describer(self.describer, **...)``."""
+        opts: dict[str, Any] = {"topic": self.topic, "tolerance_ms": self.tolerance_ms}
+        if self.labels:
+            opts["labels"] = self.labels
+        if self.json:
+            opts["json_map"] = dict(self.json)
+        opts.update(self.options)
+        return opts
 
 
 @dataclass(frozen=True)
@@ -249,6 +267,32 @@ def validate(cfg: ScanConfig, where: str = "config") -> None:
         )
     if cfg.nominal and cfg.models:
         raise ConfigError(f"{where}: give either nominal or models, not both")
+    validate_describe(cfg.describe, where)
+
+
+def validate_describe(d: DescribeConfig, where: str = "config") -> None:
+    """The ``[describe]`` section: tolerance, labels file, JSON field mapping."""
+    if not isinstance(d.tolerance_ms, (int, float)) or d.tolerance_ms < 0:
+        raise ConfigError(
+            f"{where}: describe.tolerance_ms must be >= 0 (0 = from the log), got {d.tolerance_ms!r}"
+        )
+    if d.labels and not Path(d.labels).is_file():
+        raise ConfigError(f"{where}: describe.labels {d.labels!r}: no such labels file")
+    if not isinstance(d.json, Mapping):
+        raise ConfigError(f"{where}: [describe.json] must be a table, got {d.json!r}")
+    for key in ("labels", "json_map"):
+        if key in d.options:
+            raise ConfigError(
+                f"{where}: describe.options.{key}: set it as [describe] "
+                f"{'labels' if key == 'labels' else 'json'} instead"
+            )
+    from logscan.describe.semantics import JsonMap
+    from logscan.errors import DescribeError
+
+    try:
+        JsonMap.from_mapping(d.json)
+    except DescribeError as err:
+        raise ConfigError(f"{where}: {err}") from err
 
 
 __all__ = [
@@ -263,4 +307,5 @@ __all__ = [
     "config_from_mapping",
     "load_config",
     "validate",
+    "validate_describe",
 ]

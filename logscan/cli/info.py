@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 from rich.console import Console
@@ -14,6 +14,9 @@ from rich.table import Table
 from logscan.cli._common import console, err_console, one_line_errors, warn
 from logscan.logs.export import InfoResult, read_infos
 from logscan.records import LogInfo, as_plain
+
+if TYPE_CHECKING:
+    from logscan.config import ScanConfig
 
 
 def _info_json(info: LogInfo) -> dict[str, Any]:
@@ -59,15 +62,95 @@ def table_width(rows: Sequence[Sequence[str]]) -> int:
     return sum(max(len(r[k]) for r in rows) for k in range(len(rows[0]))) + 4 * len(rows[0])
 
 
+def perception_plans(results: Sequence[InfoResult], cfg: ScanConfig) -> dict[str, dict[str, Any]]:
+    """Per readable log: each camera's perception link and planned coverage (no scan)."""
+    from logscan.describe import describer_from_config, load_context
+    from logscan.describe.coverage import plan_coverage, vision_infos
+    from logscan.errors import LogscanError
+    from logscan.logs import open_log, select_sample_indices
+
+    out: dict[str, dict[str, Any]] = {}
+    describer = describer_from_config(cfg.describe)
+    for r in results:
+        if r.info is None:
+            continue
+        try:
+            with open_log(r.path) as lg:
+                ctx = load_context(lg)
+                plans = plan_coverage(
+                    lg,
+                    describer,
+                    select=lambda t: select_sample_indices(t, cfg.rate_hz),
+                    context=ctx,
+                )
+                out[str(r.path)] = {
+                    "cameras": [p.as_dict() for p in plans],
+                    "vision_info": vision_infos(ctx),
+                }
+        except LogscanError as err:
+            out[str(r.path)] = {"error": str(err)}
+    return out
+
+
+def _print_perception(plan: dict[str, Any], rate_hz: float) -> None:
+    """The per-camera perception table of one log, then its notes."""
+    if "error" in plan:
+        warn(f"perception plan: {plan['error']}")
+        return
+    rows = []
+    for c in plan["cameras"]:
+        cov = c["coverage"]
+        rows.append(
+            (
+                c["camera"],
+                c["perception_topic"] or "-",
+                c["association"],
+                c["match_by"],
+                "-" if c["lag_ms"] is None else f"{c['lag_ms']:.0f}",
+                f"{c['tolerance_ms']:.0f}" if c["perception_topic"] else "-",
+                f"{c['described'] + c['empty']}/{c['sampled']}"
+                + ("" if cov is None else f" {100 * cov:.0f} %"),
+            )
+        )
+    cols = ("camera", "perception", "association", "match", "lag ms", "tol ms", "coverage")
+    table = Table(show_edge=False, pad_edge=False, box=None, title_justify="left")
+    for k, col in enumerate(cols):
+        widest = max([len(col), *(len(r[k]) for r in rows)])
+        table.add_column(col, justify="right" if k >= 4 else "left", min_width=widest, no_wrap=True)
+    for row in rows:
+        table.add_row(*row)
+    console.print(f"perception per camera ({rate_hz:g} Hz frames):", highlight=False)
+    Console(width=max(console.width, table_width(rows)), highlight=False).print(table)
+    for line in plan["vision_info"]:
+        console.print(f"perception pipeline: {line}", highlight=False, soft_wrap=True)
+    for c in plan["cameras"]:
+        for w in c["warnings"]:
+            warn(w)
+    console.print()
+
+
 def info_command(
     path: Annotated[
         Path, typer.Argument(exists=True, help="A log file, ROS 2 bag folder or directory of logs.")
     ],
     as_json: Annotated[bool, typer.Option("--json", help="Print JSON instead of tables.")] = False,
+    config: Annotated[
+        Path | None,
+        typer.Option("--config", "-c", exists=True, help="logscan.toml ([describe] settings)."),
+    ] = None,
+    labels: Annotated[
+        Path | None,
+        typer.Option("--labels", exists=True, help="Label map for numeric class ids."),
+    ] = None,
 ) -> None:
-    """List every log under PATH: format, time span, and each topic's type, count, rate and role."""
+    """List every log under PATH: format, time span, each topic's type, count, rate and role,
+    and per camera the perception that describes it, its lag and the coverage a scan would get."""
+    from logscan.config import load_config
+
     with one_line_errors():
         results: list[InfoResult] = read_infos(path)
+        cfg = load_config(config, {"describe.labels": str(labels) if labels else None})
+        plans = perception_plans(results, cfg)
     for r in results:
         if r.error is not None:
             err_console.print(f"[red]error:[/red] {r.error}", highlight=False, soft_wrap=True)
@@ -76,7 +159,11 @@ def info_command(
                 warn(w)
     if as_json:
         doc = {
-            "logs": [_info_json(r.info) for r in results if r.info is not None],
+            "logs": [
+                {**_info_json(r.info), "perception_plan": plans.get(str(r.path))}
+                for r in results
+                if r.info is not None
+            ],
             "errors": [
                 {"path": str(r.path), "error": r.error} for r in results if r.error is not None
             ],
@@ -86,6 +173,8 @@ def info_command(
         for r in results:
             if r.info is not None:
                 _print_table(r.info)
+                if str(r.path) in plans:
+                    _print_perception(plans[str(r.path)], cfg.rate_hz)
         if not results:
             warn(f"{str(path)!r}: no logs found (.mcap, .bag, .db3, ROS 2 bag folders)")
     if any(r.error is not None for r in results):

@@ -9,7 +9,7 @@ from __future__ import annotations
 from typing import Any
 
 from logscan.describe.annotations import AnnotationsDescriber, parse_task_colors
-from logscan.describe.base import DescribeContext, Describer
+from logscan.describe.base import DescribeContext, Describer, load_context
 from logscan.describe.owlvit import OwlViTDescriber, build_vocabulary, detections_to_description
 from logscan.describe.vlm import VLMDescriber
 from logscan.errors import ConfigError
@@ -19,6 +19,11 @@ DESCRIBERS: dict[str, type[Any]] = {
     OwlViTDescriber.name: OwlViTDescriber,
     VLMDescriber.name: VLMDescriber,
 }
+
+
+def describer_from_config(describe: Any) -> Describer:
+    """The describer a ``DescribeConfig`` (``[describe]`` section) asks for."""
+    return make_describer(describe.describer, **describe.describer_options())
 
 
 def make_describer(name: str, **config: Any) -> Describer:
@@ -43,7 +48,9 @@ __all__ = [
     "OwlViTDescriber",
     "VLMDescriber",
     "build_vocabulary",
+    "describer_from_config",
     "detections_to_description",
+    "load_context",
     "make_describer",
     "parse_task_colors",
 ]

@@ -1,49 +1,49 @@
 """The ``annotations`` describer: the autonomy stack's own logged perception.
 
 Reads ``vision_msgs/Detection2DArray`` (ROS 2 and ROS 1 layouts),
-``foxglove.ImageAnnotations``, JSON perception on ``std_msgs/String`` and the
-manipulation ``/scene/objects`` + ``/task`` topics, and matches each sampled
-frame to the nearest message by stamp (header stamp / ``stamp_ns``, else log
-time) within a tolerance. A frame with no message in tolerance gets an explicit
-empty description, never a silent skip.
+``foxglove.ImageAnnotations``, JSON perception on ``std_msgs/String`` or JSON
+channels, and the manipulation ``/scene/objects`` + ``/task`` topics
+(:mod:`logscan.describe.semantics`). Each camera gets its own perception topic
+and each frame the message that describes it (:mod:`logscan.describe.matching`).
+Every description says what could be seen: ``described`` / ``empty`` (a message
+matched), ``unmatched`` (the camera has perception, none within tolerance) or
+``no_source`` (the log has no perception for this camera) — never a silent
+empty scene.
 """
 
 from __future__ import annotations
 
 import bisect
 import re
+from collections import Counter
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any, ClassVar
 
 from logscan.describe.base import (
     DescribeContext,
-    as_sequence,
     check_lengths,
     clean_text,
     field_of,
-    json_payload,
-    stamp_to_ns,
 )
+from logscan.describe.matching import (
+    CameraMatch,
+    camera_keys,
+    camera_period,
+    message_camera,
+    topic_camera,
+)
+from logscan.describe.semantics import JSON_KEYS, Annotation, JsonMap, Semantics, load_labels
 from logscan.errors import DescribeError
-from logscan.records import Box, Frame, LogInfo, Message, SceneDescription, SceneObject
+from logscan.records import Frame, LogInfo, Message, PerceptionLink, SceneDescription
 
 _TASK_RE = re.compile(
     r"\b(?:put|place|move|pick)\b.*?\b(?:the\s+)?(?P<block>[a-z]+)\s+blocks?\b.*?"
     r"\b(?:in|into|on)\s+(?:a|an|the)?\s*(?P<bowl>[a-z]+)\s+bowls?\b",
     re.IGNORECASE,
 )
-
-
-@dataclass(frozen=True, slots=True)
-class Annotation:
-    """One parsed perception message: when it applies and what it saw."""
-
-    stamp_ns: int | None
-    log_time_ns: int
-    objects: tuple[SceneObject, ...]
-    context: Mapping[str, str] = field(default_factory=dict)
-    camera: str | None = None  # the camera topic it describes, where the message says
+#: A ``topic`` option with this placeholder names one perception topic per camera.
+CAMERA_PLACEHOLDER = "{camera}"
 
 
 def parse_task_colors(instruction: str) -> dict[str, str]:
@@ -54,212 +54,57 @@ def parse_task_colors(instruction: str) -> dict[str, str]:
     return {"block_color": m.group("block").lower(), "bowl_color": m.group("bowl").lower()}
 
 
-def _float(value: Any) -> float | None:
-    try:
-        return float(value)
-    except (TypeError, ValueError):
-        return None
+#: Perception types that describe no 2-D camera frame (3-D scenes, pipeline metadata).
+NOT_2D = ("SceneUpdate", "Detection3DArray", "VisionInfo", "MarkerArray")
 
 
-def _box(value: Any) -> Box | None:
-    seq = as_sequence(value)
-    if len(seq) != 4:
-        return None
-    vals = [_float(v) for v in seq]
-    if any(v is None for v in vals):
-        return None
-    x0, y0, x1, y1 = (float(v) for v in vals)  # type: ignore[arg-type]
-    return (x0, y0, x1, y1)
-
-
-def parse_detection_array(message: Message) -> Annotation:
-    """``vision_msgs/Detection2DArray``: ROS 2 (hypothesis.class_id, center.position) or ROS 1."""
-    data = message.data
-    objects = []
-    for det in as_sequence(field_of(data, "detections")):
-        results = as_sequence(field_of(det, "results"))
-        label: Any = ""
-        score = None
-        if results:
-            best = results[0]
-            label = field_of(best, "hypothesis.class_id", "class_id", "id", default="")
-            score = _float(field_of(best, "hypothesis.score", "score"))
-        predicate = field_of(det, "id", default="")
-        if not isinstance(predicate, str):
-            predicate = ""
-        bbox = field_of(det, "bbox")
-        box = None
-        if bbox is not None:
-            cx = _float(field_of(bbox, "center.position.x", "center.x"))
-            cy = _float(field_of(bbox, "center.position.y", "center.y"))
-            sx = _float(field_of(bbox, "size_x"))
-            sy = _float(field_of(bbox, "size_y"))
-            if None not in (cx, cy, sx, sy):
-                assert cx is not None and cy is not None and sx is not None and sy is not None
-                box = (cx - sx / 2, cy - sy / 2, cx + sx / 2, cy + sy / 2)
-        text = clean_text(label)
-        if text:
-            objects.append(SceneObject(text, clean_text(predicate), box, score))
-    stamp = stamp_to_ns(field_of(data, "header.stamp"))
-    if stamp is None:
-        dets = as_sequence(field_of(data, "detections"))
-        stamp = stamp_to_ns(field_of(dets[0], "header.stamp")) if dets else None
-    return Annotation(stamp, message.log_time_ns, tuple(objects))
-
-
-def _split_annotation_text(text: str) -> tuple[str, str, float | None]:
-    """``label | predicate | score`` (any trailing parts optional)."""
-    parts = [p.strip() for p in text.split("|")]
-    label = parts[0]
-    predicate = parts[1] if len(parts) > 1 else ""
-    score = _float(parts[2]) if len(parts) > 2 else None
-    return label, predicate, score
-
-
-def parse_image_annotations(message: Message) -> Annotation:
-    """``foxglove.ImageAnnotations``: one object per text; box from the matching points."""
-    data = message.data
-    texts = as_sequence(field_of(data, "texts"))
-    shapes: list[Box] = []
-    for pts in as_sequence(field_of(data, "points")):
-        xy: list[tuple[float, float]] = []
-        for p in as_sequence(field_of(pts, "points")):
-            x, y = _float(field_of(p, "x")), _float(field_of(p, "y"))
-            if x is not None and y is not None:
-                xy.append((x, y))
-        if xy:
-            xs, ys = [x for x, _ in xy], [y for _, y in xy]
-            shapes.append((min(xs), min(ys), max(xs), max(ys)))
-    objects = []
-    stamps = []
-    for i, t in enumerate(texts):
-        label, predicate, score = _split_annotation_text(
-            clean_text(field_of(t, "text", default=""))
-        )
-        if not label:
-            continue
-        px = _float(field_of(t, "position.x"))
-        py = _float(field_of(t, "position.y"))
-        box: Box | None = None
-        if len(shapes) == len(texts):
-            box = shapes[i]
-        elif px is not None and py is not None:
-            near = [
-                s for s in shapes if s[0] - 2 <= px <= s[2] + 2 and s[1] - 40 <= py <= s[3] + 40
-            ]
-            box = near[0] if near else None
-        objects.append(SceneObject(label, predicate, box, score))
-        stamps.append(stamp_to_ns(field_of(t, "timestamp")))
-    stamp = next((s for s in stamps if s is not None), None)
-    return Annotation(stamp, message.log_time_ns, tuple(objects))
-
-
-def parse_json_objects(message: Message) -> Annotation:
-    """JSON perception or manipulation scene: ``{"stamp_ns", "objects": [...], ...}``."""
-    payload = json_payload(message)
-    if not isinstance(payload, Mapping):
-        return Annotation(None, message.log_time_ns, ())
-    objects = []
-    for obj in as_sequence(payload.get("objects")):
-        if not isinstance(obj, Mapping):
-            continue
-        label = clean_text(obj.get("label", ""))
-        if not label:
-            continue
-        attrs = {}
-        if obj.get("description"):
-            attrs["description"] = clean_text(obj["description"])
-        if "distractor" in obj:
-            attrs["distractor"] = "true" if obj.get("distractor") else "false"
-        objects.append(
-            SceneObject(
-                label,
-                clean_text(obj.get("predicate", "")),
-                _box(obj.get("box")),
-                _float(obj.get("score")),
-                attrs,
-            )
-        )
-    context = {k: clean_text(payload[k]) for k in ("block_color", "bowl_color") if payload.get(k)}
-    stamp = payload.get("stamp_ns")
-    stamp_ns = (
-        int(stamp) if isinstance(stamp, (int, float)) and not isinstance(stamp, bool) else None
-    )
-    camera = payload.get("camera")
-    return Annotation(
-        stamp_ns,
-        message.log_time_ns,
-        tuple(objects),
-        context,
-        camera if isinstance(camera, str) and camera else None,
-    )
-
-
-def parse_annotation(message: Message) -> Annotation:
-    """Dispatch on the message type; an unknown type raises :class:`DescribeError`."""
-    t = message.msgtype
-    if t.endswith("Detection2DArray"):
-        return parse_detection_array(message)
-    if t.endswith("ImageAnnotations"):
-        return parse_image_annotations(message)
-    if t.endswith("String") or "json" in t.lower() or isinstance(json_payload(message), Mapping):
-        return parse_json_objects(message)
-    raise DescribeError(f"{message.topic!r}: cannot read annotations of type {t!r}")
-
-
-def readable(msgtype: str) -> bool:
-    """Whether :func:`parse_annotation` reads messages of this type."""
+def readable(msgtype: str, encoding: str = "") -> bool:
+    """Whether :class:`Semantics` reads messages of this type (and channel encoding)."""
+    if msgtype.endswith(NOT_2D):
+        return False
     return (
         msgtype.endswith(("Detection2DArray", "ImageAnnotations", "String"))
         or "json" in msgtype.lower()
+        or encoding.lower() == "json"
     )
 
 
-def choose_topic(info: LogInfo, topic: str | None = None) -> str:
-    """The annotation topic: ``topic`` if given, else a non-noisy perception topic, else scene.
+def parse_annotation(message: Message, semantics: Semantics | None = None) -> Annotation:
+    """One perception message read with the standard semantics (``error`` set if unreadable)."""
+    return (semantics or Semantics()).parse(message)
 
-    Only topics of a readable type are chosen by default (3-D ``SceneUpdate`` is not).
+
+def candidate_topics(info: LogInfo, topic: str | None = None) -> list[tuple[int, str]]:
+    """(tier, topic) of the perception a camera may be described from, best tier first.
+
+    ``topic`` given: just it (its ``{camera}`` form is resolved per camera later).
+    Else: readable perception topics (tier 0), then their ``noisy`` variants (1),
+    then scene topics (2).
     """
     names = {t.name for t in info.topics}
-    if topic is not None:
+    if topic:
+        if CAMERA_PLACEHOLDER in topic:
+            return [(0, topic)]
         if topic not in names:
             raise DescribeError(f"{info.path!r}: annotation topic {topic!r} is not in the log")
-        return topic
-    perception = tuple(t for t in info.topics_with_role("perception") if readable(t.msgtype))
-    clean = [t for t in perception if "noisy" not in t.name]
-    for group in (clean, perception, info.topics_with_role("scene")):
-        if group:
-            return group[0].name
-    raise DescribeError(
-        f"{info.path!r}: no perception or scene topic to describe from (set option 'topic')"
-    )
-
-
-class _Index:
-    """Annotations sorted by a time key for nearest lookup."""
-
-    def __init__(self, items: list[tuple[int, Annotation]]) -> None:
-        items.sort(key=lambda kv: kv[0])
-        self.keys = [k for k, _ in items]
-        self.items = [a for _, a in items]
-
-    def nearest(self, t: int, tolerance_ns: int) -> Annotation | None:
-        i = bisect.bisect_left(self.keys, t)
-        best: tuple[int, Annotation] | None = None
-        for j in (i - 1, i):
-            if 0 <= j < len(self.keys):
-                d = abs(self.keys[j] - t)
-                if d <= tolerance_ns and (best is None or d < best[0]):
-                    best = (d, self.items[j])
-        return best[1] if best else None
+        return [(0, topic)]
+    perception = [t for t in info.topics_with_role("perception") if readable(t.msgtype, t.encoding)]
+    out = [(0, t.name) for t in perception if "noisy" not in t.name]
+    out += [(1, t.name) for t in perception if "noisy" in t.name]
+    out += [(2, t.name) for t in info.topics_with_role("scene")]
+    return out
 
 
 class AnnotationsDescriber:
     """Describe frames from the perception the robot itself logged.
 
-    ``topic``: which topic (default chosen by :func:`choose_topic`);
-    ``tolerance_ms``: the largest stamp gap for a match; ``task_topic``: the
-    instruction topic for manipulation context (default: the ``task`` role).
+    ``topic``: the perception topic (default: chosen per camera; a
+    ``/perception/{camera}/scene`` form names one per camera); ``tolerance_ms``:
+    the largest offset of a match, 0 (the default) derives it per camera from the
+    log (camera and perception periods, measured lag); ``task_topic``: the
+    instruction topic for manipulation context (default: the ``task`` role);
+    ``labels``: a label-map file for numeric class ids; ``json_map``: dotted paths
+    for JSON perception fields (``{"label": "obj.type"}``).
     """
 
     name: ClassVar[str] = "annotations"
@@ -267,44 +112,135 @@ class AnnotationsDescriber:
     def __init__(
         self,
         topic: str | None = None,
-        tolerance_ms: float = 100.0,
+        tolerance_ms: float = 0.0,
         task_topic: str | None = None,
+        labels: str | Path | None = None,
+        json_map: Mapping[str, Any] | None = None,
     ) -> None:
-        if tolerance_ms < 0:
+        if tolerance_ms is None or tolerance_ms < 0:
             raise DescribeError(f"annotations: tolerance_ms must be >= 0, got {tolerance_ms!r}")
-        self.topic = topic or None  # "" (config default) means: choose
-        self.tolerance_ns = int(tolerance_ms * 1e6)
+        self.topic = topic or None  # "" (config default) means: choose per camera
+        self.tolerance_ns = int(tolerance_ms * 1e6) if tolerance_ms > 0 else None
         self.task_topic = task_topic
+        self.labels_path = str(labels) if labels else None
+        self.semantics = Semantics(
+            load_labels(labels) if labels else None, JsonMap.from_mapping(json_map)
+        )
+        self._key = (
+            self.name,
+            self.topic,
+            self.tolerance_ns,
+            self.labels_path,
+            tuple(sorted(self.semantics.json_map.paths.items())),
+            self.semantics.json_map.box_format,
+        )
 
+    # -- planning (once per log, memoised in the context) ---------------------------------
+    def _cameras(self, context: DescribeContext, frames: Sequence[Frame] = ()) -> tuple[str, ...]:
+        cams = [t.name for t in context.info.topics_with_role("camera")]
+        for f in frames:
+            if f.topic not in cams:
+                cams.append(f.topic)
+        return tuple(cams)
+
+    def _association(self, context: DescribeContext, cameras: tuple[str, ...]) -> _Association:
+        key = (*self._key, "association", cameras)
+        hit = context.memo.get(key)
+        if hit is None:
+            hit = _associate(self, context, cameras)
+            context.memo[key] = hit
+        return hit  # type: ignore[no-any-return]
+
+    def _match(
+        self,
+        context: DescribeContext,
+        cameras: tuple[str, ...],
+        camera: str,
+        frames: Sequence[Frame] = (),
+    ) -> CameraMatch:
+        key = (*self._key, "camera", cameras, camera)
+        hit = context.memo.get(key)
+        if hit is not None:
+            return hit  # type: ignore[no-any-return]
+        assoc = self._association(context, cameras)
+        base = assoc.matches[camera]
+        cm = CameraMatch(camera, base.topic, base.association, list(base.annotations))
+        cm.warnings = list(base.warnings)
+        times = context.camera_times.get(camera)
+        probe = list(times) if times is not None else [f.t_ns for f in frames if f.topic == camera]
+        cm.prepare(
+            probe, camera_period(context.info, camera), self.tolerance_ns, repr(context.info.path)
+        )
+        if times is not None or probe or cm.topic is None or cm.match_by == "stamp":
+            context.memo[key] = cm  # a lag measured on nothing is not kept
+        return cm
+
+    def links(self, context: DescribeContext) -> tuple[PerceptionLink, ...]:
+        """One link per camera of the log: its perception topic, association, matching, lag."""
+        cameras = self._cameras(context)
+        assoc = self._association(context, cameras)
+        out = []
+        for cam in cameras:
+            cm = self._match(context, cameras, cam)
+            out.append(
+                PerceptionLink(
+                    camera=cam,
+                    topic=cm.topic,
+                    source=self.name,
+                    association=cm.association if cm.topic else "none",  # type: ignore[arg-type]
+                    match_by=cm.match_by,  # type: ignore[arg-type]
+                    lag_ns=cm.lag_ns,
+                    tolerance_ns=cm.tolerance_ns,
+                    warnings=tuple(cm.warnings),
+                )
+            )
+        if assoc.log_warnings and out:
+            # log-level notes once: on the first camera without perception, else the first
+            k = next((i for i, link in enumerate(out) if link.topic is None), 0)
+            first = out[k]
+            out[k] = PerceptionLink(
+                first.camera,
+                first.topic,
+                first.source,
+                first.association,
+                first.match_by,
+                first.lag_ns,
+                first.tolerance_ns,
+                (*first.warnings, *assoc.log_warnings),
+            )
+        return tuple(out)
+
+    # -- describing ------------------------------------------------------------------------
     def describe(self, frames: Sequence[Frame], context: DescribeContext) -> list[SceneDescription]:
-        """One description per frame: the nearest annotation in tolerance, else empty."""
-        topic = choose_topic(context.info, self.topic)
-        messages = context.messages.get(topic, ())
-        anns = [parse_annotation(m) for m in messages]
-        indexes: dict[str, tuple[_Index, _Index]] = {}
+        """One description per frame, with its state (described/empty/unmatched/no_source)."""
+        cameras = self._cameras(context, frames)
         tasks = self._tasks(context)
         out = []
         for frame in frames:
-            if frame.topic not in indexes:
-                mine = [a for a in anns if a.camera in (None, frame.topic)]
-                indexes[frame.topic] = (
-                    _Index([(a.stamp_ns, a) for a in mine if a.stamp_ns is not None]),
-                    _Index([(a.log_time_ns, a) for a in mine]),
-                )
-            by_stamp, by_log = indexes[frame.topic]
-            if frame.stamp_ns is not None and by_stamp.keys:
-                ann = by_stamp.nearest(frame.stamp_ns, self.tolerance_ns)
-            else:
-                ann = by_log.nearest(frame.t_ns, self.tolerance_ns)
+            cm = self._match(context, cameras, frame.topic, frames)
             ctx: dict[str, str] = {}
             task = _task_at(tasks, frame.t_ns)
             if task:
                 ctx["task"] = task
                 ctx.update(parse_task_colors(task))
-            if ann is not None:
+            ann = cm.match(frame.t_ns, frame.stamp_ns) if cm.topic is not None else None
+            if cm.topic is None:
+                state = "no_source"
+            elif ann is None:
+                state = "unmatched"
+            else:
                 ctx.update(ann.context)
-            objects = ann.objects if ann is not None else ()
-            out.append(SceneDescription(objects, self.name, ctx, frame.t_ns))
+                state = "described" if ann.objects else "empty"
+            out.append(
+                SceneDescription(
+                    ann.objects if ann is not None else (),
+                    self.name,
+                    ctx,
+                    frame.t_ns,
+                    state=state,  # type: ignore[arg-type]
+                    topic=cm.topic,
+                )
+            )
         check_lengths(self.name, frames, out)
         return out
 
@@ -326,6 +262,131 @@ class AnnotationsDescriber:
         return tasks
 
 
+class _Association:
+    """Per camera, its perception topic and messages; plus log-level warnings."""
+
+    def __init__(self, matches: dict[str, CameraMatch], log_warnings: list[str]) -> None:
+        self.matches = matches
+        self.log_warnings = log_warnings
+
+
+def _associate(
+    describer: AnnotationsDescriber, context: DescribeContext, cameras: tuple[str, ...]
+) -> _Association:
+    info = context.info
+    where = repr(info.path)
+    keys = camera_keys(cameras)
+    multi = len(cameras) > 1
+    frame_ids = context.camera_frame_ids
+    names = {t.name for t in info.topics}
+    log_warnings: list[str] = []
+    # candidates[camera] = [(tier, specificity, order, topic, association, annotations)]
+    candidates: dict[str, list[tuple[int, int, int, str, str, list[Annotation]]]] = {
+        c: [] for c in cameras
+    }
+    topic_notes: dict[str, list[str]] = {}
+    unnamed: dict[str, list[str]] = {}
+    for order, (tier, topic) in enumerate(candidate_topics(info, describer.topic)):
+        if CAMERA_PLACEHOLDER in topic:
+            for cam in cameras:
+                for k in sorted(keys[cam]):
+                    name = topic.replace(CAMERA_PLACEHOLDER, k)
+                    if name in names:
+                        anns = [
+                            describer.semantics.parse(m) for m in context.messages.get(name, ())
+                        ]
+                        _note_topic(name, anns, where, topic_notes, unnamed)
+                        good = [a for a in anns if a.error is None]
+                        candidates[cam].append((tier, 1, order, name, "pattern", good))
+                        break
+            continue
+        anns = [describer.semantics.parse(m) for m in context.messages.get(topic, ())]
+        _note_topic(topic, anns, where, topic_notes, unnamed)
+        good = [a for a in anns if a.error is None]
+        tied = topic_camera(topic, cameras, keys) if multi else (cameras[0] if cameras else None)
+        per_cam: dict[str, list[Annotation]] = {}
+        kinds: dict[str, Counter[str]] = {}
+        refs: Counter[str] = Counter()
+        unresolved = 0
+        for a in good:
+            cam, how, ref = message_camera(a, cameras, keys, frame_ids)
+            if cam is None:
+                names_other = bool(ref) and ref.startswith("/")  # type: ignore[union-attr]
+                if tied is not None and not names_other:
+                    per_cam.setdefault(tied, []).append(a)
+                    continue
+                unresolved += 1
+                refs[ref or "(none)"] += 1
+                continue
+            per_cam.setdefault(cam, []).append(a)
+            kinds.setdefault(cam, Counter())[how] += 1
+        for cam in cameras:
+            mine = per_cam.get(cam, [])
+            if cam != tied and not mine:
+                continue
+            if multi and cam == tied:
+                how = "pattern"
+            elif kinds.get(cam):
+                how = kinds[cam].most_common(1)[0][0]
+            else:
+                how = "single"
+            candidates[cam].append((tier, 0 if how == "single" else 1, order, topic, how, mine))
+        if unresolved and (multi or tied is None):
+            shown = ", ".join(repr(r) for r, _ in refs.most_common(3))
+            log_warnings.append(
+                f"{where}: {unresolved} of {len(good)} messages of perception topic {topic!r} "
+                f"cannot be tied to a camera (they name {shown}): not used; name the camera "
+                "in them (camera topic, frame_id or short name) or set [describe] topic = "
+                f"'/perception/{CAMERA_PLACEHOLDER}/...'"
+            )
+    matches: dict[str, CameraMatch] = {}
+    for cam in cameras:
+        cands = sorted(candidates[cam], key=lambda c: (c[0], -c[1], c[2]))
+        if not cands:
+            matches[cam] = CameraMatch(cam, None, "none")
+            continue
+        _, _, _, topic, how, anns = cands[0]
+        cm = CameraMatch(cam, topic, how, anns)
+        cm.warnings.extend(topic_notes.get(topic, []))
+        matches[cam] = cm
+    used = {m.topic for m in matches.values() if m.topic}
+    ids = sorted({i for t in used for i in unnamed.get(t, [])}, key=lambda x: (len(x), x))
+    if ids:
+        shown = ", ".join(ids[:8]) + (", ..." if len(ids) > 8 else "")
+        fix = (
+            f"not named in labels file {describer.labels_path!r}"
+            if describer.labels_path
+            else "shown as numbers: set [describe] labels = FILE (one name per line, or "
+            "'id name' pairs) or --labels FILE"
+        )
+        log_warnings.append(f"{where}: numeric class ids {shown} {fix}")
+    return _Association(matches, log_warnings)
+
+
+def _note_topic(
+    topic: str,
+    anns: list[Annotation],
+    where: str,
+    notes: dict[str, list[str]],
+    unnamed: dict[str, list[str]],
+) -> None:
+    """Count what could not be read on a topic (one warning line each)."""
+    bad = [a for a in anns if a.error is not None]
+    out = notes.setdefault(topic, [])
+    if bad:
+        out.append(
+            f"{where}: {len(bad)} of {len(anns)} messages on {topic!r} unreadable "
+            f"(first: {bad[0].error}); they describe no frame"
+        )
+    skipped = sum(a.skipped_objects for a in anns)
+    if skipped:
+        out.append(
+            f"{where}: {skipped} objects on {topic!r} without a readable label (tried "
+            f"{', '.join(JSON_KEYS['label'])}): map it with [describe.json] label = PATH"
+        )
+    unnamed[topic] = list(dict.fromkeys(i for a in anns for i in a.unnamed_ids))
+
+
 def _task_at(tasks: list[tuple[int, str]], t_ns: int) -> str | None:
     """The latest instruction at or before ``t_ns`` (the first one before any was sent)."""
     if not tasks:
@@ -335,9 +396,11 @@ def _task_at(tasks: list[tuple[int, str]], t_ns: int) -> str | None:
 
 
 __all__ = [
+    "CAMERA_PLACEHOLDER",
     "Annotation",
     "AnnotationsDescriber",
-    "choose_topic",
+    "candidate_topics",
     "parse_annotation",
     "parse_task_colors",
+    "readable",
 ]

@@ -1,41 +1,116 @@
 """The describer contract: frames in, ordered scene descriptions out.
 
 A describer turns sampled camera frames into :class:`SceneDescription` records,
-one per frame and in the same order. ``DescribeContext`` carries what a
-describer may need besides pixels: the log's topic table and the (small)
-perception / task / scene topics the pipeline preloaded.
+one per frame and in the same order, each with a ``state`` saying what it could
+see, and says per camera how it describes that camera (:meth:`Describer.links`).
+``DescribeContext`` carries what a describer may need besides pixels: the log's
+topic table, the (small) perception / task / scene topics preloaded, and the log
+times and frame ids of the cameras (for lag measurement and ``frame_id``
+association); :func:`load_context` builds it from an open log.
 """
 
 from __future__ import annotations
 
 import json
+import numbers
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import SimpleNamespace
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
-from logscan.errors import DescribeError
-from logscan.records import Frame, LogInfo, Message, SceneDescription
+from logscan.errors import DescribeError, LogscanError
+from logscan.records import Frame, LogInfo, Message, PerceptionLink, SceneDescription
+
+#: Message types (any spelling) that name a perception pipeline, preloaded for ``info``.
+VISION_INFO_SUFFIX = "VisionInfo"
 
 
 @dataclass(frozen=True, slots=True)
 class DescribeContext:
-    """The log a batch of frames came from, with its preloaded small topics."""
+    """The log a batch of frames came from, with its preloaded small topics.
+
+    ``camera_times``: per camera topic, the log times of all its messages (what
+    the lag of log-time matched perception is measured against);
+    ``camera_frame_ids``: per camera topic, the ``header.frame_id`` of its
+    frames, where known. Both are optional: without ``camera_times`` a describer
+    measures lag on the frames it is given. ``memo`` holds what describers derive
+    from the context once (their per-camera plans), keyed by the describer's
+    configuration.
+    """
 
     info: LogInfo
     messages: Mapping[str, Sequence[Message]] = field(default_factory=dict)
+    camera_times: Mapping[str, Sequence[int]] = field(default_factory=dict)
+    camera_frame_ids: Mapping[str, str] = field(default_factory=dict)
+    memo: dict[Any, Any] = field(default_factory=dict, compare=False, repr=False)
 
 
 @runtime_checkable
 class Describer(Protocol):
-    """Turns frames into scene descriptions (same length and order as ``frames``)."""
+    """Turns frames into scene descriptions (same length and order as ``frames``).
+
+    ``links`` says, per camera of the log, where its descriptions come from
+    (a perception topic and how it is associated and matched, a model, or
+    nothing): one :class:`PerceptionLink` per camera topic, in topic order.
+    """
 
     name: ClassVar[str]
 
     def describe(
         self, frames: Sequence[Frame], context: DescribeContext
     ) -> list[SceneDescription]: ...
+
+    def links(self, context: DescribeContext) -> tuple[PerceptionLink, ...]: ...
+
+
+def context_topics(info: LogInfo) -> list[str]:
+    """The topics a describer reads besides the cameras: perception, task, scene, VisionInfo."""
+    return [
+        t.name
+        for t in info.topics
+        if t.role in ("perception", "task", "scene") or t.msgtype.endswith(VISION_INFO_SUFFIX)
+    ]
+
+
+def load_context(log: Any, info: LogInfo | None = None) -> DescribeContext:
+    """Build the :class:`DescribeContext` of an open log reader.
+
+    Reads the context topics (:func:`context_topics`), every camera's message
+    log times (from the reader's index) and the ``frame_id`` of each camera's
+    first message. A camera whose times or frame id cannot be read is left out
+    of those maps (the describer then measures on the frames it is given).
+    """
+    info = info if info is not None else log.info
+    topics = context_topics(info)
+    messages: dict[str, list[Message]] = {t: [] for t in topics}
+    if topics:
+        for msg in log.messages(topics=topics):
+            messages[msg.topic].append(msg)
+    times: dict[str, Sequence[int]] = {}
+    frame_ids: dict[str, str] = {}
+    for cam in info.topics_with_role("camera"):
+        try:
+            times[cam.name] = [int(t) for t in log.message_times(cam.name)]
+        except (LogscanError, OSError, ValueError, AttributeError):
+            continue
+        try:
+            for _, raw in log.fetch(cam.name, [0]):
+                fid = field_of(log.decode(raw), "header.frame_id", "frame_id")
+                if isinstance(fid, str) and fid:
+                    frame_ids[cam.name] = fid
+                break
+        except (LogscanError, OSError, ValueError, AttributeError, IndexError):
+            pass
+    return DescribeContext(info, messages, times, frame_ids)
+
+
+def model_links(info: LogInfo, source: str) -> tuple[PerceptionLink, ...]:
+    """Links of a describer that describes every camera from pixels (``association="model"``)."""
+    return tuple(
+        PerceptionLink(camera=t.name, topic=None, source=source, association="model")
+        for t in info.topics_with_role("camera")
+    )
 
 
 def field_of(obj: Any, *names: str, default: Any = None) -> Any:
@@ -86,16 +161,29 @@ def to_namespace(value: Any) -> Any:
 
 
 def stamp_to_ns(stamp: Any) -> int | None:
-    """A ROS 2 (``sec``/``nanosec``), ROS 1 (``secs``/``nsecs``) or protobuf stamp in ns."""
-    if stamp is None:
+    """A stamp in ns: ROS 2 (``sec``/``nanosec``), ROS 1 (``secs``/``nsecs``), protobuf
+    (``seconds``/``nanos``), an integer of nanoseconds, or a float with a fraction (seconds).
+
+    Zero or negative stamps (a header nobody filled) are ``None``.
+    """
+    if stamp is None or isinstance(stamp, bool):
         return None
-    if isinstance(stamp, (int, float)) and not isinstance(stamp, bool):
-        return int(stamp)
+    if isinstance(stamp, numbers.Real) and not isinstance(stamp, numbers.Integral):
+        stamp = float(stamp)
+        if stamp != stamp:  # NaN
+            return None
+        ns = round(stamp * 1e9) if stamp != int(stamp) else int(stamp)
+        return ns if ns > 0 else None
+    if isinstance(stamp, numbers.Integral):
+        return int(stamp) if stamp > 0 else None
     sec = field_of(stamp, "sec", "secs", "seconds")
     nsec = field_of(stamp, "nanosec", "nsecs", "nsec", "nanos", default=0)
     if sec is None:
         return None
-    ns = int(sec) * 1_000_000_000 + int(nsec)
+    try:
+        ns = int(sec) * 1_000_000_000 + int(nsec)
+    except (TypeError, ValueError):
+        return None
     return ns if ns > 0 else None
 
 
@@ -136,13 +224,17 @@ def check_lengths(name: str, frames: Sequence[Frame], out: Sequence[SceneDescrip
 
 
 __all__ = [
+    "VISION_INFO_SUFFIX",
     "DescribeContext",
     "Describer",
     "as_sequence",
     "check_lengths",
     "clean_text",
+    "context_topics",
     "field_of",
     "json_payload",
+    "load_context",
+    "model_links",
     "stamp_to_ns",
     "to_namespace",
 ]

@@ -22,9 +22,9 @@ else:  # pragma: no cover
     import tomli as tomllib
 
 from logscan.cache import make_key
-from logscan.describe.base import DescribeContext, check_lengths
+from logscan.describe.base import DescribeContext, check_lengths, model_links
 from logscan.errors import DescribeError
-from logscan.records import Frame, SceneDescription, SceneObject
+from logscan.records import Frame, PerceptionLink, SceneDescription, SceneObject
 
 _VOCAB_FILE = Path(__file__).with_name("vocabulary.toml")
 
@@ -121,7 +121,10 @@ def detections_to_description(
         )
         if len(objects) >= max_objects:
             break
-    return SceneDescription(tuple(objects), source, {}, t_ns)
+    # the model looked at the frame: no box above threshold is an observed empty scene
+    return SceneDescription(
+        tuple(objects), source, {}, t_ns, state="described" if objects else "empty"
+    )
 
 
 class OwlViTDescriber:
@@ -142,8 +145,11 @@ class OwlViTDescriber:
         device: str = "cpu",
         topic: str | None = None,
         tolerance_ms: float | None = None,
+        labels: str | None = None,
+        json_map: Any = None,
     ) -> None:
-        # ``topic`` / ``tolerance_ms`` are the annotations describer's options; unused here.
+        # ``topic`` / ``tolerance_ms`` / ``labels`` / ``json_map`` are the annotations
+        # describer's options (one config serves every describer); unused here.
         d_obj, d_pred = default_vocabulary()
         self.weights = Path(weights) if weights is not None else None
         self.vocabulary = build_vocabulary(objects or d_obj, predicates or d_pred)
@@ -199,6 +205,10 @@ class OwlViTDescriber:
             raise DescribeError(
                 f"{str(self.weights)!r}: cannot load OWL-ViT weights: {err}"
             ) from err
+
+    def links(self, context: DescribeContext) -> tuple[PerceptionLink, ...]:
+        """Every camera is described from its pixels by this model."""
+        return model_links(context.info, self.name)
 
     def describe(self, frames: Sequence[Frame], context: DescribeContext) -> list[SceneDescription]:
         """Detect the vocabulary in each frame, ``batch_size`` frames per forward pass."""

@@ -21,9 +21,9 @@ import cv2
 import httpx
 
 from logscan.cache import make_key
-from logscan.describe.base import DescribeContext, check_lengths, clean_text
+from logscan.describe.base import DescribeContext, check_lengths, clean_text, model_links
 from logscan.errors import DescribeError
-from logscan.records import Frame, SceneDescription, SceneObject
+from logscan.records import Frame, PerceptionLink, SceneDescription, SceneObject
 
 DEFAULT_INSTRUCTION = (
     "List the objects in this camera image that matter to the robot, each with a short "
@@ -95,8 +95,11 @@ class VLMDescriber:
         concurrency: int = 4,
         topic: str | None = None,
         tolerance_ms: float | None = None,
+        labels: str | None = None,
+        json_map: Any = None,
     ) -> None:
-        # ``topic`` / ``tolerance_ms`` are the annotations describer's options; unused here.
+        # ``topic`` / ``tolerance_ms`` / ``labels`` / ``json_map`` are the annotations
+        # describer's options (one config serves every describer); unused here.
         if not model:
             raise DescribeError("vlm describer needs option 'model' (the served model name)")
         self.base_url = base_url.rstrip("/")
@@ -146,7 +149,15 @@ class VLMDescriber:
             raise DescribeError(
                 f"{url!r}: vlm request for frame {frame.t_ns} failed: {err}"
             ) from err
-        return SceneDescription(parse_vlm_objects(text), self.name, {}, frame.t_ns)
+        objects = parse_vlm_objects(text)
+        # the model answered: no objects is an observed empty scene
+        return SceneDescription(
+            objects, self.name, {}, frame.t_ns, state="described" if objects else "empty"
+        )
+
+    def links(self, context: DescribeContext) -> tuple[PerceptionLink, ...]:
+        """Every camera is described from its pixels by this model."""
+        return model_links(context.info, self.name)
 
     def describe(self, frames: Sequence[Frame], context: DescribeContext) -> list[SceneDescription]:
         """Describe every frame (``concurrency`` requests at a time)."""

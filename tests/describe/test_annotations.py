@@ -11,7 +11,7 @@ import pytest
 from foxglove_schemas_protobuf.ImageAnnotations_pb2 import ImageAnnotations
 
 from logscan.describe import AnnotationsDescriber, DescribeContext, make_describer
-from logscan.describe.annotations import choose_topic, parse_task_colors
+from logscan.describe.annotations import candidate_topics, parse_task_colors
 from logscan.errors import ConfigError, DescribeError
 from logscan.logs.typestore import ros2_typestore
 from logscan.records import Frame, LogInfo, Message, TopicInfo
@@ -35,6 +35,7 @@ def info(*topics: tuple[str, str, str]) -> LogInfo:
 
 
 def detection_array(stamp_ns: int, dets: list[tuple[str, str, float, tuple[float, ...]]]) -> Any:
+    """(class_id, track id, score, (cx, cy, w, h)) per detection."""
     """A Detection2DArray serialised to CDR and decoded back by rosbags (a real decoded message)."""
     ts = ros2_typestore()
     T = ts.types
@@ -83,8 +84,8 @@ def test_detection2darray_matches_nearest_stamp_within_tolerance() -> None:
             detection_array(
                 t,
                 [
-                    ("stop sign", "on a billboard", 0.93, (100.0, 50.0, 20.0, 10.0)),
-                    ("car", "on the road", 0.8, (10.0, 10.0, 4.0, 4.0)),
+                    ("stop sign on a billboard", "7", 0.93, (100.0, 50.0, 20.0, 10.0)),
+                    ("car", "track-12", 0.8, (10.0, 10.0, 4.0, 4.0)),
                 ],
             ),
         )
@@ -98,12 +99,15 @@ def test_detection2darray_matches_nearest_stamp_within_tolerance() -> None:
     )
     assert len(out) == 2
     first = out[0]
-    assert first.lines == ("stop sign on a billboard", "car on the road")
+    # Detection2D.id is a track id: kept, never part of the phrase
+    assert first.lines == ("stop sign on a billboard", "car")
+    assert [o.track_id for o in first.objects] == ["7", "track-12"]
     assert first.objects[0].box == pytest.approx((90.0, 45.0, 110.0, 55.0))
     assert first.objects[0].score == pytest.approx(0.93)
     assert first.source == "annotations" and first.t_ns == 1 * SEC + 40_000_000
-    # nothing within 100 ms of t = 3 s: an explicit empty description, not a skip
-    assert out[1].objects == () and out[1].text == ""
+    assert first.state == "described" and first.topic == topic
+    # nothing within 100 ms of t = 3 s: unmatched (unobserved), not an empty scene
+    assert out[1].objects == () and out[1].state == "unmatched" and not out[1].observed
 
 
 def test_detection2darray_ros1_layout_is_read() -> None:
@@ -161,7 +165,7 @@ def test_json_perception_on_string_uses_stamp_ns_and_prefers_exact_topic() -> No
     assert noisy_desc.lines == ("tree",)
 
 
-def test_log_time_is_the_fallback_when_frames_have_no_stamp() -> None:
+def test_log_time_matching_is_causal_when_messages_have_no_stamp() -> None:
     topic = "/perception/objects"
     text = json.dumps({"objects": [{"label": "bus", "predicate": "on the road"}]})
     ctx = DescribeContext(
@@ -169,9 +173,13 @@ def test_log_time_is_the_fallback_when_frames_have_no_stamp() -> None:
         {topic: [Message(topic, "std_msgs/msg/String", 5 * SEC, SimpleNamespace(data=text))]},
     )
     out = AnnotationsDescriber(tolerance_ms=50).describe(
-        [frame(5 * SEC + 30_000_000), frame(5 * SEC + 80_000_000)], ctx
+        [frame(5 * SEC - 30_000_000), frame(5 * SEC - 80_000_000), frame(5 * SEC + 30_000_000)],
+        ctx,
     )
-    assert [d.lines for d in out] == [("bus on the road",), ()]
+    # perception arrives after its frame: 30 ms before it matches, 80 ms is out of
+    # tolerance, and a frame after the message is not described by it
+    assert [d.lines for d in out] == [("bus on the road",), (), ()]
+    assert [d.state for d in out] == ["described", "unmatched", "unmatched"]
 
 
 def test_foxglove_image_annotations_texts_with_boxes() -> None:
@@ -254,12 +262,16 @@ def test_parse_task_colors_variants() -> None:
     assert parse_task_colors("stack everything") == {}
 
 
-def test_choose_topic_errors_name_the_log() -> None:
-    plain = info(("/camera", "sensor_msgs/msg/Image", "camera"))
-    with pytest.raises(DescribeError, match=r"'log.mcap'.*no perception"):
-        choose_topic(plain)
-    with pytest.raises(DescribeError, match=r"'/nope' is not in the log"):
-        choose_topic(plain, "/nope")
+def test_camera_only_log_gives_no_source_descriptions_not_an_error() -> None:
+    plain = info((CAM, "sensor_msgs/msg/CompressedImage", "camera"))
+    ctx = DescribeContext(plain, {})
+    out = AnnotationsDescriber().describe([frame(SEC), frame(2 * SEC)], ctx)
+    assert [d.state for d in out] == ["no_source", "no_source"]
+    assert all(d.objects == () and d.topic is None and not d.observed for d in out)
+    (link,) = AnnotationsDescriber().links(ctx)
+    assert (link.camera, link.topic, link.association, link.match_by) == (CAM, None, "none", "none")
+    with pytest.raises(DescribeError, match=r"'log.mcap'.*'/nope' is not in the log"):
+        AnnotationsDescriber(topic="/nope").describe([frame(SEC)], ctx)
 
 
 def test_make_describer_rejects_unknown_names_and_options() -> None:
@@ -291,4 +303,4 @@ def test_default_topic_skips_unreadable_perception_types() -> None:
         ("/perception/scene", "foxglove.SceneUpdate", "perception"),
         ("/perception/detections", "vision_msgs/msg/Detection2DArray", "perception"),
     )
-    assert choose_topic(log) == "/perception/detections"
+    assert candidate_topics(log) == [(0, "/perception/detections")]
