@@ -25,7 +25,7 @@ from logscan import __version__
 from logscan.cache import Cache
 from logscan.config import ScanConfig
 from logscan.errors import DetectorError, LogscanError
-from logscan.records import LogInfo, Message, SceneDescription
+from logscan.records import LogInfo, SceneDescription
 
 log = logging.getLogger("logscan")
 
@@ -77,14 +77,12 @@ class NominalData:
 
 def collect_nominal(cfg: ScanConfig, nominal_dir: Path, profile: str) -> NominalData:
     """Sample and describe every log of ``profile`` under ``nominal_dir``."""
-    from logscan.describe import DescribeContext, make_describer
+    from logscan.describe import describer_from_config, load_context
     from logscan.logs import find_logs, open_log, sample_frames
     from logscan.logs.sampling import SampleStats
 
     d = cfg.describe
-    describer = make_describer(
-        d.describer, topic=d.topic, tolerance_ms=d.tolerance_ms, **dict(d.options)
-    )
+    describer = describer_from_config(cfg.describe)
     images: list[np.ndarray] = []
     descriptions: list[SceneDescription] = []
     groups: list[str] = []
@@ -98,14 +96,7 @@ def collect_nominal(cfg: ScanConfig, nominal_dir: Path, profile: str) -> Nominal
                 info = lg.info
                 if profile_of(info) != profile:
                     continue
-                ctx_topics = [
-                    t.name for t in info.topics if t.role in ("perception", "task", "scene")
-                ]
-                messages: dict[str, list[Message]] = {t: [] for t in ctx_topics}
-                if ctx_topics:
-                    for msg in lg.messages(topics=ctx_topics):
-                        messages[msg.topic].append(msg)
-                context = DescribeContext(info=info, messages=messages)
+                context = load_context(lg, info)
                 for cam in info.topics_with_role("camera"):
                     if cfg.cameras and cam.name not in cfg.cameras:
                         continue

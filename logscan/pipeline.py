@@ -41,7 +41,6 @@ from logscan.records import (
     FrameResult,
     Interval,
     LogInfo,
-    Message,
     PerceptionLink,
     SceneDescription,
     Verdict,
@@ -200,12 +199,9 @@ class Scanner:
     # -- stage objects, built lazily (a scan of zero logs loads no model) ---------------
     def describer(self) -> Any:
         if self._describer is None:
-            from logscan.describe import make_describer
+            from logscan.describe import describer_from_config
 
-            d = self.cfg.describe
-            self._describer = make_describer(
-                d.describer, topic=d.topic, tolerance_ms=d.tolerance_ms, **dict(d.options)
-            )
+            self._describer = describer_from_config(self.cfg.describe)
         return self._describer
 
     def monitor(self, profile: str) -> Any | None:
@@ -309,7 +305,7 @@ class Scanner:
         thumbs: dict[tuple[str, str, int], str],
         rrds: dict[str, str],
     ) -> tuple[list[FrameResult], list[Interval], LogInfo, str]:
-        from logscan.describe import DescribeContext
+        from logscan.describe import load_context
         from logscan.intervals import build_intervals
         from logscan.logs import open_log, sample_frames
         from logscan.logs.sampling import SampleStats
@@ -333,12 +329,9 @@ class Scanner:
                 if t.start_ns is not None and t.end_ns is not None
             )
             self.progress.log_started(name, expected)
-            ctx_topics = [t.name for t in info.topics if t.role in ("perception", "task", "scene")]
-            messages: dict[str, list[Message]] = {t: [] for t in ctx_topics}
-            if ctx_topics:
-                for msg in lg.messages(topics=ctx_topics):
-                    messages[msg.topic].append(msg)
-            context = DescribeContext(info=info, messages=messages)
+            # context topics, every camera's log times (the lag is measured against them)
+            # and frame ids (for frame_id association)
+            context = load_context(lg, info)
             links = self.links(name, context)
             bundle = self.models.bundle(profile)
             det_names = [
