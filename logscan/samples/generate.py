@@ -33,6 +33,10 @@ CAMERA_TOP = "/camera/top/image/compressed"
 ANNOTATIONS = "/perception/annotations"
 #: Perception messages are logged this long after the frame they describe.
 PERCEPTION_LATENCY_NS = 30_000_000
+#: ``lagged`` JSON perception arrives this long after its frame (long-tailed, seeded per log).
+LAGGED_LATENCY_NS = (30_000_000, 160_000_000)
+#: The camera's short name in ``lagged`` JSON perception (a segment of its topic).
+CAMERA_SHORT_NAME = "front"
 SPEED_RATE_HZ = 20.0
 #: Box height (px) at which the contact sheet shows each anomaly (and, by default, a sign or light).
 _PREVIEW_PX = {
@@ -101,6 +105,12 @@ def _frame_stamps(spec: LogSpec, rng: np.random.Generator) -> list[int]:
     return [spec.start_ns + k * period + int(jitter[k]) for k in range(n)]
 
 
+def _lagged_latency(rng: np.random.Generator) -> int:
+    """Inference latency with a long tail: 30 ms at best, median ~60 ms, up to 160 ms."""
+    lo, hi = LAGGED_LATENCY_NS
+    return lo + int((hi - lo) * float(rng.random()) ** 2)
+
+
 def generate_drive(spec: LogSpec) -> tuple[list[Rec], dict[str, Any], np.ndarray, int]:
     """Records, ground-truth entry, preview frame and in-view frame count of one drive."""
     world = DriveWorld(spec)
@@ -112,6 +122,10 @@ def generate_drive(spec: LogSpec) -> tuple[list[Rec], dict[str, Any], np.ndarray
         "/perception/detections" if spec.perception == "detections" else "/perception/objects"
     )
     noisy_topic = per_topic.replace("/perception/", "/perception/noisy/")
+    lagged = spec.perception_style == "lagged"
+    lag_rng = np.random.default_rng(spec.seed + 3)  # its own stream: other draws unchanged
+    tracks: dict[int, str] = {}
+    last_published = 0
     recs: list[Rec] = []
     flags: list[bool] = []
     kinds: set[str] = set()
@@ -119,8 +133,12 @@ def generate_drive(spec: LogSpec) -> tuple[list[Rec], dict[str, Any], np.ndarray
     for stamp in stamps:
         t = (stamp - spec.start_ns) / 1e9
         img, seen = render_frame(world, t)
-        exact = exact_perception(seen)
+        exact = exact_perception(seen, tracks)
         noisy = noisy_perception(exact, noise_rng)
+        lag = _lagged_latency(lag_rng) if lagged else PERCEPTION_LATENCY_NS
+        # one sequential pipeline: a result is never published before the previous one
+        published = max(stamp + lag, last_published + 1_000_000)
+        last_published = published
         anomalies = [d for d in exact if d.anomaly]
         in_view = bool(anomalies)
         flags.append(in_view)
@@ -149,6 +167,9 @@ def generate_drive(spec: LogSpec) -> tuple[list[Rec], dict[str, Any], np.ndarray
                         "camera_front",
                     )
                 )
+            elif lagged:  # no stamp, short camera name: matched causally on log time
+                doc = {"camera": CAMERA_SHORT_NAME, "objects": [d.as_json() for d in dets]}
+                recs.append(Rec(topic, "json", published, doc, stamp))
             else:
                 doc = {
                     "stamp_ns": stamp,

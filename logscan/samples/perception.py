@@ -79,34 +79,58 @@ HALLUCINATIONS: tuple[tuple[str, str], ...] = (
 
 @dataclass(frozen=True, slots=True)
 class Detected:
-    """One reported object: what the perception topics serialise."""
+    """One reported object: what the perception topics serialise.
+
+    ``track`` is the stack's tracking id: the same for every report of one object
+    in one log (``"7"``), empty for a hallucination (an untracked one-off).
+    """
 
     label: str
     predicate: str
     box: tuple[float, float, float, float]
     score: float
     anomaly: str | None = None
+    track: str = ""
+
+    @property
+    def phrase(self) -> str:
+        """The open-vocabulary query phrase a stack like OWL-ViT logs as the class."""
+        return f"{self.label} {self.predicate}".strip()
 
     def as_json(self) -> dict[str, object]:
-        return {
+        out: dict[str, object] = {
             "label": self.label,
             "predicate": self.predicate,
             "box": [float(v) for v in self.box],
             "score": self.score,
         }
+        if self.track:
+            out["track_id"] = self.track
+        return out
 
 
-def exact_perception(seen: Sequence[Seen]) -> list[Detected]:
-    """Every perceivable object, near to far, with its drawn (clipped) box."""
+def exact_perception(seen: Sequence[Seen], tracks: dict[int, str] | None = None) -> list[Detected]:
+    """Every perceivable object, near to far, with its drawn (clipped) box.
+
+    ``tracks`` (one dict per log, filled here) numbers objects in the order they are
+    first reported, so an object keeps its track id while it stays in view.
+    """
+    tracks = {} if tracks is None else tracks
     out = []
     for item in sorted(seen, key=lambda s: s.depth):
         if item.clipped is None:
             continue
         h = item.clipped[3] - item.clipped[1]
         score = round(0.72 + 0.26 * min(1.0, h / 60.0), 3)
+        track = tracks.setdefault(id(item.thing), str(len(tracks) + 1))
         out.append(
             Detected(
-                item.thing.label, item.thing.predicate, item.clipped, score, item.thing.anomaly
+                item.thing.label,
+                item.thing.predicate,
+                item.clipped,
+                score,
+                item.thing.anomaly,
+                track,
             )
         )
     return out
@@ -136,7 +160,7 @@ def noisy_perception(exact: Sequence[Detected], rng: np.random.Generator) -> lis
             )
         )
         score = round(float(np.clip(d.score + jit[4] * SCORE_JITTER, 0.3, 0.99)), 3)
-        out.append(Detected(label, predicate, box, score, d.anomaly))
+        out.append(Detected(label, predicate, box, score, d.anomaly, d.track))
     u_hal = rng.random()
     pick = int(rng.integers(len(HALLUCINATIONS)))
     cx, cy, size = rng.uniform(20, W - 20), rng.uniform(60, H - 40), rng.uniform(8, 30)

@@ -235,6 +235,16 @@ class LogSpec:
     def is_nominal_set(self) -> bool:
         return self.name.startswith("nominal/")
 
+    @property
+    def perception_style(self) -> Literal["stamped", "lagged"]:
+        """How JSON perception is logged: ``stamped`` (``stamp_ns`` and the camera topic,
+        30 ms after its frame) or ``lagged`` (no stamp, the camera by its short name
+        ``front``, published 30-160 ms after its frame, as many ad-hoc stacks do).
+        Every other JSON drive is ``lagged``; vision_msgs drives carry header stamps."""
+        if self.domain != "driving" or self.perception != "json":
+            return "stamped"
+        return "lagged" if self.index % 2 == 1 else "stamped"
+
 
 def _drive_specs() -> list[LogSpec]:
     """Evaluated drives (2+ per class) and the nominal fitting drives."""

@@ -89,8 +89,9 @@ def _detections(store: Typestore, header: Any, dets: Sequence[Detected]) -> Any:
             covariance=np.zeros(36, dtype=np.float64),
         )
         hyp = T["vision_msgs/msg/ObjectHypothesisWithPose"](
+            # an open-vocabulary stack (OWL-ViT queried with phrases) logs the query as the class
             hypothesis=T["vision_msgs/msg/ObjectHypothesis"](
-                class_id=d.label, score=float(d.score)
+                class_id=d.phrase, score=float(d.score)
             ),
             pose=pose,
         )
@@ -103,7 +104,10 @@ def _detections(store: Typestore, header: Any, dets: Sequence[Detected]) -> Any:
         )
         out.append(
             T["vision_msgs/msg/Detection2D"](
-                header=header, results=[hyp], bbox=bbox, id=d.predicate
+                header=header,
+                results=[hyp],
+                bbox=bbox,
+                id=d.track,  # the tracking id
             )
         )
     return T["vision_msgs/msg/Detection2DArray"](header=header, detections=out)

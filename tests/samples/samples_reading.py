@@ -70,7 +70,13 @@ def json_topic(path: Path, topic: str) -> list[tuple[int, Any]]:
 
 
 def perception(path: Path, noisy: bool = False) -> list[tuple[int, list[dict[str, Any]]]]:
-    """Perception as (camera stamp, objects) whatever the topic type."""
+    """Perception as (camera stamp, objects) whatever the topic type.
+
+    Each object has its ``phrase`` (vision_msgs logs carry the open-vocabulary query
+    phrase as ``class_id``) and ``track`` (``Detection2D.id`` / JSON ``track_id``).
+    Unstamped (``lagged``) JSON perception is tied to its frame by order: the
+    samples publish one result per frame, sequentially.
+    """
     tops = topics(path)
     prefix = "/perception/noisy/" if noisy else "/perception/"
     if prefix + "detections" in tops:
@@ -83,15 +89,24 @@ def perception(path: Path, noisy: bool = False) -> list[tuple[int, list[dict[str
                 sx, sy = d.bbox.size_x, d.bbox.size_y
                 objs.append(
                     {
-                        "label": d.results[0].hypothesis.class_id,
-                        "predicate": d.id,
+                        "phrase": d.results[0].hypothesis.class_id,
+                        "track": d.id,
                         "box": [cx - sx / 2, cy - sy / 2, cx + sx / 2, cy + sy / 2],
                         "score": d.results[0].hypothesis.score,
                     }
                 )
             out.append((stamp, objs))
         return out
-    return [(doc["stamp_ns"], doc["objects"]) for _t, doc in json_topic(path, prefix + "objects")]
+    docs = json_topic(path, prefix + "objects")
+    for _t, doc in docs:
+        for o in doc["objects"]:
+            o["phrase"] = f"{o['label']} {o['predicate']}".strip()
+            o["track"] = o.get("track_id", "")
+    if docs and "stamp_ns" not in docs[0][1]:
+        stamps = [doc["stamp_ns"] for _t, doc in json_topic(path, "/groundtruth/anomaly")]
+        assert len(stamps) == len(docs)
+        return [(s, doc["objects"]) for s, (_t, doc) in zip(stamps, docs, strict=True)]
+    return [(doc["stamp_ns"], doc["objects"]) for _t, doc in docs]
 
 
 def groundtruth() -> dict[str, Any]:

@@ -146,12 +146,12 @@ def test_drive_groundtruth_matches_perception_and_intervals(spec: LogSpec) -> No
         flagged = [
             o
             for o in objs
-            if o["predicate"] in anomalous_predicates
-            or (spec.scenario == "strange_object" and o["label"] == spec.variant)
+            if any(o["phrase"].endswith(" " + p) for p in anomalous_predicates)
+            or (spec.scenario == "strange_object" and o["phrase"].startswith(spec.variant + " "))
         ]
         assert doc["in_view"] == bool(flagged), (spec.name, doc)
         if doc["in_view"]:
-            assert doc["object"] in {f"{o['label']} {o['predicate']}" for o in flagged}
+            assert doc["object"] in {o["phrase"] for o in flagged}
     entry = groundtruth()["logs"][spec.relpath]
     assert entry["anomaly_intervals"] == _runs([(d["stamp_ns"], d["in_view"]) for _t, d in gt])
     frac = sum(d["in_view"] for _t, d in gt) / len(gt)
@@ -182,8 +182,8 @@ def test_noisy_perception_differs_from_exact_at_documented_rates() -> None:
         for stamp, objs in ex.items():
             exact_n += len(objs)
             noisy_n += len(no[stamp])
-            phrases = {(o["label"], o["predicate"]) for o in objs}
-            swapped += sum((o["label"], o["predicate"]) not in phrases for o in no[stamp])
+            phrases = {o["phrase"] for o in objs}
+            swapped += sum(o["phrase"] not in phrases for o in no[stamp])
     drop = 1 - noisy_n / exact_n
     assert 0.0 < drop < 0.1, drop  # 5 % dropped, partly refilled by 5 %/frame hallucinations
     assert 0.02 < swapped / exact_n < 0.15
@@ -243,3 +243,29 @@ def test_readme_documents_every_drive_log_and_noise_rate() -> None:
         assert f"`{spec.relpath}`" in text, spec.relpath
     for rate in NOISE_RATES.values():
         assert str(rate) in text, rate
+
+
+@pytest.mark.parametrize("spec", DRIVES, ids=lambda s: s.name)
+def test_drive_perception_carries_stable_track_ids_outside_the_phrase(spec: LogSpec) -> None:
+    """Track ids (``Detection2D.id`` / ``track_id``) name one object for as long as it is seen."""
+    per = perception(SAMPLES / spec.relpath)
+    by_track: dict[str, set[str]] = {}
+    for _stamp, objs in per:
+        for o in objs:
+            assert o["track"].isdigit(), o  # every exact report is tracked
+            assert o["track"] not in o["phrase"].split(), o
+            by_track.setdefault(o["track"], set()).add(o["phrase"])
+    assert len(by_track) >= 3
+    assert all(len(p) == 1 for p in by_track.values()), by_track
+
+
+def test_lagged_json_drives_have_no_stamp_a_short_camera_name_and_30_to_160_ms_lag() -> None:
+    lagged = [s for s in DRIVES if s.perception_style == "lagged"]
+    assert len(lagged) >= 3
+    for spec in lagged:
+        path = SAMPLES / spec.relpath
+        docs = json_topic(path, "/perception/objects")
+        stamps = [d["stamp_ns"] for _t, d in json_topic(path, "/groundtruth/anomaly")]
+        assert all("stamp_ns" not in d and d["camera"] == "front" for _t, d in docs)
+        lags = [(t - s) / 1e6 for (t, _d), s in zip(docs, stamps, strict=True)]
+        assert min(lags) >= 30 and max(lags) <= 170 and max(lags) - min(lags) > 60, lags

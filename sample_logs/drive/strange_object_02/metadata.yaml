@@ -3,10 +3,10 @@ rosbag2_bagfile_information:
   compression_mode: ''
   custom_data: null
   duration:
-    nanoseconds: 19950000000
+    nanoseconds: 19990353950
   files:
   - duration:
-      nanoseconds: 19950000000
+      nanoseconds: 19990353950
     message_count: 1200
     path: strange_object_02.db3
     starting_time:
