@@ -287,3 +287,23 @@ def test_a_camera_without_a_link_counts_as_having_perception_when_any_frame_matc
     assert cov.has_perception and cov.coverage == 0.0
     assert issubclass(CoverageError, LogscanError)
     assert np.isclose(cov.frames, 3)
+
+
+def test_cli_coverage_table_lists_cameras_below_full_coverage() -> None:
+    from rich.console import Console
+
+    from logscan.cli.scan import coverage_table
+
+    logs = {
+        "a.mcap": {"cameras": {"/cam": {"coverage": 1.0, "described": 10}}},
+        "b.mcap": {"cameras": {"/cam/[x]": {"coverage": 0.25, "described": 1, "unmatched": 3,
+                                            "perception_topic": "/perception/x", "lag_ms": 120.0}}},
+    }  # fmt: skip
+    table = coverage_table(logs)
+    assert table is not None and table.row_count == 1
+    console = Console(record=True, width=200)
+    console.print(table)
+    text = console.export_text()
+    assert "b.mcap" in text and "/cam/[x]" in text and "25 %" in text and "120 ms" in text
+    assert "a.mcap" not in text and "1 camera" in text
+    assert coverage_table({"c.mcap": {"format": "mcap-ros2"}}) is None

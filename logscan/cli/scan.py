@@ -214,7 +214,7 @@ def coverage_table(logs: dict[str, Any]) -> Table | None:
     if not t.row_count and not full:
         return None
     if full:
-        t.caption = f"{full} camera(s) of other logs: every sampled frame described"
+        t.caption = f"+ {full} camera(s) not listed: every sampled frame observed"
     return t
 
 
