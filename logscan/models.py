@@ -197,6 +197,11 @@ class ModelStore:
         names, note = fitted_names(self.cfg, data)
         if note:
             self.notes.append(note)
+        if not names:
+            self.notes.append(
+                f"no {profile} detector can be fitted on {self._nominal}: detectors skipped"
+            )
+            return None
         store = Path(self.cfg.cache).parent / "models" / f"{profile}-{data.fingerprint[:20]}"
         if store.is_dir():
             try:
@@ -300,6 +305,8 @@ def fit_models(
         names, note = fitted_names(cfg, data)
         if note and notes is not None:
             notes.append(note)
+        if not names:
+            continue
         bundle = fit_profile(cfg, data, names)
         save_bundle_atomic(bundle, out / profile)
         written[profile] = out / profile
