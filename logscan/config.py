@@ -29,11 +29,29 @@ PROFILES: tuple[Profile, ...] = ("driving", "manipulation")
 @dataclass(frozen=True)
 class DescribeConfig:
     describer: str = "annotations"
-    #: Perception topic to describe from; empty = pick the exact (non-"noisy") one.
+    #: Perception topic to describe from; empty = per camera its own (exact, non-"noisy")
+    #: perception; ``/perception/{camera}/scene`` names one per camera.
     topic: str = ""
-    tolerance_ms: float = 100.0
+    #: Largest offset of a perception match; 0 = derived per camera from the log
+    #: (camera and perception periods, measured lag).
+    tolerance_ms: float = 0.0
+    #: Label map for numeric class ids: one name per line (line k = id k) or ``id name`` pairs.
+    labels: str = ""
+    #: ``[describe.json]``: dotted paths of JSON perception fields (``label = "obj.type"``;
+    #: keys label, predicate, score, box, track_id, objects, stamp, camera) and ``box_format``.
+    json: Mapping[str, Any] = field(default_factory=dict)
     #: Extra keyword options for the describer (e.g. owlvit weights path, vlm endpoint).
     options: Mapping[str, Any] = field(default_factory=dict)
+
+    def describer_options(self) -> dict[str, Any]:
+        """Keyword options for ``make_describer(self.describer, **...)``."""
+        opts: dict[str, Any] = {"topic": self.topic, "tolerance_ms": self.tolerance_ms}
+        if self.labels:
+            opts["labels"] = self.labels
+        if self.json:
+            opts["json_map"] = dict(self.json)
+        opts.update(self.options)
+        return opts
 
 
 @dataclass(frozen=True)
@@ -114,6 +132,10 @@ class ScanConfig:
     executor: Literal["local", "ray"] = "local"
     #: Ray cluster for ``executor = "ray"``: "" starts a local one, "auto", or "ray://host:10001".
     ray_address: str = ""
+    #: A camera with perception observed on fewer than this share of its sampled
+    #: frames gets a coverage warning; with ``strict`` the log fails instead.
+    min_coverage: float = 0.9
+    strict: bool = False
     describe: DescribeConfig = field(default_factory=DescribeConfig)
     llm: LLMConfig = field(default_factory=LLMConfig)
     fusion: FusionConfig = field(default_factory=FusionConfig)
@@ -247,8 +269,36 @@ def validate(cfg: ScanConfig, where: str = "config") -> None:
         raise ConfigError(
             f"{where}: ray_address must be 'auto', 'ray://host:port' or 'host:port', got {cfg.ray_address!r}"
         )
+    if not 0.0 <= cfg.min_coverage <= 1.0:
+        raise ConfigError(f"{where}: min_coverage must be in [0, 1], got {cfg.min_coverage!r}")
     if cfg.nominal and cfg.models:
         raise ConfigError(f"{where}: give either nominal or models, not both")
+    validate_describe(cfg.describe, where)
+
+
+def validate_describe(d: DescribeConfig, where: str = "config") -> None:
+    """The ``[describe]`` section: tolerance, labels file, JSON field mapping."""
+    if not isinstance(d.tolerance_ms, (int, float)) or d.tolerance_ms < 0:
+        raise ConfigError(
+            f"{where}: describe.tolerance_ms must be >= 0 (0 = from the log), got {d.tolerance_ms!r}"
+        )
+    if d.labels and not Path(d.labels).is_file():
+        raise ConfigError(f"{where}: describe.labels {d.labels!r}: no such labels file")
+    if not isinstance(d.json, Mapping):
+        raise ConfigError(f"{where}: [describe.json] must be a table, got {d.json!r}")
+    for key in ("labels", "json_map"):
+        if key in d.options:
+            raise ConfigError(
+                f"{where}: describe.options.{key}: set it as [describe] "
+                f"{'labels' if key == 'labels' else 'json'} instead"
+            )
+    from logscan.describe.semantics import JsonMap
+    from logscan.errors import DescribeError
+
+    try:
+        JsonMap.from_mapping(d.json)
+    except DescribeError as err:
+        raise ConfigError(f"{where}: {err}") from err
 
 
 __all__ = [
@@ -263,4 +313,5 @@ __all__ = [
     "config_from_mapping",
     "load_config",
     "validate",
+    "validate_describe",
 ]
