@@ -43,6 +43,8 @@ class LLMConfig:
     base_url: str = ""
     model: str = ""
     #: Name of the environment variable that holds the API key (never the key itself).
+    #: Optional: when the variable is unset no ``Authorization`` header is sent
+    #: (local servers need none; a hosted API answers 401, which stops the scan).
     api_key_env: str = "OPENAI_API_KEY"
     model_path: str = ""
     concurrency: int = 8
@@ -57,6 +59,18 @@ class LLMConfig:
     #: A frame counts as novel for the cascade when a text detector's score exceeds
     #: ``cascade_margin`` x its threshold.
     cascade_margin: float = 0.8
+    #: Structured output: "auto" (learn what the server accepts: json_schema, then
+    #: json_object with the schema in the prompt, then the paper's free text) or one
+    #: of those three, forced.
+    structured: str = "auto"
+    #: Token logprobs for the score: None = use them where the server returns them.
+    logprobs: bool | None = None
+    #: Stop asking an endpoint after this many consecutive failures of one kind.
+    breaker_threshold: int = 3
+    #: Finish the scan with the other detectors when the breaker opens (else stop, exit 1).
+    keep_going: bool = False
+    #: How long learned server capabilities are remembered in the cache (seconds).
+    capabilities_ttl_s: float = 900.0
 
 
 @dataclass(frozen=True)
@@ -234,6 +248,21 @@ def validate(cfg: ScanConfig, where: str = "config") -> None:
         )
     if cfg.llm.backend == "openai" and not cfg.llm.base_url:
         raise ConfigError(f"{where}: llm.backend = 'openai' needs llm.base_url")
+    if cfg.llm.structured not in ("auto", "json_schema", "json_object", "text"):
+        raise ConfigError(
+            f"{where}: llm.structured must be auto, json_schema, json_object or text, "
+            f"got {cfg.llm.structured!r}"
+        )
+    if cfg.llm.logprobs not in (None, True, False):
+        raise ConfigError(f"{where}: llm.logprobs must be true or false, got {cfg.llm.logprobs!r}")
+    if not isinstance(cfg.llm.breaker_threshold, int) or cfg.llm.breaker_threshold < 1:
+        raise ConfigError(
+            f"{where}: llm.breaker_threshold must be an integer >= 1, got {cfg.llm.breaker_threshold!r}"
+        )
+    if cfg.llm.capabilities_ttl_s < 0:
+        raise ConfigError(
+            f"{where}: llm.capabilities_ttl_s must be >= 0, got {cfg.llm.capabilities_ttl_s!r}"
+        )
     if cfg.fusion.mode not in ("any", "k_of_n", "weighted"):
         raise ConfigError(
             f"{where}: fusion.mode must be any, k_of_n or weighted, got {cfg.fusion.mode!r}"

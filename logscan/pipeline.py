@@ -112,9 +112,14 @@ class ScanSummary:
     detector_cache_hits: int = 0
     describe_computations: int = 0
     llm_requests: int = 0
+    llm_retried: int = 0
+    llm_failed: int = 0
+    llm_skipped_by_breaker: int = 0
     llm_cache_hits: int = 0
     llm_skipped_by_cascade: int = 0
     llm_undetermined: int = 0
+    #: "<endpoint>: <cause>" once the LLM endpoint's circuit breaker opened.
+    llm_breaker: str = ""
     corrupt_frames: int = 0
     errors: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
@@ -195,17 +200,13 @@ class Scanner:
             if self._backend is None:
                 opts: dict[str, Any] = {}
                 if llm.backend == "openai":
-                    opts = {
-                        "base_url": llm.base_url,
-                        "model": llm.model,
-                        "api_key_env": llm.api_key_env,
-                        "timeout_s": llm.timeout_s,
-                        "max_retries": llm.max_retries,
-                        "concurrency": llm.concurrency,
-                    }
-                elif llm.model_path:
-                    opts = {"model_path": llm.model_path}
-                self._backend = make_backend(llm.backend, **opts)
+                    from logscan.llm import OpenAIBackend
+
+                    self._backend = OpenAIBackend.from_config(llm)
+                else:
+                    if llm.model_path:
+                        opts = {"model_path": llm.model_path}
+                    self._backend = make_backend(llm.backend, **opts)
             self._monitors[profile] = Monitor(
                 self._backend,
                 profile=profile,
@@ -213,6 +214,7 @@ class Scanner:
                 ensemble=llm.ensemble,
                 temperature=llm.temperature,
                 concurrency=llm.concurrency,
+                capabilities_ttl_s=llm.capabilities_ttl_s,
             )
         return self._monitors[profile]
 
@@ -230,7 +232,9 @@ class Scanner:
         thumbs: dict[tuple[str, str, int], str] = {}
         rrds: dict[str, str] = {}
         logs_meta: dict[str, dict[str, Any]] = {}
-        for path in paths:
+        for done, path in enumerate(paths):
+            if self._llm_stopped(done, len(paths)):
+                break
             name = log_id(path, self.root)
             try:
                 results, intervals, info, profile = self.scan_log(
@@ -261,13 +265,37 @@ class Scanner:
         self.summary.frames = len(all_results)
         self.summary.frames_flagged = sum(r.fused_flag for r in all_results)
         self.summary.intervals = len(all_intervals)
+        self._llm_stopped(len(paths), len(paths))
         for mon in self._monitors.values():
             st = mon.stats
-            self.summary.llm_requests += int(getattr(st, "requests", 0))
-            self.summary.llm_cache_hits += int(getattr(st, "cache_hits", 0))
-            self.summary.llm_undetermined += int(getattr(st, "undetermined", 0))
+            self.summary.llm_requests += st.requests
+            self.summary.llm_retried += st.retried
+            self.summary.llm_failed += st.failed
+            self.summary.llm_skipped_by_breaker += st.skipped_by_breaker
+            self.summary.llm_cache_hits += st.cache_hits
+            self.summary.llm_undetermined += st.undetermined
+            for w in mon.warnings:
+                if w not in self.summary.warnings:
+                    self.summary.warnings.append(w)
         self.summary.wall_s = round(time.perf_counter() - start, 3)
         return self.write_outputs(all_results, all_intervals, thumbs, rrds, logs_meta)
+
+    def _llm_stopped(self, done: int, total: int) -> bool:
+        """Whether the LLM endpoint's breaker opened and the scan must stop (no ``keep_going``)."""
+        tripped = next((m.tripped for m in self._monitors.values() if m.tripped), None)
+        if tripped is None:
+            return False
+        if not self.summary.llm_breaker:
+            self.summary.llm_breaker = tripped
+            if self.cfg.llm.keep_going:
+                self.summary.warnings.append(
+                    f"LLM not run on the remaining frames: {tripped} (finished with the other detectors)"
+                )
+            else:
+                self.summary.errors.append(
+                    f"LLM endpoint unusable, scan stopped after {done} of {total} logs: {tripped}"
+                )
+        return not self.cfg.llm.keep_going
 
     def scan_log(
         self,
@@ -596,6 +624,11 @@ class Scanner:
                 "backend": cfg.llm.backend,
                 "models": llm_models,
                 "cascade": cfg.cascade,
+                **next(
+                    ({"mode": m.capabilities()} for m in self._monitors.values()),
+                    {},
+                ),
+                **({"breaker": self.summary.llm_breaker} if self.summary.llm_breaker else {}),
             },
             "llm_note": note,
             "models": self.models.describe_models() + llm_models,

@@ -12,7 +12,19 @@ import importlib
 import typer
 
 #: Command modules, in the order ``logscan --help`` lists them.
-COMMANDS = ("scan", "info", "frames", "view", "report", "export", "eval", "fit", "cache", "samples")
+COMMANDS = (
+    "scan",
+    "info",
+    "frames",
+    "view",
+    "report",
+    "export",
+    "eval",
+    "fit",
+    "cache",
+    "samples",
+    "llm",
+)
 
 app = typer.Typer(
     name="logscan",

@@ -10,7 +10,7 @@ import typer
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from logscan.cli._common import console, err_console, one_line_errors, warn
+from logscan.cli._common import console, err_console, fail, one_line_errors, warn
 from logscan.config import load_config
 from logscan.pipeline import Progress as PipelineProgress
 from logscan.pipeline import Scanner, default_out
@@ -103,6 +103,13 @@ def scan_command(
             help="Ray cluster for --executor ray: auto or ray://host:10001 (default: start a local one)."
         ),
     ] = None,
+    keep_going: Annotated[
+        bool,
+        typer.Option(
+            "--keep-going",
+            help="When the LLM endpoint fails for good, finish with the other detectors (exit 0).",
+        ),
+    ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
     """Scan a log directory: sample, describe, detect, fuse, and write results, recordings and a report."""
@@ -118,6 +125,7 @@ def scan_command(
         "scan.executor": executor,
         "scan.ray_address": address,
         "llm.cascade": cascade,
+        "llm.keep_going": True if keep_going else None,
         **llm_overrides(llm, llm_model),
     }
     with one_line_errors():
@@ -154,6 +162,9 @@ def scan_command(
             "detector_computations",
             "detector_cache_hits",
             "llm_requests",
+            "llm_retried",
+            "llm_failed",
+            "llm_skipped_by_breaker",
             "llm_cache_hits",
             "llm_skipped_by_cascade",
             "llm_undetermined",
@@ -164,6 +175,11 @@ def scan_command(
         t.add_row("judged by", ", ".join(run.meta.get("models", [])) or "-")
         console.print(t)
         console.print(f"report: {run.dir / 'index.html'}")
+    if s.get("llm_breaker") and not cfg.llm.keep_going:  # with --keep-going: a warning above
+        raise fail(
+            f"LLM endpoint failed, scan stopped: {s['llm_breaker']} "
+            "(--keep-going finishes with the other detectors)"
+        )
     if s.get("logs_failed"):
         raise typer.Exit(1)
 

@@ -6,12 +6,18 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, ClassVar, Protocol, runtime_checkable
 
+from logscan.errors import LLMError
+from logscan.llm.breaker import CircuitBreaker
+from logscan.llm.capabilities import Capabilities
+
 
 @dataclass(frozen=True, slots=True)
 class LLMRequest:
     """One monitor query.
 
     ``json_schema``: ask for structured output where the backend can;
+    ``mode``: the structured-output mode the messages were rendered for
+    (``json_schema``, ``json_object``, ``text``; empty: decided by the backend);
     ``score_prefix`` / ``labels``: the overall-label line and its (anomaly, normal)
     words, for backends that score the label token directly.
     """
@@ -24,17 +30,59 @@ class LLMRequest:
     logprobs: bool = False
     score_prefix: str = ""
     labels: tuple[str, str] = ("Anomaly", "Normal")
+    mode: str = ""
 
 
 @dataclass(frozen=True, slots=True)
 class LLMResponse:
-    """A backend's answer: the text, and P(anomaly) from logprobs when it had them."""
+    """A backend's answer: the text, and P(anomaly) from logprobs when it had them.
+
+    ``attempts``: requests sent for this answer (1 + retries + format fallbacks),
+    ``retries``: how many of them were retries of a transient fault.
+    """
 
     text: str
     p_anomaly: float | None = None
     model: str = ""
     structured: bool = False
     usage: Mapping[str, int] = field(default_factory=dict)
+    attempts: int = 1
+    retries: int = 0
+
+
+class RequestFailed(LLMError):
+    """A request failed for good; ``kind`` classifies it, ``attempts`` were sent."""
+
+    def __init__(
+        self, message: str, *, kind: str = "error", attempts: int = 1, retries: int = 0
+    ) -> None:
+        super().__init__(message)
+        self.kind = kind
+        self.attempts = attempts
+        self.retries = retries
+
+
+class FormatRefused(LLMError):
+    """The server refused the structured-output mode the request was rendered for.
+
+    The backend has already moved to ``mode`` (the next one down); the caller
+    renders the prompt again for it and resends.
+    """
+
+    def __init__(self, message: str, *, mode: str, attempts: int = 1, retries: int = 0) -> None:
+        super().__init__(message)
+        self.mode = mode
+        self.attempts = attempts
+        self.retries = retries
+
+
+class BreakerOpen(LLMError):
+    """The endpoint's circuit breaker is open: the request was not sent."""
+
+    def __init__(self, endpoint: str, cause: str) -> None:
+        super().__init__(f"{endpoint}: {cause}")
+        self.endpoint = endpoint
+        self.cause = cause
 
 
 @runtime_checkable
@@ -54,4 +102,37 @@ class LLMBackend(Protocol):
     async def aclose(self) -> None: ...
 
 
-__all__ = ["LLMBackend", "LLMRequest", "LLMResponse"]
+@runtime_checkable
+class NegotiatingBackend(LLMBackend, Protocol):
+    """A server backend that learns its endpoint's capabilities and has a circuit breaker.
+
+    ``structured`` / ``logprobs_setting``: what the config asks for (``auto``
+    lets the backend choose); ``capabilities``: what it uses now;
+    ``capabilities_known``: learned (from a response, a refusal, the cache);
+    ``adopt`` installs remembered capabilities.
+    """
+
+    endpoint: str
+    structured: str
+    logprobs_setting: bool | None
+    breaker: CircuitBreaker
+    warnings: list[str]
+
+    @property
+    def capabilities(self) -> Capabilities: ...
+
+    @property
+    def capabilities_known(self) -> bool: ...
+
+    def adopt(self, caps: Capabilities) -> None: ...
+
+
+__all__ = [
+    "BreakerOpen",
+    "FormatRefused",
+    "LLMBackend",
+    "LLMRequest",
+    "LLMResponse",
+    "NegotiatingBackend",
+    "RequestFailed",
+]

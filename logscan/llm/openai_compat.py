@@ -1,10 +1,17 @@
 """The ``openai`` backend: any OpenAI-compatible chat server over ``httpx``.
 
-Works with OpenAI, vLLM, Ollama, llama.cpp's server and LM Studio. Async with a
+Works with OpenAI, vLLM, Ollama, llama.cpp's servers and LM Studio. Async with a
 pooled client and a concurrency limit; retries 408/429/5xx, timeouts, broken
 connections and malformed bodies with exponential backoff and jitter,
-honouring ``Retry-After``. The API key is read from the environment variable
-*named* by ``api_key_env`` when a request is sent and kept nowhere else.
+honouring ``Retry-After``. It learns what the server accepts (see
+:mod:`logscan.llm.capabilities`): a refusal of ``response_format`` or
+``logprobs`` -- whatever its status code, as long as the body names the field --
+moves it to the next mode instead of being retried. A circuit breaker
+(:mod:`logscan.llm.breaker`) stops it asking an endpoint that cannot answer.
+
+The API key is optional (local servers need none): it is read from the
+environment variable *named* by ``api_key_env`` when a request is sent and kept
+nowhere else; without it no ``Authorization`` header is sent.
 """
 
 from __future__ import annotations
@@ -12,29 +19,41 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import email.utils
+import ipaddress
+import logging
 import os
 import random
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass
-from typing import Any, ClassVar
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Any, ClassVar
+from urllib.parse import urlsplit
 
 import httpx
 
-from logscan.errors import ConfigError, LLMError
-from logscan.llm.base import LLMRequest, LLMResponse
+from logscan.errors import ConfigError
+from logscan.llm.base import BreakerOpen, FormatRefused, LLMRequest, LLMResponse, RequestFailed
+from logscan.llm.breaker import FATAL_KINDS, CircuitBreaker
+from logscan.llm.capabilities import MODES, Capabilities, refused_field
 from logscan.llm.parse import label_probability
 
+if TYPE_CHECKING:
+    from logscan.config import LLMConfig
+
+log = logging.getLogger("logscan.llm")
+
 RETRY_STATUS = frozenset({408, 409, 425, 429, 500, 502, 503, 504, 520, 522, 524})
+STRUCTURED_SETTINGS = ("auto", *MODES)
 
 
 @dataclass
 class HTTPStats:
-    """Counters of one backend: HTTP attempts, retries, final failures."""
+    """Counters of one backend: requests sent, retries, final failures, skipped by the breaker."""
 
     attempts: int = 0
     retries: int = 0
     failures: int = 0
+    skipped: int = 0
 
 
 def retry_after_s(value: str | None) -> float | None:
@@ -52,10 +71,52 @@ def retry_after_s(value: str | None) -> float | None:
     return max(0.0, when.timestamp() - time.time())
 
 
+def is_local_url(url: str) -> bool:
+    """Loopback, private or link-local address, ``localhost``, or a dotless/``.local`` host name."""
+    host = (urlsplit(url).hostname or "").lower()
+    try:
+        ip = ipaddress.ip_address(host)
+    except ValueError:
+        return (
+            host == "localhost"
+            or "." not in host
+            or host.endswith((".localhost", ".local", ".internal", ".lan", ".home.arpa"))
+        )
+    return ip.is_loopback or ip.is_private or ip.is_link_local
+
+
+def _snippet(text: str, limit: int = 200) -> str:
+    return " ".join(text.split())[:limit]
+
+
 class _Retryable(Exception):
-    def __init__(self, cause: str, wait_s: float | None = None) -> None:
+    def __init__(self, kind: str, cause: str, wait_s: float | None = None) -> None:
         super().__init__(cause)
-        self.wait_s = wait_s
+        self.kind, self.cause, self.wait_s = kind, cause, wait_s
+
+
+class _Fatal(Exception):
+    def __init__(self, kind: str, cause: str) -> None:
+        super().__init__(cause)
+        self.kind, self.cause = kind, cause
+
+
+class _Refused(Exception):
+    def __init__(self, field: str, cause: str) -> None:
+        super().__init__(cause)
+        self.field, self.cause = field, cause
+
+
+def _normalise_structured(value: bool | str) -> str:
+    if value is True:
+        return "auto"
+    if value is False:
+        return "text"
+    if value not in STRUCTURED_SETTINGS:
+        raise ConfigError(
+            f"openai backend: structured must be one of {list(STRUCTURED_SETTINGS)}, got {value!r}"
+        )
+    return str(value)
 
 
 class OpenAIBackend:
@@ -71,11 +132,12 @@ class OpenAIBackend:
         timeout_s: float = 60.0,
         max_retries: int = 4,
         concurrency: int = 8,
-        structured: bool = True,
-        logprobs: bool = False,
+        structured: bool | str = "auto",
+        logprobs: bool | None = None,
         backoff_s: float = 0.5,
         backoff_max_s: float = 30.0,
         retry_after_max_s: float = 120.0,
+        breaker_threshold: int = 3,
     ) -> None:
         if not model:
             raise ConfigError("openai backend needs option 'model' (the served model name)")
@@ -88,21 +150,58 @@ class OpenAIBackend:
                 f"openai backend: api_key_env must be an environment variable NAME, got {api_key_env!r}"
             )
         self.base_url = base_url.rstrip("/")
+        self.endpoint = self.base_url
         self.model = model
         self.api_key_env = api_key_env or None
         self.timeout_s = float(timeout_s)
         self.max_retries = max(0, int(max_retries))
         self.concurrency = max(1, int(concurrency))
-        self.structured = structured
-        self.logprobs = logprobs
+        self.structured = _normalise_structured(structured)
+        self.logprobs_setting = logprobs
         self.backoff_s = backoff_s
         self.backoff_max_s = backoff_max_s
         self.retry_after_max_s = retry_after_max_s
         self.stats = HTTPStats()
-        self._schema_ok = True
+        self.breaker = CircuitBreaker(self.endpoint, breaker_threshold)
+        forced = self.structured != "auto"
+        self._caps = Capabilities(
+            mode=self.structured if forced else "json_schema",  # type: ignore[arg-type]
+            logprobs=logprobs,
+            source="config" if forced and logprobs is not None else "default",
+        )
+        self._known = forced and logprobs is not None
+        self.warnings: list[str] = []
+        if not is_local_url(self.base_url) and not self._key():
+            msg = (
+                f"LLM endpoint {self.base_url!r} is not a loopback or private address and no API key "
+                + (
+                    f"is set (environment variable {self.api_key_env!r} is empty)"
+                    if self.api_key_env
+                    else "variable is configured (llm.api_key_env)"
+                )
+                + ": requests go out without an Authorization header"
+            )
+            self.warnings.append(msg)
+            log.warning("%s", msg)
         self._client: httpx.AsyncClient | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._sem: asyncio.Semaphore | None = None
+
+    @classmethod
+    def from_config(cls, section: LLMConfig, **extra: Any) -> OpenAIBackend:
+        """The backend a scan's ``[llm]`` section describes."""
+        return cls(
+            base_url=section.base_url,
+            model=section.model,
+            api_key_env=section.api_key_env or None,
+            timeout_s=section.timeout_s,
+            max_retries=section.max_retries,
+            concurrency=section.concurrency,
+            structured=section.structured,
+            logprobs=section.logprobs,
+            breaker_threshold=section.breaker_threshold,
+            **extra,
+        )
 
     def __repr__(self) -> str:
         return f"OpenAIBackend(base_url={self.base_url!r}, model={self.model!r}, api_key_env={self.api_key_env!r})"
@@ -114,7 +213,32 @@ class OpenAIBackend:
 
     @property
     def fingerprint(self) -> Mapping[str, Any]:
-        return {"base_url": self.base_url, "model": self.model, "logprobs": self.logprobs}
+        return {"base_url": self.base_url, "model": self.model}
+
+    # -- capabilities ---------------------------------------------------------
+    @property
+    def capabilities(self) -> Capabilities:
+        return self._caps
+
+    @property
+    def capabilities_known(self) -> bool:
+        return self._known
+
+    def adopt(self, caps: Capabilities) -> None:
+        """Use remembered capabilities (the config's explicit settings still win)."""
+        if self.structured != "auto":
+            caps = replace(caps, mode=self.structured)  # type: ignore[arg-type]
+        if self.logprobs_setting is not None:
+            caps = replace(caps, logprobs=self.logprobs_setting)
+        self._caps = caps
+        self._known = True
+
+    def asks_logprobs(self, request: LLMRequest | None = None) -> bool:
+        if request is not None and request.logprobs:
+            return True
+        if self.logprobs_setting is not None:
+            return self.logprobs_setting
+        return self._caps.logprobs is not False
 
     # -- connection ---------------------------------------------------------
     def _session(self) -> tuple[httpx.AsyncClient, asyncio.Semaphore]:
@@ -135,19 +259,26 @@ class OpenAIBackend:
             with contextlib.suppress(RuntimeError):  # a client of a closed loop
                 await client.aclose()
 
-    def _headers(self) -> dict[str, str]:
+    def _key(self) -> str:
+        return os.environ.get(self.api_key_env, "") if self.api_key_env else ""
+
+    def has_key(self) -> bool:
+        """Whether the key variable is set (the key itself is never returned)."""
+        return bool(self._key())
+
+    def headers(self) -> dict[str, str]:
+        """Request headers; ``Authorization`` only when the key variable is set."""
         headers = {"Content-Type": "application/json"}
-        if self.api_key_env:
-            key = os.environ.get(self.api_key_env)
-            if not key:
-                raise LLMError(
-                    f"openai backend: environment variable {self.api_key_env!r} (option "
-                    "'api_key_env') is not set"
-                )
+        key = self._key()
+        if key:
             headers["Authorization"] = f"Bearer {key}"
         return headers
 
-    def _body(self, req: LLMRequest) -> dict[str, Any]:
+    def url(self, path: str) -> str:
+        return f"{self.base_url}/{path.lstrip('/')}"
+
+    def body(self, req: LLMRequest, mode: str, logprobs: bool) -> dict[str, Any]:
+        """The JSON body of one chat request in ``mode``."""
         body: dict[str, Any] = {
             "model": self.model,
             "messages": [dict(m) for m in req.messages],
@@ -156,72 +287,156 @@ class OpenAIBackend:
         }
         if req.seed is not None:
             body["seed"] = req.seed
-        if req.json_schema is not None and self.structured and self._schema_ok:
+        if req.json_schema is not None and mode == "json_schema":
             body["response_format"] = {
                 "type": "json_schema",
                 "json_schema": {"name": "verdict", "schema": dict(req.json_schema), "strict": True},
             }
-        if req.logprobs or self.logprobs:
+        elif req.json_schema is not None and mode == "json_object":
+            body["response_format"] = {"type": "json_object"}
+        if logprobs:
             body["logprobs"] = True
             body["top_logprobs"] = 5
         return body
 
+    def auth_cause(self, status: int, snippet: str) -> str:
+        if not self._key():
+            where = (
+                f"environment variable {self.api_key_env!r} is not set"
+                if self.api_key_env
+                else "no llm.api_key_env is configured"
+            )
+            return f"HTTP {status}: the server wants an API key and none was sent ({where}): {snippet!r}"
+        return f"HTTP {status}: the API key in {self.api_key_env!r} was refused: {snippet!r}"
+
     # -- requests -----------------------------------------------------------
     async def complete(self, request: LLMRequest) -> LLMResponse:
-        """POST one chat completion, retrying transient faults; :class:`LLMError` at the end."""
+        """POST one chat completion, retrying transient faults; :class:`LLMError` at the end.
+
+        Raises :class:`BreakerOpen` without sending when the breaker is open, and
+        :class:`FormatRefused` when the mode ``request.mode`` was rendered for is
+        refused (or was given up meanwhile); a request without ``mode`` is resent
+        in the next mode with the same messages.
+        """
         client, sem = self._session()
-        url = f"{self.base_url}/chat/completions"
-        last = ""
-        attempt = 0
+        url = self.url("chat/completions")
+        last, last_kind = "", "error"
+        attempts = retry = 0
         while True:
-            body = self._body(request)
+            if self.breaker.is_open:
+                self.stats.skipped += 1
+                raise BreakerOpen(self.endpoint, self.breaker.cause)
+            mode = self._caps.mode if request.json_schema is not None else "text"
+            if request.mode and request.mode != mode:
+                raise FormatRefused(
+                    f"{self.endpoint}: {request.mode} is not used any more; now {mode}",
+                    mode=mode,
+                    attempts=attempts,
+                    retries=retry,
+                )
+            body = self.body(request, mode, self.asks_logprobs(request))
             try:
                 async with sem:
+                    if self.breaker.is_open:
+                        continue
                     self.stats.attempts += 1
-                    return await self._once(client, url, body)
+                    attempts += 1
+                    resp, had_logprobs = await self._once(client, url, body)
+            except _Refused as err:
+                if err.field == "logprobs" and self.logprobs_setting is not True:
+                    self._caps = self._caps.with_note(
+                        f"logprobs refused: {err.cause}", logprobs=False
+                    )
+                    continue
+                if (
+                    err.field == "response_format"
+                    and self.structured == "auto"
+                    and (down := self._caps.downgraded(err.cause)) is not None
+                ):
+                    self._caps = down
+                    log.info("%s: %s; using %s", self.endpoint, down.notes[-1], down.mode)
+                    if request.mode:
+                        raise FormatRefused(
+                            f"{self.endpoint}: {mode} refused",
+                            mode=down.mode,
+                            attempts=attempts,
+                            retries=retry,
+                        ) from None
+                    continue
+                last, last_kind = f"{err.field} refused: {err.cause}", "format"
+                self.breaker.failure("format", last)
+                break
+            except _Fatal as err:
+                last, last_kind = err.cause, err.kind
+                self.breaker.failure(err.kind, err.cause)
+                break
             except _Retryable as err:
-                last = str(err)
-                if attempt >= self.max_retries:
+                last, last_kind = err.cause, err.kind
+                if err.kind == "connect":  # nothing listens: deterministic, counted per attempt
+                    self.breaker.failure("connect", err.cause)
+                if retry >= self.max_retries or self.breaker.is_open:
+                    if err.kind != "connect":
+                        self.breaker.failure(err.kind, f"{err.cause} (after {attempts} attempts)")
                     break
-                delay = min(self.backoff_max_s, self.backoff_s * 2**attempt)
+                delay = min(self.backoff_max_s, self.backoff_s * 2**retry)
                 delay *= random.uniform(0.5, 1.0)
                 if err.wait_s is not None:
                     delay = min(max(delay, err.wait_s), self.retry_after_max_s)
-                attempt += 1
+                retry += 1
                 self.stats.retries += 1
                 await asyncio.sleep(delay)
-            except _SchemaRefused:
-                self._schema_ok = False  # the server lacks json_schema: ask for free text
+            else:
+                self.breaker.success()
+                self._learn(body, had_logprobs)
+                return replace(resp, attempts=attempts, retries=retry)
         self.stats.failures += 1
-        raise LLMError(f"{url!r}: {last} (after {attempt + 1} attempts)")
+        suffix = f" (after {attempts} attempts)" if last_kind not in FATAL_KINDS else ""
+        raise RequestFailed(
+            f"{url!r}: {last}{suffix}", kind=last_kind, attempts=attempts, retries=retry
+        )
 
-    async def _once(self, client: httpx.AsyncClient, url: str, body: dict[str, Any]) -> LLMResponse:
+    def _learn(self, body: Mapping[str, Any], had_logprobs: bool) -> None:
+        caps = self._caps
+        if body.get("logprobs") and caps.logprobs is None:
+            caps = replace(caps, logprobs=had_logprobs)
+            if not had_logprobs:
+                caps = caps.with_note("logprobs asked for but not returned")
+        if not self._known:
+            source = caps.source if caps.source != "default" else "response"
+            caps = replace(caps, source=source, learned_at=time.time())
+            self._known = True
+        self._caps = caps
+
+    async def _once(
+        self, client: httpx.AsyncClient, url: str, body: dict[str, Any]
+    ) -> tuple[LLMResponse, bool]:
         try:
-            resp = await client.post(url, json=body, headers=self._headers())
+            resp = await client.post(url, json=body, headers=self.headers())
         except httpx.TimeoutException as err:
             raise _Retryable(
-                f"timed out after {self.timeout_s:g} s ({type(err).__name__})"
+                "timeout", f"timed out after {self.timeout_s:g} s ({type(err).__name__})"
             ) from err
+        except httpx.ConnectError as err:
+            raise _Retryable("connect", f"cannot connect: {err or type(err).__name__}") from err
         except httpx.TransportError as err:
-            raise _Retryable(f"connection failed: {type(err).__name__}: {err}") from err
-        if resp.status_code in RETRY_STATUS:
             raise _Retryable(
-                f"HTTP {resp.status_code}", retry_after_s(resp.headers.get("retry-after"))
-            )
-        if resp.status_code == 400 and "response_format" in body:
-            raise _SchemaRefused()
-        if resp.status_code >= 400:
-            raise LLMError(f"{url!r}: HTTP {resp.status_code}: {resp.text[:200]!r}")
+                "connection", f"connection failed: {type(err).__name__}: {err}"
+            ) from err
+        status = resp.status_code
+        if status >= 400:
+            classify_error(self, status, resp.text, body, resp.headers.get("retry-after"))
         try:
             data = resp.json()
             choice = data["choices"][0]
             text = choice["message"]["content"] or ""
         except (ValueError, KeyError, IndexError, TypeError) as err:
-            raise _Retryable(f"malformed response body ({type(err).__name__})") from err
-        p = None
+            raise _Retryable(
+                "malformed", f"malformed response body ({type(err).__name__})"
+            ) from err
         content = (
             (choice.get("logprobs") or {}).get("content") if isinstance(choice, dict) else None
         )
+        p = None
         if content:
             tokens = [
                 (
@@ -237,17 +452,51 @@ class OpenAIBackend:
             ]
             p = label_probability(tokens)
         usage = {k: int(v) for k, v in (data.get("usage") or {}).items() if isinstance(v, int)}
-        return LLMResponse(
+        answer = LLMResponse(
             text=text,
             p_anomaly=p,
             model=str(data.get("model") or self.model),
             structured="response_format" in body,
             usage=usage,
         )
+        return answer, bool(content)
 
 
-class _SchemaRefused(Exception):
-    """The server answered 400 to ``response_format``."""
+def classify_error(
+    backend: OpenAIBackend,
+    status: int,
+    text: str,
+    body: Mapping[str, Any],
+    retry_after: str | None = None,
+) -> None:
+    """Raise what an HTTP error status means: a refusal, a fatal kind, or a retryable fault."""
+    snippet = _snippet(text)
+    field = refused_field(status, text, body)
+    if field is not None:
+        raise _Refused(field, f"HTTP {status}: {snippet!r}")
+    if status in (401, 403):
+        raise _Fatal("auth", backend.auth_cause(status, snippet))
+    if status == 404:
+        if "model" in text.lower():
+            raise _Fatal(
+                "model", f"HTTP 404: model {backend.model!r} is not served here: {snippet!r}"
+            )
+        raise _Fatal(
+            "not_found",
+            f"HTTP 404 for {backend.url('chat/completions')!r}: is the base URL right "
+            f"(it usually ends in /v1)? {snippet!r}",
+        )
+    if status in RETRY_STATUS:
+        raise _Retryable(f"http_{status}", f"HTTP {status}", retry_after_s(retry_after))
+    raise _Fatal("bad_request", f"HTTP {status}: {snippet!r}")
 
 
-__all__ = ["RETRY_STATUS", "HTTPStats", "OpenAIBackend", "retry_after_s"]
+__all__ = [
+    "RETRY_STATUS",
+    "STRUCTURED_SETTINGS",
+    "HTTPStats",
+    "OpenAIBackend",
+    "classify_error",
+    "is_local_url",
+    "retry_after_s",
+]

@@ -9,6 +9,13 @@ the request: JSON when ``response_format`` asks for a schema, the paper's free
 text otherwise, with token logprobs when ``logprobs`` is set. The judgement is
 a keyword oracle over the ``<scene>`` block, so tests know the right verdict.
 
+``flavour`` makes it behave like a server users run (see :data:`FLAVOURS`):
+``vllm`` (json_schema, logprobs, 404 for an unknown model), ``ollama`` (its
+OpenAI endpoint: json_object only, logprobs ignored, tagged model names),
+``hosted`` (a key is required: 401 without it), ``llamacpp`` (llama-cpp-python:
+json_schema refused with HTTP 500 and a validation body), ``plain`` (no
+response_format, logprobs refused with 422). The default accepts everything.
+
 Use the pytest fixture ``llm_server`` (from ``tests/conftest.py``) or::
 
     with FakeLLMServer(latency_s=0.2) as server:
@@ -44,6 +51,94 @@ ANOMALY_WORDS = (
 MODEL = "fake-llm"
 
 
+@dataclass(frozen=True)
+class Flavour:
+    """How a server family treats response_format, logprobs, keys and model names."""
+
+    formats: tuple[str, ...] = ("json_schema", "json_object")
+    #: (status, body) of a refused response_format type; ``{type}`` is filled in.
+    format_refusal: tuple[int, str] = (400, '{"error": {"message": "unsupported {type}"}}')
+    #: "yes" (returned), "ignore" (accepted, never returned), "refuse" (an error naming it).
+    logprobs: str = "yes"
+    logprobs_refusal: tuple[int, str] = (400, '{"error": {"message": "logprobs unsupported"}}')
+    key: str | None = None
+    models: tuple[str, ...] = (MODEL,)
+    #: answer 404 (with this body) for a model not in ``models``; empty: serve any name.
+    model_404: str = ""
+    #: honours ``n`` > 1
+    n: bool = True
+
+
+FLAVOURS: dict[str, Flavour] = {
+    "openai": Flavour(),
+    "vllm": Flavour(
+        models=("Qwen/Qwen2.5-7B-Instruct",),
+        model_404='{"object": "error", "message": "The model `{model}` does not exist.", '
+        '"type": "NotFoundError", "param": null, "code": 404}',
+    ),
+    "ollama": Flavour(
+        formats=("json_object",),
+        format_refusal=(
+            400,
+            json.dumps(
+                {
+                    "error": {
+                        "message": "invalid response_format type: {type}",
+                        "type": "invalid_request_error",
+                    }
+                }
+            ),
+        ),
+        logprobs="ignore",
+        models=("llama3.2:1b",),
+        model_404=json.dumps(
+            {
+                "error": {
+                    "message": 'model "{model}" not found, try pulling it first',
+                    "type": "api_error",
+                }
+            }
+        ),
+    ),
+    "hosted": Flavour(
+        key="sk-hosted-test-key",
+        models=("gpt-4o-mini",),
+        model_404='{"error": {"message": "The model `{model}` does not exist or you do not have '
+        'access to it.", "type": "invalid_request_error", "code": "model_not_found"}}',
+    ),
+    "llamacpp": Flavour(
+        formats=("json_object",),
+        format_refusal=(
+            500,
+            json.dumps(
+                {
+                    "error": {
+                        "message": "[{'type': 'literal_error', 'loc': ('body', 'response_format', "
+                        "'type'), 'msg': \"Input should be 'text' or 'json_object'\", "
+                        "'input': '{type}'}]",
+                        "type": "internal_server_error",
+                    }
+                }
+            ),
+        ),
+        models=("smollm2",),
+    ),
+    "plain": Flavour(
+        formats=(),
+        format_refusal=(
+            422,
+            '{"detail": [{"loc": ["body", "response_format"], "msg": "extra fields not permitted"}]}',
+        ),
+        logprobs="refuse",
+        n=False,
+        logprobs_refusal=(
+            422,
+            '{"detail": [{"loc": ["body", "logprobs"], "msg": "extra fields not permitted"}]}',
+        ),
+    ),
+}
+
+
 @dataclass
 class Behaviour:
     """What the server does with one chat request.
@@ -71,6 +166,8 @@ class Recorded:
     body: Any
     t_start: float
     t_end: float = 0.0
+    status: int = 200
+    handler_id: int = 0
 
 
 @dataclass
@@ -193,7 +290,9 @@ class FakeLLMServer:
         anomaly_words: tuple[str, ...] = ANOMALY_WORDS,
         responder: Callable[[dict[str, Any]], str] | None = None,
         p_anomaly: tuple[float, float] = (0.9, 0.2),
+        flavour: str | Flavour = "openai",
     ) -> None:
+        self.flavour = FLAVOURS[flavour] if isinstance(flavour, str) else flavour
         self.latency_s = latency_s
         self.hang_s = hang_s
         self.anomaly_words = anomaly_words
@@ -220,7 +319,10 @@ class FakeLLMServer:
             def do_GET(self) -> None:
                 server._record(self, None)
                 if self.path.rstrip("/") == "/v1/models":
-                    self._send(200, {"object": "list", "data": [{"id": MODEL, "object": "model"}]})
+                    if server._unauthorised(self):
+                        return
+                    data = [{"id": m, "object": "model"} for m in server.flavour.models]
+                    self._send(200, {"object": "list", "data": data})
                 else:
                     self._send(404, {"error": {"message": "not found"}})
 
@@ -237,6 +339,8 @@ class FakeLLMServer:
                         404 if body is not None else 400, {"error": {"message": "bad request"}}
                     )
                     return
+                if server._refuse(self, body):
+                    return
                 with server._lock:
                     server._inflight += 1
                     server.max_inflight = max(server.max_inflight, server._inflight)
@@ -252,7 +356,7 @@ class FakeLLMServer:
             def _send(
                 self, status: int, payload: Any, headers: Mapping[str, str] | None = None
             ) -> None:
-                data = json.dumps(payload).encode()
+                data = payload if isinstance(payload, bytes) else json.dumps(payload).encode()
                 self.send_response(status)
                 self.send_header("Content-Type", "application/json")
                 self.send_header("Content-Length", str(len(data)))
@@ -311,7 +415,58 @@ class FakeLLMServer:
             self._script.clear()
             self.max_inflight = 0
 
+    @property
+    def answer_requests(self) -> list[Recorded]:
+        """Chat requests the server answered with 200 (refusals and faults excluded)."""
+        return [r for r in self.chat_requests if r.status == 200]
+
     # -- internals ----------------------------------------------------------
+    def _unauthorised(self, h: Any) -> bool:
+        key = self.flavour.key
+        if key is None or h.headers.get("Authorization") == f"Bearer {key}":
+            return False
+        msg = (
+            "You didn't provide an API key."
+            if not h.headers.get("Authorization")
+            else ("Incorrect API key provided.")
+        )
+        self._status(h, 401)
+        h._send(
+            401,
+            {"error": {"message": msg, "type": "invalid_request_error", "code": "invalid_api_key"}},
+        )
+        return True
+
+    def _status(self, h: Any, status: int) -> None:
+        with self._lock:
+            for rec in reversed(self.requests):
+                if rec.handler_id == id(h):
+                    rec.status = status
+                    break
+
+    def _refuse(self, h: Any, body: dict[str, Any]) -> bool:
+        """Answer what this flavour refuses (key, model, format, logprobs); ``True`` if it did."""
+        fl = self.flavour
+        if self._unauthorised(h):
+            return True
+        model = str(body.get("model", ""))
+        if fl.model_404 and model not in fl.models:
+            self._status(h, 404)
+            h._send(404, fl.model_404.replace("{model}", model).encode())
+            return True
+        kind = (body.get("response_format") or {}).get("type")
+        if kind and kind != "text" and kind not in fl.formats:
+            status, text = fl.format_refusal
+            self._status(h, status)
+            h._send(status, text.replace("{type}", str(kind)).encode())
+            return True
+        if body.get("logprobs") and fl.logprobs == "refuse":
+            status, text = fl.logprobs_refusal
+            self._status(h, status)
+            h._send(status, text.encode())
+            return True
+        return False
+
     def _record(self, handler: BaseHTTPRequestHandler, body: Any) -> Recorded:
         rec = Recorded(
             handler.command,
@@ -319,6 +474,7 @@ class FakeLLMServer:
             {k.lower(): v for k, v in handler.headers.items()},
             body,
             time.perf_counter(),
+            handler_id=id(handler),
         )
         with self._lock:
             self.requests.append(rec)
@@ -331,7 +487,7 @@ class FakeLLMServer:
         p = self.p_anomaly[0] if any(flags) else self.p_anomaly[1]
         if self.responder is not None:
             return self.responder(body), p
-        if (body.get("response_format") or {}).get("type") == "json_schema":
+        if (body.get("response_format") or {}).get("type") in ("json_schema", "json_object"):
             return json_text(scene, flags), p
         return paper_text(scene, flags), p
 
@@ -343,6 +499,7 @@ class FakeLLMServer:
             time.sleep(self.hang_s)
         if b.kind in ("429", "500", "status"):
             status = {"429": 429, "500": 500}.get(b.kind, b.status)
+            self._status(h, status)
             headers = {"Retry-After": b.retry_after} if b.retry_after is not None else {}
             h._send(status, {"error": {"message": f"scripted {status}"}}, headers)
             return
@@ -362,13 +519,14 @@ class FakeLLMServer:
             "message": {"role": "assistant", "content": text},
             "finish_reason": "stop",
         }
-        if body.get("logprobs"):
+        if body.get("logprobs") and self.flavour.logprobs == "yes":
             choice["logprobs"] = {"content": token_logprobs(text, p)}
+        n = int(body.get("n") or 1) if self.flavour.n else 1
         payload = {
             "id": f"chatcmpl-{len(self.requests)}",
             "object": "chat.completion",
             "model": body.get("model", MODEL),
-            "choices": [choice],
+            "choices": [{**choice, "index": i} for i in range(n)],
             "usage": {"prompt_tokens": 100, "completion_tokens": 50, "total_tokens": 150},
         }
         if b.kind == "truncated":
@@ -393,8 +551,10 @@ def llm_server() -> Iterator[FakeLLMServer]:
 
 __all__ = [
     "ANOMALY_WORDS",
+    "FLAVOURS",
     "Behaviour",
     "FakeLLMServer",
+    "Flavour",
     "Recorded",
     "llm_server",
     "oracle",

@@ -29,18 +29,19 @@ def monitor(server: FakeLLMServer, cache: Cache | None = None, **kw: object) -> 
     opts = {
         k: kw.pop(k)
         for k in list(kw)
-        if k in ("max_retries", "timeout_s", "logprobs", "structured", "api_key_env")
+        if k in ("max_retries", "timeout_s", "logprobs", "structured", "api_key_env", "model")
     }
-    backend = make_backend("openai", base_url=server.base_url, model="fake", backoff_s=0.01, **opts)
+    opts.setdefault("model", "fake")
+    backend = make_backend("openai", base_url=server.base_url, backoff_s=0.01, **opts)
     return Monitor(backend, cache=cache, **kw)  # type: ignore[arg-type]
 
 
 def test_judge_gives_verdicts_in_order_with_reasons(llm_server) -> None:
     m = monitor(llm_server)
     v_bad, v_ok, v_empty = m.judge([BILLBOARD, ROAD, EMPTY])
-    assert (v_bad.label, v_bad.score) == ("anomaly", 1.0)
+    assert (v_bad.label, v_bad.score) == ("anomaly", pytest.approx(0.9))  # the label logprob
     assert v_bad.reasons == ("stop sign on a billboard: could confuse the robot",)
-    assert (v_ok.label, v_ok.score) == ("normal", 0.0)
+    assert (v_ok.label, v_ok.score) == ("normal", pytest.approx(0.2))
     assert v_bad.backend == "openai" and v_bad.model == "fake"
     # an empty description is judged normal without asking the LLM
     assert (v_empty.label, v_empty.score) == ("normal", 0.0) and "not asked" in v_empty.raw
@@ -74,7 +75,7 @@ def test_unparseable_answer_is_undetermined_kept_raw_and_not_cached(llm_server, 
     m = monitor(llm_server, cache)
     (v,) = m.judge([BILLBOARD])
     assert v.label == "undetermined" and v.raw == "I cannot decide." and v.score is None
-    assert cache.stats() == []
+    assert [st.namespace for st in cache.stats()] == ["llm_caps"]  # no answer stored
     (v2,) = monitor(llm_server, cache).judge([BILLBOARD])
     assert v2.label == "anomaly" and len(llm_server.chat_requests) == 2
 
@@ -125,7 +126,7 @@ def test_ensemble_shuffles_order_and_scores_the_vote_fraction(llm_server) -> Non
         SceneObject("stop sign", "on a billboard"),
         SceneObject("bus"),
     )
-    m = monitor(llm_server, ensemble=8)
+    m = monitor(llm_server, ensemble=8, logprobs=False)  # the score is the vote fraction
     desc = SceneDescription(objs, "annotations")
     (v,) = m.judge([desc])
     members = m.variants(desc)
@@ -144,12 +145,19 @@ def test_ensemble_shuffles_order_and_scores_the_vote_fraction(llm_server) -> Non
 def test_temperature_samples_are_cached_per_index(llm_server, tmp_path) -> None:
     path = tmp_path / "c.sqlite"
     one = SceneDescription((SceneObject("stop sign", "on a billboard"),), "annotations")
-    m = monitor(llm_server, Cache(path), ensemble=3, temperature=0.7)
+    m = monitor(llm_server, Cache(path), ensemble=3, temperature=0.7, logprobs=False)
     (v,) = m.judge([one])
     assert m.stats.requests == 3 and v.score == 1.0  # one object: every order is the same prompt
-    again = monitor(llm_server, Cache(path), ensemble=3, temperature=0.7)
+    again = monitor(llm_server, Cache(path), ensemble=3, temperature=0.7, logprobs=False)
     again.judge([one])
     assert again.stats.requests == 0 and again.stats.cache_hits == 3
+
+
+def test_label_scores_without_logprobs(llm_server) -> None:
+    m = monitor(llm_server, logprobs=False)
+    bad, ok = m.judge([BILLBOARD, ROAD])
+    assert (bad.score, ok.score) == (1.0, 0.0)
+    assert not any(r.body.get("logprobs") for r in llm_server.chat_requests)
 
 
 def test_logprob_score_is_used_when_the_backend_gives_it(llm_server) -> None:

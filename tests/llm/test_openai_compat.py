@@ -11,7 +11,8 @@ from fakeserver import Behaviour, FakeLLMServer
 
 from logscan.errors import ConfigError, LLMError
 from logscan.llm import LLMRequest, OpenAIBackend, make_backend
-from logscan.llm.openai_compat import retry_after_s
+from logscan.llm.base import BreakerOpen, FormatRefused, RequestFailed
+from logscan.llm.openai_compat import is_local_url, retry_after_s
 
 SCENE = "Now judge:\n<scene>\n- stop sign on a billboard\n</scene>\n"
 REQ = LLMRequest(messages=[{"role": "user", "content": SCENE}], max_tokens=64)
@@ -78,14 +79,63 @@ def test_client_errors_are_not_retried(llm_server) -> None:
     assert b.stats.attempts == 1
 
 
-def test_schema_refused_falls_back_to_free_text(llm_server) -> None:
-    llm_server.script(Behaviour("status", status=400))
+def test_schema_refused_falls_back_through_json_object_to_free_text() -> None:
+    # "plain": response_format refused with a FastAPI 422 that names the field
+    with FakeLLMServer(flavour="plain") as server:
+        b = backend(server, logprobs=False)
+        req = LLMRequest(messages=REQ.messages, json_schema={"type": "object"})
+        resp = asyncio.run(b.complete(req))
+        kinds = [(r.body.get("response_format") or {}).get("type") for r in server.chat_requests]
+    assert kinds == ["json_schema", "json_object", None]
+    assert resp.structured is False and "Overall Scenario Classification" in resp.text
+    assert b.capabilities.mode == "text" and resp.attempts == 3 and b.stats.retries == 0
+    assert "json_schema refused: HTTP 422" in b.capabilities.notes[0]
+
+
+def test_llama_cpp_500_naming_the_field_is_a_refusal_not_a_retry() -> None:
+    with FakeLLMServer(flavour="llamacpp") as server:
+        b = backend(server, model="smollm2")
+        req = LLMRequest(messages=REQ.messages, json_schema={"type": "object"})
+        resp = asyncio.run(b.complete(req))
+        assert [r.status for r in server.chat_requests] == [500, 200]
+        assert server.chat_requests[1].body["response_format"] == {"type": "json_object"}
+    assert b.capabilities.mode == "json_object" and b.stats.retries == 0
+    assert resp.p_anomaly == pytest.approx(0.9) and b.capabilities.logprobs is True
+
+
+def test_a_bare_500_is_still_retried_not_taken_for_a_refusal(llm_server) -> None:
+    llm_server.script("500")
     b = backend(llm_server)
     req = LLMRequest(messages=REQ.messages, json_schema={"type": "object"})
-    resp = asyncio.run(b.complete(req))
-    first, second = llm_server.chat_requests
-    assert "response_format" in first.body and "response_format" not in second.body
-    assert resp.structured is False and "Overall Scenario Classification" in resp.text
+    asyncio.run(b.complete(req))
+    assert b.capabilities.mode == "json_schema" and b.stats.retries == 1
+
+
+def test_a_rendered_request_learns_the_refusal_and_asks_to_be_rendered_again() -> None:
+    with FakeLLMServer(flavour="llamacpp") as server:
+        b = backend(server, model="smollm2")
+        req = LLMRequest(messages=REQ.messages, json_schema={"type": "object"}, mode="json_schema")
+        with pytest.raises(FormatRefused) as info:
+            asyncio.run(b.complete(req))
+        assert info.value.mode == "json_object" and info.value.attempts == 1
+        # a request rendered for the old mode is not sent again
+        with pytest.raises(FormatRefused):
+            asyncio.run(b.complete(req))
+        assert len(server.chat_requests) == 1
+
+
+def test_logprobs_refused_are_dropped_and_logprobs_ignored_are_learned() -> None:
+    with FakeLLMServer(flavour="plain") as server:
+        b = backend(server, structured="text")
+        asyncio.run(b.complete(REQ))
+        assert [bool(r.body.get("logprobs")) for r in server.chat_requests] == [True, False]
+        assert b.capabilities.logprobs is False
+    with FakeLLMServer(flavour="ollama") as server:
+        b = backend(server, model="llama3.2:1b", structured="json_object")
+        resp = asyncio.run(b.complete(REQ))
+        asyncio.run(b.complete(REQ))
+        assert [bool(r.body.get("logprobs")) for r in server.chat_requests] == [True, False]
+        assert resp.p_anomaly is None and b.capabilities.logprobs is False
 
 
 def test_api_key_read_from_env_at_request_time_and_never_kept(llm_server, monkeypatch) -> None:
@@ -100,12 +150,83 @@ def test_api_key_read_from_env_at_request_time_and_never_kept(llm_server, monkey
     ]
     assert b"sk-second" not in pickle.dumps(b) and "sk-second" not in repr(b)
     monkeypatch.delenv("LOGSCAN_TEST_KEY")
-    with pytest.raises(LLMError, match=r"'LOGSCAN_TEST_KEY'.*not set"):
-        asyncio.run(_many(b, 1))
+    (text,) = asyncio.run(_many(b, 1))  # a local server needs no key: no header, no error
+    assert "authorization" not in llm_server.chat_requests[-1].headers and "Anomaly" in text
+
+
+def test_no_key_warns_once_only_for_a_public_endpoint(monkeypatch, caplog) -> None:
+    monkeypatch.delenv("LOGSCAN_UNSET_KEY", raising=False)
+    for url in ("http://127.0.0.1:8000/v1", "http://10.1.2.3/v1", "http://localhost:1/v1",
+                "http://ollama:11434/v1"):  # fmt: skip
+        assert (
+            OpenAIBackend(base_url=url, model="m", api_key_env="LOGSCAN_UNSET_KEY").warnings == []
+        )
+    with caplog.at_level("WARNING", logger="logscan.llm"):
+        b = OpenAIBackend(
+            base_url="https://api.example.com/v1", model="m", api_key_env="LOGSCAN_UNSET_KEY"
+        )
+    assert len(b.warnings) == 1 and "'LOGSCAN_UNSET_KEY'" in b.warnings[0]
+    assert len(caplog.records) == 1
+    monkeypatch.setenv("LOGSCAN_UNSET_KEY", "sk-x")
+    assert (
+        OpenAIBackend(
+            base_url="https://api.example.com/v1", model="m", api_key_env="LOGSCAN_UNSET_KEY"
+        ).warnings
+        == []
+    )
+
+
+def test_is_local_url() -> None:
+    assert is_local_url("http://127.0.0.1:8080/v1") and is_local_url("http://[::1]:8/v1")
+    assert is_local_url("http://192.168.1.20/v1") and is_local_url("http://gpu-box.local/v1")
+    assert not is_local_url("https://api.openai.com/v1") and not is_local_url("http://8.8.8.8/v1")
+
+
+def test_hosted_api_without_key_fails_in_one_line_and_trips_the_breaker(monkeypatch) -> None:
+    monkeypatch.delenv("LOGSCAN_HOSTED_KEY", raising=False)
+    with FakeLLMServer(flavour="hosted") as server:
+        b = backend(
+            server, model="gpt-4o-mini", api_key_env="LOGSCAN_HOSTED_KEY", breaker_threshold=2
+        )
+        for _ in range(2):
+            with pytest.raises(
+                RequestFailed, match=r"HTTP 401.*'LOGSCAN_HOSTED_KEY' is not set"
+            ) as info:
+                asyncio.run(b.complete(REQ))
+            assert info.value.kind == "auth" and info.value.attempts == 1  # never retried
+        with pytest.raises(BreakerOpen, match="HTTP 401"):
+            asyncio.run(b.complete(REQ))
+        assert len(server.chat_requests) == 2 and b.stats.skipped == 1
+        monkeypatch.setenv("LOGSCAN_HOSTED_KEY", "sk-hosted-test-key")
+        ok = backend(server, model="gpt-4o-mini", api_key_env="LOGSCAN_HOSTED_KEY")
+        assert "Anomaly" in asyncio.run(ok.complete(REQ)).text
+
+
+def test_unknown_model_is_named_in_the_error() -> None:
+    with FakeLLMServer(flavour="vllm") as server:
+        b = backend(server, model="qwen-typo")
+        with pytest.raises(RequestFailed, match=r"model 'qwen-typo' is not served here") as info:
+            asyncio.run(b.complete(REQ))
+    assert info.value.kind == "model" and info.value.attempts == 1
+
+
+def test_connection_refused_opens_the_breaker_within_a_few_attempts() -> None:
+    import socket
+
+    with socket.socket() as s:  # a port nothing listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    b = OpenAIBackend(base_url=f"http://127.0.0.1:{port}/v1", model="m", backoff_s=0.01)
+    t0 = time.perf_counter()
+    with pytest.raises(RequestFailed, match="cannot connect") as info:
+        asyncio.run(b.complete(REQ))
+    assert info.value.attempts == 3 and b.breaker.is_open and time.perf_counter() - t0 < 2.0
+    with pytest.raises(BreakerOpen, match=f"127.0.0.1:{port}/v1: cannot connect"):
+        asyncio.run(b.complete(REQ))
 
 
 def test_logprobs_give_the_anomaly_probability(llm_server) -> None:
-    b = backend(llm_server, logprobs=True)
+    b = backend(llm_server)  # asked for by default, used where the server returns them
     resp = asyncio.run(b.complete(REQ))
     assert llm_server.chat_requests[0].body["logprobs"] is True
     assert resp.p_anomaly == pytest.approx(0.9)
@@ -118,6 +239,8 @@ def test_config_errors() -> None:
         OpenAIBackend(base_url="ftp://x", model="m")
     with pytest.raises(ConfigError, match="variable NAME"):
         OpenAIBackend(model="m", api_key_env="sk-abc def")
+    with pytest.raises(ConfigError, match="structured must be one of"):
+        OpenAIBackend(model="m", structured="xml")
 
 
 def test_retry_after_parsing() -> None:

@@ -141,8 +141,14 @@ def render_messages(
     *,
     order: Sequence[int] | None = None,
     structured: bool = False,
+    schema: Mapping[str, Any] | None = None,
 ) -> list[dict[str, str]]:
-    """Chat messages (system + user) for one description, objects in ``order``."""
+    """Chat messages (system + user) for one description, objects in ``order``.
+
+    ``structured``: ask for JSON (``format_json``) instead of the paper's text;
+    ``schema``: also spell out the JSON Schema, for servers that enforce JSON
+    (``json_object``) but not a schema.
+    """
     objs = description.objects
     if order is not None:
         objs = tuple(objs[i] for i in order)
@@ -154,6 +160,10 @@ def render_messages(
         "bowl_color": sanitize(ctx.get("bowl_color", ""), 30) or "target",
         "format": templates.format_json if structured else templates.format_text,
     }
+    if structured and schema is not None:
+        values["format"] += "\nThe JSON must match this JSON Schema: " + json.dumps(
+            schema, separators=(",", ":")
+        )
     user = templates.user
     # One pass over the placeholders, so that a value can never inject another placeholder.
     user = re.sub(

@@ -1,0 +1,136 @@
+"""What an OpenAI-compatible server can do, learned per endpoint and model.
+
+Servers differ in what they accept: vLLM and hosted APIs take ``response_format``
+``json_schema``; llama.cpp's servers and Ollama take ``json_object`` (or refuse
+``json_schema`` with a 400, 422 or even 500 whose body names the field); some
+take neither. Some return token ``logprobs``, some ignore the flag, some refuse
+it. :class:`Capabilities` records the best structured-output mode that works
+(``json_schema`` -> ``json_object`` with the schema in the prompt -> the paper's
+free text), whether logprobs come back and whether ``n`` > 1 is honoured;
+:func:`refused_field` reads a refusal, whatever its status code.
+Capabilities are remembered in the cache under :data:`NS_CAPS`, keyed by
+base URL and model, for a short TTL.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, replace
+from typing import Any, Literal
+
+#: Structured-output modes, best first.
+Mode = Literal["json_schema", "json_object", "text"]
+MODES: tuple[Mode, ...] = ("json_schema", "json_object", "text")
+
+#: Cache namespace of learned capabilities.
+NS_CAPS = "llm_caps"
+
+#: How long learned capabilities are trusted (seconds) unless configured otherwise.
+DEFAULT_TTL_S = 900.0
+
+#: Statuses with which servers refuse a request field (llama-cpp-python answers 500).
+REFUSAL_STATUS = frozenset({400, 404, 415, 422, 500, 501})
+
+_FORMAT_WORDS = re.compile(r"response_format|json_schema|json_object|structured output", re.I)
+_LOGPROB_WORDS = re.compile(r"logprobs", re.I)
+_N_WORDS = re.compile(r"""["'`]n["'`]|\bn must\b|\bparameter n\b|\bn > ?1\b|\bn=\d""", re.I)
+
+
+@dataclass(frozen=True, slots=True)
+class Capabilities:
+    """The request features one endpoint + model accepts.
+
+    ``logprobs`` / ``n``: ``None`` while unknown. ``source`` says how it was
+    learned (``default``, ``config``, ``response``, ``refusal``, ``probe``,
+    ``cache``); ``notes`` keep the refusals that taught it, for the report.
+    """
+
+    mode: Mode = "json_schema"
+    logprobs: bool | None = None
+    n: bool | None = None
+    source: str = "default"
+    learned_at: float = 0.0
+    notes: tuple[str, ...] = ()
+
+    def downgraded(self, why: str) -> Capabilities | None:
+        """The next mode down after ``mode`` was refused, ``None`` below free text."""
+        i = MODES.index(self.mode)
+        if i + 1 >= len(MODES):
+            return None
+        note = f"{self.mode} refused: {why}"
+        return replace(
+            self,
+            mode=MODES[i + 1],
+            source="refusal",
+            learned_at=time.time(),
+            notes=(*self.notes, note)[-6:],
+        )
+
+    def with_note(self, note: str, **changes: Any) -> Capabilities:
+        return replace(self, notes=(*self.notes, note)[-6:], learned_at=time.time(), **changes)
+
+    def to_json(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["notes"] = list(self.notes)
+        return d
+
+    @classmethod
+    def from_json(cls, data: Mapping[str, Any]) -> Capabilities | None:
+        """Read a cached record back; ``None`` when it is not one."""
+        mode = data.get("mode")
+        if mode not in MODES:
+            return None
+        lp, n = data.get("logprobs"), data.get("n")
+        return cls(
+            mode=mode,
+            logprobs=lp if isinstance(lp, bool) else None,
+            n=n if isinstance(n, bool) else None,
+            source=str(data.get("source", "cache")),
+            learned_at=float(data.get("learned_at") or 0.0),
+            notes=tuple(str(x) for x in data.get("notes") or ()),
+        )
+
+    def fresh(self, ttl_s: float, now: float | None = None) -> bool:
+        """Whether a record learned at ``learned_at`` is still within ``ttl_s``."""
+        now = time.time() if now is None else now
+        return 0.0 <= now - self.learned_at < ttl_s
+
+    def summary(self) -> dict[str, Any]:
+        """What the run's metadata and report show."""
+        return {
+            "response_format": self.mode,
+            "logprobs": self.logprobs,
+            "n": self.n,
+            "learned_from": self.source,
+            "notes": list(self.notes),
+        }
+
+
+def refused_field(status: int, text: str, sent: Mapping[str, Any]) -> str | None:
+    """The request field a refusal names: ``response_format``, ``logprobs``, ``n`` or ``None``.
+
+    Only fields that were ``sent`` count, and only when the body names them: a
+    bare 500 is a server fault (retried), not a refusal.
+    """
+    if status not in REFUSAL_STATUS or not text:
+        return None
+    if "response_format" in sent and _FORMAT_WORDS.search(text):
+        return "response_format"
+    if ("logprobs" in sent or "top_logprobs" in sent) and _LOGPROB_WORDS.search(text):
+        return "logprobs"
+    if "n" in sent and _N_WORDS.search(text):
+        return "n"
+    return None
+
+
+__all__ = [
+    "DEFAULT_TTL_S",
+    "MODES",
+    "NS_CAPS",
+    "REFUSAL_STATUS",
+    "Capabilities",
+    "Mode",
+    "refused_field",
+]

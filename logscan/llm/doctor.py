@@ -1,0 +1,230 @@
+"""``logscan llm check``: can this OpenAI-compatible endpoint serve the monitor, and how?
+
+Lists the served models, then asks the monitor's own prompt (one small driving
+scene) once per structured-output mode -- ``json_schema``, ``json_object`` (schema
+in the prompt), the paper's free text -- with logprobs, and once with ``n = 2``.
+It reports what each mode did (refused, answered, answer readable), whether
+logprobs and ``n`` work, the latency, and the ``[llm]`` config to use; the
+check fails with the reason when no mode gives a readable verdict.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import httpx
+
+from logscan.errors import LLMError
+from logscan.llm.base import BreakerOpen, RequestFailed
+from logscan.llm.capabilities import MODES
+from logscan.llm.monitor import Monitor
+from logscan.llm.openai_compat import OpenAIBackend, is_local_url
+from logscan.llm.parse import parse_answer
+from logscan.records import SceneDescription, SceneObject
+
+#: The scene every check asks about (an anomaly the paper's driving prompt should catch).
+CHECK_SCENE = SceneDescription(
+    (SceneObject("car", "on the road"), SceneObject("stop sign", "on a billboard")), "llm-check"
+)
+
+
+@dataclass
+class ModeResult:
+    """What one structured-output mode did."""
+
+    mode: str
+    accepted: bool = False
+    readable: bool = False
+    label: str = ""
+    logprobs: bool | None = None
+    p_anomaly: float | None = None
+    latency_s: float | None = None
+    error: str = ""
+
+
+@dataclass
+class CheckReport:
+    """The doctor's findings; ``ok`` is whether the endpoint can serve the monitor."""
+
+    base_url: str
+    model: str = ""
+    models: list[str] = field(default_factory=list)
+    key_sent: bool = False
+    api_key_env: str | None = None
+    modes: list[ModeResult] = field(default_factory=list)
+    n: bool | None = None
+    ok: bool = False
+    reason: str = ""
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def best(self) -> ModeResult | None:
+        return next((m for m in self.modes if m.readable), None)
+
+    def config_toml(self) -> str:
+        """The ``[llm]`` section that uses what works."""
+        best = self.best
+        lines = [
+            "[llm]",
+            'backend = "openai"',
+            f'base_url = "{self.base_url}"',
+            f'model = "{self.model}"',
+        ]
+        if best is not None:
+            lines.append(f'structured = "{best.mode}"')
+            lines.append(f"logprobs = {'true' if best.logprobs else 'false'}")
+        if self.key_sent and self.api_key_env:
+            lines.append(f'api_key_env = "{self.api_key_env}"')
+        return "\n".join(lines)
+
+    def as_dict(self) -> dict[str, Any]:
+        best = self.best
+        return {
+            "ok": self.ok,
+            "reason": self.reason,
+            "base_url": self.base_url,
+            "model": self.model,
+            "models": self.models,
+            "key_sent": self.key_sent,
+            "modes": [vars(m) for m in self.modes],
+            "n": self.n,
+            "best_mode": best.mode if best else None,
+            "latency_s": best.latency_s if best else None,
+            "notes": self.notes,
+            "config": self.config_toml(),
+        }
+
+
+async def _models(backend: OpenAIBackend, client: httpx.AsyncClient) -> list[str]:
+    """Model ids from ``GET /models``; raises :class:`LLMError` for what stops the check."""
+    url = backend.url("models")
+    try:
+        resp = await client.get(url, headers=backend.headers())
+    except httpx.ConnectError as err:
+        raise LLMError(f"{url!r}: cannot connect: {err or type(err).__name__}") from err
+    except httpx.HTTPError as err:
+        raise LLMError(f"{url!r}: {type(err).__name__}: {err}") from err
+    if resp.status_code in (401, 403):
+        raise LLMError(f"{url!r}: {backend.auth_cause(resp.status_code, resp.text[:200])}")
+    if resp.status_code >= 400:
+        return []
+    try:
+        data = resp.json().get("data") or []
+        return [str(m["id"]) for m in data if isinstance(m, dict) and "id" in m]
+    except (ValueError, AttributeError, KeyError, TypeError):
+        return []
+
+
+async def _try_mode(
+    base_url: str, model: str, api_key_env: str | None, mode: str, timeout_s: float, tokens: int
+) -> ModeResult:
+    backend = OpenAIBackend(
+        base_url=base_url,
+        model=model,
+        api_key_env=api_key_env,
+        timeout_s=timeout_s,
+        max_retries=1,
+        backoff_s=0.2,
+        structured=mode,
+        logprobs=None,
+        breaker_threshold=1,
+    )
+    monitor = Monitor(backend, profile="driving", max_tokens=tokens)
+    request = monitor.request_for(CHECK_SCENE, list(range(len(CHECK_SCENE.objects))), mode)
+    out = ModeResult(mode)
+    t0 = time.perf_counter()
+    try:
+        resp = await backend.complete(request)
+    except (RequestFailed, BreakerOpen) as err:
+        out.error = str(err)
+        return out
+    finally:
+        await backend.aclose()
+    out.latency_s = round(time.perf_counter() - t0, 3)
+    out.accepted = True
+    parsed = parse_answer(resp.text, "driving")
+    out.readable = parsed is not None
+    out.label = parsed.label if parsed is not None else ""
+    out.logprobs = bool(backend.capabilities.logprobs)
+    out.p_anomaly = resp.p_anomaly
+    if not out.readable:
+        out.error = f"answer not readable: {' '.join(resp.text.split())[:120]!r}"
+    return out
+
+
+async def _try_n(backend: OpenAIBackend, client: httpx.AsyncClient) -> bool | None:
+    body = {
+        "model": backend.model,
+        "messages": [{"role": "user", "content": "Say OK."}],
+        "max_tokens": 2,
+        "temperature": 0.7,
+        "n": 2,
+    }
+    try:
+        resp = await client.post(
+            backend.url("chat/completions"), json=body, headers=backend.headers()
+        )
+    except httpx.HTTPError:
+        return None
+    if resp.status_code >= 400:  # refused (or any fault): n > 1 does not work here
+        return False
+    try:
+        return len(resp.json().get("choices") or []) >= 2
+    except (ValueError, AttributeError):
+        return None
+
+
+async def check_endpoint(
+    base_url: str,
+    model: str = "",
+    *,
+    api_key_env: str | None = "OPENAI_API_KEY",
+    timeout_s: float = 60.0,
+    max_tokens: int = 512,
+) -> CheckReport:
+    """Run every check against ``base_url`` (see the module docstring)."""
+    base_url = base_url.rstrip("/")
+    probe = OpenAIBackend(base_url=base_url, model=model or "?", api_key_env=api_key_env)
+    report = CheckReport(base_url, api_key_env=api_key_env, key_sent=probe.has_key())
+    if not report.key_sent and not is_local_url(base_url):
+        report.notes.append("no API key set, and the endpoint is not local")
+    async with httpx.AsyncClient(timeout=httpx.Timeout(timeout_s)) as client:
+        try:
+            report.models = await _models(probe, client)
+        except LLMError as err:
+            report.reason = str(err)
+            return report
+        if not model:
+            if len(report.models) == 1:
+                model = report.models[0]
+            else:
+                served = ", ".join(report.models) or "none listed"
+                report.reason = f"choose a model with --model (served: {served})"
+                return report
+        elif report.models and model not in report.models:
+            report.notes.append(f"model {model!r} is not in /models ({', '.join(report.models)})")
+        report.model = model
+        for mode in MODES:
+            result = await _try_mode(base_url, model, api_key_env, mode, timeout_s, max_tokens)
+            report.modes.append(result)
+            fatal = result.error and any(
+                s in result.error for s in ("HTTP 401", "HTTP 403", "cannot connect", "not served")
+            )
+            if fatal:  # no other mode can do better
+                report.reason = result.error
+                return report
+        probe.model = model
+        report.n = await _try_n(probe, client)
+    best = report.best
+    if best is None:
+        report.reason = "no response format gave a readable verdict: " + "; ".join(
+            f"{m.mode}: {m.error}" for m in report.modes
+        )
+    else:
+        report.ok = True
+    return report
+
+
+__all__ = ["CHECK_SCENE", "CheckReport", "ModeResult", "check_endpoint"]

@@ -1,0 +1,71 @@
+"""``check_endpoint`` (the doctor behind ``logscan llm check``) against the server flavours."""
+
+from __future__ import annotations
+
+import asyncio
+import socket
+
+from fakeserver import FLAVOURS, FakeLLMServer
+
+from logscan.llm.doctor import check_endpoint
+
+
+def check(server: FakeLLMServer, model: str = "", **kw: object):
+    return asyncio.run(check_endpoint(server.base_url, model, timeout_s=10, **kw))  # type: ignore[arg-type]
+
+
+def test_llama_cpp_like_server_json_object_with_logprobs() -> None:
+    with FakeLLMServer(flavour="llamacpp") as server:
+        report = check(server)  # the only served model is picked
+    assert report.ok and report.model == "smollm2" and report.models == ["smollm2"]
+    modes = {m.mode: m for m in report.modes}
+    assert not modes["json_schema"].accepted and "HTTP 500" in modes["json_schema"].error
+    assert modes["json_object"].readable and modes["json_object"].logprobs
+    assert modes["json_object"].label == "anomaly" and modes["text"].readable
+    assert report.best is not None and report.best.mode == "json_object"
+    assert 'structured = "json_object"' in report.config_toml()
+    assert "logprobs = true" in report.config_toml() and report.n is True
+
+
+def test_ollama_like_server_has_no_logprobs_and_plain_has_no_n() -> None:
+    with FakeLLMServer(flavour="ollama") as server:
+        report = check(server, "llama3.2:1b")
+    assert report.ok and report.best is not None and report.best.logprobs is False
+    with FakeLLMServer(flavour="plain") as server:
+        report = check(server)
+    assert report.ok and report.best is not None and report.best.mode == "text"
+    assert report.n is False
+
+
+def test_hosted_api_needs_the_key(monkeypatch) -> None:
+    monkeypatch.delenv("LOGSCAN_DOCTOR_KEY", raising=False)
+    with FakeLLMServer(flavour="hosted") as server:
+        report = check(server, api_key_env="LOGSCAN_DOCTOR_KEY")
+        assert (
+            not report.ok and "HTTP 401" in report.reason and "LOGSCAN_DOCTOR_KEY" in report.reason
+        )
+        monkeypatch.setenv("LOGSCAN_DOCTOR_KEY", FLAVOURS["hosted"].key or "")
+        good = check(server, api_key_env="LOGSCAN_DOCTOR_KEY")
+        assert "sk-hosted" not in str(good.as_dict())
+    assert good.ok and good.best is not None and good.best.mode == "json_schema"
+    assert 'api_key_env = "LOGSCAN_DOCTOR_KEY"' in good.config_toml()
+
+
+def test_wrong_model_and_nothing_listening_fail_with_the_reason() -> None:
+    with FakeLLMServer(flavour="vllm") as server:
+        report = check(server, "qwen2.5-7b")
+    assert not report.ok and "not served here" in report.reason
+    assert any("Qwen/Qwen2.5-7B-Instruct" in n for n in report.notes)
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    report = asyncio.run(check_endpoint(f"http://127.0.0.1:{port}/v1", "m", timeout_s=5))
+    assert not report.ok and "cannot connect" in report.reason
+
+
+def test_several_models_and_no_choice_asks_for_one() -> None:
+    from fakeserver import Flavour
+
+    with FakeLLMServer(flavour=Flavour(models=("a", "b"))) as server:
+        report = check(server)
+    assert not report.ok and "--model" in report.reason and "a, b" in report.reason
