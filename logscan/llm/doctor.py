@@ -22,6 +22,7 @@ from logscan.llm.capabilities import MODES
 from logscan.llm.monitor import Monitor
 from logscan.llm.openai_compat import OpenAIBackend, is_local_url
 from logscan.llm.parse import parse_answer
+from logscan.llm.prompts import PromptTemplates
 from logscan.records import SceneDescription, SceneObject
 
 #: The scene every check asks about (an anomaly the paper's driving prompt should catch).
@@ -118,7 +119,13 @@ async def _models(backend: OpenAIBackend, client: httpx.AsyncClient) -> list[str
 
 
 async def _try_mode(
-    base_url: str, model: str, api_key_env: str | None, mode: str, timeout_s: float, tokens: int
+    base_url: str,
+    model: str,
+    api_key_env: str | None,
+    mode: str,
+    timeout_s: float,
+    tokens: int,
+    templates: PromptTemplates | None,
 ) -> ModeResult:
     backend = OpenAIBackend(
         base_url=base_url,
@@ -131,7 +138,7 @@ async def _try_mode(
         logprobs=None,
         breaker_threshold=1,
     )
-    monitor = Monitor(backend, profile="driving", max_tokens=tokens)
+    monitor = Monitor(backend, profile="driving", max_tokens=tokens, templates=templates)
     request = monitor.request_for(CHECK_SCENE, list(range(len(CHECK_SCENE.objects))), mode)
     out = ModeResult(mode)
     t0 = time.perf_counter()
@@ -183,8 +190,13 @@ async def check_endpoint(
     api_key_env: str | None = "OPENAI_API_KEY",
     timeout_s: float = 60.0,
     max_tokens: int = 512,
+    templates: PromptTemplates | None = None,
 ) -> CheckReport:
-    """Run every check against ``base_url`` (see the module docstring)."""
+    """Run every check against ``base_url`` (see the module docstring).
+
+    ``templates``: the prompt to ask (default: the shipped driving prompt, so the
+    latency is the monitor's).
+    """
     base_url = base_url.rstrip("/")
     probe = OpenAIBackend(base_url=base_url, model=model or "?", api_key_env=api_key_env)
     report = CheckReport(base_url, api_key_env=api_key_env, key_sent=probe.has_key())
@@ -207,7 +219,9 @@ async def check_endpoint(
             report.notes.append(f"model {model!r} is not in /models ({', '.join(report.models)})")
         report.model = model
         for mode in MODES:
-            result = await _try_mode(base_url, model, api_key_env, mode, timeout_s, max_tokens)
+            result = await _try_mode(
+                base_url, model, api_key_env, mode, timeout_s, max_tokens, templates
+            )
             report.modes.append(result)
             fatal = result.error and any(
                 s in result.error for s in ("HTTP 401", "HTTP 403", "cannot connect", "not served")

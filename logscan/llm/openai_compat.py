@@ -18,8 +18,6 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
-import email.utils
-import ipaddress
 import logging
 import os
 import random
@@ -27,14 +25,22 @@ import time
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any, ClassVar
-from urllib.parse import urlsplit
 
 import httpx
 
 from logscan.errors import ConfigError
 from logscan.llm.base import BreakerOpen, FormatRefused, LLMRequest, LLMResponse, RequestFailed
 from logscan.llm.breaker import FATAL_KINDS, CircuitBreaker
-from logscan.llm.capabilities import MODES, Capabilities, refused_field
+from logscan.llm.capabilities import MODES, Capabilities
+from logscan.llm.http_faults import (
+    RETRY_STATUS,
+    Fatal,
+    Refused,
+    Retryable,
+    classify_error,
+    is_local_url,
+    retry_after_s,
+)
 from logscan.llm.parse import label_probability
 
 if TYPE_CHECKING:
@@ -42,7 +48,6 @@ if TYPE_CHECKING:
 
 log = logging.getLogger("logscan.llm")
 
-RETRY_STATUS = frozenset({408, 409, 425, 429, 500, 502, 503, 504, 520, 522, 524})
 STRUCTURED_SETTINGS = ("auto", *MODES)
 
 
@@ -54,57 +59,6 @@ class HTTPStats:
     retries: int = 0
     failures: int = 0
     skipped: int = 0
-
-
-def retry_after_s(value: str | None) -> float | None:
-    """``Retry-After`` as seconds (delta-seconds or an HTTP date), ``None`` if absent or bad."""
-    if not value:
-        return None
-    try:
-        return max(0.0, float(value))
-    except ValueError:
-        pass
-    try:
-        when = email.utils.parsedate_to_datetime(value)
-    except (TypeError, ValueError):
-        return None
-    return max(0.0, when.timestamp() - time.time())
-
-
-def is_local_url(url: str) -> bool:
-    """Loopback, private or link-local address, ``localhost``, or a dotless/``.local`` host name."""
-    host = (urlsplit(url).hostname or "").lower()
-    try:
-        ip = ipaddress.ip_address(host)
-    except ValueError:
-        return (
-            host == "localhost"
-            or "." not in host
-            or host.endswith((".localhost", ".local", ".internal", ".lan", ".home.arpa"))
-        )
-    return ip.is_loopback or ip.is_private or ip.is_link_local
-
-
-def _snippet(text: str, limit: int = 200) -> str:
-    return " ".join(text.split())[:limit]
-
-
-class _Retryable(Exception):
-    def __init__(self, kind: str, cause: str, wait_s: float | None = None) -> None:
-        super().__init__(cause)
-        self.kind, self.cause, self.wait_s = kind, cause, wait_s
-
-
-class _Fatal(Exception):
-    def __init__(self, kind: str, cause: str) -> None:
-        super().__init__(cause)
-        self.kind, self.cause = kind, cause
-
-
-class _Refused(Exception):
-    def __init__(self, field: str, cause: str) -> None:
-        super().__init__(cause)
-        self.field, self.cause = field, cause
 
 
 def _normalise_structured(value: bool | str) -> str:
@@ -342,7 +296,7 @@ class OpenAIBackend:
                     self.stats.attempts += 1
                     attempts += 1
                     resp, had_logprobs = await self._once(client, url, body)
-            except _Refused as err:
+            except Refused as err:
                 if err.field == "logprobs" and self.logprobs_setting is not True:
                     self._caps = self._caps.with_note(
                         f"logprobs refused: {err.cause}", logprobs=False
@@ -366,11 +320,11 @@ class OpenAIBackend:
                 last, last_kind = f"{err.field} refused: {err.cause}", "format"
                 self.breaker.failure("format", last)
                 break
-            except _Fatal as err:
+            except Fatal as err:
                 last, last_kind = err.cause, err.kind
                 self.breaker.failure(err.kind, err.cause)
                 break
-            except _Retryable as err:
+            except Retryable as err:
                 last, last_kind = err.cause, err.kind
                 if err.kind == "connect":  # nothing listens: deterministic, counted per attempt
                     self.breaker.failure("connect", err.cause)
@@ -413,26 +367,32 @@ class OpenAIBackend:
         try:
             resp = await client.post(url, json=body, headers=self.headers())
         except httpx.TimeoutException as err:
-            raise _Retryable(
+            raise Retryable(
                 "timeout", f"timed out after {self.timeout_s:g} s ({type(err).__name__})"
             ) from err
         except httpx.ConnectError as err:
-            raise _Retryable("connect", f"cannot connect: {err or type(err).__name__}") from err
+            raise Retryable("connect", f"cannot connect: {err or type(err).__name__}") from err
         except httpx.TransportError as err:
-            raise _Retryable(
+            raise Retryable(
                 "connection", f"connection failed: {type(err).__name__}: {err}"
             ) from err
         status = resp.status_code
         if status >= 400:
-            classify_error(self, status, resp.text, body, resp.headers.get("retry-after"))
+            classify_error(
+                status,
+                resp.text,
+                body,
+                resp.headers.get("retry-after"),
+                model=self.model,
+                url=self.url("chat/completions"),
+                auth_cause=self.auth_cause,
+            )
         try:
             data = resp.json()
             choice = data["choices"][0]
             text = choice["message"]["content"] or ""
         except (ValueError, KeyError, IndexError, TypeError) as err:
-            raise _Retryable(
-                "malformed", f"malformed response body ({type(err).__name__})"
-            ) from err
+            raise Retryable("malformed", f"malformed response body ({type(err).__name__})") from err
         content = (
             (choice.get("logprobs") or {}).get("content") if isinstance(choice, dict) else None
         )
@@ -462,41 +422,11 @@ class OpenAIBackend:
         return answer, bool(content)
 
 
-def classify_error(
-    backend: OpenAIBackend,
-    status: int,
-    text: str,
-    body: Mapping[str, Any],
-    retry_after: str | None = None,
-) -> None:
-    """Raise what an HTTP error status means: a refusal, a fatal kind, or a retryable fault."""
-    snippet = _snippet(text)
-    field = refused_field(status, text, body)
-    if field is not None:
-        raise _Refused(field, f"HTTP {status}: {snippet!r}")
-    if status in (401, 403):
-        raise _Fatal("auth", backend.auth_cause(status, snippet))
-    if status == 404:
-        if "model" in text.lower():
-            raise _Fatal(
-                "model", f"HTTP 404: model {backend.model!r} is not served here: {snippet!r}"
-            )
-        raise _Fatal(
-            "not_found",
-            f"HTTP 404 for {backend.url('chat/completions')!r}: is the base URL right "
-            f"(it usually ends in /v1)? {snippet!r}",
-        )
-    if status in RETRY_STATUS:
-        raise _Retryable(f"http_{status}", f"HTTP {status}", retry_after_s(retry_after))
-    raise _Fatal("bad_request", f"HTTP {status}: {snippet!r}")
-
-
 __all__ = [
     "RETRY_STATUS",
     "STRUCTURED_SETTINGS",
     "HTTPStats",
     "OpenAIBackend",
-    "classify_error",
     "is_local_url",
     "retry_after_s",
 ]
