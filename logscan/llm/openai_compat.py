@@ -135,8 +135,8 @@ class OpenAIBackend:
                 )
                 + ": requests go out without an Authorization header"
             )
-            self.warnings.append(msg)
-            log.warning("%s", msg)
+            self.warnings.append(msg)  # surfaced once, by the scan summary (or the caller)
+            log.info("%s", msg)
         self._client: httpx.AsyncClient | None = None
         self._loop: asyncio.AbstractEventLoop | None = None
         self._sem: asyncio.Semaphore | None = None
@@ -378,9 +378,11 @@ class OpenAIBackend:
             ) from err
         status = resp.status_code
         if status >= 400:
+            key = self._key()
+            text = resp.text.replace(key, "***") if key else resp.text  # a server may echo it
             classify_error(
                 status,
-                resp.text,
+                text,
                 body,
                 resp.headers.get("retry-after"),
                 model=self.model,

@@ -161,7 +161,7 @@ def test_no_key_warns_once_only_for_a_public_endpoint(monkeypatch, caplog) -> No
         assert (
             OpenAIBackend(base_url=url, model="m", api_key_env="LOGSCAN_UNSET_KEY").warnings == []
         )
-    with caplog.at_level("WARNING", logger="logscan.llm"):
+    with caplog.at_level("INFO", logger="logscan.llm"):
         b = OpenAIBackend(
             base_url="https://api.example.com/v1", model="m", api_key_env="LOGSCAN_UNSET_KEY"
         )
