@@ -126,6 +126,10 @@ class NegotiatingBackend(LLMBackend, Protocol):
 
     def adopt(self, caps: Capabilities) -> None: ...
 
+    def asks_logprobs(self, request: LLMRequest | None = None) -> bool:
+        """Whether the next request asks for logprobs (part of an answer's cache key)."""
+        ...
+
 
 __all__ = [
     "BreakerOpen",

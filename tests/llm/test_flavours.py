@@ -131,5 +131,5 @@ def test_forced_mode_is_used_without_learning(tmp_path) -> None:
         (v,) = m.judge([BILLBOARD])
         (req,) = server.chat_requests
     assert req.body["response_format"] == {"type": "json_object"} and "logprobs" not in req.body
-    assert "JSON Schema" in req.body["messages"][1]["content"]  # the schema is in the prompt
+    assert 'exactly the keys "objects", "overall"' in req.body["messages"][1]["content"]
     assert v.label == "anomaly" and m.capabilities()["learned_from"] == "config"

@@ -135,6 +135,25 @@ def render_scene(objects: Sequence[SceneObject], profile: str) -> str:
     return "\n".join(object_line(o, profile) for o in objects)
 
 
+def schema_hint(schema: Mapping[str, Any]) -> str:
+    """The schema's keys in one sentence, for servers that enforce JSON but not a schema.
+
+    Not the JSON Schema itself: small models asked with one in the prompt answer
+    with a copy of the schema (SmolLM2-135M on llama.cpp's server did).
+    """
+    props = schema.get("properties") or {}
+    keys = ", ".join(f'"{k}"' for k in props)
+    parts = [f"Reply with one JSON object with exactly the keys {keys}"]
+    for name, prop in props.items():
+        item = prop.get("items") or {}
+        if prop.get("type") == "array" and item.get("properties"):
+            inner = ", ".join(f'"{k}"' for k in item["properties"])
+            parts.append(f'"{name}" is a list of objects with the keys {inner}')
+        elif prop.get("enum"):
+            parts.append(f'"{name}" is one of ' + " or ".join(f'"{v}"' for v in prop["enum"]))
+    return "; ".join(parts) + "."
+
+
 def render_messages(
     templates: PromptTemplates,
     description: SceneDescription,
@@ -161,9 +180,7 @@ def render_messages(
         "format": templates.format_json if structured else templates.format_text,
     }
     if structured and schema is not None:
-        values["format"] += "\nThe JSON must match this JSON Schema: " + json.dumps(
-            schema, separators=(",", ":")
-        )
+        values["format"] += "\n" + schema_hint(schema)
     user = templates.user
     # One pass over the placeholders, so that a value can never inject another placeholder.
     user = re.sub(
@@ -181,4 +198,5 @@ __all__ = [
     "render_messages",
     "render_scene",
     "sanitize",
+    "schema_hint",
 ]
