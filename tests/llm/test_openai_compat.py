@@ -33,7 +33,7 @@ async def _many(b: OpenAIBackend, n: int) -> list[str]:
 
 def test_concurrency_bounds_wall_time_to_latency_times_n_over_c(llm_server) -> None:
     llm_server.latency_s = 0.2
-    b = backend(llm_server, concurrency=4)
+    b = backend(llm_server, concurrency=4, logprobs=False)
     t0 = time.perf_counter()
     texts = asyncio.run(_many(b, 16))
     wall = time.perf_counter() - t0
