@@ -43,6 +43,7 @@ class ModeResult:
     p_anomaly: float | None = None
     latency_s: float | None = None
     error: str = ""
+    kind: str = ""
 
 
 @dataclass
@@ -144,8 +145,11 @@ async def _try_mode(
     t0 = time.perf_counter()
     try:
         resp = await backend.complete(request)
-    except (RequestFailed, BreakerOpen) as err:
-        out.error = str(err)
+    except RequestFailed as err:
+        out.error, out.kind = str(err), err.kind
+        return out
+    except BreakerOpen as err:
+        out.error, out.kind = str(err), "breaker"
         return out
     finally:
         await backend.aclose()
@@ -223,10 +227,7 @@ async def check_endpoint(
                 base_url, model, api_key_env, mode, timeout_s, max_tokens, templates
             )
             report.modes.append(result)
-            fatal = result.error and any(
-                s in result.error for s in ("HTTP 401", "HTTP 403", "cannot connect", "not served")
-            )
-            if fatal:  # no other mode can do better
+            if result.kind in ("auth", "model", "not_found", "connect"):  # no mode can do better
                 report.reason = result.error
                 return report
         probe.model = model
