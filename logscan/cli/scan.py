@@ -11,7 +11,7 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
-from logscan.cli._common import console, err_console, one_line_errors, warn
+from logscan.cli._common import console, err_console, fail, one_line_errors, warn
 from logscan.config import load_config
 from logscan.pipeline import Progress as PipelineProgress
 from logscan.pipeline import Scanner, default_out
@@ -111,6 +111,13 @@ def scan_command(
             help="Fail a log (exit code 1) when perception covers under 90 % of a camera's frames.",
         ),
     ] = False,
+    keep_going: Annotated[
+        bool,
+        typer.Option(
+            "--keep-going",
+            help="When the LLM endpoint fails for good, finish with the other detectors (exit 0).",
+        ),
+    ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
     """Scan a log directory: sample, describe, detect, fuse, and write results, recordings and a report."""
@@ -127,6 +134,7 @@ def scan_command(
         "scan.ray_address": address,
         "llm.cascade": cascade,
         "scan.strict": True if strict else None,
+        "llm.keep_going": True if keep_going else None,
         **llm_overrides(llm, llm_model),
     }
     with one_line_errors():
@@ -168,6 +176,9 @@ def scan_command(
             "detector_computations",
             "detector_cache_hits",
             "llm_requests",
+            "llm_retried",
+            "llm_failed",
+            "llm_skipped_by_breaker",
             "llm_cache_hits",
             "llm_skipped_by_cascade",
             "llm_skipped_unobserved",
@@ -182,6 +193,11 @@ def scan_command(
         if cov is not None:
             console.print(cov)
         console.print(f"report: {run.dir / 'index.html'}")
+    if s.get("llm_breaker") and not cfg.llm.keep_going:  # with --keep-going: a warning above
+        raise fail(
+            f"LLM endpoint failed, scan stopped: {s['llm_breaker']} "
+            "(--keep-going finishes with the other detectors)"
+        )
     if s.get("logs_failed"):
         raise typer.Exit(1)
 
