@@ -64,7 +64,7 @@ def table_width(rows: Sequence[Sequence[str]]) -> int:
 
 def perception_plans(results: Sequence[InfoResult], cfg: ScanConfig) -> dict[str, dict[str, Any]]:
     """Per readable log: each camera's perception link and planned coverage (no scan)."""
-    from logscan.describe import describer_from_config, load_context
+    from logscan.describe import context_for, describer_from_config
     from logscan.describe.coverage import plan_coverage, vision_infos
     from logscan.errors import LogscanError
     from logscan.logs import open_log, select_sample_indices
@@ -76,7 +76,7 @@ def perception_plans(results: Sequence[InfoResult], cfg: ScanConfig) -> dict[str
             continue
         try:
             with open_log(r.path) as lg:
-                ctx = load_context(lg)
+                ctx = context_for(lg, describer)
                 plans = plan_coverage(
                     lg,
                     describer,

@@ -13,6 +13,7 @@ from logscan.describe.base import DescribeContext, Describer, load_context
 from logscan.describe.owlvit import OwlViTDescriber, build_vocabulary, detections_to_description
 from logscan.describe.vlm import VLMDescriber
 from logscan.errors import ConfigError
+from logscan.records import LogInfo
 
 DESCRIBERS: dict[str, type[Any]] = {
     AnnotationsDescriber.name: AnnotationsDescriber,
@@ -24,6 +25,12 @@ DESCRIBERS: dict[str, type[Any]] = {
 def describer_from_config(describe: Any) -> Describer:
     """The describer a ``DescribeConfig`` (``[describe]`` section) asks for."""
     return make_describer(describe.describer, **describe.describer_options())
+
+
+def context_for(log: Any, describer: Describer, info: LogInfo | None = None) -> DescribeContext:
+    """The describe context of an open log for ``describer`` (its configured topics preloaded)."""
+    info = info if info is not None else log.info
+    return load_context(log, info, describer.needed_topics(info))
 
 
 def make_describer(name: str, **config: Any) -> Describer:
@@ -48,6 +55,7 @@ __all__ = [
     "OwlViTDescriber",
     "VLMDescriber",
     "build_vocabulary",
+    "context_for",
     "describer_from_config",
     "detections_to_description",
     "load_context",

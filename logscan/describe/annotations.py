@@ -135,6 +135,16 @@ class AnnotationsDescriber:
             self.semantics.json_map.box_format,
         )
 
+    def needed_topics(self, info: LogInfo) -> list[str]:
+        """Topics to preload besides the default context topics: the configured ones."""
+        if not self.topic:
+            return []
+        if CAMERA_PLACEHOLDER not in self.topic:
+            return [self.topic]
+        keys = camera_keys([t.name for t in info.topics_with_role("camera")])
+        wanted = {self.topic.replace(CAMERA_PLACEHOLDER, k) for ks in keys.values() for k in ks}
+        return [t.name for t in info.topics if t.name in wanted]
+
     # -- planning (once per log, memoised in the context) ---------------------------------
     def _cameras(self, context: DescribeContext, frames: Sequence[Frame] = ()) -> tuple[str, ...]:
         cams = [t.name for t in context.info.topics_with_role("camera")]

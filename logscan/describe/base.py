@@ -53,6 +53,8 @@ class Describer(Protocol):
     ``links`` says, per camera of the log, where its descriptions come from
     (a perception topic and how it is associated and matched, a model, or
     nothing): one :class:`PerceptionLink` per camera topic, in topic order.
+    ``needed_topics`` names the topics to preload besides :func:`context_topics`
+    (e.g. a configured perception topic outside ``/perception/``).
     """
 
     name: ClassVar[str]
@@ -62,6 +64,8 @@ class Describer(Protocol):
     ) -> list[SceneDescription]: ...
 
     def links(self, context: DescribeContext) -> tuple[PerceptionLink, ...]: ...
+
+    def needed_topics(self, info: LogInfo) -> list[str]: ...
 
 
 def context_topics(info: LogInfo) -> list[str]:
@@ -73,16 +77,20 @@ def context_topics(info: LogInfo) -> list[str]:
     ]
 
 
-def load_context(log: Any, info: LogInfo | None = None) -> DescribeContext:
+def load_context(
+    log: Any, info: LogInfo | None = None, extra_topics: Sequence[str] = ()
+) -> DescribeContext:
     """Build the :class:`DescribeContext` of an open log reader.
 
-    Reads the context topics (:func:`context_topics`), every camera's message
+    Reads the context topics (:func:`context_topics`, plus ``extra_topics`` that
+    are in the log, e.g. a configured perception topic), every camera's message
     log times (from the reader's index) and the ``frame_id`` of each camera's
     first message. A camera whose times or frame id cannot be read is left out
     of those maps (the describer then measures on the frames it is given).
     """
     info = info if info is not None else log.info
-    topics = context_topics(info)
+    names = {t.name for t in info.topics}
+    topics = list(dict.fromkeys([*context_topics(info), *(t for t in extra_topics if t in names)]))
     messages: dict[str, list[Message]] = {t: [] for t in topics}
     if topics:
         for msg in log.messages(topics=topics):

@@ -24,7 +24,7 @@ else:  # pragma: no cover
 from logscan.cache import make_key
 from logscan.describe.base import DescribeContext, check_lengths, model_links
 from logscan.errors import DescribeError
-from logscan.records import Frame, PerceptionLink, SceneDescription, SceneObject
+from logscan.records import Frame, LogInfo, PerceptionLink, SceneDescription, SceneObject
 
 _VOCAB_FILE = Path(__file__).with_name("vocabulary.toml")
 
@@ -205,6 +205,10 @@ class OwlViTDescriber:
             raise DescribeError(
                 f"{str(self.weights)!r}: cannot load OWL-ViT weights: {err}"
             ) from err
+
+    def needed_topics(self, info: LogInfo) -> list[str]:
+        """Pixels only: no topic besides the cameras."""
+        return []
 
     def links(self, context: DescribeContext) -> tuple[PerceptionLink, ...]:
         """Every camera is described from its pixels by this model."""

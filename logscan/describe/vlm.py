@@ -23,7 +23,7 @@ import httpx
 from logscan.cache import make_key
 from logscan.describe.base import DescribeContext, check_lengths, clean_text, model_links
 from logscan.errors import DescribeError
-from logscan.records import Frame, PerceptionLink, SceneDescription, SceneObject
+from logscan.records import Frame, LogInfo, PerceptionLink, SceneDescription, SceneObject
 
 DEFAULT_INSTRUCTION = (
     "List the objects in this camera image that matter to the robot, each with a short "
@@ -154,6 +154,10 @@ class VLMDescriber:
         return SceneDescription(
             objects, self.name, {}, frame.t_ns, state="described" if objects else "empty"
         )
+
+    def needed_topics(self, info: LogInfo) -> list[str]:
+        """Pixels only: no topic besides the cameras."""
+        return []
 
     def links(self, context: DescribeContext) -> tuple[PerceptionLink, ...]:
         """Every camera is described from its pixels by this model."""

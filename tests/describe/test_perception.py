@@ -18,7 +18,7 @@ import perception_logs as pl
 import pytest
 from perception_logs import SEC
 
-from logscan.describe import AnnotationsDescriber, load_context
+from logscan.describe import AnnotationsDescriber, context_for
 from logscan.logs import open_log, sample_frames
 from logscan.logs.typestore import ros1_typestore, ros2_typestore
 from logscan.records import SceneDescription
@@ -292,7 +292,7 @@ def describe_log(
 ) -> tuple[dict[str, list[SceneDescription]], dict[str, Any]]:
     """Describe every camera of a log the way a scan does: 2 Hz frames, one context."""
     with open_log(path) as lg:
-        ctx = load_context(lg)
+        ctx = context_for(lg, describer)
         out = {
             cam.name: describer.describe(list(sample_frames(lg, cam.name, rate_hz=2.0)), ctx)
             for cam in lg.info.topics_with_role("camera")
@@ -362,3 +362,119 @@ def test_foxglove_texts_get_their_nearest_boxes_and_scores(tmp_path: Path) -> No
     assert objs["person"].box == (2.0, 2.0, 10.0, 20.0)
     assert objs["car"].box == (12.0, 4.0, 30.0, 14.0)
     assert objs["bicycle parked"].box == (1.0, 16.0, 8.0, 23.0)
+
+
+def _stopping_perception(tmp: Path, *, stamps: bool) -> Path:
+    """Perception for the first 4 s of a 10 s drive, then none (a crashed detector)."""
+    ts = ros2_typestore()
+    times = pl.camera_times()
+    msgs = pl.camera(ts, FRONT, times)
+    for t in times[:40]:
+        payload: dict[str, Any] = {"objects": []} if t < times[20] else {"objects": ["car"]}
+        if stamps:
+            payload["stamp_ns"] = t
+        msgs.append(pl.string(ts, "/perception/scene", t + 60_000_000, payload))
+    return pl.write_mcap_cdr(tmp / "stops.mcap", ts, msgs)
+
+
+@pytest.mark.parametrize("stamps", [True, False], ids=["stamp", "log_time"])
+def test_frames_after_perception_stops_are_unmatched_not_empty(
+    tmp_path: Path, stamps: bool
+) -> None:
+    descs, links = describe_log(
+        _stopping_perception(tmp_path, stamps=stamps), AnnotationsDescriber()
+    )
+    states = [d.state for d in descs[FRONT]]
+    # 0-2 s: messages with no objects (an observed empty road), 2-4 s: a car, then nothing
+    assert states[:4] == ["empty"] * 4
+    assert states[4:8] == ["described"] * 4
+    assert set(states[9:]) == {"unmatched"}
+    assert all(d.objects == () and not d.observed for d in descs[FRONT][9:])
+    assert links[FRONT].match_by == ("stamp" if stamps else "log_time")
+
+
+def test_camera_only_log_is_described_as_no_source(tmp_path: Path) -> None:
+    ts = ros2_typestore()
+    path = pl.write_mcap_cdr(tmp_path / "cam.mcap", ts, pl.camera(ts, FRONT, pl.camera_times()))
+    descs, links = describe_log(path, AnnotationsDescriber())
+    assert {d.state for d in descs[FRONT]} == {"no_source"} and len(descs[FRONT]) >= 20
+    assert links[FRONT].topic is None and links[FRONT].association == "none"
+
+
+def test_untied_perception_topic_in_a_two_camera_log_is_a_warning(tmp_path: Path) -> None:
+    ts = ros2_typestore()
+    times = pl.camera_times()
+    msgs = pl.camera(ts, FRONT, times) + pl.camera(ts, REAR, times)
+    for t in times:
+        msgs.append(pl.string(ts, "/perception/scene", t, {"camera": "left", "objects": ["x"]}))
+    descs, links = describe_log(
+        pl.write_mcap_cdr(tmp_path / "l.mcap", ts, msgs), AnnotationsDescriber()
+    )
+    assert {d.state for cam in (FRONT, REAR) for d in descs[cam]} == {"no_source"}
+    notes = [w for link in links.values() for w in link.warnings]
+    assert len(notes) == 1
+    assert "'/perception/scene'" in notes[0] and "cannot be tied to a camera" in notes[0]
+    assert "'left'" in notes[0] and "l.mcap" in notes[0]
+
+
+def test_configured_per_camera_topic_pattern(tmp_path: Path) -> None:
+    ts = ros2_typestore()
+    times = pl.camera_times()
+    msgs = pl.camera(ts, FRONT, times) + pl.camera(ts, REAR, times)
+    for t in times:
+        for cam, label in (("front", "car"), ("rear", "van")):
+            msgs.append(
+                pl.string(
+                    ts, f"/stack/{cam}/objs", t + 10_000_000, {"stamp_ns": t, "objects": [label]}
+                )
+            )
+    path = pl.write_mcap_cdr(tmp_path / "p.mcap", ts, msgs)
+    descs, links = describe_log(path, AnnotationsDescriber(topic="/stack/{camera}/objs"))
+    assert {line for d in descs[FRONT] for line in d.lines} == {"car"}
+    assert {line for d in descs[REAR] for line in d.lines} == {"van"}
+    assert links[REAR].topic == "/stack/rear/objs" and links[REAR].association == "pattern"
+
+
+def test_unreadable_payloads_are_counted_and_warned(tmp_path: Path) -> None:
+    ts = ros2_typestore()
+    times = pl.camera_times()
+    msgs = pl.camera(ts, FRONT, times)
+    for i, t in enumerate(times):
+        body: Any = "{truncated" if i % 10 == 3 else {"stamp_ns": t, "objects": [{"label": "car"}]}
+        msgs.append(pl.string(ts, "/perception/objects", t + 5_000_000, body))
+    descs, links = describe_log(
+        pl.write_mcap_cdr(tmp_path / "u.mcap", ts, msgs), AnnotationsDescriber()
+    )
+    assert all(d.state == "described" for d in descs[FRONT])  # the readable 90 % still serve
+    (note,) = [w for w in links[FRONT].warnings if "unreadable" in w]
+    assert "10 of 100 messages" in note and "'/perception/objects'" in note and "u.mcap" in note
+
+
+def test_json_fields_mapped_by_dotted_paths(tmp_path: Path) -> None:
+    ts = ros2_typestore()
+    times = pl.camera_times()
+    msgs = pl.camera(ts, FRONT, times)
+    for t in times:
+        body = {
+            "meta": {"t": t},
+            "result": {
+                "items": [{"obj": {"type": "scooter", "where": "on the sidewalk"}, "p": 0.4}]
+            },
+        }
+        msgs.append(pl.string(ts, "/perception/custom", t + 5_000_000, body))
+    path = pl.write_mcap_cdr(tmp_path / "m.mcap", ts, msgs)
+    plain, plain_links = describe_log(path, AnnotationsDescriber())
+    assert {d.state for d in plain[FRONT]} == {"unmatched"}  # nothing readable, and said so
+    assert any("no objects list" in w for w in plain_links[FRONT].warnings)
+    mapping = {
+        "objects": "result.items",
+        "label": "obj.type",
+        "predicate": "obj.where",
+        "score": "p",
+        "stamp": "meta.t",
+    }
+    descs, links = describe_log(path, AnnotationsDescriber(json_map=mapping))
+    assert {line for d in descs[FRONT] for line in d.lines} == {"scooter on the sidewalk"}
+    assert all(d.state == "described" for d in descs[FRONT])
+    assert descs[FRONT][0].objects[0].score == pytest.approx(0.4)
+    assert links[FRONT].match_by == "stamp" and not links[FRONT].warnings
