@@ -306,13 +306,13 @@ def _associate(
                             describer.semantics.parse(m) for m in context.messages.get(name, ())
                         ]
                         _note_topic(name, anns, where, topic_notes, unnamed)
-                        good = [a for a in anns if a.error is None]
+                        good = _usable(anns)
                         candidates[cam].append((tier, 1, order, name, "pattern", good))
                         break
             continue
         anns = [describer.semantics.parse(m) for m in context.messages.get(topic, ())]
         _note_topic(topic, anns, where, topic_notes, unnamed)
-        good = [a for a in anns if a.error is None]
+        good = _usable(anns)
         tied = topic_camera(topic, cameras, keys) if multi else (cameras[0] if cameras else None)
         per_cam: dict[str, list[Annotation]] = {}
         kinds: dict[str, Counter[str]] = {}
@@ -371,6 +371,11 @@ def _associate(
         )
         log_warnings.append(f"{where}: numeric class ids {shown} {fix}")
     return _Association(matches, log_warnings)
+
+
+def _usable(anns: list[Annotation]) -> list[Annotation]:
+    """Messages that say something about the scene: readable, and not only unlabelled objects."""
+    return [a for a in anns if a.error is None and (a.objects or not a.skipped_objects)]
 
 
 def _note_topic(

@@ -111,6 +111,21 @@ def _json_timestamp_ros2_bag(tmp: Path) -> Path:
     return pl.write_ros2_bag(tmp / "timestamp_bag", ts, msgs)
 
 
+def _json_channels_foxglove(tmp: Path) -> Path:
+    import base64
+
+    cam = "/camera/front/image/compressed"
+    msgs: list[tuple[str, str, int, dict[str, Any]]] = []
+    for i, t in enumerate(pl.camera_times()):
+        stamp = {"sec": t // SEC, "nsec": t % SEC}
+        img = {"timestamp": stamp, "frame_id": "front", "format": "jpeg"}
+        img["data"] = base64.b64encode(pl.jpeg(i)).decode()
+        msgs.append((cam, "foxglove.CompressedImage", t, img))
+        body = {"stamp": t, "objects": [{"class": "dog", "attributes": ["on the sidewalk"]}]}
+        msgs.append(("/perception/objects", "Perception", t + 25_000_000, body))
+    return pl.write_mcap_json(tmp / "json_channels.mcap", msgs)
+
+
 def _lagged_without_stamps(tmp: Path) -> Path:
     ts = ros2_typestore()
     times = pl.camera_times()
@@ -234,6 +249,13 @@ CASES: dict[str, Case] = {
     ),
     "json-timestamp-ros2-bag": Case(
         _json_timestamp_ros2_bag, {FRONT: {"cyclist in the bike lane"}}, {FRONT: "single"}, "stamp"
+    ),
+    "json-channel-stamp-int-attributes-list": Case(
+        _json_channels_foxglove,
+        {"/camera/front/image/compressed": {"dog on the sidewalk"}},
+        {"/camera/front/image/compressed": "single"},
+        "stamp",
+        lag_ms=(24, 26),
     ),
     "json-no-stamp-lag-30-200ms": Case(
         _lagged_without_stamps,
@@ -448,6 +470,22 @@ def test_unreadable_payloads_are_counted_and_warned(tmp_path: Path) -> None:
     assert all(d.state == "described" for d in descs[FRONT])  # the readable 90 % still serve
     (note,) = [w for w in links[FRONT].warnings if "unreadable" in w]
     assert "10 of 100 messages" in note and "'/perception/objects'" in note and "u.mcap" in note
+
+
+def test_messages_whose_objects_have_no_readable_label_observe_nothing(tmp_path: Path) -> None:
+    ts = ros2_typestore()
+    times = pl.camera_times()
+    msgs = pl.camera(ts, FRONT, times)
+    for t in times:
+        body = {"stamp_ns": t, "objects": [{"kind": "car"}, {"kind": "bus"}]}
+        msgs.append(pl.string(ts, "/perception/objects", t + 5_000_000, body))
+    descs, links = describe_log(
+        pl.write_mcap_cdr(tmp_path / "k.mcap", ts, msgs), AnnotationsDescriber()
+    )
+    # not an empty road: the objects were there and could not be read
+    assert {d.state for d in descs[FRONT]} == {"unmatched"}
+    (note,) = [w for w in links[FRONT].warnings if "without a readable label" in w]
+    assert "200 objects" in note and "[describe.json] label" in note
 
 
 def test_json_fields_mapped_by_dotted_paths(tmp_path: Path) -> None:
