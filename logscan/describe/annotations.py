@@ -305,13 +305,13 @@ def _associate(
                         anns = [
                             describer.semantics.parse(m) for m in context.messages.get(name, ())
                         ]
-                        _note_topic(name, anns, where, topic_notes, unnamed)
+                        _note_topic(name, anns, where, topic_notes, unnamed, context)
                         good = _usable(anns)
                         candidates[cam].append((tier, 1, order, name, "pattern", good))
                         break
             continue
         anns = [describer.semantics.parse(m) for m in context.messages.get(topic, ())]
-        _note_topic(topic, anns, where, topic_notes, unnamed)
+        _note_topic(topic, anns, where, topic_notes, unnamed, context)
         good = _usable(anns)
         tied = topic_camera(topic, cameras, keys) if multi else (cameras[0] if cameras else None)
         per_cam: dict[str, list[Annotation]] = {}
@@ -384,10 +384,17 @@ def _note_topic(
     where: str,
     notes: dict[str, list[str]],
     unnamed: dict[str, list[str]],
+    context: DescribeContext,
 ) -> None:
     """Count what could not be read on a topic (one warning line each)."""
     bad = [a for a in anns if a.error is not None]
     out = notes.setdefault(topic, [])
+    n_undecodable, first = context.undecodable.get(topic, (0, ""))
+    if n_undecodable:
+        out.append(
+            f"{where}: {n_undecodable} messages on {topic!r} could not be decoded "
+            f"(first: {first}); they describe no frame"
+        )
     if bad:
         out.append(
             f"{where}: {len(bad)} of {len(anns)} messages on {topic!r} unreadable "

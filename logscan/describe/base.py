@@ -33,7 +33,8 @@ class DescribeContext:
     ``camera_times``: per camera topic, the log times of all its messages (what
     the lag of log-time matched perception is measured against);
     ``camera_frame_ids``: per camera topic, the ``header.frame_id`` of its
-    frames, where known. Both are optional: without ``camera_times`` a describer
+    frames, where known; ``undecodable``: per topic, how many messages the
+    reader could not decode (and the first error). Both are optional: without ``camera_times`` a describer
     measures lag on the frames it is given. ``memo`` holds what describers derive
     from the context once (their per-camera plans), keyed by the describer's
     configuration.
@@ -43,6 +44,8 @@ class DescribeContext:
     messages: Mapping[str, Sequence[Message]] = field(default_factory=dict)
     camera_times: Mapping[str, Sequence[int]] = field(default_factory=dict)
     camera_frame_ids: Mapping[str, str] = field(default_factory=dict)
+    #: Per topic, (count, first error) of messages the reader could not decode.
+    undecodable: Mapping[str, tuple[int, str]] = field(default_factory=dict)
     memo: dict[Any, Any] = field(default_factory=dict, compare=False, repr=False)
 
 
@@ -92,9 +95,16 @@ def load_context(
     names = {t.name for t in info.topics}
     topics = list(dict.fromkeys([*context_topics(info), *(t for t in extra_topics if t in names)]))
     messages: dict[str, list[Message]] = {t: [] for t in topics}
+    undecodable: dict[str, tuple[int, str]] = {}
     if topics:
-        for msg in log.messages(topics=topics):
-            messages[msg.topic].append(msg)
+        for raw in log.raw_messages(topics):
+            try:
+                data = log.decode(raw)
+            except LogscanError as err:  # one bad message must not hide the others
+                n, first = undecodable.get(raw.topic, (0, str(err)))
+                undecodable[raw.topic] = (n + 1, first)
+                continue
+            messages[raw.topic].append(Message(raw.topic, raw.msgtype, raw.log_time_ns, data))
     times: dict[str, Sequence[int]] = {}
     frame_ids: dict[str, str] = {}
     for cam in info.topics_with_role("camera"):
@@ -110,7 +120,7 @@ def load_context(
                 break
         except (LogscanError, OSError, ValueError, AttributeError, IndexError):
             pass
-    return DescribeContext(info, messages, times, frame_ids)
+    return DescribeContext(info, messages, times, frame_ids, undecodable)
 
 
 def model_links(info: LogInfo, source: str) -> tuple[PerceptionLink, ...]:

@@ -177,7 +177,7 @@ def detections_ros1(
 
 
 def write_mcap_cdr(path: Path, ts: Typestore, msgs: Sequence[Msg]) -> Path:
-    """ROS 2 MCAP: ``mcap.Writer``, ``ros2msg`` schemas, CDR payloads."""
+    """ROS 2 MCAP: ``mcap.Writer``, ``ros2msg`` schemas, CDR payloads (``bytes`` go in as is)."""
     with open(path, "wb") as fh:
         w = McapWriter(fh, chunk_size=64 * 1024, compression=CompressionType.ZSTD)
         w.start(profile="ros2", library="logscan-tests")
@@ -189,7 +189,8 @@ def write_mcap_cdr(path: Path, ts: Typestore, msgs: Sequence[Msg]) -> Path:
                 schemas[typ] = w.register_schema(typ, "ros2msg", text.encode())
             if topic not in chans:
                 chans[topic] = w.register_channel(topic, "cdr", schemas[typ])
-            w.add_message(chans[topic], t, bytes(ts.serialize_cdr(msg, typ)), t)
+            data = msg if isinstance(msg, bytes) else bytes(ts.serialize_cdr(msg, typ))
+            w.add_message(chans[topic], t, data, t)
         w.finish()
     return path
 

@@ -472,6 +472,25 @@ def test_unreadable_payloads_are_counted_and_warned(tmp_path: Path) -> None:
     assert "10 of 100 messages" in note and "'/perception/objects'" in note and "u.mcap" in note
 
 
+def test_undecodable_perception_messages_are_counted_not_fatal(tmp_path: Path) -> None:
+    ts = ros2_typestore()
+    times = pl.camera_times()
+    msgs = pl.camera(ts, FRONT, times)
+    for i, t in enumerate(times):
+        arr: Any = pl.detections(ts, t, "cam", [("car", 0.9, "", BOX)])
+        if i % 25 == 7:
+            arr = b"\x00\x01garbage"  # a truncated CDR payload
+        msgs.append(
+            ("/perception/detections", "vision_msgs/msg/Detection2DArray", t + 9_000_000, arr)
+        )
+    descs, links = describe_log(
+        pl.write_mcap_cdr(tmp_path / "bad.mcap", ts, msgs), AnnotationsDescriber()
+    )
+    assert {d.state for d in descs[FRONT]} == {"described"}
+    (note,) = [w for w in links[FRONT].warnings if "could not be decoded" in w]
+    assert "4 messages on '/perception/detections'" in note and "bad.mcap" in note
+
+
 def test_messages_whose_objects_have_no_readable_label_observe_nothing(tmp_path: Path) -> None:
     ts = ros2_typestore()
     times = pl.camera_times()
