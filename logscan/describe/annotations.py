@@ -159,7 +159,7 @@ class AnnotationsDescriber:
         if hit is None:
             hit = _associate(self, context, cameras)
             context.memo[key] = hit
-        return hit  # type: ignore[no-any-return]
+        return hit
 
     def _match(
         self,
@@ -171,7 +171,7 @@ class AnnotationsDescriber:
         key = (*self._key, "camera", cameras, camera)
         hit = context.memo.get(key)
         if hit is not None:
-            return hit  # type: ignore[no-any-return]
+            return hit
         assoc = self._association(context, cameras)
         base = assoc.matches[camera]
         cm = CameraMatch(camera, base.topic, base.association, list(base.annotations))
@@ -319,17 +319,17 @@ def _associate(
         refs: Counter[str] = Counter()
         unresolved = 0
         for a in good:
-            cam, how, ref = message_camera(a, cameras, keys, frame_ids)
-            if cam is None:
-                names_other = bool(ref) and ref.startswith("/")  # type: ignore[union-attr]
+            named, how, ref = message_camera(a, cameras, keys, frame_ids)
+            if named is None:
+                names_other = ref is not None and ref.startswith("/")
                 if tied is not None and not names_other:
                     per_cam.setdefault(tied, []).append(a)
                     continue
                 unresolved += 1
-                refs[ref or "(none)"] += 1
+                refs[ref if ref else "(none)"] += 1
                 continue
-            per_cam.setdefault(cam, []).append(a)
-            kinds.setdefault(cam, Counter())[how] += 1
+            per_cam.setdefault(named, []).append(a)
+            kinds.setdefault(named, Counter())[how] += 1
         for cam in cameras:
             mine = per_cam.get(cam, [])
             if cam != tied and not mine:

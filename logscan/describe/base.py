@@ -193,7 +193,8 @@ def stamp_to_ns(stamp: Any) -> int | None:
         ns = round(stamp * 1e9) if stamp != int(stamp) else int(stamp)
         return ns if ns > 0 else None
     if isinstance(stamp, numbers.Integral):
-        return int(stamp) if stamp > 0 else None
+        value = int(stamp)
+        return value if value > 0 else None
     sec = field_of(stamp, "sec", "secs", "seconds")
     nsec = field_of(stamp, "nanosec", "nsecs", "nsec", "nanos", default=0)
     if sec is None:

@@ -196,25 +196,26 @@ class CameraMatch:
         anns = self.annotations
         if self.topic is None:
             return
-        stamped = [a for a in anns if a.stamp_ns is not None]
+        stamped = [(a.stamp_ns, a) for a in anns if a.stamp_ns is not None]
+        items: list[tuple[int, Annotation]]
         cam_times = sorted(int(t) for t in camera_times)
         if cam_times and len(cam_times) > 1 and camera_period_ns is None:
             camera_period_ns = _median_diff(cam_times)
         if anns and len(stamped) * 2 >= len(anns):
             self.match_by = "stamp"
-            lag = int(statistics.median(a.log_time_ns - a.stamp_ns for a in stamped))  # type: ignore[operator]
+            lag = int(statistics.median(a.log_time_ns - s for s, a in stamped))
             if abs(lag) > OTHER_CLOCK_NS:
                 self.warnings.append(
                     f"{where}: {self.topic} stamps are {lag / 1e9:.0f} s from their log times "
                     "(another clock): lag not measured"
                 )
-                items = [(a.stamp_ns, a) for a in stamped]
+                items = list(stamped)
             else:
                 self.lag_ns = lag
                 items = [
                     (a.stamp_ns if a.stamp_ns is not None else a.log_time_ns - lag, a) for a in anns
                 ]
-            period = _median_diff(sorted(k for k, _ in items))  # type: ignore[type-var]
+            period = _median_diff(sorted(k for k, _ in items))
             if tolerance_ns is None:
                 parts = [p for p in (period, camera_period_ns) if p]
                 if not parts:
