@@ -35,6 +35,9 @@ class DescribeConfig:
     #: Largest offset of a perception match; 0 = derived per camera from the log
     #: (camera and perception periods, measured lag).
     tolerance_ms: float = 0.0
+    #: Match frames to perception on message stamps, on log time (causally), or ``auto``
+    #: (stamps when most messages carry one).
+    match: str = "auto"
     #: Label map for numeric class ids: one name per line (line k = id k) or ``id name`` pairs.
     labels: str = ""
     #: ``[describe.json]``: dotted paths of JSON perception fields (``label = "obj.type"``;
@@ -46,6 +49,8 @@ class DescribeConfig:
     def describer_options(self) -> dict[str, Any]:
         """Keyword options for ``make_describer(self.describer, **...)``."""
         opts: dict[str, Any] = {"topic": self.topic, "tolerance_ms": self.tolerance_ms}
+        if self.match != "auto":
+            opts["match"] = self.match
         if self.labels:
             opts["labels"] = self.labels
         if self.json:
@@ -276,15 +281,19 @@ def validate_describe(d: DescribeConfig, where: str = "config") -> None:
         raise ConfigError(
             f"{where}: describe.tolerance_ms must be >= 0 (0 = from the log), got {d.tolerance_ms!r}"
         )
+    if d.match not in ("auto", "stamp", "log_time"):
+        raise ConfigError(
+            f"{where}: describe.match must be auto, stamp or log_time, got {d.match!r}"
+        )
     if d.labels and not Path(d.labels).is_file():
         raise ConfigError(f"{where}: describe.labels {d.labels!r}: no such labels file")
     if not isinstance(d.json, Mapping):
         raise ConfigError(f"{where}: [describe.json] must be a table, got {d.json!r}")
-    for key in ("labels", "json_map"):
+    for key in ("labels", "json_map", "match"):
         if key in d.options:
             raise ConfigError(
                 f"{where}: describe.options.{key}: set it as [describe] "
-                f"{'labels' if key == 'labels' else 'json'} instead"
+                f"{'json' if key == 'json_map' else key} instead"
             )
     from logscan.describe.semantics import JsonMap
     from logscan.errors import DescribeError

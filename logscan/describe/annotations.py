@@ -42,6 +42,8 @@ _TASK_RE = re.compile(
     r"\b(?:in|into|on)\s+(?:a|an|the)?\s*(?P<bowl>[a-z]+)\s+bowls?\b",
     re.IGNORECASE,
 )
+#: How frames are matched to messages: ``auto`` picks stamps when most messages carry one.
+MATCH_MODES = ("auto", "stamp", "log_time")
 #: A ``topic`` option with this placeholder names one perception topic per camera.
 CAMERA_PLACEHOLDER = "{camera}"
 
@@ -104,7 +106,9 @@ class AnnotationsDescriber:
     log (camera and perception periods, measured lag); ``task_topic``: the
     instruction topic for manipulation context (default: the ``task`` role);
     ``labels``: a label-map file for numeric class ids; ``json_map``: dotted paths
-    for JSON perception fields (``{"label": "obj.type"}``).
+    for JSON perception fields (``{"label": "obj.type"}``); ``match``: ``auto``,
+    ``stamp`` or ``log_time`` (for stacks that stamp detections with their own
+    publish time instead of the image's).
     """
 
     name: ClassVar[str] = "annotations"
@@ -116,7 +120,13 @@ class AnnotationsDescriber:
         task_topic: str | None = None,
         labels: str | Path | None = None,
         json_map: Mapping[str, Any] | None = None,
+        match: str = "auto",
     ) -> None:
+        if match not in MATCH_MODES:
+            raise DescribeError(
+                f"annotations: match must be one of {', '.join(MATCH_MODES)}, got {match!r}"
+            )
+        self.match = match
         if tolerance_ms is None or tolerance_ms < 0:
             raise DescribeError(f"annotations: tolerance_ms must be >= 0, got {tolerance_ms!r}")
         self.topic = topic or None  # "" (config default) means: choose per camera
@@ -133,6 +143,7 @@ class AnnotationsDescriber:
             self.labels_path,
             tuple(sorted(self.semantics.json_map.paths.items())),
             self.semantics.json_map.box_format,
+            self.match,
         )
 
     def needed_topics(self, info: LogInfo) -> list[str]:
@@ -179,7 +190,11 @@ class AnnotationsDescriber:
         times = context.camera_times.get(camera)
         probe = list(times) if times is not None else [f.t_ns for f in frames if f.topic == camera]
         cm.prepare(
-            probe, camera_period(context.info, camera), self.tolerance_ns, repr(context.info.path)
+            probe,
+            camera_period(context.info, camera),
+            self.tolerance_ns,
+            repr(context.info.path),
+            self.match,
         )
         if times is not None or probe or cm.topic is None or cm.match_by == "stamp":
             context.memo[key] = cm  # a lag measured on nothing is not kept

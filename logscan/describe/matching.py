@@ -191,8 +191,13 @@ class CameraMatch:
         camera_period_ns: int | None,
         tolerance_ns: int | None,
         where: str,
+        mode: str = "auto",
     ) -> None:
-        """Choose stamp or log-time matching, measure the lag, derive the tolerance, index."""
+        """Choose stamp or log-time matching, measure the lag, derive the tolerance, index.
+
+        ``mode``: ``auto`` (stamps when at least half the messages carry one),
+        ``stamp`` or ``log_time``.
+        """
         anns = self.annotations
         if self.topic is None:
             return
@@ -201,7 +206,13 @@ class CameraMatch:
         cam_times = sorted(int(t) for t in camera_times)
         if cam_times and len(cam_times) > 1 and camera_period_ns is None:
             camera_period_ns = _median_diff(cam_times)
-        if anns and len(stamped) * 2 >= len(anns):
+        use_stamps = len(stamped) * 2 >= len(anns) if mode == "auto" else mode == "stamp"
+        if anns and use_stamps and not stamped:
+            self.warnings.append(
+                f"{where}: {self.topic} carries no stamps: matched on log time instead"
+            )
+            use_stamps = False
+        if anns and use_stamps:
             self.match_by = "stamp"
             lag = int(statistics.median(a.log_time_ns - s for s, a in stamped))
             if abs(lag) > OTHER_CLOCK_NS:

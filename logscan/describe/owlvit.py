@@ -147,8 +147,9 @@ class OwlViTDescriber:
         tolerance_ms: float | None = None,
         labels: str | None = None,
         json_map: Any = None,
+        match: str | None = None,
     ) -> None:
-        # ``topic`` / ``tolerance_ms`` / ``labels`` / ``json_map`` are the annotations
+        # ``topic`` / ``tolerance_ms`` / ``labels`` / ``json_map`` / ``match`` are the annotations
         # describer's options (one config serves every describer); unused here.
         d_obj, d_pred = default_vocabulary()
         self.weights = Path(weights) if weights is not None else None

@@ -97,8 +97,9 @@ class VLMDescriber:
         tolerance_ms: float | None = None,
         labels: str | None = None,
         json_map: Any = None,
+        match: str | None = None,
     ) -> None:
-        # ``topic`` / ``tolerance_ms`` / ``labels`` / ``json_map`` are the annotations
+        # ``topic`` / ``tolerance_ms`` / ``labels`` / ``json_map`` / ``match`` are the annotations
         # describer's options (one config serves every describer); unused here.
         if not model:
             raise DescribeError("vlm describer needs option 'model' (the served model name)")

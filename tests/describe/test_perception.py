@@ -19,6 +19,7 @@ import pytest
 from perception_logs import SEC
 
 from logscan.describe import AnnotationsDescriber, context_for
+from logscan.errors import DescribeError
 from logscan.logs import open_log, sample_frames
 from logscan.logs.typestore import ros1_typestore, ros2_typestore
 from logscan.records import SceneDescription
@@ -535,3 +536,19 @@ def test_json_fields_mapped_by_dotted_paths(tmp_path: Path) -> None:
     assert all(d.state == "described" for d in descs[FRONT])
     assert descs[FRONT][0].objects[0].score == pytest.approx(0.4)
     assert links[FRONT].match_by == "stamp" and not links[FRONT].warnings
+
+
+def test_match_log_time_for_stacks_that_stamp_with_their_publish_time(tmp_path: Path) -> None:
+    ts = ros2_typestore()
+    times = pl.camera_times()
+    msgs = pl.camera(ts, FRONT, times)
+    for t, lag in zip(times, pl.lags(len(times), 30, 160, seed=5), strict=True):
+        body = {"stamp_ns": t + lag, "objects": [{"label": "car"}]}  # stamped at publish
+        msgs.append(pl.string(ts, "/perception/objects", t + lag, body))
+    path = pl.write_mcap_cdr(tmp_path / "pub.mcap", ts, msgs)
+    descs, links = describe_log(path, AnnotationsDescriber(match="log_time"))
+    assert links[FRONT].match_by == "log_time"
+    assert links[FRONT].lag_ns is not None and 30e6 <= links[FRONT].lag_ns <= 160e6
+    assert sum(d.observed for d in descs[FRONT]) >= 0.95 * len(descs[FRONT])
+    with pytest.raises(DescribeError, match="match must be one of"):
+        AnnotationsDescriber(match="nearest")

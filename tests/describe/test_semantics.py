@@ -189,6 +189,7 @@ def test_describe_config_labels_and_json_sections(tmp_path: Path) -> None:
         ("[describe.json]\ncolour = 'x'\n", "unknown key 'colour'"),
         ("[describe]\ntolerance_ms = -5\n", "tolerance_ms must be >= 0"),
         ('[describe.options]\nlabels = "x"\n', r"set it as \[describe\] labels"),
+        ('[describe]\nmatch = "nearest"\n', "match must be auto, stamp or log_time"),
     ],
 )
 def test_describe_config_errors(tmp_path: Path, toml: str, match: str) -> None:
