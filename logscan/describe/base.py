@@ -33,7 +33,8 @@ class DescribeContext:
     ``camera_times``: per camera topic, the log times of all its messages (what
     the lag of log-time matched perception is measured against);
     ``camera_frame_ids``: per camera topic, the ``header.frame_id`` of its
-    frames, where known. Both are optional: without ``camera_times`` a describer
+    frames, where known; ``undecodable``: per topic, how many messages the
+    reader could not decode (and the first error). Both are optional: without ``camera_times`` a describer
     measures lag on the frames it is given. ``memo`` holds what describers derive
     from the context once (their per-camera plans), keyed by the describer's
     configuration.
@@ -43,6 +44,8 @@ class DescribeContext:
     messages: Mapping[str, Sequence[Message]] = field(default_factory=dict)
     camera_times: Mapping[str, Sequence[int]] = field(default_factory=dict)
     camera_frame_ids: Mapping[str, str] = field(default_factory=dict)
+    #: Per topic, (count, first error) of messages the reader could not decode.
+    undecodable: Mapping[str, tuple[int, str]] = field(default_factory=dict)
     memo: dict[Any, Any] = field(default_factory=dict, compare=False, repr=False)
 
 
@@ -53,6 +56,8 @@ class Describer(Protocol):
     ``links`` says, per camera of the log, where its descriptions come from
     (a perception topic and how it is associated and matched, a model, or
     nothing): one :class:`PerceptionLink` per camera topic, in topic order.
+    ``needed_topics`` names the topics to preload besides :func:`context_topics`
+    (e.g. a configured perception topic outside ``/perception/``).
     """
 
     name: ClassVar[str]
@@ -62,6 +67,8 @@ class Describer(Protocol):
     ) -> list[SceneDescription]: ...
 
     def links(self, context: DescribeContext) -> tuple[PerceptionLink, ...]: ...
+
+    def needed_topics(self, info: LogInfo) -> list[str]: ...
 
 
 def context_topics(info: LogInfo) -> list[str]:
@@ -73,20 +80,31 @@ def context_topics(info: LogInfo) -> list[str]:
     ]
 
 
-def load_context(log: Any, info: LogInfo | None = None) -> DescribeContext:
+def load_context(
+    log: Any, info: LogInfo | None = None, extra_topics: Sequence[str] = ()
+) -> DescribeContext:
     """Build the :class:`DescribeContext` of an open log reader.
 
-    Reads the context topics (:func:`context_topics`), every camera's message
+    Reads the context topics (:func:`context_topics`, plus ``extra_topics`` that
+    are in the log, e.g. a configured perception topic), every camera's message
     log times (from the reader's index) and the ``frame_id`` of each camera's
     first message. A camera whose times or frame id cannot be read is left out
     of those maps (the describer then measures on the frames it is given).
     """
     info = info if info is not None else log.info
-    topics = context_topics(info)
+    names = {t.name for t in info.topics}
+    topics = list(dict.fromkeys([*context_topics(info), *(t for t in extra_topics if t in names)]))
     messages: dict[str, list[Message]] = {t: [] for t in topics}
+    undecodable: dict[str, tuple[int, str]] = {}
     if topics:
-        for msg in log.messages(topics=topics):
-            messages[msg.topic].append(msg)
+        for raw in log.raw_messages(topics):
+            try:
+                data = log.decode(raw)
+            except LogscanError as err:  # one bad message must not hide the others
+                n, first = undecodable.get(raw.topic, (0, str(err)))
+                undecodable[raw.topic] = (n + 1, first)
+                continue
+            messages[raw.topic].append(Message(raw.topic, raw.msgtype, raw.log_time_ns, data))
     times: dict[str, Sequence[int]] = {}
     frame_ids: dict[str, str] = {}
     for cam in info.topics_with_role("camera"):
@@ -102,7 +120,7 @@ def load_context(log: Any, info: LogInfo | None = None) -> DescribeContext:
                 break
         except (LogscanError, OSError, ValueError, AttributeError, IndexError):
             pass
-    return DescribeContext(info, messages, times, frame_ids)
+    return DescribeContext(info, messages, times, frame_ids, undecodable)
 
 
 def model_links(info: LogInfo, source: str) -> tuple[PerceptionLink, ...]:
@@ -175,7 +193,8 @@ def stamp_to_ns(stamp: Any) -> int | None:
         ns = round(stamp * 1e9) if stamp != int(stamp) else int(stamp)
         return ns if ns > 0 else None
     if isinstance(stamp, numbers.Integral):
-        return int(stamp) if stamp > 0 else None
+        value = int(stamp)
+        return value if value > 0 else None
     sec = field_of(stamp, "sec", "secs", "seconds")
     nsec = field_of(stamp, "nanosec", "nsecs", "nsec", "nanos", default=0)
     if sec is None:
