@@ -42,6 +42,8 @@ _TASK_RE = re.compile(
     r"\b(?:in|into|on)\s+(?:a|an|the)?\s*(?P<bowl>[a-z]+)\s+bowls?\b",
     re.IGNORECASE,
 )
+#: How frames are matched to messages: ``auto`` picks stamps when most messages carry one.
+MATCH_MODES = ("auto", "stamp", "log_time")
 #: A ``topic`` option with this placeholder names one perception topic per camera.
 CAMERA_PLACEHOLDER = "{camera}"
 
@@ -104,7 +106,9 @@ class AnnotationsDescriber:
     log (camera and perception periods, measured lag); ``task_topic``: the
     instruction topic for manipulation context (default: the ``task`` role);
     ``labels``: a label-map file for numeric class ids; ``json_map``: dotted paths
-    for JSON perception fields (``{"label": "obj.type"}``).
+    for JSON perception fields (``{"label": "obj.type"}``); ``match``: ``auto``,
+    ``stamp`` or ``log_time`` (for stacks that stamp detections with their own
+    publish time instead of the image's).
     """
 
     name: ClassVar[str] = "annotations"
@@ -116,7 +120,13 @@ class AnnotationsDescriber:
         task_topic: str | None = None,
         labels: str | Path | None = None,
         json_map: Mapping[str, Any] | None = None,
+        match: str = "auto",
     ) -> None:
+        if match not in MATCH_MODES:
+            raise DescribeError(
+                f"annotations: match must be one of {', '.join(MATCH_MODES)}, got {match!r}"
+            )
+        self.match = match
         if tolerance_ms is None or tolerance_ms < 0:
             raise DescribeError(f"annotations: tolerance_ms must be >= 0, got {tolerance_ms!r}")
         self.topic = topic or None  # "" (config default) means: choose per camera
@@ -133,7 +143,18 @@ class AnnotationsDescriber:
             self.labels_path,
             tuple(sorted(self.semantics.json_map.paths.items())),
             self.semantics.json_map.box_format,
+            self.match,
         )
+
+    def needed_topics(self, info: LogInfo) -> list[str]:
+        """Topics to preload besides the default context topics: the configured ones."""
+        if not self.topic:
+            return []
+        if CAMERA_PLACEHOLDER not in self.topic:
+            return [self.topic]
+        keys = camera_keys([t.name for t in info.topics_with_role("camera")])
+        wanted = {self.topic.replace(CAMERA_PLACEHOLDER, k) for ks in keys.values() for k in ks}
+        return [t.name for t in info.topics if t.name in wanted]
 
     # -- planning (once per log, memoised in the context) ---------------------------------
     def _cameras(self, context: DescribeContext, frames: Sequence[Frame] = ()) -> tuple[str, ...]:
@@ -149,7 +170,7 @@ class AnnotationsDescriber:
         if hit is None:
             hit = _associate(self, context, cameras)
             context.memo[key] = hit
-        return hit  # type: ignore[no-any-return]
+        return hit
 
     def _match(
         self,
@@ -161,7 +182,7 @@ class AnnotationsDescriber:
         key = (*self._key, "camera", cameras, camera)
         hit = context.memo.get(key)
         if hit is not None:
-            return hit  # type: ignore[no-any-return]
+            return hit
         assoc = self._association(context, cameras)
         base = assoc.matches[camera]
         cm = CameraMatch(camera, base.topic, base.association, list(base.annotations))
@@ -169,7 +190,11 @@ class AnnotationsDescriber:
         times = context.camera_times.get(camera)
         probe = list(times) if times is not None else [f.t_ns for f in frames if f.topic == camera]
         cm.prepare(
-            probe, camera_period(context.info, camera), self.tolerance_ns, repr(context.info.path)
+            probe,
+            camera_period(context.info, camera),
+            self.tolerance_ns,
+            repr(context.info.path),
+            self.match,
         )
         if times is not None or probe or cm.topic is None or cm.match_by == "stamp":
             context.memo[key] = cm  # a lag measured on nothing is not kept
@@ -295,31 +320,31 @@ def _associate(
                         anns = [
                             describer.semantics.parse(m) for m in context.messages.get(name, ())
                         ]
-                        _note_topic(name, anns, where, topic_notes, unnamed)
-                        good = [a for a in anns if a.error is None]
+                        _note_topic(name, anns, where, topic_notes, unnamed, context)
+                        good = _usable(anns)
                         candidates[cam].append((tier, 1, order, name, "pattern", good))
                         break
             continue
         anns = [describer.semantics.parse(m) for m in context.messages.get(topic, ())]
-        _note_topic(topic, anns, where, topic_notes, unnamed)
-        good = [a for a in anns if a.error is None]
+        _note_topic(topic, anns, where, topic_notes, unnamed, context)
+        good = _usable(anns)
         tied = topic_camera(topic, cameras, keys) if multi else (cameras[0] if cameras else None)
         per_cam: dict[str, list[Annotation]] = {}
         kinds: dict[str, Counter[str]] = {}
         refs: Counter[str] = Counter()
         unresolved = 0
         for a in good:
-            cam, how, ref = message_camera(a, cameras, keys, frame_ids)
-            if cam is None:
-                names_other = bool(ref) and ref.startswith("/")  # type: ignore[union-attr]
+            named, how, ref = message_camera(a, cameras, keys, frame_ids)
+            if named is None:
+                names_other = ref is not None and ref.startswith("/")
                 if tied is not None and not names_other:
                     per_cam.setdefault(tied, []).append(a)
                     continue
                 unresolved += 1
-                refs[ref or "(none)"] += 1
+                refs[ref if ref else "(none)"] += 1
                 continue
-            per_cam.setdefault(cam, []).append(a)
-            kinds.setdefault(cam, Counter())[how] += 1
+            per_cam.setdefault(named, []).append(a)
+            kinds.setdefault(named, Counter())[how] += 1
         for cam in cameras:
             mine = per_cam.get(cam, [])
             if cam != tied and not mine:
@@ -363,16 +388,28 @@ def _associate(
     return _Association(matches, log_warnings)
 
 
+def _usable(anns: list[Annotation]) -> list[Annotation]:
+    """Messages that say something about the scene: readable, and not only unlabelled objects."""
+    return [a for a in anns if a.error is None and (a.objects or not a.skipped_objects)]
+
+
 def _note_topic(
     topic: str,
     anns: list[Annotation],
     where: str,
     notes: dict[str, list[str]],
     unnamed: dict[str, list[str]],
+    context: DescribeContext,
 ) -> None:
     """Count what could not be read on a topic (one warning line each)."""
     bad = [a for a in anns if a.error is not None]
     out = notes.setdefault(topic, [])
+    n_undecodable, first = context.undecodable.get(topic, (0, ""))
+    if n_undecodable:
+        out.append(
+            f"{where}: {n_undecodable} messages on {topic!r} could not be decoded "
+            f"(first: {first}); they describe no frame"
+        )
     if bad:
         out.append(
             f"{where}: {len(bad)} of {len(anns)} messages on {topic!r} unreadable "

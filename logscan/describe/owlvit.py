@@ -24,7 +24,7 @@ else:  # pragma: no cover
 from logscan.cache import make_key
 from logscan.describe.base import DescribeContext, check_lengths, model_links
 from logscan.errors import DescribeError
-from logscan.records import Frame, PerceptionLink, SceneDescription, SceneObject
+from logscan.records import Frame, LogInfo, PerceptionLink, SceneDescription, SceneObject
 
 _VOCAB_FILE = Path(__file__).with_name("vocabulary.toml")
 
@@ -147,8 +147,9 @@ class OwlViTDescriber:
         tolerance_ms: float | None = None,
         labels: str | None = None,
         json_map: Any = None,
+        match: str | None = None,
     ) -> None:
-        # ``topic`` / ``tolerance_ms`` / ``labels`` / ``json_map`` are the annotations
+        # ``topic`` / ``tolerance_ms`` / ``labels`` / ``json_map`` / ``match`` are the annotations
         # describer's options (one config serves every describer); unused here.
         d_obj, d_pred = default_vocabulary()
         self.weights = Path(weights) if weights is not None else None
@@ -205,6 +206,10 @@ class OwlViTDescriber:
             raise DescribeError(
                 f"{str(self.weights)!r}: cannot load OWL-ViT weights: {err}"
             ) from err
+
+    def needed_topics(self, info: LogInfo) -> list[str]:
+        """Pixels only: no topic besides the cameras."""
+        return []
 
     def links(self, context: DescribeContext) -> tuple[PerceptionLink, ...]:
         """Every camera is described from its pixels by this model."""
