@@ -1,10 +1,11 @@
 """What the local model can judge: SmolLM2-135M on toy driving descriptions (issue 4).
 
-Scores 10 normal and 10 anomalous hand-written driving scenes with the
-``local`` backend (label-token log-probability after the full driving prompt)
+Scores 10 normal and 10 anomalous hand-written driving scenes with an
+embedded backend (``local``: transformers, the default; ``llamacpp``:
+llama-cpp-python) by the label-token log-probability after the full driving prompt,
 and reports the AUROC of the score, accuracy of the label at 0.5, and how many
 labels flip when the object order is reversed (the paper's order sensitivity).
-Usage: python bench/llm_quality.py [--model-path F.gguf] [--ensemble K] [--out F]
+Usage: python bench/llm_quality.py [--backend local|llamacpp] [--model-path F.gguf] [--ensemble K] [--out F]
 """
 
 from __future__ import annotations
@@ -52,12 +53,13 @@ def scene(pairs: list[tuple[str, str]]) -> SceneDescription:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--backend", choices=("local", "llamacpp"), default="local")
     ap.add_argument("--model-path", type=Path)
     ap.add_argument("--ensemble", type=int, default=0)
     ap.add_argument("--out", type=Path)
     args = ap.parse_args()
     opts = {"model_path": args.model_path} if args.model_path else {}
-    backend = make_backend("local", n_ctx=4096, **opts)
+    backend = make_backend(args.backend, n_ctx=4096, **opts)
     descs = [scene(p) for p in NORMAL + ANOMALOUS]
     truth = [0] * len(NORMAL) + [1] * len(ANOMALOUS)
     mon = Monitor(backend, ensemble=args.ensemble)
@@ -70,6 +72,7 @@ def main() -> None:
     multi = [i for i, d in enumerate(descs) if len(d.objects) > 1]
     flips = sum(verdicts[i].label != rev[i].label for i in multi)
     result = {
+        "backend": backend.name,
         "model": backend.model,
         "ensemble": args.ensemble,
         "n_normal": len(NORMAL),

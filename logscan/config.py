@@ -38,8 +38,11 @@ class DescribeConfig:
 
 @dataclass(frozen=True)
 class LLMConfig:
-    #: "local" (embedded GGUF), "openai" (any OpenAI-compatible server) or "none".
-    backend: str = "local"
+    #: "none" (the default: the fast detectors alone), "local" (the embedded SmolLM2-135M
+    #: through transformers), "llamacpp" (a GGUF through llama-cpp-python, an extra) or
+    #: "openai" (any OpenAI-compatible server). On the sample logs the embedded model adds
+    #: nothing to the fused result (README, "About the embedded LLM"), so it is opt-in.
+    backend: str = "none"
     base_url: str = ""
     model: str = ""
     #: Name of the environment variable that holds the API key (never the key itself).
@@ -51,8 +54,8 @@ class LLMConfig:
     temperature: float = 0.0
     ensemble: int = 0
     #: Ask the LLM only where a fast detector flags or the description is novel.
-    #: ``None`` (the default) means: on for the embedded ``local`` model, whose
-    #: ~1 s per description would dominate a scan, off for a server.
+    #: ``None`` (the default) means: on for an embedded model (``local``, ``llamacpp``),
+    #: whose ~0.1-0.3 s per description would dominate a scan, off for a server.
     cascade: bool | None = None
     #: A frame counts as novel for the cascade when a text detector's score exceeds
     #: ``cascade_margin`` x its threshold.
@@ -132,7 +135,7 @@ class ScanConfig:
     def cascade(self) -> bool:
         """Whether the LLM stage runs as a cascade behind the fast detectors."""
         if self.llm.cascade is None:
-            return self.llm.backend == "local"
+            return self.llm.backend in ("local", "llamacpp")
         return self.llm.cascade
 
     def to_dict(self) -> dict[str, Any]:
@@ -228,9 +231,9 @@ def validate(cfg: ScanConfig, where: str = "config") -> None:
         raise ConfigError(
             f"{where}: time_source must be 'log' or 'header', got {cfg.time_source!r}"
         )
-    if cfg.llm.backend not in ("local", "openai", "none"):
+    if cfg.llm.backend not in ("local", "llamacpp", "openai", "none"):
         raise ConfigError(
-            f"{where}: llm.backend must be local, openai or none, got {cfg.llm.backend!r}"
+            f"{where}: llm.backend must be none, local, llamacpp or openai, got {cfg.llm.backend!r}"
         )
     if cfg.llm.backend == "openai" and not cfg.llm.base_url:
         raise ConfigError(f"{where}: llm.backend = 'openai' needs llm.base_url")

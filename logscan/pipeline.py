@@ -97,6 +97,7 @@ class Progress:
     """What the pipeline reports while it runs; the CLI renders it with rich."""
 
     def log_started(self, name: str, frames_expected: int) -> None: ...
+    def stage(self, name: str, total: int | None = None) -> None: ...
     def frames_done(self, n: int) -> None: ...
     def log_finished(self, name: str, error: str | None) -> None: ...
 
@@ -267,6 +268,7 @@ class Scanner:
             self.summary.llm_cache_hits += int(getattr(st, "cache_hits", 0))
             self.summary.llm_undetermined += int(getattr(st, "undetermined", 0))
         self.summary.wall_s = round(time.perf_counter() - start, 3)
+        self.progress.stage("outputs")
         return self.write_outputs(all_results, all_intervals, thumbs, rrds, logs_meta)
 
     def scan_log(
@@ -307,6 +309,7 @@ class Scanner:
                 for msg in lg.messages(topics=ctx_topics):
                     messages[msg.topic].append(msg)
             context = DescribeContext(info=info, messages=messages)
+            self.progress.stage("detectors")
             bundle = self.models.bundle(profile)
             det_names = [
                 d
@@ -315,6 +318,7 @@ class Scanner:
             ]
             writer = self._open_writer(name, rrds)
             rows: list[FrameRow] = []
+            self.progress.stage("frames", expected)
             try:
                 for cam in cameras:
                     stream = sample_frames(
@@ -446,7 +450,11 @@ class Scanner:
             ask = [i for i, row in enumerate(rows) if self._worth_asking(bundle, row[4])]
             self.summary.llm_skipped_by_cascade += len(rows) - len(ask)
         verdicts: list[Verdict | None] = [None] * len(rows)
-        answered = monitor.judge([rows[i][3] for i in ask])
+        self.progress.stage("llm", len(ask))
+        answered: list[Verdict] = []
+        for chunk in _batched(iter(ask), max(64, 8 * self.cfg.llm.concurrency)):
+            answered.extend(monitor.judge([rows[i][3] for i in chunk]))
+            self.progress.frames_done(len(chunk))
         for i, v in zip(ask, answered, strict=True):
             verdicts[i] = v
             if v.model:
@@ -578,7 +586,13 @@ class Scanner:
                     }
         llm_models = sorted(self._llm_models)
         note = ""
-        if cfg.llm.backend == "local":
+        if cfg.llm.backend == "none":
+            note = (
+                "No LLM judged this scan (llm.backend = 'none', the default): the flags come from "
+                "the fast detectors alone. Add the embedded SmolLM2-135M with --llm local, or a "
+                "capable model with --llm URL."
+            )
+        elif cfg.llm.backend in ("local", "llamacpp"):
             note = (
                 "Judged by a small embedded model (SmolLM2-135M by default): it often gives the same "
                 "label to normal and anomalous scenes; treat its verdicts as weak evidence and point "

@@ -12,7 +12,8 @@ def test_load_config_defaults_are_the_papers_protocol() -> None:
     cfg = load_config()
     assert cfg.rate_hz == 2.0
     assert cfg.profile == "auto"
-    assert cfg.llm.backend == "local"
+    # no LLM by default: the embedded model adds nothing on the samples (README)
+    assert cfg.llm.backend == "none"
     assert cfg.detectors_for("driving") == ("embedding", "mahalanobis", "scod")
     assert cfg.detectors_for("manipulation") == ("embedding", "autoencoder")
 
@@ -56,6 +57,7 @@ fused = ["embedding"]
         ("[nonsense]\nx = 1\n", "unknown section"),
         ("[scan]\nrate_hz = -1\n", "rate_hz must be > 0"),
         ("[llm]\nbackend = 'openai'\n", "needs llm.base_url"),
+        ("[llm]\nbackend = 'llama'\n", "none, local, llamacpp or openai"),
         ("[scan\n", "invalid TOML"),
     ],
 )
@@ -78,12 +80,14 @@ def test_scan_config_to_dict_is_json_ready() -> None:
     import json
 
     data = ScanConfig().to_dict()
-    assert json.loads(json.dumps(data))["llm"]["backend"] == "local"
+    assert json.loads(json.dumps(data))["llm"]["backend"] == "none"
     assert "api_key" not in json.dumps(data).replace("api_key_env", "")
 
 
 def test_cascade_defaults_on_for_the_embedded_model_only() -> None:
-    assert load_config().cascade is True  # local backend: ~1 s per description
+    for embedded in ("local", "llamacpp"):  # ~0.1-0.3 s per description
+        assert load_config(None, {"llm.backend": embedded}).cascade is True
+    assert load_config().cascade is False  # the default runs no LLM
     assert (
         load_config(
             None, {"llm.backend": "openai", "llm.base_url": "http://127.0.0.1:1/v1"}

@@ -7,44 +7,16 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from logscan.cli._common import console, err_console, one_line_errors, warn
+from logscan.cli._progress import make_progress, rich_bars
 from logscan.config import load_config
-from logscan.pipeline import Progress as PipelineProgress
 from logscan.pipeline import Scanner, default_out
 
 
-class RichProgress(PipelineProgress):
-    """Progress bars per log on stderr."""
-
-    def __init__(self, progress: Progress) -> None:
-        self.p = progress
-        self.task: Any = None
-
-    def log_started(self, name: str, frames_expected: int) -> None:
-        self.task = self.p.add_task(name, total=frames_expected)
-
-    def frames_done(self, n: int) -> None:
-        if self.task is not None:
-            self.p.advance(self.task, n)
-
-    def log_finished(self, name: str, error: str | None) -> None:
-        if self.task is not None:
-            task = self.p.tasks[self.task]
-            self.p.update(
-                self.task,
-                total=task.completed,
-                description=name + (" [red]failed" if error else ""),
-            )
-        if error:
-            err_console.print(f"[red]error:[/red] {name}: {error}", highlight=False, soft_wrap=True)
-        self.task = None
-
-
 def llm_overrides(llm: str | None, llm_model: str | None) -> dict[str, Any]:
-    """``--llm local|none|openai|URL`` as config overrides."""
+    """``--llm none|local|llamacpp|openai|URL`` as config overrides."""
     out: dict[str, Any] = {}
     if llm:
         if llm.startswith(("http://", "https://")):
@@ -77,7 +49,10 @@ def scan_command(
     detectors: Annotated[str | None, typer.Option(help="Comma-separated detector names.")] = None,
     llm: Annotated[
         str | None,
-        typer.Option(help="LLM backend: local, none, openai, or an OpenAI-compatible base URL."),
+        typer.Option(
+            help="LLM judge: none (default), local (embedded SmolLM2-135M), llamacpp, openai, "
+            "or an OpenAI-compatible base URL."
+        ),
     ] = None,
     llm_model: Annotated[
         str | None, typer.Option(help="Model name for the OpenAI-compatible backend.")
@@ -123,21 +98,17 @@ def scan_command(
     with one_line_errors():
         cfg = load_config(config, overrides)
         run_dir = out or default_out(path)
-        with Progress(
-            TextColumn("{task.description}"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeElapsedColumn(),
-            console=err_console,
-            transient=False,
-            disable=as_json,
-        ) as bars:
-            if cfg.executor == "ray":
-                from logscan.distributed import run_ray
+        with rich_bars(disable=as_json or not err_console.is_terminal) as bars:
+            progress = make_progress(bars, quiet=as_json)
+            try:
+                if cfg.executor == "ray":
+                    from logscan.distributed import run_ray
 
-                run = run_ray(cfg, path, run_dir, progress=RichProgress(bars))
-            else:
-                run = Scanner(cfg, path, run_dir, progress=RichProgress(bars)).run()
+                    run = run_ray(cfg, path, run_dir, progress=progress)
+                else:
+                    run = Scanner(cfg, path, run_dir, progress=progress).run()
+            finally:
+                progress.close()
     s = run.summary
     for w in s.get("warnings", []):
         warn(w)
@@ -163,6 +134,8 @@ def scan_command(
             t.add_row(key.replace("_", " "), str(s.get(key, "")))
         t.add_row("judged by", ", ".join(run.meta.get("models", [])) or "-")
         console.print(t)
+        if run.meta.get("llm_note"):
+            console.print(run.meta["llm_note"], highlight=False)
         console.print(f"report: {run.dir / 'index.html'}")
     if s.get("logs_failed"):
         raise typer.Exit(1)
