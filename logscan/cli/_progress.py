@@ -59,6 +59,7 @@ class LineProgress(PipelineProgress):
         self._total: int | None = None
         self._stage_t0 = self.t0
         self._log_t0 = self.t0
+        self._expected = 0
         self._last_line = self.t0
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
@@ -72,7 +73,8 @@ class LineProgress(PipelineProgress):
             self._log = name
             self._logs_seen += 1
             self._log_t0 = self.clock()
-            self._set_stage("frames", frames_expected)
+            self._expected = int(frames_expected)
+            self._set_stage("reading", None)  # the log's perception/task topics
             self._line(
                 f"log {self._logs_seen}: {name}: started, ~{frames_expected} frames at the sampling rate"
             )
@@ -85,6 +87,8 @@ class LineProgress(PipelineProgress):
 
     def frames_done(self, n: int) -> None:
         with self._lock:
+            if self._stage == "reading":  # a caller without stage hooks: count against the total
+                self._set_stage("frames", self._expected)
             self._done += int(n)
             if self._total is not None and self._done >= self._total:
                 return  # the stage's end is printed when the next stage (or the log) starts
@@ -127,11 +131,14 @@ class LineProgress(PipelineProgress):
         self._stage, self._total, self._done, self._stage_t0 = name, total, 0, now
 
     def _close_stage(self) -> None:
-        if self._stage and (self._done or self.clock() - self._stage_t0 >= 1.0):
-            took = self.clock() - self._stage_t0
-            self._line(
-                f"{self._where()}{self._stage} {text_bar(self._done, self._total)} ({took:.0f} s)"
-            )
+        if not self._stage or self._stage == "reading":
+            return
+        took = self.clock() - self._stage_t0
+        if self._done or self._total:
+            bar = text_bar(self._done, self._total)
+            self._line(f"{self._where()}{self._stage} {bar} ({took:.0f} s)")
+        elif took >= 1.0:
+            self._line(f"{self._where()}{self._stage} done ({took:.0f} s)")
 
     def _where(self) -> str:
         return f"log {self._logs_seen}: {self._log}: " if self._log else ""

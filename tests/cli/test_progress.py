@@ -55,6 +55,7 @@ def test_line_progress_prints_each_stage_and_throttles_within_one() -> None:
     assert "log 1: drive/a.mcap: started, ~40 frames" in text
     assert "log 1: drive/a.mcap: detectors still running (30 s)" in text
     assert "log 1: drive/a.mcap: detectors running" in text
+    assert "log 1: drive/a.mcap: detectors done (30 s)" in text
     frame_lines = [line for line in lines if ": frames [" in line]
     # the stage start, one throttled line mid-way, and the stage's end with its duration
     assert frame_lines[0].endswith("0/40   0% (0 s)")
@@ -76,6 +77,14 @@ def test_line_progress_heartbeat_thread_prints_while_nothing_moves() -> None:
     n = len(out.getvalue())
     time.sleep(0.5)
     assert len(out.getvalue()) == n  # closed: the thread is gone
+
+
+def test_line_progress_counts_frames_for_callers_without_stage_hooks() -> None:
+    out, clock = io.StringIO(), Clock()
+    p = LineProgress(out, every_s=0.0, heartbeat=False, clock=clock)
+    p.log_started("ray: 3 logs", 3)
+    p.frames_done(1)
+    assert out.getvalue().splitlines()[-1].endswith("frames [#######-------------] 1/3  33% (0 s)")
 
 
 def test_line_progress_survives_a_closed_stream() -> None:
