@@ -154,7 +154,7 @@ class TransformersBackend:
             raise LLMError(
                 "local backend needs the 'gguf' package to read GGUF files: pip install gguf"
             )
-        with _LOAD_LOCK:
+        with _LOAD_LOCK, _quiet_transformers(transformers):
             t0 = time.perf_counter()
             converted = self._converted_dir(path)
             model = tok = None
@@ -337,6 +337,26 @@ class TransformersBackend:
             )
         text = self._tok.decode(out[0, len(prompt) :], skip_special_tokens=True)
         return LLMResponse(text=str(text), model=self.model, structured=False)
+
+
+@contextlib.contextmanager
+def _quiet_transformers(transformers: Any) -> Any:
+    """No tqdm bars or info chatter from transformers while loading: the scan has its own."""
+    tlog = transformers.utils.logging
+    level = tlog.get_verbosity()
+    tqdm_env = os.environ.get("TQDM_DISABLE")
+    os.environ["TQDM_DISABLE"] = "1"  # the GGUF conversion's own tqdm bar
+    tlog.disable_progress_bar()
+    tlog.set_verbosity_error()
+    try:
+        yield
+    finally:
+        tlog.set_verbosity(level)
+        tlog.enable_progress_bar()
+        if tqdm_env is None:
+            os.environ.pop("TQDM_DISABLE", None)
+        else:
+            os.environ["TQDM_DISABLE"] = tqdm_env
 
 
 def importlib_missing(module: str) -> bool:
