@@ -190,12 +190,13 @@ class TransformersBackend:
     def _load_gguf(path: Path, transformers: Any, torch: Any) -> tuple[Any, Any]:
         folder, name = str(path.parent), path.name
         try:
-            tok = transformers.AutoTokenizer.from_pretrained(
-                folder, gguf_file=name, local_files_only=True
-            )
-            model = transformers.AutoModelForCausalLM.from_pretrained(
-                folder, gguf_file=name, local_files_only=True, dtype=torch.float32
-            )
+            with _parse_gguf_once():
+                tok = transformers.AutoTokenizer.from_pretrained(
+                    folder, gguf_file=name, local_files_only=True
+                )
+                model = transformers.AutoModelForCausalLM.from_pretrained(
+                    folder, gguf_file=name, local_files_only=True, dtype=torch.float32
+                )
         except (OSError, ValueError, RuntimeError, KeyError, NotImplementedError) as err:
             raise LLMError(
                 f"{str(path)!r}: cannot load GGUF model with transformers: {err}"
@@ -340,12 +341,55 @@ class TransformersBackend:
 
 
 @contextlib.contextmanager
+def _parse_gguf_once() -> Any:
+    """Parse the GGUF file once, not three times, while transformers loads it.
+
+    transformers reads the file for the config, the tokenizer and the weights, each
+    with a fresh ``gguf.GGUFReader`` (a slow pure-Python parse of ~100k vocabulary
+    strings), and builds the same tensor-name map once per tensor. Both are pure
+    functions of their arguments: memoize them for the duration of one load.
+    """
+    import functools
+
+    import gguf
+
+    real_reader = getattr(gguf, "GGUFReader", None)
+    real_map = getattr(gguf, "get_tensor_name_map", None)
+    readers: dict[tuple[str, str], Any] = {}
+
+    def reader(path: Any, mode: str = "r") -> Any:
+        key = (str(path), mode)
+        if key not in readers:
+            readers[key] = real_reader(path, mode)  # type: ignore[misc]
+        return readers[key]
+
+    if real_reader is not None:
+        gguf.GGUFReader = reader
+    if real_map is not None:
+        gguf.get_tensor_name_map = functools.lru_cache(maxsize=8)(real_map)
+    try:
+        yield
+    finally:
+        if real_reader is not None:
+            gguf.GGUFReader = real_reader
+        if real_map is not None:
+            gguf.get_tensor_name_map = real_map
+
+
+@contextlib.contextmanager
 def _quiet_transformers(transformers: Any) -> Any:
     """No tqdm bars or info chatter from transformers while loading: the scan has its own."""
     tlog = transformers.utils.logging
     level = tlog.get_verbosity()
-    tqdm_env = os.environ.get("TQDM_DISABLE")
-    os.environ["TQDM_DISABLE"] = "1"  # the GGUF conversion's own tqdm bar
+    import importlib
+
+    try:  # the GGUF conversion loops over tensors with its own tqdm bar
+        conv = importlib.import_module("transformers.modeling_gguf_pytorch_utils")
+    except ImportError:  # pragma: no cover - an older or newer layout: keep its bar
+        conv = None
+    bar = getattr(conv, "tqdm", None)
+    if bar is not None:
+        conv.tqdm = lambda iterable=None, *a, **k: iterable  # type: ignore[union-attr]
     tlog.disable_progress_bar()
     tlog.set_verbosity_error()
     try:
@@ -353,10 +397,8 @@ def _quiet_transformers(transformers: Any) -> Any:
     finally:
         tlog.set_verbosity(level)
         tlog.enable_progress_bar()
-        if tqdm_env is None:
-            os.environ.pop("TQDM_DISABLE", None)
-        else:
-            os.environ["TQDM_DISABLE"] = tqdm_env
+        if bar is not None:
+            conv.tqdm = bar  # type: ignore[union-attr]
 
 
 def importlib_missing(module: str) -> bool:
