@@ -35,8 +35,10 @@ def scene(*pairs: tuple[str, str]) -> SceneDescription:
 
 
 @pytest.fixture(scope="module")
-def backend(tmp_path_factory: pytest.TempPathFactory) -> TransformersBackend:
-    b = make_backend("local", n_ctx=2048, convert_dir=tmp_path_factory.mktemp("models"))
+def backend() -> TransformersBackend:
+    # the user's converted-model cache (keyed by the GGUF's path, size and mtime): the GGUF
+    # is converted once per machine, not once per test run
+    b = make_backend("local", n_ctx=2048)
     assert isinstance(b, TransformersBackend)
     b.load()
     return b
@@ -93,7 +95,7 @@ def test_local_prefix_cache_gives_the_same_logprobs_as_a_cold_evaluation(backend
 @pytest.mark.local_llm
 @needs_model
 def test_local_second_load_reads_the_converted_copy(backend) -> None:
-    assert backend.loaded_from == "gguf"
+    assert backend.loaded_from in ("gguf", "converted")
     second = make_backend("local", n_ctx=2048, convert_dir=backend.convert_dir)
     second.load()
     assert second.loaded_from == "converted"
