@@ -104,6 +104,7 @@ class Progress:
     """What the pipeline reports while it runs; the CLI renders it with rich."""
 
     def log_started(self, name: str, frames_expected: int) -> None: ...
+    def stage(self, name: str, total: int | None = None) -> None: ...
     def frames_done(self, n: int) -> None: ...
     def log_finished(self, name: str, error: str | None) -> None: ...
 
@@ -305,6 +306,7 @@ class Scanner:
                 if w not in self.summary.warnings:
                     self.summary.warnings.append(w)
         self.summary.wall_s = round(time.perf_counter() - start, 3)
+        self.progress.stage("outputs")
         return self.write_outputs(all_results, all_intervals, thumbs, rrds, logs_meta)
 
     def _llm_stopped(self, done: int, total: int) -> bool:
@@ -361,6 +363,7 @@ class Scanner:
             # and frame ids (for frame_id association)
             context = load_context(lg, info)
             links = self.links(name, context)
+            self.progress.stage("detectors")
             bundle = self.models.bundle(profile)
             det_names = [
                 d
@@ -370,6 +373,7 @@ class Scanner:
             writer = self._open_writer(name, rrds)
             rows: list[FrameRow] = []
             corrupt: dict[str, int] = {}
+            self.progress.stage("frames", expected)
             try:
                 for cam in cameras:
                     stats = SampleStats()
@@ -563,7 +567,11 @@ class Scanner:
             self.summary.llm_skipped_by_cascade += len(ask) - len(worth)
             ask = worth
         verdicts: list[Verdict | None] = [None] * len(rows)
-        answered = monitor.judge([rows[i][3] for i in ask]) if ask else []
+        self.progress.stage("llm", len(ask))
+        answered: list[Verdict] = []
+        for chunk in _batched(iter(ask), max(64, 8 * self.cfg.llm.concurrency)):
+            answered.extend(monitor.judge([rows[i][3] for i in chunk]))
+            self.progress.frames_done(len(chunk))
         for i, v in zip(ask, answered, strict=True):
             verdicts[i] = v
             if v.model:
@@ -688,7 +696,13 @@ class Scanner:
                     }
         llm_models = sorted(self._llm_models)
         note = ""
-        if cfg.llm.backend == "local":
+        if cfg.llm.backend == "none":
+            note = (
+                "No LLM judged this scan (llm.backend = 'none', the default): the flags come from "
+                "the fast detectors alone. Add the embedded SmolLM2-135M with --llm local, or a "
+                "capable model with --llm URL."
+            )
+        elif cfg.llm.backend in ("local", "llamacpp"):
             note = (
                 "Judged by a small embedded model (SmolLM2-135M by default): it often gives the same "
                 "label to normal and anomalous scenes; treat its verdicts as weak evidence and point "

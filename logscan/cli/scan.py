@@ -8,44 +8,16 @@ from typing import Annotated, Any
 
 import typer
 from rich.markup import escape
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from logscan.cli._common import console, err_console, fail, one_line_errors, warn
+from logscan.cli._progress import make_progress, rich_bars
 from logscan.config import load_config
-from logscan.pipeline import Progress as PipelineProgress
 from logscan.pipeline import Scanner, default_out
 
 
-class RichProgress(PipelineProgress):
-    """Progress bars per log on stderr."""
-
-    def __init__(self, progress: Progress) -> None:
-        self.p = progress
-        self.task: Any = None
-
-    def log_started(self, name: str, frames_expected: int) -> None:
-        self.task = self.p.add_task(name, total=frames_expected)
-
-    def frames_done(self, n: int) -> None:
-        if self.task is not None:
-            self.p.advance(self.task, n)
-
-    def log_finished(self, name: str, error: str | None) -> None:
-        if self.task is not None:
-            task = self.p.tasks[self.task]
-            self.p.update(
-                self.task,
-                total=task.completed,
-                description=name + (" [red]failed" if error else ""),
-            )
-        if error:
-            err_console.print(f"[red]error:[/red] {name}: {error}", highlight=False, soft_wrap=True)
-        self.task = None
-
-
 def llm_overrides(llm: str | None, llm_model: str | None) -> dict[str, Any]:
-    """``--llm local|none|openai|URL`` as config overrides."""
+    """``--llm none|local|llamacpp|openai|URL`` as config overrides."""
     out: dict[str, Any] = {}
     if llm:
         if llm.startswith(("http://", "https://")):
@@ -78,7 +50,10 @@ def scan_command(
     detectors: Annotated[str | None, typer.Option(help="Comma-separated detector names.")] = None,
     llm: Annotated[
         str | None,
-        typer.Option(help="LLM backend: local, none, openai, or an OpenAI-compatible base URL."),
+        typer.Option(
+            help="LLM judge: none (default), local (embedded SmolLM2-135M), llamacpp, openai, "
+            "or an OpenAI-compatible base URL."
+        ),
     ] = None,
     llm_model: Annotated[
         str | None, typer.Option(help="Model name for the OpenAI-compatible backend.")
@@ -140,21 +115,17 @@ def scan_command(
     with one_line_errors():
         cfg = load_config(config, overrides)
         run_dir = out or default_out(path)
-        with Progress(
-            TextColumn("{task.description}"),
-            BarColumn(),
-            MofNCompleteColumn(),
-            TimeElapsedColumn(),
-            console=err_console,
-            transient=False,
-            disable=as_json,
-        ) as bars:
-            if cfg.executor == "ray":
-                from logscan.distributed import run_ray
+        with rich_bars(disable=as_json or not err_console.is_terminal) as bars:
+            progress = make_progress(bars, quiet=as_json)
+            try:
+                if cfg.executor == "ray":
+                    from logscan.distributed import run_ray
 
-                run = run_ray(cfg, path, run_dir, progress=RichProgress(bars))
-            else:
-                run = Scanner(cfg, path, run_dir, progress=RichProgress(bars)).run()
+                    run = run_ray(cfg, path, run_dir, progress=progress)
+                else:
+                    run = Scanner(cfg, path, run_dir, progress=progress).run()
+            finally:
+                progress.close()
     s = run.summary
     for w in s.get("warnings", []):
         warn(escape(w))
@@ -192,6 +163,8 @@ def scan_command(
         cov = coverage_table(run.meta.get("logs", {}))
         if cov is not None:
             console.print(cov)
+        if run.meta.get("llm_note"):
+            console.print(run.meta["llm_note"], highlight=False)
         console.print(f"report: {run.dir / 'index.html'}")
     if s.get("llm_breaker") and not cfg.llm.keep_going:  # with --keep-going: a warning above
         raise fail(
