@@ -77,7 +77,7 @@ class NominalData:
 
 def collect_nominal(cfg: ScanConfig, nominal_dir: Path, profile: str) -> NominalData:
     """Sample and describe every log of ``profile`` under ``nominal_dir``."""
-    from logscan.describe import describer_from_config, load_context
+    from logscan.describe import context_for, describer_from_config
     from logscan.logs import find_logs, open_log, sample_frames
     from logscan.logs.sampling import SampleStats
 
@@ -96,7 +96,7 @@ def collect_nominal(cfg: ScanConfig, nominal_dir: Path, profile: str) -> Nominal
                 info = lg.info
                 if profile_of(info) != profile:
                     continue
-                context = load_context(lg, info)
+                context = context_for(lg, describer, info)
                 for cam in info.topics_with_role("camera"):
                     if cfg.cameras and cam.name not in cfg.cameras:
                         continue

@@ -305,7 +305,7 @@ class Scanner:
         thumbs: dict[tuple[str, str, int], str],
         rrds: dict[str, str],
     ) -> tuple[list[FrameResult], list[Interval], LogInfo, str]:
-        from logscan.describe import load_context
+        from logscan.describe import context_for
         from logscan.intervals import build_intervals
         from logscan.logs import open_log, sample_frames
         from logscan.logs.sampling import SampleStats
@@ -331,7 +331,7 @@ class Scanner:
             self.progress.log_started(name, expected)
             # context topics, every camera's log times (the lag is measured against them)
             # and frame ids (for frame_id association)
-            context = load_context(lg, info)
+            context = context_for(lg, self.describer(), info)
             links = self.links(name, context)
             bundle = self.models.bundle(profile)
             det_names = [
