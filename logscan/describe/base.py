@@ -114,6 +114,8 @@ def load_context(
             continue
         try:
             for _, raw in log.fetch(cam.name, [0]):
+                if isinstance(raw, LogscanError):  # an unreadable first frame: no frame id
+                    break
                 fid = field_of(log.decode(raw), "header.frame_id", "frame_id")
                 if isinstance(fid, str) and fid:
                     frame_ids[cam.name] = fid

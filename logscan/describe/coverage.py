@@ -77,6 +77,8 @@ def _sampled_frames(log: Any, camera: str, times: Any, select: Select) -> list[F
     stamps: dict[int, int | None] = {}
     try:
         for i, raw in log.fetch(camera, idx):
+            if isinstance(raw, LogscanError):  # an unreadable message: the sampler counts it
+                continue
             try:
                 msg = log.decode(raw)
             except LogscanError:
