@@ -13,13 +13,11 @@ only the description is evaluated per query.
 
 from __future__ import annotations
 
-import asyncio
 import contextlib
 import json
 import math
 import os
 import threading
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -28,19 +26,20 @@ import numpy as np
 from logscan.errors import ConfigError, LLMError
 from logscan.llm.base import LLMRequest, LLMResponse
 from logscan.llm.local import (
+    EmbeddedBackend,
     chat_prompt,
     common_prefix,
     default_model_path,
     label_probability,
-    resolve_model,
 )
 
 _BUILD_LOCK = threading.Lock()
 
 
-class LlamaCppBackend:
+class LlamaCppBackend(EmbeddedBackend):
     """A GGUF model run in-process by llama.cpp (``pip install 'logscan[llamacpp]'``)."""
 
+    engine: ClassVar[str] = "llama.cpp"
     name: ClassVar[str] = "llamacpp"
 
     def __init__(
@@ -75,34 +74,11 @@ class LlamaCppBackend:
         self.evaluated_tokens = 0
         self.reused_tokens = 0
 
-    @property
-    def model(self) -> str:
-        return (self.model_path or Path("SmolLM2-135M-Instruct")).name
-
-    @property
-    def fingerprint(self) -> Mapping[str, Any]:
-        path = self._resolve()
-        return {
-            "engine": "llama.cpp",
-            "model": path.name,
-            "bytes": path.stat().st_size,
-            "mode": self.mode,
-            "label_threshold": self.label_threshold,
-        }
-
     def __getstate__(self) -> dict[str, Any]:
         state = dict(self.__dict__)
         state["_llm"] = None
         state["_lock"] = None
         return state
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update(state)
-        self._lock = threading.Lock()
-
-    def _resolve(self) -> Path:
-        self.model_path = resolve_model(self.model_path)
-        return self.model_path
 
     def load(self) -> Any:
         """Load the model once (it stays warm for the backend's lifetime)."""
@@ -140,13 +116,6 @@ class LlamaCppBackend:
             finally:
                 low.llama_model_default_params = original
         return self._llm
-
-    async def aclose(self) -> None:
-        """Nothing to close per loop; the model stays loaded."""
-
-    async def complete(self, request: LLMRequest) -> LLMResponse:
-        """Score or generate in a worker thread (one at a time: llama.cpp is not re-entrant)."""
-        return await asyncio.to_thread(self._complete_sync, request)
 
     def _complete_sync(self, request: LLMRequest) -> LLMResponse:
         with self._lock:

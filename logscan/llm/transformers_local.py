@@ -18,14 +18,12 @@ evaluated once and each query evaluates only its description and the labels.
 
 from __future__ import annotations
 
-import asyncio
 import contextlib
 import hashlib
 import logging
 import os
 import threading
 import time
-from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -34,11 +32,11 @@ import numpy as np
 from logscan.errors import ConfigError, LLMError
 from logscan.llm.base import LLMRequest, LLMResponse
 from logscan.llm.local import (
+    EmbeddedBackend,
     chat_prompt,
     common_prefix,
     default_model_path,
     label_probability,
-    resolve_model,
 )
 
 log = logging.getLogger(__name__)
@@ -55,9 +53,10 @@ def default_convert_dir() -> Path:
     return Path(base) / "logscan" / "models"
 
 
-class TransformersBackend:
+class TransformersBackend(EmbeddedBackend):
     """A GGUF model run in-process by transformers (the default embedded LLM)."""
 
+    engine: ClassVar[str] = "transformers"
     name: ClassVar[str] = "local"
 
     def __init__(
@@ -102,34 +101,11 @@ class TransformersBackend:
         self.load_s = 0.0
         self.loaded_from = ""
 
-    @property
-    def model(self) -> str:
-        return (self.model_path or Path("SmolLM2-135M-Instruct")).name
-
-    @property
-    def fingerprint(self) -> Mapping[str, Any]:
-        path = self._resolve()
-        return {
-            "engine": "transformers",
-            "model": path.name,
-            "bytes": path.stat().st_size,
-            "mode": self.mode,
-            "label_threshold": self.label_threshold,
-        }
-
     def __getstate__(self) -> dict[str, Any]:
         state = dict(self.__dict__)
         state.update(_model=None, _tok=None, _kv=None, _kv_ids=[], _lock=None)
         state.pop("_cache_kw", None)
         return state
-
-    def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__dict__.update(state)
-        self._lock = threading.Lock()
-
-    def _resolve(self) -> Path:
-        self.model_path = resolve_model(self.model_path)
-        return self.model_path
 
     # -- loading --------------------------------------------------------------------------
     def _converted_dir(self, path: Path) -> Path | None:
@@ -226,13 +202,6 @@ class TransformersBackend:
             import shutil
 
             shutil.rmtree(tmp, ignore_errors=True)
-
-    async def aclose(self) -> None:
-        """Nothing to close per loop; the model stays loaded."""
-
-    async def complete(self, request: LLMRequest) -> LLMResponse:
-        """Score or generate in a worker thread (one at a time: the KV cache is shared)."""
-        return await asyncio.to_thread(self._complete_sync, request)
 
     def _complete_sync(self, request: LLMRequest) -> LLMResponse:
         with self._lock:
