@@ -225,5 +225,7 @@ def test_recording_marks_unobserved_frames_grey(scan: Scan, tmp_path: Path) -> N
             batch = chunk.to_record_batch()
             for name in batch.schema.names:
                 if name.endswith("TextDocument:text"):
-                    texts += [v[0] for v in batch.column(batch.schema.names.index(name)).to_pylist()]
+                    texts += [
+                        v[0] for v in batch.column(batch.schema.names.index(name)).to_pylist()
+                    ]
     assert sum("UNOBSERVED" in x for x in texts) == len(unseen), texts
