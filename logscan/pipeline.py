@@ -336,6 +336,7 @@ class Scanner:
         rrds: dict[str, str],
     ) -> tuple[list[FrameResult], list[Interval], LogInfo, str]:
         from logscan.describe import context_for
+        from logscan.describe.coverage import vision_infos
         from logscan.intervals import build_intervals
         from logscan.logs import open_log, sample_frames
         from logscan.logs.sampling import SampleStats
@@ -404,6 +405,10 @@ class Scanner:
                     if line:
                         self.summary.warnings.append(line)
                 self.check_coverage(name, [c.name for c in cameras], rows, links, corrupt, bundle)
+                infos = vision_infos(context)
+                if infos:  # the perception pipeline that produced the descriptions, where logged
+                    self._log_extra[name]["vision_info"] = infos
+                    self.summary.notes.extend(f"{name}: perception pipeline {i}" for i in infos)
                 verdicts = self.judge(profile, bundle, rows)
                 results = self.fuse(name, profile, bundle, det_names, rows, verdicts)
                 results, intervals = build_intervals(

@@ -86,6 +86,14 @@ def scan_command(
             help="Fail a log (exit code 1) when perception covers under 90 % of a camera's frames.",
         ),
     ] = False,
+    labels: Annotated[
+        Path | None,
+        typer.Option(
+            "--labels",
+            exists=True,
+            help="Label map for numeric class ids (one name per line, or 'id name' pairs).",
+        ),
+    ] = None,
     keep_going: Annotated[
         bool,
         typer.Option(
@@ -109,6 +117,7 @@ def scan_command(
         "scan.ray_address": address,
         "llm.cascade": cascade,
         "scan.strict": True if strict else None,
+        "describe.labels": str(labels) if labels else None,
         "llm.keep_going": True if keep_going else None,
         **llm_overrides(llm, llm_model),
     }

@@ -122,3 +122,27 @@ def test_info_json_has_the_plan_and_labels_apply(tmp_path: Path) -> None:
     assert not [w for w in front["warnings"] if "numeric class ids" in w]
     assert plan[REAR]["association"] == "none" and plan[REAR]["coverage"] == 0
     assert "numeric class ids" not in res.stderr
+
+
+def test_scan_names_the_perception_pipeline_and_takes_a_labels_file(tmp_path: Path) -> None:
+    """``logscan scan --labels`` names numeric class ids; a logged VisionInfo reaches the run."""
+    (tmp_path / "logs").mkdir()
+    path = _log(tmp_path / "logs")
+    labels = tmp_path / "labels.txt"
+    labels.write_text("0 person\n1 stop sign\n")
+    out = tmp_path / "run"
+    args = ["scan", str(path.parent), "--out", str(out), "--llm", "none", "--json"]
+    res = runner.invoke(app, [*args, "--labels", str(labels), "--cache", str(tmp_path / "c.db")])
+    assert res.exit_code == 0, res.output
+    meta = json.loads((out / "run.json").read_text())
+    (line,) = meta["logs"]["drive.mcap"]["vision_info"]
+    assert "yolov8n-coco" in line and "database version 3" in line
+    assert any("perception pipeline" in n and "yolov8n-coco" in n for n in meta["summary"]["notes"])
+    assert "numeric class ids" not in res.output
+    import pandas as pd
+
+    frames = pd.read_parquet(out / "results.parquet")
+    described = frames[frames["description_state"] == "described"]
+    assert len(described) == 8 and described["description"].str.contains("stop sign").all()
+    html = next((out / "logs").glob("drive*.html")).read_text()
+    assert "yolov8n-coco" in html
