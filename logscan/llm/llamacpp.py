@@ -13,7 +13,6 @@ only the description is evaluated per query.
 
 from __future__ import annotations
 
-import contextlib
 import json
 import math
 import os
@@ -23,13 +22,12 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from logscan.errors import ConfigError, LLMError
+from logscan.errors import LLMError
 from logscan.llm.base import LLMRequest, LLMResponse
 from logscan.llm.local import (
     EmbeddedBackend,
     chat_prompt,
     common_prefix,
-    default_model_path,
     label_probability,
 )
 
@@ -52,20 +50,12 @@ class LlamaCppBackend(EmbeddedBackend):
         extra_bufts: bool = False,
         label_threshold: float = 0.5,
     ) -> None:
-        if mode not in ("score", "generate"):
-            raise ConfigError(f"llamacpp backend: mode must be 'score' or 'generate', got {mode!r}")
-        self.model_path = Path(model_path) if model_path else None
-        if self.model_path is None:
-            with contextlib.suppress(LLMError):  # reported on first use, with the reason
-                self.model_path = default_model_path()
-        self.n_ctx = int(n_ctx)
+        self._configure(
+            model_path, n_ctx=n_ctx, mode=mode, seed=seed, label_threshold=label_threshold
+        )
         self.n_threads = n_threads or max(1, min(8, len(os.sched_getaffinity(0))))
-        self.mode = mode
-        #: Score mode: P(anomaly) at or above this is labelled anomaly (small models sit low).
-        self.label_threshold = float(label_threshold)
         #: Generate mode constrains answers to the verdict JSON schema with a llama.cpp grammar.
         self.structured = mode == "generate"
-        self.seed = seed
         # llama.cpp's weight-repacking buffers (AMX) segfault on this machine class; off by default.
         self.extra_bufts = extra_bufts
         self._llm: Any = None

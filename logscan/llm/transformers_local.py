@@ -29,13 +29,12 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from logscan.errors import ConfigError, LLMError
+from logscan.errors import LLMError
 from logscan.llm.base import LLMRequest, LLMResponse
 from logscan.llm.local import (
     EmbeddedBackend,
     chat_prompt,
     common_prefix,
-    default_model_path,
     label_probability,
 )
 
@@ -69,21 +68,13 @@ class TransformersBackend(EmbeddedBackend):
         label_threshold: float = 0.5,
         convert_dir: str | Path | bool | None = None,
     ) -> None:
-        if mode not in ("score", "generate"):
-            raise ConfigError(f"local backend: mode must be 'score' or 'generate', got {mode!r}")
-        self.model_path = Path(model_path) if model_path else None
-        if self.model_path is None:
-            with contextlib.suppress(LLMError):  # reported on first use, with the reason
-                self.model_path = default_model_path()
-        self.n_ctx = int(n_ctx)
+        self._configure(
+            model_path, n_ctx=n_ctx, mode=mode, seed=seed, label_threshold=label_threshold
+        )
         #: torch's intra-op threads; ``None`` leaves torch's own choice (all cores).
         self.n_threads = n_threads
-        self.mode = mode
-        #: Score mode: P(anomaly) at or above this is labelled anomaly (small models sit low).
-        self.label_threshold = float(label_threshold)
         #: No grammar-constrained decoding here: the monitor asks for (and parses) free text.
         self.structured = False
-        self.seed = seed
         #: ``False`` turns the converted-model cache off (every load dequantizes the GGUF).
         self.convert_dir: Path | bool | None = (
             Path(convert_dir) if convert_dir not in (None, False) else convert_dir
