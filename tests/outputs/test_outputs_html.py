@@ -122,15 +122,21 @@ def test_report_escapes_text_from_logs_and_models(report: Report) -> None:
     assert "<script>alert(1)" not in raw and "<img src=x" not in raw
 
 
-def test_report_csp_allows_exactly_the_inline_assets(report: Report) -> None:
+def test_report_csp_allows_exactly_its_own_assets(report: Report) -> None:
+    """The stylesheet is inline and allowed by its hash; the only script is report.js beside the pages."""
     for name, page in _pages(report).items():
         csp = next(a["content"] for t, a in page.tags if t == "meta" and a.get("http-equiv"))
         assert csp is not None and "default-src 'none'" in csp and "unsafe-inline" not in csp
-        for kind, directive in (("script", "script-src"), ("style", "style-src")):
-            (body,) = page.raw[kind]
-            digest = base64.b64encode(hashlib.sha256(body.encode()).digest()).decode()
-            assert f"{directive} 'sha256-{digest}'" in csp, name
+        (body,) = page.raw["style"]
+        digest = base64.b64encode(hashlib.sha256(body.encode()).digest()).decode()
+        assert f"style-src 'sha256-{digest}'" in csp, name
+        assert "script-src 'self';" in csp, name
+        assert page.raw["script"] == [], name  # no inline script at all
+        (src,) = [a.get("src") for t, a in page.tags if t == "script"]
+        base = report.run_dir if name == "index.html" else report.run_dir / "logs"
+        assert src is not None and (base / src).resolve() == report.run_dir / "report.js", name
         assert not [a for t, a in page.tags if "style" in a], name  # no style= attributes
+    assert "innerHTML" not in (report.run_dir / "report.js").read_text("utf-8")
 
 
 def test_report_without_frames_or_intervals(tmp_path: Path) -> None:
@@ -171,7 +177,7 @@ def test_report_intervals_table_is_sorted_by_script(report: Report, tmp_path: Pa
     assert console == []
     table = dom[dom.index('class="sortable intervals"') :]
     table = table[: table.index("</table>")]
-    ids = [int(m) for m in re.findall(r'<tr><td class="num" data-sort="(\d+)">', table)]
+    ids = [int(m) for m in re.findall(r'<tr[^>]*><td class="num" data-sort="(\d+)">', table)]
     # written in id order (0, 1, 2); the script sorts by peak, highest first: 3.5, 3.0, 2.5
     assert ids == [1, 0, 2]
     assert 'aria-sort="descending"' in table

@@ -1,4 +1,5 @@
-// logscan report: sortable tables. Reads only data-sort attributes and text; never builds HTML.
+// logscan report: sortable tables and the review queue's filters.
+// Reads only data-* attributes, option values and text; never builds HTML. The page is complete without it.
 (function () {
   "use strict";
   function cellKey(cell, numeric) {
@@ -41,6 +42,56 @@
     }
     table.setAttribute("data-sortable", "ready");
   });
+
+  // The review queue: filter rows by detector, log and review state (?detector=&log=&state= preset them).
+  var filters = document.getElementById("filters");
+  var queue = document.querySelector("#queue table.intervals");
+  if (filters && queue) {
+    var selects = filters.querySelectorAll("select[data-filter]");
+    var count = document.getElementById("filter-count");
+    var params = new URLSearchParams(window.location.search);
+    var names = { detectors: "detector", log: "log", state: "state" };
+    var matches = function (row, kind, want) {
+      if (!want) return true;
+      if (kind === "detectors") {
+        try { return JSON.parse(row.getAttribute("data-detectors") || "[]").indexOf(want) >= 0; }
+        catch (e) { return false; }
+      }
+      return row.getAttribute("data-" + kind) === want;
+    };
+    var apply = function () {
+      var rows = queue.tBodies[0].rows, shown = 0;
+      var query = new URLSearchParams();
+      Array.prototype.forEach.call(rows, function (row) {
+        var ok = Array.prototype.every.call(selects, function (sel) {
+          return matches(row, sel.getAttribute("data-filter"), sel.value);
+        });
+        row.hidden = !ok;
+        if (ok) shown++;
+      });
+      Array.prototype.forEach.call(selects, function (sel) {
+        if (sel.value) query.set(names[sel.getAttribute("data-filter")], sel.value);
+      });
+      count.textContent = shown + " of " + rows.length + " intervals shown";
+      queue.setAttribute("data-shown", String(shown));
+      try {
+        var q = query.toString();
+        window.history.replaceState(null, "", q ? "?" + q : window.location.pathname);
+      } catch (e) { /* file:// in some browsers: the filter still works, the URL does not follow */ }
+    };
+    Array.prototype.forEach.call(selects, function (sel) {
+      var want = params.get(names[sel.getAttribute("data-filter")]);
+      if (want !== null) {
+        var known = Array.prototype.some.call(sel.options, function (o) { return o.value === want; });
+        if (known) sel.value = want;
+      }
+      sel.addEventListener("change", apply);
+    });
+    filters.hidden = false;
+    apply();
+    queue.setAttribute("data-filter", "ready");
+  }
+
   document.documentElement.setAttribute("data-ok", "1");
   window.addEventListener("load", function () {
     var broken = Array.prototype.filter.call(document.images, function (img) {

@@ -1,0 +1,223 @@
+"""What the report shows, as plain values: the review queue, reasons, keyframes.
+
+No markup here: the templates escape every value. :func:`reason_lines` is the
+one place that decides why an interval is shown as flagged, shared by the
+report and ``logscan review``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any
+
+import pandas as pd
+
+from logscan.outputs._names import slug
+from logscan.review import Review, interval_key
+
+LLM = "llm"
+
+
+def log_page_relpath(log: str) -> str:
+    """The per-log page of ``log``, relative to the run directory."""
+    return f"logs/{slug(log)}.html"
+
+
+def json_list(value: Any) -> list[Any]:
+    """A JSON list column's value as a list (``[]`` for null, ``[text]`` for non-JSON text)."""
+    if value is None or value is pd.NA or (isinstance(value, float) and math.isnan(value)):
+        return []
+    if isinstance(value, (list, tuple)):
+        return list(value)
+    try:
+        out = json.loads(str(value))
+    except json.JSONDecodeError:
+        return [str(value)]
+    return out if isinstance(out, list) else [out]
+
+
+def reason_text(item: Any) -> str:
+    """One stored reason (text, or a mapping a detector wrote) as one line of text."""
+    if isinstance(item, Mapping):
+        for k in ("text", "reason", "message"):
+            if isinstance(item.get(k), str) and item[k]:
+                return str(item[k])
+        return json.dumps(item, default=str, ensure_ascii=False)
+    return " ".join(str(item).split())
+
+
+def ratio(score: float, threshold: float) -> float:
+    """How far past its threshold a score is (the rule the intervals' peak uses)."""
+    if threshold > 0:
+        return score / threshold
+    return 1.0 + score - threshold
+
+
+def log_start(frames: pd.DataFrame, log: str) -> int | None:
+    sel = frames.loc[frames["log"] == log, "t_ns"] if len(frames) else pd.Series(dtype="int64")
+    return int(sel.min()) if len(sel) else None
+
+
+def rel_s(t_ns: Any, start: int | None) -> float:
+    return (int(t_ns) - start) / 1e9 if start is not None else float("nan")
+
+
+def interval_rows(frames: pd.DataFrame, iv: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """The frames of interval ``iv`` (by ``interval_id``, else by log, camera and time), in time order."""
+    if not len(frames):
+        return []
+    sel = frames[(frames["log"] == iv["log"]) & (frames["topic"] == iv["topic"])]
+    if "interval_id" in sel.columns:
+        by_id = sel[sel["interval_id"].eq(int(iv["id"])).fillna(False).astype(bool)]
+        if len(by_id):
+            return list(by_id.sort_values("t_ns").to_dict("records"))
+    inside = sel[(sel["t_ns"] >= int(iv["start_ns"])) & (sel["t_ns"] <= int(iv["end_ns"]))]
+    return list(inside.sort_values("t_ns").to_dict("records"))
+
+
+def peak_row(rows: Sequence[Mapping[str, Any]], peak_t: int) -> Mapping[str, Any]:
+    return next((r for r in rows if int(r["t_ns"]) == peak_t), rows[0] if rows else {})
+
+
+def llm_reasons(rows: Sequence[Mapping[str, Any]], peak_t: int) -> list[str]:
+    """``object: reasoning`` of the objects the LLM called anomalous (peak frame first)."""
+    order = sorted(rows, key=lambda r: int(r["t_ns"]) != peak_t)
+    out: list[str] = []
+    for r in order:
+        for o in json_list(r.get("llm_reasoning")):
+            if isinstance(o, Mapping) and o.get("anomaly"):
+                line = reason_text(f"{o.get('object') or 'object'}: {o.get('reasoning') or ''}")
+                if line not in out:
+                    out.append(line)
+    return out
+
+
+def detector_scores(
+    rows: Sequence[Mapping[str, Any]], detectors: Sequence[str]
+) -> list[dict[str, Any]]:
+    """Per detector that flagged: its largest score/threshold ratio over the interval's frames."""
+    out = []
+    for d in detectors:
+        best: tuple[float, float, float] | None = None
+        for r in rows:
+            s, t, f = r.get(f"score_{d}"), r.get(f"threshold_{d}"), r.get(f"flag_{d}")
+            if s is None or t is None or pd.isna(s) or pd.isna(t) or f is None or pd.isna(f):
+                continue
+            if not bool(f):
+                continue
+            q = ratio(float(s), float(t))
+            if best is None or q > best[0]:
+                best = (q, float(s), float(t))
+        if best is not None:
+            out.append({"detector": d, "ratio": best[0], "score": best[1], "threshold": best[2]})
+    return sorted(out, key=lambda x: -x["ratio"])
+
+
+def score_line(s: Mapping[str, Any]) -> str:
+    if s["threshold"] > 0:
+        return f"{s['detector']} at {s['ratio']:.2f}× its threshold (score {s['score']:.4g}, threshold {s['threshold']:.4g})"
+    return f"{s['detector']} score {s['score']:.4g} over its threshold {s['threshold']:.4g}"
+
+
+def reason_lines(iv: Mapping[str, Any], rows: Sequence[Mapping[str, Any]]) -> tuple[list[str], str]:
+    """Why ``iv`` was flagged, and where that came from.
+
+    The interval's stored ``reasons`` when there are any (``"detectors"``),
+    else the LLM's anomalous objects (``"llm"``), else one line per detector
+    that flagged with how far past its threshold it went (``"scores"``).
+    ``([], "none")`` when none of those exist.
+    """
+    stored = [reason_text(r) for r in json_list(iv.get("reasons"))]
+    stored = [r for r in stored if r]
+    if stored:
+        return stored, "detectors"
+    peak_t = int(iv["peak_t_ns"])
+    llm = llm_reasons(rows, peak_t)
+    if llm:
+        return llm, "llm"
+    dets = [d for d in json_list(iv.get("detectors")) if isinstance(d, str) and d != LLM]
+    scores = detector_scores(rows, dets)
+    if scores:
+        return ["flagged by " + "; ".join(score_line(s) for s in scores)], "scores"
+    return [], "none"
+
+
+def keyframe_thumb(rows: Sequence[Mapping[str, Any]], peak_t: int) -> str | None:
+    """The peak frame's thumbnail, else the nearest frame's that has one."""
+    have = [r for r in rows if isinstance(r.get("thumb"), str) and r["thumb"]]
+    if not have:
+        return None
+    return str(min(have, key=lambda r: abs(int(r["t_ns"]) - peak_t))["thumb"])
+
+
+def _sort_key(iv: Mapping[str, Any]) -> tuple[float, str, int]:
+    peak = iv.get("peak_score")
+    p = float(peak) if peak is not None and not pd.isna(peak) else -math.inf
+    return (-p, str(iv["log"]), int(iv["start_ns"]))
+
+
+def queue(
+    frames: pd.DataFrame,
+    intervals: pd.DataFrame,
+    reviews: Mapping[str, Review],
+    *,
+    link_prefix: str = "",
+) -> list[dict[str, Any]]:
+    """One row per interval, most anomalous (highest peak ratio) first."""
+    if not len(intervals):
+        return []
+    starts = {log: log_start(frames, log) for log in set(intervals["log"].astype(str))}
+    out = []
+    for iv in sorted(intervals.to_dict("records"), key=_sort_key):
+        log, iid = str(iv["log"]), int(iv["id"])
+        start = starts.get(log)
+        rows = interval_rows(frames, iv)
+        lines, source = reason_lines(iv, rows)
+        key = interval_key(log, str(iv["topic"]), int(iv["start_ns"]), int(iv["end_ns"]))
+        rev = reviews.get(key)
+        thumb = keyframe_thumb(rows, int(iv["peak_t_ns"]))
+        out.append(
+            {
+                "id": iid,
+                "key": key,
+                "log": log,
+                "topic": str(iv["topic"]),
+                "log_href": link_prefix + log_page_relpath(log),
+                "href": f"{link_prefix}{log_page_relpath(log)}#interval-{iid}",
+                "start_ns": int(iv["start_ns"]),
+                "end_ns": int(iv["end_ns"]),
+                "peak_t_ns": int(iv["peak_t_ns"]),
+                "start_s": rel_s(iv["start_ns"], start),
+                "end_s": rel_s(iv["end_ns"], start),
+                "peak_s": rel_s(iv["peak_t_ns"], start),
+                "duration_s": (int(iv["end_ns"]) - int(iv["start_ns"])) / 1e9,
+                "n_frames": int(iv["n_frames"]),
+                "detectors": [str(d) for d in json_list(iv.get("detectors"))],
+                "peak": iv.get("peak_score"),
+                "reasons": lines,
+                "reason_source": source,
+                "thumb": None if thumb is None else link_prefix + thumb,
+                "state": rev.verdict if rev else "open",
+                "review": rev,
+                "rows": rows,
+            }
+        )
+    return out
+
+
+__all__ = [
+    "detector_scores",
+    "interval_rows",
+    "json_list",
+    "keyframe_thumb",
+    "llm_reasons",
+    "log_page_relpath",
+    "log_start",
+    "queue",
+    "ratio",
+    "reason_lines",
+    "reason_text",
+    "rel_s",
+]
