@@ -18,6 +18,7 @@ COMMANDS = (
     "frames",
     "view",
     "report",
+    "review",
     "export",
     "eval",
     "fit",

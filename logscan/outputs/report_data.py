@@ -116,9 +116,10 @@ def detector_scores(
 
 
 def score_line(s: Mapping[str, Any]) -> str:
+    """``knn 2.30× threshold`` (or ``embedding 0.389 > threshold 0`` where the threshold is not positive)."""
     if s["threshold"] > 0:
-        return f"{s['detector']} at {s['ratio']:.2f}× its threshold (score {s['score']:.4g}, threshold {s['threshold']:.4g})"
-    return f"{s['detector']} score {s['score']:.4g} over its threshold {s['threshold']:.4g}"
+        return f"{s['detector']} {s['ratio']:.2f}× threshold"
+    return f"{s['detector']} {s['score']:.3g} > threshold {s['threshold']:.3g}"
 
 
 def reason_lines(iv: Mapping[str, Any], rows: Sequence[Mapping[str, Any]]) -> tuple[list[str], str]:
@@ -140,7 +141,7 @@ def reason_lines(iv: Mapping[str, Any], rows: Sequence[Mapping[str, Any]]) -> tu
     dets = [d for d in json_list(iv.get("detectors")) if isinstance(d, str) and d != LLM]
     scores = detector_scores(rows, dets)
     if scores:
-        return ["flagged by " + "; ".join(score_line(s) for s in scores)], "scores"
+        return ["flagged by " + ", ".join(score_line(s) for s in scores)], "scores"
     return [], "none"
 
 

@@ -1,0 +1,142 @@
+"""``logscan review``: list a run's open intervals; accept, confirm or reopen one."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Any
+
+import typer
+from rich.markup import escape
+from rich.table import Table
+
+from logscan.cli._common import console, fail, one_line_errors, warn
+
+
+def _row_json(r: dict[str, Any]) -> dict[str, Any]:
+    rev = r["review"]
+    return {
+        "id": r["id"], "key": r["key"], "state": r["state"], "log": r["log"], "topic": r["topic"],
+        "start_ns": r["start_ns"], "end_ns": r["end_ns"], "start_s": r["start_s"],
+        "duration_s": r["duration_s"], "n_frames": r["n_frames"], "detectors": r["detectors"],
+        "peak": None if r["peak"] is None or r["peak"] != r["peak"] else float(r["peak"]),
+        "reasons": r["reasons"],
+        "review": None if rev is None else {"verdict": rev.verdict, "by": rev.by, "at": rev.at, "note": rev.note},
+    }  # fmt: skip
+
+
+def _table(rows: list[dict[str, Any]], title: str) -> Table:
+    table = Table(title=title, title_justify="left", pad_edge=False)
+    for name, justify in (("#", "right"), ("id", "left"), ("state", "left"), ("log · camera", "left"),
+                          ("time (s)", "right"), ("peak", "right"), ("why", "left")):  # fmt: skip
+        table.add_column(name, justify=justify, overflow="fold")  # type: ignore[arg-type]
+    for r in rows:
+        time = f"{r['start_s']:.1f}–{r['end_s']:.1f}" if r["start_s"] == r["start_s"] else "–"
+        peak = "–" if r["peak"] is None or r["peak"] != r["peak"] else f"{float(r['peak']):.2f}"
+        state = r["state"] + (f" ({r['review'].note})" if r["review"] and r["review"].note else "")
+        table.add_row(
+            str(r["id"]), r["key"], escape(state), escape(f"{r['log']} · {r['topic']}"), time, peak,
+            escape(r["reasons"][0] if r["reasons"] else "–"),
+        )  # fmt: skip
+    return table
+
+
+def _rerender(run: Path) -> None:
+    """Re-render the report pages, when the run has them, so they show the new state."""
+    if not (run / "index.html").is_file():
+        return
+    from logscan.errors import LogscanError
+    from logscan.reporting import rebuild_report
+
+    try:
+        console.print(f"report: {rebuild_report(run)}")
+    except LogscanError as err:
+        warn(
+            f"the verdict is stored, but the report was not re-rendered ({err}); run: logscan report {run}"
+        )
+
+
+def review_command(
+    run: Annotated[Path, typer.Argument(exists=True, file_okay=False, help="A run directory.")],
+    accept: Annotated[
+        str | None,
+        typer.Option(
+            "--accept", metavar="N", help="Interval N (or its iv-… id) is benign after all."
+        ),
+    ] = None,
+    confirm: Annotated[
+        str | None,
+        typer.Option(
+            "--confirm", metavar="N", help="Interval N (or its iv-… id) is a real anomaly."
+        ),
+    ] = None,
+    reopen: Annotated[
+        str | None, typer.Option("--reopen", metavar="N", help="Drop the verdict on interval N.")
+    ] = None,
+    note: Annotated[
+        str | None, typer.Option("--note", help="Why (stored with the verdict).")
+    ] = None,
+    all_: Annotated[
+        bool, typer.Option("--all", help="List every interval with its state, not only open ones.")
+    ] = False,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the list as JSON.")] = False,
+) -> None:
+    """List the open intervals of RUN, or record a verdict on one (stored in RUN/reviews.json).
+
+    Verdicts are who ($USER) and when (UTC); they stay with the interval across
+    a rescan that finds it unchanged. The report pages are re-rendered.
+    """
+    from logscan.review import (
+        load_intervals,
+        load_reviews,
+        review_queue,
+        set_verdict,
+        stale,
+    )
+
+    actions = [(v, ref) for v, ref in (("accepted", accept), ("confirmed", confirm), ("open", reopen)) if ref is not None]  # fmt: skip
+    if len(actions) > 1:
+        raise fail("give one of --accept, --confirm, --reopen")
+    if note is not None and (not actions or actions[0][0] == "open"):
+        raise fail("--note goes with --accept or --confirm")
+    with one_line_errors():
+        if actions:
+            verdict, ref = actions[0]
+            iv, review = set_verdict(
+                run,
+                ref,
+                None if verdict == "open" else verdict,
+                note=note or "",  # type: ignore[arg-type]
+            )
+            where = f"interval {iv['id']} ({iv['key']}, {iv['log']} {iv['topic']})"
+            if review is None:
+                console.print(escape(f"{where}: open"), highlight=False)
+            else:
+                text = f"{where}: {review.verdict} by {review.by} at {review.at}"
+                console.print(
+                    escape(text + (f": {review.note}" if review.note else "")), highlight=False
+                )
+            _rerender(run)
+            return
+        rows = review_queue(run, include_all=all_)
+        old = stale(load_intervals(run), load_reviews(run))
+    if as_json:
+        typer.echo(json.dumps([_row_json(r) for r in rows], indent=2, ensure_ascii=False))
+        return
+    what = "intervals" if all_ else "open intervals"
+    if rows:
+        console.print(_table(rows, f"{len(rows)} {what}, most anomalous first"))
+        console.print(
+            f"record a verdict: logscan review {run} --accept N | --confirm N [--note TEXT]",
+            highlight=False,
+        )
+    else:
+        console.print(f"no {what} in {run}", highlight=False)
+    if old:
+        warn(
+            f"{len(old)} verdict(s) in {run / 'reviews.json'} name intervals this run no longer has"
+        )
+
+
+def register(app: typer.Typer) -> None:
+    app.command("review")(review_command)
