@@ -110,7 +110,7 @@ def review_command(
             )
             where = f"interval {iv['id']} ({iv['key']}, {iv['log']} {iv['topic']})"
             if review is None:
-                console.print(escape(f"{where}: open"), highlight=False)
+                console.print(escape(f"{where}: open"), highlight=False, soft_wrap=True)
             else:
                 text = f"{where}: {review.verdict} by {review.by} at {review.at}"
                 console.print(
