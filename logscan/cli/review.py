@@ -105,8 +105,8 @@ def review_command(
             iv, review = set_verdict(
                 run,
                 ref,
-                None if verdict == "open" else verdict,
-                note=note or "",  # type: ignore[arg-type]
+                None if verdict == "open" else verdict,  # type: ignore[arg-type]
+                note=note or "",
             )
             where = f"interval {iv['id']} ({iv['key']}, {iv['log']} {iv['topic']})"
             if review is None:
@@ -114,7 +114,9 @@ def review_command(
             else:
                 text = f"{where}: {review.verdict} by {review.by} at {review.at}"
                 console.print(
-                    escape(text + (f": {review.note}" if review.note else "")), highlight=False
+                    escape(text + (f": {review.note}" if review.note else "")),
+                    highlight=False,
+                    soft_wrap=True,
                 )
             _rerender(run)
             return
