@@ -96,8 +96,6 @@ TRUSTED_USES = frozenset(
         ("base.html.j2", "css"),
         ("index.html.j2", "s.html"),
         ("log.html.j2", "tl.svg"),
-        ("eval_page.html.j2", "css"),
-        ("eval_page.html.j2", "fragment"),
     }
 )
 

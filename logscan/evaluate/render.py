@@ -1,17 +1,19 @@
 """Evaluation results as terminal tables (rich) and as an HTML fragment with ROC plots.
 
-The HTML is self-contained: escaped text, inline SVG, no external assets, so
-the report writer can embed it as a section and ``eval.html`` can stand alone.
+The HTML is self-contained: autoescaped Jinja2 templates (``eval.html.j2``,
+``eval_page.html.j2``, ``roc.svg.j2``), inline SVG, no external assets, so the
+report writer can embed it as a section and ``eval.html`` can stand alone.
 """
 
 from __future__ import annotations
 
-import html
 from collections.abc import Mapping, Sequence
+from typing import Any
 
 from rich import box
 from rich.table import Table
 
+from logscan._templates import render
 from logscan.evaluate.curves import ScoreCurve
 from logscan.evaluate.protocol import Column, Counts
 from logscan.evaluate.result import EvalResult
@@ -218,65 +220,51 @@ def summary_lines(result: EvalResult) -> list[str]:
 
 
 # -- HTML ------------------------------------------------------------------------------
+# The markup lives in templates (logscan/outputs/templates/eval*.j2, roc.svg.j2), rendered
+# with autoescape: these functions only compute the values.
 
-_E = html.escape
+_Table = dict[str, Any]
+
+
+def _roc(curve: ScoreCurve, size: int = 220) -> dict[str, Any]:
+    """Geometry and labels of one ROC plot (see ``roc.svg.j2``)."""
+    pad = 30
+    w = size - 2 * pad
+
+    def xy(fpr: float, tpr: float) -> tuple[str, str]:
+        return f"{pad + fpr * w:.1f}", f"{pad + (1 - tpr) * w:.1f}"
+
+    op = None
+    if curve.op_fpr is not None and curve.op_tpr is not None:
+        x, y = xy(curve.op_fpr, curve.op_tpr)
+        thr = "" if curve.threshold is None else f" threshold {curve.threshold:.4g}"
+        op = {
+            "x": x,
+            "y": y,
+            "thr": thr,
+            "fpr": f"{curve.op_fpr:.2f}",
+            "tpr": f"{curve.op_tpr:.2f}",
+        }
+    return {
+        "size": size, "pad": pad, "w": w, "detector": curve.detector, "domain": curve.domain,
+        "unit": curve.unit, "auroc": fmt_rate(curve.auroc), "op": op,
+        "points": " ".join(",".join(xy(f, t)) for f, t in zip(curve.fpr, curve.tpr, strict=True)),
+    }  # fmt: skip
 
 
 def roc_svg(curve: ScoreCurve, size: int = 220) -> str:
     """Inline SVG ROC plot with the diagonal, the curve and the operating point marked."""
-    pad = 30
-    w = size - 2 * pad
-
-    def xy(fpr: float, tpr: float) -> str:
-        return f"{pad + fpr * w:.1f},{pad + (1 - tpr) * w:.1f}"
-
-    pts = " ".join(xy(f, t) for f, t in zip(curve.fpr, curve.tpr, strict=True))
-    auc = fmt_rate(curve.auroc)
-    parts = [
-        f'<svg class="roc" xmlns="http://www.w3.org/2000/svg" width="{size}" height="{size}" '
-        f'viewBox="0 0 {size} {size}" role="img" aria-label="{_E(f"ROC {curve.detector} {curve.domain}")}">',
-        f'<rect x="{pad}" y="{pad}" width="{w}" height="{w}" fill="none" stroke="#888"/>',
-        f'<line x1="{pad}" y1="{pad + w}" x2="{pad + w}" y2="{pad}" stroke="#bbb" stroke-dasharray="4 3"/>',
-        f'<polyline fill="none" stroke="#1f77b4" stroke-width="2" points="{pts}"/>',
-        f'<text x="{size / 2}" y="{size - 6}" text-anchor="middle" font-size="11">FPR</text>',
-        f'<text x="10" y="{size / 2}" text-anchor="middle" font-size="11" '
-        f'transform="rotate(-90 10 {size / 2})">TPR</text>',
-        f'<text x="{size / 2}" y="18" text-anchor="middle" font-size="12">'
-        f"{_E(curve.detector)}: AUROC {auc}</text>",
-        f'<text x="{pad}" y="{pad + w + 12}" text-anchor="middle" font-size="9">0</text>',
-        f'<text x="{pad + w}" y="{pad + w + 12}" text-anchor="middle" font-size="9">1</text>',
-        f'<text x="{pad - 5}" y="{pad + 3}" text-anchor="end" font-size="9">1</text>',
-    ]
-    if curve.op_fpr is not None and curve.op_tpr is not None:
-        x, y = xy(curve.op_fpr, curve.op_tpr).split(",")
-        thr = "" if curve.threshold is None else f" threshold {curve.threshold:.4g}"
-        parts.append(
-            f'<circle class="op" cx="{x}" cy="{y}" r="5" fill="#d62728">'
-            f"<title>operating point{_E(thr)}: FPR {curve.op_fpr:.2f}, TPR {curve.op_tpr:.2f}</title></circle>"
-        )
-    parts.append("</svg>")
-    return "".join(parts)
+    return render("roc.svg.j2", c=_roc(curve, size))
 
 
-def _html_table(head: Sequence[Sequence[tuple[str, int]]], rows: Sequence[Sequence[str]]) -> str:
-    out = ['<table class="eval">', "<thead>"]
-    for line in head:
-        out.append(
-            "<tr>"
-            + "".join(f'<th colspan="{span}">{_E(text)}</th>' for text, span in line)
-            + "</tr>"
-        )
-    out.append("</thead><tbody>")
-    for row in rows:
-        out.append("<tr>" + "".join(f"<td>{_E(cell)}</td>" for cell in row) + "</tr>")
-    out.append("</tbody></table>")
-    return "".join(out)
+def _table(head: Sequence[Sequence[tuple[str, int]]], rows: Sequence[Sequence[str]]) -> _Table:
+    return {"head": [list(line) for line in head], "rows": [list(r) for r in rows]}
 
 
-def _driving_html(result: EvalResult) -> str:
+def _driving_table(result: EvalResult) -> _Table | None:
     dt = result.driving
     if dt is None:
-        return ""
+        return None
     groups: list[tuple[str, int]] = [("", 2)]
     for c in dt.columns:
         g = column_group(c) or "Total"
@@ -298,13 +286,13 @@ def _driving_html(result: EvalResult) -> str:
         unobs = _unobserved_cells(dt.detectors[d], dt.columns)
         if unobs is not None:
             rows.append(["", "unobserved (intervals/steps)", *unobs])
-    return "<h3>Driving (paper Tables 1 and 3)</h3>" + _html_table(head, rows)
+    return _table(head, rows)
 
 
-def _manipulation_html(result: EvalResult) -> str:
+def _manipulation_tables(result: EvalResult) -> tuple[_Table, _Table] | None:
     mt = result.manipulation
     if mt is None or not result.detectors:
-        return ""
+        return None
     dets = result.detectors
     head = [[("variant", 1), ("episodes", 1), *((d, 1) for d in dets)]]
     rows = [
@@ -315,7 +303,6 @@ def _manipulation_html(result: EvalResult) -> str:
         ]
         for v in mt.variants
     ]
-    out = "<h3>Manipulation detection rate (paper Table 5)</h3>" + _html_table(head, rows)
     head2 = [
         [("", 2), *((d, 2) for d in dets)],
         [
@@ -333,28 +320,13 @@ def _manipulation_html(result: EvalResult) -> str:
                 block = mt.detectors[d][v].confusion.get(o, {"detected": 0, "missed": 0})
                 row += [str(block["detected"]), str(block["missed"])]
             rows2.append(row)
-    return out + "<h3>Detections vs task outcome (paper Table 6)</h3>" + _html_table(head2, rows2)
+    return _table(head, rows), _table(head2, rows2)
 
 
-def _curves_html(result: EvalResult) -> str:
+def _curves_table(result: EvalResult) -> _Table | None:
     if not result.curves:
-        return ""
-    head = [
-        [
-            (n, 1)
-            for n in (
-                "detector",
-                "domain",
-                "pos",
-                "neg",
-                "AUROC",
-                "AUPRC",
-                "threshold",
-                "op FPR",
-                "op TPR",
-            )
-        ]
-    ]
+        return None
+    names = ("detector", "domain", "pos", "neg", "AUROC", "AUPRC", "threshold", "op FPR", "op TPR")
     rows = [
         [
             c.detector,
@@ -369,20 +341,10 @@ def _curves_html(result: EvalResult) -> str:
         ]
         for c in result.curves
     ]
-    plots = "".join(
-        f'<figure class="roc">{roc_svg(c)}<figcaption>{_E(c.domain)}, per {_E(c.unit)}</figcaption></figure>'
-        for c in result.curves
-    )
-    return (
-        "<h3>Threshold-free metrics</h3>"
-        + _html_table(head, rows)
-        + '<p class="note">Red dot: the operating point the detector\'s threshold chose.</p>'
-        + f'<div class="rocs">{plots}</div>'
-    )
+    return _table([[(n, 1) for n in names]], rows)
 
 
-def render_eval_html(result: EvalResult) -> str:
-    """The evaluation as an HTML fragment: tables and inline SVG ROC plots, all text escaped."""
+def _context(result: EvalResult) -> dict[str, Any]:
     m = result.match
     notes = [
         f"Ground truth: {result.groundtruth_source or 'unknown'}; {len(m.matched)} log(s) matched."
@@ -392,37 +354,23 @@ def render_eval_html(result: EvalResult) -> str:
     if m.missing:
         notes.append(f"Ground truth without results: {name_list(m.missing)}.")
     notes += summary_lines(result)
-    body = "".join(f"<p>{_E(n)}</p>" for n in notes)
-    return (
-        '<section class="logscan-eval">'
-        + body
-        + _driving_html(result)
-        + _manipulation_html(result)
-        + _curves_html(result)
-        + "</section>"
-    )
+    return {
+        "notes": notes,
+        "driving": _driving_table(result),
+        "manipulation": _manipulation_tables(result),
+        "curves": _curves_table(result),
+        "rocs": [_roc(c) for c in result.curves],
+    }
 
 
-_CSS = """
-body{font-family:system-ui,sans-serif;margin:2em;color:#222}
-table.eval{border-collapse:collapse;margin:1em 0;font-size:14px}
-table.eval th,table.eval td{border:1px solid #ccc;padding:3px 8px;text-align:right}
-table.eval td:first-child,table.eval td:nth-child(2){text-align:left}
-table.eval thead th{background:#f3f3f3}
-div.rocs{display:flex;flex-wrap:wrap;gap:12px}
-figure.roc{margin:0}
-figure.roc figcaption{font-size:12px;color:#555;text-align:center}
-p.note{color:#555;font-size:13px}
-"""
+def render_eval_html(result: EvalResult) -> str:
+    """The evaluation as an HTML fragment: tables and inline SVG ROC plots, all text escaped."""
+    return render("eval.html.j2", **_context(result))
 
 
 def render_eval_page(result: EvalResult, title: str = "logscan evaluation") -> str:
     """A standalone HTML page around :func:`render_eval_html`, with its own inline CSS."""
-    return (
-        '<!DOCTYPE html>\n<html lang="en"><head><meta charset="utf-8">'
-        f"<title>{_E(title)}</title><style>{_CSS}</style></head><body>"
-        f"<h1>{_E(title)}</h1><p>{_E(result.run)}</p>{render_eval_html(result)}</body></html>\n"
-    )
+    return render("eval_page.html.j2", title=title, run=result.run, **_context(result))
 
 
 __all__ = [

@@ -43,7 +43,7 @@ from logscan.review import STATES, Review, ReviewError, load_reviews, stale, wit
 MAX_THUMBS = 12
 SCRIPT = "report.js"
 _REASON_NOTE = {
-    "detectors": "Reasons the detectors gave for their flags.",
+    "detectors": "The reasons stored with the interval (from its detectors and the LLM).",
     "llm": "The LLM's reasons for the objects it called anomalous.",
     "scores": "No detector gave a reason: these are the detectors that flagged and how far past their thresholds.",
 }

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import base64
 import hashlib
+import json
 import re
 from html.parser import HTMLParser
 from pathlib import Path
@@ -213,3 +214,194 @@ def test_report_tolerates_partial_tables(tmp_path: Path) -> None:
     assert solo.count("svg") == 1 and solo.count("polyline") == 0
     gone = _Page((tmp_path / log_page_relpath("gone.bag")).read_text("utf-8")).all_text
     assert "Interval 0" in gone and "No frames." in gone
+
+
+# -- templates: escaping by default --------------------------------------------------
+TEMPLATES = Path(__file__).resolve().parents[2] / "logscan" / "outputs" / "templates"
+
+
+def test_report_new_template_field_is_escaped_without_any_filter(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A field added to a template with no escaping call renders hostile text as text."""
+    from jinja2 import ChoiceLoader, DictLoader
+
+    from logscan import _templates
+
+    env = _templates.environment()
+    probe = '<p id="probe">{% for q in queue %}<span>{{ q.log }}|{{ q.topic }}|{{ q.reasons[0] }}</span>{% endfor %}</p>'
+    added = {
+        name: (TEMPLATES / name)
+        .read_text("utf-8")
+        .replace("{% block main %}", "{% block main %}" + probe, 1)
+        for name in ("index.html.j2", "log.html.j2")
+    }
+    monkeypatch.setattr(env, "loader", ChoiceLoader([DictLoader(added), env.loader]))
+    env.cache.clear()  # type: ignore[union-attr]
+    try:
+        rep = build_report(tmp_path / "run")
+    finally:
+        env.cache.clear()  # type: ignore[union-attr]
+    for path in (rep.index, rep.run_dir / log_page_relpath(EVIL_LOG)):
+        raw = path.read_text("utf-8")
+        page = _Page(raw)
+        assert raw.count('id="probe"') == 1, path
+        assert page.count("script") == 1, path
+        start = raw.index('<p id="probe">')
+        probe_page = _Page(raw[start : raw.index("</p>", start) + 4])
+        assert {t for t, _ in probe_page.tags} == {"p", "span"}, (
+            path
+        )  # the hostile text made no tags
+        assert "<script>alert(1)" not in raw and "<img src=x" not in raw, path
+        text = probe_page.all_text
+        assert f"{EVIL_LOG}|/camera/<i>top</i>|{EVIL_LABEL}" in text, path
+        assert EVIL_REASON in text, path
+
+
+def test_templates_let_markup_through_only_by_the_trusted_filter() -> None:
+    """No ``|safe``, no autoescape off; every ``|trusted`` is a reviewed use."""
+    import re as _re
+
+    from logscan._templates import TRUSTED_USES, environment, trusted, wbr
+
+    assert environment().autoescape is True
+    uses = set()
+    for path in TEMPLATES.glob("*.j2"):
+        src = path.read_text("utf-8")
+        assert not _re.search(r"\|\s*safe\b|autoescape\s+false|Markup", src), path.name
+        uses |= {(path.name, m) for m in _re.findall(r"\{\{\s*([\w.]+)\s*\|\s*trusted\s*\}\}", src)}
+        assert src.count("trusted") == len(_re.findall(r"\|\s*trusted\s*\}\}", src)), path.name
+    assert uses == TRUSTED_USES
+    # the filters that produce markup escape what they are given
+    assert str(wbr("<b>a</b>/c")) == "&lt;b&gt;a&lt;/<wbr>b&gt;/<wbr>c"
+    assert str(trusted("<svg></svg>")) == "<svg></svg>"
+
+
+# -- the review queue -----------------------------------------------------------------
+def test_report_index_opens_with_the_queue_and_collapses_the_settings(report: Report) -> None:
+    raw = report.index.read_text("utf-8")
+    main = raw[raw.index("<main>") :]
+    sections = re.findall(r'<section id="(\w+)"', main)
+    assert sections[:2] == ["queue", "logs"]  # the queue first, the all-logs table after it
+    queue = main[: main.index('<section id="logs"')]
+    page = _Page(queue)
+    rows = re.findall(r"<tr data-log=.*?</tr>", queue, flags=re.S)
+    assert len(rows) == 3
+    ids = re.findall(r'data-state="\w+"><td class="num" data-sort="(\d+)">', queue)
+    assert [int(i) for i in ids] == [1, 0, 2]
+    for row in rows:  # a keyframe thumbnail and a reason in every row
+        assert re.search(r'<img src="thumbs/[^"]+\.jpg" alt="keyframe of interval \d+"', row)
+        assert re.search(r'<td class="reason">[^<–]{8,}', row)
+    imgs = [a["src"] for t, a in page.tags if t == "img"]
+    assert all((report.run_dir / str(s)).is_file() for s in imgs)
+    judged = main[main.index('<section id="judged">') :]
+    judged = judged[: judged.index("</section>")]
+    assert judged.startswith('<section id="judged">\n<details>') and "<details open" not in raw
+    assert "How this was judged" in judged and "threshold" in judged and "SmolLM2-135M" in judged
+    assert "&lt;em&gt;smollm2&lt;/em&gt;" in judged
+
+
+def test_report_queue_reason_prefers_detector_reasons_then_llm_then_scores(tmp_path: Path) -> None:
+    from dataclasses import replace
+
+    from outputs_data import make_scan
+
+    with_llm = make_scan(log="a.mcap")
+    no_llm = make_scan(log="b.mcap", first_id=2)
+    stored = [
+        replace(with_llm.intervals[0], reasons=('"cone" — 0.43 from nearest nominal "pallet"',))
+    ]
+    stored.append(with_llm.intervals[1])
+    results = with_llm.results + [replace(r, verdict=None) for r in no_llm.results]
+    plain = [replace(iv, reasons=()) for iv in no_llm.intervals]
+    index = write_report(tmp_path, results_frame(results), intervals_frame(stored + plain), {})
+    rows = dict(
+        re.findall(
+            r'data-sort="(\d+)"><a[^>]*>\d+</a></td>.*?<td class="reason">(.*?)</td>',
+            index.read_text("utf-8"),
+            flags=re.S,
+        )
+    )
+    assert rows["0"].startswith("&#34;cone&#34; — 0.43 from nearest nominal")
+    assert rows["1"].startswith("stop sign on a billboard: a stop sign on a billboard is not")
+    assert rows["2"].startswith("flagged by knn") and "× threshold" in rows["2"]
+    assert "mahalanobis 1.40× threshold" in rows["2"]  # 7.0 / 5.0
+
+
+def test_report_shows_review_state_and_escapes_notes(tmp_path: Path) -> None:
+    from logscan.review import set_verdict
+
+    rep = build_report(tmp_path / "run")
+    for df, name in ((results_frame(rep.scans[0].results + rep.scans[1].results), "results"),
+                     (intervals_frame(rep.scans[0].intervals + rep.scans[1].intervals), "intervals")):  # fmt: skip
+        df.to_parquet(rep.run_dir / f"{name}.parquet")
+    set_verdict(rep.run_dir, 2, "accepted", note="<b>benign</b> & fine", by="ann")
+    set_verdict(rep.run_dir, 0, "confirmed", by="bob")
+    rep = build_report(rep.run_dir)  # a rescan re-renders with today's write_report call
+    raw = rep.index.read_text("utf-8")
+    states = dict(re.findall(r'data-state="(\w+)"><td class="num" data-sort="(\d+)"', raw))
+    assert {v: k for k, v in states.items()} == {"0": "confirmed", "1": "open", "2": "accepted"}
+    assert "&lt;b&gt;benign&lt;/b&gt; &amp; fine" in raw and "<b>benign" not in raw
+    assert "3 intervals (1 open, 1 accepted, 1 confirmed)" in raw
+    evil = (rep.run_dir / log_page_relpath(EVIL_LOG)).read_text("utf-8")
+    assert 'class="interval accepted" id="interval-2"' in evil and "accepted by ann" in evil
+
+
+def test_report_with_unreadable_reviews_says_so(tmp_path: Path) -> None:
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "reviews.json").write_text("[broken")
+    rep = build_report(tmp_path / "run")
+    text = _Page(rep.index.read_text("utf-8")).all_text
+    assert "cannot read the review verdicts" in text and "every interval is shown as open" in text
+
+
+@needs_chromium
+@pytest.mark.browser
+def test_report_queue_filters_by_detector_log_and_state(report: Report, tmp_path: Path) -> None:
+    from logscan.review import interval_key
+
+    iv = report.scans[1].intervals[0]  # interval 2, the evil log's
+    (report.run_dir / "reviews.json").write_text(json.dumps({"version": 1, "reviews": {
+        interval_key(iv.log, iv.topic, iv.start_ns, iv.end_ns): {
+            "verdict": "accepted", "by": "ann", "at": "2026-12-16T00:00:00Z", "log": iv.log,
+            "topic": iv.topic, "start_ns": iv.start_ns, "end_ns": iv.end_ns, "interval_id": 2}}}))  # fmt: skip
+    build_report(report.run_dir)
+
+    def shown(query: str) -> tuple[list[int], str]:
+        dom, console = _chromium(report.index.as_uri() + query, tmp_path, "--dump-dom")
+        assert console == [], console
+        table = dom[dom.index('<section id="queue"') : dom.index('<section id="logs"')]
+        assert 'data-filter="ready"' in table, "the filter script did not run"
+        rows = re.findall(
+            r'<tr data-log="[^"]*" data-detectors="[^"]*" data-state="\w+"( hidden="")?><td class="num" data-sort="(\d+)"',
+            table,
+        )
+        return [int(i) for h, i in rows if not h], table
+
+    ids, table = shown("")
+    assert (
+        ids == [1, 0, 2]
+        and "3 of 3 intervals shown" in table
+        and '<div class="filters" id="filters">' in table
+    )
+    assert shown("?detector=mahalanobis")[0] == [0, 2]  # interval 1 is knn and llm only
+    assert shown("?state=accepted")[0] == [2]
+    assert shown("?state=open&log=driving%2Frun_a.mcap")[0] == [1, 0]
+    ids, table = shown("?detector=mahalanobis&state=open")
+    assert ids == [0] and "1 of 3 intervals shown" in table
+    assert shown("?detector=no-such-detector")[0] == [1, 0, 2]  # an unknown preset is ignored
+
+
+@needs_chromium
+@pytest.mark.browser
+def test_report_queue_is_complete_without_javascript(report: Report, tmp_path: Path) -> None:
+    """With the script gone (blocked, not copied), the queue is all there, sorted, filters hidden."""
+    (report.run_dir / "report.js").unlink()
+    dom, _ = _chromium(report.index.as_uri() + "?detector=mahalanobis", tmp_path, "--dump-dom")
+    assert 'data-ok="1"' not in dom  # the script really did not run
+    table = dom[dom.index('<section id="queue"') : dom.index('<section id="logs"')]
+    assert (
+        '<div class="filters" id="filters" hidden="">' in table
+    )  # controls that need JS stay hidden
+    ids = re.findall(r'data-state="\w+"><td class="num" data-sort="(\d+)">', table)
+    assert [int(i) for i in ids] == [1, 0, 2]  # every interval, most anomalous first
