@@ -174,10 +174,10 @@ def _peak_scores(peak: Mapping[str, Any], detectors: Sequence[str]) -> list[dict
         if s is None or pd.isna(s):
             continue
         f = peak.get(f"flag_{d}")
-        t_ok = t is not None and not pd.isna(t)
+        thr = None if t is None or pd.isna(t) else float(t)
         out.append({
             "detector": d, "score": s, "threshold": t,
-            "ratio": ratio(float(s), float(t)) if t_ok else float("nan"),
+            "ratio": float("nan") if thr is None else ratio(float(s), thr),
             "flag": "–" if f is None or pd.isna(f) else ("flagged" if bool(f) else "normal"),
         })  # fmt: skip
     return out

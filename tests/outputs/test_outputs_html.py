@@ -378,6 +378,15 @@ def test_report_queue_filters_by_detector_log_and_state(report: Report, tmp_path
         )
         return [int(i) for h, i in rows if not h], table
 
+    dom, _ = _chromium(report.index.as_uri(), tmp_path, "--dump-dom")
+    main = dom[dom.index("<main>") :]
+    assert re.findall(r'<section id="(\w+)"', main)[:2] == ["queue", "logs"]  # intervals first
+    assert 'data-broken-images="0"' in dom  # every keyframe loaded
+    for row in re.findall(r"<tr data-log=.*?</tr>", main[: main.index('<section id="logs"')], re.S):
+        assert re.search(r'<td class="kf"><img src="thumbs/[^"]+"', row)
+        assert re.search(r'<td class="reason">[^<–]{8,}', row)
+    judged = main[main.index('<section id="judged">') :]
+    assert re.match(r'<section id="judged">\s*<details>\s*<summary>How this was judged', judged)
     ids, table = shown("")
     assert (
         ids == [1, 0, 2]
