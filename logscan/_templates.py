@@ -120,6 +120,7 @@ def render(name: str, **context: Any) -> str:
     return environment().get_template(name).render(**context)
 
 
+@lru_cache(maxsize=8)
 def asset(name: str) -> str:
     """The text of a static asset shipped beside the templates (stylesheet, script)."""
     from importlib import resources

@@ -42,6 +42,9 @@ from logscan.review import STATES, Review, ReviewError, load_reviews, stale, wit
 
 MAX_THUMBS = 12
 SCRIPT = "report.js"
+#: Results columns no page shows (dropped first: selecting rows of wide text columns is slow).
+_UNUSED = ("digest", "describer", "objects", "context", "llm_raw", "llm_model", "llm_backend",
+           "llm_error", "llm_cached", "description_t_ns", "perception_topic")  # fmt: skip
 _REASON_NOTE = {
     "detectors": "The reasons stored with the interval (from its detectors and the LLM).",
     "llm": "The LLM's reasons for the objects it called anomalous.",
@@ -78,12 +81,17 @@ def _logs(frames: pd.DataFrame, intervals: pd.DataFrame, meta: Mapping[str, Any]
     return sorted(names)
 
 
+def _by_log(frames: pd.DataFrame) -> dict[str, pd.DataFrame]:
+    return {str(k): g for k, g in frames.groupby("log", sort=False)} if len(frames) else {}
+
+
 def _log_rows(
     frames: pd.DataFrame, intervals: pd.DataFrame, meta: Mapping[str, Any], logs: list[str]
 ) -> list[dict[str, Any]]:
     rows = []
+    by_log, empty = _by_log(frames), frames.iloc[0:0]
     for log in logs:
-        sel = frames[frames["log"] == log] if len(frames) else frames
+        sel = by_log.get(log, empty)
         rows.append(
             {
                 "log": log,
@@ -221,10 +229,10 @@ def _log_page(
     intervals: pd.DataFrame,
     meta: Mapping[str, Any],
     reviews: Mapping[str, Review],
+    sel: pd.DataFrame,
 ) -> str:
-    sel = frames[frames["log"] == log] if len(frames) else frames
     ivs = intervals[intervals["log"] == log] if len(intervals) else intervals
-    start = log_start(frames, log)
+    start = log_start(sel, log)
     rel = (meta.get("rrd") or {}).get(log)
     rrd = None if rel is None else str(Path(run_dir) / str(rel))
     dets = detector_names(frames)
@@ -235,7 +243,7 @@ def _log_page(
         timelines.append(
             {"topic": topic, "svg": timeline_svg(tsel, tivs, dets, start_ns=start or 0)}
         )
-    q = sorted(queue(frames, ivs, reviews, link_prefix="../"), key=lambda r: r["id"])
+    q = sorted(queue(sel, ivs, reviews, link_prefix="../"), key=lambda r: r["id"])
     sub = (
         f"{len(sel)} frames · {flagged_count(sel)} flagged · {unobserved_count(sel)} unobserved · "
         f"{tpl.plural(len(ivs), 'interval')}"
@@ -287,15 +295,15 @@ def write_report(
     for col in ("log", "topic", "t_ns"):
         if col not in frames.columns:
             raise OutputError(f"{str(run_dir)!r}: results table has no {col!r} column")
+    frames = frames.drop(columns=[c for c in _UNUSED if c in frames.columns])
     logs = _logs(frames, intervals, meta)
     revs, review_error = _reviews(run_dir, reviews)
+    by_log, empty = _by_log(frames), frames.iloc[0:0]
     try:
         atomic_write_text(run_dir / SCRIPT, tpl.asset(SCRIPT))
         for log in logs:
-            atomic_write_text(
-                run_dir / log_page_relpath(log),
-                _log_page(run_dir, log, frames, intervals, meta, revs),
-            )
+            page = _log_page(run_dir, log, frames, intervals, meta, revs, by_log.get(log, empty))
+            atomic_write_text(run_dir / log_page_relpath(log), page)
         index = run_dir / "index.html"
         page = _index(run_dir, frames, intervals, meta, logs, extra_sections, revs, review_error)
         atomic_write_text(index, page)

@@ -69,6 +69,11 @@ def interval_rows(frames: pd.DataFrame, iv: Mapping[str, Any]) -> list[dict[str,
     if not len(frames):
         return []
     sel = frames[(frames["log"] == iv["log"]) & (frames["topic"] == iv["topic"])]
+    return _rows_of(sel, iv)
+
+
+def _rows_of(sel: pd.DataFrame, iv: Mapping[str, Any]) -> list[dict[str, Any]]:
+    """The frames of ``iv`` among ``sel``, the frames of its log and camera."""
     if "interval_id" in sel.columns:
         by_id = sel[sel["interval_id"].eq(int(iv["id"])).fillna(False).astype(bool)]
         if len(by_id):
@@ -170,11 +175,17 @@ def queue(
     if not len(intervals):
         return []
     starts = {log: log_start(frames, log) for log in set(intervals["log"].astype(str))}
+    cameras = (
+        {(str(k[0]), str(k[1])): g for k, g in frames.groupby(["log", "topic"], sort=False)}
+        if len(frames)
+        else {}
+    )
+    empty = frames.iloc[0:0]
     out = []
     for iv in sorted(intervals.to_dict("records"), key=_sort_key):
         log, iid = str(iv["log"]), int(iv["id"])
         start = starts.get(log)
-        rows = interval_rows(frames, iv)
+        rows = _rows_of(cameras.get((log, str(iv["topic"])), empty), iv)
         lines, source = reason_lines(iv, rows)
         key = interval_key(log, str(iv["topic"]), int(iv["start_ns"]), int(iv["end_ns"]))
         rev = reviews.get(key)
