@@ -414,3 +414,34 @@ def test_report_queue_is_complete_without_javascript(report: Report, tmp_path: P
     )  # controls that need JS stay hidden
     ids = re.findall(r'data-state="\w+"><td class="num" data-sort="(\d+)">', table)
     assert [int(i) for i in ids] == [1, 0, 2]  # every interval, most anomalous first
+
+
+def test_report_names_stale_verdicts(tmp_path: Path) -> None:
+    from logscan.review import Review, interval_key
+
+    gone = Review(interval_key("driving/run_a.mcap", "/c", 1, 2), "confirmed", "ann",
+                  "2026-12-16T00:00:00Z", "driving/run_a.mcap", "/c", 1, 2, 7, "<i>tram</i>")  # fmt: skip
+    rep = build_report(tmp_path / "run")
+    index = write_report(rep.run_dir, *_tables(rep), {}, reviews={gone.key: gone})
+    text = _Page(index.read_text("utf-8")).all_text
+    assert "1 verdict in reviews.json names intervals this run no longer has" in text
+    assert "confirmed: driving/run_a.mcap /c" in text and "<i>tram</i>" in text
+
+
+def test_reason_text_folds_whatever_a_detector_stored() -> None:
+    from logscan.outputs.report_data import reason_lines, reason_text
+
+    assert reason_text("two\nlines  here") == "two lines here"
+    assert reason_text({"text": "elephant on the road", "distance": 0.43}) == "elephant on the road"
+    assert reason_text({"distance": 0.43}) == '{"distance": 0.43}'
+    iv = {"reasons": '[{"reason": "far from nominal"}, ""]', "peak_t_ns": 0, "detectors": "[]"}
+    assert reason_lines(iv, []) == (["far from nominal"], "detectors")
+    assert reason_lines({"reasons": "[]", "peak_t_ns": 0, "detectors": '["llm"]'}, []) == (
+        [],
+        "none",
+    )
+
+
+def _tables(rep: Report) -> tuple[object, object]:
+    frames = results_frame(rep.scans[0].results + rep.scans[1].results)
+    return frames, intervals_frame(rep.scans[0].intervals + rep.scans[1].intervals)
