@@ -48,7 +48,9 @@ def test_interval_key_depends_on_log_camera_and_times_only() -> None:
     assert k not in others and len(others) == 4
 
 
-def test_set_verdict_stores_who_when_and_note(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+def test_set_verdict_stores_who_when_and_note(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
     ivs = _run(tmp_path)
     monkeypatch.setenv("USER", "reviewer-ann")
     iv, review = set_verdict(tmp_path, 1, "accepted", note="  a parked\nbus,  benign ")
@@ -68,7 +70,7 @@ def test_set_verdict_by_stable_id_and_override_keeps_history(tmp_path: Path) -> 
     assert first is not None
     _, second = set_verdict(tmp_path, first.key, "confirmed", by="bob", at="2026-01-02T00:00:00Z")
     assert second is not None and second.verdict == "confirmed" and second.by == "bob"
-    assert [h["verdict"] for h in second.history] == ["accepted"] and second.history[0]["by"] == "ann"
+    assert [(h["verdict"], h["by"]) for h in second.history] == [("accepted", "ann")]
     _, gone = set_verdict(tmp_path, first.key.removeprefix("iv-"), None)
     assert gone is None and load_reviews(tmp_path) == {}
 
@@ -117,7 +119,9 @@ def test_verdict_survives_a_rescan_that_keeps_the_interval(tmp_path: Path) -> No
     assert old.verdict == "confirmed" and old.interval_id == 0
     assert {r["id"] for r in review_queue(tmp_path)} == {0, 1}
     assert {r["id"]: r["state"] for r in review_queue(tmp_path, include_all=True)} == {
-        0: "open", 1: "open", 2: "accepted"
+        0: "open",
+        1: "open",
+        2: "accepted",
     }
 
 
@@ -127,7 +131,9 @@ def test_concurrent_verdicts_are_all_kept(tmp_path: Path) -> None:
     write_parquet(intervals_frame(scan.intervals), tmp_path / "intervals.parquet")
     n = len(scan.intervals)
     assert n >= 8
-    threads = [threading.Thread(target=set_verdict, args=(tmp_path, i, "accepted")) for i in range(n)]
+    threads = [
+        threading.Thread(target=set_verdict, args=(tmp_path, i, "accepted")) for i in range(n)
+    ]
     for t in threads:
         t.start()
     for t in threads:

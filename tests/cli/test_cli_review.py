@@ -48,7 +48,9 @@ def test_review_accept_stores_verdict_and_rerenders_report(
     run: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     monkeypatch.setenv("USER", "ann")
-    res = runner.invoke(app, ["review", str(run), "--accept", "1", "--note", "cone <b>is</b> staged"])
+    res = runner.invoke(
+        app, ["review", str(run), "--accept", "1", "--note", "cone <b>is</b> staged"]
+    )
     assert res.exit_code == 0, res.output
     assert "interval 1" in res.output and "accepted by ann" in res.output
     assert "report:" in res.output
