@@ -41,8 +41,8 @@ if mode == "ray":
     from logscan.distributed import RayOptions, run_ray
     run = run_ray(cfg, root, out, options=RayOptions(local_num_cpus=int(sys.argv[5])))
 else:
-    from logscan.pipeline import Scanner
-    run = Scanner(cfg, root, out).run()
+    from logscan.scan import scan
+    run = scan(root, cfg, out=out)
 print("RESULT " + json.dumps({"scan_s": time.perf_counter() - t, "summary": run.summary,
       "executor": run.meta.get("executor")}, default=str))
 """

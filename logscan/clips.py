@@ -6,7 +6,8 @@ import re
 from pathlib import Path
 
 from logscan.errors import ConfigError, LogscanError
-from logscan.pipeline import Run, slug
+from logscan.outputs._names import slug
+from logscan.scan.run import Run
 
 _UNITS = {
     "ns": 1,

@@ -13,7 +13,7 @@ import hashlib
 import logging
 import shutil
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -148,10 +148,13 @@ def collect_nominal(cfg: ScanConfig, nominal_dir: Path, profile: str) -> Nominal
 class ModelStore:
     """Per-profile detector bundles for one scan, built on first use."""
 
-    def __init__(self, cfg: ScanConfig, cache: Cache) -> None:
+    def __init__(
+        self, cfg: ScanConfig, cache: Cache, *, preloaded: Mapping[str, Any] | None = None
+    ) -> None:
+        """``preloaded``: bundles already fitted by profile (shipped to a Ray worker)."""
         self.cfg = cfg
         self.cache = cache
-        self._bundles: dict[str, Any] = {}
+        self._bundles: dict[str, Any] = dict(preloaded or {})
         self._nominal: Path | None = None
         #: One-line notes for the scan summary (e.g. text detectors skipped).
         self.notes: list[str] = []

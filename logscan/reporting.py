@@ -6,7 +6,7 @@ import json
 import logging
 from pathlib import Path
 
-from logscan.pipeline import Run
+from logscan.scan.run import Run
 
 log = logging.getLogger("logscan")
 

@@ -22,7 +22,7 @@ from typing import Any, TextIO
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from logscan.cli._common import err_console
-from logscan.pipeline import Progress as PipelineProgress
+from logscan.scan.run import Progress as PipelineProgress
 
 _BAR = 20
 

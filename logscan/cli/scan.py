@@ -13,7 +13,7 @@ from rich.table import Table
 from logscan.cli._common import console, err_console, fail, one_line_errors, warn
 from logscan.cli._progress import make_progress, rich_bars
 from logscan.config import load_config
-from logscan.pipeline import Scanner, default_out
+from logscan.scan import default_out, scan
 
 
 def llm_overrides(llm: str | None, llm_model: str | None) -> dict[str, Any]:
@@ -127,12 +127,7 @@ def scan_command(
         with rich_bars(disable=as_json or not err_console.is_terminal) as bars:
             progress = make_progress(bars, quiet=as_json)
             try:
-                if cfg.executor == "ray":
-                    from logscan.distributed import run_ray
-
-                    run = run_ray(cfg, path, run_dir, progress=progress)
-                else:
-                    run = Scanner(cfg, path, run_dir, progress=progress).run()
+                run = scan(path, cfg, out=run_dir, progress=progress)
             finally:
                 progress.close()
     s = run.summary

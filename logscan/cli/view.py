@@ -13,7 +13,7 @@ import typer
 
 from logscan.cli._common import fail, one_line_errors
 from logscan.errors import LogscanError
-from logscan.pipeline import Run
+from logscan.scan.run import Run
 
 
 def rerun_binary() -> str:

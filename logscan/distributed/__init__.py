@@ -7,7 +7,7 @@ See docs/distributed.md for the design and how to run it on a cluster.
 
 from __future__ import annotations
 
-from logscan.distributed.executor import RayOptions, run_ray
+from logscan.distributed.executor import RayExecutor, RayOptions, run_ray
 from logscan.distributed.limiter import ActorLimiter, LeaseLimiter, LimitedBackend
 from logscan.distributed.overlay import OverlayCache, SqliteReader, merge_shards
 from logscan.distributed.worker import TaskResult, compute_log
@@ -17,6 +17,7 @@ __all__ = [
     "LeaseLimiter",
     "LimitedBackend",
     "OverlayCache",
+    "RayExecutor",
     "RayOptions",
     "SqliteReader",
     "TaskResult",

@@ -1,16 +1,20 @@
 """``logscan scan --executor ray``: compute on a Ray cluster, assemble on the driver.
 
-Phase 1 (compute) fans out one Ray task per log. A task builds an ordinary
-:class:`~logscan.pipeline.Scanner` with recordings, thumbnails and the report
-off, over an :class:`~logscan.distributed.overlay.OverlayCache` (reads fall
-through to the run's cache, writes stay in the task), runs
-``Scanner.scan_log`` (describe, detectors, LLM) and returns the new cache
-entries. The driver merges each shard into the run's cache as it arrives.
+The ``ray`` entry of :data:`~logscan.scan.executors.EXECUTORS`. Phase 1
+(compute) fans out one Ray task per log (or feeds a pool of compute actors). A
+task runs the same :func:`~logscan.scan.log_scan.scan_one` as a local scan,
+with no sinks, over an :class:`~logscan.distributed.overlay.OverlayCache`
+(reads fall through to the run's cache, writes stay in the task), and returns
+the log's outcome — results, intervals and :class:`~logscan.scan.records.LogStats`,
+every LLM counter included — with its new cache entries. The driver merges each
+shard into the run's cache as it arrives (a killed driver resumes from it).
 
-Phase 2 (assemble) is the local scanner on the driver over the now-warm cache:
-every stage is a cache hit, so ``results.parquet``, ``intervals.parquet``,
-recordings and report are the local executor's by construction. A task that
-Ray could not finish (retries exhausted) is simply computed here instead.
+Phase 2 (assemble) walks the logs in order on the driver: the task's outcome is
+the log's (interval ids shifted to run-wide ones), and the per-frame outputs
+(recordings, thumbnails) are streamed to the sinks by replaying the log's
+frames and cached descriptions. A log whose Ray task did not finish (retries
+exhausted) is scanned here instead. The run's summary is the sum of the logs'
+stats, exactly as in a local scan.
 
 Ray is imported only inside functions. The worker side lives in ``worker.py``.
 """
@@ -18,36 +22,35 @@ Ray is imported only inside functions. The worker side lives in ``worker.py``.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import logging
 import time
 from collections import deque
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, ClassVar
 
 from logscan.cache import Cache
 from logscan.config import ScanConfig
 from logscan.distributed.limiter import ActorLimiter, LeaseLimiter
-from logscan.distributed.overlay import (
-    merge_shards,
-)
+from logscan.distributed.overlay import merge_shards
 from logscan.distributed.worker import (
-    COUNTERS,
     CacheAccess,
     CacheServer,
     ComputeActor,
-    LimitedScanner,
     TaskResult,
     TaskSpec,
     compute_log,
     node_id,
     pack_bundle,
 )
-from logscan.errors import ConfigError, LogscanError
-from logscan.models import profile_of
-from logscan.pipeline import FrameRow, Progress, Run, _inside, log_id
-from logscan.records import FrameResult, Verdict
+from logscan.errors import ConfigError
+from logscan.scan.context import ScanContext, shared_endpoint
+from logscan.scan.executors import ExecutorReport, ScanJob, breaker_lines, finish_log
+from logscan.scan.log_scan import profile_of_log, replay_log, scan_one
+from logscan.scan.records import LogOutcome, LogStats
+from logscan.scan.run import Progress, Run
 
 log = logging.getLogger("logscan")
 
@@ -82,84 +85,6 @@ class RayOptions:
     worker_progress: Progress | None = None
 
 
-@dataclass
-class Phase1:
-    """What the compute phase did, for the run's summary and ``run.json``."""
-
-    address: str
-    nodes: int
-    tasks: int
-    seconds: float
-    counters: dict[str, int]
-    failed: dict[str, str]
-    errors: dict[str, str]
-    workers: dict[str, int]
-    cache_access: str
-    fit_s: float = 0.0
-    task_s: dict[str, float] = field(default_factory=dict)
-    limiter: dict[str, Any] | None = None
-
-
-class _AssembleScanner(LimitedScanner):
-    """Phase 2 on the driver: the local scan over the warm cache, plus provenance."""
-
-    phase1: Phase1 | None = None
-    llm_cached: dict[str, dict[tuple[str, int], bool]]
-
-    def fuse(
-        self,
-        name: str,
-        profile: str,
-        bundle: Any,
-        det_names: Sequence[str],
-        rows: Sequence[FrameRow],
-        verdicts: Sequence[Verdict | None],
-    ) -> list[FrameResult]:
-        # A verdict a worker asked the LLM for is "not cached", as in a cold local scan.
-        flags = getattr(self, "llm_cached", {}).get(name)
-        if flags:
-            verdicts = [
-                None if v is None else replace(v, cached=flags.get((row[0], row[1]), v.cached))
-                for v, row in zip(verdicts, rows, strict=True)
-            ]
-        return super().fuse(name, profile, bundle, det_names, rows, verdicts)
-
-    def meta(self, rrds: Mapping[str, str], logs_meta: Mapping[str, Any]) -> dict[str, Any]:
-        p1 = self.phase1
-        if p1 is None:
-            return super().meta(rrds, logs_meta)
-        s, c = self.summary, p1.counters
-        assembled = {k: int(getattr(s, k)) for k in COUNTERS if hasattr(s, k)}
-        # Phase 2 re-reads what phase 1 stored: count each computation once, not as a hit too.
-        s.detector_cache_hits = max(0, s.detector_cache_hits - c["detector_computations"])
-        s.detector_computations += c["detector_computations"]
-        s.llm_cache_hits = max(0, s.llm_cache_hits - c["llm_requests"])
-        s.llm_requests += c["llm_requests"]
-        if getattr(self.describer(), "expensive", False):
-            s.describe_computations += c["describe_computations"]
-        s.wall_s = round(s.wall_s + p1.seconds, 3)
-        for name, err in p1.failed.items():
-            s.warnings.append(f"{name}: Ray task failed ({err}); computed on the driver")
-        meta = super().meta(rrds, logs_meta)
-        meta["executor"] = {
-            "kind": "ray",
-            "address": p1.address,
-            "nodes": p1.nodes,
-            "tasks": p1.tasks,
-            "compute_s": round(p1.seconds, 3),
-            "fit_s": round(p1.fit_s, 3),
-            "task_s": dict(p1.task_s),
-            "task_errors": dict(p1.errors),
-            "cache_access": p1.cache_access,
-            "workers": p1.workers,
-            "compute": dict(c),
-            "assemble": assembled,
-            "failed_tasks": dict(p1.failed),
-            "llm_limiter": p1.limiter,
-        }
-        return meta
-
-
 # --------------------------------------------------------------------------- driver side
 def _import_ray() -> Any:
     try:
@@ -184,41 +109,6 @@ def _ensure_ray(ray: Any, opts: RayOptions) -> bool:
         where = opts.address or "a local cluster"
         raise ConfigError(f"ray address {where!r}: cannot connect: {err}") from err
     return True
-
-
-def _profiles(cfg: ScanConfig, paths: Sequence[Path]) -> list[str]:
-    if cfg.profile != "auto":
-        return [cfg.profile]
-    from logscan.logs import open_log
-
-    found: set[str] = set()
-    for path in paths:
-        try:
-            with open_log(path) as lg:
-                found.add(profile_of(lg.info))
-        except LogscanError:
-            continue  # the assembly pass reports the broken log
-    return sorted(found)
-
-
-def run_ray(
-    cfg: ScanConfig,
-    root: Path | str,
-    out: Path | str,
-    *,
-    progress: Progress | None = None,
-    cache: Cache | None = None,
-    options: RayOptions | None = None,
-) -> Run:
-    """Scan ``root`` into ``out`` on Ray; same outputs as ``Scanner(cfg, root, out).run()``."""
-    ray = _import_ray()
-    opts = options or RayOptions(address=getattr(cfg, "ray_address", "") or "")
-    started = _ensure_ray(ray, opts)
-    try:
-        return _RayScan(ray, cfg, Path(root), Path(out), progress or Progress(), cache, opts).run()
-    finally:
-        if started:
-            ray.shutdown()
 
 
 class _Dispatch:
@@ -280,23 +170,68 @@ class _ActorPool(_Dispatch):
         self.actors, self.free = [], []
 
 
+class RayExecutor:
+    """Compute the logs on a Ray cluster, assemble the run here."""
+
+    name: ClassVar[str] = "ray"
+
+    def __init__(self, options: RayOptions | None = None) -> None:
+        self.ray = _import_ray()  # fail before the scan starts, naming the extra
+        self.options = options
+
+    def run(self, job: ScanJob) -> ExecutorReport:
+        opts = self.options or RayOptions(address=job.ctx.settings.ray_address)
+        started = _ensure_ray(self.ray, opts)
+        try:
+            return _RayScan(self.ray, job, opts).run()
+        finally:
+            if started:
+                self.ray.shutdown()
+
+
+def run_ray(
+    cfg: ScanConfig,
+    root: Path | str,
+    out: Path | str,
+    *,
+    progress: Progress | None = None,
+    cache: Cache | None = None,
+    options: RayOptions | None = None,
+) -> Run:
+    """``logscan.scan(root, cfg, out=out)`` on Ray: the same outputs as the local executor."""
+    from logscan.scan import scan
+
+    return scan(root, cfg, out=out, progress=progress, cache=cache, executor=RayExecutor(options))
+
+
+def _profiles(ctx: ScanContext, paths: Sequence[Path]) -> list[str]:
+    """The profiles of the logs (their detector bundles are fitted once, here, and shipped)."""
+    found = {p for p in (profile_of_log(ctx, path) for path in paths) if p is not None}
+    return sorted(found)
+
+
+def _task_path(path: Path) -> str:
+    """The log's path for a worker: as given when absolute (error lines read as locally)."""
+    return str(path if path.is_absolute() else path.resolve())
+
+
+@dataclass
+class _Phase1:
+    """What the compute phase did."""
+
+    results: dict[str, TaskResult] = field(default_factory=dict)
+    failed: dict[str, str] = field(default_factory=dict)
+    workers: dict[str, int] = field(default_factory=dict)
+    shard_entries: int = 0
+
+
 class _RayScan:
     """One distributed scan: fit on the driver, fan out, merge, assemble."""
 
-    def __init__(
-        self,
-        ray: Any,
-        cfg: ScanConfig,
-        root: Path,
-        out: Path,
-        progress: Progress,
-        cache: Cache | None,
-        opts: RayOptions,
-    ) -> None:
-        self.ray, self.cfg, self.root, self.opts = ray, cfg, root, opts
-        self.progress = progress
-        self.assembler = _AssembleScanner(cfg, root, out, progress=progress, cache=cache)
-        self.assembler.llm_cached = {}
+    def __init__(self, ray: Any, job: ScanJob, opts: RayOptions) -> None:
+        self.ray, self.job, self.opts = ray, job, opts
+        self.ctx = job.ctx
+        self.progress = job.ctx.progress
 
     def _actor(self, cls: type, *args: Any, **options: Any) -> Any:
         from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
@@ -308,74 +243,114 @@ class _RayScan:
             .remote(*args)
         )
 
-    def run(self) -> Run:
-        from logscan.logs import find_logs
-
-        ray, cfg, asm, opts = self.ray, self.cfg, self.assembler, self.opts
+    def run(self) -> ExecutorReport:
+        ray, ctx, opts, job = self.ray, self.ctx, self.opts, self.job
         start = time.perf_counter()
-        nominal = asm.models.nominal_dir(self.root)
-        paths = [p for p in find_logs(self.root) if not _inside(p, nominal)]
-        bundles = {p: pack_bundle(asm.models.bundle(p)) for p in _profiles(cfg, paths)}
+        bundles = {p: pack_bundle(ctx.bundle(p)) for p in _profiles(ctx, job.paths)}
         bundles_ref = ray.put(bundles)
         fit_s = time.perf_counter() - start
-        main = asm.cache
+        main = ctx.cache
         nodes = sum(1 for n in ray.nodes() if n.get("Alive"))
         use_server = opts.cache_access == "actor" or (
             opts.cache_access == "auto" and (main.path is None or nodes > 1)
         )
         server = self._actor(CacheServer, main, max_concurrency=8) if use_server else None
         limiter = None
-        if cfg.llm.backend == "openai":  # a shared endpoint; an embedded model is per worker
-            lease_s = cfg.llm.timeout_s * (cfg.llm.max_retries + 1) + 60.0
+        if shared_endpoint(ctx.config):  # a shared endpoint; an embedded model is per worker
+            llm = ctx.config.llm
+            lease_s = llm.timeout_s * (llm.max_retries + 1) + 60.0
             limiter = self._actor(
                 LeaseLimiter,
-                cfg.llm.concurrency,
+                llm.concurrency,
                 opts.llm_requests_per_s,
                 lease_s,
                 max_concurrency=10_000,
             )
-            asm.limiter = ActorLimiter(limiter)
+            # a log computed here (its task failed) goes through the same global limit
+            self.ctx = dataclasses.replace(ctx, limiter=ActorLimiter(limiter))
         dispatch: _Dispatch = _ActorPool(ray, opts) if opts.actors > 0 else _Dispatch(ray, opts)
         pending: dict[Any, str] = {}
         try:
             try:
-                phase1 = self._fan_out(dispatch, bundles_ref, paths, server, limiter, pending)
+                phase1 = self._fan_out(dispatch, bundles_ref, server, limiter, pending)
             finally:
                 for ref in pending:  # interrupted: leave no task running for nobody
                     with contextlib.suppress(Exception):
                         ray.cancel(ref)
                 dispatch.close()
-            phase1.limiter = ray.get(limiter.stats.remote()) if limiter is not None else None
-            phase1.fit_s = fit_s
-            phase1.seconds = time.perf_counter() - start
-            phase1.cache_access = "actor" if server is not None else "file"
-            asm.phase1 = phase1
-            return asm.run()
+            limiter_stats = ray.get(limiter.stats.remote()) if limiter is not None else None
+            compute_s = time.perf_counter() - start
+            outcomes, assembled = self._assemble(phase1)
         finally:
             for handle in (server, limiter):
                 if handle is not None:
                     ray.kill(handle)
+        computed = sum((r.outcome.stats for r in phase1.results.values()), LogStats()).counters()
+        errors, warnings, _ = breaker_lines(outcomes, len(job.paths), ctx.settings.keep_going)
+        warnings += [
+            f"{name}: Ray task failed ({err}); computed on the driver"
+            for name, err in phase1.failed.items()
+        ]
+        meta = {
+            "kind": "ray",
+            "address": opts.address or "local",
+            "nodes": nodes,
+            "tasks": len(job.paths),
+            "compute_s": round(compute_s, 3),
+            "fit_s": round(fit_s, 3),
+            "task_s": {n: round(r.seconds, 3) for n, r in phase1.results.items()},
+            "task_errors": {
+                n: r.outcome.error for n, r in phase1.results.items() if r.outcome.error
+            },
+            "cache_access": "actor" if server is not None else "file",
+            "workers": dict(phase1.workers),
+            "compute": {**computed, "shard_entries": phase1.shard_entries},
+            "assemble": assembled.counters(),
+            "failed_tasks": dict(phase1.failed),
+            "llm_limiter": limiter_stats,
+        }
+        return ExecutorReport(outcomes, errors, warnings, meta)
+
+    def _assemble(self, phase1: _Phase1) -> tuple[list[LogOutcome], LogStats]:
+        """The logs in order: each task's outcome (ids shifted), frames replayed to the sinks."""
+        job, ctx = self.job, self.ctx
+        outcomes: list[LogOutcome] = []
+        assembled = LogStats()
+        next_id = 0
+        for path, name in zip(job.paths, job.names, strict=True):
+            task = phase1.results.get(name)
+            if task is None:  # Ray gave up on the task: compute the log here
+                outcome = scan_one(ctx, path, name, job.sinks, first_interval_id=next_id)
+                assembled = assembled + outcome.stats
+            else:
+                outcome = task.outcome
+                if outcome.result is not None:
+                    outcome = dataclasses.replace(outcome, result=outcome.result.shifted(next_id))
+                    if job.sinks:
+                        replay_log(ctx, path, name, job.sinks)
+            if outcome.result is not None:
+                next_id += len(outcome.result.intervals)
+            finish_log(job.sinks, outcome)
+            outcomes.append(outcome)
+        return outcomes, assembled
 
     def _fan_out(
         self,
         dispatch: _Dispatch,
         bundles_ref: Any,
-        paths: Sequence[Path],
         server: Any,
         limiter: Any,
         pending: dict[Any, str],
-    ) -> Phase1:
+    ) -> _Phase1:
         """Submit one task per log; merge each shard into the run's cache as it arrives."""
-        ray, opts, asm = self.ray, self.opts, self.assembler
-        main = asm.cache
+        ray, opts, job = self.ray, self.opts, self.job
+        main = self.ctx.cache
         nodes = sum(1 for n in ray.nodes() if n.get("Alive"))
-        queue: deque[TaskSpec] = deque()
-        for path in paths:
-            name = log_id(path, self.root)
-            spec = TaskSpec(
-                cfg=self.cfg,
-                root=str(self.root.resolve()),
-                path=str(path.resolve()),
+        queue: deque[TaskSpec] = deque(
+            TaskSpec(
+                cfg=self.ctx.config,
+                root=str(job.root.resolve()),
+                path=_task_path(path),
                 name=name,
                 cache_path=str(main.path.resolve()) if main.path is not None else None,
                 cache_access=opts.cache_access,
@@ -385,14 +360,11 @@ class _RayScan:
                 progress=opts.worker_progress,
                 threads=opts.threads_per_task,
             )
-            queue.append(spec)
-        label = f"ray: {len(paths)} logs on {nodes} node(s)"
-        self.progress.log_started(label, len(paths))
-        totals = dict.fromkeys(COUNTERS, 0)
-        failed: dict[str, str] = {}
-        errors: dict[str, str] = {}
-        workers: dict[str, int] = {}
-        task_s: dict[str, float] = {}
+            for path, name in zip(job.paths, job.names, strict=True)
+        )
+        label = f"ray: {len(job.paths)} logs on {nodes} node(s)"
+        self.progress.log_started(label, len(job.paths))
+        out = _Phase1()
         while queue or pending:
             while queue and dispatch.ready():
                 spec = queue.popleft()
@@ -403,35 +375,20 @@ class _RayScan:
             try:
                 res: TaskResult = ray.get(done[0])
             except ray.exceptions.RayError as err:
-                failed[name] = type(err).__name__
+                out.failed[name] = type(err).__name__
                 log.warning(
                     "ray task for %s failed after retries (%s); assembling computes it", name, err
                 )
                 self.progress.frames_done(1)
                 continue
             merge_shards(main, [res.entries])  # merged as it arrives: a killed driver resumes
-            for k in COUNTERS:
-                totals[k] += int(res.counters.get(k, 0))
-            if res.error:
-                errors[name] = res.error
-            asm.llm_cached[name] = res.llm_cached
-            task_s[name] = round(res.seconds, 3)
+            out.shard_entries += len(res.entries)
+            out.results[name] = res
             key = f"{res.node[:8]}:{res.pid}"
-            workers[key] = workers.get(key, 0) + 1
+            out.workers[key] = out.workers.get(key, 0) + 1
             self.progress.frames_done(1)
         self.progress.log_finished(label, None)
-        return Phase1(
-            address=opts.address or "local",
-            nodes=nodes,
-            tasks=len(paths),
-            seconds=0.0,
-            counters=totals,
-            failed=failed,
-            errors=errors,
-            workers=workers,
-            cache_access="",
-            task_s=task_s,
-        )
+        return out
 
 
-__all__ = ["Phase1", "RayOptions", "run_ray"]
+__all__ = ["RayExecutor", "RayOptions", "run_ray"]

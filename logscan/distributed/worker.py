@@ -1,9 +1,10 @@
 """The compute side of ``--executor ray``: what one Ray task (or actor call) does for one log.
 
-:func:`compute_log` builds an ordinary :class:`~logscan.pipeline.Scanner` with
-recordings, thumbnails and the report off, over an
-:class:`~logscan.distributed.overlay.OverlayCache`, runs ``Scanner.scan_log``
-and returns the overlay's new entries (its shard) with a few counters. Detector
+:func:`compute_log` builds a :class:`~logscan.scan.context.ScanContext` over an
+:class:`~logscan.distributed.overlay.OverlayCache`, runs the same
+:func:`~logscan.scan.log_scan.scan_one` as a local scan with no sinks, and
+returns the log's outcome (results, intervals, :class:`LogStats`) with the
+overlay's new entries (its shard). Detector
 bundles arrive as tars of their saved folders and are loaded once per process.
 Ray is imported only inside functions.
 """
@@ -19,13 +20,13 @@ import tarfile
 import tempfile
 import time
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
 
 from logscan.cache import Cache
 from logscan.config import ScanConfig
-from logscan.distributed.limiter import ActorLimiter, LimitedBackend, Limiter
+from logscan.distributed.limiter import ActorLimiter
 from logscan.distributed.overlay import (
     CacheReader,
     CacheViewReader,
@@ -33,22 +34,12 @@ from logscan.distributed.overlay import (
     OverlayCache,
     SqliteReader,
 )
-from logscan.models import ModelStore
-from logscan.pipeline import Progress, Scanner
-from logscan.records import FrameResult
+from logscan.scan.context import ScanContext
+from logscan.scan.log_scan import scan_one
+from logscan.scan.records import LogOutcome
+from logscan.scan.run import Progress
 
 CacheAccess = Literal["auto", "file", "actor"]
-
-#: Counters a compute task reports (ScanSummary fields plus the shard size).
-COUNTERS = (
-    "describe_computations",
-    "detector_computations",
-    "detector_cache_hits",
-    "llm_requests",
-    "llm_cache_hits",
-    "llm_undetermined",
-    "shard_entries",
-)
 
 
 @dataclass(frozen=True)
@@ -70,65 +61,17 @@ class TaskSpec:
 
 @dataclass
 class TaskResult:
-    """What a compute task returns: its cache shard and what it did."""
+    """What a compute task returns: the log's outcome and its cache shard."""
 
-    name: str
+    outcome: LogOutcome
     entries: list[Entry]
-    counters: dict[str, int]
-    llm_cached: dict[tuple[str, int], bool]
-    error: str | None
     node: str
     pid: int
     seconds: float
 
-
-# --------------------------------------------------------------------------- scanners
-class LimitedScanner(Scanner):
-    """A Scanner whose LLM backend takes a lease from the global limiter per request."""
-
-    limiter: Limiter | None = None
-
-    def monitor(self, profile: str) -> Any | None:
-        if self.limiter is not None and self._backend is None and self.cfg.llm.backend != "none":
-            super().monitor(profile)  # builds the backend once ...
-            self._backend = LimitedBackend(self._backend, self.limiter)
-            self._monitors.clear()  # ... and the monitors again, over the wrapped one
-        return super().monitor(profile)
-
-
-class _PreloadedModels(ModelStore):
-    """Bundles fitted on the driver; a profile it did not ship is fitted as locally."""
-
-    def __init__(
-        self, cfg: ScanConfig, cache: Cache, root: Path, bundles: Mapping[str, Any]
-    ) -> None:
-        super().__init__(cfg, cache)
-        self._preloaded = dict(bundles)
-        self.nominal_dir(root)
-
-    def _get(self, profile: str) -> Any | None:
-        if profile in self._preloaded:
-            return self._preloaded[profile]
-        return super()._get(profile)
-
-
-class _ComputeScanner(LimitedScanner):
-    """Phase 1 on a worker: per-log compute into an overlay cache, no outputs."""
-
-    def __init__(
-        self,
-        spec: TaskSpec,
-        cache: OverlayCache,
-        bundles: Mapping[str, Any],
-        limiter: Limiter | None,
-    ) -> None:
-        cfg = replace(spec.cfg, recordings=False, thumbnails=False, report=False)
-        root = Path(spec.root)
-        super().__init__(
-            cfg, root, Path(tempfile.gettempdir()), progress=spec.progress, cache=cache
-        )
-        self.models = _PreloadedModels(cfg, cache, root, bundles)
-        self.limiter = limiter
+    @property
+    def name(self) -> str:
+        return self.outcome.name
 
 
 # --------------------------------------------------------------------------- bundles
@@ -221,7 +164,7 @@ def _reader_for(spec: TaskSpec) -> CacheReader | None:
 
 
 def compute_log(spec: TaskSpec, bundles: Mapping[str, bytes | None]) -> TaskResult:
-    """Phase 1 for one log (runs as a Ray task): compute into an overlay, return its shard."""
+    """Phase 1 for one log (runs as a Ray task): ``scan_one`` into an overlay, return its shard."""
     start = time.perf_counter()
     if spec.threads is not None:
         import torch
@@ -231,40 +174,18 @@ def compute_log(spec: TaskSpec, bundles: Mapping[str, bytes | None]) -> TaskResu
     cache = OverlayCache(reader)
     limiter = ActorLimiter(spec.limiter) if spec.limiter is not None else None
     loaded = {p: unpack_bundle(b) for p, b in bundles.items()}
-    scanner = _ComputeScanner(spec, cache, loaded, limiter)
-    results: list[FrameResult] = []
-    error: str | None = None
+    ctx = ScanContext.from_config(
+        spec.cfg, cache=cache, progress=spec.progress, limiter=limiter, bundles=loaded
+    )
+    ctx.models.nominal_dir(Path(spec.root))  # a profile not shipped is fitted as locally
     try:
-        results, _, _, _ = scanner.scan_log(
-            Path(spec.path), spec.name, first_interval_id=0, thumbs={}, rrds={}
-        )
-    except Exception as err:  # the assembly pass reports it exactly as a local scan would
-        error = f"{type(err).__name__}: {err}"
+        outcome = scan_one(ctx, Path(spec.path), spec.name, first_interval_id=0)
     finally:
         if isinstance(reader, SqliteReader):
             reader.close()
-    s = scanner.summary
-    counters = {
-        "describe_computations": s.describe_computations,
-        "detector_computations": s.detector_computations,
-        "detector_cache_hits": s.detector_cache_hits,
-        "llm_requests": 0,
-        "llm_cache_hits": 0,
-        "llm_undetermined": 0,
-    }
-    for mon in scanner._monitors.values():
-        st = mon.stats
-        counters["llm_requests"] += int(getattr(st, "requests", 0))
-        counters["llm_cache_hits"] += int(getattr(st, "cache_hits", 0))
-        counters["llm_undetermined"] += int(getattr(st, "undetermined", 0))
-    entries = cache.shard()
-    counters["shard_entries"] = len(entries)
     return TaskResult(
-        name=spec.name,
-        entries=entries,
-        counters=counters,
-        llm_cached={(r.topic, r.t_ns): r.verdict.cached for r in results if r.verdict is not None},
-        error=error,
+        outcome=outcome,
+        entries=cache.shard(),
         node=node_id(),
         pid=os.getpid(),
         seconds=time.perf_counter() - start,
@@ -279,12 +200,10 @@ class ComputeActor:
 
 
 __all__ = [
-    "COUNTERS",
     "ActorReader",
     "CacheAccess",
     "CacheServer",
     "ComputeActor",
-    "LimitedScanner",
     "TaskResult",
     "TaskSpec",
     "compute_log",

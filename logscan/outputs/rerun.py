@@ -39,6 +39,7 @@ import rerun.blueprint as rrb
 
 from logscan._io import atomic_path
 from logscan.errors import OutputError
+from logscan.fuse import LLM_DETECTOR
 from logscan.outputs._names import topic_entity
 from logscan.outputs.tables import frame_scores
 from logscan.outputs.thumbs import encode_jpeg
@@ -256,7 +257,7 @@ class RecordingWriter:
         for k, r in enumerate(rows):
             for s in frame_scores(r):
                 per_det.setdefault(s.detector, []).append((k, s.score, s.threshold, s.flag))
-        names = sorted(per_det, key=lambda d: (d == "llm", d))
+        names = sorted(per_det, key=lambda d: (d == LLM_DETECTOR, d))
         for j, d in enumerate(names):
             color = _PALETTE[j % len(_PALETTE)]
             pts = [p for p in per_det[d] if not math.isnan(p[1])]

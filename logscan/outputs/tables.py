@@ -28,6 +28,7 @@ import pandas as pd
 
 from logscan._io import atomic_path
 from logscan.errors import OutputError
+from logscan.fuse import LLM_DETECTOR, effective_scores, llm_score
 from logscan.records import (
     DetectorScore,
     FrameResult,
@@ -37,9 +38,6 @@ from logscan.records import (
     SceneObject,
     Verdict,
 )
-
-LLM_DETECTOR = "llm"
-LLM_THRESHOLD = 0.5
 
 #: Leading columns of the results table, in order.
 BASE_COLUMNS = (
@@ -96,17 +94,9 @@ def _na(value: Any) -> bool:
     return isinstance(value, float) and math.isnan(value)
 
 
-def _llm_synth(v: Verdict) -> DetectorScore:
-    score = float("nan") if v.score is None else float(v.score)
-    return DetectorScore(LLM_DETECTOR, score, LLM_THRESHOLD, v.label == "anomaly")
-
-
 def frame_scores(r: FrameResult) -> list[DetectorScore]:
     """The frame's scores plus the LLM verdict as detector ``llm`` (unless already present)."""
-    scores = list(r.scores)
-    if r.verdict is not None and r.score_of(LLM_DETECTOR) is None:
-        scores.append(_llm_synth(r.verdict))
-    return scores
+    return list(effective_scores(r))
 
 
 def _object_json(o: SceneObject) -> dict[str, Any]:
@@ -279,7 +269,7 @@ def results_from_frame(df: pd.DataFrame) -> list[FrameResult]:
             if _na(flag):
                 continue
             s = DetectorScore(d, float(row[f"score_{d}"]), float(row[f"threshold_{d}"]), bool(flag))
-            if d == LLM_DETECTOR and verdict is not None and _same(s, _llm_synth(verdict)):
+            if d == LLM_DETECTOR and verdict is not None and _same(s, llm_score(verdict)):
                 continue  # derived from the verdict, not stored in scores
             scores.append(s)
         iid = _opt(row["interval_id"])

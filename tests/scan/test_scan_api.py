@@ -26,7 +26,7 @@ from typer.testing import CliRunner
 import logscan
 from logscan.cli import app
 
-SAMPLES = Path(__file__).resolve().parent.parent / "sample_logs"
+SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs"
 LOGS = (
     "drive/anomalous_stop_sign_01.mcap",  # ROS 2 MCAP, Detection2DArray
     "drive/nominal_stop_sign_02.bag",  # ROS 1 bag

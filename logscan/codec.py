@@ -1,4 +1,4 @@
-"""The describe cache's JSON form of a :class:`SceneDescription` (state and track ids included).
+"""The one JSON codec of a :class:`SceneDescription`, state and track ids included.
 
 Entries written before description states existed have no ``state``: they read
 back as ``described``, which is what their describer (a pixel model) produced.

@@ -36,7 +36,7 @@ from logscan.distributed import (
     run_ray,
 )
 from logscan.errors import CacheError, ConfigError
-from logscan.pipeline import Progress, Run, Scanner
+from logscan.scan import Progress, Run, scan
 
 LOGS = [
     "drive/anomalous_stop_sign_01",
@@ -172,7 +172,7 @@ def test_limited_backend_caps_requests_to_real_server() -> None:
 
 def test_local_path_does_not_import_ray() -> None:
     code = (
-        "import sys, logscan.pipeline, logscan.cli, logscan.distributed; "
+        "import sys, logscan.scan, logscan.cli, logscan.distributed; "
         "from logscan.config import load_config; load_config(None, {'scan.executor': 'ray'}); "
         "assert 'ray' not in sys.modules, 'ray imported'"
     )
@@ -249,7 +249,7 @@ def _assert_same_rows(a: pd.DataFrame, b: pd.DataFrame) -> None:
 @pytest.fixture(scope="module")
 def local_run(tree: Path, server: FakeLLMServer, tmp_path_factory: pytest.TempPathFactory) -> Run:
     tmp = tmp_path_factory.mktemp("local")
-    return Scanner(_cfg(server, tmp / "cache.sqlite"), tree, tmp / "run").run()
+    return scan(tree, _cfg(server, tmp / "cache.sqlite"), out=tmp / "run")
 
 
 @pytest.fixture(scope="module")

@@ -1,0 +1,186 @@
+"""Output sinks: what a scan writes, behind one protocol.
+
+``scan_log`` streams every sampled frame to its sinks (``on_frame``) and knows
+none of them by name; the executor tells them when a log is done
+(``on_log_done``, with the log's results, or ``None`` when it failed) and the
+run when everything is assembled (``on_run_done``). Thumbnails and the rerun
+recording stream per frame; the tables and the report are written at the end.
+A sink that needs nothing at some step implements it as a no-op.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import uuid
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any, Protocol
+
+import pandas as pd
+
+from logscan._io import atomic_write_text
+from logscan.outputs._names import slug
+from logscan.records import Frame, FrameResult, Interval, SceneDescription
+
+if TYPE_CHECKING:  # rerun is imported only when recordings are written
+    from logscan.outputs.rerun import RecordingWriter
+
+#: Where a log's recording lands inside the run directory.
+RECORDINGS_DIR = "recordings"
+
+
+def recording_relpath(log: str) -> str:
+    """``recordings/<slug>.rrd``: hashed, so ``drive/a.mcap`` and ``drive_a.mcap`` never collide."""
+    return f"{RECORDINGS_DIR}/{slug(log)}.rrd"
+
+
+class OutputSink(Protocol):
+    """Receives a scan's frames and results; writes one kind of output."""
+
+    def on_frame(self, log: str, frame: Frame, description: SceneDescription) -> None:
+        """A sampled frame of ``log`` and its description (before detectors and LLM)."""
+
+    def on_log_done(
+        self, log: str, results: Sequence[FrameResult] | None, intervals: Sequence[Interval]
+    ) -> None:
+        """``log`` is finished: its results and intervals, or ``None`` when it failed."""
+
+    def on_run_done(
+        self, run_dir: Path, frames: pd.DataFrame, intervals: pd.DataFrame, meta: Mapping[str, Any]
+    ) -> None:
+        """The run is assembled: the results and intervals tables and ``run.json``'s content."""
+
+
+class ThumbnailSink:
+    """A small JPEG per sampled frame under ``thumbs/``; :meth:`column` names them per row."""
+
+    def __init__(self, run_dir: Path) -> None:
+        self.run_dir = Path(run_dir)
+        self._paths: dict[tuple[str, str, int], str] = {}
+
+    def on_frame(self, log: str, frame: Frame, description: SceneDescription) -> None:
+        from logscan.outputs.thumbs import write_thumbnail
+
+        rel = write_thumbnail(self.run_dir, dataclasses.replace(frame, log=log))
+        self._paths[(log, frame.topic, frame.t_ns)] = rel
+
+    def on_log_done(
+        self, log: str, results: Sequence[FrameResult] | None, intervals: Sequence[Interval]
+    ) -> None:
+        return None
+
+    def on_run_done(
+        self, run_dir: Path, frames: pd.DataFrame, intervals: pd.DataFrame, meta: Mapping[str, Any]
+    ) -> None:
+        return None
+
+    def column(self, results: Sequence[FrameResult]) -> list[str]:
+        """The ``thumb`` column of the results table ("" for a frame without a thumbnail)."""
+        return [self._paths.get((r.log, r.topic, r.t_ns), "") for r in results]
+
+
+class RecordingSink:
+    """One rerun recording per log: frames as they stream, scores and intervals at the end.
+
+    The file appears only once its log is done (the writer writes atomically);
+    a log that failed leaves no recording behind and is not listed.
+    """
+
+    def __init__(self, run_dir: Path) -> None:
+        self.run_dir = Path(run_dir)
+        self._open: dict[str, RecordingWriter] = {}
+        self._done: dict[str, str] = {}
+
+    @property
+    def recordings(self) -> Mapping[str, str]:
+        """Log name -> recording path relative to the run directory (``run.json["rrd"]``)."""
+        return MappingProxyType(self._done)
+
+    def _writer(self, log: str) -> RecordingWriter:
+        if log not in self._open:
+            from logscan.outputs.rerun import RecordingWriter
+
+            writer = RecordingWriter(
+                self.run_dir / recording_relpath(log),
+                log_name=log,
+                recording_id=str(uuid.uuid4()),
+                application_id="logscan",
+            )
+            writer.__enter__()
+            self._open[log] = writer
+        return self._open[log]
+
+    def on_frame(self, log: str, frame: Frame, description: SceneDescription) -> None:
+        self._writer(log).add_frame(dataclasses.replace(frame, log=log), description, None)
+
+    def on_log_done(
+        self, log: str, results: Sequence[FrameResult] | None, intervals: Sequence[Interval]
+    ) -> None:
+        if results is None:
+            writer = self._open.pop(log, None)
+            if writer is not None:
+                writer.__exit__(None, None, None)  # removes the unfinished file
+            return
+        writer = self._writer(log)
+        del self._open[log]
+        writer.finish(results, intervals)
+        self._done[log] = recording_relpath(log)
+
+    def on_run_done(
+        self, run_dir: Path, frames: pd.DataFrame, intervals: pd.DataFrame, meta: Mapping[str, Any]
+    ) -> None:
+        for log in list(self._open):  # a log never reported done (interrupted executor)
+            self._open.pop(log).__exit__(None, None, None)
+
+
+class TablesSink:
+    """``results.parquet``, ``intervals.parquet`` and ``run.json``, each written atomically."""
+
+    def on_frame(self, log: str, frame: Frame, description: SceneDescription) -> None:
+        return None
+
+    def on_log_done(
+        self, log: str, results: Sequence[FrameResult] | None, intervals: Sequence[Interval]
+    ) -> None:
+        return None
+
+    def on_run_done(
+        self, run_dir: Path, frames: pd.DataFrame, intervals: pd.DataFrame, meta: Mapping[str, Any]
+    ) -> None:
+        from logscan.outputs.tables import write_parquet
+
+        write_parquet(frames, run_dir / "results.parquet")
+        write_parquet(intervals, run_dir / "intervals.parquet")
+        atomic_write_text(run_dir / "run.json", json.dumps(meta, indent=2, default=str))
+
+
+class ReportSink:
+    """The HTML report (``index.html`` and one page per log)."""
+
+    def on_frame(self, log: str, frame: Frame, description: SceneDescription) -> None:
+        return None
+
+    def on_log_done(
+        self, log: str, results: Sequence[FrameResult] | None, intervals: Sequence[Interval]
+    ) -> None:
+        return None
+
+    def on_run_done(
+        self, run_dir: Path, frames: pd.DataFrame, intervals: pd.DataFrame, meta: Mapping[str, Any]
+    ) -> None:
+        from logscan.outputs.html import write_report
+
+        write_report(run_dir, frames, intervals, meta)
+
+
+__all__ = [
+    "RECORDINGS_DIR",
+    "OutputSink",
+    "RecordingSink",
+    "ReportSink",
+    "TablesSink",
+    "ThumbnailSink",
+    "recording_relpath",
+]

@@ -1,0 +1,140 @@
+"""Executors: where a scan's logs are computed. A registry, one contract.
+
+An executor takes a :class:`ScanJob` (the context, the logs, the sinks) and
+returns an :class:`ExecutorReport`: one :class:`~logscan.scan.records.LogOutcome`
+per log it went through, in log order, with every sink told about each log
+(``on_log_done``) in that order. ``local`` scans the logs one after another in
+this process; ``ray`` (``logscan[ray]``) computes them on a Ray cluster and
+streams the per-frame outputs here. Entries are named ``module:attribute`` and
+imported on first use, so the local path never imports Ray or
+:mod:`logscan.distributed`.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol
+
+from logscan.errors import ConfigError
+from logscan.scan.context import ScanContext
+from logscan.scan.log_scan import scan_one
+from logscan.scan.records import LogOutcome
+
+if TYPE_CHECKING:
+    from logscan.outputs.sinks import OutputSink
+
+
+@dataclass(frozen=True)
+class ScanJob:
+    """What an executor runs: the scan's context, the logs (in order) and the sinks."""
+
+    ctx: ScanContext
+    root: Path
+    paths: Sequence[Path]
+    names: Sequence[str]
+    sinks: Sequence[OutputSink] = ()
+
+
+@dataclass(frozen=True)
+class ExecutorReport:
+    """What an executor did: per log its outcome, plus run-level lines and ``run.json`` data."""
+
+    outcomes: Sequence[LogOutcome]
+    errors: Sequence[str] = ()
+    warnings: Sequence[str] = ()
+    #: ``run.json["executor"]`` (``None``: the local executor writes none).
+    meta: Mapping[str, Any] | None = None
+    #: ``Monitor.capabilities()`` of the LLM endpoint at the end, where an LLM judged.
+    llm_mode: Mapping[str, Any] | None = field(default=None)
+
+
+class Executor(Protocol):
+    """Runs a :class:`ScanJob`."""
+
+    name: ClassVar[str]
+
+    def run(self, job: ScanJob) -> ExecutorReport: ...
+
+
+def breaker_lines(
+    outcomes: Sequence[LogOutcome], total: int, keep_going: bool
+) -> tuple[list[str], list[str], bool]:
+    """(errors, warnings, stop) once a log tripped the LLM endpoint's circuit breaker."""
+    tripped = next((o.stats.llm_breaker for o in outcomes if o.stats.llm_breaker), "")
+    if not tripped:
+        return [], [], False
+    if keep_going:
+        line = f"LLM not run on the remaining frames: {tripped} (finished with the other detectors)"
+        return [], [line], False
+    line = f"LLM endpoint unusable, scan stopped after {len(outcomes)} of {total} logs: {tripped}"
+    return [line], [], True
+
+
+def finish_log(sinks: Sequence[OutputSink], outcome: LogOutcome) -> None:
+    """Tell every sink that a log is done (its results, or ``None`` when it failed)."""
+    res = outcome.result
+    for sink in sinks:
+        if res is None:
+            sink.on_log_done(outcome.name, None, ())
+        else:
+            sink.on_log_done(outcome.name, res.results, res.intervals)
+
+
+class LocalExecutor:
+    """The logs one after another in this process (stops when the LLM endpoint fails for good)."""
+
+    name: ClassVar[str] = "local"
+
+    def run(self, job: ScanJob) -> ExecutorReport:
+        ctx = job.ctx
+        outcomes: list[LogOutcome] = []
+        next_id = 0
+        errors: list[str] = []
+        warnings: list[str] = []
+        for path, name in zip(job.paths, job.names, strict=True):
+            outcome = scan_one(ctx, path, name, job.sinks, first_interval_id=next_id)
+            if outcome.result is not None:
+                next_id += len(outcome.result.intervals)
+            finish_log(job.sinks, outcome)
+            outcomes.append(outcome)
+            errors, warnings, stop = breaker_lines(
+                outcomes, len(job.paths), ctx.settings.keep_going
+            )
+            if stop:
+                break
+        monitors = list(ctx.monitors().values())
+        mode = monitors[0].capabilities() if monitors else None
+        return ExecutorReport(outcomes, errors, warnings, None, mode)
+
+
+#: Executor name -> ``module:class`` (imported on first use).
+EXECUTORS: dict[str, str] = {
+    "local": "logscan.scan.executors:LocalExecutor",
+    "ray": "logscan.distributed.executor:RayExecutor",
+}
+
+
+def get_executor(name: str, **options: Any) -> Executor:
+    """The executor registered as ``name``, built with ``options``."""
+    try:
+        module, attr = EXECUTORS[name].split(":")
+    except KeyError:
+        raise ConfigError(f"unknown executor {name!r}; choose one of {sorted(EXECUTORS)}") from None
+    cls = getattr(importlib.import_module(module), attr)
+    executor: Executor = cls(**options)
+    return executor
+
+
+__all__ = [
+    "EXECUTORS",
+    "Executor",
+    "ExecutorReport",
+    "LocalExecutor",
+    "ScanJob",
+    "breaker_lines",
+    "finish_log",
+    "get_executor",
+]

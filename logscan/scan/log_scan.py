@@ -1,0 +1,459 @@
+"""``scan_log``: one log through sample -> describe -> detect -> judge -> fuse -> intervals.
+
+Pure of output concerns: frames stream to the given sinks (``on_frame``) and
+the log's :class:`~logscan.scan.records.LogResult` comes back; which outputs
+exist, and when a log is done, is the executor's business. Frames are streamed
+in batches so memory does not grow with log length; every stage goes through
+:func:`~logscan.scan.stages.cached_map`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import logging
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from itertools import islice
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, TypeVar
+
+import numpy as np
+
+from logscan.coverage import (
+    CoverageError,
+    corrupt_warning,
+    count_coverage,
+    coverage_warnings,
+    images_only_note,
+)
+from logscan.errors import LogscanError
+from logscan.models import profile_of
+from logscan.records import FrameResult, LogInfo, PerceptionLink, TopicInfo, Verdict
+from logscan.scan.context import ScanContext, describe_fingerprint
+from logscan.scan.records import LogOutcome, LogResult, LogStats, ScoredFrame
+from logscan.scan.stages import (
+    DescribeStage,
+    DetectItem,
+    DetectStage,
+    JudgeStage,
+    cached_map,
+)
+
+if TYPE_CHECKING:
+    from logscan.detectors import DetectorBundle
+    from logscan.outputs.sinks import OutputSink
+
+log = logging.getLogger("logscan")
+T = TypeVar("T")
+
+#: MonitorStats fields summed into LogStats as ``llm_<field>``.
+_LLM_COUNTERS = (
+    "requests",
+    "retried",
+    "failed",
+    "skipped_by_breaker",
+    "cache_hits",
+    "undetermined",
+)
+
+
+def _libc_trim() -> Callable[[], Any] | None:
+    """glibc's ``malloc_trim``, where there is one.
+
+    torch's CPU kernels allocate and free large, differently sized buffers per
+    batch; glibc keeps the freed memory in its arenas, so without a trim a scan's
+    RSS grew with log length (564 -> 1954 MiB for a log 10x as long) although
+    nothing was retained. Trimming after each batch keeps it flat.
+    """
+    try:
+        import ctypes
+
+        trim = ctypes.CDLL("libc.so.6").malloc_trim
+    except (OSError, AttributeError):
+        return None
+    return lambda: trim(0)
+
+
+_TRIM = _libc_trim()
+
+
+def _batched(items: Iterable[T], n: int) -> Iterator[list[T]]:
+    it = iter(items)
+    while batch := list(islice(it, n)):
+        yield batch
+
+
+class _Tally:
+    """The counters and lines of one log while it is scanned (frozen into LogStats at the end)."""
+
+    def __init__(self) -> None:
+        self.counts: dict[str, int] = {}
+        self.warnings: list[str] = []
+        self.notes: list[str] = []
+        self.llm_models: set[str] = set()
+        self.llm_breaker = ""
+
+    def add(self, name: str, n: int) -> None:
+        self.counts[name] = self.counts.get(name, 0) + int(n)
+
+    def stats(self) -> LogStats:
+        return LogStats(
+            **self.counts,
+            warnings=tuple(self.warnings),
+            notes=tuple(self.notes),
+            llm_models=frozenset(self.llm_models),
+            llm_breaker=self.llm_breaker,
+        )
+
+
+def _cameras(ctx: ScanContext, info: LogInfo) -> list[TopicInfo]:
+    wanted = ctx.settings.cameras
+    return [t for t in info.topics_with_role("camera") if not wanted or t.name in wanted]
+
+
+class _LogScan:
+    """One log's scan; :meth:`run` returns its result, :attr:`tally` holds what it did so far."""
+
+    def __init__(
+        self, ctx: ScanContext, path: Path, name: str, sinks: Sequence[OutputSink]
+    ) -> None:
+        self.ctx, self.path, self.name, self.sinks = ctx, Path(path), name, tuple(sinks)
+        self.tally = _Tally()
+
+    def run(self, first_interval_id: int = 0) -> LogResult:
+        from logscan.describe import context_for
+        from logscan.describe.coverage import vision_infos
+        from logscan.intervals import build_intervals
+        from logscan.logs import open_log
+
+        ctx, s, name, tally = self.ctx, self.ctx.settings, self.name, self.tally
+        with open_log(self.path) as lg:
+            info: LogInfo = lg.info
+            tally.warnings.extend(f"{name}: {w}" for w in info.warnings)
+            profile = profile_of(info) if s.profile == "auto" else s.profile
+            cameras = _cameras(ctx, info)
+            if not cameras:
+                raise LogscanError(f"{str(self.path)!r}: no camera topic to scan")
+            expected = sum(
+                max(1, int((t.end_ns - t.start_ns) / 1e9 * s.rate_hz) + 1)
+                for t in cameras
+                if t.start_ns is not None and t.end_ns is not None
+            )
+            ctx.progress.log_started(name, expected)
+            context = context_for(lg, ctx.describer, info)
+            links = self._links(context)
+            ctx.progress.stage("detectors")
+            bundle = ctx.bundle(profile)
+            det_names = [
+                d for d in s.detectors[profile] if bundle is not None and d in bundle.detectors
+            ]
+            describe = DescribeStage(ctx.describer, context, describe_fingerprint(ctx.describer))
+            ctx.progress.stage("frames", expected)
+            rows: list[ScoredFrame] = []
+            corrupt: dict[str, int] = {}
+            for cam in cameras:
+                corrupt[cam.name] = self._sample(lg, cam.name, describe, bundle, det_names, rows)
+            extra = self._coverage([c.name for c in cameras], rows, links, corrupt, bundle)
+            infos = vision_infos(context)
+            if infos:  # the perception pipeline that produced the descriptions, where logged
+                extra["vision_info"] = infos
+                tally.notes.extend(f"{name}: perception pipeline {i}" for i in infos)
+            verdicts = self._judge(profile, bundle, rows)
+            fused = self._fuse(profile, bundle, det_names, rows, verdicts)
+            results, intervals = build_intervals(
+                fused,
+                max_gap_frames=s.max_gap_frames,
+                min_frames=s.min_frames,
+                first_id=first_interval_id,
+            )
+        counted = set(LogStats.counter_names())
+        for r in results:
+            state = r.description.state if r.description is not None else "no_source"
+            if f"frames_{state}" in counted:
+                tally.add(f"frames_{state}", 1)
+        tally.add("frames", len(results))
+        flagged = sum(r.fused_flag is True for r in results)
+        unobserved = sum(r.fused_flag is None for r in results)
+        tally.add("frames_flagged", flagged)
+        tally.add("frames_unobserved", unobserved)
+        tally.add("intervals", len(intervals))
+        meta = {
+            "format": info.format,
+            "duration_s": info.duration_s,
+            "profile": profile,
+            "frames": len(results),
+            "flagged": flagged,
+            "unobserved": unobserved,
+            "intervals": len(intervals),
+            **extra,
+        }
+        monitor = ctx.monitor(profile)
+        return LogResult(
+            name=name,
+            profile=profile,
+            results=tuple(results),
+            intervals=tuple(intervals),
+            stats=tally.stats(),
+            meta=meta,
+            llm_mode=monitor.capabilities() if monitor is not None else None,
+        )
+
+    # -- per camera: sample, describe, detect, stream -------------------------------------
+    def _sample(
+        self,
+        lg: Any,
+        camera: str,
+        describe: DescribeStage,
+        bundle: DetectorBundle | None,
+        det_names: Sequence[str],
+        rows: list[ScoredFrame],
+    ) -> int:
+        from logscan.logs import sample_frames
+        from logscan.logs.sampling import SampleStats
+
+        ctx, s, tally = self.ctx, self.ctx.settings, self.tally
+        stats = SampleStats()
+        stream = sample_frames(
+            lg, camera, rate_hz=s.rate_hz, time_source=s.time_source, stats=stats
+        )
+        for batch in _batched(stream, s.batch_size):
+            descs, count = cached_map(describe, batch, ctx.cache)
+            tally.add("describe_computations", count.computed)
+            items = [DetectItem(f, d) for f, d in zip(batch, descs, strict=True)]
+            scores = self._detect(bundle, det_names, items)
+            for i, (frame, desc) in enumerate(zip(batch, descs, strict=True)):
+                fs = {d: float(scores[d][i]) for d in scores}
+                rows.append(ScoredFrame(frame.topic, frame.t_ns, frame.digest, desc, fs))
+                for sink in self.sinks:
+                    sink.on_frame(self.name, frame, desc)
+            ctx.progress.frames_done(len(batch))
+            del batch, descs, scores, items
+            if _TRIM is not None:
+                _TRIM()
+        tally.add("corrupt_frames", len(stats.corrupt))
+        line = corrupt_warning(self.name, camera, stats.corrupt)
+        if line:
+            tally.warnings.append(line)
+        return len(stats.corrupt)
+
+    def _detect(
+        self, bundle: DetectorBundle | None, names: Sequence[str], items: Sequence[DetectItem]
+    ) -> dict[str, np.ndarray]:
+        """Every detector's scores of a batch; NaN where a detector did not score a frame.
+
+        Text detectors score only observed descriptions: an unobserved frame
+        (``unmatched`` / ``no_source``) gets NaN from them, never the score of an empty text.
+        """
+        out: dict[str, np.ndarray] = {}
+        if bundle is None or not names:
+            return out
+        for kind in ("image", "text"):
+            dnames = [n for n in names if bundle.detectors[n].kind == kind]
+            if not dnames:
+                continue
+            rows = [i for i, it in enumerate(items) if kind == "image" or it.description.observed]
+            stage = DetectStage(bundle, kind, dnames)  # type: ignore[arg-type]
+            scored, count = cached_map(stage, [items[i] for i in rows], self.ctx.cache)
+            self.tally.add("detector_computations", count.computed)
+            self.tally.add("detector_cache_hits", count.hits)
+            for j, n in enumerate(dnames):
+                values = np.full(len(items), np.nan)
+                values[rows] = [v[j] for v in scored]
+                out[n] = values
+        return out
+
+    # -- coverage ---------------------------------------------------------------------------
+    def _links(self, context: Any) -> dict[str, PerceptionLink]:
+        """How the describer ties each camera to its perception."""
+        out: dict[str, PerceptionLink] = {}
+        for link in self.ctx.describer.links(context):
+            out[link.camera] = link
+            for w in link.warnings:
+                self.tally.warnings.append(w if self.name in w else f"{self.name}: {w}")
+        return out
+
+    def _coverage(
+        self,
+        cameras: Sequence[str],
+        rows: Sequence[ScoredFrame],
+        links: dict[str, PerceptionLink],
+        corrupt: dict[str, int],
+        bundle: DetectorBundle | None,
+    ) -> dict[str, Any]:
+        """Description states per camera; warn (or, ``strict``, fail) below min coverage."""
+        s, name = self.ctx.settings, self.name
+        cov = count_coverage(cameras, ((r.topic, r.description) for r in rows), links, corrupt)
+        extra: dict[str, Any] = {
+            "corrupt_frames": sum(corrupt.values()),
+            "cameras": {c: v.to_json() for c, v in cov.items()},
+        }
+        lines = coverage_warnings(name, cov, s.min_coverage)
+        if lines and s.strict:
+            raise CoverageError(
+                f"strict coverage check failed: {lines[0].removeprefix(name + ': ')}"
+            )
+        self.tally.warnings.extend(lines)
+        image_dets = [
+            d
+            for d, det in (bundle.detectors.items() if bundle is not None else ())
+            if det.kind == "image"
+        ]
+        note = images_only_note(name, cov, image_dets)
+        if note:
+            self.tally.add("logs_images_only", 1)
+            self.tally.notes.append(note)
+            extra["judged_from"] = "images"
+        return extra
+
+    # -- judge and fuse ---------------------------------------------------------------------
+    def _judge(
+        self, profile: str, bundle: DetectorBundle | None, rows: Sequence[ScoredFrame]
+    ) -> list[Verdict | None]:
+        """Ask the LLM about the observed frames (behind the cascade, where it is on).
+
+        An unobserved frame is never sent: the LLM would judge an empty text as a
+        normal scene. It keeps no verdict and counts in ``llm_skipped_unobserved``.
+        """
+        ctx, tally = self.ctx, self.tally
+        monitor = ctx.monitor(profile)
+        if monitor is None or not rows:
+            return [None] * len(rows)
+        before = dataclasses.asdict(monitor.stats)
+        warned = len(monitor.warnings)
+        ask = [i for i, row in enumerate(rows) if row.description.observed]
+        tally.add("llm_skipped_unobserved", len(rows) - len(ask))
+        if ctx.cascade is not None and bundle is not None:
+            worth = [i for i in ask if ctx.cascade.worth_asking(rows[i].scores, bundle.detectors)]
+            tally.add("llm_skipped_by_cascade", len(ask) - len(worth))
+            ask = worth
+        verdicts: list[Verdict | None] = [None] * len(rows)
+        ctx.progress.stage("llm", len(ask))
+        stage = JudgeStage(monitor)
+        answered: list[Verdict] = []
+        for chunk in _batched(iter(ask), max(64, 8 * ctx.settings.llm_concurrency)):
+            got, _ = cached_map(stage, [rows[i].description for i in chunk], ctx.cache)
+            answered.extend(got)
+            ctx.progress.frames_done(len(chunk))
+        for i, v in zip(ask, answered, strict=True):
+            verdicts[i] = v
+            if v.model:
+                tally.llm_models.add(f"{v.backend}:{v.model}")
+        after = dataclasses.asdict(monitor.stats)
+        for k in _LLM_COUNTERS:
+            tally.add(f"llm_{k}", int(after[k]) - int(before[k]))
+        tally.warnings.extend(monitor.warnings[warned:])
+        tally.llm_breaker = monitor.tripped or ""
+        return verdicts
+
+    def _fuse(
+        self,
+        profile: str,
+        bundle: DetectorBundle | None,
+        det_names: Sequence[str],
+        rows: Sequence[ScoredFrame],
+        verdicts: Sequence[Verdict | None],
+    ) -> list[FrameResult]:
+        """One fused flag per frame over the fused detectors that observed it.
+
+        For a ``no_source`` frame (a camera without perception) the profile's image
+        detectors join the fused set, so a camera-only log is judged from its
+        pixels; ``fused_flag`` is ``None`` (unobserved) where no fused detector
+        observed the frame: an unmatched frame is never a fused ``False``.
+        """
+        s = self.ctx.settings
+        fused_names = s.fused[profile]
+        base = [d for d in fused_names if d in det_names or d == "llm"]
+        dets = {d: bundle.detectors[d] for d in det_names} if bundle is not None else {}
+        per_frame, flags = self.ctx.fusion.apply(
+            [row.scores for row in rows],
+            [row.description.state == "no_source" for row in rows],
+            verdicts,
+            dets,
+            fused=base,
+            known=[*det_names, *fused_names, "llm"],
+        )
+        return [
+            FrameResult(
+                log=self.name,
+                topic=row.topic,
+                t_ns=row.t_ns,
+                digest=row.digest,
+                description=row.description,
+                scores=tuple(per_frame[i]),
+                verdict=verdicts[i],
+                fused_flag=flags[i],
+            )
+            for i, row in enumerate(rows)
+        ]
+
+
+def scan_log(
+    ctx: ScanContext,
+    path: Path,
+    sinks: Sequence[OutputSink] = (),
+    *,
+    name: str | None = None,
+    first_interval_id: int = 0,
+) -> LogResult:
+    """Scan one log; frames stream to ``sinks``. Raises :class:`LogscanError` on a bad log."""
+    return _LogScan(ctx, path, name or Path(path).name, sinks).run(first_interval_id)
+
+
+def scan_one(
+    ctx: ScanContext,
+    path: Path,
+    name: str,
+    sinks: Sequence[OutputSink] = (),
+    *,
+    first_interval_id: int = 0,
+) -> LogOutcome:
+    """:func:`scan_log` that never raises: a bad log becomes a one-line error, the batch goes on."""
+    job = _LogScan(ctx, path, name, sinks)
+    try:
+        result = job.run(first_interval_id)
+    except LogscanError as err:
+        ctx.progress.log_finished(name, str(err))
+        return LogOutcome(name, None, str(err), job.tally.stats())
+    except Exception as err:  # one bad log never stops the batch
+        log.exception("unexpected error scanning %s", name)
+        ctx.progress.log_finished(name, str(err))
+        return LogOutcome(name, None, f"unexpected {type(err).__name__}: {err}", job.tally.stats())
+    ctx.progress.log_finished(name, None)
+    return LogOutcome(name, result, None, result.stats)
+
+
+def replay_log(ctx: ScanContext, path: Path, name: str, sinks: Sequence[OutputSink]) -> None:
+    """Stream a log's sampled frames and descriptions to ``sinks`` again (no detector, no LLM).
+
+    For an executor that computed the results elsewhere (Ray) and writes the
+    per-frame outputs (recordings, thumbnails) here; descriptions come from the cache.
+    """
+    from logscan.describe import context_for
+    from logscan.logs import open_log, sample_frames
+
+    s = ctx.settings
+    with open_log(path) as lg:
+        context = context_for(lg, ctx.describer, lg.info)
+        describe = DescribeStage(ctx.describer, context, describe_fingerprint(ctx.describer))
+        for cam in _cameras(ctx, lg.info):
+            stream = sample_frames(lg, cam.name, rate_hz=s.rate_hz, time_source=s.time_source)
+            for batch in _batched(stream, s.batch_size):
+                descs, _ = cached_map(describe, batch, ctx.cache)
+                for frame, desc in zip(batch, descs, strict=True):
+                    for sink in sinks:
+                        sink.on_frame(name, frame, desc)
+
+
+def profile_of_log(ctx: ScanContext, path: Path) -> str | None:
+    """The profile a log is scanned with; ``None`` for a log that cannot be opened."""
+    if ctx.settings.profile != "auto":
+        return ctx.settings.profile
+    from logscan.logs import open_log
+
+    try:
+        with open_log(path) as lg:
+            return profile_of(lg.info)
+    except LogscanError:
+        return None  # the scan reports the broken log
+
+
+__all__ = ["profile_of_log", "replay_log", "scan_log", "scan_one"]

@@ -1,0 +1,127 @@
+"""Typed records between the scan's stages and out of ``scan_log``.
+
+``ScoredFrame`` is one sampled frame after describe and detect; ``LogStats`` is
+what scanning one log did (counters, one-line warnings and notes), additive with
+``+`` so a run's totals are the sum of its logs' — on one machine or returned by
+Ray workers; ``LogResult`` is one log's results; ``LogOutcome`` is a log that was
+scanned or failed, with the stats of what it did before it failed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields
+from typing import Any
+
+from logscan.records import FrameResult, Interval, SceneDescription
+
+
+@dataclass(frozen=True, slots=True)
+class ScoredFrame:
+    """One sampled frame after describe and detect (the image is not kept)."""
+
+    topic: str
+    t_ns: int
+    digest: str
+    description: SceneDescription
+    #: Raw score per detector; NaN where the detector did not score the frame.
+    scores: Mapping[str, float]
+
+
+@dataclass(frozen=True)
+class LogStats:
+    """What scanning one (or, summed, several) logs did. Every counter adds up."""
+
+    describe_computations: int = 0
+    detector_computations: int = 0
+    detector_cache_hits: int = 0
+    llm_requests: int = 0
+    llm_retried: int = 0
+    llm_failed: int = 0
+    llm_skipped_by_breaker: int = 0
+    llm_cache_hits: int = 0
+    llm_skipped_by_cascade: int = 0
+    #: Frames the LLM was not asked about because no perception described them.
+    llm_skipped_unobserved: int = 0
+    llm_undetermined: int = 0
+    corrupt_frames: int = 0
+    frames: int = 0
+    frames_flagged: int = 0
+    #: Frames no fused detector observed (``fused_flag`` is null).
+    frames_unobserved: int = 0
+    frames_described: int = 0
+    frames_empty: int = 0
+    frames_unmatched: int = 0
+    frames_no_source: int = 0
+    intervals: int = 0
+    logs_images_only: int = 0
+    warnings: tuple[str, ...] = ()
+    notes: tuple[str, ...] = ()
+    #: ``backend:model`` of every model that answered.
+    llm_models: frozenset[str] = frozenset()
+    #: "<endpoint>: <cause>" once the LLM endpoint's circuit breaker opened (the first wins).
+    llm_breaker: str = ""
+
+    def __add__(self, other: LogStats) -> LogStats:
+        if not isinstance(other, LogStats):
+            return NotImplemented
+        out: dict[str, Any] = {}
+        for f in fields(self):
+            a, b = getattr(self, f.name), getattr(other, f.name)
+            if f.name == "llm_breaker":
+                out[f.name] = a or b
+            elif isinstance(a, frozenset):
+                out[f.name] = a | b
+            else:
+                out[f.name] = a + b
+        return LogStats(**out)
+
+    @classmethod
+    def counter_names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls) if f.type in ("int", int))
+
+    def counters(self) -> dict[str, int]:
+        return {n: int(getattr(self, n)) for n in self.counter_names()}
+
+
+@dataclass(frozen=True)
+class LogResult:
+    """One scanned log: its frames, its intervals, what it cost, and its ``run.json`` entry."""
+
+    name: str
+    profile: str
+    results: tuple[FrameResult, ...]
+    intervals: tuple[Interval, ...]
+    stats: LogStats
+    #: The log's entry under ``run.json["logs"]`` (format, duration, coverage per camera ...).
+    meta: Mapping[str, Any] = field(default_factory=dict)
+    #: How the LLM endpoint was driven (``Monitor.capabilities()``), where an LLM judged.
+    llm_mode: Mapping[str, Any] | None = None
+
+    def shifted(self, offset: int) -> LogResult:
+        """The same log with interval ids starting at ``offset`` (ids are unique per run)."""
+        if offset == 0:
+            return self
+        intervals = tuple(dataclasses.replace(iv, id=iv.id + offset) for iv in self.intervals)
+        results = tuple(
+            r
+            if r.interval_id is None
+            else dataclasses.replace(r, interval_id=r.interval_id + offset)
+            for r in self.results
+        )
+        return dataclasses.replace(self, results=results, intervals=intervals)
+
+
+@dataclass(frozen=True)
+class LogOutcome:
+    """A log the scan went through: its result, or the one-line error it failed with."""
+
+    name: str
+    result: LogResult | None
+    error: str | None = None
+    #: What the log did; for a failed log, what it did before it failed.
+    stats: LogStats = field(default_factory=LogStats)
+
+
+__all__ = ["LogOutcome", "LogResult", "LogStats", "ScoredFrame"]

@@ -1,0 +1,232 @@
+"""A scan's run: ``Run`` (the tables it wrote), ``ScanSummary``, the ``Progress`` protocol, ``run.json``.
+
+``Run.load`` is the one reader of a run directory; ``ScanSummary.of`` sums the
+logs' :class:`~logscan.scan.records.LogStats` into the run's totals; ``run_meta``
+assembles ``run.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+from typing import Any, Protocol
+
+import pandas as pd
+
+from logscan import __version__
+from logscan.errors import LogscanError
+from logscan.scan.records import LogOutcome, LogStats
+
+
+class Progress(Protocol):
+    """What a scan reports while it runs; the CLI renders it (subclass it to pick hooks)."""
+
+    def log_started(self, name: str, frames_expected: int) -> None: ...
+    def stage(self, name: str, total: int | None = None) -> None: ...
+    def frames_done(self, n: int) -> None: ...
+    def log_finished(self, name: str, error: str | None) -> None: ...
+
+
+class NullProgress(Progress):
+    """Reports nothing."""
+
+
+def log_id(path: Path, root: Path) -> str:
+    """A log's name in results: its path relative to the scanned root (POSIX)."""
+    try:
+        rel = path.resolve().relative_to(root.resolve())
+    except ValueError:
+        return path.name
+    return rel.as_posix() if str(rel) != "." else path.name
+
+
+def inside(path: Path, parent: Path | None) -> bool:
+    """Whether ``path`` lies under ``parent`` (the nominal set is never scanned itself)."""
+    if parent is None:
+        return False
+    try:
+        path.resolve().relative_to(parent.resolve())
+    except ValueError:
+        return False
+    return True
+
+
+def default_out(root: Path) -> Path:
+    """``reports/<name of the scanned directory>`` (a readable folder name, not a slug)."""
+    name = Path(root).resolve().name.strip("/")
+    return Path("reports") / (
+        "".join(c if c.isalnum() or c in "-_." else "_" for c in name) or "log"
+    )
+
+
+@dataclass
+class ScanSummary:
+    """The run's totals (``run.json["summary"]``, ``logscan scan --json``)."""
+
+    logs: int = 0
+    logs_failed: int = 0
+    frames: int = 0
+    frames_flagged: int = 0
+    intervals: int = 0
+    detector_computations: int = 0
+    detector_cache_hits: int = 0
+    describe_computations: int = 0
+    llm_requests: int = 0
+    llm_retried: int = 0
+    llm_failed: int = 0
+    llm_skipped_by_breaker: int = 0
+    llm_cache_hits: int = 0
+    llm_skipped_by_cascade: int = 0
+    llm_skipped_unobserved: int = 0
+    llm_undetermined: int = 0
+    llm_breaker: str = ""
+    corrupt_frames: int = 0
+    frames_described: int = 0
+    frames_empty: int = 0
+    frames_unmatched: int = 0
+    frames_no_source: int = 0
+    frames_unobserved: int = 0
+    logs_images_only: int = 0
+    errors: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+    wall_s: float = 0.0
+
+    @classmethod
+    def of(
+        cls,
+        outcomes: Sequence[LogOutcome],
+        *,
+        logs: int,
+        errors: Sequence[str] = (),
+        warnings: Sequence[str] = (),
+        notes: Sequence[str] = (),
+        wall_s: float = 0.0,
+    ) -> ScanSummary:
+        """Sum the outcomes' stats; ``errors``/``warnings``/``notes`` are run-level lines."""
+        total = sum((o.stats for o in outcomes), LogStats())
+        counters = total.counters()
+        own = {f.name for f in fields(cls)}
+        s = cls(logs=logs, **{k: v for k, v in counters.items() if k in own})
+        s.logs_failed = sum(o.result is None for o in outcomes)
+        s.llm_breaker = total.llm_breaker
+        s.errors = [f"{o.name}: {o.error}" for o in outcomes if o.error] + list(errors)
+        s.warnings = _unique([*total.warnings, *warnings])
+        s.notes = [*total.notes, *notes]
+        s.wall_s = round(wall_s, 3)
+        return s
+
+    def as_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+def _unique(lines: Sequence[str]) -> list[str]:
+    return list(dict.fromkeys(lines))
+
+
+@dataclass
+class Run:
+    """A finished scan: the same tables the CLI writes, as pandas DataFrames."""
+
+    dir: Path
+    frames: pd.DataFrame
+    intervals: pd.DataFrame
+    meta: dict[str, Any]
+
+    @property
+    def summary(self) -> dict[str, Any]:
+        return dict(self.meta.get("summary", {}))
+
+    @classmethod
+    def load(cls, run_dir: Path | str) -> Run:
+        """Read a run directory back; a clear error where it is not one or is unreadable."""
+        run_dir = Path(run_dir)
+        meta_path = run_dir / "run.json"
+        if not meta_path.is_file():
+            raise LogscanError(f"{str(run_dir)!r}: not a logscan run directory (no run.json)")
+        try:
+            meta = json.loads(meta_path.read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError) as err:
+            raise LogscanError(f"{str(meta_path)!r}: cannot read run metadata: {err}") from err
+        frames = _read_table(run_dir / "results.parquet", required=True)
+        intervals = _read_table(run_dir / "intervals.parquet", required=False)
+        return cls(run_dir, frames, intervals, meta)
+
+
+def _read_table(path: Path, *, required: bool) -> pd.DataFrame:
+    if not path.is_file():
+        if required:
+            raise LogscanError(
+                f"{str(path.parent)!r}: not a logscan run directory (no {path.name})"
+            )
+        return pd.DataFrame()
+    try:
+        return pd.read_parquet(path)
+    except (OSError, ValueError) as err:
+        raise LogscanError(f"{str(path)!r}: cannot read results: {err}") from err
+
+
+LLM_NOTES = {
+    "none": (
+        "No LLM judged this scan (llm.backend = 'none', the default): the flags come from "
+        "the fast detectors alone. Add the embedded SmolLM2-135M with --llm local, or a "
+        "capable model with --llm URL."
+    ),
+    "local": (
+        "Judged by a small embedded model (SmolLM2-135M by default): it often gives the same "
+        "label to normal and anomalous scenes; treat its verdicts as weak evidence and point "
+        "llm.base_url at a capable OpenAI-compatible server for the paper's results."
+    ),
+}
+LLM_NOTES["llamacpp"] = LLM_NOTES["local"]
+
+
+def run_meta(
+    *,
+    root: Path,
+    out: Path,
+    config: Mapping[str, Any],
+    detectors: Mapping[str, Any],
+    fused: Mapping[str, Sequence[str]],
+    llm: Mapping[str, Any],
+    models: Sequence[str],
+    recordings: Mapping[str, str],
+    logs: Mapping[str, Any],
+    summary: ScanSummary,
+    executor: Mapping[str, Any] | None = None,
+) -> dict[str, Any]:
+    """``run.json``: what was scanned, how, with which models, and the summary."""
+    meta: dict[str, Any] = {
+        "logscan_version": __version__,
+        "root": str(root.resolve()),
+        "out": str(out.resolve()),
+        "created": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
+        "config": dict(config),
+        "detectors": dict(detectors),
+        "fused": {p: list(v) for p, v in fused.items()},
+        "llm": dict(llm),
+        "llm_note": LLM_NOTES.get(str(llm.get("backend")), ""),
+        "models": list(models),
+        "rrd": dict(recordings),
+        "logs": dict(logs),
+        "summary": summary.as_dict(),
+    }
+    if executor is not None:
+        meta["executor"] = dict(executor)
+    return meta
+
+
+__all__ = [
+    "LLM_NOTES",
+    "NullProgress",
+    "Progress",
+    "Run",
+    "ScanSummary",
+    "default_out",
+    "inside",
+    "log_id",
+    "run_meta",
+]

@@ -1,0 +1,311 @@
+"""The scan's stages behind one protocol, one cache policy, and the cascade and fusion policies.
+
+A :class:`Stage` maps a batch of items to outputs. It names its cache
+namespace, a fingerprint of what computes (describer, detector bundle, monitor),
+the content keys an item's output is stored under, and ``compute``.
+:func:`cached_map` is the only place a stage's cache is read or written: an item
+whose keys all hit is decoded, the rest are computed in one call and stored.
+describe (:class:`DescribeStage`), detect (:class:`DetectStage`, one per
+detector kind so image detectors share one backbone pass) and judge
+(:class:`JudgeStage`) all run through it.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import TYPE_CHECKING, Literal, Protocol, TypeVar
+
+import numpy as np
+
+from logscan.cache import Cache, make_key
+from logscan.codec import description_from_json, description_to_json
+from logscan.fuse import fuse_frames
+from logscan.records import DetectorScore, Frame, SceneDescription, Verdict
+
+if TYPE_CHECKING:
+    from logscan.describe.base import DescribeContext, Describer
+    from logscan.detectors import DetectorBundle
+    from logscan.detectors.base import BaseDetector
+    from logscan.llm import Monitor
+
+In = TypeVar("In")
+Out = TypeVar("Out")
+
+#: Namespaces of the shared cache.
+NS_DESCRIBE = "describe"
+NS_DETECT = "detect"
+
+
+def threshold_of(det: BaseDetector) -> float:
+    """A fitted detector's decision threshold: the one place the scan reads it."""
+    return float(det.threshold_)
+
+
+class Stage(Protocol[In, Out]):
+    """One step of the scan over a batch of items."""
+
+    #: The cache namespace its outputs are stored in.
+    namespace: str
+
+    @property
+    def fingerprint(self) -> str:
+        """What computes the outputs (model, settings): part of every content key."""
+        ...
+
+    def keys(self, item: In) -> tuple[str, ...] | None:
+        """The content keys ``item``'s output is stored under; ``None``: never cached here."""
+        ...
+
+    def compute(self, items: Sequence[In]) -> list[Out]:
+        """The outputs of ``items``, one each, in order."""
+        ...
+
+    def encode(self, out: Out) -> tuple[bytes, ...]:
+        """``out`` as one value per key of :meth:`keys`."""
+        ...
+
+    def decode(self, values: Sequence[bytes]) -> Out:
+        """The output stored as ``values`` (one per key)."""
+        ...
+
+
+@dataclass(frozen=True)
+class MapCount:
+    """What one :func:`cached_map` call did, counted per stored value (key)."""
+
+    computed: int = 0
+    hits: int = 0
+
+
+def cached_map(
+    stage: Stage[In, Out], items: Sequence[In], cache: Cache
+) -> tuple[list[Out], MapCount]:
+    """``stage.compute`` over ``items`` through ``cache``: hits decoded, misses computed and stored.
+
+    An item counts as a hit only when every one of its keys is stored. Items
+    without keys (``None``) are always computed (and count one computation each).
+    """
+    out: list[Out | None] = [None] * len(items)
+    missing: list[int] = []
+    keys: list[tuple[str, ...] | None] = [stage.keys(it) for it in items]
+    hits = 0
+    for i, ks in enumerate(keys):
+        if ks is None:
+            missing.append(i)
+            continue
+        values = [cache.get(stage.namespace, k) for k in ks]
+        if any(v is None for v in values):
+            missing.append(i)
+            continue
+        out[i] = stage.decode([v for v in values if v is not None])
+        hits += len(ks)
+    computed = 0
+    if missing:
+        fresh = stage.compute([items[i] for i in missing])
+        entries: list[tuple[str, bytes]] = []
+        for i, value in zip(missing, fresh, strict=True):
+            out[i] = value
+            ks = keys[i]
+            if ks is None:
+                computed += 1
+                continue
+            computed += len(ks)
+            entries.extend(zip(ks, stage.encode(value), strict=True))
+        if entries:
+            cache.put_many(stage.namespace, entries)
+    return [o for o in out if o is not None], MapCount(computed, hits)
+
+
+# --------------------------------------------------------------------------- describe
+class DescribeStage:
+    """Frames -> scene descriptions; cached by frame digest where the describer is costly."""
+
+    namespace = NS_DESCRIBE
+
+    def __init__(
+        self, describer: Describer, context: DescribeContext, cached_as: str | None
+    ) -> None:
+        self.describer = describer
+        self.context = context
+        self._fingerprint = cached_as
+
+    @property
+    def fingerprint(self) -> str:
+        return self._fingerprint or self.describer.name
+
+    def keys(self, item: Frame) -> tuple[str, ...] | None:
+        if self._fingerprint is None:  # cheap (logged detections): recomputed every scan
+            return None
+        return (make_key(NS_DESCRIBE, self._fingerprint, item.digest),)
+
+    def compute(self, items: Sequence[Frame]) -> list[SceneDescription]:
+        return list(self.describer.describe(items, self.context))
+
+    def encode(self, out: SceneDescription) -> tuple[bytes, ...]:
+        return (json.dumps(description_to_json(out), separators=(",", ":")).encode(),)
+
+    def decode(self, values: Sequence[bytes]) -> SceneDescription:
+        return description_from_json(json.loads(values[0]))
+
+
+# --------------------------------------------------------------------------- detect
+DetectorKind = Literal["image", "text"]
+
+
+@dataclass(frozen=True)
+class DetectItem:
+    """What a detector scores: a frame's image or its (observed) description."""
+
+    frame: Frame
+    description: SceneDescription
+
+
+class DetectStage:
+    """One detector kind of a bundle: item -> one raw score per detector of that kind."""
+
+    namespace = NS_DETECT
+
+    def __init__(self, bundle: DetectorBundle, kind: DetectorKind, names: Sequence[str]) -> None:
+        self.bundle = bundle
+        self.kind = kind
+        self.names = tuple(names)
+
+    @property
+    def fingerprint(self) -> str:
+        return str(self.bundle.fingerprint)
+
+    def content(self, item: DetectItem) -> str:
+        return item.frame.digest if self.kind == "image" else item.description.digest()
+
+    def keys(self, item: DetectItem) -> tuple[str, ...]:
+        c = self.content(item)
+        return tuple(make_key(NS_DETECT, self.fingerprint, n, c) for n in self.names)
+
+    def compute(self, items: Sequence[DetectItem]) -> list[tuple[float, ...]]:
+        if self.kind == "image":
+            from logscan.models import prepare_image
+
+            images = [prepare_image(it.frame.image) for it in items]
+            fresh = self.bundle.score_images(images, names=list(self.names))
+        else:
+            batch = [it.description for it in items]
+            fresh = {n: self.bundle.score(n, batch) for n in self.names}
+        cols = [np.asarray(fresh[n], dtype=np.float64) for n in self.names]
+        return [tuple(float(c[i]) for c in cols) for i in range(len(items))]
+
+    def encode(self, out: tuple[float, ...]) -> tuple[bytes, ...]:
+        return tuple(json.dumps(float(v)).encode() for v in out)
+
+    def decode(self, values: Sequence[bytes]) -> tuple[float, ...]:
+        return tuple(float(json.loads(v)) for v in values)
+
+
+# --------------------------------------------------------------------------- judge
+class JudgeStage:
+    """Observed descriptions -> LLM verdicts.
+
+    The monitor stores every answer itself, one entry per ensemble sample and
+    prompt variant (a per-description key cannot express that), so this stage
+    declares no keys: :func:`cached_map` always hands its items to ``compute``
+    and the monitor's own cache answers; its statistics count those hits.
+    """
+
+    namespace = "llm"
+
+    def __init__(self, monitor: Monitor) -> None:
+        self.monitor = monitor
+
+    @property
+    def fingerprint(self) -> str:
+        return str(self.monitor.backend.name)
+
+    def keys(self, item: SceneDescription) -> tuple[str, ...] | None:
+        return None
+
+    def compute(self, items: Sequence[SceneDescription]) -> list[Verdict]:
+        return list(self.monitor.judge(list(items)))
+
+    def encode(self, out: Verdict) -> tuple[bytes, ...]:
+        return ()
+
+    def decode(self, values: Sequence[bytes]) -> Verdict:
+        raise NotImplementedError("JudgeStage outputs are cached by the monitor")
+
+
+# --------------------------------------------------------------------------- policies
+@dataclass(frozen=True)
+class Cascade:
+    """Which frames the LLM is asked about: only those the fast detectors find worth it.
+
+    A frame is worth asking when any detector did not score it, any score is past
+    its threshold, or a text detector's score is past ``margin`` x its threshold.
+    """
+
+    margin: float = 0.8
+
+    def worth_asking(
+        self, scores: Mapping[str, float], detectors: Mapping[str, BaseDetector]
+    ) -> bool:
+        for name, score in scores.items():
+            det = detectors[name]
+            thr = threshold_of(det)
+            if np.isnan(score):
+                return True
+            if score > thr:
+                return True
+            if det.kind == "text" and score > self.margin * thr:
+                return True
+        return False
+
+
+@dataclass(frozen=True)
+class FusionPolicy:
+    """``[fusion]``: how the fused detectors' flags become one flag per frame."""
+
+    mode: Literal["any", "k_of_n", "weighted"] = "any"
+    k: int = 2
+    weights: Mapping[str, float] = field(default_factory=dict)
+    weighted_threshold: float = 0.5
+
+    def apply(
+        self,
+        scores: Sequence[Mapping[str, float]],
+        no_source: Sequence[bool],
+        verdicts: Sequence[Verdict | None],
+        detectors: Mapping[str, BaseDetector],
+        *,
+        fused: Sequence[str],
+        known: Sequence[str],
+    ) -> tuple[list[tuple[DetectorScore, ...]], list[bool | None]]:
+        """Per frame, its detector scores and fused flag (``None``: no fused detector observed it)."""
+        return fuse_frames(
+            scores,
+            no_source,
+            verdicts,
+            {d: threshold_of(det) for d, det in detectors.items()},
+            fused=fused,
+            image_detectors=[d for d, det in detectors.items() if det.kind == "image"],
+            known=known,
+            mode=self.mode,
+            k=self.k,
+            weights=dict(self.weights) or None,
+            weighted_threshold=self.weighted_threshold,
+        )
+
+
+__all__ = [
+    "NS_DESCRIBE",
+    "NS_DETECT",
+    "Cascade",
+    "DescribeStage",
+    "DetectItem",
+    "DetectStage",
+    "FusionPolicy",
+    "JudgeStage",
+    "MapCount",
+    "Stage",
+    "cached_map",
+    "threshold_of",
+]

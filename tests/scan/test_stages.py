@@ -1,0 +1,118 @@
+"""cached_map, the Stage protocol's one cache policy; the cascade policy; LogStats addition."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import pytest
+
+from logscan.cache import Cache
+from logscan.records import FrameResult, Interval
+from logscan.scan.records import LogResult, LogStats
+from logscan.scan.stages import Cascade, cached_map
+
+
+@dataclass
+class Squares:
+    """A toy stage: n -> n*n, stored under one key per item (two for ``pair``)."""
+
+    namespace: str = "toy"
+    pair: bool = False
+    calls: list[list[int]] = field(default_factory=list)
+
+    @property
+    def fingerprint(self) -> str:
+        return "sq-v1"
+
+    def keys(self, item: int) -> tuple[str, ...] | None:
+        if item < 0:
+            return None
+        return (f"{item}", f"{item}b") if self.pair else (f"{item}",)
+
+    def compute(self, items: Sequence[int]) -> list[int]:
+        self.calls.append(list(items))
+        return [i * i for i in items]
+
+    def encode(self, out: int) -> tuple[bytes, ...]:
+        return tuple(json.dumps(out).encode() for _ in range(2 if self.pair else 1))
+
+    def decode(self, values: Sequence[bytes]) -> int:
+        return int(json.loads(values[0]))
+
+
+def test_cached_map_computes_misses_once_and_reads_hits_back() -> None:
+    cache, stage = Cache(None), Squares()
+    out, count = cached_map(stage, [3, 1, 3], cache)
+    assert out == [9, 1, 9] and count.computed == 3 and count.hits == 0
+    out, count = cached_map(stage, [1, 2, 3], cache)
+    assert out == [1, 4, 9] and stage.calls[-1] == [2]
+    assert count.computed == 1 and count.hits == 2
+
+
+def test_cached_map_counts_per_key_and_recomputes_a_partial_hit() -> None:
+    cache, stage = Cache(None), Squares(pair=True)
+    cached_map(stage, [5], cache)
+    cache.clear("toy")
+    cache.put("toy", "5", b"25")  # one of the item's two keys only
+    out, count = cached_map(stage, [5], cache)
+    assert out == [25] and stage.calls[-1] == [5]
+    assert count.computed == 2 and count.hits == 0
+
+
+def test_cached_map_never_caches_items_without_keys() -> None:
+    cache, stage = Cache(None), Squares()
+    for _ in range(2):
+        out, count = cached_map(stage, [-2, 4], cache)
+    assert out == [4, 16] and stage.calls[-1] == [-2]
+    assert count.computed == 1 and count.hits == 1
+    assert {s.namespace: s.entries for s in cache.stats()} == {"toy": 1}
+
+
+def test_cached_map_of_nothing_computes_nothing() -> None:
+    stage = Squares()
+    assert cached_map(stage, [], Cache(None))[0] == [] and stage.calls == []
+
+
+@dataclass
+class Det:
+    threshold_: float
+    kind: str
+
+
+def test_cascade_asks_about_unscored_past_threshold_and_near_text_scores() -> None:
+    dets = {"img": Det(1.0, "image"), "txt": Det(1.0, "text")}
+    c = Cascade(margin=0.8)
+    assert c.worth_asking({"img": np.nan, "txt": 0.1}, dets)  # type: ignore[arg-type]
+    assert c.worth_asking({"img": 1.5, "txt": 0.1}, dets)  # type: ignore[arg-type]
+    assert c.worth_asking({"img": 0.1, "txt": 0.85}, dets)  # type: ignore[arg-type]
+    assert not c.worth_asking({"img": 0.85, "txt": 0.5}, dets)  # type: ignore[arg-type]
+
+
+def test_log_stats_add_up_counters_lines_and_models() -> None:
+    a = LogStats(frames=3, llm_requests=2, warnings=("a: w",), llm_models=frozenset({"x:m"}))
+    b = LogStats(frames=4, llm_retried=1, notes=("b: n",), llm_models=frozenset({"y:m"}))
+    c = LogStats(llm_breaker="http://h: down")
+    s = a + b + c + LogStats(llm_breaker="later")
+    assert s.frames == 7 and s.llm_requests == 2 and s.llm_retried == 1
+    assert s.warnings == ("a: w",) and s.notes == ("b: n",)
+    assert s.llm_models == {"x:m", "y:m"} and s.llm_breaker == "http://h: down"
+    assert sum([a, b], LogStats()) == a + b
+    assert "llm_skipped_by_breaker" in LogStats.counter_names()
+    assert "warnings" not in LogStats.counter_names()
+
+
+def test_log_result_shifts_interval_ids() -> None:
+    r = FrameResult("l", "/c", 1, "d", None, interval_id=0)
+    iv = Interval(0, "l", "/c", 1, 1, 1, ("x",), 1, 2.0)
+    res = LogResult("l", "driving", (r, FrameResult("l", "/c", 2, "e", None)), (iv,), LogStats())
+    moved = res.shifted(5)
+    assert [x.interval_id for x in moved.results] == [5, None]
+    assert moved.intervals[0].id == 5 and res.shifted(0) is res
+
+
+def test_stats_reject_foreign_addition() -> None:
+    with pytest.raises(TypeError):
+        LogStats() + 1  # type: ignore[operator]
