@@ -175,6 +175,8 @@ def scan_command(
             f"LLM endpoint failed, scan stopped: {s['llm_breaker']} "
             "(--keep-going finishes with the other detectors)"
         )
+    if not s.get("logs"):  # never a silent success: nothing was scanned
+        raise fail(s["errors"][-1] if s.get("errors") else f"{path}: no log found")
     if s.get("logs_failed"):
         raise typer.Exit(1)
 

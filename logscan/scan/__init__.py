@@ -70,6 +70,13 @@ def _outputs(ctx: ScanContext, run_dir: Path) -> _Outputs:
     return _Outputs(sinks, thumbs, recordings)
 
 
+def _formats() -> str:
+    from logscan.logs import FORMATS
+
+    exts = sorted(k for k in FORMATS if k.startswith("."))
+    return "looked for " + ", ".join(exts) + " files and ROS 2 bag folders"
+
+
 def scan(
     path: Path | str,
     config: ScanConfig | Path | str | Mapping[str, Any] | None = None,
@@ -110,10 +117,13 @@ class _Scan:
         self.run_dir.mkdir(parents=True, exist_ok=True)
         outputs = _outputs(ctx, self.run_dir)
         report = self.executor.run(ScanJob(ctx, self.root, paths, names, outputs.sinks))
+        errors = list(report.errors)
+        if not paths:  # never a silent success: nothing was scanned
+            errors.append(f"{str(self.root)!r}: no log found to scan ({_formats()})")
         summary = ScanSummary.of(
             report.outcomes,
             logs=len(paths),
-            errors=report.errors,
+            errors=errors,
             warnings=report.warnings,
             notes=ctx.models.notes,
             wall_s=time.perf_counter() - start,

@@ -11,10 +11,9 @@ from __future__ import annotations
 
 import dataclasses
 import logging
-from collections.abc import Callable, Iterable, Iterator, Sequence
-from itertools import islice
+from collections.abc import Sequence
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, TypeVar
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -28,6 +27,7 @@ from logscan.coverage import (
 from logscan.errors import LogscanError
 from logscan.models import profile_of
 from logscan.records import FrameResult, LogInfo, PerceptionLink, TopicInfo, Verdict
+from logscan.scan._batching import TRIM, batched
 from logscan.scan.context import ScanContext, describe_fingerprint
 from logscan.scan.records import LogOutcome, LogResult, LogStats, ScoredFrame
 from logscan.scan.stages import (
@@ -43,7 +43,6 @@ if TYPE_CHECKING:
     from logscan.outputs.sinks import OutputSink
 
 log = logging.getLogger("logscan")
-T = TypeVar("T")
 
 #: MonitorStats fields summed into LogStats as ``llm_<field>``.
 _LLM_COUNTERS = (
@@ -54,32 +53,6 @@ _LLM_COUNTERS = (
     "cache_hits",
     "undetermined",
 )
-
-
-def _libc_trim() -> Callable[[], Any] | None:
-    """glibc's ``malloc_trim``, where there is one.
-
-    torch's CPU kernels allocate and free large, differently sized buffers per
-    batch; glibc keeps the freed memory in its arenas, so without a trim a scan's
-    RSS grew with log length (564 -> 1954 MiB for a log 10x as long) although
-    nothing was retained. Trimming after each batch keeps it flat.
-    """
-    try:
-        import ctypes
-
-        trim = ctypes.CDLL("libc.so.6").malloc_trim
-    except (OSError, AttributeError):
-        return None
-    return lambda: trim(0)
-
-
-_TRIM = _libc_trim()
-
-
-def _batched(items: Iterable[T], n: int) -> Iterator[list[T]]:
-    it = iter(items)
-    while batch := list(islice(it, n)):
-        yield batch
 
 
 class _Tally:
@@ -215,7 +188,7 @@ class _LogScan:
         stream = sample_frames(
             lg, camera, rate_hz=s.rate_hz, time_source=s.time_source, stats=stats
         )
-        for batch in _batched(stream, s.batch_size):
+        for batch in batched(stream, s.batch_size):
             descs, count = cached_map(describe, batch, ctx.cache)
             tally.add("describe_computations", count.computed)
             items = [DetectItem(f, d) for f, d in zip(batch, descs, strict=True)]
@@ -227,8 +200,8 @@ class _LogScan:
                     sink.on_frame(self.name, frame, desc)
             ctx.progress.frames_done(len(batch))
             del batch, descs, scores, items
-            if _TRIM is not None:
-                _TRIM()
+            if TRIM is not None:
+                TRIM()
         tally.add("corrupt_frames", len(stats.corrupt))
         line = corrupt_warning(self.name, camera, stats.corrupt)
         if line:
@@ -329,7 +302,7 @@ class _LogScan:
         ctx.progress.stage("llm", len(ask))
         stage = JudgeStage(monitor)
         answered: list[Verdict] = []
-        for chunk in _batched(iter(ask), max(64, 8 * ctx.settings.llm_concurrency)):
+        for chunk in batched(iter(ask), max(64, 8 * ctx.settings.llm_concurrency)):
             got, _ = cached_map(stage, [rows[i].description for i in chunk], ctx.cache)
             answered.extend(got)
             ctx.progress.frames_done(len(chunk))
@@ -436,7 +409,7 @@ def replay_log(ctx: ScanContext, path: Path, name: str, sinks: Sequence[OutputSi
         describe = DescribeStage(ctx.describer, context, describe_fingerprint(ctx.describer))
         for cam in _cameras(ctx, lg.info):
             stream = sample_frames(lg, cam.name, rate_hz=s.rate_hz, time_source=s.time_source)
-            for batch in _batched(stream, s.batch_size):
+            for batch in batched(stream, s.batch_size):
                 descs, _ = cached_map(describe, batch, ctx.cache)
                 for frame, desc in zip(batch, descs, strict=True):
                     for sink in sinks:
