@@ -191,8 +191,8 @@ def fuse_frames(
         ok = ~np.isnan(s)
         f = np.nan_to_num(s, nan=-np.inf) > thr
         flags[d], ratio_of[d], valid[d] = f, ratios(s, thr), ok
-        for i in np.flatnonzero(ok):
-            per_frame[i].append(DetectorScore(d, float(s[i]), float(thr), bool(f[i])))
+        for j in np.flatnonzero(ok).tolist():
+            per_frame[j].append(DetectorScore(d, float(s[j]), float(thr), bool(f[j])))
     if LLM_DETECTOR in fused:
         valid[LLM_DETECTOR] = np.array(
             [v is not None and v.label in ("normal", "anomaly") for v in verdicts], dtype=bool
@@ -228,8 +228,8 @@ def fuse_frames(
             weights=w or None,
             weighted_threshold=weighted_threshold,
         )
-        for i, f in zip(idx, got, strict=True):
-            out[i] = f
+        for frame, flag in zip(idx, got, strict=True):
+            out[frame] = flag
     return [tuple(p) for p in per_frame], out
 
 

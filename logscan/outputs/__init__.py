@@ -1,4 +1,4 @@
-"""Outputs of a scan: results tables, rerun recordings, thumbnails, the HTML report, exports.
+"""Outputs of a scan: results tables, rerun recordings, thumbnails, the HTML report, exports, sinks.
 
 ``RecordingWriter`` is imported lazily (it pulls in the rerun SDK).
 """
@@ -9,6 +9,13 @@ from typing import TYPE_CHECKING, Any
 
 from logscan.outputs.export import export_tables
 from logscan.outputs.html import log_page_relpath, write_report
+from logscan.outputs.sinks import (
+    OutputSink,
+    RecordingSink,
+    ReportSink,
+    TablesSink,
+    ThumbnailSink,
+)
 from logscan.outputs.tables import (
     detector_names,
     intervals_frame,
@@ -33,7 +40,12 @@ def __getattr__(name: str) -> Any:
 
 
 __all__ = [
+    "OutputSink",
+    "RecordingSink",
     "RecordingWriter",
+    "ReportSink",
+    "TablesSink",
+    "ThumbnailSink",
     "detector_names",
     "export_tables",
     "intervals_frame",
