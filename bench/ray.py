@@ -50,8 +50,8 @@ print("RESULT " + json.dumps({"scan_s": time.perf_counter() - t, "summary": run.
 
 def make_tree(root: Path, n_logs: int, duration_s: float) -> Path:
     """Write ``n_logs`` driving logs plus two nominal ones with the sample generator."""
-    from logscan.samples.generate import generate_log
-    from logscan.samples.scenarios import SAMPLE_SET
+    from logscan_samplegen.generate import generate_log
+    from logscan_samplegen.scenarios import SAMPLE_SET
 
     base = [s for s in SAMPLE_SET if s.name.startswith("drive/")]
     drive = [

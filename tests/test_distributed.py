@@ -1,7 +1,7 @@
 """logscan.distributed: overlay cache, shard merge, global LLM limiter, scans on a local Ray cluster.
 
 The Ray tests start one local cluster (``ray.init(num_cpus=2)``) for the module
-and scan real sample logs (written by ``logscan.samples`` into a temp folder)
+and scan real sample logs (written by ``logscan_samplegen`` into a temp folder)
 judged by the loopback OpenAI-compatible server of ``tests/llm/fakeserver.py``.
 """
 
@@ -190,7 +190,7 @@ def test_run_ray_without_ray_installed_names_the_extra(
 # --------------------------------------------------------------------------- on a Ray cluster
 @pytest.fixture(scope="module")
 def tree(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    from logscan.samples.generate import generate_log, select
+    from logscan_samplegen.generate import generate_log, select
 
     root = tmp_path_factory.mktemp("logs")
     for spec in select(LOGS):

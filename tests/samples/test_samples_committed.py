@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 from samples_reading import SAMPLES, groundtruth, json_topic, messages, perception, topics
 
-from logscan.samples.scenarios import DISTRACTOR_BY_NAME, SAMPLE_SET, LogSpec
-from logscan.samples.writers import ROS_TYPES
+from logscan_samplegen.scenarios import DISTRACTOR_BY_NAME, SAMPLE_SET, LogSpec
+from logscan_samplegen.writers import ROS_TYPES
 
 pytestmark = pytest.mark.skipif(
     not (SAMPLES / "groundtruth.json").exists(), reason="sample_logs/ not generated"
@@ -236,7 +236,7 @@ def test_manip_success_rates_fall_with_distractors() -> None:
 
 
 def test_readme_documents_every_drive_log_and_noise_rate() -> None:
-    from logscan.samples.perception import NOISE_RATES
+    from logscan_samplegen.perception import NOISE_RATES
 
     text = (SAMPLES / "README.md").read_text()
     for spec in DRIVES:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import sys
+from importlib.metadata import EntryPoint
 from pathlib import Path
 
 import numpy as np
@@ -9,13 +11,18 @@ import pytest
 from samples_reading import SAMPLES, topics
 from typer.testing import CliRunner
 
-from logscan.cli import app
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+from logscan.cli import COMMAND_GROUP, build_app
 from logscan.errors import LogscanError
-from logscan.samples import generate_samples, select
-from logscan.samples.drive_world import DriveWorld
-from logscan.samples.render_drive import render_frame
-from logscan.samples.render_manip import ManipEpisode, render_manip
-from logscan.samples.scenarios import DISTRACTORS, SAMPLE_SET
+from logscan_samplegen import generate_samples, select
+from logscan_samplegen.drive_world import DriveWorld
+from logscan_samplegen.render_drive import render_frame
+from logscan_samplegen.render_manip import ManipEpisode, render_manip
+from logscan_samplegen.scenarios import DISTRACTORS, SAMPLE_SET
 
 #: One log per format and camera kind: foxglove, db3, lz4 bag, plain bag, raw-image MCAP.
 SUBSET = [
@@ -157,7 +164,16 @@ def test_distractor_table_matches_paper() -> None:
     assert spatula.imitates == (("block", "purple"),)
 
 
+def _declared_samples_entry_point() -> EntryPoint:
+    """The ``logscan samples`` entry point exactly as tools/samplegen/pyproject.toml declares it."""
+    doc = tomllib.loads((Path(__file__).parents[2] / "tools/samplegen/pyproject.toml").read_text())
+    value = doc["project"]["entry-points"][COMMAND_GROUP]["samples"]
+    return EntryPoint(name="samples", value=value, group=COMMAND_GROUP)
+
+
 def test_cli_samples_writes_requested_log(tmp_path: Path) -> None:
+    # the CLI as an install of tools/samplegen builds it: through the declared entry point
+    app = build_app([_declared_samples_entry_point()])
     result = CliRunner().invoke(
         app, ["samples", str(tmp_path), "--only", "manip/baseline_01", "--no-contact-sheet"]
     )

@@ -26,7 +26,7 @@ def samples_command(
     ] = False,
 ) -> None:
     """Generate the driving and manipulation sample logs (deterministic: a rerun is byte-identical)."""
-    from logscan.samples import generate_samples, select
+    from logscan_samplegen import generate_samples, select
 
     with one_line_errors():
         specs = select(only)

@@ -3,13 +3,11 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
 
-if TYPE_CHECKING:
-    from logscan.samples.generate import LogResult
+from logscan_samplegen.results import LogResult
 
 TILE_W, TILE_H, LABEL_H, COLS = 320, 240, 22, 4
 

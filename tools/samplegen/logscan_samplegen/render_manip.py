@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from logscan.samples.scenarios import COLORS, DISTRACTOR_BY_NAME, Distractor, LogSpec
+from logscan_samplegen.scenarios import COLORS, DISTRACTOR_BY_NAME, Distractor, LogSpec
 
 MW, MH = 320, 240
 TABLE = (10, 10, 310, 230)

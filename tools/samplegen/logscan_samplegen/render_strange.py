@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from logscan.samples.draw import circle, ellipse, poly, rect
+from logscan_samplegen.draw import circle, ellipse, poly, rect
 
 
 def draw_airplane(img: np.ndarray, x0: float, y0: float, x1: float, y1: float) -> None:

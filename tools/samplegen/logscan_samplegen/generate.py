@@ -1,6 +1,6 @@
 """Generate the sample logs, their ground truth and a contact sheet.
 
-:func:`generate_samples` renders each :class:`~logscan.samples.scenarios.LogSpec`
+:func:`generate_samples` renders each :class:`~logscan_samplegen.scenarios.LogSpec`
 frame by frame, derives perception and ground truth from the same projected
 boxes the drawing used, and writes the log with :func:`writers.write_log`.
 Ground-truth anomaly intervals are runs of camera-frame times at which the
@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import json
 from collections.abc import Callable, Iterable, Sequence
-from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -19,12 +18,14 @@ import cv2
 import numpy as np
 
 from logscan._io import atomic_write_bytes, atomic_write_text
-from logscan.samples.drive_world import DriveWorld
-from logscan.samples.perception import exact_perception, noisy_perception
-from logscan.samples.render_drive import render_frame
-from logscan.samples.render_manip import ManipEpisode, render_manip
-from logscan.samples.scenarios import SAMPLE_SET, LogSpec
-from logscan.samples.writers import Rec, SampleWriteError, write_log
+from logscan_samplegen.contact import write_contact_sheet
+from logscan_samplegen.drive_world import DriveWorld
+from logscan_samplegen.perception import exact_perception, noisy_perception
+from logscan_samplegen.render_drive import render_frame
+from logscan_samplegen.render_manip import ManipEpisode, render_manip
+from logscan_samplegen.results import LogResult, SampleSet
+from logscan_samplegen.scenarios import SAMPLE_SET, LogSpec
+from logscan_samplegen.writers import Rec, SampleWriteError, write_log
 
 JPEG_QUALITY = 72
 CAMERA_FRONT = "/camera/front/image/compressed"
@@ -45,30 +46,6 @@ _PREVIEW_PX = {
     "traffic_light_truck": 40.0,
     "strange_object": 50.0,
 }
-
-
-@dataclass(slots=True)
-class LogResult:
-    """What generating one log produced: its ground truth and a preview frame."""
-
-    spec: LogSpec
-    files: list[Path]
-    groundtruth: dict[str, Any]
-    preview: np.ndarray
-    frames: int
-    in_view_frames: int = 0
-
-
-@dataclass(slots=True)
-class SampleSet:
-    """The result of :func:`generate_samples`."""
-
-    root: Path
-    logs: list[LogResult] = field(default_factory=list)
-
-    @property
-    def files(self) -> list[Path]:
-        return [f for r in self.logs for f in r.files]
 
 
 def _jpeg(img: np.ndarray) -> bytes:
@@ -305,7 +282,7 @@ def select(names: Iterable[str] | None = None) -> list[LogSpec]:
     unknown = wanted - {s.name for s in chosen} - {s.relpath for s in chosen}
     if unknown:
         raise SampleWriteError(
-            f"unknown sample log(s) {sorted(unknown)!r}; see logscan.samples.SAMPLE_SET"
+            f"unknown sample log(s) {sorted(unknown)!r}; see logscan_samplegen.SAMPLE_SET"
         )
     return chosen
 
@@ -331,8 +308,6 @@ def generate_samples(
     progress: Callable[[LogSpec], None] | None = None,
 ) -> SampleSet:
     """Write the sample logs (all, or those in ``names``) plus ground truth under ``root``."""
-    from logscan.samples.contact import write_contact_sheet
-
     root = Path(root)
     out = SampleSet(root)
     for spec in select(names):

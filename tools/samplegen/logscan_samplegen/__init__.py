@@ -7,9 +7,9 @@ sheet; the output depends only on the seeds in :mod:`.scenarios`.
 
 from __future__ import annotations
 
-from logscan.samples.generate import LogResult, SampleSet, generate_log, generate_samples, select
-from logscan.samples.perception import NOISE_RATES
-from logscan.samples.scenarios import DISTRACTORS, SAMPLE_SET, Distractor, LogSpec
+from logscan_samplegen.generate import LogResult, SampleSet, generate_log, generate_samples, select
+from logscan_samplegen.perception import NOISE_RATES
+from logscan_samplegen.scenarios import DISTRACTORS, SAMPLE_SET, Distractor, LogSpec
 
 __all__ = [
     "DISTRACTORS",

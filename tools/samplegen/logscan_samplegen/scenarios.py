@@ -56,7 +56,7 @@ class Distractor:
 
     ``imitates`` lists ``(part, colour)`` pairs the object resembles ("block"
     or "bowl"); empty for neutral distractors. ``color`` is the RGB cue drawn,
-    ``shape`` selects the drawing in :mod:`logscan.samples.render_manip`.
+    ``shape`` selects the drawing in :mod:`logscan_samplegen.render_manip`.
     """
 
     name: str

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from logscan.samples.drive_world import H, Seen, W
+from logscan_samplegen.drive_world import H, Seen, W
 
 #: Per-object probability that the noisy stack misses an object.
 DROP_P = 0.05

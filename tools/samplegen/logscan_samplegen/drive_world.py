@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from logscan.samples.scenarios import LogSpec
+from logscan_samplegen.scenarios import LogSpec
 
 W, H = 320, 240
 FOCAL = 210.0

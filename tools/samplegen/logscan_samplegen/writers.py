@@ -30,7 +30,7 @@ from rosbags.typesys.store import Typestore
 from logscan._io import atomic_write_bytes
 from logscan.errors import OutputError
 from logscan.logs.typestore import ros1_typestore, ros2_typestore
-from logscan.samples.perception import Detected
+from logscan_samplegen.perception import Detected
 
 RecKind = Literal["jpeg", "raw", "detections", "json", "text", "float32"]
 

@@ -11,8 +11,19 @@ from functools import cache
 import cv2
 import numpy as np
 
-from logscan.samples.draw import SHIFT, Color, circle, ellipse, octagon, poly, pt, rect, scale, text
-from logscan.samples.drive_world import (
+from logscan_samplegen.draw import (
+    SHIFT,
+    Color,
+    circle,
+    ellipse,
+    octagon,
+    poly,
+    pt,
+    rect,
+    scale,
+    text,
+)
+from logscan_samplegen.drive_world import (
     CAM_HEIGHT,
     FOCAL,
     HORIZON,
@@ -27,7 +38,7 @@ from logscan.samples.drive_world import (
     W,
     project,
 )
-from logscan.samples.render_strange import (
+from logscan_samplegen.render_strange import (
     draw_airplane,
     draw_boat,
     draw_elephant,
