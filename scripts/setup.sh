@@ -43,7 +43,10 @@ run_step() {
 step() { run_step hard "$@"; }
 soft_step() { run_step soft "$@"; }
 skip() { printf 'setup: %-58s %6s\n' "$1" "ok"; }
-pip_q() { "$VPY" -m pip install -q "$@"; }
+# --no-compile: pip would byte-compile every installed module (torch, transformers, ray:
+# tens of thousands of files; measured 5.5x the install time of transformers alone); Python
+# compiles the few a run imports on first use instead.
+pip_q() { "$VPY" -m pip install -q --no-compile "$@"; }
 
 if [ -x "$VPY" ]; then skip "virtualenv .venv (exists)"; else step "virtualenv .venv" "$PY" -m venv .venv; fi
 # torch first and exactly: any range admitting a newer release pulls a multi-GB CUDA build.

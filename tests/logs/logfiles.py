@@ -1,5 +1,10 @@
 """Tiny real logs for the logs-layer tests, written with the real writers.
 
+The ROS messages and the ROS 2 MCAP / ROS 1 bag / ROS 2 bag writers are the sample
+generator's (:mod:`logscan_samplegen.writers`, :mod:`logscan_samplegen.rosio`); the other
+makers use a different writer library each on purpose (``mcap_ros2``, ``mcap_ros1``,
+``mcap_protobuf``, JSON), so the readers meet every writer a robot stack uses.
+
 Every maker writes a camera topic (JPEG ``CompressedImage`` unless told
 otherwise) at the given log times, plus a ``/task`` text topic, and returns the
 log's path. Frame ``i`` is a flat image of grey level ``level(i)``, so a test
@@ -21,6 +26,8 @@ from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 
 from logscan.logs.typestore import ros1_typestore, ros2_typestore
+from logscan_samplegen.rosio import write_bag1, write_bag2, write_ros_mcap
+from logscan_samplegen.writers import ROS_TYPES, Rec, ros_message
 
 T0 = 1_700_000_000_000_000_000
 CAM = "/camera/front/image/compressed"
@@ -53,36 +60,22 @@ def times_at(rate_hz: float, seconds: float, start: int = T0) -> list[int]:
     return [start + round(k * 1e9 / rate_hz) for k in range(n)]
 
 
-def _stamp(t: int) -> dict[str, int]:
-    return {"sec": t // 1_000_000_000, "nanosec": t % 1_000_000_000}
-
-
 def _camera_msgs(times: Sequence[int], raw: bool, *, ros1: bool) -> list[tuple[str, str, int, Any]]:
-    """(topic, type, t, rosbags message) from the ROS 1 or ROS 2 typestore."""
+    """(topic, type, t, rosbags message) from the ROS 1 or ROS 2 typestore.
+
+    The messages are built by the sample generator's :func:`ros_message` (one message
+    layout for every ROS log in the repository); only the ROS 1 header has a sequence.
+    """
     ts = ros1_typestore() if ros1 else ros2_typestore()
-    Time = ts.types["builtin_interfaces/msg/Time"]
-    Header = ts.types["std_msgs/msg/Header"]
     out: list[tuple[str, str, int, Any]] = []
     for i, t in enumerate(times):
-        seq = {"seq": i} if ros1 else {}  # only the ROS 1 header has a sequence number
-        hdr = Header(**seq, stamp=Time(**_stamp(t)), frame_id="cam")
         if raw:
-            img = ts.types["sensor_msgs/msg/Image"](
-                header=hdr,
-                height=H,
-                width=W,
-                encoding="rgb8",
-                is_bigendian=0,
-                step=W * 3,
-                data=rgb(i).reshape(-1),
-            )
-            out.append((RAW_CAM, "sensor_msgs/msg/Image", t, img))
+            rec = Rec(RAW_CAM, "raw", t, rgb(i), stamp_ns=t, frame_id="cam")
         else:
-            data = np.frombuffer(jpeg(i), dtype=np.uint8)
-            img = ts.types["sensor_msgs/msg/CompressedImage"](header=hdr, format="jpeg", data=data)
-            out.append((CAM, "sensor_msgs/msg/CompressedImage", t, img))
-    task = ts.types["std_msgs/msg/String"](data="put the purple blocks in a green bowl")
-    out.append((TASK, "std_msgs/msg/String", times[0] if times else T0, task))
+            rec = Rec(CAM, "jpeg", t, jpeg(i), stamp_ns=t, frame_id="cam")
+        out.append((rec.topic, ROS_TYPES[rec.kind], t, ros_message(ts, rec, i)))
+    task = Rec(TASK, "text", times[0] if times else T0, "put the purple blocks in a green bowl")
+    out.append((TASK, ROS_TYPES["text"], task.t_ns, ros_message(ts, task, 0)))
     return sorted(out, key=lambda x: x[2])
 
 
@@ -104,21 +97,15 @@ def write_mcap_cdr(
     **writer_kw: Any,
 ) -> Path:
     """ROS 2 MCAP through mcap's low-level writer (so every option can be varied)."""
-    ts = ros2_typestore()
-    with open(path, "wb") as fh:
-        w = McapWriter(fh, chunk_size=chunk_size, compression=compression, **writer_kw)
-        w.start(profile="ros2", library="logscan-tests")
-        schemas: dict[str, int] = {}
-        chans: dict[str, int] = {}
-        for topic, typ, t, msg in _ros2_msgs(times, raw):
-            if typ not in schemas:
-                text, _ = ts.generate_msgdef(typ, ros_version=2)
-                schemas[typ] = w.register_schema(typ, "ros2msg", text.encode())
-            if topic not in chans:
-                chans[topic] = w.register_channel(topic, "cdr", schemas[typ])
-            w.add_message(chans[topic], t, bytes(ts.serialize_cdr(msg, typ)), t)
-        w.finish()
-    return path
+    return write_ros_mcap(
+        path,
+        ros2_typestore(),
+        _ros2_msgs(times, raw),
+        chunk_size=chunk_size,
+        compression=compression,
+        library="logscan-tests",
+        **writer_kw,
+    )
 
 
 def write_mcap_ros2(path: Path, times: Sequence[int], raw: bool = False) -> Path:
@@ -251,24 +238,12 @@ def write_ros1_bag(
     chunk_threshold: int | None = None,
 ) -> Path:
     """ROS 1 bag through ``rosbags.rosbag1.Writer``; messages written in the given order."""
-    from rosbags.rosbag1 import Writer
-
-    ts = ros1_typestore()
-    w = Writer(path)
-    if compression:
-        w.set_compression(getattr(Writer.CompressionFormat, compression.upper()))
-    if chunk_threshold:
-        w.chunk_threshold = chunk_threshold
-    with w:
-        conns: dict[str, Any] = {}
-        msgs = _ros1_msgs(times, raw)
-        for topic, typ, t, msg in (
-            msgs if sorted(times) == list(times) else _in_given_order(msgs, times)
-        ):
-            if topic not in conns:
-                conns[topic] = w.add_connection(topic, typ, typestore=ts)
-            w.write(conns[topic], t, ts.serialize_ros1(msg, typ))
-    return path
+    msgs = _ros1_msgs(times, raw)
+    if sorted(times) != list(times):
+        msgs = _in_given_order(msgs, times)
+    return write_bag1(
+        path, ros1_typestore(), msgs, compression=compression, chunk_threshold=chunk_threshold
+    )
 
 
 def _in_given_order(
@@ -282,17 +257,7 @@ def write_ros2_bag(
     path: Path, times: Sequence[int], raw: bool = False, storage: str = "sqlite3"
 ) -> Path:
     """ROS 2 bag folder through ``rosbags.rosbag2.Writer`` (sqlite3 or mcap storage)."""
-    from rosbags.rosbag2 import StoragePlugin, Writer
-
-    ts = ros2_typestore()
-    plugin = StoragePlugin.MCAP if storage == "mcap" else StoragePlugin.SQLITE3
-    with Writer(path, version=9, storage_plugin=plugin) as w:
-        conns: dict[str, Any] = {}
-        for topic, typ, t, msg in _ros2_msgs(times, raw):
-            if topic not in conns:
-                conns[topic] = w.add_connection(topic, typ, typestore=ts)
-            w.write(conns[topic], t, ts.serialize_cdr(msg, typ))
-    return path
+    return write_bag2(path, ros2_typestore(), _ros2_msgs(times, raw), storage=storage)
 
 
 def write_db3(path: Path, times: Sequence[int], raw: bool = False) -> Path:

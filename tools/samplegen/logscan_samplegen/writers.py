@@ -2,7 +2,8 @@
 
 Generators produce :class:`Rec` values (a camera JPEG, a raw image, a
 detection list, a JSON document, a float); :func:`write_log` turns them into
-the format's messages with the real writer libraries. Each log is first
+the format's messages with the real writer libraries (the ROS formats through
+:mod:`.rosio`, which the test suite's log makers share). Each log is first
 written into a private temporary folder and then copied into place with
 :func:`logscan._io.atomic_write_bytes`, so a reader never sees half a log.
 Nothing here reads the clock: every byte depends only on the records.
@@ -22,15 +23,13 @@ import numpy as np
 from mcap.writer import CompressionType
 from mcap.writer import Writer as McapWriter
 from mcap_protobuf.schema import register_schema
-from rosbags.rosbag1 import Writer as Bag1Writer
-from rosbags.rosbag2 import StoragePlugin
-from rosbags.rosbag2 import Writer as Bag2Writer
 from rosbags.typesys.store import Typestore
 
 from logscan._io import atomic_write_bytes
 from logscan.errors import OutputError
 from logscan.logs.typestore import ros1_typestore, ros2_typestore
 from logscan_samplegen.perception import Detected
+from logscan_samplegen.rosio import LIBRARY, RosMsg, write_bag1, write_bag2, write_ros_mcap
 
 RecKind = Literal["jpeg", "raw", "detections", "json", "text", "float32"]
 
@@ -43,8 +42,6 @@ ROS_TYPES: dict[str, str] = {
     "text": "std_msgs/msg/String",
     "float32": "std_msgs/msg/Float32",
 }
-
-LIBRARY = "logscan-samples"
 
 
 class SampleWriteError(OutputError):
@@ -158,79 +155,34 @@ def _topics(recs: Sequence[Rec]) -> dict[str, str]:
     return out
 
 
-def _write_mcap_ros2(path: Path, recs: Sequence[Rec]) -> None:
-    """A ``ros2``-profile MCAP: ``ros2msg`` schemas, CDR payloads from the rosbags typestore.
+def _ros_msgs(store: Typestore, recs: Sequence[Rec]) -> list[RosMsg]:
+    """``recs`` as typestore messages; ``seq`` counts per topic (the ROS 1 header's too)."""
+    seqs: dict[str, int] = {}
+    out: list[RosMsg] = []
+    for r in recs:
+        seq = seqs[r.topic] = seqs.get(r.topic, -1) + 1
+        msg = ros_message(store, r, seq)
+        out.append(RosMsg(r.topic, ROS_TYPES[r.kind], r.t_ns, msg, r.stamp_ns, seq))
+    return out
 
-    ``mcap_ros2.writer`` would re-encode from dicts and rejects the numpy
-    ``uint8[]`` fields typestore messages carry; serialising with the same
-    typestore as the bag writers keeps one message layout for every format.
-    """
+
+def _write_mcap_ros2(path: Path, recs: Sequence[Rec]) -> None:
+    """A ``ros2``-profile MCAP (see :func:`.rosio.write_ros_mcap`)."""
     store = ros2_typestore()
-    with path.open("wb") as fh:
-        w = McapWriter(fh, chunk_size=1 << 20, compression=CompressionType.ZSTD)
-        w.start(profile="ros2", library=LIBRARY)
-        channels: dict[str, int] = {}
-        schema_ids: dict[str, int] = {}
-        for topic, kind in _topics(recs).items():
-            typ = ROS_TYPES[kind]
-            if typ not in schema_ids:
-                schema_ids[typ] = w.register_schema(
-                    typ, "ros2msg", store.generate_msgdef(typ, ros_version=2)[0].encode()
-                )
-            channels[topic] = w.register_channel(topic, "cdr", schema_ids[typ])
-        seqs: dict[str, int] = {}
-        for r in recs:
-            seq = seqs[r.topic] = seqs.get(r.topic, -1) + 1
-            data = store.serialize_cdr(ros_message(store, r, seq), ROS_TYPES[r.kind])
-            w.add_message(
-                channels[r.topic],
-                log_time=r.t_ns,
-                data=bytes(data),
-                publish_time=r.stamp_ns or r.t_ns,
-                sequence=seq,
-            )
-        w.finish()
+    _topics(recs)
+    write_ros_mcap(path, store, _ros_msgs(store, recs), library=LIBRARY)
 
 
 def _write_bag1(path: Path, recs: Sequence[Rec], lz4: bool) -> None:
     store = ros1_typestore()
-    writer = Bag1Writer(path)
-    if lz4:
-        writer.set_compression(Bag1Writer.CompressionFormat.LZ4)
-    writer.open()
-    try:
-        conns = {
-            t: writer.add_connection(t, ROS_TYPES[k], typestore=store)
-            for t, k in _topics(recs).items()
-        }
-        seqs: dict[str, int] = {}
-        for r in recs:
-            seq = seqs[r.topic] = seqs.get(r.topic, -1) + 1
-            typ = ROS_TYPES[r.kind]
-            writer.write(
-                conns[r.topic], r.t_ns, store.serialize_ros1(ros_message(store, r, seq), typ)
-            )
-    finally:
-        writer.close()
+    _topics(recs)
+    write_bag1(path, store, _ros_msgs(store, recs), compression="lz4" if lz4 else None)
 
 
 def _write_bag2(path: Path, recs: Sequence[Rec]) -> None:
     store = ros2_typestore()
-    writer = Bag2Writer(path, version=9, storage_plugin=StoragePlugin.SQLITE3)
-    writer.open()
-    try:
-        conns = {
-            t: writer.add_connection(t, ROS_TYPES[k], typestore=store)
-            for t, k in _topics(recs).items()
-        }
-        for r in recs:
-            writer.write(
-                conns[r.topic],
-                r.t_ns,
-                store.serialize_cdr(ros_message(store, r, 0), ROS_TYPES[r.kind]),
-            )
-    finally:
-        writer.close()
+    _topics(recs)
+    write_bag2(path, store, _ros_msgs(store, recs))
 
 
 # ----------------------------------------------------------------- foxglove
