@@ -192,7 +192,7 @@ def fuse_frames(
         ok = ~np.isnan(s)
         f = np.nan_to_num(s, nan=-np.inf) > thr
         flags[d], ratios[d], valid[d] = f, s / thr if thr else s, ok
-        for i in np.flatnonzero(ok):
+        for i in np.flatnonzero(ok).tolist():
             per_frame[i].append(DetectorScore(d, float(s[i]), float(thr), bool(f[i])))
     if LLM_DETECTOR in fused:
         valid[LLM_DETECTOR] = np.array(
@@ -226,8 +226,8 @@ def fuse_frames(
             weights=w or None,
             weighted_threshold=weighted_threshold,
         )
-        for i, f in zip(idx, got, strict=True):
-            out[i] = f
+        for i, flag in zip(idx, got, strict=True):
+            out[i] = flag
     return [tuple(p) for p in per_frame], out
 
 

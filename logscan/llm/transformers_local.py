@@ -77,7 +77,7 @@ class TransformersBackend(EmbeddedBackend):
         self.structured = False
         #: ``False`` turns the converted-model cache off (every load dequantizes the GGUF).
         self.convert_dir: Path | bool | None = (
-            Path(convert_dir) if convert_dir not in (None, False) else convert_dir
+            Path(convert_dir) if isinstance(convert_dir, str | Path) else convert_dir
         )
         self._model: Any = None
         self._tok: Any = None
@@ -324,14 +324,15 @@ def _parse_gguf_once() -> Any:
         return readers[key]
 
     if real_reader is not None:
-        gguf.GGUFReader = reader
+        # patched for the duration of one load (one memoised reader per file), restored below
+        gguf.GGUFReader = reader  # type: ignore[misc,assignment]
     if real_map is not None:
         gguf.get_tensor_name_map = functools.lru_cache(maxsize=8)(real_map)
     try:
         yield
     finally:
         if real_reader is not None:
-            gguf.GGUFReader = real_reader
+            gguf.GGUFReader = real_reader  # type: ignore[misc]
         if real_map is not None:
             gguf.get_tensor_name_map = real_map
 

@@ -70,7 +70,7 @@ def read_metadata(folder: Path) -> BagMetadata:
     for entry in info.get("topics_with_message_count") or []:
         meta = entry.get("topic_metadata") if isinstance(entry, dict) else None
         name = meta.get("name") if isinstance(meta, dict) else None
-        if not isinstance(name, str):
+        if not isinstance(meta, dict) or not isinstance(name, str):
             continue
         n = _int(entry.get("message_count"))
         if n is not None:

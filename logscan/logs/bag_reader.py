@@ -383,7 +383,7 @@ class RosbagLog(ReaderBase):
                     )
                     if row is None or not isinstance(row[0], bytes | bytearray | memoryview):
                         raise ValueError(f"message row {rid} is missing or not a BLOB")
-                    data = row[0]
+                    data = bytes(row[0])
                 msg: RawMessage | LogReadError = self._raw(conn, int(times[i]), data)
             except FOREIGN_ERRORS as err:
                 msg = LogReadError(

@@ -70,6 +70,10 @@ class _DamagedChunk(Exception):
     """One chunk cannot be read; the scan skips it."""
 
 
+#: What scanning one chunk can raise (a tuple constant: mypy types it, not a starred tuple in the except).
+_CHUNK_ERRORS: tuple[type[BaseException], ...] = (_DamagedChunk, *PARSE_ERRORS)
+
+
 def _rows_array(rows: list[tuple[int, int, int]]) -> np.ndarray:
     return np.array(rows, dtype=np.uint64).reshape(-1, 3)
 
@@ -260,7 +264,7 @@ class McapIndexer:
             if op == OP_CHUNK:
                 try:
                     self._scan_chunk(b0, b1, rows)
-                except (_DamagedChunk, *PARSE_ERRORS) as err:
+                except _CHUNK_ERRORS as err:
                     bad_chunks.append(f"byte {pos}: {err}")
             elif op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE):
                 try:

@@ -41,6 +41,9 @@ from logscan.logs.mcap_records import (
 )
 from logscan.records import LogInfo, TopicInfo
 
+#: What reading one message can raise (a tuple constant: mypy types it, not a starred tuple in the except).
+_READ_ERRORS: tuple[type[BaseException], ...] = (*PARSE_ERRORS, OSError)
+
 _HEAD = 9 + MSG.size  # opcode, length, channel id, sequence, log and publish time
 
 
@@ -142,7 +145,7 @@ class McapLog(McapIndexer, ReaderBase):
     def _read_message(self, cid: int, chunk_no: int, offset: int) -> RawMessage:
         try:
             return self._read_message_at(cid, chunk_no, offset)
-        except (*PARSE_ERRORS, OSError) as err:
+        except _READ_ERRORS as err:
             where = f"at byte {offset}" if chunk_no == NO_CHUNK else f"in chunk {chunk_no}"
             raise LogReadError(f"{str(self.path)!r}: unreadable message {where}: {err}") from err
 

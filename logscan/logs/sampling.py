@@ -211,8 +211,8 @@ def sample_frames(
     st.topic, st.rate_hz = topic, rate_hz
     period = period_ns(rate_hz)
     if time_source == "log" and not log.indexed:
-        for raw in _stream_select(log, topic, period, st):
-            frame = _frame(log, raw, st)
+        for picked in _stream_select(log, topic, period, st):
+            frame = _frame(log, picked, st)
             if frame is not None:
                 yield frame
         return
