@@ -21,6 +21,8 @@ from mcap.writer import Writer as McapWriter
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.store import Typestore
 
+from logscan_samplegen.rosio import write_bag1, write_bag2, write_ros_mcap
+
 SEC = 1_000_000_000
 T0 = 1_700_000_000 * SEC
 
@@ -176,49 +178,23 @@ def detections_ros1(
     )
 
 
+def _by_time(msgs: Sequence[Msg]) -> list[Msg]:
+    return sorted(msgs, key=lambda m: m[2])
+
+
 def write_mcap_cdr(path: Path, ts: Typestore, msgs: Sequence[Msg]) -> Path:
     """ROS 2 MCAP: ``mcap.Writer``, ``ros2msg`` schemas, CDR payloads (``bytes`` go in as is)."""
-    with open(path, "wb") as fh:
-        w = McapWriter(fh, chunk_size=64 * 1024, compression=CompressionType.ZSTD)
-        w.start(profile="ros2", library="logscan-tests")
-        schemas: dict[str, int] = {}
-        chans: dict[str, int] = {}
-        for topic, typ, t, msg in sorted(msgs, key=lambda m: m[2]):
-            if typ not in schemas:
-                text, _ = ts.generate_msgdef(typ, ros_version=2)
-                schemas[typ] = w.register_schema(typ, "ros2msg", text.encode())
-            if topic not in chans:
-                chans[topic] = w.register_channel(topic, "cdr", schemas[typ])
-            data = msg if isinstance(msg, bytes) else bytes(ts.serialize_cdr(msg, typ))
-            w.add_message(chans[topic], t, data, t)
-        w.finish()
-    return path
+    return write_ros_mcap(path, ts, _by_time(msgs), chunk_size=64 * 1024, library="logscan-tests")
 
 
 def write_ros1_bag(path: Path, ts: Typestore, msgs: Sequence[Msg]) -> Path:
     """ROS 1 bag through ``rosbags.rosbag1.Writer`` (definitions stored per connection)."""
-    from rosbags.rosbag1 import Writer
-
-    with Writer(path) as w:
-        conns: dict[str, Any] = {}
-        for topic, typ, t, msg in sorted(msgs, key=lambda m: m[2]):
-            if topic not in conns:
-                conns[topic] = w.add_connection(topic, typ, typestore=ts)
-            w.write(conns[topic], t, ts.serialize_ros1(msg, typ))
-    return path
+    return write_bag1(path, ts, _by_time(msgs))
 
 
 def write_ros2_bag(path: Path, ts: Typestore, msgs: Sequence[Msg]) -> Path:
     """ROS 2 bag folder (sqlite3) through ``rosbags.rosbag2.Writer``."""
-    from rosbags.rosbag2 import Writer
-
-    with Writer(path, version=9) as w:
-        conns: dict[str, Any] = {}
-        for topic, typ, t, msg in sorted(msgs, key=lambda m: m[2]):
-            if topic not in conns:
-                conns[topic] = w.add_connection(topic, typ, typestore=ts)
-            w.write(conns[topic], t, ts.serialize_cdr(msg, typ))
-    return path
+    return write_bag2(path, ts, _by_time(msgs))
 
 
 def write_mcap_json(path: Path, msgs: Sequence[tuple[str, str, int, dict[str, Any]]]) -> Path:
