@@ -20,6 +20,8 @@ import cv2
 import numpy as np
 
 from logscan.logs.typestore import ros1_typestore, ros2_typestore
+from logscan_samplegen.rosio import RosMsg, write_bag1, write_bag2
+from logscan_samplegen.writers import ROS_TYPES, Rec, ros_message
 
 S = 1_000_000_000
 T0 = 1_700_000_000 * S
@@ -61,66 +63,56 @@ def write_ros2_drive(
 
     ``perception_until_s=None`` writes no perception topic at all (a camera-only log).
     """
-    from rosbags.rosbag2 import StoragePlugin, Writer
-
     ts = ros2_typestore()
     n = round(seconds * 10)
-    with Writer(path, version=9, storage_plugin=StoragePlugin.SQLITE3) as w:
-        cam = w.add_connection(CAMERA, "sensor_msgs/msg/Image", typestore=ts)
-        per = None
-        if perception_until_s is not None:
-            per = w.add_connection(PERCEPTION, "std_msgs/msg/String", typestore=ts)
-        msgs: list[tuple[int, Any, bytes]] = []
-        for i in range(n):
-            t = T0 + i * S // 10
-            img = ts.types["sensor_msgs/msg/Image"](
-                header=_header(ts, t, "cam_left_optical_frame"),
-                height=H,
-                width=W,
-                encoding="rgb8",
-                is_bigendian=0,
-                step=W * 3,
-                data=scene(i, seed, odd=i in odd_frames).reshape(-1),
-            )
-            msgs.append((t, cam, bytes(ts.serialize_cdr(img, "sensor_msgs/msg/Image"))))
-            if per is not None and i / 10 < perception_until_s:
-                objs = [{"class": "car", "relation": "in the lane ahead"},
-                        {"class": "tree", "relation": "beside the road"}]  # fmt: skip
-                if i in odd_frames:
-                    objs.append({"class": "giraffe", "relation": "on the road"})
-                text = json.dumps({"objects": objs})
-                msg = ts.types["std_msgs/msg/String"](data=text)
-                msgs.append((t + LAG_NS, per, bytes(ts.serialize_cdr(msg, "std_msgs/msg/String"))))
-        for t, conn, data in sorted(msgs, key=lambda m: m[0]):
-            w.write(conn, t, data)
-    return path
+    declare = [(CAMERA, "sensor_msgs/msg/Image")]
+    if perception_until_s is not None:  # the topic exists even when it has no message
+        declare.append((PERCEPTION, "std_msgs/msg/String"))
+    msgs: list[RosMsg] = []
+    for i in range(n):
+        t = T0 + i * S // 10
+        img = ts.types["sensor_msgs/msg/Image"](
+            header=_header(ts, t, "cam_left_optical_frame"),
+            height=H,
+            width=W,
+            encoding="rgb8",
+            is_bigendian=0,
+            step=W * 3,
+            data=scene(i, seed, odd=i in odd_frames).reshape(-1),
+        )
+        msgs.append(RosMsg(CAMERA, "sensor_msgs/msg/Image", t, img))
+        if perception_until_s is not None and i / 10 < perception_until_s:
+            objs = [{"class": "car", "relation": "in the lane ahead"},
+                    {"class": "tree", "relation": "beside the road"}]  # fmt: skip
+            if i in odd_frames:
+                objs.append({"class": "giraffe", "relation": "on the road"})
+            msg = ts.types["std_msgs/msg/String"](data=json.dumps({"objects": objs}))
+            msgs.append(RosMsg(PERCEPTION, "std_msgs/msg/String", t + LAG_NS, msg))
+    msgs.sort(key=lambda m: m.t_ns)
+    return write_bag2(path, ts, msgs, declare=declare)
 
 
 def write_ros1_corrupt(path: Path, *, n: int = 10, corrupt: Sequence[int] = (2, 5)) -> Path:
     """A ROS 1 bag, JPEG camera at 2 Hz (every frame is sampled); frames ``corrupt`` are garbage."""
-    from rosbags.rosbag1 import Writer
-
     ts = ros1_typestore()
-    Time = ts.types["builtin_interfaces/msg/Time"]
-    Header = ts.types["std_msgs/msg/Header"]
-    with Writer(path) as w:
-        conn = w.add_connection(
-            "/front_cam/compressed", "sensor_msgs/msg/CompressedImage", typestore=ts
-        )
-        for i in range(n):
-            t = T0 + i * S // 2
-            if i in corrupt:
-                data = b"\xff\xd8 not a jpeg at all " + bytes([i]) * 64
-            else:
-                ok, buf = cv2.imencode(".jpg", cv2.cvtColor(scene(i), cv2.COLOR_RGB2BGR))
-                assert ok
-                data = buf.tobytes()
-            hdr = Header(seq=i, stamp=Time(sec=t // S, nanosec=t % S), frame_id="front")
-            msg = ts.types["sensor_msgs/msg/CompressedImage"](
-                header=hdr, format="jpeg", data=np.frombuffer(data, dtype=np.uint8)
-            )
-            w.write(conn, t, ts.serialize_ros1(msg, "sensor_msgs/msg/CompressedImage"))
-    return path
+    msgs: list[Rec] = []
+    for i in range(n):
+        t = T0 + i * S // 2
+        if i in corrupt:
+            data = b"\xff\xd8 not a jpeg at all " + bytes([i]) * 64
+        else:
+            ok, buf = cv2.imencode(".jpg", cv2.cvtColor(scene(i), cv2.COLOR_RGB2BGR))
+            assert ok
+            data = buf.tobytes()
+        msgs.append(Rec("/front_cam/compressed", "jpeg", t, data, stamp_ns=t, frame_id="front"))
+    return write_bag1(
+        path,
+        ts,
+        [
+            RosMsg(r.topic, ROS_TYPES[r.kind], r.t_ns, ros_message(ts, r, i))
+            for i, r in enumerate(msgs)
+        ],
+    )
 
 
 __all__ = ["CAMERA", "PERCEPTION", "scene", "write_ros1_corrupt", "write_ros2_drive"]
