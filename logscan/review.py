@@ -247,28 +247,6 @@ def stale(intervals: pd.DataFrame, reviews: Mapping[str, Review]) -> list[Review
     return [r for k, r in sorted(reviews.items()) if k not in keys]
 
 
-def review_queue(run_dir: Path | str, *, include_all: bool = False) -> list[dict[str, Any]]:
-    """The run's intervals as the report's queue shows them (most anomalous first), with state.
-
-    Only open intervals unless ``include_all``. Reasons come from the results
-    table when the run has one (without it, from the intervals table alone).
-    """
-    from logscan.outputs.report_data import queue
-
-    run_dir = Path(run_dir)
-    intervals = load_intervals(run_dir)
-    results = run_dir / "results.parquet"
-    try:
-        frames = pd.read_parquet(results) if results.is_file() else pd.DataFrame()
-    except Exception as err:  # pyarrow raises several types for a damaged file
-        raise ReviewError(f"{str(results)!r}: cannot read the results: {err}") from err
-    if not len(frames):
-        frames = pd.DataFrame({"log": pd.Series(dtype=str), "topic": pd.Series(dtype=str),
-                               "t_ns": pd.Series(dtype="int64")})  # fmt: skip
-    rows = queue(frames, intervals.drop(columns="key"), load_reviews(run_dir))
-    return [r for r in rows if include_all or r["state"] == "open"]
-
-
 __all__ = [
     "REVIEWS_FILE",
     "STATES",
@@ -279,7 +257,6 @@ __all__ = [
     "interval_key",
     "load_intervals",
     "load_reviews",
-    "review_queue",
     "reviewer",
     "save_reviews",
     "set_verdict",

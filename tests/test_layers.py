@@ -30,10 +30,10 @@ PACKAGE = Path(__file__).resolve().parents[1] / "logscan"
 
 #: Bottom to top. A unit may import its own layer and the layers below it.
 LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
-    ("core", frozenset({"errors", "records", "_io", "codec", "scan_codec"})),
+    ("core", frozenset({"errors", "records", "_io", "_templates", "codec"})),
     ("input", frozenset({"logs", "cache"})),
     ("stages", frozenset({"describe", "detectors", "llm"})),
-    ("scan parts", frozenset({"config", "coverage", "intervals", "fuse", "models"})),
+    ("scan parts", frozenset({"config", "coverage", "intervals", "fuse", "models", "review"})),
     ("outputs", frozenset({"outputs", "evaluate"})),
     ("scan", frozenset({"scan", "pipeline", "distributed", "clips", "reporting"})),
     ("entry", frozenset({"cli", "__main__", "__init__"})),
@@ -50,7 +50,6 @@ ROOT_NAMES = frozenset({"__version__"})
 #: pipeline.py; executors stop subclassing the scanner; backends configure from a section).
 KNOWN: frozenset[tuple[str, str]] = frozenset(
     {
-        ("distributed", "pipeline"),  # pipeline -> distributed -> pipeline: the Ray executor
         ("llm", "config"),  # llm.openai_compat types its from_config with config.LLMConfig
     }
 )

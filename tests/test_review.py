@@ -17,13 +17,13 @@ from outputs_data import make_scan
 
 from logscan.outputs.tables import intervals_frame, results_frame, write_parquet
 from logscan.records import Interval
+from logscan.reporting import review_queue
 from logscan.review import (
     REVIEWS_FILE,
     ReviewError,
     interval_key,
     load_intervals,
     load_reviews,
-    review_queue,
     set_verdict,
     stale,
     states,

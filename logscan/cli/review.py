@@ -86,13 +86,8 @@ def review_command(
     Verdicts are who ($USER) and when (UTC); they stay with the interval across
     a rescan that finds it unchanged. The report pages are re-rendered.
     """
-    from logscan.review import (
-        load_intervals,
-        load_reviews,
-        review_queue,
-        set_verdict,
-        stale,
-    )
+    from logscan.reporting import review_queue
+    from logscan.review import load_intervals, load_reviews, set_verdict, stale
 
     actions = [(v, ref) for v, ref in (("accepted", accept), ("confirmed", confirm), ("open", reopen)) if ref is not None]  # fmt: skip
     if len(actions) > 1:
