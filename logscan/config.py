@@ -15,7 +15,11 @@ from dataclasses import dataclass, field, fields, is_dataclass, replace
 from pathlib import Path
 from typing import Any, Literal
 
+from logscan.config_compat import ConfigDeprecationWarning, migrate, warn_moved
+from logscan.describe.registry import DESCRIBERS
 from logscan.errors import ConfigError
+from logscan.llm.registry import BACKENDS, NO_BACKEND, backend_class, uses_llm
+from logscan.registry import Registry, check_required, option_names, parse_options
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -28,75 +32,87 @@ PROFILES: tuple[Profile, ...] = ("driving", "manipulation")
 
 @dataclass(frozen=True)
 class DescribeConfig:
-    describer: str = "annotations"
-    #: Perception topic to describe from; empty = per camera its own (exact, non-"noisy")
-    #: perception; ``/perception/{camera}/scene`` names one per camera.
-    topic: str = ""
-    #: Largest offset of a perception match; 0 = derived per camera from the log
-    #: (camera and perception periods, measured lag).
-    tolerance_ms: float = 0.0
-    #: Match frames to perception on message stamps, on log time (causally), or ``auto``
-    #: (stamps when most messages carry one).
-    match: str = "auto"
-    #: Label map for numeric class ids: one name per line (line k = id k) or ``id name`` pairs.
-    labels: str = ""
-    #: ``[describe.json]``: dotted paths of JSON perception fields (``label = "obj.type"``;
-    #: keys label, predicate, score, box, track_id, objects, stamp, camera) and ``box_format``.
-    json: Mapping[str, Any] = field(default_factory=dict)
-    #: Extra keyword options for the describer (e.g. owlvit weights path, vlm endpoint).
-    options: Mapping[str, Any] = field(default_factory=dict)
+    """``[describe]``: which describer, and one option table per describer.
 
-    def describer_options(self) -> dict[str, Any]:
-        """Keyword options for ``make_describer(self.describer, **...)``."""
-        opts: dict[str, Any] = {"topic": self.topic, "tolerance_ms": self.tolerance_ms}
-        if self.match != "auto":
-            opts["match"] = self.match
-        if self.labels:
-            opts["labels"] = self.labels
-        if self.json:
-            opts["json_map"] = dict(self.json)
-        opts.update(self.options)
-        return opts
+    ``[describe.annotations]``, ``[describe.owlvit]``, ``[describe.vlm]`` (any
+    registered describer's name) hold that describer's options, validated by its
+    ``Options`` type when the config is loaded and passed only to it.
+    """
+
+    describer: str = "annotations"
+    #: Per describer, its validated ``[describe.<name>]`` table (an ``Options`` instance).
+    plugins: Mapping[str, Any] = field(default_factory=dict)
+
+    def plugin_options(self, name: str | None = None) -> Any:
+        """The options of describer ``name`` (default: the configured one); defaults if unset."""
+        return _plugin_options(DESCRIBERS, "describe", self.plugins, name or self.describer)
 
 
 @dataclass(frozen=True)
 class LLMConfig:
+    """``[llm]``: which backend and how the monitor asks it; one option table per backend.
+
+    ``[llm.openai]``, ``[llm.local]``, ``[llm.llamacpp]`` (any registered
+    backend's name) hold that backend's options, validated by its ``Options``
+    type when the config is loaded and passed only to it.
+    """
+
     #: "none" (the default: the fast detectors alone), "local" (the embedded SmolLM2-135M
     #: through transformers), "llamacpp" (a GGUF through llama-cpp-python, an extra) or
     #: "openai" (any OpenAI-compatible server). On the sample logs the embedded model adds
     #: nothing to the fused result (README, "About the embedded LLM"), so it is opt-in.
-    backend: str = "none"
-    base_url: str = ""
-    model: str = ""
-    #: Name of the environment variable that holds the API key (never the key itself).
-    #: Optional: when the variable is unset no ``Authorization`` header is sent
-    #: (local servers need none; a hosted API answers 401, which stops the scan).
-    api_key_env: str = "OPENAI_API_KEY"
-    model_path: str = ""
+    backend: str = NO_BACKEND
+    #: Requests in flight at once (a server backend also sizes its connection pool by it).
     concurrency: int = 8
-    timeout_s: float = 60.0
-    max_retries: int = 4
     temperature: float = 0.0
     ensemble: int = 0
     #: Ask the LLM only where a fast detector flags or the description is novel.
-    #: ``None`` (the default) means: on for an embedded model (``local``, ``llamacpp``),
+    #: ``None`` (the default) means: on for an embedded backend (``local``, ``llamacpp``),
     #: whose ~0.1-0.3 s per description would dominate a scan, off for a server.
     cascade: bool | None = None
     #: A frame counts as novel for the cascade when a text detector's score exceeds
     #: ``cascade_margin`` x its threshold.
     cascade_margin: float = 0.8
-    #: Structured output: "auto" (learn what the server accepts: json_schema, then
-    #: json_object with the schema in the prompt, then the paper's free text) or one
-    #: of those three, forced.
-    structured: str = "auto"
-    #: Token logprobs for the score: None = use them where the server returns them.
-    logprobs: bool | None = None
-    #: Stop asking an endpoint after this many consecutive failures of one kind.
-    breaker_threshold: int = 3
     #: Finish the scan with the other detectors when the breaker opens (else stop, exit 1).
     keep_going: bool = False
     #: How long learned server capabilities are remembered in the cache (seconds).
     capabilities_ttl_s: float = 900.0
+    #: Per backend, its validated ``[llm.<name>]`` table (an ``Options`` instance).
+    plugins: Mapping[str, Any] = field(default_factory=dict)
+
+    def plugin_options(self, name: str | None = None) -> Any:
+        """The options of backend ``name`` (default: the configured one); defaults if unset."""
+        return _plugin_options(BACKENDS, "llm", self.plugins, name or self.backend)
+
+    # Readers of the options that were flat ``[llm]`` keys before the per-backend tables,
+    # for callers that have not moved to ``plugin_options``; they read ``[llm.openai]``.
+    @property
+    def base_url(self) -> str:
+        return str(self.plugin_options("openai").base_url)
+
+    @property
+    def model(self) -> str:
+        return str(self.plugin_options("openai").model)
+
+    @property
+    def api_key_env(self) -> str:
+        return str(self.plugin_options("openai").api_key_env)
+
+    @property
+    def timeout_s(self) -> float:
+        return float(self.plugin_options("openai").timeout_s)
+
+    @property
+    def max_retries(self) -> int:
+        return int(self.plugin_options("openai").max_retries)
+
+
+def _plugin_options(
+    registry: Registry[Any], section: str, plugins: Mapping[str, Any], name: str
+) -> Any:
+    if name in plugins:
+        return plugins[name]
+    return parse_options(registry.options_type(name), {}, f"[{section}.{name}]")
 
 
 @dataclass(frozen=True)
@@ -176,7 +192,8 @@ class ScanConfig:
     def cascade(self) -> bool:
         """Whether the LLM stage runs as a cascade behind the fast detectors."""
         if self.llm.cascade is None:
-            return self.llm.backend in ("local", "llamacpp")
+            cls = backend_class(self.llm)
+            return cls is not None and cls.embedded
         return self.llm.cascade
 
     def to_dict(self) -> dict[str, Any]:
@@ -200,14 +217,19 @@ _SECTIONS = {
     "intervals": IntervalConfig,
 }
 
+#: Override key for "the model of the configured backend" (``--llm-model``): each backend
+#: names the option it means (``model`` for a server, ``model_path`` for an embedded model).
+SELECTED_MODEL = "llm.*.model"
 
-def _build(cls: type, data: Mapping[str, Any], where: str) -> Any:
-    known = {f.name: f for f in fields(cls)}
+
+def _build(cls: type, data: Mapping[str, Any], where: str, tables: str = "") -> Any:
+    known = {f.name: f for f in fields(cls) if f.name != "plugins"}
     kwargs: dict[str, Any] = {}
     for key, value in data.items():
         if key not in known:
+            extra = f"; tables: {tables}" if tables else ""
             raise ConfigError(
-                f"{where}: unknown setting {key!r} (known: {', '.join(sorted(known))})"
+                f"{where}: unknown setting {key!r} (known: {', '.join(sorted(known))}{extra})"
             )
         if isinstance(value, list):
             value = tuple(value)
@@ -218,10 +240,55 @@ def _build(cls: type, data: Mapping[str, Any], where: str) -> Any:
         raise ConfigError(f"{where}: {err}") from err
 
 
+def _build_plugged(
+    cls: type, registry: Registry[Any], name_key: str, raw: Any, where: str, section: str
+) -> Any:
+    """A section with one option table per plugin (``[llm]`` + ``[llm.openai]`` ...)."""
+    if not isinstance(raw, Mapping):
+        raise ConfigError(f"{where} [{section}]: must be a table, got {raw!r}")
+    tables = {k: v for k, v in raw.items() if k in registry}
+    flat = {k: v for k, v in raw.items() if k not in tables}
+    names = ", ".join(f"[{section}.{n}]" for n in registry.names())
+    cfg = _build(cls, flat, f"{where} [{section}]", tables=names)
+    extra = (NO_BACKEND,) if section == "llm" else ()
+    registry.check(getattr(cfg, name_key), f"{section}.{name_key}", where, extra=extra)
+    plugins = {
+        name: parse_options(registry.options_type(name), table, f"{where} [{section}.{name}]")
+        for name, table in tables.items()
+    }
+    return replace(cfg, plugins=plugins)
+
+
+def _takes(backend: str, key: str) -> bool:
+    """Whether ``[llm.<backend>]`` has option ``key`` (imports only the options type)."""
+    return backend in BACKENDS and key in option_names(BACKENDS.options_type(backend))
+
+
 def config_from_mapping(data: Mapping[str, Any], where: str = "config") -> ScanConfig:
-    """Build a :class:`ScanConfig` from a parsed TOML mapping (``[scan]`` + sections)."""
-    data = dict(data)
+    """Build a :class:`ScanConfig` from a parsed TOML mapping (``[scan]`` + sections).
+
+    Old flat ``[llm]`` / ``[describe]`` keys are moved to their tables with one
+    :class:`ConfigDeprecationWarning`.
+    """
+    data = _copy(data)
+    moved = migrate(data, where, _takes, NO_BACKEND)
+    cfg = _from_clean(data, where)
+    warn_moved(where, moved)
+    return cfg
+
+
+def _copy(data: Mapping[str, Any]) -> dict[str, Any]:
+    return {k: _copy(v) if isinstance(v, Mapping) else v for k, v in data.items()}
+
+
+def _from_clean(data: dict[str, Any], where: str) -> ScanConfig:
     top: dict[str, Any] = dict(data.pop("scan", {}))
+    if "llm" in data:
+        top["llm"] = _build_plugged(LLMConfig, BACKENDS, "backend", data.pop("llm"), where, "llm")
+    if "describe" in data:
+        top["describe"] = _build_plugged(
+            DescribeConfig, DESCRIBERS, "describer", data.pop("describe"), where, "describe"
+        )
     for name, cls in _SECTIONS.items():
         if name in data:
             top[name] = _build(cls, data.pop(name), f"{where} [{name}]")
@@ -240,8 +307,36 @@ def config_from_mapping(data: Mapping[str, Any], where: str = "config") -> ScanC
     return cfg
 
 
+def _nest(overrides: Mapping[str, Any]) -> dict[str, Any]:
+    """Dotted overrides (``"llm.openai.model": "m"``, ``"rate_hz": 2``) as nested tables."""
+    out: dict[str, Any] = {}
+    for dotted, value in overrides.items():
+        if value is None or dotted == SELECTED_MODEL:
+            continue
+        parts = dotted.split(".")
+        if len(parts) == 1:
+            parts = ["scan", *parts]
+        target = out
+        for part in parts[:-1]:
+            target = target.setdefault(part, {})
+        target[parts[-1]] = value
+    return out
+
+
+def _merge(into: dict[str, Any], new: Mapping[str, Any]) -> None:
+    for key, value in new.items():
+        if isinstance(value, Mapping) and isinstance(into.get(key), dict):
+            _merge(into[key], value)
+        else:
+            into[key] = value
+
+
 def load_config(path: Path | None = None, overrides: Mapping[str, Any] | None = None) -> ScanConfig:
-    """Read ``path`` (TOML) if given, then apply dotted ``overrides`` (``"llm.backend": "openai"``)."""
+    """Read ``path`` (TOML) if given, then apply dotted ``overrides`` (``"llm.backend": "openai"``).
+
+    ``None`` values mean "not given". ``"llm.*.model"`` (:data:`SELECTED_MODEL`)
+    sets the model option of whichever backend is configured.
+    """
     data: dict[str, Any] = {}
     where = "defaults"
     if path is not None:
@@ -252,13 +347,42 @@ def load_config(path: Path | None = None, overrides: Mapping[str, Any] | None = 
             raise ConfigError(f"{where}: config file not found") from err
         except tomllib.TOMLDecodeError as err:
             raise ConfigError(f"{where}: invalid TOML: {err}") from err
-    for dotted, value in (overrides or {}).items():
-        if value is None:
-            continue
-        section, _, key = dotted.rpartition(".")
-        target = data.setdefault(section or "scan", {})
-        target[key] = value
-    return config_from_mapping(data, where)
+    moved = migrate(data, where, _takes, NO_BACKEND)
+    overrides = dict(overrides or {})
+    nested = _nest(overrides)
+    backend = str(data.get("llm", {}).get("backend", NO_BACKEND))
+    moved += migrate(nested, "overrides", _takes, backend)
+    _merge(data, nested)
+    model = overrides.get(SELECTED_MODEL)
+    if model is not None:
+        llm = data.setdefault("llm", {})
+        name = str(llm.get("backend", NO_BACKEND))
+        BACKENDS.check(name, "llm.backend", where, extra=(NO_BACKEND,))
+        if name == NO_BACKEND:
+            raise ConfigError(f"{where}: a model ({model!r}) needs an LLM backend (--llm ...)")
+        llm.setdefault(name, {})[BACKENDS[name].model_option] = model
+    cfg = _from_clean(data, where)
+    warn_moved(where, moved)
+    return cfg
+
+
+def llm_overrides(llm: str | None, llm_model: str | None) -> dict[str, Any]:
+    """``--llm none|local|llamacpp|openai|URL`` and ``--llm-model`` as config overrides.
+
+    A URL selects the ``openai`` backend with that ``base_url``; a name must be
+    registered (or ``none``); the model goes to the chosen backend's own option
+    (``model`` of a server, ``model_path`` of an embedded backend).
+    """
+    out: dict[str, Any] = {}
+    if llm:
+        if llm.startswith(("http://", "https://")):
+            out["llm.backend"] = "openai"
+            out["llm.openai.base_url"] = llm
+        else:  # checked against the registry by load_config, with the valid names
+            out["llm.backend"] = llm
+    if llm_model:
+        out[SELECTED_MODEL] = llm_model
+    return out
 
 
 def validate(cfg: ScanConfig, where: str = "config") -> None:
@@ -272,26 +396,25 @@ def validate(cfg: ScanConfig, where: str = "config") -> None:
         raise ConfigError(
             f"{where}: time_source must be 'log' or 'header', got {cfg.time_source!r}"
         )
-    if cfg.llm.backend not in ("local", "llamacpp", "openai", "none"):
-        raise ConfigError(
-            f"{where}: llm.backend must be none, local, llamacpp or openai, got {cfg.llm.backend!r}"
+    llm, d = cfg.llm, cfg.describe
+    BACKENDS.check(llm.backend, "llm.backend", where, extra=(NO_BACKEND,))
+    if uses_llm(llm):
+        check_required(
+            llm.plugin_options(), f"{where}: llm.backend = {llm.backend!r}", f"[llm.{llm.backend}]"
         )
-    if cfg.llm.backend == "openai" and not cfg.llm.base_url:
-        raise ConfigError(f"{where}: llm.backend = 'openai' needs llm.base_url")
-    if cfg.llm.structured not in ("auto", "json_schema", "json_object", "text"):
+    DESCRIBERS.check(d.describer, "describe.describer", where)
+    check_required(
+        d.plugin_options(),
+        f"{where}: describe.describer = {d.describer!r}",
+        f"[describe.{d.describer}]",
+    )
+    if not isinstance(llm.concurrency, int) or llm.concurrency < 1:
         raise ConfigError(
-            f"{where}: llm.structured must be auto, json_schema, json_object or text, "
-            f"got {cfg.llm.structured!r}"
+            f"{where}: llm.concurrency must be an integer >= 1, got {llm.concurrency!r}"
         )
-    if cfg.llm.logprobs not in (None, True, False):
-        raise ConfigError(f"{where}: llm.logprobs must be true or false, got {cfg.llm.logprobs!r}")
-    if not isinstance(cfg.llm.breaker_threshold, int) or cfg.llm.breaker_threshold < 1:
+    if llm.capabilities_ttl_s < 0:
         raise ConfigError(
-            f"{where}: llm.breaker_threshold must be an integer >= 1, got {cfg.llm.breaker_threshold!r}"
-        )
-    if cfg.llm.capabilities_ttl_s < 0:
-        raise ConfigError(
-            f"{where}: llm.capabilities_ttl_s must be >= 0, got {cfg.llm.capabilities_ttl_s!r}"
+            f"{where}: llm.capabilities_ttl_s must be >= 0, got {llm.capabilities_ttl_s!r}"
         )
     if cfg.fusion.mode not in ("any", "k_of_n", "weighted"):
         raise ConfigError(
@@ -310,41 +433,13 @@ def validate(cfg: ScanConfig, where: str = "config") -> None:
         raise ConfigError(f"{where}: min_coverage must be in [0, 1], got {cfg.min_coverage!r}")
     if cfg.nominal and cfg.models:
         raise ConfigError(f"{where}: give either nominal or models, not both")
-    validate_describe(cfg.describe, where)
-
-
-def validate_describe(d: DescribeConfig, where: str = "config") -> None:
-    """The ``[describe]`` section: tolerance, labels file, JSON field mapping."""
-    if not isinstance(d.tolerance_ms, (int, float)) or d.tolerance_ms < 0:
-        raise ConfigError(
-            f"{where}: describe.tolerance_ms must be >= 0 (0 = from the log), got {d.tolerance_ms!r}"
-        )
-    if d.match not in ("auto", "stamp", "log_time"):
-        raise ConfigError(
-            f"{where}: describe.match must be auto, stamp or log_time, got {d.match!r}"
-        )
-    if d.labels and not Path(d.labels).is_file():
-        raise ConfigError(f"{where}: describe.labels {d.labels!r}: no such labels file")
-    if not isinstance(d.json, Mapping):
-        raise ConfigError(f"{where}: [describe.json] must be a table, got {d.json!r}")
-    for key in ("labels", "json_map", "match"):
-        if key in d.options:
-            raise ConfigError(
-                f"{where}: describe.options.{key}: set it as [describe] "
-                f"{'json' if key == 'json_map' else key} instead"
-            )
-    from logscan.describe.semantics import JsonMap
-    from logscan.errors import DescribeError
-
-    try:
-        JsonMap.from_mapping(d.json)
-    except DescribeError as err:
-        raise ConfigError(f"{where}: {err}") from err
 
 
 __all__ = [
     "DEFAULT_PROFILES",
     "PROFILES",
+    "SELECTED_MODEL",
+    "ConfigDeprecationWarning",
     "DescribeConfig",
     "FusionConfig",
     "IntervalConfig",
@@ -352,7 +447,7 @@ __all__ = [
     "ProfileConfig",
     "ScanConfig",
     "config_from_mapping",
+    "llm_overrides",
     "load_config",
     "validate",
-    "validate_describe",
 ]

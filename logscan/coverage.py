@@ -142,8 +142,8 @@ def coverage_warnings(
 
 #: Describers that see pixels, named to a user whose log has no perception.
 PIXEL_DESCRIBERS = (
-    "describe.describer = 'owlvit' (OWL-ViT weights in describe.options.weights)",
-    "describe.describer = 'vlm' (a VLM endpoint in describe.options.base_url)",
+    "describe.describer = 'owlvit' (OWL-ViT weights in [describe.owlvit] weights)",
+    "describe.describer = 'vlm' (a VLM endpoint in [describe.vlm] base_url and model)",
 )
 
 

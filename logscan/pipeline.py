@@ -211,22 +211,14 @@ class Scanner:
         return self._describer
 
     def monitor(self, profile: str) -> Any | None:
-        if self.cfg.llm.backend == "none":
+        from logscan.llm import Monitor, backend_from_config, uses_llm
+
+        if not uses_llm(self.cfg.llm):
             return None
         if profile not in self._monitors:
-            from logscan.llm import Monitor, make_backend
-
             llm = self.cfg.llm
             if self._backend is None:
-                opts: dict[str, Any] = {}
-                if llm.backend == "openai":
-                    from logscan.llm import OpenAIBackend
-
-                    self._backend = OpenAIBackend.from_config(llm)
-                else:
-                    if llm.model_path:
-                        opts = {"model_path": llm.model_path}
-                    self._backend = make_backend(llm.backend, **opts)
+                self._backend = backend_from_config(llm)
             self._monitors[profile] = Monitor(
                 self._backend,
                 profile=profile,
@@ -701,13 +693,16 @@ class Scanner:
                     }
         llm_models = sorted(self._llm_models)
         note = ""
-        if cfg.llm.backend == "none":
+        from logscan.llm import backend_class
+
+        judge = backend_class(cfg.llm)
+        if judge is None:
             note = (
                 "No LLM judged this scan (llm.backend = 'none', the default): the flags come from "
                 "the fast detectors alone. Add the embedded SmolLM2-135M with --llm local, or a "
                 "capable model with --llm URL."
             )
-        elif cfg.llm.backend in ("local", "llamacpp"):
+        elif judge.embedded:
             note = (
                 "Judged by a small embedded model (SmolLM2-135M by default): it often gives the same "
                 "label to normal and anomalous scenes; treat its verdicts as weak evidence and point "

@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import sys
+import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
-from typing import TypeVar
+from typing import Any, TypeVar
 
 import typer
 from rich.console import Console
 from rich.markup import escape
 
+from logscan.config_compat import ConfigDeprecationWarning
 from logscan.errors import LogscanError
 
 T = TypeVar("T")
@@ -46,11 +48,26 @@ def warn(message: str) -> None:
 
 @contextmanager
 def one_line_errors() -> Iterator[None]:
-    """Turn a :class:`LogscanError` into one printed line and exit code 1."""
+    """Turn a :class:`LogscanError` into one printed line and exit code 1.
+
+    A :class:`ConfigDeprecationWarning` (a config key that moved) is printed as one
+    warning line, the other warnings as Python shows them.
+    """
+    shown = warnings.showwarning
+
+    def show(message: Any, category: type[Warning], *args: Any, **kwargs: Any) -> None:
+        if issubclass(category, ConfigDeprecationWarning):
+            warn(str(message))
+        else:
+            shown(message, category, *args, **kwargs)
+
+    warnings.showwarning = show
     try:
         yield
     except LogscanError as err:
         raise fail(str(err)) from None
+    finally:
+        warnings.showwarning = shown
 
 
 def run_or_exit(fn: Callable[[], T]) -> T:

@@ -150,7 +150,7 @@ def info_command(
 
     with one_line_errors():
         results: list[InfoResult] = read_infos(path)
-        cfg = load_config(config, {"describe.labels": str(labels) if labels else None})
+        cfg = load_config(config, {"describe.annotations.labels": str(labels) if labels else None})
         plans = perception_plans(results, cfg)
     for r in results:
         if r.error is not None:

@@ -12,22 +12,8 @@ from rich.table import Table
 
 from logscan.cli._common import console, err_console, fail, one_line_errors, warn
 from logscan.cli._progress import make_progress, rich_bars
-from logscan.config import load_config
+from logscan.config import llm_overrides, load_config
 from logscan.pipeline import Scanner, default_out
-
-
-def llm_overrides(llm: str | None, llm_model: str | None) -> dict[str, Any]:
-    """``--llm none|local|llamacpp|openai|URL`` as config overrides."""
-    out: dict[str, Any] = {}
-    if llm:
-        if llm.startswith(("http://", "https://")):
-            out["llm.backend"] = "openai"
-            out["llm.base_url"] = llm
-        else:
-            out["llm.backend"] = llm
-    if llm_model:
-        out["llm.model"] = llm_model
-    return out
 
 
 def scan_command(
@@ -117,7 +103,7 @@ def scan_command(
         "scan.ray_address": address,
         "llm.cascade": cascade,
         "scan.strict": True if strict else None,
-        "describe.labels": str(labels) if labels else None,
+        "describe.annotations.labels": str(labels) if labels else None,
         "llm.keep_going": True if keep_going else None,
         **llm_overrides(llm, llm_model),
     }

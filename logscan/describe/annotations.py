@@ -18,8 +18,9 @@ import re
 from collections import Counter
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
+from logscan.cache import make_key
 from logscan.describe.base import (
     DescribeContext,
     check_lengths,
@@ -33,9 +34,13 @@ from logscan.describe.matching import (
     message_camera,
     topic_camera,
 )
+from logscan.describe.options import AnnotationsOptions
 from logscan.describe.semantics import JSON_KEYS, Annotation, JsonMap, Semantics, load_labels
-from logscan.errors import DescribeError
+from logscan.errors import ConfigError, DescribeError
 from logscan.records import Frame, LogInfo, Message, PerceptionLink, SceneDescription
+
+if TYPE_CHECKING:
+    from logscan.config import DescribeConfig
 
 _TASK_RE = re.compile(
     r"\b(?:put|place|move|pick)\b.*?\b(?:the\s+)?(?P<block>[a-z]+)\s+blocks?\b.*?"
@@ -112,6 +117,31 @@ class AnnotationsDescriber:
     """
 
     name: ClassVar[str] = "annotations"
+    #: Capabilities (see Describer): logged messages are cheap to read again, no pixels.
+    expensive: ClassVar[bool] = False
+    needs_images: ClassVar[bool] = False
+    Options: ClassVar[type[AnnotationsOptions]] = AnnotationsOptions
+
+    @classmethod
+    def from_config(cls, section: DescribeConfig) -> AnnotationsDescriber:
+        """The describer ``[describe.annotations]`` describes."""
+        opts: AnnotationsOptions = section.plugin_options(cls.name)
+        try:
+            return cls(
+                topic=opts.topic or None,
+                tolerance_ms=opts.tolerance_ms,
+                task_topic=opts.task_topic or None,
+                labels=opts.labels or None,
+                json_map=dict(opts.json),
+                match=opts.match,
+            )
+        except DescribeError as err:
+            raise ConfigError(f"[describe.annotations]: {err}") from err
+
+    @property
+    def fingerprint(self) -> str:
+        """What the descriptions depend on: topic, matching, labels, JSON field map."""
+        return make_key(*self._key)
 
     def __init__(
         self,
@@ -419,7 +449,7 @@ def _note_topic(
     if skipped:
         out.append(
             f"{where}: {skipped} objects on {topic!r} without a readable label (tried "
-            f"{', '.join(JSON_KEYS['label'])}): map it with [describe.json] label = PATH"
+            f"{', '.join(JSON_KEYS['label'])}): map it with [describe.annotations.json] label = PATH"
         )
     unnamed[topic] = list(dict.fromkeys(i for a in anns for i in a.unnamed_ids))
 

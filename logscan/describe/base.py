@@ -17,10 +17,13 @@ import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from types import SimpleNamespace
-from typing import Any, ClassVar, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
 
 from logscan.errors import DescribeError, LogscanError
 from logscan.records import Frame, LogInfo, Message, PerceptionLink, SceneDescription
+
+if TYPE_CHECKING:
+    from logscan.config import DescribeConfig
 
 #: Message types (any spelling) that name a perception pipeline, preloaded for ``info``.
 VISION_INFO_SUFFIX = "VisionInfo"
@@ -58,9 +61,28 @@ class Describer(Protocol):
     nothing): one :class:`PerceptionLink` per camera topic, in topic order.
     ``needed_topics`` names the topics to preload besides :func:`context_topics`
     (e.g. a configured perception topic outside ``/perception/``).
+
+    A describer says what it is in class variables, so the scan never probes it:
+    ``expensive`` (a model call per frame: the scan caches its descriptions by
+    frame digest under ``fingerprint``), ``needs_images`` (it reads pixels, so
+    frames must be decoded; perception describers read only logged messages).
+    ``fingerprint`` is everything its descriptions depend on besides the frame
+    (a cache key part). ``Options`` is the frozen dataclass of its
+    ``[describe.<name>]`` table; ``from_config`` builds it from ``[describe]``.
     """
 
     name: ClassVar[str]
+    expensive: ClassVar[bool]
+    needs_images: ClassVar[bool]
+    Options: ClassVar[type]
+
+    @classmethod
+    def from_config(cls, section: DescribeConfig) -> Describer:
+        """The describer ``section`` (``[describe]`` with its ``[describe.<name>]``) describes."""
+        ...
+
+    @property
+    def fingerprint(self) -> str: ...
 
     def describe(
         self, frames: Sequence[Frame], context: DescribeContext

@@ -1,6 +1,6 @@
 """Field spellings and value forms of logged perception: the pure helpers of ``semantics``.
 
-The JSON key table (documented in the README), ``[describe.json]`` dotted-path
+The JSON key table (documented in the README), ``[describe.annotations.json]`` dotted-path
 mappings, label-map files, box forms, and the foxglove text forms.
 """
 
@@ -30,7 +30,7 @@ JSON_KEYS: Mapping[str, tuple[str, ...]] = {
     "stamp": ("stamp_ns", "frame_stamp_ns", "stamp", "header.stamp", "timestamp"),
     "camera": ("camera", "camera_topic", "frame_id", "header.frame_id"),
 }
-#: ``[describe.json]`` keys: object-level paths, payload-level paths, and the box format hint.
+#: ``[describe.annotations.json]`` keys: object-level paths, payload-level paths, and the box format hint.
 JSON_OBJECT_FIELDS = ("label", "predicate", "score", "box", "track_id")
 JSON_PAYLOAD_FIELDS = ("objects", "stamp", "camera")
 BOX_FORMATS = ("xyxy", "xywh", "cxcywh")
@@ -68,7 +68,7 @@ def load_labels(path: str | Path) -> dict[str, str]:
 
 @dataclass(frozen=True, slots=True)
 class JsonMap:
-    """User-mapped JSON fields (``[describe.json]``): dotted paths, plus a box format hint."""
+    """User-mapped JSON fields (``[describe.annotations.json]``): dotted paths, plus a box format hint."""
 
     paths: Mapping[str, str] = field(default_factory=dict)
     box_format: str = ""
@@ -79,17 +79,19 @@ class JsonMap:
         fmt = str(data.pop("box_format", "") or "")
         if fmt and fmt not in BOX_FORMATS:
             raise DescribeError(
-                f"[describe.json] box_format must be one of {', '.join(BOX_FORMATS)}, got {fmt!r}"
+                f"[describe.annotations.json] box_format must be one of {', '.join(BOX_FORMATS)}, got {fmt!r}"
             )
         known = (*JSON_OBJECT_FIELDS, *JSON_PAYLOAD_FIELDS)
         for key, value in data.items():
             if key not in known:
                 raise DescribeError(
-                    f"[describe.json]: unknown key {key!r} (known: box_format, "
+                    f"[describe.annotations.json]: unknown key {key!r} (known: box_format, "
                     f"{', '.join(sorted(known))})"
                 )
             if not isinstance(value, str) or not value.strip():
-                raise DescribeError(f"[describe.json] {key}: a dotted path string, got {value!r}")
+                raise DescribeError(
+                    f"[describe.annotations.json] {key}: a dotted path string, got {value!r}"
+                )
         return cls({k: str(v).strip() for k, v in data.items()}, fmt)
 
     def keys(self, name: str) -> tuple[str, ...]:

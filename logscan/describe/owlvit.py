@@ -12,7 +12,7 @@ import sys
 from collections.abc import Sequence
 from functools import cache
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 
@@ -23,8 +23,13 @@ else:  # pragma: no cover
 
 from logscan.cache import make_key
 from logscan.describe.base import DescribeContext, check_lengths, model_links
-from logscan.errors import DescribeError
+from logscan.describe.options import OwlViTOptions
+from logscan.errors import ConfigError, DescribeError
 from logscan.records import Frame, LogInfo, PerceptionLink, SceneDescription, SceneObject
+from logscan.registry import check_required
+
+if TYPE_CHECKING:
+    from logscan.config import DescribeConfig
 
 _VOCAB_FILE = Path(__file__).with_name("vocabulary.toml")
 
@@ -131,8 +136,30 @@ class OwlViTDescriber:
     """Open-vocabulary detection describer (OWL-ViT / OWLv2 from a local directory)."""
 
     name: ClassVar[str] = "owlvit"
-    #: Detection is costly: the pipeline caches its descriptions by frame digest.
+    #: Detection is costly: the scan caches its descriptions by frame digest.
     expensive: ClassVar[bool] = True
+    needs_images: ClassVar[bool] = True
+    Options: ClassVar[type[OwlViTOptions]] = OwlViTOptions
+
+    @classmethod
+    def from_config(cls, section: DescribeConfig) -> OwlViTDescriber:
+        """The describer ``[describe.owlvit]`` describes; the weights must be a local model folder."""
+        opts: OwlViTOptions = section.plugin_options(cls.name)
+        check_required(opts, f"describer {cls.name!r}", f"[describe.{cls.name}]")
+        if not (Path(opts.weights) / "config.json").is_file():
+            raise ConfigError(
+                f"[describe.owlvit] weights {opts.weights!r}: no config.json there; it must be a "
+                "local OWL-ViT/OWLv2 model directory (nothing is downloaded)"
+            )
+        return cls(
+            weights=opts.weights,
+            objects=opts.objects or None,
+            predicates=opts.predicates or None,
+            threshold=opts.threshold,
+            batch_size=opts.batch_size,
+            max_objects=opts.max_objects,
+            device=opts.device,
+        )
 
     def __init__(
         self,
@@ -143,14 +170,7 @@ class OwlViTDescriber:
         batch_size: int = 4,
         max_objects: int = 12,
         device: str = "cpu",
-        topic: str | None = None,
-        tolerance_ms: float | None = None,
-        labels: str | None = None,
-        json_map: Any = None,
-        match: str | None = None,
     ) -> None:
-        # ``topic`` / ``tolerance_ms`` / ``labels`` / ``json_map`` / ``match`` are the annotations
-        # describer's options (one config serves every describer); unused here.
         d_obj, d_pred = default_vocabulary()
         self.weights = Path(weights) if weights is not None else None
         self.vocabulary = build_vocabulary(objects or d_obj, predicates or d_pred)

@@ -12,7 +12,7 @@ Three families (see /work/shared/PERCEPTION.md and the README table):
   ``label (score)``, ``label: predicate``, ``label | predicate | score``); its box is
   the point loop nearest the text's position.
 * JSON (``std_msgs/String`` or a JSON channel) — the common key spellings, plus
-  dotted paths mapped in config (``[describe.json] label = "obj.type"``).
+  dotted paths mapped in config (``[describe.annotations.json] label = "obj.type"``).
 
 A message that cannot be read becomes an :class:`Annotation` with ``error`` set
 (counted and reported by the describer), never a silent empty scene.
@@ -216,7 +216,7 @@ class Semantics:
                 message.log_time_ns,
                 (),
                 error=f"no objects list (keys {', '.join(jm.keys('objects'))}; "
-                "map one with [describe.json] objects = PATH)",
+                "map one with [describe.annotations.json] objects = PATH)",
             )
         if not isinstance(raw_objects, list):
             return Annotation(None, message.log_time_ns, (), error="objects is not a list")

@@ -15,15 +15,21 @@ import os
 import re
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
-from typing import Any, ClassVar
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import cv2
 import httpx
 
 from logscan.cache import make_key
 from logscan.describe.base import DescribeContext, check_lengths, clean_text, model_links
+from logscan.describe.options import VLMOptions
 from logscan.errors import DescribeError
 from logscan.records import Frame, LogInfo, PerceptionLink, SceneDescription, SceneObject
+from logscan.registry import check_required
+
+if TYPE_CHECKING:
+    from logscan.config import DescribeConfig
+
 
 DEFAULT_INSTRUCTION = (
     "List the objects in this camera image that matter to the robot, each with a short "
@@ -81,8 +87,25 @@ class VLMDescriber:
     """Ask an OpenAI-compatible vision-language model to describe each frame."""
 
     name: ClassVar[str] = "vlm"
-    #: Each frame is a model call: the pipeline caches descriptions by frame digest.
+    #: Each frame is a model call: the scan caches descriptions by frame digest.
     expensive: ClassVar[bool] = True
+    needs_images: ClassVar[bool] = True
+    Options: ClassVar[type[VLMOptions]] = VLMOptions
+
+    @classmethod
+    def from_config(cls, section: DescribeConfig) -> VLMDescriber:
+        """The describer ``[describe.vlm]`` describes."""
+        opts: VLMOptions = section.plugin_options(cls.name)
+        check_required(opts, f"describer {cls.name!r}", f"[describe.{cls.name}]")
+        return cls(
+            base_url=opts.base_url,
+            model=opts.model,
+            api_key_env=opts.api_key_env or None,
+            instruction=opts.instruction or DEFAULT_INSTRUCTION,
+            timeout_s=opts.timeout_s,
+            max_tokens=opts.max_tokens,
+            concurrency=opts.concurrency,
+        )
 
     def __init__(
         self,
@@ -93,14 +116,7 @@ class VLMDescriber:
         timeout_s: float = 120.0,
         max_tokens: int = 400,
         concurrency: int = 4,
-        topic: str | None = None,
-        tolerance_ms: float | None = None,
-        labels: str | None = None,
-        json_map: Any = None,
-        match: str | None = None,
     ) -> None:
-        # ``topic`` / ``tolerance_ms`` / ``labels`` / ``json_map`` / ``match`` are the annotations
-        # describer's options (one config serves every describer); unused here.
         if not model:
             raise DescribeError("vlm describer needs option 'model' (the served model name)")
         self.base_url = base_url.rstrip("/")

@@ -4,11 +4,14 @@ from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
 
 from logscan.errors import LLMError
 from logscan.llm.breaker import CircuitBreaker
 from logscan.llm.capabilities import Capabilities
+
+if TYPE_CHECKING:
+    from logscan.config import LLMConfig
 
 
 @dataclass(frozen=True, slots=True)
@@ -87,10 +90,33 @@ class BreakerOpen(LLMError):
 
 @runtime_checkable
 class LLMBackend(Protocol):
-    """An LLM the monitor can query; ``complete`` raises :class:`LLMError` after retries."""
+    """An LLM the monitor can query; ``complete`` raises :class:`LLMError` after retries.
+
+    A backend says what it is in class variables, so the scan never compares
+    backend names: ``remote`` (it talks to a server: a cluster rate-limits it
+    globally, through ``llm/limited.py``), ``embedded`` (it runs a model in this
+    process: slow per query, so the cascade is on by default, and each worker
+    loads its own), ``scores_labels`` (it can score the overall-label words
+    itself, from ``LLMRequest.score_prefix``), ``supports_prefix_cache`` (it
+    keeps the model state of the shared prompt prefix between queries).
+    ``Options`` is the frozen dataclass of its ``[llm.<name>]`` table and
+    ``model_option`` the key of that table ``--llm-model`` sets;
+    ``from_config`` builds it from the ``[llm]`` section.
+    """
 
     name: ClassVar[str]
+    remote: ClassVar[bool]
+    embedded: ClassVar[bool]
+    scores_labels: ClassVar[bool]
+    supports_prefix_cache: ClassVar[bool]
+    model_option: ClassVar[str]
+    Options: ClassVar[type]
     model: str
+
+    @classmethod
+    def from_config(cls, section: LLMConfig) -> LLMBackend:
+        """The backend ``section`` (``[llm]`` with its ``[llm.<name>]`` table) describes."""
+        ...
 
     @property
     def fingerprint(self) -> Mapping[str, Any]:

@@ -30,6 +30,7 @@ from logscan.llm.local import (
     common_prefix,
     label_probability,
 )
+from logscan.llm.options import LlamaCppOptions
 
 _BUILD_LOCK = threading.Lock()
 
@@ -39,6 +40,10 @@ class LlamaCppBackend(EmbeddedBackend):
 
     engine: ClassVar[str] = "llama.cpp"
     name: ClassVar[str] = "llamacpp"
+    Options: ClassVar[type[LlamaCppOptions]] = LlamaCppOptions
+    requires: ClassVar[tuple[tuple[str, str], ...]] = (
+        ("llama_cpp", "pip install 'logscan[llamacpp]' (builds llama-cpp-python from source)"),
+    )
 
     def __init__(
         self,

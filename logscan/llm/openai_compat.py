@@ -41,6 +41,7 @@ from logscan.llm.http_faults import (
     is_local_url,
     retry_after_s,
 )
+from logscan.llm.options import OpenAIOptions
 from logscan.llm.parse import label_probability
 
 if TYPE_CHECKING:
@@ -77,6 +78,14 @@ class OpenAIBackend:
     """Chat completions against ``{base_url}/chat/completions``."""
 
     name: ClassVar[str] = "openai"
+    #: Capabilities (see LLMBackend): a server a cluster must rate-limit globally.
+    remote: ClassVar[bool] = True
+    embedded: ClassVar[bool] = False
+    scores_labels: ClassVar[bool] = False
+    supports_prefix_cache: ClassVar[bool] = False
+    #: ``--llm-model`` sets ``[llm.openai] model``.
+    model_option: ClassVar[str] = "model"
+    Options: ClassVar[type[OpenAIOptions]] = OpenAIOptions
 
     def __init__(
         self,
@@ -143,17 +152,18 @@ class OpenAIBackend:
 
     @classmethod
     def from_config(cls, section: LLMConfig, **extra: Any) -> OpenAIBackend:
-        """The backend a scan's ``[llm]`` section describes."""
+        """The backend a scan's ``[llm]`` section (and its ``[llm.openai]`` table) describes."""
+        opts: OpenAIOptions = section.plugin_options(cls.name)
         return cls(
-            base_url=section.base_url,
-            model=section.model,
-            api_key_env=section.api_key_env or None,
-            timeout_s=section.timeout_s,
-            max_retries=section.max_retries,
+            base_url=opts.base_url,
+            model=opts.model,
+            api_key_env=opts.api_key_env or None,
+            timeout_s=opts.timeout_s,
+            max_retries=opts.max_retries,
             concurrency=section.concurrency,
-            structured=section.structured,
-            logprobs=section.logprobs,
-            breaker_threshold=section.breaker_threshold,
+            structured=opts.structured,
+            logprobs=opts.logprobs,
+            breaker_threshold=opts.breaker_threshold,
             **extra,
         )
 

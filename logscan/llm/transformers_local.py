@@ -37,6 +37,7 @@ from logscan.llm.local import (
     common_prefix,
     label_probability,
 )
+from logscan.llm.options import LocalOptions
 
 log = logging.getLogger(__name__)
 
@@ -57,6 +58,10 @@ class TransformersBackend(EmbeddedBackend):
 
     engine: ClassVar[str] = "transformers"
     name: ClassVar[str] = "local"
+    Options: ClassVar[type[LocalOptions]] = LocalOptions
+    requires: ClassVar[tuple[tuple[str, str], ...]] = (
+        ("gguf", "pip install gguf (reads the GGUF model file)"),
+    )
 
     def __init__(
         self,

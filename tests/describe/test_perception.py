@@ -505,7 +505,7 @@ def test_messages_whose_objects_have_no_readable_label_observe_nothing(tmp_path:
     # not an empty road: the objects were there and could not be read
     assert {d.state for d in descs[FRONT]} == {"unmatched"}
     (note,) = [w for w in links[FRONT].warnings if "without a readable label" in w]
-    assert "200 objects" in note and "[describe.json] label" in note
+    assert "200 objects" in note and "[describe.annotations.json] label" in note
 
 
 def test_json_fields_mapped_by_dotted_paths(tmp_path: Path) -> None:

@@ -168,28 +168,32 @@ def test_describe_config_labels_and_json_sections(tmp_path: Path) -> None:
     labels.write_text("person\ncar\n")
     cfg_file = tmp_path / "logscan.toml"
     cfg_file.write_text(
-        f'[describe]\nlabels = "{labels}"\n\n[describe.json]\nlabel = "obj.type"\nbox_format = "xywh"\n'
+        f'[describe.annotations]\nlabels = "{labels}"\n\n'
+        '[describe.annotations.json]\nlabel = "obj.type"\nbox_format = "xywh"\n'
     )
     d = load_config(cfg_file).describe
-    assert d.labels == str(labels) and d.json == {"label": "obj.type", "box_format": "xywh"}
-    assert d.tolerance_ms == 0.0  # derived from the log unless set
-    opts = d.describer_options()
-    assert opts["labels"] == str(labels) and opts["json_map"] == dict(d.json)
+    opts = d.plugin_options()
+    assert opts.labels == str(labels) and opts.json == {"label": "obj.type", "box_format": "xywh"}
+    assert opts.tolerance_ms == 0.0  # derived from the log unless set
 
     from logscan.describe import describer_from_config
 
     describer = describer_from_config(d)
     assert describer.semantics.labels == {"0": "person", "1": "car"}  # type: ignore[attr-defined]
+    assert describer.semantics.json_map.box_format == "xywh"  # type: ignore[attr-defined]
 
 
 @pytest.mark.parametrize(
     ("toml", "match"),
     [
+        ('[describe.annotations]\nlabels = "/no/such/labels.txt"\n', "no such labels file"),
+        ("[describe.annotations.json]\ncolour = 'x'\n", "unknown key 'colour'"),
+        ("[describe.annotations]\ntolerance_ms = -5\n", "tolerance_ms must be >= 0"),
+        ('[describe.annotations]\njson_map = "x"\n', r"unknown setting 'json_map'"),
+        ('[describe.annotations]\nmatch = "nearest"\n', "match must be auto, stamp, log_time"),
+        # the old flat keys are still checked as strictly (with a deprecation warning)
         ('[describe]\nlabels = "/no/such/labels.txt"\n', "no such labels file"),
         ("[describe.json]\ncolour = 'x'\n", "unknown key 'colour'"),
-        ("[describe]\ntolerance_ms = -5\n", "tolerance_ms must be >= 0"),
-        ('[describe.options]\nlabels = "x"\n', r"set it as \[describe\] labels"),
-        ('[describe]\nmatch = "nearest"\n', "match must be auto, stamp or log_time"),
     ],
 )
 def test_describe_config_errors(tmp_path: Path, toml: str, match: str) -> None:
