@@ -24,6 +24,12 @@ from logscan.errors import ConfigError
 T = TypeVar("T")
 
 
+class UnknownPlugin(ConfigError, KeyError):
+    """A name no registry entry has (a ``KeyError`` too, so ``Mapping.get`` works)."""
+
+    __str__ = Exception.__str__
+
+
 class Registry(MutableMapping[str, T], Generic[T]):
     """Names to plugins (``kind`` names them in errors); entries are loaded on first lookup."""
 
@@ -87,7 +93,7 @@ class Registry(MutableMapping[str, T], Generic[T]):
             entry = self._entries[name]
         except KeyError:
             valid = ", ".join(repr(n) for n in self._entries)
-            raise ConfigError(f"unknown {self.kind} {name!r} (valid: {valid})") from None
+            raise UnknownPlugin(f"unknown {self.kind} {name!r} (valid: {valid})") from None
         if isinstance(entry, str):
             entry = self._load(name, entry)
             self._entries[name] = entry
@@ -180,4 +186,4 @@ def check_required(options: Any, what: str, table: str) -> None:
         raise ConfigError(f"{what} needs {table} {' and '.join(missing)}")
 
 
-__all__ = ["Registry", "check_required", "option_names", "parse_options"]
+__all__ = ["Registry", "UnknownPlugin", "check_required", "option_names", "parse_options"]

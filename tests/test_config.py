@@ -212,18 +212,14 @@ def test_old_model_path_goes_to_the_configured_embedded_backend(tmp_path: Path) 
 
 
 def test_old_describe_options_go_to_the_configured_describers_table(tmp_path: Path) -> None:
-    path = write(
-        tmp_path, "[describe]\ndescriber = 'vlm'\n[describe.options]\nmodel = 'llava'\n"
-    )
+    path = write(tmp_path, "[describe]\ndescriber = 'vlm'\n[describe.options]\nmodel = 'llava'\n")
     with pytest.warns(ConfigDeprecationWarning, match=r"\[describe.options\] is now"):
         cfg = load_config(path)
     assert cfg.describe.plugin_options().model == "llava"
 
 
 def test_a_key_set_both_flat_and_in_its_table_is_an_error(tmp_path: Path) -> None:
-    path = write(
-        tmp_path, f"[llm]\nmodel = 'a'\n[llm.openai]\nmodel = 'b'\nbase_url = '{URL}'\n"
-    )
+    path = write(tmp_path, f"[llm]\nmodel = 'a'\n[llm.openai]\nmodel = 'b'\nbase_url = '{URL}'\n")
     with pytest.raises(ConfigError, match=r"\[llm\] model and \[llm.openai\] model are both set"):
         load_config(path)
 

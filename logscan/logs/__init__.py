@@ -8,7 +8,8 @@ from __future__ import annotations
 
 from logscan.logs.base import LogReader, RawMessage, topic_role
 from logscan.logs.clip import write_clip
-from logscan.logs.discover import FORMATS, find_logs, open_log
+from logscan.logs.discover import find_logs, open_log
+from logscan.logs.formats import FORMATS
 from logscan.logs.images import DecodedImage, decode_image
 from logscan.logs.sampling import SampleStats, sample_frames, select_sample_indices
 

@@ -1,20 +1,19 @@
 """Find logs under a directory and open any of them with the right reader.
 
-``FORMATS`` is the reader registry (rosbags-style): ``"dir"`` for ROS 2 bag
-folders, otherwise keyed by file suffix. Tests and plugins may swap entries.
+``FORMATS`` (:mod:`logscan.logs.formats`) is the reader registry: ``"dir"`` for
+ROS 2 bag folders, otherwise keyed by file suffix. Tests and plugins may swap entries.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
 from pathlib import Path
 
 from logscan.errors import LogReadError
 from logscan.logs.bag_mcap import McapBag, read_metadata, split_parts
 from logscan.logs.bag_reader import RosbagLog
 from logscan.logs.base import LogReader
-from logscan.logs.mcap_reader import McapLog
+from logscan.logs.formats import BAG_DIR, FORMATS, format_key
 
 
 def open_bag_dir(path: Path) -> LogReader:
@@ -41,15 +40,6 @@ def open_bag_dir(path: Path) -> LogReader:
     if parts:
         return RosbagLog(path, parts)
     raise LogReadError(f"{str(path)!r}: folder without metadata.yaml is not a ROS 2 bag")
-
-
-#: Reader classes by suffix; ``"dir"`` is a ROS 2 bag folder (``metadata.yaml`` or split files).
-FORMATS: dict[str, Callable[[Path], LogReader]] = {
-    ".mcap": McapLog,
-    ".bag": RosbagLog,
-    ".db3": RosbagLog,
-    "dir": open_bag_dir,
-}
 
 
 def is_bag_dir(path: Path) -> bool:
@@ -83,7 +73,9 @@ def find_logs(root: Path | str) -> list[Path]:
         found.extend(
             here / f
             for f in filenames
-            if not f.startswith(".") and Path(f).suffix in FORMATS and Path(f).suffix != "dir"
+            if not f.startswith(".")
+            and Path(f).suffix.lower() in FORMATS
+            and Path(f).suffix != BAG_DIR
         )
     return sorted(found)
 
@@ -93,11 +85,14 @@ def open_log(path: Path | str) -> LogReader:
     p = Path(path)
     if not p.exists():
         raise LogReadError(f"{str(p)!r}: no such file or directory")
-    key = "dir" if p.is_dir() else p.suffix.lower()
-    reader = FORMATS.get(key)
-    if reader is None:
-        raise LogReadError(f"{str(p)!r}: unknown log format (suffix {p.suffix!r})")
-    return reader(p)
+    key = format_key(p)
+    if key not in FORMATS:
+        known = ", ".join(k for k in FORMATS.names() if k != BAG_DIR)
+        raise LogReadError(
+            f"{str(p)!r}: unknown log format (suffix {p.suffix!r}; logscan reads {known} "
+            "and ROS 2 bag folders)"
+        )
+    return FORMATS[key](p)
 
 
 __all__ = ["FORMATS", "find_logs", "is_bag_dir", "open_bag_dir", "open_log"]

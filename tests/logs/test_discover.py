@@ -129,6 +129,7 @@ def test_logs_package_all_matches_its_exports() -> None:
         "clip",
         "discover",
         "export",
+        "formats",
         "images",
         "mcap_index",
         "mcap_reader",
