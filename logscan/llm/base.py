@@ -111,6 +111,8 @@ class LLMBackend(Protocol):
     supports_prefix_cache: ClassVar[bool]
     model_option: ClassVar[str]
     Options: ClassVar[type]
+    #: (module, install hint) of each optional package it needs; ``from_config`` checks them.
+    requires: ClassVar[tuple[tuple[str, str], ...]]
     model: str
 
     @classmethod

@@ -86,6 +86,7 @@ class OpenAIBackend:
     #: ``--llm-model`` sets ``[llm.openai] model``.
     model_option: ClassVar[str] = "model"
     Options: ClassVar[type[OpenAIOptions]] = OpenAIOptions
+    requires: ClassVar[tuple[tuple[str, str], ...]] = ()  # httpx is a logscan dependency
 
     def __init__(
         self,
