@@ -165,3 +165,82 @@ def test_backend_judges_a_tiny_prompt(name: str, llm_server: Any, tmp_path: Path
     assert v.score is not None and 0.0 <= v.score <= 1.0
     if backend.remote:
         assert len(llm_server.chat_requests) == 1  # it went over loopback HTTP
+
+
+# -- the documented example backend: one new file, one registry line ------------------------
+ROOT = Path(__file__).resolve().parents[2]
+EXAMPLE = ROOT / "docs" / "examples" / "keyword_backend.py"
+
+
+def _load_example() -> Any:
+    spec = importlib.util.spec_from_file_location("keyword_backend", EXAMPLE)
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture
+def keyword_backend(monkeypatch: pytest.MonkeyPatch) -> Any:
+    module = _load_example()
+    monkeypatch.setitem(BACKENDS, "keyword", module.KeywordBackend)  # the one registry line
+    return module.KeywordBackend
+
+
+def test_the_example_backend_is_shown_whole_in_the_architecture_doc() -> None:
+    doc = (ROOT / "docs" / "architecture.md").read_text(encoding="utf-8")
+    body = EXAMPLE.read_text(encoding="utf-8")
+    assert f"```python\n{body}```" in doc  # the doc shows the file the tests load
+    code = [ln for ln in body.splitlines() if ln.strip() and not ln.lstrip().startswith('"""')]
+    assert len(code) <= 25
+
+
+def test_the_example_backend_keeps_the_contract(keyword_backend: Any) -> None:
+    for cap in CAPABILITIES:
+        assert getattr(keyword_backend, cap) is False
+    cfg = load_config(None, {"llm.backend": "keyword", "llm.keyword.words": ["on a poster"]})
+    backend = backend_from_config(cfg.llm)
+    assert isinstance(backend, LLMBackend) and backend.fingerprint == {"words": ("on a poster",)}
+    with pytest.raises(ConfigError, match=r"\[llm.keyword\]: unknown setting 'word'"):
+        load_config(None, {"llm.backend": "keyword", "llm.keyword.word": "x"})
+    road = SceneDescription((SceneObject("car", "on the road"),), "t")
+    poster = SceneDescription((SceneObject("person", "on a poster"),), "t")
+    verdicts = Monitor(backend).judge([road, poster])
+    assert [v.label for v in verdicts] == ["normal", "anomaly"]
+    assert all(v.backend == "keyword" and v.model == "keywords-v1" for v in verdicts)
+
+
+@pytest.mark.slow
+def test_a_scan_judges_through_the_example_backend_by_its_name(
+    keyword_backend: Any, tmp_path: Path
+) -> None:
+    import shutil
+
+    import logscan
+
+    logs = tmp_path / "logs"
+    logs.mkdir()
+    shutil.copy(ROOT / "sample_logs" / "drive" / "anomalous_stop_sign_01.mcap", logs)
+    run = logscan.scan(
+        logs,
+        config={
+            "llm.backend": "keyword",
+            "llm.keyword.words": ["on a billboard"],
+            "scan.detectors": ["llm"],
+            "fusion.detectors": ["llm"],
+            "scan.cache": str(tmp_path / "cache.sqlite"),
+            "scan.recordings": False,
+            "scan.thumbnails": False,
+            "scan.report": False,
+        },
+        out=tmp_path / "run",
+    )
+    frames = run.frames
+    assert set(frames["llm_backend"]) == {"keyword"}
+    labels = set(frames["llm_label"])
+    assert labels == {"normal", "anomaly"}  # the billboard frames, and the road before them
+    flagged = frames[frames["flag_fused"]]
+    assert (flagged["llm_label"] == "anomaly").all() and len(run.intervals) >= 1
+    assert (
+        frames.loc[frames["llm_label"] == "anomaly", "description"].str.contains("billboard")
+    ).all()
