@@ -305,3 +305,26 @@ match = "stamp"
         [sys.executable, "-c", code], capture_output=True, text=True, check=True, timeout=120
     )
     assert out.stdout.strip() == "[]", out.stdout + out.stderr
+
+
+def test_the_config_logscan_llm_check_suggests_loads_as_is(tmp_path: Path) -> None:
+    from logscan.llm.doctor import CheckReport, ModeResult
+
+    report = CheckReport(
+        base_url=URL,
+        model="qwen",
+        key_sent=True,
+        api_key_env="MY_KEY",
+        modes=[ModeResult(mode="json_object", readable=True, logprobs=True)],
+    )
+    path = write(tmp_path, report.config_toml())
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # no deprecated key in what logscan itself suggests
+        opts = load_config(path).llm.plugin_options()
+    assert (opts.base_url, opts.model, opts.structured, opts.logprobs, opts.api_key_env) == (
+        URL,
+        "qwen",
+        "json_object",
+        True,
+        "MY_KEY",
+    )

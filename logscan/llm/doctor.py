@@ -66,11 +66,13 @@ class CheckReport:
         return next((m for m in self.modes if m.readable), None)
 
     def config_toml(self) -> str:
-        """The ``[llm]`` section that uses what works."""
+        """The ``[llm]`` section (and its ``[llm.openai]`` table) that uses what works."""
         best = self.best
         lines = [
             "[llm]",
             'backend = "openai"',
+            "",
+            "[llm.openai]",
             f'base_url = "{self.base_url}"',
             f'model = "{self.model}"',
         ]
