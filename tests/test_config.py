@@ -328,3 +328,14 @@ def test_the_config_logscan_llm_check_suggests_loads_as_is(tmp_path: Path) -> No
         True,
         "MY_KEY",
     )
+
+
+def test_the_readme_configuration_example_loads_without_a_warning(tmp_path: Path) -> None:
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    section = readme.split("### Configuration", 1)[1]
+    block = section.split("```toml\n", 1)[1].split("```", 1)[0]
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        cfg = load_config(write(tmp_path, block))
+    assert cfg.llm.backend == "openai" and cfg.llm.plugin_options().model
+    assert cfg.describe.plugin_options().match == "auto"
