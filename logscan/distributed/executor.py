@@ -45,6 +45,7 @@ from logscan.distributed.worker import (
     pack_bundle,
 )
 from logscan.errors import ConfigError, LogscanError
+from logscan.llm.registry import backend_class
 from logscan.models import profile_of
 from logscan.pipeline import FrameRow, Progress, Run, _inside, log_id
 from logscan.records import FrameResult, Verdict
@@ -325,7 +326,8 @@ class _RayScan:
         )
         server = self._actor(CacheServer, main, max_concurrency=8) if use_server else None
         limiter = None
-        if cfg.llm.backend == "openai":  # a shared endpoint; an embedded model is per worker
+        judge = backend_class(cfg.llm)
+        if judge is not None and judge.remote:  # a shared endpoint; an embedded model is per worker
             lease_s = cfg.llm.timeout_s * (cfg.llm.max_retries + 1) + 60.0
             limiter = self._actor(
                 LeaseLimiter,

@@ -33,6 +33,7 @@ from logscan.distributed.overlay import (
     OverlayCache,
     SqliteReader,
 )
+from logscan.llm.registry import uses_llm
 from logscan.models import ModelStore
 from logscan.pipeline import Progress, Scanner
 from logscan.records import FrameResult
@@ -89,7 +90,7 @@ class LimitedScanner(Scanner):
     limiter: Limiter | None = None
 
     def monitor(self, profile: str) -> Any | None:
-        if self.limiter is not None and self._backend is None and self.cfg.llm.backend != "none":
+        if self.limiter is not None and self._backend is None and uses_llm(self.cfg.llm):
             super().monitor(profile)  # builds the backend once ...
             self._backend = LimitedBackend(self._backend, self.limiter)
             self._monitors.clear()  # ... and the monitors again, over the wrapped one
