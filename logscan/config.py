@@ -252,7 +252,7 @@ def _build_plugged(
     cfg = _build(cls, flat, f"{where} [{section}]", tables=names)
     extra = (NO_BACKEND,) if section == "llm" else ()
     registry.check(getattr(cfg, name_key), f"{section}.{name_key}", where, extra=extra)
-    plugins = {
+    plugins: dict[str, Any] = {
         name: parse_options(registry.options_type(name), table, f"{where} [{section}.{name}]")
         for name, table in tables.items()
     }

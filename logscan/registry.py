@@ -63,7 +63,7 @@ class Registry(MutableMapping[str, T], Generic[T]):
         if name in self._options and isinstance(self._entries.get(name), str):
             loaded: type = self._load(name, self._options[name])
             return loaded
-        return self[name].Options  # type: ignore[attr-defined, no-any-return]
+        return self[name].Options  # type: ignore[attr-defined]
 
     def plugin(self, name: str) -> Callable[[T], T]:
         """Class decorator form of :meth:`register`."""
