@@ -5,9 +5,10 @@ names its ``[describe.<name>]`` options type, builds from a config with its
 defaults or fails with a one-line ConfigError, receives only its own table,
 and describes the frames of one tiny real log (mcap writer) in order, one
 description per frame, with one link per camera. ``vlm`` runs against the
-loopback fake server; ``owlvit`` needs local weights (``LOGSCAN_OWLVIT_WEIGHTS``,
-nothing is downloaded) and is skipped without them. An entry without a recipe
-in ``RUN`` fails ``test_every_describer_has_a_run_recipe``.
+loopback fake server; ``owlvit`` runs a tiny random OWL-ViT written by
+transformers (tiny_owlvit.py), or the local weights ``LOGSCAN_OWLVIT_WEIGHTS``
+names (nothing is downloaded). An entry without a recipe in ``RUN`` fails
+``test_every_describer_has_a_run_recipe``.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from typing import Any
 import numpy as np
 import perception_logs as pl
 import pytest
+from tiny_owlvit import write_tiny_owlvit
 
 from logscan.config import DescribeConfig, load_config
 from logscan.describe import DESCRIBERS, Describer, context_for, describer_from_config
@@ -35,7 +37,14 @@ from logscan.registry import Registry
 NAMES = list(DESCRIBERS.names())
 FRONT = "/camera/front/image_raw/compressed"
 STATES = {"described", "empty", "unmatched", "no_source"}
-OWLVIT_WEIGHTS = os.environ.get("LOGSCAN_OWLVIT_WEIGHTS", "")
+
+
+@pytest.fixture(scope="module")
+def owlvit_weights(tmp_path_factory: pytest.TempPathFactory) -> str:
+    """Real local weights when ``LOGSCAN_OWLVIT_WEIGHTS`` names them, else a tiny random model."""
+    return os.environ.get("LOGSCAN_OWLVIT_WEIGHTS") or str(
+        write_tiny_owlvit(tmp_path_factory.mktemp("owlvit"))
+    )
 
 
 def tiny_log(tmp_path: Path) -> Path:
@@ -53,33 +62,25 @@ def tiny_log(tmp_path: Path) -> Path:
     return pl.write_mcap_cdr(tmp_path / "tiny.mcap", ts, msgs)
 
 
-def _annotations(server: Any) -> dict[str, Any]:
+def _annotations(server: Any, weights: Callable[[], str]) -> dict[str, Any]:
     return {}
 
 
-def _vlm(server: Any) -> dict[str, Any]:
+def _vlm(server: Any, weights: Callable[[], str]) -> dict[str, Any]:
     answer = {"objects": [{"label": "car", "predicate": "on the road"}]}
     server.responder = lambda body: json.dumps(answer)
     return {"describe.vlm.base_url": server.base_url, "describe.vlm.model": "vision"}
 
 
-def _owlvit(server: Any) -> dict[str, Any]:
-    return {"describe.owlvit.weights": OWLVIT_WEIGHTS, "describe.owlvit.objects": ["car"]}
+def _owlvit(server: Any, weights: Callable[[], str]) -> dict[str, Any]:
+    return {"describe.owlvit.weights": weights(), "describe.owlvit.objects": ["car"]}
 
 
 #: Per describer: config overrides for a run here, and the marks that run needs.
-RUN: dict[str, tuple[Callable[[Any], dict[str, Any]], list[Any]]] = {
+RUN: dict[str, tuple[Callable[[Any, Callable[[], str]], dict[str, Any]], list[Any]]] = {
     "annotations": (_annotations, []),
     "vlm": (_vlm, []),
-    "owlvit": (
-        _owlvit,
-        [
-            pytest.mark.slow,
-            pytest.mark.skipif(
-                not OWLVIT_WEIGHTS, reason="set LOGSCAN_OWLVIT_WEIGHTS to a local OWL-ViT folder"
-            ),
-        ],
-    ),
+    "owlvit": (_owlvit, [pytest.mark.slow]),
 }
 
 
@@ -128,10 +129,11 @@ def test_every_describer_has_a_run_recipe() -> None:
 
 @pytest.mark.parametrize("name", [pytest.param(n, marks=RUN[n][1]) for n in NAMES if n in RUN])
 def test_describer_describes_a_tiny_log_in_order_with_one_link_per_camera(
-    name: str, llm_server: Any, tmp_path: Path
+    name: str, llm_server: Any, tmp_path: Path, request: pytest.FixtureRequest
 ) -> None:
     overrides, _ = RUN[name]
-    cfg = load_config(None, {"describe.describer": name, **overrides(llm_server)})
+    weights = lambda: str(request.getfixturevalue("owlvit_weights"))  # noqa: E731 (built lazily)
+    cfg = load_config(None, {"describe.describer": name, **overrides(llm_server, weights)})
     describer = describer_from_config(cfg.describe)
     with open_log(tiny_log(tmp_path)) as log:
         ctx = context_for(log, describer)
@@ -151,25 +153,27 @@ def test_describer_describes_a_tiny_log_in_order_with_one_link_per_camera(
         assert describer.describe(blank, ctx) == out
 
 
-@pytest.mark.parametrize("name", NAMES)
-def test_describer_gets_only_its_own_table_and_fingerprints_it(name: str) -> None:
+@pytest.mark.parametrize(
+    "name", [pytest.param(n, marks=[pytest.mark.slow] if n == "owlvit" else []) for n in NAMES]
+)
+def test_describer_gets_only_its_own_table_and_fingerprints_it(
+    name: str, request: pytest.FixtureRequest
+) -> None:
     """Another describer's options neither reach it nor change its fingerprint."""
-    own = {"annotations": {}, "vlm": {"model": "v"}, "owlvit": {"weights": OWLVIT_WEIGHTS}}[name]
-    if name == "owlvit" and not OWLVIT_WEIGHTS:
-        pytest.skip("owlvit builds only from local weights")
+    own: dict[str, Any] = {"annotations": {}, "vlm": {"model": "v"}}.get(name, {})
+    if name == "owlvit":
+        own = {"weights": str(request.getfixturevalue("owlvit_weights"))}
     base = {"describe.describer": name, **{f"describe.{name}.{k}": v for k, v in own.items()}}
     fp = describer_from_config(load_config(None, base).describe).fingerprint
-    for other in NAMES:
-        if other == name:
-            continue
-        table = {
-            "annotations": ("match", "stamp"),
-            "vlm": ("model", "x"),
-            "owlvit": ("device", "meta"),
-        }
-        key, value = table[other]
-        cfg = load_config(None, {**base, f"describe.{other}.{key}": value})
-        assert describer_from_config(cfg.describe).fingerprint == fp, other
+    others = {
+        "annotations": ("match", "stamp"),
+        "vlm": ("model", "x"),
+        "owlvit": ("device", "meta"),
+    }
+    for other, (key, value) in others.items():
+        if other != name:
+            cfg = load_config(None, {**base, f"describe.{other}.{key}": value})
+            assert describer_from_config(cfg.describe).fingerprint == fp, other
     # its own options do change it
     mine = {
         "annotations": ("match", "stamp"),
