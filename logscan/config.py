@@ -338,7 +338,7 @@ def load_config(path: Path | None = None, overrides: Mapping[str, Any] | None = 
     sets the model option of whichever backend is configured.
     """
     data: dict[str, Any] = {}
-    where = "defaults"
+    where = "config"  # defaults and overrides (the command line), no file
     if path is not None:
         where = repr(str(path))
         try:
