@@ -15,7 +15,7 @@ from dataclasses import dataclass, field, fields, is_dataclass, replace
 from pathlib import Path
 from typing import Any, Literal
 
-from logscan.config_compat import ConfigDeprecationWarning, migrate, warn_moved
+from logscan.config_compat import ConfigDeprecationWarning, FlatLLMReaders, migrate, warn_moved
 from logscan.describe.registry import DESCRIBERS
 from logscan.errors import ConfigError
 from logscan.llm.registry import BACKENDS, NO_BACKEND, backend_class, uses_llm
@@ -49,7 +49,7 @@ class DescribeConfig:
 
 
 @dataclass(frozen=True)
-class LLMConfig:
+class LLMConfig(FlatLLMReaders):
     """``[llm]``: which backend and how the monitor asks it; one option table per backend.
 
     ``[llm.openai]``, ``[llm.local]``, ``[llm.llamacpp]`` (any registered
@@ -83,28 +83,6 @@ class LLMConfig:
     def plugin_options(self, name: str | None = None) -> Any:
         """The options of backend ``name`` (default: the configured one); defaults if unset."""
         return _plugin_options(BACKENDS, "llm", self.plugins, name or self.backend)
-
-    # Readers of the options that were flat ``[llm]`` keys before the per-backend tables,
-    # for callers that have not moved to ``plugin_options``; they read ``[llm.openai]``.
-    @property
-    def base_url(self) -> str:
-        return str(self.plugin_options("openai").base_url)
-
-    @property
-    def model(self) -> str:
-        return str(self.plugin_options("openai").model)
-
-    @property
-    def api_key_env(self) -> str:
-        return str(self.plugin_options("openai").api_key_env)
-
-    @property
-    def timeout_s(self) -> float:
-        return float(self.plugin_options("openai").timeout_s)
-
-    @property
-    def max_retries(self) -> int:
-        return int(self.plugin_options("openai").max_retries)
 
 
 def _plugin_options(

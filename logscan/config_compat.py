@@ -38,6 +38,34 @@ class ConfigDeprecationWarning(FutureWarning):
     """A config uses a key that moved; the message names the new key (shown by default)."""
 
 
+class FlatLLMReaders:
+    """Readers of the ``[llm.openai]`` options that were flat ``[llm]`` keys, for callers
+    that have not moved to ``cfg.llm.plugin_options("openai")`` (mixed into ``LLMConfig``)."""
+
+    def plugin_options(self, name: str | None = None) -> Any:
+        raise NotImplementedError
+
+    @property
+    def base_url(self) -> str:
+        return str(self.plugin_options("openai").base_url)
+
+    @property
+    def model(self) -> str:
+        return str(self.plugin_options("openai").model)
+
+    @property
+    def api_key_env(self) -> str:
+        return str(self.plugin_options("openai").api_key_env)
+
+    @property
+    def timeout_s(self) -> float:
+        return float(self.plugin_options("openai").timeout_s)
+
+    @property
+    def max_retries(self) -> int:
+        return int(self.plugin_options("openai").max_retries)
+
+
 def _move(
     section: MutableMapping[str, Any], key: str, table: str, where: str, sect: str, moved: list[str]
 ) -> None:
@@ -106,4 +134,11 @@ def warn_moved(where: str, moved: list[str]) -> None:
         )
 
 
-__all__ = ["DESCRIBE_MOVED", "LLM_MOVED", "ConfigDeprecationWarning", "migrate", "warn_moved"]
+__all__ = [
+    "DESCRIBE_MOVED",
+    "LLM_MOVED",
+    "ConfigDeprecationWarning",
+    "FlatLLMReaders",
+    "migrate",
+    "warn_moved",
+]

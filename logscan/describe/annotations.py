@@ -32,10 +32,12 @@ from logscan.describe.matching import (
     camera_keys,
     camera_period,
     message_camera,
+    note_topic,
     topic_camera,
+    usable,
 )
-from logscan.describe.options import AnnotationsOptions
-from logscan.describe.semantics import JSON_KEYS, Annotation, JsonMap, Semantics, load_labels
+from logscan.describe.options import MATCH_MODES, AnnotationsOptions
+from logscan.describe.semantics import Annotation, JsonMap, Semantics, load_labels
 from logscan.errors import ConfigError, DescribeError
 from logscan.records import Frame, LogInfo, Message, PerceptionLink, SceneDescription
 
@@ -47,8 +49,6 @@ _TASK_RE = re.compile(
     r"\b(?:in|into|on)\s+(?:a|an|the)?\s*(?P<bowl>[a-z]+)\s+bowls?\b",
     re.IGNORECASE,
 )
-#: How frames are matched to messages: ``auto`` picks stamps when most messages carry one.
-MATCH_MODES = ("auto", "stamp", "log_time")
 #: A ``topic`` option with this placeholder names one perception topic per camera.
 CAMERA_PLACEHOLDER = "{camera}"
 
@@ -350,14 +350,14 @@ def _associate(
                         anns = [
                             describer.semantics.parse(m) for m in context.messages.get(name, ())
                         ]
-                        _note_topic(name, anns, where, topic_notes, unnamed, context)
-                        good = _usable(anns)
+                        note_topic(name, anns, where, topic_notes, unnamed, context)
+                        good = usable(anns)
                         candidates[cam].append((tier, 1, order, name, "pattern", good))
                         break
             continue
         anns = [describer.semantics.parse(m) for m in context.messages.get(topic, ())]
-        _note_topic(topic, anns, where, topic_notes, unnamed, context)
-        good = _usable(anns)
+        note_topic(topic, anns, where, topic_notes, unnamed, context)
+        good = usable(anns)
         tied = topic_camera(topic, cameras, keys) if multi else (cameras[0] if cameras else None)
         per_cam: dict[str, list[Annotation]] = {}
         kinds: dict[str, Counter[str]] = {}
@@ -416,42 +416,6 @@ def _associate(
         )
         log_warnings.append(f"{where}: numeric class ids {shown} {fix}")
     return _Association(matches, log_warnings)
-
-
-def _usable(anns: list[Annotation]) -> list[Annotation]:
-    """Messages that say something about the scene: readable, and not only unlabelled objects."""
-    return [a for a in anns if a.error is None and (a.objects or not a.skipped_objects)]
-
-
-def _note_topic(
-    topic: str,
-    anns: list[Annotation],
-    where: str,
-    notes: dict[str, list[str]],
-    unnamed: dict[str, list[str]],
-    context: DescribeContext,
-) -> None:
-    """Count what could not be read on a topic (one warning line each)."""
-    bad = [a for a in anns if a.error is not None]
-    out = notes.setdefault(topic, [])
-    n_undecodable, first = context.undecodable.get(topic, (0, ""))
-    if n_undecodable:
-        out.append(
-            f"{where}: {n_undecodable} messages on {topic!r} could not be decoded "
-            f"(first: {first}); they describe no frame"
-        )
-    if bad:
-        out.append(
-            f"{where}: {len(bad)} of {len(anns)} messages on {topic!r} unreadable "
-            f"(first: {bad[0].error}); they describe no frame"
-        )
-    skipped = sum(a.skipped_objects for a in anns)
-    if skipped:
-        out.append(
-            f"{where}: {skipped} objects on {topic!r} without a readable label (tried "
-            f"{', '.join(JSON_KEYS['label'])}): map it with [describe.annotations.json] label = PATH"
-        )
-    unnamed[topic] = list(dict.fromkeys(i for a in anns for i in a.unnamed_ids))
 
 
 def _task_at(tasks: list[tuple[int, str]], t_ns: int) -> str | None:

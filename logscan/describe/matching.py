@@ -25,7 +25,8 @@ from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
-from logscan.describe.semantics import Annotation
+from logscan.describe.base import DescribeContext
+from logscan.describe.semantics import JSON_KEYS, Annotation
 from logscan.records import LogInfo
 
 #: Topic segments / tokens that say nothing about which camera it is.
@@ -292,12 +293,50 @@ def camera_period(info: LogInfo, camera: str) -> int | None:
     return None
 
 
+def usable(anns: list[Annotation]) -> list[Annotation]:
+    """Messages that say something about the scene: readable, and not only unlabelled objects."""
+    return [a for a in anns if a.error is None and (a.objects or not a.skipped_objects)]
+
+
+def note_topic(
+    topic: str,
+    anns: list[Annotation],
+    where: str,
+    notes: dict[str, list[str]],
+    unnamed: dict[str, list[str]],
+    context: DescribeContext,
+) -> None:
+    """Count what could not be read on a topic (one warning line each)."""
+    bad = [a for a in anns if a.error is not None]
+    out = notes.setdefault(topic, [])
+    n_undecodable, first = context.undecodable.get(topic, (0, ""))
+    if n_undecodable:
+        out.append(
+            f"{where}: {n_undecodable} messages on {topic!r} could not be decoded "
+            f"(first: {first}); they describe no frame"
+        )
+    if bad:
+        out.append(
+            f"{where}: {len(bad)} of {len(anns)} messages on {topic!r} unreadable "
+            f"(first: {bad[0].error}); they describe no frame"
+        )
+    skipped = sum(a.skipped_objects for a in anns)
+    if skipped:
+        out.append(
+            f"{where}: {skipped} objects on {topic!r} without a readable label (tried "
+            f"{', '.join(JSON_KEYS['label'])}): map it with [describe.annotations.json] label = PATH"
+        )
+    unnamed[topic] = list(dict.fromkeys(i for a in anns for i in a.unnamed_ids))
+
+
 __all__ = [
     "GENERIC_TOKENS",
     "CameraMatch",
     "camera_keys",
     "camera_period",
     "message_camera",
+    "note_topic",
     "resolve_camera",
     "topic_camera",
+    "usable",
 ]
