@@ -121,8 +121,8 @@ def main(argv: list[str] | None = None) -> int:
         overrides.update(
             {
                 "llm.backend": "openai",
-                "llm.base_url": server.base_url,
-                "llm.model": "fake-llm",
+                "llm.openai.base_url": server.base_url,
+                "llm.openai.model": "fake-llm",
                 "llm.concurrency": args.concurrency,
             }
         )
