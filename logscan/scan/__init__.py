@@ -165,6 +165,7 @@ class _Scan:
         mode = report.llm_mode or next((r.llm_mode for r in done if r.llm_mode), None)
         llm: dict[str, Any] = {
             "backend": s.llm_backend,
+            "kind": s.llm_kind,
             "models": llm_models,
             "cascade": ctx.cascade is not None,
             **({"mode": dict(mode)} if mode else {}),

@@ -19,6 +19,7 @@ from typing import TYPE_CHECKING, Any, Literal, Protocol, runtime_checkable
 
 from logscan.cache import Cache
 from logscan.config import ScanConfig
+from logscan.errors import ConfigError
 from logscan.models import ModelStore
 from logscan.scan.run import NullProgress, Progress
 from logscan.scan.stages import Cascade, FusionPolicy
@@ -59,6 +60,8 @@ class ScanSettings:
     detectors: Mapping[str, tuple[str, ...]]
     fused: Mapping[str, tuple[str, ...]]
     llm_backend: str
+    #: ``none``, ``embedded`` or ``remote`` (from the backend's declared capabilities).
+    llm_kind: str
     llm_concurrency: int
     #: Finish without the LLM when its endpoint fails for good (else the scan stops).
     keep_going: bool
@@ -85,6 +88,7 @@ def _settings(cfg: ScanConfig) -> ScanSettings:
         detectors={p: tuple(cfg.detectors_for(p)) for p in cfg.profiles},
         fused={p: tuple(cfg.fused_for(p)) for p in cfg.profiles},
         llm_backend=cfg.llm.backend,
+        llm_kind=llm_kind(cfg),
         llm_concurrency=cfg.llm.concurrency,
         keep_going=cfg.llm.keep_going,
         thumbnails=cfg.thumbnails,
@@ -104,23 +108,32 @@ def _make_describer(cfg: ScanConfig) -> Describer:
 
 
 def _make_backend(cfg: ScanConfig) -> LLMBackend:
-    """The LLM backend of ``[llm]`` (the integrator swaps in ``backend_from_config`` here)."""
-    from logscan.llm import OpenAIBackend, make_backend
+    """The LLM backend of ``[llm]``, built by its registry entry from its own table."""
+    from logscan.llm import backend_from_config
 
-    llm = cfg.llm
-    if llm.backend == "openai":
-        backend: LLMBackend = OpenAIBackend.from_config(llm)
-        return backend
-    opts: dict[str, Any] = {"model_path": llm.model_path} if llm.model_path else {}
-    return make_backend(llm.backend, **opts)
+    backend = backend_from_config(cfg.llm)
+    if backend is None:  # callers ask only when the scan judges (``ScanContext.judges``)
+        raise ConfigError("llm.backend is 'none': this scan has no LLM backend to build")
+    return backend
+
+
+def llm_kind(cfg: ScanConfig) -> str:
+    """``none``, ``embedded`` (runs inside each worker) or ``remote`` (a shared endpoint)."""
+    from logscan.llm.registry import backend_class
+
+    judge = backend_class(cfg.llm)
+    if judge is None:
+        return "none"
+    return "remote" if judge.remote else "embedded"
 
 
 def shared_endpoint(cfg: ScanConfig) -> bool:
     """Whether every worker of a scan talks to one LLM endpoint that needs one global limit.
 
-    An embedded model runs inside each worker; a server is shared by all of them.
+    An embedded model runs inside each worker; a server is shared by all of them. The
+    backend's declared ``remote`` capability decides, not its name.
     """
-    return cfg.llm.backend == "openai"
+    return llm_kind(cfg) == "remote"
 
 
 def describe_fingerprint(describer: Describer) -> str | None:
@@ -199,7 +212,7 @@ class ScanContext:
     @property
     def judges(self) -> bool:
         """Whether an LLM judges this scan (``llm.backend`` other than ``none``)."""
-        return self.settings.llm_backend != "none"
+        return self.settings.llm_kind != "none"
 
     def monitor(self, profile: str) -> Monitor | None:
         """The LLM monitor of ``profile`` (one per profile, sharing one backend)."""

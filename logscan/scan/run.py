@@ -175,13 +175,12 @@ LLM_NOTES = {
         "the fast detectors alone. Add the embedded SmolLM2-135M with --llm local, or a "
         "capable model with --llm URL."
     ),
-    "local": (
+    "embedded": (
         "Judged by a small embedded model (SmolLM2-135M by default): it often gives the same "
         "label to normal and anomalous scenes; treat its verdicts as weak evidence and point "
         "llm.base_url at a capable OpenAI-compatible server for the paper's results."
     ),
 }
-LLM_NOTES["llamacpp"] = LLM_NOTES["local"]
 
 
 def run_meta(
@@ -208,7 +207,7 @@ def run_meta(
         "detectors": dict(detectors),
         "fused": {p: list(v) for p, v in fused.items()},
         "llm": dict(llm),
-        "llm_note": LLM_NOTES.get(str(llm.get("backend")), ""),
+        "llm_note": LLM_NOTES.get(str(llm.get("kind")), ""),
         "models": list(models),
         "rrd": dict(recordings),
         "logs": dict(logs),
