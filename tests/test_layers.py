@@ -30,7 +30,7 @@ PACKAGE = Path(__file__).resolve().parents[1] / "logscan"
 
 #: Bottom to top. A unit may import its own layer and the layers below it.
 LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
-    ("core", frozenset({"errors", "records", "_io", "_templates", "codec"})),
+    ("core", frozenset({"errors", "records", "_io", "_templates", "codec", "registry", "config_compat"})),
     ("input", frozenset({"logs", "cache"})),
     ("stages", frozenset({"describe", "detectors", "llm"})),
     ("scan parts", frozenset({"config", "coverage", "intervals", "fuse", "models", "review"})),
@@ -50,7 +50,11 @@ ROOT_NAMES = frozenset({"__version__"})
 #: pipeline.py; executors stop subclassing the scanner; backends configure from a section).
 KNOWN: frozenset[tuple[str, str]] = frozenset(
     {
-        ("llm", "config"),  # llm.openai_compat types its from_config with config.LLMConfig
+        # Plugins type their ``from_config`` with the config section dataclasses (only under
+        # TYPE_CHECKING); the next step is for the sections' dataclasses to live beside the
+        # registries in a core module, so config.py is the only reader of TOML.
+        ("llm", "config"),
+        ("describe", "config"),
     }
 )
 
