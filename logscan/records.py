@@ -249,6 +249,44 @@ class DetectorScore:
 
 
 @dataclass(frozen=True, slots=True)
+class Reason:
+    """Why one detector scored one sample as it did, for a reviewer.
+
+    ``text`` is the one line a report shows; ``score`` is what the reason is about (the
+    sample's score, or the part of it one object gave) against the detector's ``offset``
+    (its threshold). Optional: the offending object's ``phrase``, the ``nearest`` nominal
+    phrase, the task ``target`` it resembles, its ``box``, and a ``heatmap`` (float32
+    ``(H, W)`` at the frame's size, e.g. reconstruction error) for an overlay; the heat map
+    is left out of comparisons and of :meth:`to_json`.
+    """
+
+    detector: str
+    text: str
+    score: float
+    offset: float
+    phrase: str | None = None
+    nearest: str | None = None
+    target: str | None = None
+    box: Box | None = None
+    heatmap: np.ndarray | None = field(default=None, compare=False, repr=False)
+
+    def to_json(self) -> dict[str, Any]:
+        """JSON-ready fields (``None`` ones dropped, no heat map)."""
+        out: dict[str, Any] = {
+            "detector": self.detector,
+            "text": self.text,
+            "score": float(self.score),
+            "offset": float(self.offset),
+        }
+        for key in ("phrase", "nearest", "target"):
+            if getattr(self, key) is not None:
+                out[key] = getattr(self, key)
+        if self.box is not None:
+            out["box"] = [float(v) for v in self.box]
+        return out
+
+
+@dataclass(frozen=True, slots=True)
 class FrameResult:
     """Everything logscan concluded about one sampled frame."""
 

@@ -1,15 +1,17 @@
 """Anomaly detectors: classical image OOD baselines and a fast text-embedding detector.
 
-Each follows one contract (:class:`Detector`): typed keyword config in
-``__init__``, ``fit`` -> self, raw ``score`` (higher = more anomalous),
-``calibrate`` at the 95 % nominal quantile, ``save``/``load``. A
-:class:`DetectorBundle` fits, calibrates and persists several at once.
+Each follows scikit-learn's contract (:class:`Detector`): typed keyword config in
+``__init__``, ``fit(X)`` -> self (setting ``offset_`` at the nominal quantile of
+held-out scores), ``score_samples`` (higher = more anomalous), ``decision_function``
+(> 0 = anomalous), ``explain`` (a :class:`~logscan.records.Reason` per flagged
+sample), ``save``/``load``. A :class:`DetectorBundle` fits and persists several at
+once and is all the scan calls.
 """
 
 from __future__ import annotations
 
 from logscan.detectors.autoencoder import AutoencoderDetector
-from logscan.detectors.base import BaseDetector, Detector
+from logscan.detectors.base import BaseDetector, Detector, InputKind
 from logscan.detectors.bundle import DetectorBundle, fit_bundle, nominal_fingerprint
 from logscan.detectors.embedding import EmbeddingDetector, TextEncoder
 from logscan.detectors.features import BackboneFeatures, FeatureExtractor
@@ -26,6 +28,7 @@ __all__ = [
     "DetectorBundle",
     "EmbeddingDetector",
     "FeatureExtractor",
+    "InputKind",
     "MahalanobisDetector",
     "Scod",
     "ScodDetector",

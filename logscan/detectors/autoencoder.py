@@ -1,62 +1,47 @@
 """Convolutional autoencoder baseline: score = reconstruction error of a frame.
 
 Trained on nominal frames (downscaled to ``size`` square) with an L2 loss,
-Adam, a seeded shuffle and early stopping on a held-out tenth of the frames.
-Pure torch on CPU; a few hundred 64 px frames train in seconds to minutes.
+Adam, a seeded shuffle and early stopping on a held-out tenth of the frames
+(the net and its loop: ``_nets/autoencoder.py``). Pure torch on CPU; a few
+hundred 64 px frames train in seconds to minutes. A flagged frame is explained
+by its reconstruction-error heat map and the region where the error is largest.
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any, ClassVar
+from collections.abc import Mapping, Sequence
+from typing import Any, ClassVar
 
 import cv2
 import numpy as np
 import torch
-from torch import nn
 
-from logscan.detectors.base import BaseDetector, DetectorKind, as_images
+from logscan.detectors._nets.autoencoder import (
+    ConvAutoencoder,
+    error_maps,
+    reconstruction_errors,
+    train_autoencoder,
+)
+from logscan.detectors.base import (
+    DEFAULT_CALIBRATION_FRACTION,
+    DEFAULT_QUANTILE,
+    BaseDetector,
+    InputKind,
+    as_images,
+    ratio_text,
+)
 from logscan.errors import DetectorError
+from logscan.records import Reason
 
-if TYPE_CHECKING:
-    from typing_extensions import Self
-
-
-class ConvAutoencoder(nn.Module):
-    """Three stride-2 conv layers down to a ``latent``-channel map, mirrored back up."""
-
-    def __init__(self, width: int = 16, latent: int = 16) -> None:
-        super().__init__()
-        w = width
-        self.encoder = nn.Sequential(
-            nn.Conv2d(3, w, 3, stride=2, padding=1),
-            nn.ReLU(),
-            nn.Conv2d(w, 2 * w, 3, stride=2, padding=1),
-            nn.ReLU(),
-            nn.Conv2d(2 * w, 4 * w, 3, stride=2, padding=1),
-            nn.ReLU(),
-            nn.Conv2d(4 * w, latent, 1),
-        )
-        self.decoder = nn.Sequential(
-            nn.ConvTranspose2d(latent, 4 * w, 4, stride=2, padding=1),
-            nn.ReLU(),
-            nn.ConvTranspose2d(4 * w, 2 * w, 4, stride=2, padding=1),
-            nn.ReLU(),
-            nn.ConvTranspose2d(2 * w, w, 4, stride=2, padding=1),
-            nn.ReLU(),
-            nn.Conv2d(w, 3, 3, padding=1),
-            nn.Sigmoid(),
-        )
-
-    def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.decoder(self.encoder(x))
+#: The heat map is split into GRID x GRID cells; a reason names the cell of largest error.
+GRID = 4
 
 
 class AutoencoderDetector(BaseDetector):
     """Reconstruction error (mean squared, pixels in [0, 1]) of a nominal-trained autoencoder."""
 
     name: ClassVar[str] = "autoencoder"
-    kind: ClassVar[DetectorKind] = "image"
+    input_kind: ClassVar[InputKind] = "images"
 
     def __init__(
         self,
@@ -70,7 +55,10 @@ class AutoencoderDetector(BaseDetector):
         patience: int = 6,
         val_fraction: float = 0.1,
         seed: int = 0,
+        quantile: float = DEFAULT_QUANTILE,
+        calibration_fraction: float = DEFAULT_CALIBRATION_FRACTION,
     ) -> None:
+        self._init_calibration(quantile, calibration_fraction)
         if size % 8:
             raise DetectorError(f"autoencoder: size {size!r} must be a multiple of 8")
         self.size = size
@@ -83,65 +71,66 @@ class AutoencoderDetector(BaseDetector):
         self.val_fraction = val_fraction
         self.seed = seed
 
-    def _tensor(self, batch: Any) -> torch.Tensor:
-        images = as_images(batch, self.name)
+    def _check_input(self, X: Any) -> list[np.ndarray]:
+        return as_images(X, self.name)
+
+    def _tensor(self, images: Sequence[np.ndarray]) -> torch.Tensor:
         s = self.size
         out = np.empty((len(images), s, s, 3), dtype=np.float32)
         for i, img in enumerate(images):
             out[i] = cv2.resize(img, (s, s), interpolation=cv2.INTER_AREA)
         return torch.from_numpy(out / 255.0).permute(0, 3, 1, 2).contiguous()
 
-    def fit(self, nominal: Any) -> Self:
-        """Train on nominal frames ``(N, H, W, 3)`` uint8; deterministic for a seed."""
-        x = self._tensor(nominal)
+    def _fit(self, images: list[np.ndarray]) -> None:
+        """Train on nominal frames; deterministic for a seed."""
+        x = self._tensor(images)
         n = x.shape[0]
         if n < 4:
             raise DetectorError(f"detector {self.name!r}: needs at least 4 nominal frames, got {n}")
-        gen = torch.Generator().manual_seed(self.seed)
-        torch.manual_seed(self.seed)
-        perm = torch.randperm(n, generator=gen)
-        n_val = max(1, round(self.val_fraction * n))
-        val, train = x[perm[:n_val]], x[perm[n_val:]]
-        model = ConvAutoencoder(self.width, self.latent)
-        opt = torch.optim.Adam(model.parameters(), lr=self.lr)
-        best, best_state, stale, history = float("inf"), model.state_dict(), 0, []
-        for _epoch in range(self.epochs):
-            model.train()
-            order = torch.randperm(train.shape[0], generator=gen)
-            for start in range(0, train.shape[0], self.batch_size):
-                xb = train[order[start : start + self.batch_size]]
-                opt.zero_grad()
-                loss = ((model(xb) - xb) ** 2).mean()
-                loss.backward()
-                opt.step()
-            model.eval()
-            with torch.no_grad():
-                val_loss = float(((model(val) - val) ** 2).mean())
-            history.append(val_loss)
-            if val_loss < best - 1e-6:
-                best, stale = val_loss, 0
-                best_state = {k: v.clone() for k, v in model.state_dict().items()}
-            else:
-                stale += 1
-                if stale >= self.patience:
-                    break
-        model.load_state_dict(best_state)
-        model.eval()
-        self.model_ = model
-        self.val_history_ = history
-        self.fitted_ = True
-        return self
+        self.model_, self.val_history_ = train_autoencoder(
+            x,
+            width=self.width,
+            latent=self.latent,
+            epochs=self.epochs,
+            batch_size=self.batch_size,
+            lr=self.lr,
+            patience=self.patience,
+            val_fraction=self.val_fraction,
+            seed=self.seed,
+        )
 
-    def score(self, batch: Any) -> np.ndarray:
+    def _score(self, images: list[np.ndarray]) -> np.ndarray:
         """Per-frame mean squared reconstruction error (float64)."""
+        return reconstruction_errors(self.model_, self._tensor(images), self.batch_size)
+
+    def heatmaps(self, X: Any) -> list[np.ndarray]:
+        """Per frame, the squared reconstruction error per pixel (mean over channels) at the
+        frame's own size, float32 ``(H, W)``; its mean is about the frame's score."""
         self._check_fitted()
-        x = self._tensor(batch)
-        out: list[np.ndarray] = []
-        with torch.no_grad():
-            for start in range(0, x.shape[0], self.batch_size):
-                xb = x[start : start + self.batch_size]
-                out.append(((self.model_(xb) - xb) ** 2).mean(dim=(1, 2, 3)).double().numpy())
-        return np.concatenate(out) if out else np.zeros(0, dtype=np.float64)
+        images = self._check_input(X)
+        maps = error_maps(self.model_, self._tensor(images), self.batch_size)
+        return [
+            cv2.resize(m, (img.shape[1], img.shape[0]), interpolation=cv2.INTER_LINEAR)
+            for m, img in zip(maps, images, strict=True)
+        ]
+
+    def explain(self, X: Any, indices: Sequence[int] | None = None) -> list[list[Reason]]:
+        """Score in multiples of the threshold, the heat map, and the cell of largest error."""
+        self._check_fitted()
+        images = self._check_input(X)
+        idx = range(len(images)) if indices is None else [int(i) for i in indices]
+        chosen = [images[i] for i in idx]
+        scores = self._score(chosen) if chosen else np.zeros(0)
+        out: list[list[Reason]] = []
+        for img, score, heat in zip(chosen, scores, self.heatmaps(chosen), strict=True):
+            box = _hottest_cell(heat)
+            x0, y0, x1, y1 = (round(v) for v in box)
+            text = (
+                f"reconstruction error {ratio_text(float(score), self.offset_)}; "
+                f"largest in the region ({x0}, {y0})-({x1}, {y1}) of the {img.shape[1]}x{img.shape[0]} frame"
+            )
+            out.append([Reason(self.name, text, float(score), self.offset_, box=box, heatmap=heat)])
+        return out
 
     # -- persistence --------------------------------------------------------
     def _torch_state(self) -> dict[str, Any] | None:
@@ -158,6 +147,21 @@ class AutoencoderDetector(BaseDetector):
 
     def _set_extra_meta(self, meta: Mapping[str, Any]) -> None:
         self.val_history_ = list(meta.get("val_history", []))
+
+
+def _hottest_cell(heat: np.ndarray) -> tuple[float, float, float, float]:
+    """The pixel box ``(x0, y0, x1, y1)`` of the GRID x GRID cell with the largest mean error."""
+    h, w = heat.shape
+    ys, xs = np.linspace(0, h, GRID + 1), np.linspace(0, w, GRID + 1)
+    best, box = -1.0, (0.0, 0.0, float(w), float(h))
+    for i in range(GRID):
+        for j in range(GRID):
+            cell = heat[int(ys[i]) : max(int(ys[i + 1]), int(ys[i]) + 1),
+                        int(xs[j]) : max(int(xs[j + 1]), int(xs[j]) + 1)]  # fmt: skip
+            value = float(cell.mean()) if cell.size else -1.0
+            if value > best:
+                best, box = value, (float(xs[j]), float(ys[i]), float(xs[j + 1]), float(ys[i + 1]))
+    return box
 
 
 __all__ = ["AutoencoderDetector", "ConvAutoencoder"]

@@ -1,15 +1,20 @@
 """The detector contract and the plumbing every detector shares.
 
 A detector follows scikit-learn's habits: ``__init__`` stores typed keyword
-config only, ``fit`` returns ``self``, learned state ends in ``_``, and an
-unfitted detector raises :class:`~logscan.errors.DetectorError`. ``score``
-returns raw float64 scores (higher = more anomalous); the threshold is set
-apart by ``calibrate`` (the paper's 95 % nominal quantile rule).
+config only, ``fit(X)`` returns ``self``, learned state ends in ``_``, and an
+unfitted detector raises :class:`~logscan.errors.DetectorError`.
+``score_samples(X)`` returns raw float64 scores (higher = more anomalous);
+``decision_function(X) = score_samples(X) - offset_`` is > 0 for an anomaly.
+``fit`` sets ``offset_`` the paper's way: it holds out a ``calibration_fraction``
+of ``X`` (whole ``groups`` where given), fits on the rest and takes the
+``quantile`` of the held-out scores, so about ``1 - quantile`` of unseen nominal
+data scores above it (refitting on all of ``X`` afterwards where more data can
+only lower nominal scores). What ``X`` is, the class declares (``input_kind``).
 
-Persistence is a directory holding ``detector.json`` (name, config,
-threshold, format version), ``state.npz`` (numpy arrays, loaded with
-``allow_pickle=False``) and optionally ``model.pt`` (a torch ``state_dict``
-loaded with ``weights_only=True``): no pickles of arbitrary objects.
+Persistence is a directory holding ``detector.json`` (name, config, offset,
+format version), ``state.npz`` (numpy arrays, loaded with ``allow_pickle=False``)
+and optionally ``model.pt`` (a torch ``state_dict`` loaded with
+``weights_only=True``): no pickles of arbitrary objects.
 """
 
 from __future__ import annotations
@@ -17,7 +22,7 @@ from __future__ import annotations
 import inspect
 import io
 import json
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, ClassVar, Literal, Protocol, TypeVar, runtime_checkable
 
@@ -25,30 +30,43 @@ import numpy as np
 
 from logscan._io import atomic_path, atomic_write_bytes, atomic_write_text
 from logscan.errors import DetectorError
+from logscan.records import Reason
 
-#: Bump when the on-disk layout of a saved detector changes.
+#: Bump when the on-disk layout of a saved detector changes (format 1 files written
+#: before the offset rename, with a "threshold" key, still load).
 DETECTOR_FORMAT_VERSION = 1
 
+#: What ``fit``/``score_samples`` take: uint8 RGB frames, backbone features
+#: (:class:`~logscan.detectors.features.BackboneFeatures`) or scene descriptions.
+InputKind = Literal["images", "features", "descriptions"]
+#: The coarse kind the scan groups detectors by: judged from pixels or from text.
 DetectorKind = Literal["image", "text"]
+
+DEFAULT_QUANTILE = 0.95
+DEFAULT_CALIBRATION_FRACTION = 0.25
 
 D = TypeVar("D", bound="BaseDetector")
 
 
 @runtime_checkable
 class Detector(Protocol):
-    """What the pipeline relies on; :class:`BaseDetector` implements the shared part."""
+    """What the bundle relies on; :class:`BaseDetector` implements the shared part."""
 
     name: ClassVar[str]
+    input_kind: ClassVar[InputKind]
     kind: ClassVar[DetectorKind]
-    threshold_: float
+    needs_backbone: ClassVar[bool]
+    profiles: ClassVar[tuple[str, ...]]
+    refit_after_calibration: ClassVar[bool]
+    offset_: float
 
-    def fit(self, nominal: Any) -> Detector: ...
+    def fit(self, X: Any, *, groups: Sequence[str] | None = None) -> Detector: ...
 
-    def score(self, batch: Any) -> np.ndarray: ...
+    def score_samples(self, X: Any) -> np.ndarray: ...
 
-    def calibrate(self, nominal_scores: np.ndarray, quantile: float = 0.95) -> Detector: ...
+    def decision_function(self, X: Any) -> np.ndarray: ...
 
-    def flag(self, scores: np.ndarray) -> np.ndarray: ...
+    def explain(self, X: Any, indices: Sequence[int] | None = None) -> list[list[Reason]]: ...
 
     def save(self, path: Path | str) -> None: ...
 
@@ -56,60 +74,178 @@ class Detector(Protocol):
     def load(cls, path: Path | str) -> Detector: ...
 
 
+def calibration_split(n: int, fraction: float, groups: Sequence[str] | None) -> np.ndarray:
+    """Indices held out for calibration: whole groups (about ``fraction`` of the
+    samples), else every few contiguous blocks so that all parts of the stream
+    are represented."""
+    if n < 4:
+        raise DetectorError(f"fit: needs at least 4 nominal samples to calibrate, got {n}")
+    if groups is not None:
+        if len(groups) != n:
+            raise DetectorError(f"fit: {len(groups)} groups for {n} nominal samples")
+        uniq = list(dict.fromkeys(map(str, groups)))
+        if len(uniq) >= 2:
+            step = max(2, round(1 / fraction))
+            held = {g for i, g in enumerate(uniq) if i % step == step - 1} or {uniq[-1]}
+            return np.array([i for i, g in enumerate(groups) if str(g) in held], dtype=np.int64)
+    step = max(2, round(1 / fraction))
+    blocks = np.array_split(np.arange(n), min(n, 4 * step))
+    return np.concatenate([blk for i, blk in enumerate(blocks) if i % step == step - 1])
+
+
+def check_quantile(value: Any, what: str) -> float:
+    """``value`` as a float strictly between 0 and 1, else DetectorError naming ``what``."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 < value < 1.0:
+        raise DetectorError(f"{what} must be a number with 0 < q < 1, got {value!r}")
+    return float(value)
+
+
+def check_fraction(value: Any, what: str) -> float:
+    """A calibration share in (0, 0.5] (a larger one would leave less to fit on than to test)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 < value <= 0.5:
+        raise DetectorError(f"{what} must be a number in (0, 0.5], got {value!r}")
+    return float(value)
+
+
 class BaseDetector:
-    """Config handling, calibration, flagging and (de)serialisation."""
+    """Config, held-out calibration, decision, reasons and (de)serialisation.
+
+    Subclasses set the class variables, store their keyword config in ``__init__``
+    (calling :meth:`_init_calibration`) and implement ``_check_input``, ``_fit``,
+    ``_score`` and the persistence hooks.
+    """
 
     name: ClassVar[str] = "base"
-    kind: ClassVar[DetectorKind] = "image"
-    #: Whether fit_bundle may refit on all nominal data after calibrating on a
-    #: held-out part (true only where more data can only lower nominal scores).
+    input_kind: ClassVar[InputKind] = "images"
+    #: Whether the detector works on the shared image backbone's features.
+    needs_backbone: ClassVar[bool] = False
+    #: The scan profiles the detector can judge.
+    profiles: ClassVar[tuple[str, ...]] = ("driving", "manipulation")
+    #: Whether fit refits on all nominal data after calibrating on a held-out part
+    #: (true only where more data can only lower nominal scores).
     refit_after_calibration: ClassVar[bool] = False
 
+    #: Derived from ``input_kind``: ``"text"`` for descriptions, else ``"image"``.
+    kind: ClassVar[DetectorKind] = "image"
+
+    quantile: float
+    calibration_fraction: float
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        cls.kind = "text" if cls.input_kind == "descriptions" else "image"
+
+    def _init_calibration(self, quantile: float, calibration_fraction: float) -> None:
+        self.quantile = check_quantile(quantile, f"detector {self.name!r}: quantile")
+        self.calibration_fraction = check_fraction(
+            calibration_fraction, f"detector {self.name!r}: calibration_fraction"
+        )
+
     # -- config -------------------------------------------------------------
+    @classmethod
+    def config_keys(cls) -> tuple[str, ...]:
+        """The keyword options ``__init__`` takes."""
+        return tuple(k for k in inspect.signature(cls.__init__).parameters if k != "self")
+
     def get_config(self) -> dict[str, Any]:
         """The ``__init__`` keyword arguments as stored (JSON-ready)."""
-        params = inspect.signature(type(self).__init__).parameters
-        return {k: getattr(self, k) for k in params if k != "self"}
+        return {k: getattr(self, k) for k in self.config_keys()}
 
-    def fit(self: D, nominal: Any) -> D:
-        """Learn from nominal data; returns ``self``."""
+    @classmethod
+    def from_config(cls: type[D], section: Mapping[str, Any], **defaults: Any) -> D:
+        """Build from a config table (``[detect.<name>]``); ``defaults`` (seed, quantile, ...)
+        fill the keys the table does not set and the detector takes. Unknown keys or bad
+        values raise DetectorError naming the detector and the known keys."""
+        keys = cls.config_keys()
+        unknown = sorted(set(section) - set(keys))
+        if unknown:
+            raise DetectorError(
+                f"detector {cls.name!r}: unknown option(s) {', '.join(map(repr, unknown))} "
+                f"(known: {', '.join(keys)})"
+            )
+        kwargs = {k: v for k, v in defaults.items() if k in keys and v is not None}
+        kwargs.update(section)
+        try:
+            return cls(**kwargs)
+        except TypeError as err:
+            raise DetectorError(
+                f"detector {cls.name!r}: bad config {dict(section)!r}: {err}"
+            ) from err
+
+    # -- the estimator ------------------------------------------------------
+    def _check_input(self, X: Any) -> Any:
+        """``X`` validated and normalised for this detector's ``input_kind``."""
         raise NotImplementedError
 
-    def score(self, batch: Any) -> np.ndarray:
+    def _fit(self, X: Any) -> None:
+        """Learn from validated nominal data (no calibration)."""
+        raise NotImplementedError
+
+    def _score(self, X: Any) -> np.ndarray:
+        """Raw float64 scores of validated data, higher = more anomalous."""
+        raise NotImplementedError
+
+    def fit(self: D, X: Any, *, groups: Sequence[str] | None = None) -> D:
+        """Fit on nominal ``X`` and set ``offset_`` from held-out scores; returns ``self``.
+
+        ``groups`` (one label per sample, e.g. its log) keeps a group on one side of the
+        calibration split.
+        """
+        X = self._check_input(X)
+        n = _count(X)
+        cal = calibration_split(n, self.calibration_fraction, groups)
+        train = np.setdiff1d(np.arange(n), cal)
+        self._fit(take(X, train))
+        self.fitted_ = True
+        scores = np.asarray(self._score(take(X, cal)), dtype=np.float64).ravel()
+        scores = scores[np.isfinite(scores)]
+        if scores.size == 0:
+            raise DetectorError(f"detector {self.name!r}: no finite nominal scores to calibrate on")
+        self.offset_ = float(np.quantile(scores, self.quantile))
+        self.n_calibration_ = int(cal.size)
+        if self.refit_after_calibration:
+            self._fit(X)
+        return self
+
+    def score_samples(self, X: Any) -> np.ndarray:
         """Raw float64 scores, one per sample, higher = more anomalous."""
-        raise NotImplementedError
+        self._check_fitted()
+        return np.asarray(self._score(self._check_input(X)), dtype=np.float64)
+
+    def decision_function(self, X: Any) -> np.ndarray:
+        """``score_samples(X) - offset_``: > 0 means anomalous."""
+        return self.decide(self.score_samples(X))
+
+    def decide(self, scores: np.ndarray) -> np.ndarray:
+        """``scores - offset_`` for scores computed earlier (e.g. read from a cache)."""
+        self._check_fitted()
+        return np.asarray(scores, dtype=np.float64) - self.offset_
+
+    def explain(self, X: Any, indices: Sequence[int] | None = None) -> list[list[Reason]]:
+        """Reasons for the samples at ``indices`` (all by default), one list per sample."""
+        self._check_fitted()
+        scores = self.score_samples(X)
+        idx = range(len(scores)) if indices is None else [int(i) for i in indices]
+        return [[self.score_reason(float(scores[i]))] for i in idx]
+
+    def score_reason(self, score: float, **extra: Any) -> Reason:
+        """A reason giving ``score`` against the threshold (in multiples of it when > 0)."""
+        return Reason(
+            self.name,
+            f"{self.name}: {ratio_text(score, self.offset_)}",
+            score,
+            self.offset_,
+            **extra,
+        )
 
     # -- state --------------------------------------------------------------
     @property
     def is_fitted(self) -> bool:
-        return bool(getattr(self, "fitted_", False))
+        return bool(getattr(self, "fitted_", False)) and hasattr(self, "offset_")
 
     def _check_fitted(self) -> None:
         if not self.is_fitted:
             raise DetectorError(f"detector {self.name!r}: not fitted (call fit() or load())")
-
-    def _check_calibrated(self) -> float:
-        threshold = getattr(self, "threshold_", None)
-        if threshold is None:
-            raise DetectorError(f"detector {self.name!r}: not calibrated (call calibrate())")
-        return float(threshold)
-
-    # -- threshold ----------------------------------------------------------
-    def calibrate(self: D, nominal_scores: np.ndarray, quantile: float = 0.95) -> D:
-        """Set ``threshold_`` to the ``quantile`` of held-out nominal scores."""
-        scores = np.asarray(nominal_scores, dtype=np.float64).ravel()
-        scores = scores[np.isfinite(scores)]
-        if scores.size == 0:
-            raise DetectorError(f"detector {self.name!r}: no finite nominal scores to calibrate on")
-        if not 0.0 < quantile < 1.0:
-            raise DetectorError(f"detector {self.name!r}: quantile {quantile!r} not in (0, 1)")
-        self.threshold_ = float(np.quantile(scores, quantile))
-        self.quantile_ = float(quantile)
-        return self
-
-    def flag(self, scores: np.ndarray) -> np.ndarray:
-        """``scores > threshold_`` as a bool array."""
-        return np.asarray(scores, dtype=np.float64) > self._check_calibrated()
 
     # -- persistence --------------------------------------------------------
     def _state_arrays(self) -> dict[str, np.ndarray]:
@@ -141,10 +277,10 @@ class BaseDetector:
         meta = {
             "format_version": DETECTOR_FORMAT_VERSION,
             "name": self.name,
-            "kind": self.kind,
+            "input_kind": self.input_kind,
             "config": self.get_config(),
-            "threshold": getattr(self, "threshold_", None),
-            "quantile": getattr(self, "quantile_", None),
+            "offset": self.offset_,
+            "n_calibration": getattr(self, "n_calibration_", None),
             "extra": self._extra_meta(),
         }
         buf = io.BytesIO()
@@ -175,10 +311,16 @@ class BaseDetector:
             raise DetectorError(
                 f"{str(root)!r}: holds detector {meta.get('name')!r}, not {cls.name!r}"
             )
+        config = dict(meta["config"])
+        if "quantile" not in config and meta.get("quantile") is not None:
+            config["quantile"] = meta["quantile"]  # written before the quantile was config
         try:
-            det = cls(**meta["config"])
-        except TypeError as err:
+            det = cls(**config)
+        except (TypeError, DetectorError) as err:
             raise DetectorError(f"{str(root)!r}: bad detector config: {err}") from err
+        offset = meta.get("offset", meta.get("threshold"))
+        if offset is None:
+            raise DetectorError(f"{str(root)!r}: detector was saved without an offset")
         try:
             with np.load(root / "state.npz", allow_pickle=False) as npz:
                 det._set_state_arrays({k: npz[k] for k in npz.files})
@@ -188,14 +330,36 @@ class BaseDetector:
                 det._set_torch_state(
                     torch.load(root / "model.pt", map_location="cpu", weights_only=True)
                 )
+            det._set_extra_meta(meta.get("extra") or {})
         except (OSError, ValueError, KeyError, RuntimeError) as err:
             raise DetectorError(f"{str(root)!r}: cannot load detector state: {err}") from err
-        det._set_extra_meta(meta.get("extra") or {})
-        if meta.get("threshold") is not None:
-            det.threshold_ = float(meta["threshold"])
-            det.quantile_ = float(meta["quantile"]) if meta.get("quantile") is not None else 0.95
-        det.fitted_ = True  # type: ignore[attr-defined]
+        det.offset_ = float(offset)
+        if meta.get("n_calibration") is not None:
+            det.n_calibration_ = int(meta["n_calibration"])
+        det.fitted_ = True
         return det
+
+
+def ratio_text(score: float, offset: float) -> str:
+    """``score`` against the threshold: in multiples of it when it is > 0, else as a margin."""
+    if not np.isfinite(score):
+        return f"score {score} (not finite), threshold {offset:.4g}"
+    if offset > 0:
+        return f"score {score:.4g} = {score / offset:.2f}x the threshold {offset:.4g}"
+    return f"score {score:.4g}, {score - offset:+.4g} from the threshold {offset:.4g}"
+
+
+def _count(X: Any) -> int:
+    return len(X)
+
+
+def take(X: Any, idx: np.ndarray) -> Any:
+    """Rows ``idx`` of validated input: an array, features (``.take``) or a list."""
+    if isinstance(X, np.ndarray):
+        return X[idx]
+    if hasattr(X, "take"):
+        return X.take(idx)
+    return [X[int(i)] for i in idx]
 
 
 def as_images(batch: Any, who: str) -> list[np.ndarray]:
@@ -212,9 +376,24 @@ def as_images(batch: Any, who: str) -> list[np.ndarray]:
         ):
             shape = getattr(img, "shape", None)
             raise DetectorError(
-                f"detector {who!r}: frame {i} is not uint8 RGB (H, W, 3): {getattr(img, 'dtype', type(img))} {shape}"
+                f"detector {who!r}: frame {i} is not uint8 RGB (H, W, 3): "
+                f"{getattr(img, 'dtype', type(img))} {shape}"
             )
     return frames
 
 
-__all__ = ["DETECTOR_FORMAT_VERSION", "BaseDetector", "Detector", "DetectorKind", "as_images"]
+__all__ = [
+    "DEFAULT_CALIBRATION_FRACTION",
+    "DEFAULT_QUANTILE",
+    "DETECTOR_FORMAT_VERSION",
+    "BaseDetector",
+    "Detector",
+    "DetectorKind",
+    "InputKind",
+    "as_images",
+    "calibration_split",
+    "check_fraction",
+    "check_quantile",
+    "ratio_text",
+    "take",
+]

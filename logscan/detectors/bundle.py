@@ -1,24 +1,23 @@
 """A fitted, calibrated set of detectors, saved as one versioned directory.
 
-``fit_bundle`` fits every named detector on part of the nominal data and sets
-its threshold from the scores *that same model* gives the held-out rest
-(whole ``groups``, e.g. logs, or interleaved blocks), so the 95 % quantile
-gives about 5 % false positives on unseen nominal data rather than on the
-training frames. (Cross-fitting would calibrate one model's scores for
-another: density scores such as a GMM's NLL are not comparable across fits.)
-Detectors whose scores can only drop when more nominal data is added (kNN
-banks) are refitted on everything afterwards, which keeps the threshold
-conservative. Backbone features are computed once and shared.
+``fit_bundle`` builds every named detector from its config table and fits it
+(``fit`` holds out part of the nominal data, whole ``groups`` e.g. logs, and
+sets ``offset_`` from the scores *that same model* gives the held-out rest, so
+the quantile gives about 1 - q false positives on unseen nominal data rather
+than on the training frames). Each detector gets the input its class declares
+(``input_kind``): frames, backbone features (computed once per backbone
+configuration and shared) or descriptions. The scan calls the bundle only: it
+scores, decides, flags and explains by detector name, and never reads a
+detector's attributes.
 
 Layout: ``manifest.json`` (format version, library versions, seed, nominal
-fingerprint, per-detector config and threshold) plus one sub-directory per
+fingerprint, per-detector config and offset) plus one sub-directory per
 detector written by :meth:`BaseDetector.save`.
 """
 
 from __future__ import annotations
 
 import hashlib
-import inspect
 import json
 import platform
 import time
@@ -30,13 +29,22 @@ from typing import Any
 import numpy as np
 
 from logscan._io import atomic_write_text
-from logscan.detectors.base import BaseDetector
+from logscan.detectors.base import (
+    DEFAULT_CALIBRATION_FRACTION,
+    DEFAULT_QUANTILE,
+    BaseDetector,
+    DetectorKind,
+    InputKind,
+    calibration_split,
+)
 from logscan.detectors.features import BackboneFeatures, FeatureDetector
 from logscan.detectors.registry import get_detector
 from logscan.errors import DetectorError
-from logscan.records import SceneDescription
+from logscan.records import Reason, SceneDescription
 
 BUNDLE_FORMAT_VERSION = 1
+#: Per-detector manifest keys that describe the detector (the rest is fit info).
+_MANIFEST_KEYS = ("class", "kind", "input_kind", "config", "offset", "threshold")
 _LIBRARIES = ("logscan", "torch", "scikit-learn", "numpy", "transformers")
 
 
@@ -73,42 +81,8 @@ def nominal_fingerprint(
     return h.hexdigest()
 
 
-def calibration_split(n: int, fraction: float, groups: Sequence[str] | None) -> np.ndarray:
-    """Indices held out for calibration: whole groups (about ``fraction`` of the
-    samples), else every few contiguous blocks so that all parts of the stream
-    are represented."""
-    if n < 4:
-        raise DetectorError(f"fit_bundle: needs at least 4 nominal samples to calibrate, got {n}")
-    if groups is not None:
-        if len(groups) != n:
-            raise DetectorError(f"fit_bundle: {len(groups)} groups for {n} nominal samples")
-        uniq = list(dict.fromkeys(map(str, groups)))
-        if len(uniq) >= 2:
-            step = max(2, round(1 / fraction))
-            held = {g for i, g in enumerate(uniq) if i % step == step - 1} or {uniq[-1]}
-            return np.array([i for i, g in enumerate(groups) if str(g) in held], dtype=np.int64)
-    step = max(2, round(1 / fraction))
-    blocks = np.array_split(np.arange(n), min(n, 4 * step))
-    return np.concatenate([blk for i, blk in enumerate(blocks) if i % step == step - 1])
-
-
-def _make(name: str, seed: int, config: Mapping[str, Any]) -> BaseDetector:
-    cls = get_detector(name)
-    kwargs = dict(config)
-    if "seed" in inspect.signature(cls.__init__).parameters and "seed" not in kwargs:
-        kwargs["seed"] = seed
-    try:
-        return cls(**kwargs)
-    except TypeError as err:
-        raise DetectorError(f"detector {name!r}: bad config {dict(config)!r}: {err}") from err
-
-
-def _subset(data: Any, idx: np.ndarray) -> Any:
-    if isinstance(data, BackboneFeatures):
-        return BackboneFeatures(data.pooled[idx], None if data.logits is None else data.logits[idx])
-    if isinstance(data, np.ndarray):
-        return data[idx]
-    return [data[i] for i in idx]
+def _make(name: str, seed: int, config: Mapping[str, Any], **defaults: Any) -> BaseDetector:
+    return get_detector(name).from_config(config, seed=seed, **defaults)
 
 
 class DetectorBundle:
@@ -135,16 +109,45 @@ class DetectorBundle:
                 f"bundle has no detector {name!r}; it has {sorted(self.detectors)}"
             ) from None
 
+    # -- what the scan asks -------------------------------------------------
+    def names(self, kind: DetectorKind | None = None) -> list[str]:
+        """The detectors' names (of one kind, ``"image"`` or ``"text"``, if given)."""
+        return [n for n, d in self.detectors.items() if kind is None or d.kind == kind]
+
+    def kind(self, name: str) -> DetectorKind:
+        """``"image"`` (judged from frames) or ``"text"`` (from descriptions)."""
+        return self[name].kind
+
+    def input_kind(self, name: str) -> InputKind:
+        return self[name].input_kind
+
+    def offsets(self) -> dict[str, float]:
+        """Each detector's ``offset_``: a score above it is anomalous."""
+        return {n: float(d.offset_) for n, d in self.detectors.items()}
+
     @property
     def thresholds(self) -> dict[str, float]:
-        return {n: float(d.threshold_) for n, d in self.detectors.items()}
+        """The same numbers as :meth:`offsets` (the name the scan and the tables use)."""
+        return self.offsets()
 
     def score(self, name: str, batch: Any) -> np.ndarray:
-        """Raw scores of one detector for ``batch`` (frames or descriptions, by its kind)."""
-        return self[name].score(batch)
+        """Raw scores of one detector for ``batch``: frames for an image detector (features
+        are computed here where it needs them), descriptions for a text detector."""
+        if self[name].kind == "image":
+            return self.score_images(batch, names=[name])[name]
+        return self[name].score_samples(batch)
+
+    def decision(self, name: str, scores: np.ndarray) -> np.ndarray:
+        """``scores - offset``: > 0 is anomalous (for scores computed earlier, e.g. cached)."""
+        return self[name].decide(scores)
 
     def flag(self, name: str, scores: np.ndarray) -> np.ndarray:
-        return self[name].flag(scores)
+        """``decision(name, scores) > 0`` as a bool array (NaN scores never flag)."""
+        return self.decision(name, scores) > 0
+
+    def flags(self, scores: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
+        """:meth:`flag` for every detector in ``scores``."""
+        return {n: self.flag(n, s) for n, s in scores.items()}
 
     def score_images(
         self, images: np.ndarray | Sequence[np.ndarray], names: Sequence[str] | None = None
@@ -156,18 +159,23 @@ class DetectorBundle:
             det = self[name]
             if det.kind != "image":
                 continue
-            if isinstance(det, FeatureDetector):
-                key = (det.weights_path, det.image_size, det.normalisation)
-                if key not in feats:
-                    feats[key] = det.extractor().extract(images)
-                out[name] = det.score_features(feats[key])
-            else:
-                out[name] = det.score(images)
+            out[name] = det.score_samples(_input_for(det, images, feats))
         return out
 
     def score_descriptions(self, descriptions: Sequence[SceneDescription]) -> dict[str, np.ndarray]:
         """Every text detector's scores."""
-        return {n: d.score(descriptions) for n, d in self.detectors.items() if d.kind == "text"}
+        return {
+            n: d.score_samples(descriptions) for n, d in self.detectors.items() if d.kind == "text"
+        }
+
+    def explain(
+        self, name: str, batch: Any, indices: Sequence[int] | None = None
+    ) -> list[list[Reason]]:
+        """Reasons of one detector for the samples ``indices`` of ``batch`` (frames or
+        descriptions, as for :meth:`score`), one list per sample."""
+        det = self[name]
+        data = _input_for(det, batch, {}) if det.kind == "image" else batch
+        return det.explain(data, indices)
 
     # -- persistence --------------------------------------------------------
     def save(self, path: Path | str) -> None:
@@ -180,8 +188,9 @@ class DetectorBundle:
             entries[name] = {
                 "class": type(det).__name__,
                 "kind": det.kind,
+                "input_kind": det.input_kind,
                 "config": det.get_config(),
-                "threshold": float(det.threshold_),
+                "offset": float(det.offset_),
                 **self.info.get(name, {}),
             }
         manifest = {
@@ -208,7 +217,7 @@ class DetectorBundle:
             )
         detectors = {name: get_detector(name).load(root / name) for name in manifest["detectors"]}
         info = {
-            n: {k: v for k, v in e.items() if k not in ("class", "kind", "config", "threshold")}
+            n: {k: v for k, v in e.items() if k not in _MANIFEST_KEYS}
             for n, e in manifest["detectors"].items()
         }
         return cls(
@@ -236,73 +245,77 @@ def fit_bundle(
     config: Mapping[str, Mapping[str, Any]] | None = None,
     groups: Sequence[str] | None = None,
     image_groups: Sequence[str] | None = None,
-    calibration_fraction: float = 0.25,
-    quantile: float = 0.95,
+    calibration_fraction: float = DEFAULT_CALIBRATION_FRACTION,
+    quantile: float = DEFAULT_QUANTILE,
     fingerprint: str | None = None,
 ) -> DetectorBundle:
-    """Fit and calibrate the named detectors on nominal frames and/or descriptions.
+    """Fit the named detectors on nominal frames and/or descriptions.
 
-    ``groups`` (per description) and ``image_groups`` (per frame), e.g. the log
-    each sample came from, keep a whole log on one side of the calibration
-    split; ``calibration_fraction`` of the samples is held out. ``images`` is an ``(N, H, W, 3)`` uint8 array or a list of frames
-    (sizes may differ). ``fingerprint`` overrides the one computed from the data
-    (a caller that hashed the raw messages already). An image detector without
-    ``images``, or a text detector without ``descriptions``, raises DetectorError.
+    ``config`` holds one table per detector (``[detect.<name>]``); ``seed``,
+    ``quantile`` and ``calibration_fraction`` apply where a table does not set
+    them. ``groups`` (per description) and ``image_groups`` (per frame), e.g.
+    the log each sample came from, keep a whole log on one side of the
+    calibration split. ``images`` is an ``(N, H, W, 3)`` uint8 array or a list
+    of frames (sizes may differ). ``fingerprint`` overrides the one computed
+    from the data (a caller that hashed the raw messages already). An image
+    detector without ``images``, or a text detector without ``descriptions``,
+    raises DetectorError.
     """
     config = config or {}
-    dets = {name: _make(name, seed, config.get(name, {})) for name in names}
+    dets = {
+        name: _make(
+            name,
+            seed,
+            config.get(name, {}),
+            quantile=quantile,
+            calibration_fraction=calibration_fraction,
+        )
+        for name in names
+    }
     feats: dict[tuple[Any, ...], BackboneFeatures] = {}
     info: dict[str, dict[str, Any]] = {}
     for name, det in dets.items():
         if det.kind == "image":
             if images is None or len(images) == 0:
                 raise DetectorError(f"detector {name!r}: needs nominal images, none given")
-            data: Any = images
+            data: Any = _input_for(det, images, feats)
             grp = image_groups
-            if isinstance(det, FeatureDetector):
-                key = (det.weights_path, det.image_size, det.normalisation)
-                if key not in feats:
-                    feats[key] = det.extractor().extract(images)
-                data = feats[key]
         else:
             if not descriptions:
                 raise DetectorError(f"detector {name!r}: needs nominal descriptions, none given")
             data, grp = list(descriptions), groups
-        n = len(data)
         t0 = time.perf_counter()
-        cal = calibration_split(n, calibration_fraction, grp)
-        train = np.setdiff1d(np.arange(n), cal)
-        _fit(det, _subset(data, train))
-        det.calibrate(_score(det, _subset(data, cal)), quantile=quantile)
-        if det.refit_after_calibration:
-            _fit(det, data)
+        det.fit(data, groups=grp)
         info[name] = {
-            "n_nominal": n,
+            "n_nominal": len(data),
             "fit_s": round(time.perf_counter() - t0, 3),
-            "n_calibration": int(cal.size),
+            "n_calibration": det.n_calibration_,
             "refit_on_all": det.refit_after_calibration,
-            "quantile": quantile,
+            "quantile": det.quantile,
         }
     fp = fingerprint or nominal_fingerprint(images, descriptions, groups, image_groups)
     return DetectorBundle(dets, fingerprint=fp, seed=seed, info=info)
 
 
-def _fit(det: BaseDetector, data: Any) -> None:
-    if isinstance(det, FeatureDetector) and isinstance(data, BackboneFeatures):
-        det.fit_features(data)
-    else:
-        det.fit(data)
-
-
-def _score(det: BaseDetector, data: Any) -> np.ndarray:
-    if isinstance(det, FeatureDetector) and isinstance(data, BackboneFeatures):
-        return det.score_features(data)
-    return np.asarray(det.score(data))
+def _input_for(
+    det: BaseDetector, images: Any, feats: dict[tuple[Any, ...], BackboneFeatures]
+) -> Any:
+    """What an image detector takes for ``images``: the frames, or their backbone features
+    (computed once per backbone configuration in ``feats``)."""
+    if isinstance(det, FeatureDetector):
+        if isinstance(images, BackboneFeatures):
+            return images
+        key = det.backbone_key()
+        if key not in feats:
+            feats[key] = det.features(images)
+        return feats[key]
+    return images
 
 
 __all__ = [
     "BUNDLE_FORMAT_VERSION",
     "DetectorBundle",
+    "calibration_split",
     "fit_bundle",
     "library_versions",
     "nominal_fingerprint",

@@ -9,17 +9,15 @@ GaussianMixture; the saved state is plain arrays.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 from sklearn.decomposition import PCA
 from sklearn.mixture import GaussianMixture
 
+from logscan.detectors.base import DEFAULT_CALIBRATION_FRACTION, DEFAULT_QUANTILE
 from logscan.detectors.features import BackboneFeatures, FeatureDetector
 from logscan.errors import DetectorError
-
-if TYPE_CHECKING:
-    from typing_extensions import Self
 
 _GMM_ARRAYS = ("weights_", "means_", "covariances_", "precisions_cholesky_")
 
@@ -40,7 +38,10 @@ class MahalanobisDetector(FeatureDetector):
         weights_path: str | None = None,
         image_size: int = 224,
         normalisation: str = "tflite",
+        quantile: float = DEFAULT_QUANTILE,
+        calibration_fraction: float = DEFAULT_CALIBRATION_FRACTION,
     ) -> None:
+        self._init_calibration(quantile, calibration_fraction)
         self.n_components = n_components
         self.n_mixtures = n_mixtures
         self.covariance_type = covariance_type
@@ -50,7 +51,7 @@ class MahalanobisDetector(FeatureDetector):
         self.image_size = image_size
         self.normalisation = normalisation
 
-    def fit_features(self, feats: BackboneFeatures) -> Self:
+    def _fit(self, feats: BackboneFeatures) -> None:
         x = np.asarray(feats.pooled, dtype=np.float64)
         n = x.shape[0]
         if n < 3:
@@ -73,15 +74,12 @@ class MahalanobisDetector(FeatureDetector):
         self.pca_mean_ = pca.mean_.astype(np.float64)
         self.pca_components_ = pca.components_.astype(np.float64)
         self.gmm_ = gmm
-        self.fitted_ = True
-        return self
 
     def _project(self, feats: BackboneFeatures) -> np.ndarray:
         x = np.asarray(feats.pooled, dtype=np.float64)
         return ((x - self.pca_mean_) @ self.pca_components_.T) / self.scale_
 
-    def score_features(self, feats: BackboneFeatures) -> np.ndarray:
-        self._check_fitted()
+    def _score(self, feats: BackboneFeatures) -> np.ndarray:
         if len(feats) == 0:
             return np.zeros(0, dtype=np.float64)
         return -np.asarray(self.gmm_.score_samples(self._project(feats)), dtype=np.float64)

@@ -1,4 +1,13 @@
-"""Detectors by name: the plain registry the bundle and the CLI look names up in."""
+"""Detectors by name: the plain registry the bundle, the config and the CLI look names up in.
+
+Each entry is a :class:`~logscan.detectors.base.BaseDetector` subclass that builds
+itself from its config table (``from_config(section, seed=..., quantile=...)``) and
+declares its capabilities as class variables: ``input_kind`` (``images``,
+``features``, ``descriptions``), ``kind`` (``image``/``text``), ``needs_backbone``,
+``profiles`` and ``refit_after_calibration``. Adding a detector is one class and
+one line here; ``tests/detectors/test_registry.py`` runs the same contract over
+every entry.
+"""
 
 from __future__ import annotations
 

@@ -48,7 +48,8 @@ def test_bundle_thresholds_come_from_held_out_scores(
     images = image_sets["train"]
     cal = calibration_split(len(images), 0.25, [f"log{i // 20}" for i in range(len(images))])
     # The threshold is the 95 % quantile of the deployed model's scores on frames it never saw.
-    assert det.threshold_ == pytest.approx(np.quantile(det.score(images[cal]), 0.95))
+    assert det.offset_ == pytest.approx(np.quantile(bundle.score("mahalanobis", images[cal]), 0.95))
+    assert bundle.offsets()["mahalanobis"] == det.offset_ == bundle.thresholds["mahalanobis"]
     assert bundle.info["mahalanobis"]["n_calibration"] == len(cal) == 20
     assert bundle.info["mahalanobis"]["n_nominal"] == len(images)
     # The kNN text detector is refitted on everything: every nominal phrase is known.
@@ -78,9 +79,11 @@ def test_bundle_save_load_round_trip(
     assert manifest["fingerprint"] == bundle.fingerprint
     assert {"logscan", "torch", "scikit-learn", "numpy"} <= set(manifest["versions"])
     assert manifest["detectors"]["mahalanobis"]["config"]["image_size"] == TEST_IMAGE_SIZE
-    assert manifest["detectors"]["autoencoder"]["threshold"] == bundle.thresholds["autoencoder"]
+    assert manifest["detectors"]["autoencoder"]["offset"] == bundle.offsets()["autoencoder"]
+    assert manifest["detectors"]["mahalanobis"]["input_kind"] == "features"
     back = DetectorBundle.load(tmp_path / "b")
-    assert back.thresholds == bundle.thresholds and back.fingerprint == bundle.fingerprint
+    assert back.offsets() == bundle.offsets() and back.fingerprint == bundle.fingerprint
+    assert back.info["mahalanobis"]["n_calibration"] == 20
     probe = image_sets["ood"][:4]
     for name, scores in bundle.score_images(probe).items():
         np.testing.assert_array_equal(back.score_images(probe)[name], scores)
@@ -123,3 +126,59 @@ def test_calibration_split_keeps_groups_whole() -> None:
     assert held and all((groups[j] in held) == (j in cal) for j in range(len(groups)))
     blocks = calibration_split(40, 0.25, None)
     assert 8 <= len(blocks) <= 12 and blocks.min() < 10 and blocks.max() >= 30
+
+
+def test_bundle_flags_reproduce_score_above_threshold(
+    bundle: DetectorBundle, image_sets: dict[str, np.ndarray]
+) -> None:
+    probe = np.concatenate([image_sets["held_out"][:10], image_sets["ood"][:6]])
+    scores = bundle.score_images(probe)
+    scores.update(bundle.score_descriptions(_descs(16)))
+    flags = bundle.flags(scores)
+    offsets = bundle.offsets()
+    for name, s in scores.items():
+        np.testing.assert_array_equal(flags[name], s > offsets[name])
+        np.testing.assert_array_equal(bundle.decision(name, s), s - offsets[name])
+    assert flags["mahalanobis"][10:].all() and not flags["mahalanobis"][:10].all()
+    # Ties at the threshold and NaN (a frame a detector could not score) never flag.
+    thr = offsets["embedding"]
+    assert bundle.flag(
+        "embedding", np.array([thr, np.nextafter(thr, np.inf), np.nan])
+    ).tolist() == [
+        False,
+        True,
+        False,
+    ]
+    assert bundle.names("image") == ["mahalanobis", "autoencoder"]
+    assert bundle.kind("embedding") == "text" and bundle.input_kind("mahalanobis") == "features"
+
+
+def test_bundle_explains_flagged_frames_by_name(
+    bundle: DetectorBundle, image_sets: dict[str, np.ndarray]
+) -> None:
+    probe = image_sets["ood"][:3]
+    for name in ("mahalanobis", "autoencoder"):
+        reasons = bundle.explain(name, probe, [0, 2])
+        assert len(reasons) == 2 and all(r and r[0].detector == name for r in reasons)
+        assert "x the threshold" in reasons[0][0].text
+    heat = bundle.explain("autoencoder", probe, [1])[0][0].heatmap
+    assert heat is not None and heat.shape == probe.shape[1:3]
+
+
+def test_fit_bundle_quantile_and_detector_tables(image_sets: dict[str, np.ndarray]) -> None:
+    images = image_sets["train"][:24]
+    a = fit_bundle(["autoencoder"], images=images, descriptions=None, config=CONFIG, quantile=0.5)
+    b = fit_bundle(
+        ["autoencoder"],
+        images=images,
+        descriptions=None,
+        config={"autoencoder": {**CONFIG["autoencoder"], "quantile": 0.9}},
+        quantile=0.5,
+    )
+    assert a["autoencoder"].quantile == 0.5 and b["autoencoder"].quantile == 0.9
+    assert a.info["autoencoder"]["quantile"] == 0.5
+    assert a.offsets()["autoencoder"] < b.offsets()["autoencoder"]
+    with pytest.raises(DetectorError, match=r"unknown option.*'sise'"):
+        fit_bundle(
+            ["autoencoder"], images=images, descriptions=None, config={"autoencoder": {"sise": 3}}
+        )

@@ -58,7 +58,8 @@ def test_encoder_unit_vectors_and_memo() -> None:
 
 
 def test_embedding_separates_unusual_objects(driving: EmbeddingDetector) -> None:
-    nominal, odd = driving.score(_scenes(100, 1)), driving.score(_scenes(60, 2, odd=True))
+    nominal = driving.score_samples(_scenes(100, 1))
+    odd = driving.score_samples(_scenes(60, 2, odd=True))
     assert nominal.dtype == np.float64
     auc = roc_auc_score(np.r_[np.zeros(len(nominal)), np.ones(len(odd))], np.r_[nominal, odd])
     assert auc > 0.9
@@ -67,42 +68,43 @@ def test_embedding_separates_unusual_objects(driving: EmbeddingDetector) -> None
 @pytest.mark.parametrize("level", ["object", "scene", "both"])
 def test_embedding_levels_score_unusual_higher(level: str) -> None:
     det = EmbeddingDetector(level=level).fit(_scenes(150, 0))
-    assert det.score(_scenes(40, 2, odd=True)).mean() > det.score(_scenes(40, 1)).mean()
+    assert (
+        det.score_samples(_scenes(40, 2, odd=True)).mean()
+        > det.score_samples(_scenes(40, 1)).mean()
+    )
 
 
 def test_embedding_threshold_false_positives_on_unseen_nominal() -> None:
     # Scene level: held-out nominal scenes are new combinations of known objects.
     det = EmbeddingDetector(level="scene").fit(_scenes(120, 0))
-    det.calibrate(det.score(_scenes(200, 1)))
-    fpr = det.flag(det.score(_scenes(300, 3))).mean()
+    fpr = (det.decision_function(_scenes(300, 3)) > 0).mean()
     assert 0.01 <= fpr <= 0.10
 
 
 def test_embedding_save_load_identical(driving: EmbeddingDetector, tmp_path: Path) -> None:
-    driving.calibrate(driving.score(_scenes(50, 1)))
     driving.save(tmp_path / "emb")
     back = EmbeddingDetector.load(tmp_path / "emb")
     probe = _scenes(30, 5, odd=True)
-    np.testing.assert_array_equal(back.score(probe), driving.score(probe))
-    assert back.threshold_ == driving.threshold_
+    np.testing.assert_array_equal(back.score_samples(probe), driving.score_samples(probe))
+    assert back.offset_ == driving.offset_
 
 
 def test_embedding_fit_is_deterministic() -> None:
     probe = _scenes(20, 5, odd=True)
-    a = EmbeddingDetector().fit(_scenes(60, 0)).score(probe)
-    b = EmbeddingDetector().fit(_scenes(60, 0)).score(probe)
+    a = EmbeddingDetector().fit(_scenes(60, 0)).score_samples(probe)
+    b = EmbeddingDetector().fit(_scenes(60, 0)).score_samples(probe)
     np.testing.assert_array_equal(a, b)
 
 
 def test_embedding_empty_description_scores_zero(driving: EmbeddingDetector) -> None:
-    assert driving.score([SceneDescription((), "test")]).tolist() == [0.0]
+    assert driving.score_samples([SceneDescription((), "test")]).tolist() == [0.0]
 
 
 def test_embedding_rejects_non_descriptions(driving: EmbeddingDetector) -> None:
     with pytest.raises(DetectorError, match="expected SceneDescription"):
-        driving.score(["a car"])  # type: ignore[list-item]
+        driving.score_samples(["a car"])
     with pytest.raises(DetectorError, match="not fitted"):
-        EmbeddingDetector().score(_scenes(1, 0))
+        EmbeddingDetector().score_samples(_scenes(1, 0))
 
 
 # -- manipulation: resemblance to the task's targets --------------------------------------------
@@ -138,12 +140,12 @@ def test_task_targets_from_context() -> None:
 def test_embedding_flags_lookalike_not_unrelated_distractor() -> None:
     nominal = [_manip(b, w) for b in COLOURS for w in COLOURS if b != w]
     det = EmbeddingDetector().fit(nominal)
-    det.calibrate(det.score(nominal))
+    assert det.offset_ == 0.0  # held-out nominal task scenes score exactly 0
     lookalike = SceneObject("toy brick", attributes={"description": "a small purple plastic cube"})
     unrelated = SceneObject(
         "sandal", attributes={"description": "a black leather sandal with straps"}
     )
-    scores = det.score(
+    scores = det.score_samples(
         [
             _manip("purple", "green", lookalike),
             _manip("red", "yellow", unrelated),
@@ -151,7 +153,72 @@ def test_embedding_flags_lookalike_not_unrelated_distractor() -> None:
         ]
     )
     assert scores[2] == 0.0  # nominal task objects alone, even in an unseen pairing
-    assert scores[0] > 0.0 and det.flag(scores)[0]
-    assert not det.flag(scores)[1]
+    flags = det.decide(scores) > 0
+    assert scores[0] > 0.0 and flags[0]
+    assert not flags[1]
     # The same look-alike is harmless when the task is about other colours.
-    assert det.score([_manip("red", "yellow", lookalike)])[0] < scores[0]
+    assert det.score_samples([_manip("red", "yellow", lookalike)])[0] < scores[0]
+
+
+# -- reasons --------------------------------------------------------------------------------------
+def test_embedding_reason_names_the_odd_phrase_and_the_nearest_nominal_one(
+    driving: EmbeddingDetector,
+) -> None:
+    nominal_texts = {object_text(SceneObject(*o)) for o in NOMINAL_OBJECTS}
+    elephant = SceneObject("elephant", "walking on the road", box=(10.0, 20.0, 50.0, 80.0))
+    probe = [SceneDescription((SceneObject(*NOMINAL_OBJECTS[0]), elephant), "test")]
+    assert driving.decision_function(probe)[0] > 0
+    (reasons,) = driving.explain(probe)
+    top = reasons[0]
+    assert top.detector == "embedding" and top.phrase == "elephant walking on the road"
+    assert top.nearest in nominal_texts and top.box == (10.0, 20.0, 50.0, 80.0)
+    assert top.score == driving.score_samples(probe)[0] and top.offset == driving.offset_
+    assert top.text == (
+        f'"elephant walking on the road" — {top.score:.3g} from nearest nominal '
+        f'"{top.nearest}", threshold {driving.offset_:.3g}'
+    )
+    # The familiar car is no reason: only phrases above the threshold are named.
+    assert all(r.phrase != "car parked at the curb" for r in reasons)
+
+
+def test_embedding_reasons_for_every_flagged_scene_name_one_of_its_phrases(
+    driving: EmbeddingDetector,
+) -> None:
+    probe = _scenes(30, 7, odd=True)
+    flagged = np.flatnonzero(driving.decision_function(probe) > 0)
+    assert flagged.size >= 20
+    nominal_texts = {object_text(SceneObject(*o)) for o in NOMINAL_OBJECTS}
+    for i, reasons in zip(flagged, driving.explain(probe, flagged), strict=True):
+        phrases = {object_text(o) for o in probe[i].objects}
+        assert reasons and all(r.phrase in phrases and r.nearest in nominal_texts for r in reasons)
+        assert max(r.score for r in reasons) == driving.score_samples([probe[i]])[0]
+
+
+def test_embedding_scene_level_reason_names_the_nearest_nominal_scene() -> None:
+    det = EmbeddingDetector(level="both").fit(_scenes(80, 0))
+    probe = _scenes(5, 2, odd=True)
+    for reasons in det.explain(probe):
+        scene = [r for r in reasons if r.text.startswith("scene ")]
+        assert len(scene) == 1 and scene[0].nearest in det.scene_texts_
+        assert "(added to the object distance)" in scene[0].text
+
+
+def test_embedding_target_reason_names_the_target_it_resembles() -> None:
+    nominal = [_manip(b, w) for b in COLOURS for w in COLOURS if b != w]
+    det = EmbeddingDetector().fit(nominal)
+    lookalike = SceneObject("toy brick", attributes={"description": "a small purple plastic cube"})
+    probe = [_manip("purple", "green", lookalike), _manip("white", "blue")]
+    scores = det.score_samples(probe)
+    (flagged, calm) = det.explain(probe)
+    r = flagged[0]
+    assert r.phrase == "toy brick: a small purple plastic cube" and r.target == "purple block"
+    assert r.score == scores[0] > det.offset_
+    assert 'resembles the task target "purple block" by' in r.text
+    assert r.nearest is not None and r.nearest in det.object_texts_
+    # A scene of task objects alone says there was nothing unfamiliar.
+    assert calm[0].score == 0.0 and "no object unlike the nominal ones" in calm[0].text
+
+
+def test_embedding_reason_for_an_empty_scene_says_so(driving: EmbeddingDetector) -> None:
+    (reasons,) = driving.explain([SceneDescription((), "test")])
+    assert reasons[0].text.startswith("no objects: score 0")

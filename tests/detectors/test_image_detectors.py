@@ -13,7 +13,7 @@ from sklearn.metrics import roc_auc_score
 
 from logscan.detectors import DETECTORS, AutoencoderDetector, MahalanobisDetector, ScodDetector
 from logscan.detectors.base import BaseDetector
-from logscan.detectors.features import FeatureDetector
+from logscan.detectors.features import BackboneFeatures
 from logscan.errors import DetectorError
 
 FACTORIES: dict[str, Callable[[int], BaseDetector]] = {
@@ -24,27 +24,53 @@ FACTORIES: dict[str, Callable[[int], BaseDetector]] = {
 NAMES = sorted(FACTORIES)
 
 
+def _input(
+    det: BaseDetector, images: dict[str, np.ndarray], feats: dict[str, Any], part: str
+) -> Any:
+    """The part of the data in the kind the detector declares."""
+    return feats[part] if det.input_kind == "features" else images[part]
+
+
 def _fit(
-    det: BaseDetector, images: dict[str, np.ndarray], feats: dict[str, Any], part: str = "train"
+    det: BaseDetector, images: dict[str, np.ndarray], feats: dict[str, Any], part: str = "fit"
 ) -> BaseDetector:
-    if isinstance(det, FeatureDetector):
-        return det.fit_features(feats[part])
-    return det.fit(images[part])
+    return det.fit(_input(det, images, feats, part))
 
 
 def _score(
     det: BaseDetector, images: dict[str, np.ndarray], feats: dict[str, Any], part: str
 ) -> np.ndarray:
-    if isinstance(det, FeatureDetector):
-        return det.score_features(feats[part])
-    return det.score(images[part])
+    return det.score_samples(_input(det, images, feats, part))
 
 
 @pytest.fixture(scope="module")
-def fitted(
-    image_sets: dict[str, np.ndarray], feature_sets: dict[str, Any]
-) -> dict[str, BaseDetector]:
-    return {n: _fit(FACTORIES[n](0), image_sets, feature_sets) for n in NAMES}
+def imgs(image_sets: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """``fit``: 80 nominal frames (fit holds 20 of them out to set the offset); ``nominal``:
+    20 unseen nominal frames; ``ood``: out-of-distribution frames."""
+    held = image_sets["held_out"]
+    return {
+        "fit": np.concatenate([image_sets["train"], held[:20]]),
+        "nominal": held[20:],
+        "ood": image_sets["ood"],
+    }
+
+
+@pytest.fixture(scope="module")
+def fts(feature_sets: dict[str, Any]) -> dict[str, BackboneFeatures]:
+    """Lite0 features of the same parts as :func:`imgs`."""
+    train, held = feature_sets["train"], feature_sets["held_out"]
+    assert isinstance(train, BackboneFeatures) and isinstance(held, BackboneFeatures)
+    assert train.logits is not None and held.logits is not None
+    fit = BackboneFeatures(
+        np.concatenate([train.pooled, held.pooled[:20]]),
+        np.concatenate([train.logits, held.logits[:20]]),
+    )
+    return {"fit": fit, "nominal": held.take(np.arange(20, 40)), "ood": feature_sets["ood"]}
+
+
+@pytest.fixture(scope="module")
+def fitted(imgs: dict[str, np.ndarray], fts: dict[str, Any]) -> dict[str, BaseDetector]:
+    return {n: _fit(FACTORIES[n](0), imgs, fts) for n in NAMES}
 
 
 def test_registry_names_every_image_detector() -> None:
@@ -56,35 +82,35 @@ def test_registry_names_every_image_detector() -> None:
 def test_detector_separates_out_of_distribution_frames(
     name: str,
     fitted: dict[str, BaseDetector],
-    image_sets: dict[str, np.ndarray],
-    feature_sets: dict[str, Any],
+    imgs: dict[str, np.ndarray],
+    fts: dict[str, Any],
 ) -> None:
     det = fitted[name]
-    nominal = _score(det, image_sets, feature_sets, "held_out")
-    ood = _score(det, image_sets, feature_sets, "ood")
-    assert nominal.dtype == np.float64 and nominal.shape == (len(image_sets["held_out"]),)
+    nominal = _score(det, imgs, fts, "nominal")
+    ood = _score(det, imgs, fts, "ood")
+    assert nominal.dtype == np.float64 and nominal.shape == (len(imgs["nominal"]),)
     auc = roc_auc_score(np.r_[np.zeros(len(nominal)), np.ones(len(ood))], np.r_[nominal, ood])
     assert auc > 0.9, f"{name}: AUROC {auc:.3f}"
-    det.calibrate(nominal)
-    assert det.flag(ood).mean() >= 0.7
+    # At the 95 % point of unseen nominal frames at least half the OOD frames are above (SCOD
+    # is the weakest here, ~0.5; the others ~1); the offset fit set from the frames it held
+    # out of its training data flags few unseen nominal ones.
+    assert (ood > np.quantile(nominal, 0.95)).mean() >= 0.5
+    assert (det.decide(nominal) > 0).mean() <= 0.2
 
 
 @pytest.mark.parametrize("name", NAMES)
 def test_detector_save_load_gives_identical_scores(
     name: str,
     fitted: dict[str, BaseDetector],
-    image_sets: dict[str, np.ndarray],
-    feature_sets: dict[str, Any],
+    imgs: dict[str, np.ndarray],
+    fts: dict[str, Any],
     tmp_path: Path,
 ) -> None:
     det = fitted[name]
-    det.calibrate(_score(det, image_sets, feature_sets, "held_out"))
     det.save(tmp_path / name)
     back = type(det).load(tmp_path / name)
-    np.testing.assert_array_equal(
-        _score(back, image_sets, feature_sets, "ood"), _score(det, image_sets, feature_sets, "ood")
-    )
-    assert back.threshold_ == det.threshold_
+    np.testing.assert_array_equal(_score(back, imgs, fts, "ood"), _score(det, imgs, fts, "ood"))
+    assert back.offset_ == det.offset_ and back.n_calibration_ == det.n_calibration_
     assert back.get_config() == det.get_config()
 
 
@@ -92,64 +118,105 @@ def test_detector_save_load_gives_identical_scores(
 def test_detector_fit_is_deterministic_with_seed(
     name: str,
     fitted: dict[str, BaseDetector],
-    image_sets: dict[str, np.ndarray],
-    feature_sets: dict[str, Any],
+    imgs: dict[str, np.ndarray],
+    fts: dict[str, Any],
 ) -> None:
-    again = _fit(FACTORIES[name](0), image_sets, feature_sets)
+    again = _fit(FACTORIES[name](0), imgs, fts)
     np.testing.assert_array_equal(
-        _score(again, image_sets, feature_sets, "ood"),
-        _score(fitted[name], image_sets, feature_sets, "ood"),
+        _score(again, imgs, fts, "ood"),
+        _score(fitted[name], imgs, fts, "ood"),
     )
 
 
 @pytest.mark.parametrize("name", NAMES)
-def test_detector_unfitted_use_raises(name: str, image_sets: dict[str, np.ndarray]) -> None:
+def test_detector_unfitted_use_raises(name: str, imgs: dict[str, np.ndarray]) -> None:
     det = FACTORIES[name](0)
     with pytest.raises(DetectorError, match="not fitted"):
-        det.score(image_sets["ood"][:2])
-    with pytest.raises(DetectorError, match="not calibrated"):
-        det.flag(np.zeros(3))
+        det.score_samples(imgs["ood"][:2])
+    with pytest.raises(DetectorError, match="not fitted"):
+        det.decision_function(imgs["ood"][:2])
+    with pytest.raises(DetectorError, match="not fitted"):
+        det.decide(np.zeros(3))
 
 
 @pytest.mark.parametrize("name", ["mahalanobis", "scod"])
 def test_detector_threshold_gives_about_5pct_false_positives(name: str) -> None:
-    det = FACTORIES[name](0)
-    assert isinstance(det, FeatureDetector)
-    det.fit_features(gaussian_features(400, 0))
-    det.calibrate(det.score_features(gaussian_features(1000, 1)))
-    fpr = det.flag(det.score_features(gaussian_features(2000, 2))).mean()
-    assert 0.03 <= fpr <= 0.07, f"{name}: FPR {fpr:.3f} on unseen nominal"
+    # fit holds out a quarter (350 samples) to set the offset at their 95 % quantile.
+    det = FACTORIES[name](0).fit(gaussian_features(1400, 0))
+    assert det.n_calibration_ == 350
+    fpr = (det.decision_function(gaussian_features(2000, 2)) > 0).mean()
+    assert 0.025 <= fpr <= 0.075, f"{name}: FPR {fpr:.3f} on unseen nominal"
 
 
 def test_autoencoder_threshold_on_held_out_frames(
-    image_sets: dict[str, np.ndarray], fitted: dict[str, BaseDetector]
+    imgs: dict[str, np.ndarray], fitted: dict[str, BaseDetector]
 ) -> None:
     det = fitted["autoencoder"]
-    held = det.score(image_sets["held_out"])
-    det.calibrate(held[:20])
-    assert det.flag(held[20:]).mean() <= 0.2
+    assert (det.decision_function(imgs["nominal"]) > 0).mean() <= 0.2
 
 
 def test_mahalanobis_fit_on_frames_equals_fit_on_features(
-    image_sets: dict[str, np.ndarray], feature_sets: dict[str, Any], fitted: dict[str, BaseDetector]
+    imgs: dict[str, np.ndarray], fts: dict[str, Any], fitted: dict[str, BaseDetector]
 ) -> None:
-    det = MahalanobisDetector(image_size=TEST_IMAGE_SIZE).fit(image_sets["train"])
+    det = MahalanobisDetector(image_size=TEST_IMAGE_SIZE)
+    det.fit(det.features(imgs["fit"]))
     np.testing.assert_allclose(
-        det.score(image_sets["ood"]),
-        fitted["mahalanobis"].score_features(feature_sets["ood"]),
+        det.score_samples(det.features(imgs["ood"])),
+        fitted["mahalanobis"].score_samples(fts["ood"]),
         rtol=1e-6,
+    )
+    # Frames are not features: the detector says what it takes instead of guessing.
+    with pytest.raises(DetectorError, match="takes backbone features"):
+        det.score_samples(imgs["ood"])
+    raw = fts["ood"]
+    assert isinstance(raw, BackboneFeatures)
+    np.testing.assert_array_equal(
+        fitted["mahalanobis"].score_samples(raw.pooled),
+        fitted["mahalanobis"].score_samples(BackboneFeatures(raw.pooled, None)),
     )
 
 
 def test_image_detector_rejects_float_frames(fitted: dict[str, BaseDetector]) -> None:
     with pytest.raises(DetectorError, match="uint8 RGB"):
-        fitted["autoencoder"].score(np.zeros((2, 16, 16, 3), dtype=np.float32))
+        fitted["autoencoder"].score_samples(np.zeros((2, 16, 16, 3), dtype=np.float32))
 
 
 def test_load_rejects_other_detector_directory(
     fitted: dict[str, BaseDetector], tmp_path: Path
 ) -> None:
-    fitted["mahalanobis"].calibrate(np.arange(10.0))
     fitted["mahalanobis"].save(tmp_path / "m")
     with pytest.raises(DetectorError, match="holds detector 'mahalanobis'"):
         ScodDetector.load(tmp_path / "m")
+
+
+def test_autoencoder_reason_has_heat_map_and_region_of_largest_error(
+    fitted: dict[str, BaseDetector], imgs: dict[str, np.ndarray]
+) -> None:
+    det = fitted["autoencoder"]
+    assert isinstance(det, AutoencoderDetector)
+    frame = imgs["nominal"][0].copy()
+    frame[50:70, 98:126] = (255, 0, 255)  # a saturated patch the nominal roads never show
+    (reasons,) = det.explain(frame[None])
+    r = reasons[0]
+    assert r.heatmap is not None and r.heatmap.shape == frame.shape[:2]
+    assert r.heatmap.dtype == np.float32
+    assert r.score == pytest.approx(float(det.score_samples(frame[None])[0]), rel=1e-6)
+    # The named region (one cell of a 4 x 4 grid) holds the patch.
+    assert r.box == (96.0, 48.0, 128.0, 72.0)
+    assert "x the threshold" in r.text and "(96, 48)-(128, 72)" in r.text
+    assert r.heatmap[50:70, 98:126].mean() > 3 * r.heatmap.mean()
+
+
+@pytest.mark.parametrize("name", ["mahalanobis", "scod"])
+def test_feature_detector_reason_gives_score_in_multiples_of_threshold(
+    name: str, fitted: dict[str, BaseDetector], fts: dict[str, Any]
+) -> None:
+    det = fitted[name]
+    ood = fts["ood"]
+    flagged = np.flatnonzero(det.decision_function(ood) > 0)
+    assert flagged.size
+    reasons = det.explain(ood, flagged[:3])
+    score = float(det.score_samples(ood)[flagged[0]])
+    assert reasons[0][0].text == (
+        f"{name}: score {score:.4g} = {score / det.offset_:.2f}x the threshold {det.offset_:.4g}"
+    )

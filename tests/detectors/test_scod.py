@@ -71,9 +71,9 @@ def _blobs(seed: int, n: int, centre_seed: int = 99) -> BackboneFeatures:
 def test_scod_detector_separates_unseen_clusters() -> None:
     # Unseen clusters, not a far shift: a confidently extrapolating head has a
     # small Fisher-scaled Jacobian far out (a known limit of SCOD).
-    det = ScodDetector(n_classes=3, epochs=100).fit_features(_blobs(0, 120))
-    nominal = det.score_features(_blobs(1, 100))
-    ood = det.score_features(_blobs(2, 100, centre_seed=7))
+    det = ScodDetector(n_classes=3, epochs=100).fit(_blobs(0, 120))
+    nominal = det.score_samples(_blobs(1, 100))
+    ood = det.score_samples(_blobs(2, 100, centre_seed=7))
     from sklearn.metrics import roc_auc_score
 
     auc = roc_auc_score(np.r_[np.zeros(100), np.ones(100)], np.r_[nominal, ood])
