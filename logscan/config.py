@@ -110,6 +110,20 @@ class FusionConfig:
 
 
 @dataclass(frozen=True)
+class DetectConfig:
+    """``[detect]``: how detectors are calibrated, and one option table per detector."""
+
+    #: A detector's threshold is this quantile of its scores on held-out nominal data,
+    #: so about ``1 - quantile`` of unseen nominal frames are flagged.
+    quantile: float = 0.95
+    #: Share of the nominal data (whole logs where there are several) held out to calibrate.
+    calibration_fraction: float = 0.25
+    #: ``[detect.<name>]`` tables: keyword options of that detector (e.g.
+    #: ``[detect.mahalanobis] n_components = 16``); they may set ``quantile`` too.
+    detectors: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+
+
+@dataclass(frozen=True)
 class IntervalConfig:
     max_gap_frames: int = 1
     min_frames: int = 1
@@ -160,6 +174,7 @@ class ScanConfig:
     strict: bool = False
     describe: DescribeConfig = field(default_factory=DescribeConfig)
     llm: LLMConfig = field(default_factory=LLMConfig)
+    detect: DetectConfig = field(default_factory=DetectConfig)
     fusion: FusionConfig = field(default_factory=FusionConfig)
     intervals: IntervalConfig = field(default_factory=IntervalConfig)
     profiles: Mapping[str, ProfileConfig] = field(default_factory=lambda: dict(DEFAULT_PROFILES))
@@ -222,6 +237,8 @@ def config_from_mapping(data: Mapping[str, Any], where: str = "config") -> ScanC
     """Build a :class:`ScanConfig` from a parsed TOML mapping (``[scan]`` + sections)."""
     data = dict(data)
     top: dict[str, Any] = dict(data.pop("scan", {}))
+    if "detect" in data:
+        top["detect"] = detect_from_mapping(data.pop("detect"), f"{where} [detect]")
     for name, cls in _SECTIONS.items():
         if name in data:
             top[name] = _build(cls, data.pop(name), f"{where} [{name}]")
@@ -311,6 +328,7 @@ def validate(cfg: ScanConfig, where: str = "config") -> None:
     if cfg.nominal and cfg.models:
         raise ConfigError(f"{where}: give either nominal or models, not both")
     validate_describe(cfg.describe, where)
+    validate_detect(cfg.detect, where)
 
 
 def validate_describe(d: DescribeConfig, where: str = "config") -> None:
@@ -342,17 +360,70 @@ def validate_describe(d: DescribeConfig, where: str = "config") -> None:
         raise ConfigError(f"{where}: {err}") from err
 
 
+def detect_from_mapping(data: Any, where: str) -> DetectConfig:
+    """The ``[detect]`` table: scalar settings plus one sub-table per detector."""
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{where}: must be a table, got {data!r}")
+    scalars = {f.name for f in fields(DetectConfig)} - {"detectors"}
+    kwargs: dict[str, Any] = {}
+    tables: dict[str, dict[str, Any]] = {}
+    for key, value in data.items():
+        if key in scalars:
+            kwargs[key] = value
+        elif isinstance(value, Mapping):
+            tables[str(key)] = {
+                str(k): tuple(v) if isinstance(v, list) else v for k, v in value.items()
+            }
+        else:
+            raise ConfigError(
+                f"{where}: unknown setting {key!r} (known: {', '.join(sorted(scalars))}, "
+                "or a [detect.<detector>] table)"
+            )
+    return DetectConfig(**kwargs, detectors=tables)
+
+
+def validate_detect(d: DetectConfig, where: str = "config") -> None:
+    """The ``[detect]`` section: 0 < quantile < 1, the calibration share, and each
+    ``[detect.<name>]`` table against the detector registry (names, options, values)."""
+    q = d.quantile
+    if isinstance(q, bool) or not isinstance(q, (int, float)) or not 0.0 < q < 1.0:
+        raise ConfigError(f"{where}: detect.quantile must be a number with 0 < q < 1, got {q!r}")
+    f = d.calibration_fraction
+    if isinstance(f, bool) or not isinstance(f, (int, float)) or not 0.0 < f <= 0.5:
+        raise ConfigError(
+            f"{where}: detect.calibration_fraction must be a number in (0, 0.5], got {f!r}"
+        )
+    if not d.detectors:
+        return
+    from logscan.detectors.registry import DETECTORS
+    from logscan.errors import DetectorError
+
+    for name, table in d.detectors.items():
+        if name not in DETECTORS:
+            raise ConfigError(
+                f"{where}: [detect.{name}]: unknown detector {name!r} "
+                f"(known: {', '.join(sorted(DETECTORS))})"
+            )
+        try:
+            DETECTORS[name].from_config(table)
+        except DetectorError as err:
+            raise ConfigError(f"{where}: [detect.{name}]: {err}") from err
+
+
 __all__ = [
     "DEFAULT_PROFILES",
     "PROFILES",
     "DescribeConfig",
+    "DetectConfig",
     "FusionConfig",
     "IntervalConfig",
     "LLMConfig",
     "ProfileConfig",
     "ScanConfig",
     "config_from_mapping",
+    "detect_from_mapping",
     "load_config",
     "validate",
     "validate_describe",
+    "validate_detect",
 ]

@@ -23,7 +23,7 @@ import numpy as np
 
 from logscan import __version__
 from logscan.cache import Cache
-from logscan.config import ScanConfig
+from logscan.config import DetectConfig, ScanConfig
 from logscan.errors import DetectorError, LogscanError
 from logscan.records import LogInfo, SceneDescription
 
@@ -140,6 +140,8 @@ def collect_nominal(cfg: ScanConfig, nominal_dir: Path, profile: str) -> Nominal
             (profile, cfg.detectors_for(profile), cfg.seed, cfg.rate_hz, d.describer, __version__)
         ).encode()
     )
+    if cfg.detect != DetectConfig():  # default settings keep the fingerprints of before [detect]
+        h.update(repr(cfg.detect.__dict__).encode())
     return NominalData(
         profile, images, descriptions, groups, used, h.hexdigest(), desc_groups, corrupt
     )
@@ -268,6 +270,9 @@ def fit_profile(cfg: ScanConfig, data: NominalData, names: Sequence[str] | None 
         image_groups=data.groups,
         seed=cfg.seed,
         fingerprint=data.fingerprint,
+        quantile=cfg.detect.quantile,
+        calibration_fraction=cfg.detect.calibration_fraction,
+        config=cfg.detect.detectors,
     )
 
 

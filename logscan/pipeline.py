@@ -587,7 +587,7 @@ class Scanner:
         margin = self.cfg.llm.cascade_margin
         for name, score in scores.items():
             det = bundle.detectors[name]
-            thr = float(det.threshold_)
+            thr = bundle.offsets()[name]
             if np.isnan(score):
                 return True
             if score > thr:
@@ -624,7 +624,7 @@ class Scanner:
             [row[4] for row in rows],
             [row[3].state == "no_source" for row in rows],
             verdicts,
-            {d: float(det.threshold_) for d, det in dets.items()},
+            {d: bundle.offsets()[d] for d in dets},
             fused=base,
             image_detectors=[d for d, det in dets.items() if det.kind == "image"],
             known={*det_names, *self.cfg.fused_for(profile), "llm"},
@@ -695,7 +695,7 @@ class Scanner:
                 if d in bundle.detectors:
                     det = bundle.detectors[d]
                     detectors.setdefault(d, {})[profile] = {
-                        "threshold": float(det.threshold_),
+                        "threshold": bundle.offsets()[d],
                         "kind": det.kind,
                         "fingerprint": bundle.fingerprint,
                     }
