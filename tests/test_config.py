@@ -101,3 +101,63 @@ def test_cascade_defaults_on_for_the_embedded_model_only() -> None:
         ).cascade
         is True
     )
+
+
+# -- [detect] ----------------------------------------------------------------------------------
+def test_detect_section_defaults_and_toml(tmp_path: Path) -> None:
+    assert load_config().detect.quantile == 0.95
+    assert load_config().detect.calibration_fraction == 0.25
+    path = tmp_path / "logscan.toml"
+    path.write_text(
+        """
+[detect]
+quantile = 0.99
+calibration_fraction = 0.2
+
+[detect.mahalanobis]
+n_components = 16
+
+[detect.autoencoder]
+size = 32
+quantile = 0.9
+"""
+    )
+    cfg = load_config(path)
+    assert cfg.detect.quantile == 0.99 and cfg.detect.calibration_fraction == 0.2
+    assert dict(cfg.detect.detectors) == {
+        "mahalanobis": {"n_components": 16},
+        "autoencoder": {"size": 32, "quantile": 0.9},
+    }
+    assert load_config(path, {"detect.quantile": 0.9}).detect.quantile == 0.9
+    assert cfg.to_dict()["detect"]["detectors"]["mahalanobis"] == {"n_components": 16}
+
+
+@pytest.mark.parametrize(
+    ("toml", "match"),
+    [
+        ("[detect]\nquantile = 1.0", r"detect.quantile must be a number with 0 < q < 1, got 1.0"),
+        ("[detect]\nquantile = 0", r"detect.quantile must be a number with 0 < q < 1, got 0"),
+        ("[detect]\nquantile = true", r"detect.quantile must be .* got True"),
+        ('[detect]\nquantile = "0.9"', r"detect.quantile must be .* got '0.9'"),
+        (
+            "[detect]\ncalibration_fraction = 0.7",
+            r"calibration_fraction must be a number in \(0, 0.5\]",
+        ),
+        ("[detect]\nquantlie = 0.9", r"\[detect\]: unknown setting 'quantlie'"),
+        ("[detect.mahalanobiss]\nn_components = 3", r"\[detect.mahalanobiss\]: unknown detector"),
+        ("[detect.scod]\nkk = 3", r"\[detect.scod\]: detector 'scod': unknown option\(s\) 'kk'"),
+        ("[detect.autoencoder]\nsize = 30", r"\[detect.autoencoder\]: autoencoder: size 30"),
+        (
+            "[detect.embedding]\nquantile = 1.5",
+            r"\[detect.embedding\]: detector 'embedding': quantile",
+        ),
+    ],
+)
+def test_detect_section_rejects_bad_values_naming_the_file(
+    tmp_path: Path, toml: str, match: str
+) -> None:
+    path = tmp_path / "bad.toml"
+    path.write_text(toml + "\n")
+    with pytest.raises(ConfigError, match=match) as info:
+        load_config(path)
+    assert str(path) in str(info.value)
