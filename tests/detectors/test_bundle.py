@@ -182,3 +182,25 @@ def test_fit_bundle_quantile_and_detector_tables(image_sets: dict[str, np.ndarra
         fit_bundle(
             ["autoencoder"], images=images, descriptions=None, config={"autoencoder": {"sise": 3}}
         )
+
+
+def test_bundle_saved_before_the_offset_rename_still_loads(tmp_path: Path) -> None:
+    bundle = fit_bundle(["embedding"], images=None, descriptions=_descs(12), quantile=0.9)
+    bundle.save(tmp_path / "b")
+    # Rewrite the files as the code before the scikit-learn contract wrote them.
+    det_json = tmp_path / "b" / "embedding" / "detector.json"
+    meta = json.loads(det_json.read_text())
+    meta["threshold"] = meta.pop("offset")
+    meta["quantile"] = meta["config"].pop("quantile")
+    del meta["config"]["calibration_fraction"], meta["input_kind"], meta["n_calibration"]
+    det_json.write_text(json.dumps(meta))
+    manifest = json.loads((tmp_path / "b" / "manifest.json").read_text())
+    entry = manifest["detectors"]["embedding"]
+    entry["threshold"] = entry.pop("offset")
+    del entry["input_kind"]
+    (tmp_path / "b" / "manifest.json").write_text(json.dumps(manifest))
+    back = DetectorBundle.load(tmp_path / "b")
+    assert back.offsets() == bundle.offsets() and back["embedding"].quantile == 0.9
+    assert "threshold" not in back.info["embedding"]
+    probe = _descs(5)
+    np.testing.assert_array_equal(back.score("embedding", probe), bundle.score("embedding", probe))
