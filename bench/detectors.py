@@ -67,11 +67,11 @@ def bench_domain(sel: list[LogData]) -> dict[str, object]:
     rates = {"backbone_only": _rate(lambda: fe.extract(batch), len(batch))}
     for name in ("mahalanobis", "scod", "autoencoder"):
         det = bundle[name]
-        rates[name] = _rate(lambda d=det: d.score(batch), len(batch))
+        rates[name] = _rate(lambda d=det: bundle.score(d.name, batch), len(batch))
     maha, scod = bundle["mahalanobis"], bundle["scod"]
     assert isinstance(maha, FeatureDetector) and isinstance(scod, FeatureDetector)
-    rates["mahalanobis_on_features"] = _rate(lambda: maha.score_features(feats), len(batch))
-    rates["scod_on_features"] = _rate(lambda: scod.score_features(feats), len(batch))
+    rates["mahalanobis_on_features"] = _rate(lambda: maha.score_samples(feats), len(batch))
+    rates["scod_on_features"] = _rate(lambda: scod.score_samples(feats), len(batch))
     rates["all_image_detectors_shared"] = _rate(lambda: bundle.score_images(batch), len(batch))
     probe = descs[:BATCH]
     shared_encoder()._memo.clear()

@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 from logscan.config_compat import ConfigDeprecationWarning, FlatLLMReaders, migrate, warn_moved
+from logscan.config_detect import DetectConfig, detect_from_mapping, validate_detect
 from logscan.describe.registry import DESCRIBERS
 from logscan.errors import ConfigError
 from logscan.llm.registry import BACKENDS, NO_BACKEND, backend_class, uses_llm
@@ -154,6 +155,7 @@ class ScanConfig:
     strict: bool = False
     describe: DescribeConfig = field(default_factory=DescribeConfig)
     llm: LLMConfig = field(default_factory=LLMConfig)
+    detect: DetectConfig = field(default_factory=DetectConfig)
     fusion: FusionConfig = field(default_factory=FusionConfig)
     intervals: IntervalConfig = field(default_factory=IntervalConfig)
     profiles: Mapping[str, ProfileConfig] = field(default_factory=lambda: dict(DEFAULT_PROFILES))
@@ -267,6 +269,8 @@ def _from_clean(data: dict[str, Any], where: str) -> ScanConfig:
         top["describe"] = _build_plugged(
             DescribeConfig, DESCRIBERS, "describer", data.pop("describe"), where, "describe"
         )
+    if "detect" in data:
+        top["detect"] = detect_from_mapping(data.pop("detect"), f"{where} [detect]")
     for name, cls in _SECTIONS.items():
         if name in data:
             top[name] = _build(cls, data.pop(name), f"{where} [{name}]")
@@ -411,6 +415,7 @@ def validate(cfg: ScanConfig, where: str = "config") -> None:
         raise ConfigError(f"{where}: min_coverage must be in [0, 1], got {cfg.min_coverage!r}")
     if cfg.nominal and cfg.models:
         raise ConfigError(f"{where}: give either nominal or models, not both")
+    validate_detect(cfg.detect, where)
 
 
 __all__ = [
@@ -419,13 +424,16 @@ __all__ = [
     "SELECTED_MODEL",
     "ConfigDeprecationWarning",
     "DescribeConfig",
+    "DetectConfig",
     "FusionConfig",
     "IntervalConfig",
     "LLMConfig",
     "ProfileConfig",
     "ScanConfig",
     "config_from_mapping",
+    "detect_from_mapping",
     "llm_overrides",
     "load_config",
     "validate",
+    "validate_detect",
 ]

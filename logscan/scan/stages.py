@@ -39,8 +39,11 @@ NS_DETECT = "detect"
 
 
 def threshold_of(det: BaseDetector) -> float:
-    """A fitted detector's decision threshold: the one place the scan reads it."""
-    return float(det.threshold_)
+    """A fitted detector's decision threshold (its ``offset_``): the one place the scan reads it.
+
+    A score flags when ``score - offset_ > 0``, i.e. ``score > threshold_of(det)``.
+    """
+    return float(det.offset_)
 
 
 class Stage(Protocol[In, Out]):

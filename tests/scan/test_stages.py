@@ -78,7 +78,7 @@ def test_cached_map_of_nothing_computes_nothing() -> None:
 
 @dataclass
 class Det:
-    threshold_: float
+    offset_: float
     kind: str
 
 
