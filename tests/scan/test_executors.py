@@ -8,6 +8,7 @@ MCAP. The LLM is the loopback OpenAI-compatible fake server.
 
 from __future__ import annotations
 
+import dataclasses
 import os
 from collections.abc import Iterator, Sequence
 from pathlib import Path
@@ -150,6 +151,18 @@ def test_executor_contract(
     assert b.stats.detector_computations > 0
 
 
+#: Per log, computed + cache hits is fixed; the split is not: drive/a and drive/b
+#: share descriptions, and parallel Ray workers do not see each other's fresh entries.
+PAIRS = (("detector_computations", "detector_cache_hits"), ("llm_requests", "llm_cache_hits"))
+
+
+def _same_verdicts(a: Sequence[FrameResult], b: Sequence[FrameResult]) -> None:
+    strip = [None if r.verdict is None else dataclasses.replace(r.verdict, cached=False) for r in a]
+    assert strip == [
+        None if r.verdict is None else dataclasses.replace(r.verdict, cached=False) for r in b
+    ]
+
+
 def test_executors_agree(reports: dict[str, tuple[ExecutorReport, Spy, ScanJob]]) -> None:
     if "ray" not in reports:
         pytest.skip("ray is not installed")
@@ -161,10 +174,15 @@ def test_executors_agree(reports: dict[str, tuple[ExecutorReport, Spy, ScanJob]]
             continue
         assert a.result.intervals == b.result.intervals
         assert [r.fused_flag for r in a.result.results] == [r.fused_flag for r in b.result.results]
-        assert [r.verdict for r in a.result.results] == [r.verdict for r in b.result.results]
-        # counters come back from the workers, LLM ones included, and sum the same
+        _same_verdicts(a.result.results, b.result.results)
+        # counters come back from the workers, LLM ones included
         sa, sb = a.result.stats.counters(), b.result.stats.counters()
-        assert sa == sb, {k: (sa[k], sb[k]) for k in sa if sa[k] != sb[k]}
+        paired = {k for pair in PAIRS for k in pair}
+        assert {k: v for k, v in sa.items() if k not in paired} == {
+            k: v for k, v in sb.items() if k not in paired
+        }
+        for done, hit in PAIRS:
+            assert sa[done] + sa[hit] == sb[done] + sb[hit], (a.name, done)
     assert reports["ray"][1].frames == reports["local"][1].frames
 
 
@@ -181,12 +199,16 @@ def test_scan_writes_the_same_tables_with_either_executor(
         cfg = _cfg(server, tmp_path / name / "cache.sqlite")
         runs[name] = scan(tree, cfg, out=tmp_path / name / "run", executor=get_executor(name))
     a, b = runs["local"], runs["ray"]
-    pd.testing.assert_frame_equal(a.frames, b.frames, check_exact=True)
+    # llm_cached: which of two identical descriptions asked first depends on the schedule
+    keep = [c for c in a.frames.columns if c != "llm_cached"]
+    pd.testing.assert_frame_equal(a.frames[keep], b.frames[keep], check_exact=True)
     pd.testing.assert_frame_equal(a.intervals, b.intervals, check_exact=True)
     assert a.meta["rrd"].keys() == b.meta["rrd"].keys() == {"drive/a", "drive/b"}
     assert b.meta["executor"]["kind"] == "ray" and "executor" not in a.meta
-    for key in ("frames", "frames_flagged", "llm_requests", "detector_computations"):
+    for key in ("frames", "frames_flagged", "intervals", "logs_failed", "frames_unobserved"):
         assert a.summary[key] == b.summary[key], key
+    for done, hit in PAIRS:
+        assert a.summary[done] + a.summary[hit] == b.summary[done] + b.summary[hit], done
 
 
 def test_unknown_executor_is_a_config_error() -> None:
