@@ -24,6 +24,9 @@ from typing import Any, Literal
 Mode = Literal["json_schema", "json_object", "text"]
 MODES: tuple[Mode, ...] = ("json_schema", "json_object", "text")
 
+#: How the overall label can be scored from logprobs (see logscan.llm.label_scoring).
+SCORING_METHODS = ("chat_continue", "chat", "completions", "none")
+
 #: Cache namespace of learned capabilities.
 NS_CAPS = "llm_caps"
 
@@ -42,7 +45,10 @@ _N_WORDS = re.compile(r"""["'`]n["'`]|\bn must\b|\bparameter n\b|\bn > ?1\b|\bn=
 class Capabilities:
     """The request features one endpoint + model accepts.
 
-    ``logprobs`` / ``n``: ``None`` while unknown. ``source`` says how it was
+    ``logprobs`` / ``n``: ``None`` while unknown. ``scoring``: how the overall
+    label is scored from logprobs (:mod:`logscan.llm.label_scoring`:
+    ``chat_continue``, ``chat``, ``completions``, ``none``), ``None`` until
+    probed. ``source`` says how it was
     learned (``default``, ``config``, ``response``, ``refusal``, ``probe``,
     ``cache``); ``notes`` keep the refusals that taught it, for the report.
     """
@@ -50,6 +56,7 @@ class Capabilities:
     mode: Mode = "json_schema"
     logprobs: bool | None = None
     n: bool | None = None
+    scoring: str | None = None
     source: str = "default"
     learned_at: float = 0.0
     notes: tuple[str, ...] = ()
@@ -82,11 +89,12 @@ class Capabilities:
         mode = data.get("mode")
         if mode not in MODES:
             return None
-        lp, n = data.get("logprobs"), data.get("n")
+        lp, n, sc = data.get("logprobs"), data.get("n"), data.get("scoring")
         return cls(
             mode=mode,
             logprobs=lp if isinstance(lp, bool) else None,
             n=n if isinstance(n, bool) else None,
+            scoring=sc if sc in SCORING_METHODS else None,
             source=str(data.get("source", "cache")),
             learned_at=float(data.get("learned_at") or 0.0),
             notes=tuple(str(x) for x in data.get("notes") or ()),
@@ -103,6 +111,7 @@ class Capabilities:
             "response_format": self.mode,
             "logprobs": self.logprobs,
             "n": self.n,
+            "label_scoring": self.scoring,
             "learned_from": self.source,
             "notes": list(self.notes),
         }
@@ -130,6 +139,7 @@ __all__ = [
     "MODES",
     "NS_CAPS",
     "REFUSAL_STATUS",
+    "SCORING_METHODS",
     "Capabilities",
     "Mode",
     "refused_field",

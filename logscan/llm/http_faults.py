@@ -13,10 +13,22 @@ import email.utils
 import ipaddress
 import time
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from typing import Any
 from urllib.parse import urlsplit
 
 from logscan.llm.capabilities import refused_field
+
+
+@dataclass
+class HTTPStats:
+    """Counters of one backend: requests sent, retries, final failures, skipped by the breaker."""
+
+    attempts: int = 0
+    retries: int = 0
+    failures: int = 0
+    skipped: int = 0
+
 
 RETRY_STATUS = frozenset({408, 409, 425, 429, 500, 502, 503, 504, 520, 522, 524})
 
@@ -104,6 +116,7 @@ def classify_error(
 __all__ = [
     "RETRY_STATUS",
     "Fatal",
+    "HTTPStats",
     "Refused",
     "Retryable",
     "classify_error",

@@ -23,13 +23,13 @@ import asyncio
 import hashlib
 import json
 import random
-import threading
-from collections.abc import Awaitable, Sequence
-from dataclasses import dataclass, replace
-from typing import Any, TypeVar
+from collections.abc import Sequence
+from dataclasses import replace
+from typing import Any
 
 from logscan.cache import Cache, make_key
 from logscan.errors import ConfigError, LLMError
+from logscan.llm.answers import Answer, MonitorStats, combine, run_sync, scored_note, with_label
 from logscan.llm.base import (
     BreakerOpen,
     FormatRefused,
@@ -40,6 +40,7 @@ from logscan.llm.base import (
     RequestFailed,
 )
 from logscan.llm.capabilities import DEFAULT_TTL_S, MODES, NS_CAPS, Capabilities
+from logscan.llm.label_scoring import LABEL_THRESHOLD, LabelScore, prefill_for
 from logscan.llm.parse import ParsedAnswer, parse_answer
 from logscan.llm.prompts import (
     PROFILES,
@@ -48,68 +49,10 @@ from logscan.llm.prompts import (
     load_templates,
     render_messages,
 )
-from logscan.records import ObjectVerdict, SceneDescription, Verdict, VerdictLabel
+from logscan.records import SceneDescription, Verdict
 
 #: Cache namespace of LLM answers.
 NS_LLM = "llm"
-T = TypeVar("T")
-
-
-@dataclass
-class MonitorStats:
-    """What one monitor did.
-
-    ``requests``: requests sent to the backend (retries and format fallbacks
-    included); ``retried``: how many were retries; ``failed``: answers that
-    failed for good (``errors`` is the same count, kept for old readers);
-    ``skipped_by_breaker``: answers not asked because the breaker was open.
-    """
-
-    descriptions: int = 0
-    requests: int = 0
-    retried: int = 0
-    failed: int = 0
-    skipped_by_breaker: int = 0
-    cache_hits: int = 0
-    dedup_hits: int = 0
-    empty: int = 0
-    undetermined: int = 0
-    errors: int = 0
-
-
-@dataclass(frozen=True, slots=True)
-class _Answer:
-    parsed: ParsedAnswer | None
-    raw: str
-    p_anomaly: float | None
-    cached: bool
-    error: str | None = None
-    model: str = ""
-
-
-def _run_sync(coro: Awaitable[T]) -> T:
-    """Run ``coro`` to completion from sync code, also when a loop already runs here."""
-    try:
-        asyncio.get_running_loop()
-    except RuntimeError:
-        return asyncio.run(coro)  # type: ignore[arg-type]
-    box: dict[str, Any] = {}
-
-    def target() -> None:
-        try:
-            box["value"] = asyncio.run(coro)  # type: ignore[arg-type]
-        except BaseException as err:  # pragma: no cover - re-raised below
-            box["error"] = err
-
-    t = threading.Thread(target=target)
-    t.start()
-    t.join()
-    if "error" in box:
-        raise box["error"]
-    value: T = box["value"]
-    return value
-
-
 _RERENDER = object()  # the mode changed under a request: render it again
 
 
@@ -161,6 +104,7 @@ class Monitor:
         self.capabilities_ttl_s = float(capabilities_ttl_s)
         self.stats = MonitorStats()
         self._gate: asyncio.Lock | None = None
+        self._probe: asyncio.Lock | None = None
         self._caps_loaded = False
 
     # -- public -------------------------------------------------------------
@@ -173,14 +117,15 @@ class Monitor:
             finally:
                 await self.backend.aclose()
 
-        return _run_sync(run())
+        return run_sync(run())
 
     async def judge_many(self, descriptions: Sequence[SceneDescription]) -> list[Verdict]:
         """Judge all descriptions concurrently (at most ``concurrency`` backend calls at once)."""
         sem = asyncio.Semaphore(self.concurrency)
         self._gate = asyncio.Lock()
+        self._probe = asyncio.Lock()
         self._load_capabilities()
-        inflight: dict[str, asyncio.Task[_Answer]] = {}
+        inflight: dict[str, asyncio.Task[Answer]] = {}
         self.stats.descriptions += len(descriptions)
         try:
             return list(
@@ -208,6 +153,8 @@ class Monitor:
             return {"response_format": self.mode(), "logprobs": None, "learned_from": "backend"}
         caps: Capabilities = self.backend.capabilities  # type: ignore[attr-defined]
         out = caps.summary()
+        out["label_scored"] = self.stats.label_scored
+        out["label_outside_top_k"] = self.stats.label_outside_top_k
         if not self.backend.capabilities_known:  # type: ignore[attr-defined]
             out["learned_from"] = "not learned (no request answered)"
         return out
@@ -317,7 +264,7 @@ class Monitor:
         self,
         description: SceneDescription,
         sem: asyncio.Semaphore,
-        inflight: dict[str, asyncio.Task[_Answer]],
+        inflight: dict[str, asyncio.Task[Answer]],
     ) -> Verdict:
         if not description.objects:
             self.stats.empty += 1
@@ -344,14 +291,14 @@ class Monitor:
                 self.stats.dedup_hits += 1
             answers.append(task)
         results = list(await asyncio.gather(*answers))
-        verdict = self._combine(results)
+        verdict = combine(results, self.backend.name, self.backend.model)
         if verdict.label == "undetermined":
             self.stats.undetermined += 1
         return verdict
 
     def _lookup(
         self, description: SceneDescription, order: Sequence[int], sample: int
-    ) -> _Answer | None:
+    ) -> Answer | None:
         if self.cache is None:
             return None
         for mode, lp in self._candidates():
@@ -359,13 +306,42 @@ class Monitor:
             hit = self.cache.get_json(NS_LLM, key)
             if hit is None:
                 continue
-            parsed = parse_answer(str(hit.get("text", "")), self.profile)
+            text, label = str(hit.get("text", "")), hit.get("label")
+            parsed = parse_answer(text, self.profile)
+            scored = str(hit.get("scored") or "")
+            p = hit.get("p_anomaly")
+            if parsed is None and scored and label in ("anomaly", "normal"):
+                parsed = self._scored_parse(text, label)
             if parsed is not None:
                 self.stats.cache_hits += 1
-                return _Answer(
-                    parsed, hit["text"], hit.get("p_anomaly"), True, None, hit.get("model", "")
-                )
+                raw = f"{text}\n{scored_note(scored, p)}" if scored and p is not None else text
+                return Answer(parsed, raw, p, True, None, hit.get("model", ""), scored)
         return None
+
+    def _scored_parse(self, text: str, label: str) -> ParsedAnswer:
+        """The answer with its scored ``label`` (per-object blocks kept where they read)."""
+        t = self.templates
+        word = t.anomaly_label if label == "anomaly" else t.normal_label
+        parsed = with_label(text, t.score_prefix, word, self.profile)
+        return ParsedAnswer(label, parsed.objects if parsed is not None else ())  # type: ignore[arg-type]
+
+    async def _score(self, request: LLMRequest, text: str) -> LabelScore | None:
+        """Score the overall label after the answer ``text``; ``None`` where it cannot be."""
+        b: Any = self.backend
+        if b.capabilities.scoring is None and self._probe is not None:
+            async with self._probe:  # probed once; the other answers wait for the outcome
+                if b.capabilities.scoring is None:
+                    before = b.stats.attempts
+                    await b.ensure_scoring()
+                    self.stats.probe_requests += b.stats.attempts - before
+                    self.stats.requests += b.stats.attempts - before
+        if b.capabilities.scoring in (None, "none"):
+            return None
+        prefill, labels = prefill_for(text, request.score_prefix, request.labels)
+        score: LabelScore = await b.score(request.messages, prefill, labels)
+        self.stats.requests += score.attempts
+        self.stats.retried += score.retries
+        return score
 
     async def _answer(
         self,
@@ -373,27 +349,27 @@ class Monitor:
         order: Sequence[int],
         sample: int,
         sem: asyncio.Semaphore,
-    ) -> _Answer:
+    ) -> Answer:
         hit = self._lookup(description, order, sample)
         if hit is not None:
             return hit
         async with sem:
             for _ in range(len(MODES) + 1):
                 b: Any = self.backend
-                result: _Answer | object | None = None
+                result: Answer | object | None = None
                 if self.negotiating and not b.capabilities_known and self._gate is not None:
                     async with self._gate:  # the first request teaches the mode; the rest wait
                         if not b.capabilities_known:
                             result = await self._send(description, order, sample)
                 if result is None:
                     result = await self._send(description, order, sample)
-                if isinstance(result, _Answer):
+                if isinstance(result, Answer):
                     return result
-            return _Answer(None, "", None, False, "the server refused every response format")
+            return Answer(None, "", None, False, "the server refused every response format")
 
     async def _send(
         self, description: SceneDescription, order: Sequence[int], sample: int
-    ) -> _Answer | object:
+    ) -> Answer | object:
         request = self.request_for(description, order)
         try:
             resp: LLMResponse = await self.backend.complete(request)
@@ -403,65 +379,42 @@ class Monitor:
             return _RERENDER
         except BreakerOpen as err:
             self.stats.skipped_by_breaker += 1
-            return _Answer(None, "", None, False, f"not asked: {err}")
+            return Answer(None, "", None, False, f"not asked: {err}")
         except RequestFailed as err:
             self.stats.requests += err.attempts
             self.stats.retried += err.retries
             self.stats.failed += 1
             self.stats.errors += 1
-            return _Answer(None, "", None, False, str(err))
+            return Answer(None, "", None, False, str(err))
         except LLMError as err:  # a backend without request accounting (e.g. local)
             self.stats.requests += 1
             self.stats.failed += 1
             self.stats.errors += 1
-            return _Answer(None, "", None, False, str(err))
+            return Answer(None, "", None, False, str(err))
         self.stats.requests += resp.attempts
         self.stats.retried += resp.retries
         parsed = parse_answer(resp.text, self.profile)
+        p, scored, note = resp.p_anomaly, "", ""
+        if self.negotiating and (parsed is None or p is None):
+            score = await self._score(request, resp.text)
+            if score is not None and score.p_anomaly is not None:
+                p, scored = score.p_anomaly, score.method
+                self.stats.label_scored += 1
+                if parsed is None:
+                    label = "anomaly" if p >= LABEL_THRESHOLD else "normal"
+                    parsed = self._scored_parse(resp.text, label)
+            elif score is not None:
+                self.stats.label_outside_top_k += int(score.outside_top_k)
+                note = score.error
         if parsed is not None and self.cache is not None:
             lp = bool(self.backend.asks_logprobs()) if self.negotiating else False  # type: ignore[attr-defined]
             key = self.cache_key(request, sample, lp)
-            self.cache.put_json(
-                NS_LLM, key, {"text": resp.text, "p_anomaly": resp.p_anomaly, "model": resp.model}
-            )
-        return _Answer(parsed, resp.text, resp.p_anomaly, False, None, resp.model)
-
-    def _combine(self, answers: Sequence[_Answer]) -> Verdict:
-        good = [a for a in answers if a.parsed is not None]
-        if not good:
-            first = answers[0]
-            return Verdict(
-                label="undetermined",
-                score=None,
-                raw=first.raw,
-                cached=False,
-                error=first.error or "the answer could not be parsed",
-                backend=self.backend.name,
-                model=self.backend.model,
-            )
-        probs = [a.p_anomaly for a in good]
-        votes = [a.parsed.label == "anomaly" for a in good if a.parsed is not None]
-        if all(p is not None for p in probs):
-            score = sum(p for p in probs if p is not None) / len(probs)
-        else:
-            score = sum(votes) / len(votes)
-        label: VerdictLabel = "anomaly" if sum(votes) * 2 >= len(votes) and any(votes) else "normal"
-        lead = good[0]
-        assert lead.parsed is not None
-        objects: tuple[ObjectVerdict, ...] = lead.parsed.objects
-        raw = lead.raw
-        if len(answers) > 1:
-            raw = f"{raw}\n[ensemble: {sum(votes)}/{len(votes)} anomaly votes over {len(answers)} orders]"
-        return Verdict(
-            label=label,
-            score=float(min(1.0, max(0.0, score))),
-            objects=objects,
-            raw=raw,
-            cached=all(a.cached for a in good),
-            error=None,
-            backend=self.backend.name,
-            model=lead.model or self.backend.model,
-        )
+            entry = {"text": resp.text, "p_anomaly": p, "model": resp.model}
+            if scored:
+                entry.update(scored=scored, label=parsed.label)
+            self.cache.put_json(NS_LLM, key, entry)
+        raw = f"{resp.text}\n{scored_note(scored, p)}" if scored and p is not None else resp.text
+        return Answer(parsed, raw, p, False, None, resp.model, scored, note)
 
 
 __all__ = ["NS_LLM", "Monitor", "MonitorStats"]

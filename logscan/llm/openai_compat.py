@@ -22,8 +22,8 @@ import logging
 import os
 import random
 import time
-from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import httpx
@@ -35,13 +35,15 @@ from logscan.llm.capabilities import MODES, Capabilities
 from logscan.llm.http_faults import (
     RETRY_STATUS,
     Fatal,
+    HTTPStats,
     Refused,
     Retryable,
     classify_error,
     is_local_url,
     retry_after_s,
 )
-from logscan.llm.parse import label_probability
+from logscan.llm.label_scoring import METHODS as SCORING_METHODS
+from logscan.llm.label_scoring import LabelScore, probe_scoring, score_label, stream_probability
 
 if TYPE_CHECKING:
     from logscan.config import LLMConfig
@@ -49,16 +51,6 @@ if TYPE_CHECKING:
 log = logging.getLogger("logscan.llm")
 
 STRUCTURED_SETTINGS = ("auto", *MODES)
-
-
-@dataclass
-class HTTPStats:
-    """Counters of one backend: requests sent, retries, final failures, skipped by the breaker."""
-
-    attempts: int = 0
-    retries: int = 0
-    failures: int = 0
-    skipped: int = 0
 
 
 def _normalise_structured(value: bool | str) -> str:
@@ -92,6 +84,7 @@ class OpenAIBackend:
         backoff_max_s: float = 30.0,
         retry_after_max_s: float = 120.0,
         breaker_threshold: int = 3,
+        scoring: str = "auto",
     ) -> None:
         if not model:
             raise ConfigError("openai backend needs option 'model' (the served model name)")
@@ -112,6 +105,12 @@ class OpenAIBackend:
         self.concurrency = max(1, int(concurrency))
         self.structured = _normalise_structured(structured)
         self.logprobs_setting = logprobs
+        if scoring not in ("auto", "none", *SCORING_METHODS):
+            raise ConfigError(
+                f"openai backend: scoring must be auto, none or one of {list(SCORING_METHODS)}, got {scoring!r}"
+            )
+        #: how the label is scored from logprobs: "auto" probes (label_scoring), else forced
+        self.scoring = scoring
         self.backoff_s = backoff_s
         self.backoff_max_s = backoff_max_s
         self.retry_after_max_s = retry_after_max_s
@@ -121,6 +120,7 @@ class OpenAIBackend:
         self._caps = Capabilities(
             mode=self.structured if forced else "json_schema",  # type: ignore[arg-type]
             logprobs=logprobs,
+            scoring=None if scoring == "auto" else scoring,
             source="config" if forced and logprobs is not None else "default",
         )
         self._known = forced and logprobs is not None
@@ -184,8 +184,36 @@ class OpenAIBackend:
             caps = replace(caps, mode=self.structured)  # type: ignore[arg-type]
         if self.logprobs_setting is not None:
             caps = replace(caps, logprobs=self.logprobs_setting)
+        if self.scoring != "auto":
+            caps = replace(caps, scoring=self.scoring)
         self._caps = caps
         self._known = True
+
+    async def ensure_scoring(self) -> str:
+        """How labels are scored here (probed once, see :mod:`~logscan.llm.label_scoring`)."""
+        caps = self._caps
+        if caps.scoring is not None:
+            return caps.scoring
+        if caps.logprobs is False or self.logprobs_setting is False:
+            self._caps = caps.with_note(
+                "label scoring: the server returns no logprobs", scoring="none"
+            )
+        else:
+            method, notes = await probe_scoring(self)
+            for note in notes:
+                caps = caps.with_note(f"label scoring probe: {note}")
+            self._caps = replace(caps, scoring=method)
+            log.info("%s: label scoring by %s", self.endpoint, method)
+        return self._caps.scoring or "none"
+
+    async def score(
+        self, messages: Sequence[Mapping[str, str]], prefill: str, labels: tuple[str, str]
+    ) -> LabelScore:
+        """P(anomaly) of the token after ``prefill`` (the method must be known and not ``none``)."""
+        method = self._caps.scoring or "none"
+        if method == "none":
+            return LabelScore(None, method, error="label scoring is not available here")
+        return await score_label(self, method, messages, prefill, labels)
 
     def asks_logprobs(self, request: LLMRequest | None = None) -> bool:
         if request is not None and request.logprobs:
@@ -212,6 +240,11 @@ class OpenAIBackend:
         if client is not None:
             with contextlib.suppress(RuntimeError):  # a client of a closed loop
                 await client.aclose()
+
+    def redact(self, text: str) -> str:
+        """``text`` with the API key (a server may echo it) replaced by ``***``."""
+        key = self._key()
+        return text.replace(key, "***") if key else text
 
     def _key(self) -> str:
         return os.environ.get(self.api_key_env, "") if self.api_key_env else ""
@@ -378,11 +411,9 @@ class OpenAIBackend:
             ) from err
         status = resp.status_code
         if status >= 400:
-            key = self._key()
-            text = resp.text.replace(key, "***") if key else resp.text  # a server may echo it
             classify_error(
                 status,
-                text,
+                self.redact(resp.text),
                 body,
                 resp.headers.get("retry-after"),
                 model=self.model,
@@ -395,24 +426,7 @@ class OpenAIBackend:
             text = choice["message"]["content"] or ""
         except (ValueError, KeyError, IndexError, TypeError) as err:
             raise Retryable("malformed", f"malformed response body ({type(err).__name__})") from err
-        content = (
-            (choice.get("logprobs") or {}).get("content") if isinstance(choice, dict) else None
-        )
-        p = None
-        if content:
-            tokens = [
-                (
-                    str(t.get("token", "")),
-                    float(t.get("logprob", 0.0)),
-                    [
-                        (str(a.get("token", "")), float(a.get("logprob", -99)))
-                        for a in t.get("top_logprobs") or []
-                    ],
-                )
-                for t in content
-                if isinstance(t, dict)
-            ]
-            p = label_probability(tokens)
+        p, had_logprobs = stream_probability(choice)
         usage = {k: int(v) for k, v in (data.get("usage") or {}).items() if isinstance(v, int)}
         answer = LLMResponse(
             text=text,
@@ -421,7 +435,7 @@ class OpenAIBackend:
             structured="response_format" in body,
             usage=usage,
         )
-        return answer, bool(content)
+        return answer, had_logprobs
 
 
 __all__ = [

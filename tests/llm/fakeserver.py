@@ -67,12 +67,20 @@ class Flavour:
     model_404: str = ""
     #: honours ``n`` > 1
     n: bool = True
+    #: a final assistant message is: "new_turn" (ignored: a new answer starts, like
+    #: llama-cpp-python and hosted APIs), "continue" (continued when the body says
+    #: ``continue_final_message``, like vLLM), "always" (continued, like llama.cpp's C++ server)
+    prefill: str = "new_turn"
+    #: serves ``POST /v1/completions`` (with ``logprobs: k``) and ``/extras/tokenize``
+    #: with a ChatML vocabulary (llama-cpp-python)
+    completions: bool = False
 
 
 FLAVOURS: dict[str, Flavour] = {
     "openai": Flavour(),
     "vllm": Flavour(
         models=("Qwen/Qwen2.5-7B-Instruct",),
+        prefill="continue",
         model_404='{"object": "error", "message": "The model `{model}` does not exist.", '
         '"type": "NotFoundError", "param": null, "code": 404}',
     ),
@@ -122,6 +130,7 @@ FLAVOURS: dict[str, Flavour] = {
             ),
         ),
         models=("smollm2",),
+        completions=True,
     ),
     "plain": Flavour(
         formats=(),
@@ -298,6 +307,8 @@ class FakeLLMServer:
         self.anomaly_words = anomaly_words
         self.responder = responder
         self.p_anomaly = p_anomaly  # logprob P(anomaly) for anomalous / normal scenes
+        #: whether a label's first token is among the top logprobs of a scoring request
+        self.label_in_top_k = True
         self.requests: list[Recorded] = []
         self._script: deque[Behaviour] = deque()
         self._lock = threading.Lock()
@@ -334,7 +345,20 @@ class FakeLLMServer:
                 except json.JSONDecodeError:
                     body = None
                 rec = server._record(self, body)
-                if self.path.rstrip("/") != "/v1/chat/completions" or not isinstance(body, dict):
+                path = self.path.rstrip("/")
+                if server.flavour.completions and isinstance(body, dict):
+                    if path == "/extras/tokenize":
+                        text = str(body.get("input", ""))
+                        self._send(
+                            200, {"tokens": list(range(1 if text == "<|im_start|>" else len(text)))}
+                        )
+                        return
+                    if path == "/v1/completions":
+                        if not server._refuse(self, body):
+                            self._send(200, server.completion(body))
+                        rec.t_end = time.perf_counter()
+                        return
+                if path != "/v1/chat/completions" or not isinstance(body, dict):
                     self._send(
                         404 if body is not None else 400, {"error": {"message": "bad request"}}
                     )
@@ -491,6 +515,64 @@ class FakeLLMServer:
             return json_text(scene, flags), p
         return paper_text(scene, flags), p
 
+    def prefill_of(self, body: Mapping[str, Any]) -> str | None:
+        """The assistant text this flavour continues, ``None`` when it starts a new turn."""
+        msgs = body.get("messages") or []
+        if not msgs or msgs[-1].get("role") != "assistant" or self.flavour.prefill == "new_turn":
+            return None
+        if self.flavour.prefill == "continue" and not body.get("continue_final_message"):
+            return None
+        return str(msgs[-1].get("content", ""))
+
+    def next_token(self, prefill: str, body: Mapping[str, Any]) -> list[tuple[str, float]]:
+        """Top next tokens after ``prefill``: the alphabet probe's ``k``, else the label's first token.
+
+        Label tokens are SmolLM2's (" An" starts " Anomaly"); with ``label_in_top_k``
+        false, neither label is among them.
+        """
+        if prefill.rstrip().endswith("i j"):
+            return [(" k", -0.2), ("\n", -2.5), (" j", -3.2)]
+        filler = [("\n", -2.0), (" The", -4.5), (" A", -4.7)]
+        if not self.label_in_top_k:
+            return [("\n", -0.3), (" The", -2.0), (" A", -2.2), (" This", -3.0)]
+        scene = read_scene(body)
+        flags = [oracle(scene, o, self.anomaly_words) for o in scene.objects]
+        pa = self.p_anomaly[0] if any(flags) else self.p_anomaly[1]
+        mass = 0.8  # the rest goes to the filler tokens
+        if re.search(r'"overall"\s*:\s*"$', prefill):
+            a, n = "an", "normal"
+        elif scene.manipulation:
+            a, n = " yes", " no"
+        else:
+            a, n = " An", " Normal"
+        top = [(a, math.log(mass * pa + 1e-12)), (n, math.log(mass * (1 - pa) + 1e-12))]
+        return sorted(top + filler, key=lambda t: -t[1])
+
+    def completion(self, body: Mapping[str, Any]) -> dict[str, Any]:
+        """A ``/v1/completions`` answer: one token after the prompt, ``logprobs: k`` alternatives."""
+        prompt = str(body.get("prompt", ""))
+        head, _, prefill = prompt.rpartition("<|im_start|>assistant\n")
+        users = re.findall(r"<\|im_start\|>user\n(.*?)<\|im_end\|>", head, re.DOTALL)
+        top = self.next_token(
+            prefill, {"messages": [{"role": "user", "content": u} for u in users]}
+        )
+        first = max(top, key=lambda t: t[1])
+        k = int(body.get("logprobs") or 0)
+        logprobs = (
+            {"tokens": [first[0]], "token_logprobs": [first[1]], "top_logprobs": [dict(top[:k])],
+             "text_offset": [len(prompt)]}
+            if k
+            else None
+        )  # fmt: skip
+        return {
+            "id": "cmpl-fake",
+            "object": "text_completion",
+            "model": body.get("model", MODEL),
+            "choices": [
+                {"text": first[0], "index": 0, "logprobs": logprobs, "finish_reason": "length"}
+            ],
+        }
+
     def _serve_chat(self, h: Any, body: dict[str, Any]) -> None:
         with self._lock:
             b = self._script.popleft() if self._script else Behaviour()
@@ -510,6 +592,27 @@ class FakeLLMServer:
             h.send_header("Content-Length", str(len(data)))
             h.end_headers()
             h.wfile.write(data)
+            return
+        prefill = self.prefill_of(body)
+        if prefill is not None and b.kind == "ok":
+            top = self.next_token(prefill, body)
+            first = max(top, key=lambda t: t[1])
+            choice0: dict[str, Any] = {
+                "index": 0,
+                "message": {"role": "assistant", "content": first[0]},
+                "finish_reason": "length",
+                "logprobs": {
+                    "content": [
+                        {
+                            "token": first[0],
+                            "logprob": first[1],
+                            "top_logprobs": [{"token": t, "logprob": v} for t, v in top],
+                        }
+                    ]
+                },
+            }
+            h._send(200, {"id": "chatcmpl-prefill", "object": "chat.completion",
+                          "model": body.get("model", MODEL), "choices": [choice0]})  # fmt: skip
             return
         text, p = self.answer(body)
         if b.kind == "text" and b.content is not None:

@@ -76,8 +76,10 @@ def test_unparseable_answer_is_undetermined_kept_raw_and_not_cached(llm_server, 
     (v,) = m.judge([BILLBOARD])
     assert v.label == "undetermined" and v.raw == "I cannot decide." and v.score is None
     assert [st.namespace for st in cache.stats()] == ["llm_caps"]  # no answer stored
+    # this server continues no prefill: the label-scoring probe (one chat request) says so
+    assert m.capabilities()["label_scoring"] == "none" and m.stats.probe_requests >= 1
     (v2,) = monitor(llm_server, cache).judge([BILLBOARD])
-    assert v2.label == "anomaly" and len(llm_server.chat_requests) == 2
+    assert v2.label == "anomaly" and len(llm_server.chat_requests) == 3
 
 
 def test_second_run_makes_zero_requests(llm_server, tmp_path) -> None:
