@@ -574,8 +574,9 @@ class FakeLLMServer:
         }
 
     def _serve_chat(self, h: Any, body: dict[str, Any]) -> None:
-        with self._lock:
-            b = self._script.popleft() if self._script else Behaviour()
+        prefilled = (body.get("messages") or [{}])[-1].get("role") == "assistant"
+        with self._lock:  # scripted behaviours are for answers, not label-scoring requests
+            b = self._script.popleft() if self._script and not prefilled else Behaviour()
         time.sleep(self.latency_s if b.delay_s is None else b.delay_s)
         if b.kind == "hang":
             time.sleep(self.hang_s)
