@@ -86,6 +86,11 @@ def check_command(
                 f"n > 1     {'-' if report.n is None else ('yes' if report.n else 'no')}",
                 highlight=False,
             )
+        if report.scoring is not None:
+            p = "" if report.scoring_p is None else f", P(anomaly) = {report.scoring_p:.3f}"
+            console.print(f"label     scored from logprobs: {report.scoring}{p}", highlight=False)
+            for note in report.scoring_notes:
+                console.print(f"          {note}", highlight=False, markup=False)
         for note in report.notes:
             warn(note)
         if report.ok:

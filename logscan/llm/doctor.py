@@ -4,8 +4,11 @@ Lists the served models, then asks the monitor's own prompt (one small driving
 scene) once per structured-output mode -- ``json_schema``, ``json_object`` (schema
 in the prompt), the paper's free text -- with logprobs, and once with ``n = 2``.
 It reports what each mode did (refused, answered, answer readable), whether
-logprobs and ``n`` work, the latency, and the ``[llm]`` config to use; the
-check fails with the reason when no mode gives a readable verdict.
+logprobs and ``n`` work, the latency, and the ``[llm]`` config to use. Where
+logprobs come back it probes how the overall label can be scored from them
+(:mod:`~logscan.llm.label_scoring`) and scores the scene once. The check fails
+with the reason when no mode gives a readable verdict and the label cannot be
+scored either.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ import httpx
 from logscan.errors import LLMError
 from logscan.llm.base import BreakerOpen, RequestFailed
 from logscan.llm.capabilities import MODES
+from logscan.llm.label_scoring import prefill_for
 from logscan.llm.monitor import Monitor
 from logscan.llm.openai_compat import OpenAIBackend, is_local_url
 from logscan.llm.parse import parse_answer
@@ -57,6 +61,11 @@ class CheckReport:
     api_key_env: str | None = None
     modes: list[ModeResult] = field(default_factory=list)
     n: bool | None = None
+    #: how the overall label is scored from logprobs (label_scoring), its P(anomaly) for the
+    #: check scene, and what the probe found
+    scoring: str | None = None
+    scoring_p: float | None = None
+    scoring_notes: list[str] = field(default_factory=list)
     ok: bool = False
     reason: str = ""
     notes: list[str] = field(default_factory=list)
@@ -79,6 +88,8 @@ class CheckReport:
             lines.append(f"logprobs = {'true' if best.logprobs else 'false'}")
         if self.key_sent and self.api_key_env:
             lines.append(f'api_key_env = "{self.api_key_env}"')
+        if self.scoring_p is not None:
+            lines.append(f"# the overall label is scored from its logprobs ({self.scoring})")
         return "\n".join(lines)
 
     def as_dict(self) -> dict[str, Any]:
@@ -92,6 +103,9 @@ class CheckReport:
             "key_sent": self.key_sent,
             "modes": [vars(m) for m in self.modes],
             "n": self.n,
+            "label_scoring": self.scoring,
+            "label_scoring_p_anomaly": self.scoring_p,
+            "label_scoring_notes": self.scoring_notes,
             "best_mode": best.mode if best else None,
             "latency_s": best.latency_s if best else None,
             "notes": self.notes,
@@ -187,6 +201,42 @@ async def _try_n(backend: OpenAIBackend, client: httpx.AsyncClient) -> bool | No
         return None
 
 
+async def _try_scoring(
+    report: CheckReport,
+    api_key_env: str | None,
+    timeout_s: float,
+    templates: PromptTemplates | None,
+) -> None:
+    """Probe how the label can be scored from logprobs and score the check scene once."""
+    accepted = next((m for m in report.modes if m.accepted and m.logprobs), None)
+    backend = OpenAIBackend(
+        base_url=report.base_url,
+        model=report.model,
+        api_key_env=api_key_env,
+        timeout_s=timeout_s,
+        max_retries=1,
+        backoff_s=0.2,
+        structured=accepted.mode if accepted else "text",
+        logprobs=True,
+    )
+    try:
+        report.scoring = await backend.ensure_scoring()
+        report.scoring_notes = [
+            n.removeprefix("label scoring probe: ") for n in backend.capabilities.notes
+        ]
+        if report.scoring == "none":
+            return
+        monitor = Monitor(backend, profile="driving", templates=templates)
+        request = monitor.request_for(CHECK_SCENE, list(range(len(CHECK_SCENE.objects))), "text")
+        prefill, labels = prefill_for("", request.score_prefix, request.labels)
+        score = await backend.score(request.messages, prefill, labels)
+        report.scoring_p = score.p_anomaly
+        if score.error:
+            report.scoring_notes.append(score.error)
+    finally:
+        await backend.aclose()
+
+
 async def check_endpoint(
     base_url: str,
     model: str = "",
@@ -232,11 +282,17 @@ async def check_endpoint(
                 return report
         probe.model = model
         report.n = await _try_n(probe, client)
+    if any(m.logprobs for m in report.modes):
+        await _try_scoring(report, api_key_env, timeout_s, templates)
     best = report.best
-    if best is None:
+    if best is None and report.scoring_p is None:
         report.reason = "no response format gave a readable verdict: " + "; ".join(
             f"{m.mode}: {m.error}" for m in report.modes
         )
+        if report.scoring:
+            report.reason += f"; label scoring ({report.scoring}): " + (
+                "; ".join(report.scoring_notes) or "not available"
+            )
     else:
         report.ok = True
     return report

@@ -69,3 +69,19 @@ def test_several_models_and_no_choice_asks_for_one() -> None:
     with FakeLLMServer(flavour=Flavour(models=("a", "b"))) as server:
         report = check(server)
     assert not report.ok and "--model" in report.reason and "a, b" in report.reason
+
+
+def test_label_scoring_is_probed_and_reported_and_serves_when_answers_are_unreadable() -> None:
+    with FakeLLMServer(flavour="vllm") as server:
+        report = check(server)
+    assert report.scoring == "chat_continue" and report.scoring_p is not None
+    assert report.scoring_p > 0.5  # the check scene holds a billboard stop sign
+    assert "scored from its logprobs (chat_continue)" in report.config_toml()
+    with FakeLLMServer(flavour="ollama") as server:  # no logprobs: nothing to probe
+        assert check(server, "llama3.2:1b").scoring is None
+    # llama-cpp-python and a model whose answers never read: the label still can be scored
+    with FakeLLMServer(flavour="llamacpp", responder=lambda body: "no idea") as server:
+        report = check(server)
+    assert report.best is None and report.scoring == "completions"
+    assert report.ok and report.as_dict()["label_scoring"] == "completions"
+    assert any("chat_continue: the prefill was not continued" in n for n in report.scoring_notes)
