@@ -134,6 +134,35 @@ def refused_field(status: int, text: str, sent: Mapping[str, Any]) -> str | None
     return None
 
 
+def _key(backend: Any) -> str:
+    from logscan.cache import make_key
+
+    return make_key(NS_CAPS, backend.endpoint, backend.model)
+
+
+def recall(cache: Any, backend: Any, ttl_s: float) -> Capabilities | None:
+    """Install the capabilities remembered for ``backend``'s endpoint and model, if fresh.
+
+    Returns what was installed (``None``: nothing, or the backend knew already).
+    """
+    if backend.capabilities_known:
+        return None
+    hit = cache.get_json(NS_CAPS, _key(backend))
+    caps = Capabilities.from_json(hit) if isinstance(hit, dict) else None
+    if caps is None or not caps.fresh(ttl_s):
+        return None
+    backend.adopt(replace(caps, source="cache"))
+    installed: Capabilities = backend.capabilities
+    return installed
+
+
+def remember(cache: Any, backend: Any, recalled: Capabilities | None) -> None:
+    """Store what ``backend`` learned (unless it is just what was ``recalled``)."""
+    caps: Capabilities = backend.capabilities
+    if backend.capabilities_known and caps != recalled:
+        cache.put_json(NS_CAPS, _key(backend), caps.to_json())
+
+
 __all__ = [
     "DEFAULT_TTL_S",
     "MODES",
@@ -142,5 +171,7 @@ __all__ = [
     "SCORING_METHODS",
     "Capabilities",
     "Mode",
+    "recall",
     "refused_field",
+    "remember",
 ]

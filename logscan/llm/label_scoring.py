@@ -41,7 +41,6 @@ import httpx
 
 from logscan.llm.http_faults import Fatal, Refused, Retryable, classify_error
 from logscan.llm.local import chat_prompt
-from logscan.llm.parse import label_probability
 
 if TYPE_CHECKING:
     from logscan.llm.openai_compat import OpenAIBackend
@@ -171,27 +170,6 @@ def first_token_top(data: Mapping[str, Any], method: str) -> list[tuple[str, flo
             if isinstance(a, dict)
         ]
     return out
-
-
-def stream_probability(choice: Any) -> tuple[float | None, bool]:
-    """P(anomaly) at the overall label of a chat answer's token logprobs, and whether it had any."""
-    lp = choice.get("logprobs") if isinstance(choice, dict) else None
-    content = lp.get("content") if isinstance(lp, dict) else None
-    if not content:
-        return None, False
-    tokens = [
-        (
-            str(t.get("token", "")),
-            float(t.get("logprob", 0.0)),
-            [
-                (str(a.get("token", "")), float(a.get("logprob", -99)))
-                for a in t.get("top_logprobs") or []
-            ],
-        )
-        for t in content
-        if isinstance(t, dict)
-    ]
-    return label_probability(tokens), True
 
 
 def score_body(
@@ -358,5 +336,4 @@ __all__ = [
     "read_label",
     "score_body",
     "score_label",
-    "stream_probability",
 ]

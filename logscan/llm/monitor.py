@@ -24,7 +24,6 @@ import hashlib
 import json
 import random
 from collections.abc import Sequence
-from dataclasses import replace
 from typing import Any
 
 from logscan.cache import Cache, make_key
@@ -39,7 +38,7 @@ from logscan.llm.base import (
     NegotiatingBackend,
     RequestFailed,
 )
-from logscan.llm.capabilities import DEFAULT_TTL_S, MODES, NS_CAPS, Capabilities
+from logscan.llm.capabilities import DEFAULT_TTL_S, MODES, Capabilities, recall, remember
 from logscan.llm.label_scoring import LABEL_THRESHOLD, LabelScore, prefill_for
 from logscan.llm.parse import ParsedAnswer, parse_answer
 from logscan.llm.prompts import (
@@ -106,6 +105,7 @@ class Monitor:
         self._gate: asyncio.Lock | None = None
         self._probe: asyncio.Lock | None = None
         self._caps_loaded = False
+        self._caps_seen: Capabilities | None = None
 
     # -- public -------------------------------------------------------------
     def judge(self, descriptions: Sequence[SceneDescription]) -> list[Verdict]:
@@ -125,7 +125,7 @@ class Monitor:
         self._gate = asyncio.Lock()
         self._probe = asyncio.Lock()
         self._load_capabilities()
-        inflight: dict[str, asyncio.Task[Answer]] = {}
+        inflight: dict[str, asyncio.Task[list[Answer]]] = {}
         self.stats.descriptions += len(descriptions)
         try:
             return list(
@@ -169,27 +169,14 @@ class Monitor:
         return "json_schema"
 
     # -- capabilities, remembered per endpoint and model --------------------
-    def _caps_key(self) -> str:
-        b = self.backend
-        return make_key(NS_CAPS, b.endpoint, b.model)  # type: ignore[attr-defined]
-
     def _load_capabilities(self) -> None:
-        if not self.negotiating or self.cache is None or self._caps_loaded:
-            return
-        self._caps_loaded = True
-        if self.backend.capabilities_known:  # type: ignore[attr-defined]
-            return
-        hit = self.cache.get_json(NS_CAPS, self._caps_key())
-        caps = Capabilities.from_json(hit) if isinstance(hit, dict) else None
-        if caps is not None and caps.fresh(self.capabilities_ttl_s):
-            self.backend.adopt(replace(caps, source="cache"))  # type: ignore[attr-defined]
+        if self.negotiating and self.cache is not None and not self._caps_loaded:
+            self._caps_loaded = True
+            self._caps_seen = recall(self.cache, self.backend, self.capabilities_ttl_s)
 
     def _store_capabilities(self) -> None:
-        if not self.negotiating or self.cache is None:
-            return
-        caps: Capabilities = self.backend.capabilities  # type: ignore[attr-defined]
-        if self.backend.capabilities_known and caps.source != "cache":  # type: ignore[attr-defined]
-            self.cache.put_json(NS_CAPS, self._caps_key(), caps.to_json())
+        if self.negotiating and self.cache is not None:
+            remember(self.cache, self.backend, self._caps_seen)
 
     def _candidates(self) -> list[tuple[str, bool]]:
         """(mode, logprobs) combinations a cached answer may have been stored under."""
@@ -264,7 +251,7 @@ class Monitor:
         self,
         description: SceneDescription,
         sem: asyncio.Semaphore,
-        inflight: dict[str, asyncio.Task[Answer]],
+        inflight: dict[str, asyncio.Task[list[Answer]]],
     ) -> Verdict:
         if not description.objects:
             self.stats.empty += 1
@@ -276,21 +263,29 @@ class Monitor:
                 backend=self.backend.name,
                 model=self.backend.model,
             )
-        answers = []
+        groups: dict[tuple[int, ...], list[int]] = {}
         for order, sample in self.variants(description):
+            groups.setdefault(tuple(order), []).append(sample)
+        tasks = []
+        for order, samples in groups.items():
+            uniq = list(dict.fromkeys(samples))
+            self.stats.dedup_hits += len(samples) - len(uniq)
             # mode-independent identity of this question (the prompt in free-text form)
             text_req = self.request_for(description, order, "text")
             dedup = hashlib.sha256(
-                json.dumps([list(map(dict, text_req.messages)), sample]).encode()
+                json.dumps([list(map(dict, text_req.messages)), uniq]).encode()
             ).hexdigest()
             task = inflight.get(dedup)
             if task is None:
-                task = asyncio.ensure_future(self._answer(description, order, sample, sem))
+                task = asyncio.ensure_future(self._answer(description, order, uniq, sem))
                 inflight[dedup] = task
             else:
-                self.stats.dedup_hits += 1
-            answers.append(task)
-        results = list(await asyncio.gather(*answers))
+                self.stats.dedup_hits += len(samples)
+            tasks.append((task, samples, uniq))
+        results: list[Answer] = []
+        for task, samples, uniq in tasks:
+            got = dict(zip(uniq, await task, strict=True))
+            results += [got[s] for s in samples]
         verdict = combine(results, self.backend.name, self.backend.model)
         if verdict.label == "undetermined":
             self.stats.undetermined += 1
@@ -347,50 +342,75 @@ class Monitor:
         self,
         description: SceneDescription,
         order: Sequence[int],
-        sample: int,
+        samples: Sequence[int],
         sem: asyncio.Semaphore,
-    ) -> Answer:
-        hit = self._lookup(description, order, sample)
-        if hit is not None:
-            return hit
-        async with sem:
-            for _ in range(len(MODES) + 1):
-                b: Any = self.backend
-                result: Answer | object | None = None
-                if self.negotiating and not b.capabilities_known and self._gate is not None:
-                    async with self._gate:  # the first request teaches the mode; the rest wait
-                        if not b.capabilities_known:
-                            result = await self._send(description, order, sample)
-                if result is None:
-                    result = await self._send(description, order, sample)
-                if isinstance(result, Answer):
-                    return result
-            return Answer(None, "", None, False, "the server refused every response format")
+    ) -> list[Answer]:
+        """The answers of one object order, one per (distinct) sample index."""
+        got: dict[int, Answer] = {}
+        todo = []
+        for s in samples:
+            hit = self._lookup(description, order, s)
+            if hit is None:
+                todo.append(s)
+            else:
+                got[s] = hit
+        if todo:
+            async with sem:
+                while todo:  # several samples in one request (n) where the server honours it
+                    answers = await self._ask(description, order, todo)
+                    got.update(zip(todo, answers, strict=False))
+                    todo = todo[len(answers) :]
+        return [got[s] for s in samples]
+
+    async def _ask(
+        self, description: SceneDescription, order: Sequence[int], samples: Sequence[int]
+    ) -> list[Answer]:
+        for _ in range(len(MODES) + 1):
+            b: Any = self.backend
+            result: list[Answer] | object | None = None
+            if self.negotiating and not b.capabilities_known and self._gate is not None:
+                async with self._gate:  # the first request teaches the mode; the rest wait
+                    if not b.capabilities_known:
+                        result = await self._send(description, order, samples[:1])
+            if result is None:
+                result = await self._send(description, order, samples)
+            if isinstance(result, list):
+                return result
+        return [Answer(None, "", None, False, "the server refused every response format")]
 
     async def _send(
-        self, description: SceneDescription, order: Sequence[int], sample: int
-    ) -> Answer | object:
+        self, description: SceneDescription, order: Sequence[int], samples: Sequence[int]
+    ) -> list[Answer] | object:
         request = self.request_for(description, order)
+        n = len(samples) if self.negotiating and self.temperature > 0 else 1
         try:
-            resp: LLMResponse = await self.backend.complete(request)
+            if n > 1:
+                resps: list[LLMResponse] = await self.backend.complete_n(request, n)  # type: ignore[attr-defined]
+                self.stats.n_requests += 1
+            else:
+                resps = [await self.backend.complete(request)]
         except FormatRefused as err:
             self.stats.requests += err.attempts
             self.stats.retried += err.retries
             return _RERENDER
         except BreakerOpen as err:
             self.stats.skipped_by_breaker += 1
-            return Answer(None, "", None, False, f"not asked: {err}")
+            return [Answer(None, "", None, False, f"not asked: {err}")]
         except RequestFailed as err:
             self.stats.requests += err.attempts
             self.stats.retried += err.retries
             self.stats.failed += 1
             self.stats.errors += 1
-            return Answer(None, "", None, False, str(err))
+            return [Answer(None, "", None, False, str(err))]
         except LLMError as err:  # a backend without request accounting (e.g. local)
             self.stats.requests += 1
             self.stats.failed += 1
             self.stats.errors += 1
-            return Answer(None, "", None, False, str(err))
+            return [Answer(None, "", None, False, str(err))]
+        return [await self._finish(request, r, s) for r, s in zip(resps, samples, strict=False)]
+
+    async def _finish(self, request: LLMRequest, resp: LLMResponse, sample: int) -> Answer:
+        """Read one answer: parse it, score its label where it needs it, cache what reads."""
         self.stats.requests += resp.attempts
         self.stats.retried += resp.retries
         parsed = parse_answer(resp.text, self.profile)

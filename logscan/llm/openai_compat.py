@@ -38,12 +38,12 @@ from logscan.llm.http_faults import (
     HTTPStats,
     Refused,
     Retryable,
-    classify_error,
     is_local_url,
+    post_chat,
     retry_after_s,
 )
 from logscan.llm.label_scoring import METHODS as SCORING_METHODS
-from logscan.llm.label_scoring import LabelScore, probe_scoring, score_label, stream_probability
+from logscan.llm.label_scoring import LabelScore, probe_scoring, score_label
 
 if TYPE_CHECKING:
     from logscan.config import LLMConfig
@@ -298,7 +298,16 @@ class OpenAIBackend:
 
     # -- requests -----------------------------------------------------------
     async def complete(self, request: LLMRequest) -> LLMResponse:
+        """POST one chat completion (see :meth:`complete_n`)."""
+        return (await self.complete_n(request, 1))[0]
+
+    async def complete_n(self, request: LLMRequest, n: int = 1) -> list[LLMResponse]:
         """POST one chat completion, retrying transient faults; :class:`LLMError` at the end.
+
+        With ``n`` > 1 it asks for ``n`` choices in one request where the server
+        honours ``n`` (learned from the first such request or its refusal); the
+        list may then hold fewer than ``n`` answers (the caller asks for the
+        rest separately). ``attempts`` and ``retries`` are on the first answer.
 
         Raises :class:`BreakerOpen` without sending when the breaker is open, and
         :class:`FormatRefused` when the mode ``request.mode`` was rendered for is
@@ -322,14 +331,19 @@ class OpenAIBackend:
                     retries=retry,
                 )
             body = self.body(request, mode, self.asks_logprobs(request))
+            if n > 1 and self._caps.n is not False:
+                body["n"] = n
             try:
                 async with sem:
                     if self.breaker.is_open:
                         continue
                     self.stats.attempts += 1
                     attempts += 1
-                    resp, had_logprobs = await self._once(client, url, body)
+                    resps, had_logprobs = await post_chat(self, client, url, body)
             except Refused as err:
+                if err.field == "n":
+                    self._caps = self._caps.with_note(f"n refused: {err.cause}", n=False)
+                    continue
                 if err.field == "logprobs" and self.logprobs_setting is not True:
                     self._caps = self._caps.with_note(
                         f"logprobs refused: {err.cause}", logprobs=False
@@ -374,16 +388,21 @@ class OpenAIBackend:
                 await asyncio.sleep(delay)
             else:
                 self.breaker.success()
-                self._learn(body, had_logprobs)
-                return replace(resp, attempts=attempts, retries=retry)
+                self._learn(body, had_logprobs, len(resps))
+                first = replace(resps[0], attempts=attempts, retries=retry)
+                return [first, *(replace(r, attempts=0) for r in resps[1:n])]
         self.stats.failures += 1
         suffix = f" (after {attempts} attempts)" if last_kind not in FATAL_KINDS else ""
         raise RequestFailed(
             f"{url!r}: {last}{suffix}", kind=last_kind, attempts=attempts, retries=retry
         )
 
-    def _learn(self, body: Mapping[str, Any], had_logprobs: bool) -> None:
+    def _learn(self, body: Mapping[str, Any], had_logprobs: bool, choices: int = 1) -> None:
         caps = self._caps
+        if "n" in body and caps.n is None:
+            caps = replace(caps, n=choices >= int(body["n"]))
+            if not caps.n:
+                caps = caps.with_note(f"n = {body['n']} answered with {choices} choice(s)")
         if body.get("logprobs") and caps.logprobs is None:
             caps = replace(caps, logprobs=had_logprobs)
             if not had_logprobs:
@@ -393,49 +412,6 @@ class OpenAIBackend:
             caps = replace(caps, source=source, learned_at=time.time())
             self._known = True
         self._caps = caps
-
-    async def _once(
-        self, client: httpx.AsyncClient, url: str, body: dict[str, Any]
-    ) -> tuple[LLMResponse, bool]:
-        try:
-            resp = await client.post(url, json=body, headers=self.headers())
-        except httpx.TimeoutException as err:
-            raise Retryable(
-                "timeout", f"timed out after {self.timeout_s:g} s ({type(err).__name__})"
-            ) from err
-        except httpx.ConnectError as err:
-            raise Retryable("connect", f"cannot connect: {err or type(err).__name__}") from err
-        except httpx.TransportError as err:
-            raise Retryable(
-                "connection", f"connection failed: {type(err).__name__}: {err}"
-            ) from err
-        status = resp.status_code
-        if status >= 400:
-            classify_error(
-                status,
-                self.redact(resp.text),
-                body,
-                resp.headers.get("retry-after"),
-                model=self.model,
-                url=self.url("chat/completions"),
-                auth_cause=self.auth_cause,
-            )
-        try:
-            data = resp.json()
-            choice = data["choices"][0]
-            text = choice["message"]["content"] or ""
-        except (ValueError, KeyError, IndexError, TypeError) as err:
-            raise Retryable("malformed", f"malformed response body ({type(err).__name__})") from err
-        p, had_logprobs = stream_probability(choice)
-        usage = {k: int(v) for k, v in (data.get("usage") or {}).items() if isinstance(v, int)}
-        answer = LLMResponse(
-            text=text,
-            p_anomaly=p,
-            model=str(data.get("model") or self.model),
-            structured="response_format" in body,
-            usage=usage,
-        )
-        return answer, had_logprobs
 
 
 __all__ = [

@@ -182,6 +182,27 @@ def label_probability(
     return None
 
 
+def stream_probability(choice: Any) -> tuple[float | None, bool]:
+    """P(anomaly) at the overall label of a chat answer's token logprobs, and whether it had any."""
+    lp = choice.get("logprobs") if isinstance(choice, dict) else None
+    content = lp.get("content") if isinstance(lp, dict) else None
+    if not content:
+        return None, False
+    tokens = [
+        (
+            str(t.get("token", "")),
+            float(t.get("logprob", 0.0)),
+            [
+                (str(a.get("token", "")), float(a.get("logprob", -99)))
+                for a in t.get("top_logprobs") or []
+            ],
+        )
+        for t in content
+        if isinstance(t, dict)
+    ]
+    return label_probability(tokens), True
+
+
 __all__ = [
     "LABEL_MARKERS",
     "ParsedAnswer",
@@ -189,4 +210,5 @@ __all__ = [
     "parse_answer",
     "parse_json_answer",
     "parse_text_answer",
+    "stream_probability",
 ]

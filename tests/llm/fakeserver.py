@@ -65,8 +65,9 @@ class Flavour:
     models: tuple[str, ...] = (MODEL,)
     #: answer 404 (with this body) for a model not in ``models``; empty: serve any name.
     model_404: str = ""
-    #: honours ``n`` > 1
+    #: honours ``n`` > 1 (else answers one choice, or refuses with ``n_refusal`` when set)
     n: bool = True
+    n_refusal: tuple[int, str] | None = None
     #: a final assistant message is: "new_turn" (ignored: a new answer starts, like
     #: llama-cpp-python and hosted APIs), "continue" (continued when the body says
     #: ``continue_final_message``, like vLLM), "always" (continued, like llama.cpp's C++ server)
@@ -131,6 +132,7 @@ FLAVOURS: dict[str, Flavour] = {
         ),
         models=("smollm2",),
         completions=True,
+        n=False,  # llama-cpp-python answers n = 2 with one choice
     ),
     "plain": Flavour(
         formats=(),
@@ -483,6 +485,11 @@ class FakeLLMServer:
             status, text = fl.format_refusal
             self._status(h, status)
             h._send(status, text.replace("{type}", str(kind)).encode())
+            return True
+        if int(body.get("n") or 1) > 1 and fl.n_refusal is not None:
+            status, text = fl.n_refusal
+            self._status(h, status)
+            h._send(status, text.encode())
             return True
         if body.get("logprobs") and fl.logprobs == "refuse":
             status, text = fl.logprobs_refusal

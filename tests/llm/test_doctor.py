@@ -24,7 +24,7 @@ def test_llama_cpp_like_server_json_object_with_logprobs() -> None:
     assert modes["json_object"].label == "anomaly" and modes["text"].readable
     assert report.best is not None and report.best.mode == "json_object"
     assert 'structured = "json_object"' in report.config_toml()
-    assert "logprobs = true" in report.config_toml() and report.n is True
+    assert "logprobs = true" in report.config_toml() and report.n is False
 
 
 def test_ollama_like_server_has_no_logprobs_and_plain_has_no_n() -> None:

@@ -149,10 +149,32 @@ def test_temperature_samples_are_cached_per_index(llm_server, tmp_path) -> None:
     one = SceneDescription((SceneObject("stop sign", "on a billboard"),), "annotations")
     m = monitor(llm_server, Cache(path), ensemble=3, temperature=0.7, logprobs=False)
     (v,) = m.judge([one])
-    assert m.stats.requests == 3 and v.score == 1.0  # one object: every order is the same prompt
+    # one object: every order is the same prompt; the first request teaches the mode, then
+    # the two other samples come in one request with n = 2 (the fake server honours n)
+    assert m.stats.requests == 2 and m.stats.n_requests == 1 and v.score == 1.0
+    assert [r.body.get("n") for r in llm_server.chat_requests] == [None, 2]
     again = monitor(llm_server, Cache(path), ensemble=3, temperature=0.7, logprobs=False)
     again.judge([one])
     assert again.stats.requests == 0 and again.stats.cache_hits == 3
+
+
+@pytest.mark.parametrize("flavour", ["llamacpp", "plain", "refuses_n"])
+def test_samples_fall_back_to_separate_requests_where_n_is_not_honoured(flavour, tmp_path) -> None:
+    from fakeserver import FLAVOURS
+
+    fl = FLAVOURS[flavour] if flavour in FLAVOURS else FLAVOURS["openai"]
+    if flavour == "refuses_n":  # a server that answers n > 1 with a 400 naming it
+        from dataclasses import replace as dc_replace
+
+        fl = dc_replace(fl, n=False, n_refusal=(400, '{"error": {"message": "n must be 1"}}'))
+    one = SceneDescription((SceneObject("stop sign", "on a billboard"),), "annotations")
+    with FakeLLMServer(flavour=fl) as server:
+        m = monitor(server, ensemble=4, temperature=0.7, model=fl.models[0])
+        (v,) = m.judge([one])
+        assert v.label == "anomaly" and m.stats.undetermined == 0
+        assert m.capabilities()["n"] is False
+        assert len(server.answer_requests) == 4  # every sample answered by a choice of its own
+        assert len([r for r in server.chat_requests if r.body.get("n")]) == 1  # n asked once only
 
 
 def test_label_scores_without_logprobs(llm_server) -> None:
