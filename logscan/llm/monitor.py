@@ -15,6 +15,15 @@ moves to the next mode, and the prompt is rendered again); what was learned is
 remembered in the cache for ``capabilities_ttl_s``. When the endpoint's circuit
 breaker opens, the remaining descriptions are not asked and end
 ``undetermined`` with ``error="not asked: <endpoint>: <cause>"``.
+
+Where the server returns logprobs, an answer that cannot be parsed (or whose
+own token stream held no label) has its overall label scored
+(:mod:`~logscan.llm.label_scoring`): the answer is prefilled up to the label
+line and the label words' probabilities are read from one token's top
+logprobs; the written label wins where there is one, P(anomaly) is the score.
+Samples of one prompt (an ensemble at temperature > 0 whose orders coincide)
+go in one request with ``n`` where the server honours it. Counters and
+:meth:`Monitor.capabilities` say what was used.
 """
 
 from __future__ import annotations
