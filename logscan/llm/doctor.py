@@ -83,6 +83,8 @@ class CheckReport:
             f'base_url = "{self.base_url}"',
             f'model = "{self.model}"',
         ]
+        if best is None and self.scoring_p is not None:  # no answer reads; the label scores
+            best = next((m for m in self.modes if m.accepted and m.logprobs), None)
         if best is not None:
             lines.append(f'structured = "{best.mode}"')
             lines.append(f"logprobs = {'true' if best.logprobs else 'false'}")

@@ -84,4 +84,5 @@ def test_label_scoring_is_probed_and_reported_and_serves_when_answers_are_unread
         report = check(server)
     assert report.best is None and report.scoring == "completions"
     assert report.ok and report.as_dict()["label_scoring"] == "completions"
+    assert 'structured = "json_object"' in report.config_toml()  # accepted, with logprobs
     assert any("chat_continue: the prefill was not continued" in n for n in report.scoring_notes)
