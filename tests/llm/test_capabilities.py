@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import time
 
 from fakeserver import FLAVOURS
 
@@ -45,3 +46,38 @@ def test_record_round_trips_through_json_and_expires() -> None:
     assert back.fresh(900, now=1899.0) and not back.fresh(900, now=1901.0)
     assert Capabilities.from_json({"mode": "xml"}) is None
     assert caps.summary()["response_format"] == "json_object"
+
+
+def test_label_scoring_method_round_trips_and_an_unknown_one_is_dropped() -> None:
+    caps = Capabilities(mode="json_object", logprobs=True, scoring="completions", learned_at=5.0)
+    back = Capabilities.from_json(json.loads(json.dumps(caps.to_json())))
+    assert back == caps and back.summary()["label_scoring"] == "completions"
+    bad = Capabilities.from_json({**caps.to_json(), "scoring": "telepathy"})
+    assert bad is not None and bad.scoring is None  # probed again
+
+
+def test_recalled_capabilities_are_stored_again_only_when_something_was_added(tmp_path) -> None:
+    from dataclasses import replace
+
+    from logscan.cache import Cache
+    from logscan.llm import OpenAIBackend
+    from logscan.llm.capabilities import recall, remember
+
+    cache = Cache(tmp_path / "c.sqlite")
+    first = OpenAIBackend(base_url="http://127.0.0.1:9/v1", model="m")
+    first.adopt(Capabilities(mode="text", logprobs=True, learned_at=time.time()))
+    remember(cache, first, None)
+    again = OpenAIBackend(base_url="http://127.0.0.1:9/v1", model="m")
+    seen = recall(cache, again, 900.0)
+    assert seen is not None and again.capabilities.source == "cache"
+    writes = []
+    put = cache.put_json
+    cache.put_json = lambda *a: (writes.append(a), put(*a))[1]  # type: ignore[method-assign]
+    remember(cache, again, seen)  # nothing new: not written
+    assert writes == []
+    again.adopt(replace(again.capabilities, scoring="none"))
+    remember(cache, again, seen)
+    assert len(writes) == 1
+    third = OpenAIBackend(base_url="http://127.0.0.1:9/v1", model="m")
+    recall(cache, third, 900.0)
+    assert third.capabilities.scoring == "none"
