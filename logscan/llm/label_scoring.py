@@ -23,8 +23,9 @@ per endpoint and model (and remembered with the other capabilities):
 * ``none``: nothing continues a prefill; answers are parsed only.
 
 The probe prefills ``a b c ... j`` and asks for the next token: a method works
-when the server's most likely next token is ``k`` (any model continues the
-alphabet; a server that starts a new turn does not).
+when the server's most likely next token is `` k``, with its leading space (any
+model continues the alphabet; a server that starts a new turn does not, or
+begins a message ``k l m``, without the space).
 """
 
 from __future__ import annotations
@@ -277,6 +278,17 @@ async def score_label(
     return LabelScore(p, method, attempts, retries, top=tuple(top))
 
 
+def _continues(token: str) -> bool:
+    """Whether ``token`` continues ``... i j`` (``" k"``): a new message would start ``"k"``.
+
+    The leading space is the tell (raw byte-level and SentencePiece forms too): a
+    server that starts a new turn may well have the model answer ``k l m ...``.
+    """
+    return (
+        token[:1] in (" ", "\u2581", "\u0120") and _norm(token.lstrip("\u2581\u0120")) == PROBE_NEXT
+    )
+
+
 async def _uses_chatml(backend: OpenAIBackend) -> bool:
     """Whether the server's tokenizer has ``<|im_start|>`` as one token (llama-cpp-python, llama.cpp)."""
     client, _ = backend._session()
@@ -313,7 +325,7 @@ async def probe_scoring(backend: OpenAIBackend) -> tuple[str, list[str]]:
             continue
         s = await score_label(backend, method, PROBE_MESSAGES, PROBE_PREFILL, labels)
         top = max(s.top, key=lambda t: t[1])[0] if s.top else ""
-        if _norm(top) == PROBE_NEXT:
+        if _continues(top):
             return method, notes
         if s.error and not s.top:
             notes.append(f"{method}: {s.error}")

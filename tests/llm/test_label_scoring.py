@@ -184,3 +184,24 @@ def test_label_outside_top_k_is_counted_not_taken_for_normal() -> None:
         assert written.label == "anomaly" and written.score == 1.0  # the vote, not a probability
         assert m.stats.label_outside_top_k == 2 and m.stats.label_scored == 0
         assert m.capabilities()["label_outside_top_k"] == 2
+
+
+def test_a_new_turn_that_goes_on_with_the_alphabet_is_not_taken_for_a_continuation() -> None:
+    import asyncio
+
+    from logscan.llm.label_scoring import probe_scoring
+
+    async def probe(server: FakeLLMServer) -> tuple[str, list[str]]:
+        model = server.flavour.models[0]
+        backend = OpenAIBackend(base_url=server.base_url, model=model, logprobs=True)
+        try:
+            return await probe_scoring(backend)
+        finally:
+            await backend.aclose()
+
+    # a hosted-like server: a fresh assistant message "k l m n o" starts with "k", no space
+    with FakeLLMServer(responder=lambda body: "k l m n o") as server:
+        method, notes = asyncio.run(probe(server))
+    assert method == "none" and "next token 'k'" in notes[0]
+    with FakeLLMServer(flavour="vllm") as server:  # continued: " k", with its space
+        assert asyncio.run(probe(server))[0] == "chat_continue"
