@@ -120,8 +120,8 @@ def no_key(monkeypatch: pytest.MonkeyPatch) -> None:
 
 def _monitor(url: str, cache: Cache | None = None) -> Monitor:
     backend = OpenAIBackend(
-        base_url=url, model=MODEL, api_key_env="OPENAI_API_KEY", timeout_s=120, max_retries=1
-    )
+        base_url=url, model=MODEL, api_key_env="OPENAI_API_KEY", timeout_s=300, max_retries=1
+    )  # a generous timeout: one server thread on a shared 2-core machine
     return Monitor(backend, cache=cache, templates=TEMPLATES, max_tokens=120, concurrency=1)
 
 
@@ -131,6 +131,7 @@ def test_no_key_json_schema_refused_falls_back_to_json_object_and_the_label_is_s
     cache = Cache(tmp_path / "cache.sqlite")
     m = _monitor(server_url, cache)
     (v,) = m.judge([SCENE])
+    assert m.stats.failed == 0, v.error
     caps = m.capabilities()
     # the 500 naming response_format taught json_object after one request; no retries
     assert caps["response_format"] == "json_object" and caps["learned_from"] == "refusal"
