@@ -22,8 +22,8 @@ import logging
 import os
 import random
 import time
-from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import httpx
@@ -35,14 +35,16 @@ from logscan.llm.capabilities import MODES, Capabilities
 from logscan.llm.http_faults import (
     RETRY_STATUS,
     Fatal,
+    HTTPStats,
     Refused,
     Retryable,
-    classify_error,
     is_local_url,
+    post_chat,
     retry_after_s,
 )
+from logscan.llm.label_scoring import METHODS as SCORING_METHODS
+from logscan.llm.label_scoring import LabelScore, probe_scoring, score_label
 from logscan.llm.options import OpenAIOptions
-from logscan.llm.parse import label_probability
 
 if TYPE_CHECKING:
     from logscan.config import LLMConfig
@@ -50,16 +52,6 @@ if TYPE_CHECKING:
 log = logging.getLogger("logscan.llm")
 
 STRUCTURED_SETTINGS = ("auto", *MODES)
-
-
-@dataclass
-class HTTPStats:
-    """Counters of one backend: requests sent, retries, final failures, skipped by the breaker."""
-
-    attempts: int = 0
-    retries: int = 0
-    failures: int = 0
-    skipped: int = 0
 
 
 def _normalise_structured(value: bool | str) -> str:
@@ -102,6 +94,7 @@ class OpenAIBackend:
         backoff_max_s: float = 30.0,
         retry_after_max_s: float = 120.0,
         breaker_threshold: int = 3,
+        scoring: str = "auto",
     ) -> None:
         if not model:
             raise ConfigError("openai backend needs option 'model' (the served model name)")
@@ -122,6 +115,12 @@ class OpenAIBackend:
         self.concurrency = max(1, int(concurrency))
         self.structured = _normalise_structured(structured)
         self.logprobs_setting = logprobs
+        if scoring not in ("auto", "none", *SCORING_METHODS):
+            raise ConfigError(
+                f"openai backend: scoring must be auto, none or one of {list(SCORING_METHODS)}, got {scoring!r}"
+            )
+        #: how the label is scored from logprobs: "auto" probes (label_scoring), else forced
+        self.scoring = scoring
         self.backoff_s = backoff_s
         self.backoff_max_s = backoff_max_s
         self.retry_after_max_s = retry_after_max_s
@@ -131,6 +130,7 @@ class OpenAIBackend:
         self._caps = Capabilities(
             mode=self.structured if forced else "json_schema",  # type: ignore[arg-type]
             logprobs=logprobs,
+            scoring=None if scoring == "auto" else scoring,
             source="config" if forced and logprobs is not None else "default",
         )
         self._known = forced and logprobs is not None
@@ -195,8 +195,36 @@ class OpenAIBackend:
             caps = replace(caps, mode=self.structured)  # type: ignore[arg-type]
         if self.logprobs_setting is not None:
             caps = replace(caps, logprobs=self.logprobs_setting)
+        if self.scoring != "auto":
+            caps = replace(caps, scoring=self.scoring)
         self._caps = caps
         self._known = True
+
+    async def ensure_scoring(self) -> str:
+        """How labels are scored here (probed once, see :mod:`~logscan.llm.label_scoring`)."""
+        caps = self._caps
+        if caps.scoring is not None:
+            return caps.scoring
+        if caps.logprobs is False or self.logprobs_setting is False:
+            self._caps = caps.with_note(
+                "label scoring: the server returns no logprobs", scoring="none"
+            )
+        else:
+            method, notes = await probe_scoring(self)
+            for note in notes:
+                caps = caps.with_note(f"label scoring probe: {note}")
+            self._caps = replace(caps, scoring=method)
+            log.info("%s: label scoring by %s", self.endpoint, method)
+        return self._caps.scoring or "none"
+
+    async def score(
+        self, messages: Sequence[Mapping[str, str]], prefill: str, labels: tuple[str, str]
+    ) -> LabelScore:
+        """P(anomaly) of the token after ``prefill`` (the method must be known and not ``none``)."""
+        method = self._caps.scoring or "none"
+        if method == "none":
+            return LabelScore(None, method, error="label scoring is not available here")
+        return await score_label(self, method, messages, prefill, labels)
 
     def asks_logprobs(self, request: LLMRequest | None = None) -> bool:
         if request is not None and request.logprobs:
@@ -223,6 +251,11 @@ class OpenAIBackend:
         if client is not None:
             with contextlib.suppress(RuntimeError):  # a client of a closed loop
                 await client.aclose()
+
+    def redact(self, text: str) -> str:
+        """``text`` with the API key (a server may echo it) replaced by ``***``."""
+        key = self._key()
+        return text.replace(key, "***") if key else text
 
     def _key(self) -> str:
         return os.environ.get(self.api_key_env, "") if self.api_key_env else ""
@@ -276,7 +309,16 @@ class OpenAIBackend:
 
     # -- requests -----------------------------------------------------------
     async def complete(self, request: LLMRequest) -> LLMResponse:
+        """POST one chat completion (see :meth:`complete_n`)."""
+        return (await self.complete_n(request, 1))[0]
+
+    async def complete_n(self, request: LLMRequest, n: int = 1) -> list[LLMResponse]:
         """POST one chat completion, retrying transient faults; :class:`LLMError` at the end.
+
+        With ``n`` > 1 it asks for ``n`` choices in one request where the server
+        honours ``n`` (learned from the first such request or its refusal); the
+        list may then hold fewer than ``n`` answers (the caller asks for the
+        rest separately). ``attempts`` and ``retries`` are on the first answer.
 
         Raises :class:`BreakerOpen` without sending when the breaker is open, and
         :class:`FormatRefused` when the mode ``request.mode`` was rendered for is
@@ -300,14 +342,19 @@ class OpenAIBackend:
                     retries=retry,
                 )
             body = self.body(request, mode, self.asks_logprobs(request))
+            if n > 1 and self._caps.n is not False:
+                body["n"] = n
             try:
                 async with sem:
                     if self.breaker.is_open:
                         continue
                     self.stats.attempts += 1
                     attempts += 1
-                    resp, had_logprobs = await self._once(client, url, body)
+                    resps, had_logprobs = await post_chat(self, client, url, body)
             except Refused as err:
+                if err.field == "n":
+                    self._caps = self._caps.with_note(f"n refused: {err.cause}", n=False)
+                    continue
                 if err.field == "logprobs" and self.logprobs_setting is not True:
                     self._caps = self._caps.with_note(
                         f"logprobs refused: {err.cause}", logprobs=False
@@ -352,16 +399,21 @@ class OpenAIBackend:
                 await asyncio.sleep(delay)
             else:
                 self.breaker.success()
-                self._learn(body, had_logprobs)
-                return replace(resp, attempts=attempts, retries=retry)
+                self._learn(body, had_logprobs, len(resps))
+                first = replace(resps[0], attempts=attempts, retries=retry)
+                return [first, *(replace(r, attempts=0) for r in resps[1:n])]
         self.stats.failures += 1
         suffix = f" (after {attempts} attempts)" if last_kind not in FATAL_KINDS else ""
         raise RequestFailed(
             f"{url!r}: {last}{suffix}", kind=last_kind, attempts=attempts, retries=retry
         )
 
-    def _learn(self, body: Mapping[str, Any], had_logprobs: bool) -> None:
+    def _learn(self, body: Mapping[str, Any], had_logprobs: bool, choices: int = 1) -> None:
         caps = self._caps
+        if "n" in body and caps.n is None:
+            caps = replace(caps, n=choices >= int(body["n"]))
+            if not caps.n:
+                caps = caps.with_note(f"n = {body['n']} answered with {choices} choice(s)")
         if body.get("logprobs") and caps.logprobs is None:
             caps = replace(caps, logprobs=had_logprobs)
             if not had_logprobs:
@@ -371,68 +423,6 @@ class OpenAIBackend:
             caps = replace(caps, source=source, learned_at=time.time())
             self._known = True
         self._caps = caps
-
-    async def _once(
-        self, client: httpx.AsyncClient, url: str, body: dict[str, Any]
-    ) -> tuple[LLMResponse, bool]:
-        try:
-            resp = await client.post(url, json=body, headers=self.headers())
-        except httpx.TimeoutException as err:
-            raise Retryable(
-                "timeout", f"timed out after {self.timeout_s:g} s ({type(err).__name__})"
-            ) from err
-        except httpx.ConnectError as err:
-            raise Retryable("connect", f"cannot connect: {err or type(err).__name__}") from err
-        except httpx.TransportError as err:
-            raise Retryable(
-                "connection", f"connection failed: {type(err).__name__}: {err}"
-            ) from err
-        status = resp.status_code
-        if status >= 400:
-            key = self._key()
-            text = resp.text.replace(key, "***") if key else resp.text  # a server may echo it
-            classify_error(
-                status,
-                text,
-                body,
-                resp.headers.get("retry-after"),
-                model=self.model,
-                url=self.url("chat/completions"),
-                auth_cause=self.auth_cause,
-            )
-        try:
-            data = resp.json()
-            choice = data["choices"][0]
-            text = choice["message"]["content"] or ""
-        except (ValueError, KeyError, IndexError, TypeError) as err:
-            raise Retryable("malformed", f"malformed response body ({type(err).__name__})") from err
-        content = (
-            (choice.get("logprobs") or {}).get("content") if isinstance(choice, dict) else None
-        )
-        p = None
-        if content:
-            tokens = [
-                (
-                    str(t.get("token", "")),
-                    float(t.get("logprob", 0.0)),
-                    [
-                        (str(a.get("token", "")), float(a.get("logprob", -99)))
-                        for a in t.get("top_logprobs") or []
-                    ],
-                )
-                for t in content
-                if isinstance(t, dict)
-            ]
-            p = label_probability(tokens)
-        usage = {k: int(v) for k, v in (data.get("usage") or {}).items() if isinstance(v, int)}
-        answer = LLMResponse(
-            text=text,
-            p_anomaly=p,
-            model=str(data.get("model") or self.model),
-            structured="response_format" in body,
-            usage=usage,
-        )
-        return answer, bool(content)
 
 
 __all__ = [
