@@ -38,8 +38,6 @@ def rebuild_report(run_dir: Path) -> Path:
     )
 
 
-
-
 def review_queue(run_dir: Path | str, *, include_all: bool = False) -> list[dict[str, Any]]:
     """The run's intervals as the report's queue shows them (most anomalous first), with state.
 

@@ -30,10 +30,16 @@ PACKAGE = Path(__file__).resolve().parents[1] / "logscan"
 
 #: Bottom to top. A unit may import its own layer and the layers below it.
 LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
-    ("core", frozenset({"errors", "records", "_io", "_templates", "codec", "registry", "config_compat"})),
+    (
+        "core",
+        frozenset({"errors", "records", "_io", "_templates", "codec", "registry", "config_compat"}),
+    ),
     ("input", frozenset({"logs", "cache"})),
     ("stages", frozenset({"describe", "detectors", "llm"})),
-    ("scan parts", frozenset({"config", "config_detect", "coverage", "intervals", "fuse", "models", "review"})),
+    (
+        "scan parts",
+        frozenset({"config", "config_detect", "coverage", "intervals", "fuse", "models", "review"}),
+    ),
     ("outputs", frozenset({"outputs", "evaluate"})),
     ("scan", frozenset({"scan", "pipeline", "distributed", "clips", "reporting"})),
     ("entry", frozenset({"cli", "__main__", "__init__"})),

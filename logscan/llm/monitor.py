@@ -276,7 +276,8 @@ class Monitor:
         for order, sample in self.variants(description):
             groups.setdefault(tuple(order), []).append(sample)
         tasks = []
-        for order, samples in groups.items():
+        for key, samples in groups.items():
+            order = list(key)
             uniq = list(dict.fromkeys(samples))
             self.stats.dedup_hits += len(samples) - len(uniq)
             # mode-independent identity of this question (the prompt in free-text form)

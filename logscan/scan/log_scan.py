@@ -224,7 +224,7 @@ class _LogScan:
             if not dnames:
                 continue
             rows = [i for i, it in enumerate(items) if kind == "image" or it.description.observed]
-            stage = DetectStage(bundle, kind, dnames)  # type: ignore[arg-type]
+            stage = DetectStage(bundle, kind, dnames)
             scored, count = cached_map(stage, [items[i] for i in rows], self.ctx.cache)
             self.tally.add("detector_computations", count.computed)
             self.tally.add("detector_cache_hits", count.hits)

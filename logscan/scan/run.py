@@ -24,10 +24,17 @@ from logscan.scan.records import LogOutcome, LogStats
 class Progress(Protocol):
     """What a scan reports while it runs; the CLI renders it (subclass it to pick hooks)."""
 
-    def log_started(self, name: str, frames_expected: int) -> None: ...
-    def stage(self, name: str, total: int | None = None) -> None: ...
-    def frames_done(self, n: int) -> None: ...
-    def log_finished(self, name: str, error: str | None) -> None: ...
+    def log_started(self, name: str, frames_expected: int) -> None:
+        return None
+
+    def stage(self, name: str, total: int | None = None) -> None:
+        return None
+
+    def frames_done(self, n: int) -> None:
+        return None
+
+    def log_finished(self, name: str, error: str | None) -> None:
+        return None
 
 
 class NullProgress(Progress):
@@ -110,7 +117,10 @@ class ScanSummary:
         total = sum((o.stats for o in outcomes), LogStats())
         counters = total.counters()
         own = {f.name for f in fields(cls)}
-        s = cls(logs=logs, **{k: v for k, v in counters.items() if k in own})
+        s = cls(logs=logs)
+        for k, v in counters.items():
+            if k in own:
+                setattr(s, k, v)
         s.logs_failed = sum(o.result is None for o in outcomes)
         s.llm_breaker = total.llm_breaker
         s.errors = [f"{o.name}: {o.error}" for o in outcomes if o.error] + list(errors)

@@ -30,7 +30,7 @@ if TYPE_CHECKING:
     from logscan.detectors.base import BaseDetector
     from logscan.llm import Monitor
 
-In = TypeVar("In")
+In = TypeVar("In", contravariant=True)
 Out = TypeVar("Out")
 
 #: Namespaces of the shared cache.
