@@ -71,6 +71,22 @@ class Arrow:
     target: str  # module, dotted
     line: int
     names: tuple[str, ...] = ()
+    typing_only: bool = False  # inside ``if TYPE_CHECKING:``: never executed
+
+
+def _typing_only_lines(tree: ast.AST) -> set[int]:
+    """Line numbers of imports under ``if TYPE_CHECKING:`` (or ``typing.TYPE_CHECKING``)."""
+    lines: set[int] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If):
+            test = node.test
+            name = test.id if isinstance(test, ast.Name) else getattr(test, "attr", None)
+            if name == "TYPE_CHECKING":
+                for sub in node.body:
+                    for inner in ast.walk(sub):
+                        if isinstance(inner, (ast.Import, ast.ImportFrom)):
+                            lines.add(inner.lineno)
+    return lines
 
 
 def module_name(path: Path) -> str:
@@ -94,6 +110,7 @@ def imports(module: str, path: Path, known: Mapping[str, Path]) -> list[Arrow]:
     """Every ``import``/``from ... import`` in ``path``, resolved to module names."""
     tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
     package = module if path.name == "__init__.py" else module.rpartition(".")[0]
+    typing_only = _typing_only_lines(tree)
     out: list[Arrow] = []
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
@@ -115,7 +132,10 @@ def imports(module: str, path: Path, known: Mapping[str, Path]) -> list[Arrow]:
                     out.append(Arrow(module, target, node.lineno, rest))
             else:
                 out.append(Arrow(module, target, node.lineno, names))
-    return out
+    return [
+        Arrow(a.source, a.target, a.line, a.names, True) if a.line in typing_only else a
+        for a in out
+    ]
 
 
 @cache
@@ -208,6 +228,8 @@ def test_no_import_circle_between_modules() -> None:
         if a.target in known and a.target != a.source and not _arrow_is_root_name(a):
             if (unit(a.source), unit(a.target)) in KNOWN:
                 continue
+            if a.typing_only and unit(a.source) == unit(a.target):
+                continue  # a helper module typed with its owner class: never executed
             edges[a.source].add(a.target)
     found = cycles(edges)
     assert not found, f"import circles: {found}"
@@ -327,3 +349,13 @@ def test_cycle_finder_reports_circles_and_nothing_else() -> None:
 )
 def test_layer_order_is_bottom_to_top(source: str, target: str, upward: bool) -> None:
     assert (layer_of(target) > layer_of(source)) is upward
+
+
+def test_no_module_over_450_lines() -> None:
+    # issue 15: a module a newcomer must read whole stays readable; split by responsibility
+    big = {
+        m: n
+        for m, p in modules().items()
+        if (n := len(p.read_text(encoding="utf-8").splitlines())) > 450
+    }
+    assert not big, f"modules over 450 lines: {big}"

@@ -39,8 +39,10 @@ from logscan.logs.base import (
     ReaderBase,
     normalize_msgtype,
     one_line,
+    read_at,
     ros1_msgtype,
     topic_role,
+    u32_at,
 )
 from logscan.logs.typestore import ros1_typestore, ros2_typestore
 from logscan.records import LogInfo, TopicInfo
@@ -405,22 +407,22 @@ class RosbagLog(ReaderBase):
             key = (id(owner), entry.chunk_pos)
             if self._chunk[0] != key or self._chunk[1] is None:
                 self._chunk = (key, None)
-                raw = _read_at(owner.bio, chunk.datapos, chunk.datasize, self._file_size(owner))
+                raw = read_at(owner.bio, chunk.datapos, chunk.datasize, self._file_size(owner))
                 self._chunk = (key, io.BytesIO(chunk.decompressor(raw)))
             bio = self._chunk[1]
             base, limit = 0, len(bio.getbuffer())
         pos = entry.offset
         while True:
-            hlen = _u32_at(bio, base + pos, base + limit)
-            header = Bag1Header.read(io.BytesIO(_read_at(bio, base + pos, 4 + hlen, base + limit)))
+            hlen = u32_at(bio, base + pos, base + limit)
+            header = Bag1Header.read(io.BytesIO(read_at(bio, base + pos, 4 + hlen, base + limit)))
             pos += 4 + hlen
-            dlen = _u32_at(bio, base + pos, base + limit)
+            dlen = u32_at(bio, base + pos, base + limit)
             if header.get_uint8("op") != RecordType.CONNECTION:
                 break
             pos += 4 + dlen
         if header.get_uint8("op") != RecordType.MSGDATA:
             raise ValueError(f"no message record at chunk {entry.chunk_pos} offset {entry.offset}")
-        return _read_at(bio, base + pos + 4, dlen, base + limit)
+        return read_at(bio, base + pos + 4, dlen, base + limit)
 
     def _file_size(self, owner: Any) -> int:
         return Path(owner.path).stat().st_size
@@ -436,22 +438,6 @@ class RosbagLog(ReaderBase):
                 k += 1
                 if k == len(wanted):
                     return
-
-
-def _read_at(bio: Any, pos: int, n: int, limit: int) -> bytes:
-    """``n`` bytes at ``pos``, refusing a length that runs past ``limit`` before reading."""
-    if pos < 0 or n < 0 or pos + n > limit:
-        raise ValueError(f"record of {n} bytes at {pos} runs past byte {limit}")
-    bio.seek(pos)
-    data = bio.read(n)
-    if len(data) != n:
-        raise ValueError(f"file ends inside the record at {pos}")
-    return bytes(data)
-
-
-def _u32_at(bio: Any, pos: int, limit: int) -> int:
-    (n,) = struct.unpack("<I", _read_at(bio, pos, 4, limit))
-    return int(n)
 
 
 __all__ = ["FOREIGN_ERRORS", "RosbagLog"]

@@ -9,6 +9,7 @@ lives apart in :mod:`logscan.logs.images`.
 from __future__ import annotations
 
 import json
+import struct
 from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -222,6 +223,22 @@ class ReaderBase:
                 yield Message(raw.topic, raw.msgtype, raw.log_time_ns, self.decode(raw))
 
 
+def read_at(bio: Any, pos: int, n: int, limit: int) -> bytes:
+    """``n`` bytes at ``pos``, refusing a length that runs past ``limit`` before reading."""
+    if pos < 0 or n < 0 or pos + n > limit:
+        raise ValueError(f"record of {n} bytes at {pos} runs past byte {limit}")
+    bio.seek(pos)
+    data = bio.read(n)
+    if len(data) != n:
+        raise ValueError(f"file ends inside the record at {pos}")
+    return bytes(data)
+
+
+def u32_at(bio: Any, pos: int, limit: int) -> int:
+    (n,) = struct.unpack("<I", read_at(bio, pos, 4, limit))
+    return int(n)
+
+
 __all__ = [
     "CAMERA_TYPES",
     "PERCEPTION_TYPES",
@@ -234,7 +251,9 @@ __all__ = [
     "in_window",
     "normalize_msgtype",
     "one_line",
+    "read_at",
     "ros1_msgtype",
     "to_namespace",
     "topic_role",
+    "u32_at",
 ]

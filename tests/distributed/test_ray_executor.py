@@ -225,8 +225,8 @@ def _cfg(server: FakeLLMServer, cache: Path, **scan: Any) -> ScanConfig:
         None,
         {
             "llm.backend": "openai",
-            "llm.base_url": server.base_url,
-            "llm.model": "fake-llm",
+            "llm.openai.base_url": server.base_url,
+            "llm.openai.model": "fake-llm",
             "llm.concurrency": 1,  # the global limit the fleet must respect
             "scan.detectors": ["embedding"],
             "scan.cache": str(cache),

@@ -63,10 +63,12 @@ cache = "{tmp / "cache" / "cache.sqlite"}"
 
 [llm]
 backend = "openai"
+concurrency = 4
+
+[llm.openai]
 base_url = "{server.base_url}"
 model = "fake-llm"
 api_key_env = "LOGSCAN_TEST_KEY"
-concurrency = 4
 
 [fusion]
 detectors = ["embedding", "llm"]

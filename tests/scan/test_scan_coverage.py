@@ -46,10 +46,12 @@ thumbnails = false
 
 [llm]
 backend = "openai"
+concurrency = 2
+
+[llm.openai]
 base_url = "{server.base_url}"
 model = "fake-llm"
 api_key_env = "LOGSCAN_TEST_KEY"
-concurrency = 2
 """
     )
     return cfg
