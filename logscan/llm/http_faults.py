@@ -120,15 +120,16 @@ def classify_error(
     raise Fatal("bad_request", f"HTTP {status}: {snippet!r}")
 
 
-async def post_chat(
-    backend: OpenAIBackend, client: httpx.AsyncClient, url: str, body: dict[str, Any]
-) -> tuple[list[LLMResponse], bool]:
-    """POST one chat body: its choices as responses (several with ``n``), and whether logprobs came.
+async def send(
+    backend: OpenAIBackend, client: httpx.AsyncClient, url: str, body: Mapping[str, Any]
+) -> httpx.Response:
+    """POST ``body``; a transport failure or an error status becomes a fault, else the response.
 
-    Raises :class:`Refused`, :class:`Fatal` or :class:`Retryable` for what went wrong.
+    Raises :class:`Retryable` (timeout, refused connection, broken connection, retryable
+    status), :class:`Refused` or :class:`Fatal` as :func:`classify_error` reads the status.
     """
     try:
-        resp = await client.post(url, json=body, headers=backend.headers())
+        resp = await client.post(url, json=dict(body), headers=backend.headers())
     except httpx.TimeoutException as err:
         raise Retryable(
             "timeout", f"timed out after {backend.timeout_s:g} s ({type(err).__name__})"
@@ -141,12 +142,23 @@ async def post_chat(
         classify_error(
             resp.status_code,
             backend.redact(resp.text),
-            body,
+            dict(body),
             resp.headers.get("retry-after"),
             model=backend.model,
             url=url,
             auth_cause=backend.auth_cause,
         )
+    return resp
+
+
+async def post_chat(
+    backend: OpenAIBackend, client: httpx.AsyncClient, url: str, body: dict[str, Any]
+) -> tuple[list[LLMResponse], bool]:
+    """POST one chat body: its choices as responses (several with ``n``), and whether logprobs came.
+
+    Raises :class:`Refused`, :class:`Fatal` or :class:`Retryable` for what went wrong.
+    """
+    resp = await send(backend, client, url, body)
     try:
         data = resp.json()
         choices = sorted(data["choices"], key=lambda c: int(c.get("index") or 0))
@@ -183,4 +195,5 @@ __all__ = [
     "is_local_url",
     "post_chat",
     "retry_after_s",
+    "send",
 ]

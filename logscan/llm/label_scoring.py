@@ -40,7 +40,7 @@ from typing import TYPE_CHECKING, Any
 
 import httpx
 
-from logscan.llm.http_faults import Fatal, Refused, Retryable, classify_error
+from logscan.llm.http_faults import Fatal, Refused, Retryable, send
 from logscan.llm.local import chat_prompt
 
 if TYPE_CHECKING:
@@ -212,22 +212,7 @@ async def post_json(
             async with sem:
                 attempts += 1
                 backend.stats.attempts += 1
-                try:
-                    resp = await client.post(url, json=dict(body), headers=backend.headers())
-                except httpx.TimeoutException as err:
-                    raise Retryable("timeout", f"timed out ({type(err).__name__})") from err
-                except httpx.TransportError as err:
-                    raise Retryable("connection", f"{type(err).__name__}: {err}") from err
-            if resp.status_code >= 400:
-                classify_error(
-                    resp.status_code,
-                    backend.redact(resp.text),
-                    body,
-                    resp.headers.get("retry-after"),
-                    model=backend.model,
-                    url=url,
-                    auth_cause=backend.auth_cause,
-                )
+                resp = await send(backend, client, url, body)
             try:
                 data = resp.json()
             except ValueError as err:
