@@ -32,7 +32,6 @@ from __future__ import annotations
 
 import asyncio
 import math
-import random
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -223,10 +222,7 @@ async def post_json(
         except Retryable as err:
             if retries >= backend.max_retries:
                 raise
-            delay = min(backend.backoff_max_s, backend.backoff_s * 2**retries)
-            delay *= random.uniform(0.5, 1.0)
-            if err.wait_s is not None:
-                delay = min(max(delay, err.wait_s), backend.retry_after_max_s)
+            delay = backend.retry_delay(retries, err.wait_s)
             retries += 1
             backend.stats.retries += 1
             await asyncio.sleep(delay)

@@ -264,6 +264,14 @@ class OpenAIBackend:
         """Whether the key variable is set (the key itself is never returned)."""
         return bool(self._key())
 
+    def retry_delay(self, retry: int, wait_s: float | None) -> float:
+        """Seconds before retry ``retry + 1``: jittered exponential backoff, raised to a
+        server's ``Retry-After`` (``wait_s``) up to ``retry_after_max_s``."""
+        delay = min(self.backoff_max_s, self.backoff_s * 2**retry) * random.uniform(0.5, 1.0)
+        if wait_s is not None:
+            delay = min(max(delay, wait_s), self.retry_after_max_s)
+        return delay
+
     def headers(self) -> dict[str, str]:
         """Request headers; ``Authorization`` only when the key variable is set."""
         headers = {"Content-Type": "application/json"}
@@ -390,10 +398,7 @@ class OpenAIBackend:
                     if err.kind != "connect":
                         self.breaker.failure(err.kind, f"{err.cause} (after {attempts} attempts)")
                     break
-                delay = min(self.backoff_max_s, self.backoff_s * 2**retry)
-                delay *= random.uniform(0.5, 1.0)
-                if err.wait_s is not None:
-                    delay = min(max(delay, err.wait_s), self.retry_after_max_s)
+                delay = self.retry_delay(retry, err.wait_s)
                 retry += 1
                 self.stats.retries += 1
                 await asyncio.sleep(delay)

@@ -5,7 +5,8 @@ none of them by name; the executor tells them when a log is done
 (``on_log_done``, with the log's results, or ``None`` when it failed) and the
 run when everything is assembled (``on_run_done``). Thumbnails and the rerun
 recording stream per frame; the tables and the report are written at the end.
-A sink that needs nothing at some step implements it as a no-op.
+A sink subclasses :class:`OutputSink` and overrides only the steps it needs (the
+others are no-ops).
 """
 
 from __future__ import annotations
@@ -41,19 +42,22 @@ class OutputSink(Protocol):
 
     def on_frame(self, log: str, frame: Frame, description: SceneDescription) -> None:
         """A sampled frame of ``log`` and its description (before detectors and LLM)."""
+        return None
 
     def on_log_done(
         self, log: str, results: Sequence[FrameResult] | None, intervals: Sequence[Interval]
     ) -> None:
         """``log`` is finished: its results and intervals, or ``None`` when it failed."""
+        return None
 
     def on_run_done(
         self, run_dir: Path, frames: pd.DataFrame, intervals: pd.DataFrame, meta: Mapping[str, Any]
     ) -> None:
         """The run is assembled: the results and intervals tables and ``run.json``'s content."""
+        return None
 
 
-class ThumbnailSink:
+class ThumbnailSink(OutputSink):
     """A small JPEG per sampled frame under ``thumbs/``; :meth:`column` names them per row."""
 
     def __init__(self, run_dir: Path) -> None:
@@ -66,22 +70,12 @@ class ThumbnailSink:
         rel = write_thumbnail(self.run_dir, dataclasses.replace(frame, log=log))
         self._paths[(log, frame.topic, frame.t_ns)] = rel
 
-    def on_log_done(
-        self, log: str, results: Sequence[FrameResult] | None, intervals: Sequence[Interval]
-    ) -> None:
-        return None
-
-    def on_run_done(
-        self, run_dir: Path, frames: pd.DataFrame, intervals: pd.DataFrame, meta: Mapping[str, Any]
-    ) -> None:
-        return None
-
     def column(self, results: Sequence[FrameResult]) -> list[str]:
         """The ``thumb`` column of the results table ("" for a frame without a thumbnail)."""
         return [self._paths.get((r.log, r.topic, r.t_ns), "") for r in results]
 
 
-class RecordingSink:
+class RecordingSink(OutputSink):
     """One rerun recording per log: frames as they stream, scores and intervals at the end.
 
     The file appears only once its log is done (the writer writes atomically);
@@ -135,16 +129,8 @@ class RecordingSink:
             self._open.pop(log).__exit__(None, None, None)
 
 
-class TablesSink:
+class TablesSink(OutputSink):
     """``results.parquet``, ``intervals.parquet`` and ``run.json``, each written atomically."""
-
-    def on_frame(self, log: str, frame: Frame, description: SceneDescription) -> None:
-        return None
-
-    def on_log_done(
-        self, log: str, results: Sequence[FrameResult] | None, intervals: Sequence[Interval]
-    ) -> None:
-        return None
 
     def on_run_done(
         self, run_dir: Path, frames: pd.DataFrame, intervals: pd.DataFrame, meta: Mapping[str, Any]
@@ -156,16 +142,8 @@ class TablesSink:
         atomic_write_text(run_dir / "run.json", json.dumps(meta, indent=2, default=str))
 
 
-class ReportSink:
+class ReportSink(OutputSink):
     """The HTML report (``index.html`` and one page per log)."""
-
-    def on_frame(self, log: str, frame: Frame, description: SceneDescription) -> None:
-        return None
-
-    def on_log_done(
-        self, log: str, results: Sequence[FrameResult] | None, intervals: Sequence[Interval]
-    ) -> None:
-        return None
 
     def on_run_done(
         self, run_dir: Path, frames: pd.DataFrame, intervals: pd.DataFrame, meta: Mapping[str, Any]
