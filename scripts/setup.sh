@@ -90,7 +90,7 @@ else
   soft_step "uv (installer, from PyPI)" pip_q uv
 fi
 # torch first and exactly: any range admitting a newer release pulls a multi-GB CUDA build.
-if "$VPY" -c "import torch, sys; sys.exit(torch.__version__.split('+')[0] != '2.13.0')" 2>/dev/null; then
+if "$VPY" -c "import importlib.metadata as m, sys; sys.exit(m.version('torch').split('+')[0] != '2.13.0')" 2>/dev/null; then
   skip "torch 2.13.0 (installed)"
 else
   step "torch 2.13.0 (CPU wheel)" install_q torch==2.13.0
