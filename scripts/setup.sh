@@ -47,33 +47,8 @@ skip() { printf 'setup: %-58s %6s\n' "$1" "ok"; }
 # tens of thousands of files; measured 5.5x the install time of transformers alone); Python
 # compiles the few a run imports on first use instead.
 pip_q() { "$VPY" -m pip install -q --no-compile "$@"; }
-# uv installs the same wheels ~3x faster than pip (measured here from empty caches, both
-# under the same load: 104 s against 357 s wall, 45 s against 123 s CPU). It does not read
-# pip's configuration, so uv_args mirrors pip's indexes, find-links, constraints and CA
-# bundle (`pip config list`, which includes PIP_* variables) and keeps pip's rule that every
-# index is searched for the best version. LOGSCAN_INSTALLER=pip keeps pip for everything.
-uv_args() {
-  local line key val item seen=" "
-  UVA=(--python "$VPY" --index-strategy unsafe-best-match)
-  while IFS= read -r line; do
-    key=${line%%=*}; key=${key##*.}; val=${line#*=}; val=${val#\'}; val=${val%\'}
-    for item in $val; do
-      case " $key " in
-        " index-url "|" extra-index-url "|" find-links "|" constraint ") ;;
-        " cert ") export SSL_CERT_FILE="$item"; continue ;;
-        *) continue ;;
-      esac
-      case "$seen" in *" $key=$item "*) continue ;; esac
-      seen="$seen$key=$item "
-      case $key in
-        index-url) UVA+=(--index-url "$item") ;;
-        extra-index-url) UVA+=(--extra-index-url "$item") ;;
-        find-links) UVA+=(--find-links "$item") ;;
-        constraint) UVA+=(--constraint "$item") ;;
-      esac
-    done
-  done < <("$VPY" -m pip config list 2>/dev/null)
-}
+# uv_args: pip's configured indexes as uv options (scripts/uv_args.sh says why)
+source scripts/uv_args.sh
 install_q() {
   if [ "${LOGSCAN_INSTALLER:-uv}" != pip ] && [ -x .venv/bin/uv ]; then
     uv_args
