@@ -15,12 +15,13 @@ from dataclasses import dataclass, field, fields, is_dataclass, replace
 from pathlib import Path
 from typing import Any, Literal
 
-from logscan.config_compat import ConfigDeprecationWarning, FlatLLMReaders, migrate, warn_moved
+from logscan.config_compat import ConfigDeprecationWarning, migrate, warn_moved
 from logscan.config_detect import DetectConfig, detect_from_mapping, validate_detect
 from logscan.describe.registry import DESCRIBERS
 from logscan.errors import ConfigError
 from logscan.llm.registry import BACKENDS, NO_BACKEND, backend_class, uses_llm
 from logscan.registry import Registry, check_required, option_names, parse_options
+from logscan.sections import DescribeConfig, LLMConfig  # plugged sections: bottom layer
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -29,69 +30,6 @@ else:  # pragma: no cover
 
 Profile = Literal["driving", "manipulation"]
 PROFILES: tuple[Profile, ...] = ("driving", "manipulation")
-
-
-@dataclass(frozen=True)
-class DescribeConfig:
-    """``[describe]``: which describer, and one option table per describer.
-
-    ``[describe.annotations]``, ``[describe.owlvit]``, ``[describe.vlm]`` (any
-    registered describer's name) hold that describer's options, validated by its
-    ``Options`` type when the config is loaded and passed only to it.
-    """
-
-    describer: str = "annotations"
-    #: Per describer, its validated ``[describe.<name>]`` table (an ``Options`` instance).
-    plugins: Mapping[str, Any] = field(default_factory=dict)
-
-    def plugin_options(self, name: str | None = None) -> Any:
-        """The options of describer ``name`` (default: the configured one); defaults if unset."""
-        return _plugin_options(DESCRIBERS, "describe", self.plugins, name or self.describer)
-
-
-@dataclass(frozen=True)
-class LLMConfig(FlatLLMReaders):
-    """``[llm]``: which backend and how the monitor asks it; one option table per backend.
-
-    ``[llm.openai]``, ``[llm.local]``, ``[llm.llamacpp]`` (any registered
-    backend's name) hold that backend's options, validated by its ``Options``
-    type when the config is loaded and passed only to it.
-    """
-
-    #: "none" (the default: the fast detectors alone), "local" (the embedded SmolLM2-135M
-    #: through transformers), "llamacpp" (a GGUF through llama-cpp-python, an extra) or
-    #: "openai" (any OpenAI-compatible server). On the sample logs the embedded model adds
-    #: nothing to the fused result (README, "About the embedded LLM"), so it is opt-in.
-    backend: str = NO_BACKEND
-    #: Requests in flight at once (a server backend also sizes its connection pool by it).
-    concurrency: int = 8
-    temperature: float = 0.0
-    ensemble: int = 0
-    #: Ask the LLM only where a fast detector flags or the description is novel.
-    #: ``None`` (the default) means: on for an embedded backend (``local``, ``llamacpp``),
-    #: whose ~0.1-0.3 s per description would dominate a scan, off for a server.
-    cascade: bool | None = None
-    #: A frame counts as novel for the cascade when a text detector's score exceeds
-    #: ``cascade_margin`` x its threshold.
-    cascade_margin: float = 0.8
-    #: Finish the scan with the other detectors when the breaker opens (else stop, exit 1).
-    keep_going: bool = False
-    #: How long learned server capabilities are remembered in the cache (seconds).
-    capabilities_ttl_s: float = 900.0
-    #: Per backend, its validated ``[llm.<name>]`` table (an ``Options`` instance).
-    plugins: Mapping[str, Any] = field(default_factory=dict)
-
-    def plugin_options(self, name: str | None = None) -> Any:
-        """The options of backend ``name`` (default: the configured one); defaults if unset."""
-        return _plugin_options(BACKENDS, "llm", self.plugins, name or self.backend)
-
-
-def _plugin_options(
-    registry: Registry[Any], section: str, plugins: Mapping[str, Any], name: str
-) -> Any:
-    if name in plugins:
-        return plugins[name]
-    return parse_options(registry.options_type(name), {}, f"[{section}.{name}]")
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,18 @@ PACKAGE = Path(__file__).resolve().parents[1] / "logscan"
 LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
     (
         "core",
-        frozenset({"errors", "records", "_io", "_templates", "codec", "registry", "config_compat"}),
+        frozenset(
+            {
+                "errors",
+                "records",
+                "_io",
+                "_templates",
+                "codec",
+                "registry",
+                "config_compat",
+                "sections",
+            }
+        ),
     ),
     ("input", frozenset({"logs", "cache"})),
     ("stages", frozenset({"describe", "detectors", "llm"})),
@@ -52,17 +63,10 @@ INDEPENDENT = frozenset({"describe", "detectors", "llm"})
 ROOT_NAMES = frozenset({"__version__"})
 
 #: Known violations, (importer unit, imported unit), each to be removed by the change named.
-#: The integrator empties this when the redesign of issue 15 lands (logscan/scan/ replaces
-#: pipeline.py; executors stop subclassing the scanner; backends configure from a section).
-KNOWN: frozenset[tuple[str, str]] = frozenset(
-    {
-        # Plugins type their ``from_config`` with the config section dataclasses (only under
-        # TYPE_CHECKING); the next step is for the sections' dataclasses to live beside the
-        # registries in a core module, so config.py is the only reader of TOML.
-        ("llm", "config"),
-        ("describe", "config"),
-    }
-)
+#: Empty: the last two (``llm -> config``, ``describe -> config``, plugins typing ``from_config``
+#: with the config sections) went when the sections moved to ``logscan.sections`` (core). A new
+#: entry needs a reason and the change that removes it; the checks below run against it.
+KNOWN: frozenset[tuple[str, str]] = frozenset()
 
 
 @dataclass(frozen=True)
@@ -337,6 +341,25 @@ def test_checker_sees_function_level_relative_and_type_checking_imports(tmp_path
     assert ("logscan.logs.reader", "logscan.cli") in got
     assert ("logscan.logs.reader", "logscan.pipeline") in got
     assert ("logscan.logs.reader", "logscan.outputs.html") in got
+
+
+def test_a_typing_only_upward_import_is_an_upward_arrow(tmp_path: Path) -> None:
+    # what KNOWN held: a plugin typing ``from_config`` with a higher layer's class
+    arrows = _check(
+        tmp_path,
+        {
+            "logscan/__init__.py": "",
+            "logscan/config.py": "",
+            "logscan/llm/__init__.py": "",
+            "logscan/llm/base.py": (
+                "from typing import TYPE_CHECKING\n"
+                "if TYPE_CHECKING:\n    from logscan.config import LLMConfig\n"
+            ),
+        },
+    )
+    (arrow,) = [a for a in arrows if a.target.startswith("logscan.")]
+    assert (arrow.target, arrow.typing_only) == ("logscan.config", True)
+    assert layer_of(unit(arrow.target)) > layer_of(unit(arrow.source))
 
 
 def test_cycle_finder_reports_circles_and_nothing_else() -> None:

@@ -42,7 +42,7 @@ from logscan.errors import ConfigError, DescribeError
 from logscan.records import Frame, LogInfo, Message, PerceptionLink, SceneDescription
 
 if TYPE_CHECKING:
-    from logscan.config import DescribeConfig
+    from logscan.sections import DescribeConfig
 
 _TASK_RE = re.compile(
     r"\b(?:put|place|move|pick)\b.*?\b(?:the\s+)?(?P<block>[a-z]+)\s+blocks?\b.*?"

@@ -23,7 +23,7 @@ from logscan.errors import DescribeError, LogscanError
 from logscan.records import Frame, LogInfo, Message, PerceptionLink, SceneDescription
 
 if TYPE_CHECKING:
-    from logscan.config import DescribeConfig
+    from logscan.sections import DescribeConfig
 
 #: Message types (any spelling) that name a perception pipeline, preloaded for ``info``.
 VISION_INFO_SUFFIX = "VisionInfo"

@@ -29,7 +29,7 @@ from logscan.records import Frame, LogInfo, PerceptionLink, SceneDescription, Sc
 from logscan.registry import check_required
 
 if TYPE_CHECKING:
-    from logscan.config import DescribeConfig
+    from logscan.sections import DescribeConfig
 
 _VOCAB_FILE = Path(__file__).with_name("vocabulary.toml")
 

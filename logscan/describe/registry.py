@@ -14,8 +14,8 @@ from typing import TYPE_CHECKING
 from logscan.registry import Registry
 
 if TYPE_CHECKING:
-    from logscan.config import DescribeConfig
     from logscan.describe.base import Describer
+    from logscan.sections import DescribeConfig
 
 DESCRIBERS: Registry[type[Describer]] = Registry(
     "describer",

@@ -11,7 +11,7 @@ from logscan.llm.breaker import CircuitBreaker
 from logscan.llm.capabilities import Capabilities
 
 if TYPE_CHECKING:
-    from logscan.config import LLMConfig
+    from logscan.sections import LLMConfig
 
 
 @dataclass(frozen=True, slots=True)

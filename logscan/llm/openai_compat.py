@@ -47,7 +47,7 @@ from logscan.llm.label_scoring import LabelScore, probe_scoring, score_label
 from logscan.llm.options import OpenAIOptions
 
 if TYPE_CHECKING:
-    from logscan.config import LLMConfig
+    from logscan.sections import LLMConfig
 
 log = logging.getLogger("logscan.llm")
 

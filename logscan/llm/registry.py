@@ -14,13 +14,11 @@ from __future__ import annotations
 from typing import TYPE_CHECKING
 
 from logscan.registry import Registry
+from logscan.sections import NO_BACKEND
 
 if TYPE_CHECKING:
-    from logscan.config import LLMConfig
     from logscan.llm.base import LLMBackend
-
-#: ``[llm] backend`` value that runs no LLM (the default); the one place it is read is here.
-NO_BACKEND = "none"
+    from logscan.sections import LLMConfig
 
 BACKENDS: Registry[type[LLMBackend]] = Registry(
     "LLM backend",
