@@ -232,10 +232,26 @@ def logscan_open(path: Path):
     return open_log(path)
 
 
+def _frames_of(run: logscan.Run, logs: tuple[str, ...]) -> pd.DataFrame:
+    """``run``'s rows of ``logs`` (in run order), without the columns that may differ by design."""
+    cols = [c for c in run.frames.columns if c not in ("thumb", "llm_cached")]
+    return run.frames.loc[run.frames["log"].isin(logs), cols].reset_index(drop=True)
+
+
+#: The killed scan: the first scanned log of ``first`` (so its interval ids are the same in a
+#: tree without the others), long enough to be killed mid-way through its detector stage.
+KILLED = ("drive/anomalous_stop_sign_01.mcap",)
+#: The fit-then-scan comparison: one log per profile, so both fitted bundles are used.
+FITTED = ("drive/anomalous_stop_sign_01.mcap", "manip/semantic_distractor_01.mcap")
+
+
 @pytest.mark.slow
 def test_scan_killed_mid_way_resumes_to_identical_results(
-    first: logscan.Run, tree: Path, tmp_path: Path
+    first: logscan.Run, tmp_path: Path
 ) -> None:
+    # The same nominal set as ``first`` (so its fitted bundles apply), one log to scan.
+    tree = tmp_path / "logs"
+    _copy(KILLED + NOMINAL, tree)
     cfg = (Path(first.meta["_tmp"]) / "logscan.toml").read_text()
     cfg = cfg.replace(str(Path(first.meta["_tmp"]) / "cache"), str(tmp_path / "cache"))
     (tmp_path / "logscan.toml").write_text(cfg)
@@ -251,7 +267,7 @@ def test_scan_killed_mid_way_resumes_to_identical_results(
     import sqlite3
 
     while time.monotonic() < deadline and proc.poll() is None:
-        time.sleep(0.5)
+        time.sleep(0.2)  # one log: after its first batch, little work is left to kill
         if cache.exists():
             try:
                 n = (
@@ -270,10 +286,9 @@ def test_scan_killed_mid_way_resumes_to_identical_results(
     done = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
     assert done.returncode == 0, done.stderr[-2000:]
     resumed = pd.read_parquet(tmp_path / "run" / "results.parquet")
-    cols = [c for c in first.frames.columns if c not in ("thumb", "llm_cached")]
-    pd.testing.assert_frame_equal(
-        first.frames[cols].reset_index(drop=True), resumed[cols].reset_index(drop=True)
-    )
+    assert set(resumed["log"]) == set(KILLED)
+    expected = _frames_of(first, KILLED)
+    pd.testing.assert_frame_equal(expected, resumed[expected.columns].reset_index(drop=True))
 
 
 @pytest.mark.slow
@@ -346,10 +361,16 @@ def test_fit_then_scan_with_models_matches_fitting_on_the_fly(
     assert result.exit_code == 0, result.output
     manifest = json.loads((tmp_path / "models" / "driving" / "manifest.json").read_text())
     assert {"embedding", "mahalanobis"} <= set(manifest["detectors"])
+    # scanned with those bundles: one log per profile (no nominal folder beside them)
+    logs = tmp_path / "logs"
+    _copy(FITTED, logs)
     run = logscan.scan(
-        tree, {"scan.models": str(tmp_path / "models"), "scan.detectors": ["embedding", "mahalanobis"],
+        logs, {"scan.models": str(tmp_path / "models"), "scan.detectors": ["embedding", "mahalanobis"],
                "llm.backend": "none", "scan.cache": str(tmp_path / "cache.sqlite")},
         out=tmp_path / "run",
     )  # fmt: skip
+    assert list(run.frames["log"]) == list(_frames_of(first, FITTED)["log"])
     for d in ("embedding", "mahalanobis"):
-        assert list(run.frames[f"flag_{d}"]) == list(first.frames[f"flag_{d}"]), d
+        expected = _frames_of(first, FITTED)[f"score_{d}"]
+        assert list(run.frames[f"flag_{d}"]) == list(_frames_of(first, FITTED)[f"flag_{d}"]), d
+        assert run.frames[f"score_{d}"].notna().sum() == expected.notna().sum() > 0, d
