@@ -1,17 +1,24 @@
-"""Quality of every detector on sample_logs/ under the paper's protocol (exact descriptions).
+"""Quality of every detector, and of the fused flag, under the paper's protocol.
 
-Fits one bundle per domain on ``sample_logs/nominal`` (calibration split by
-log), scores every evaluated log at 2 Hz and reports, per detector:
+For each corpus (``sample_logs/`` and the independent ``eval_logs/`` of
+``tools/evalgen``) fits one bundle per domain on the corpus's fitting split only
+(``SPLIT.json``'s ``fit`` list, else ``nominal/``; calibration split by log),
+scores every evaluated log at 2 Hz from its logged perception and reports, per
+detector and for the fused flag a user gets (``[fusion]`` defaults, the profile's
+fused detectors without the LLM, which is off by default):
 
 * driving: TPR = anomaly intervals with at least one flagged 2 Hz step / all
   intervals; TNR = unflagged steps / all steps outside anomaly intervals;
 * manipulation: the fraction of semantic- and of neutral-distractor episodes
   with a flagged step (semantic: while the distractor is in view, the ground-truth
   interval; neutral: anywhere in the episode), plus the step false-positive rate
-  of baseline episodes.
+  of baseline episodes;
+* AUROC of each detector's raw score, per step: anomalous steps (in an interval)
+  against the others (driving: steps outside intervals; manipulation: every step
+  of neutral and baseline episodes).
 
-Usage: ``python bench/detector_quality.py [--samples sample_logs] [--json out.json]``.
-Reads ground truth only here, never inside a detector.
+Usage: ``python bench/detector_quality.py [--corpus sample_logs --corpus eval_logs] [--json out.json]``.
+Reads ground truth only here, never inside a detector; nothing is tuned on the evaluated split.
 """
 
 from __future__ import annotations
@@ -85,46 +92,190 @@ def _in_intervals(t: Sequence[int], intervals: Sequence[Sequence[int]]) -> np.nd
     return inside
 
 
-def evaluate(samples: Path) -> dict[str, object]:
-    truth = json.loads((samples / "groundtruth.json").read_text())["logs"]
+def split_of(root: Path, logs: Sequence[LogData]) -> tuple[set[str], set[str]]:
+    """(fit, eval) relative paths: ``SPLIT.json`` where the corpus has one, else ``nominal/``."""
+    split_file = root / "SPLIT.json"
+    if split_file.is_file():
+        split = json.loads(split_file.read_text())
+        return set(split["fit"]), set(split["eval"])
+    fit = {x.rel for x in logs if x.rel.startswith("nominal/")}
+    return fit, {x.rel for x in logs} - fit
+
+
+def auroc(pos: np.ndarray, neg: np.ndarray) -> float | None:
+    """Probability that a positive outscores a negative (ties count half); NaNs dropped."""
+    pos, neg = pos[np.isfinite(pos)], neg[np.isfinite(neg)]
+    if pos.size == 0 or neg.size == 0:
+        return None
+    allv = np.concatenate([pos, neg])
+    order = np.argsort(allv, kind="mergesort")
+    ranks = np.empty(allv.size, dtype=np.float64)
+    sorted_v = allv[order]
+    i = 0
+    while i < allv.size:  # average ranks over ties
+        j = i
+        while j + 1 < allv.size and sorted_v[j + 1] == sorted_v[i]:
+            j += 1
+        ranks[order[i : j + 1]] = (i + j) / 2.0 + 1.0
+        i = j + 1
+    r_pos = ranks[: pos.size].sum()
+    return round(float((r_pos - pos.size * (pos.size + 1) / 2) / (pos.size * neg.size)), 3)
+
+
+def fused_flags(
+    bundle: DetectorBundle, x: LogData, s: dict[str, np.ndarray], domain: str
+) -> np.ndarray:
+    """The fused flag of every step, as a scan fuses it (unobserved steps count as not flagged)."""
+    from logscan.config import ScanConfig
+    from logscan.scan.stages import FusionPolicy
+
+    cfg = ScanConfig()
+    fused = [d for d in cfg.fused_for(domain) if d in bundle.detectors]
+    fc = cfg.fusion
+    policy = FusionPolicy(
+        mode=fc.mode, k=fc.k, weights=fc.weights, weighted_threshold=fc.weighted_threshold
+    )
+    rows = [{n: float(v[i]) for n, v in s.items()} for i in range(len(x.t_ns))]
+    no_source = [d.state == "no_source" for d in x.descriptions]
+    _, flags = policy.apply(
+        rows,
+        no_source,
+        [None] * len(rows),
+        bundle.detectors,
+        fused=fused,
+        known=list(bundle.detectors),
+    )
+    return np.array([bool(f) for f in flags], dtype=bool)
+
+
+def evaluate_corpus(root: Path) -> dict[str, object]:
+    truth = json.loads((root / "groundtruth.json").read_text())["logs"]
     t0 = time.perf_counter()
     logs = []
-    for p in find_logs(samples):
-        logs.append(read_log(p, samples))
+    for p in find_logs(root):
+        logs.append(read_log(p, root))
         print(
             f"read {logs[-1].rel}: {len(logs[-1].t_ns)} frames ({time.perf_counter() - t0:.0f} s)",
             file=sys.stderr,
         )
-    read_s = time.perf_counter() - t0
+    fit_set, eval_set = split_of(root, logs)
     report: dict[str, object] = {
-        "read_s": round(read_s, 1),
+        "corpus": str(root),
+        "read_s": round(time.perf_counter() - t0, 1),
         "frames": sum(len(x.t_ns) for x in logs),
     }
     for domain in ("driving", "manipulation"):
-        nominal = [x for x in logs if x.domain == domain and x.rel.startswith("nominal/")]
-        evals = [x for x in logs if x.domain == domain and not x.rel.startswith("nominal/")]
+        nominal = [x for x in logs if x.domain == domain and x.rel in fit_set]
+        evals = [x for x in logs if x.domain == domain and x.rel in eval_set]
+        if not nominal or not evals:
+            continue
         images = [im for x in nominal for im in x.images]
-        descs = [d for x in nominal for d in x.descriptions]
+        descs = [d for x in nominal for d in x.descriptions if d.observed]
         groups = [x.rel for x in nominal for _ in x.t_ns]
+        dgroups = [x.rel for x in nominal for d in x.descriptions if d.observed]
         t1 = time.perf_counter()
         bundle = fit_bundle(
-            DETECTORS, images=images, descriptions=descs, seed=0, groups=groups, image_groups=groups
+            DETECTORS,
+            images=images,
+            descriptions=descs,
+            seed=0,
+            groups=dgroups,
+            image_groups=groups,
         )
         fit_s = time.perf_counter() - t1
-        print(f"{domain}: fitted on {len(images)} frames in {fit_s:.0f} s", file=sys.stderr)
+        print(f"{root} {domain}: fitted on {len(images)} frames in {fit_s:.0f} s", file=sys.stderr)
         scores: dict[str, dict[str, np.ndarray]] = {}
         for x in evals:
             s = bundle.score_images(x.images)
-            s.update(bundle.score_descriptions(x.descriptions))
+            observed = np.array([d.observed for d in x.descriptions], dtype=bool)
+            for n, v in bundle.score_descriptions(x.descriptions).items():
+                s[n] = np.where(observed, v, np.nan)
+            s["fused"] = fused_flags(bundle, x, s, domain).astype(np.float64)
             scores[x.rel] = s
+        names = [*DETECTORS, "fused"]
         report[domain] = {
             "n_nominal_frames": len(images),
+            "n_eval_logs": len(evals),
             "fit_s": round(fit_s, 1),
-            "fit_s_per_detector": {n: bundle.info[n]["fit_s"] for n in DETECTORS},
             "thresholds": bundle.thresholds,
-            "detectors": {n: _metrics(domain, n, evals, scores, truth, bundle) for n in DETECTORS},
+            "fused": [d for d in ScanConfigFused(domain) if d in bundle.detectors],
+            "detectors": {
+                n: {
+                    **_metrics(domain, n, evals, scores, truth, bundle),
+                    "AUROC": _auroc(domain, n, evals, scores, truth),
+                }
+                for n in names
+            },
         }
     return report
+
+
+def ScanConfigFused(domain: str) -> tuple[str, ...]:
+    from logscan.config import ScanConfig
+
+    return ScanConfig().fused_for(domain)
+
+
+def _auroc(
+    domain: str,
+    name: str,
+    evals: Sequence[LogData],
+    scores: dict[str, dict[str, np.ndarray]],
+    truth: dict[str, dict[str, object]],
+) -> float | None:
+    if name == "fused":
+        return None
+    pos: list[np.ndarray] = []
+    neg: list[np.ndarray] = []
+    for x in evals:
+        s = scores[x.rel][name]
+        intervals = truth[x.rel]["anomaly_intervals"]
+        inside = _in_intervals(x.t_ns, intervals) if intervals else np.zeros(len(s), bool)  # type: ignore[arg-type]
+        if domain == "manipulation" and truth[x.rel]["scenario"] == "semantic_distractor":
+            pos.append(s[inside])
+            continue
+        pos.append(s[inside])
+        neg.append(s[~inside])
+    return auroc(
+        np.concatenate(pos) if pos else np.zeros(0), np.concatenate(neg) if neg else np.zeros(0)
+    )
+
+
+def _flags(name: str, bundle: DetectorBundle, s: dict[str, np.ndarray]) -> np.ndarray:
+    if name == "fused":
+        return s["fused"] > 0.5
+    return bundle.flag(name, s[name])
+
+
+def table(reports: Sequence[dict[str, object]]) -> str:
+    """Every detector and the fused flag side by side, per corpus."""
+    lines = []
+    for rep in reports:
+        lines.append(f"== {rep['corpus']}")
+        drv = rep.get("driving") or {}
+        man = rep.get("manipulation") or {}
+        lines.append(
+            f"{'detector':<12} {'drv TPR':>8} {'drv TNR':>8} {'drv AUROC':>10} "
+            f"{'semantic':>9} {'neutral':>8} {'base FPR':>9} {'man AUROC':>10}"
+        )
+        for n in [*DETECTORS, "fused"]:
+            d = drv.get("detectors", {}).get(n, {}) if drv else {}  # type: ignore[union-attr]
+            m = man.get("detectors", {}).get(n, {}) if man else {}  # type: ignore[union-attr]
+
+            def f(v: object) -> str:
+                return "-" if v is None else f"{v:.2f}"
+
+            lines.append(
+                f"{n:<12} {f(d.get('TPR')):>8} {f(d.get('TNR')):>8} {f(d.get('AUROC')):>10} "
+                f"{f(m.get('semantic_flagged')):>9} {f(m.get('neutral_flagged')):>8} "
+                f"{f(m.get('baseline_step_fpr')):>9} {f(m.get('AUROC')):>10}"
+            )
+    return "\n".join(lines)
+
+
+def evaluate(samples: Path) -> dict[str, object]:
+    """One corpus's report (kept for callers of the single-corpus form)."""
+    return evaluate_corpus(samples)
 
 
 def _metrics(
@@ -138,7 +289,7 @@ def _metrics(
     if domain == "driving":
         tp = n_int = tn = n_out = 0
         for x in evals:
-            flags = bundle.flag(name, scores[x.rel][name])
+            flags = _flags(name, bundle, scores[x.rel])
             intervals = truth[x.rel]["anomaly_intervals"]  # type: ignore[index]
             for a, b in intervals:  # type: ignore[union-attr]
                 n_int += 1
@@ -155,7 +306,7 @@ def _metrics(
     base_fp = base_n = 0
     for x in evals:
         scen = str(truth[x.rel]["scenario"])
-        flags = bundle.flag(name, scores[x.rel][name])
+        flags = _flags(name, bundle, scores[x.rel])
         if scen == "baseline":
             base_fp += int(flags.sum())
             base_n += len(flags)
@@ -174,7 +325,14 @@ def _metrics(
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--samples", type=Path, default=Path("sample_logs"))
+    ap.add_argument(
+        "--corpus",
+        type=Path,
+        action="append",
+        default=None,
+        help="a corpus root (repeatable; default: sample_logs and eval_logs where present)",
+    )
+    ap.add_argument("--samples", type=Path, default=None, help="alias of one --corpus")
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument(
         "--threads", type=int, default=None, help="torch threads (1 is fastest on a busy box)"
@@ -184,9 +342,15 @@ def main() -> None:
         import torch
 
         torch.set_num_threads(args.threads)
-    report = evaluate(args.samples)
-    text = json.dumps(report, indent=2, sort_keys=True, default=float)
+    roots = list(args.corpus or [])
+    if args.samples:
+        roots.append(args.samples)
+    if not roots:
+        roots = [p for p in (Path("sample_logs"), Path("eval_logs")) if p.is_dir()]
+    reports = [evaluate_corpus(r) for r in roots]
+    text = json.dumps({"corpora": reports}, indent=2, sort_keys=True, default=float)
     print(text)
+    print(table(reports))
     if args.json:
         atomic_write_text(args.json, text)
 

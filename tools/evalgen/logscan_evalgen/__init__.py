@@ -1,0 +1,13 @@
+"""logscan's second evaluation corpus (issue 12), independent of ``tools/samplegen``.
+
+:mod:`.world` holds the drives (objects, phrasing styles, the fixed fit/eval
+split), :mod:`.tasks` the manipulation episodes, :mod:`.render` draws the frames,
+:mod:`.generate` turns what is in view into perception messages in conventions
+the samples do not use, and :mod:`.write` writes ROS 2 MCAP files and the labels.
+"""
+
+from __future__ import annotations
+
+from logscan_evalgen.generate import generate
+
+__all__ = ["generate"]

@@ -1,0 +1,3 @@
+from logscan_evalgen.generate import main
+
+main()
