@@ -61,9 +61,13 @@ def _shrink(img: np.ndarray) -> np.ndarray:
     return cv2.resize(img, (MAX_WIDTH, round(h * MAX_WIDTH / w)), interpolation=cv2.INTER_AREA)
 
 
-def read_log(path: Path, root: Path) -> LogData:
+def read_log(path: Path, root: Path, describer_name: str = "annotations") -> LogData:
     """Sample the first camera at 2 Hz and describe it from the logged perception."""
     describer = make_describer("annotations")
+    if describer_name == "relations":
+        from logscan.describe.relations import RelationsDescriber
+
+        describer = RelationsDescriber(describer)
     with open_log(path) as lg:
         info = lg.info
         domain = "manipulation" if info.topics_with_role("task") else "driving"
@@ -148,12 +152,14 @@ def fused_flags(
     return np.array([bool(f) for f in flags], dtype=bool)
 
 
-def evaluate_corpus(root: Path) -> dict[str, object]:
+def evaluate_corpus(
+    root: Path, describer: str = "annotations", detectors: Sequence[str] = DETECTORS
+) -> dict[str, object]:
     truth = json.loads((root / "groundtruth.json").read_text())["logs"]
     t0 = time.perf_counter()
     logs = []
     for p in find_logs(root):
-        logs.append(read_log(p, root))
+        logs.append(read_log(p, root, describer))
         print(
             f"read {logs[-1].rel}: {len(logs[-1].t_ns)} frames ({time.perf_counter() - t0:.0f} s)",
             file=sys.stderr,
@@ -161,6 +167,7 @@ def evaluate_corpus(root: Path) -> dict[str, object]:
     fit_set, eval_set = split_of(root, logs)
     report: dict[str, object] = {
         "corpus": str(root),
+        "describer": describer,
         "read_s": round(time.perf_counter() - t0, 1),
         "frames": sum(len(x.t_ns) for x in logs),
     }
@@ -192,7 +199,7 @@ def evaluate_corpus(root: Path) -> dict[str, object]:
                 s[n] = np.where(observed, v, np.nan)
             s["fused"] = fused_flags(bundle, x, s, domain).astype(np.float64)
             scores[x.rel] = s
-        names = [*DETECTORS, "fused"]
+        names = [*detectors, "fused"]
         report[domain] = {
             "n_nominal_frames": len(images),
             "n_eval_logs": len(evals),
@@ -259,6 +266,10 @@ def table(reports: Sequence[dict[str, object]]) -> str:
             f"{'semantic':>9} {'neutral':>8} {'base FPR':>9} {'man AUROC':>10}"
         )
         for n in [*DETECTORS, "fused"]:
+            if n not in (drv or {}).get("detectors", {}) and n not in (man or {}).get(
+                "detectors", {}
+            ):  # type: ignore[union-attr]
+                continue
             d = drv.get("detectors", {}).get(n, {}) if drv else {}  # type: ignore[union-attr]
             m = man.get("detectors", {}).get(n, {}) if man else {}  # type: ignore[union-attr]
 
@@ -334,6 +345,10 @@ def main() -> None:
     )
     ap.add_argument("--samples", type=Path, default=None, help="alias of one --corpus")
     ap.add_argument("--json", type=Path, default=None)
+    ap.add_argument("--describer", choices=("annotations", "relations"), default="annotations")
+    ap.add_argument(
+        "--detectors", default=",".join(DETECTORS), help="comma-separated detectors to fit"
+    )
     ap.add_argument(
         "--threads", type=int, default=None, help="torch threads (1 is fastest on a busy box)"
     )
@@ -347,7 +362,8 @@ def main() -> None:
         roots.append(args.samples)
     if not roots:
         roots = [p for p in (Path("sample_logs"), Path("eval_logs")) if p.is_dir()]
-    reports = [evaluate_corpus(r) for r in roots]
+    dets = tuple(d for d in args.detectors.split(",") if d)
+    reports = [evaluate_corpus(r, args.describer, dets) for r in roots]
     text = json.dumps({"corpora": reports}, indent=2, sort_keys=True, default=float)
     print(text)
     print(table(reports))

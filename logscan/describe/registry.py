@@ -22,11 +22,13 @@ DESCRIBERS: Registry[type[Describer]] = Registry(
     {
         "annotations": "logscan.describe.annotations:AnnotationsDescriber",
         "owlvit": "logscan.describe.owlvit:OwlViTDescriber",
+        "relations": "logscan.describe.relations:RelationsDescriber",
         "vlm": "logscan.describe.vlm:VLMDescriber",
     },
     options={
         "annotations": "logscan.describe.options:AnnotationsOptions",
         "owlvit": "logscan.describe.options:OwlViTOptions",
+        "relations": "logscan.describe.relations:RelationsOptions",
         "vlm": "logscan.describe.options:VLMOptions",
     },
 )

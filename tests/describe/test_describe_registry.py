@@ -80,13 +80,14 @@ def _owlvit(server: Any, weights: Callable[[], str]) -> dict[str, Any]:
 RUN: dict[str, tuple[Callable[[Any, Callable[[], str]], dict[str, Any]], list[Any]]] = {
     "annotations": (_annotations, []),
     "vlm": (_vlm, []),
+    "relations": (_annotations, []),
     "owlvit": (_owlvit, [pytest.mark.slow]),
 }
 
 
 def test_describers_is_a_lazy_registry_of_classes_named_by_their_key() -> None:
     assert isinstance(DESCRIBERS, Registry)
-    assert NAMES == ["annotations", "owlvit", "vlm"]
+    assert NAMES == ["annotations", "owlvit", "relations", "vlm"]
     for name in NAMES:
         assert DESCRIBERS[name].name == name
 
@@ -170,8 +171,10 @@ def test_describer_gets_only_its_own_table_and_fingerprints_it(
         "vlm": ("model", "x"),
         "owlvit": ("device", "meta"),
     }
+    # relations wraps its source (annotations by default): the source's table is its own too
+    source = {"relations": "annotations"}.get(name)
     for other, (key, value) in others.items():
-        if other != name:
+        if other not in (name, source):
             cfg = load_config(None, {**base, f"describe.{other}.{key}": value})
             assert describer_from_config(cfg.describe).fingerprint == fp, other
     # its own options do change it
@@ -179,6 +182,7 @@ def test_describer_gets_only_its_own_table_and_fingerprints_it(
         "annotations": ("match", "stamp"),
         "vlm": ("max_tokens", 7),
         "owlvit": ("threshold", 0.3),
+        "relations": ("horizon", 0.3),
     }
     key, value = mine[name]
     cfg = load_config(None, {**base, f"describe.{name}.{key}": value})

@@ -1,0 +1,279 @@
+"""The ``relations`` describer stage: what boxes and track ids say that labels do not.
+
+Wraps any describer (``[describe.relations] source = "annotations"``, or
+``owlvit`` / ``vlm``) and adds to each described object the relations its
+geometry and motion show, so a stack that logs labels only ("truck", "traffic
+light") still yields "traffic light on the truck, moving with it":
+
+* **containment** -- an object whose box lies (``contain`` share of its area)
+  inside a clearly larger box and does not reach that box's bottom edge (it is
+  not standing on the ground in front of it) is ``on the <other>``; one that
+  does reach it is ``in front of the <other>``;
+* **motion** -- with track ids, an object ``on`` another whose box moved by the
+  same amount as the other's since the previous described frame (within
+  ``motion_tol`` of the carrier's width), while the carrier moved at all, is
+  ``moving with it``;
+* **position relative to the ego lane** (frames without task context: a forward
+  camera) -- an object whose bottom edge lies above the ``horizon`` line is
+  ``above the road``; one on the ground is ``in the ego lane`` when its bottom
+  centre lies within the lane wedge (``lane_width`` of the image width at the
+  bottom row, narrowing to the vanishing point), else ``left of the road`` /
+  ``right of the road``.
+
+The relations go into the object's predicate (after a logged predicate, joined
+by ", ") and into ``attributes["relations"]``; labels, boxes, scores and the
+description's state are untouched. A frame without boxes gains nothing, and an
+unobserved frame stays unobserved. Motion needs the previous frame of the same
+camera: the stage remembers, per camera, the boxes of the last frame it saw in
+the log's context, so frames must come in time order (as a scan samples them).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING, Any, ClassVar
+
+from logscan.cache import make_key
+from logscan.errors import ConfigError, DescribeError
+from logscan.records import Box, Frame, LogInfo, PerceptionLink, SceneDescription, SceneObject
+
+if TYPE_CHECKING:
+    from logscan.config import DescribeConfig
+    from logscan.describe.base import DescribeContext, Describer
+
+#: Bump when the relation rules or their wording change (part of the fingerprint).
+RELATIONS_VERSION = 1
+#: Context keys that mark a manipulation (table-top) scene: no ego lane there.
+TASK_KEYS = ("task", "block_color", "bowl_color")
+
+
+@dataclass(frozen=True)
+class RelationsOptions:
+    """``[describe.relations]``: the wrapped describer and the geometry of the rules."""
+
+    required: ClassVar[tuple[str, ...]] = ()
+
+    #: The describer whose descriptions gain relations (its own table applies to it).
+    source: str = "annotations"
+    #: Share of an object's box area inside the other's for containment.
+    contain: float = 0.8
+    #: The other box must be at least this many times larger in area.
+    larger: float = 2.0
+    #: Largest difference of two tracks' displacements, in carrier widths, for "moving with".
+    motion_tol: float = 0.15
+    #: The horizon line, as a fraction of the image height from the top.
+    horizon: float = 0.4
+    #: The ego lane's width at the bottom row, as a fraction of the image width.
+    lane_width: float = 0.35
+    #: Add lane relations ("auto": only to frames without task context).
+    lane: str = "auto"
+
+    def __post_init__(self) -> None:
+        for key, lo, hi in (
+            ("contain", 0.0, 1.0),
+            ("horizon", 0.0, 1.0),
+            ("lane_width", 0.0, 1.0),
+            ("motion_tol", 0.0, 10.0),
+        ):
+            v = getattr(self, key)
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not lo < v <= hi:
+                raise ConfigError(f"{key} must be a number in ({lo}, {hi}], got {v!r}")
+        if (
+            isinstance(self.larger, bool)
+            or not isinstance(self.larger, (int, float))
+            or self.larger < 1
+        ):
+            raise ConfigError(f"larger must be a number >= 1, got {self.larger!r}")
+        if self.lane not in ("auto", "always", "never"):
+            raise ConfigError(f"lane must be auto, always or never, got {self.lane!r}")
+        if self.source == "relations":
+            raise ConfigError("source cannot be 'relations' itself")
+
+
+def _area(b: Box) -> float:
+    return max(0.0, b[2] - b[0]) * max(0.0, b[3] - b[1])
+
+
+def _inside_share(a: Box, b: Box) -> float:
+    """Share of ``a``'s area that lies inside ``b``."""
+    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    area = _area(a)
+    return ix * iy / area if area > 0 else 0.0
+
+
+def _centre(b: Box) -> tuple[float, float]:
+    return (b[0] + b[2]) / 2.0, (b[1] + b[3]) / 2.0
+
+
+def _the(label: str) -> str:
+    return f"the {label}"
+
+
+def relate_frame(
+    desc: SceneDescription,
+    size: tuple[int, int] | None,
+    previous: Mapping[str, Box],
+    opts: RelationsOptions,
+) -> SceneDescription:
+    """``desc`` with each object's geometric relations added (see the module docstring).
+
+    ``size`` is the image (width, height), ``None`` when unknown (no lane relations);
+    ``previous`` maps track ids to their boxes in the camera's previous described frame.
+    """
+    objs = desc.objects
+    if not objs or not any(o.box is not None for o in objs):
+        return desc
+    lane = opts.lane == "always" or (
+        opts.lane == "auto" and not any(desc.context.get(k) for k in TASK_KEYS)
+    )
+    out: list[SceneObject] = []
+    for i, o in enumerate(objs):
+        rel: list[str] = []
+        if o.box is not None:
+            host = _host(i, objs, opts)
+            if host is not None:
+                h = objs[host]
+                assert h.box is not None
+                reaches_bottom = o.box[3] >= h.box[3] - 0.1 * (h.box[3] - h.box[1])
+                if reaches_bottom:
+                    rel.append(f"in front of {_the(h.label)}")
+                else:
+                    rel.append(f"on {_the(h.label)}")
+                    if _moves_with(o, h, previous, opts):
+                        rel.append("moving with it")
+            if lane and size is not None and not (host is not None and rel[0].startswith("on ")):
+                rel.append(_lane_relation(o.box, size, opts))
+        if not rel:
+            out.append(o)
+            continue
+        text = ", ".join(rel)
+        predicate = f"{o.predicate}, {text}" if o.predicate else text
+        attrs = {**o.attributes, "relations": text}
+        out.append(replace(o, predicate=predicate, attributes=attrs))
+    return replace(desc, objects=tuple(out))
+
+
+def _host(i: int, objs: Sequence[SceneObject], opts: RelationsOptions) -> int | None:
+    """The smallest clearly larger box that contains object ``i``'s box, if any."""
+    a = objs[i].box
+    assert a is not None
+    best: int | None = None
+    for j, other in enumerate(objs):
+        b = other.box
+        if j == i or b is None or _area(b) < opts.larger * _area(a):
+            continue
+        if _inside_share(a, b) >= opts.contain and (
+            best is None or _area(b) < _area(objs[best].box)  # type: ignore[arg-type]
+        ):
+            best = j
+    return best
+
+
+def _moves_with(
+    o: SceneObject, host: SceneObject, previous: Mapping[str, Box], opts: RelationsOptions
+) -> bool:
+    if not o.track_id or not host.track_id or o.box is None or host.box is None:
+        return False
+    a0, h0 = previous.get(o.track_id), previous.get(host.track_id)
+    if a0 is None or h0 is None:
+        return False
+    (ax, ay), (ax0, ay0) = _centre(o.box), _centre(a0)
+    (hx, hy), (hx0, hy0) = _centre(host.box), _centre(h0)
+    width = max(1.0, host.box[2] - host.box[0])
+    da = (ax - ax0, ay - ay0)
+    dh = (hx - hx0, hy - hy0)
+    diff = ((da[0] - dh[0]) ** 2 + (da[1] - dh[1]) ** 2) ** 0.5
+    return diff <= opts.motion_tol * width
+
+
+def _lane_relation(b: Box, size: tuple[int, int], opts: RelationsOptions) -> str:
+    w, h = size
+    horizon = opts.horizon * h
+    bottom = b[3]
+    if bottom <= horizon:
+        return "above the road"
+    cx = (b[0] + b[2]) / 2.0
+    depth = (bottom - horizon) / max(1.0, h - horizon)  # 0 at the horizon, 1 at the bottom row
+    half = opts.lane_width * w / 2.0 * max(depth, 0.05)
+    if abs(cx - w / 2.0) <= half:
+        return "in the ego lane"
+    return "left of the road" if cx < w / 2.0 else "right of the road"
+
+
+def _size_of(frame: Frame, desc: SceneDescription) -> tuple[int, int] | None:
+    img = getattr(frame, "image", None)
+    if img is not None and getattr(img, "ndim", 0) == 3 and img.shape[0] > 0 and img.shape[1] > 0:
+        return int(img.shape[1]), int(img.shape[0])
+    return None
+
+
+class RelationsDescriber:
+    """Any describer's descriptions plus the relations boxes and track ids show."""
+
+    name: ClassVar[str] = "relations"
+    #: Capabilities of the default source (``annotations``); an instance takes its own
+    #: source's (an ``owlvit`` source is expensive and needs pixels), set in ``__init__``.
+    expensive: ClassVar[bool] = False
+    needs_images: ClassVar[bool] = False
+    Options: ClassVar[type[RelationsOptions]] = RelationsOptions
+
+    def __init__(self, source: Describer, options: RelationsOptions | None = None) -> None:
+        if getattr(source, "name", None) == self.name:
+            raise DescribeError("relations: the wrapped describer cannot be 'relations' itself")
+        self.source = source
+        self.options = options or RelationsOptions(source=source.name)
+        # the wrapper is as costly as what it wraps (the scan reads these per instance)
+        vars(self)["expensive"] = bool(source.expensive)
+        vars(self)["needs_images"] = bool(source.needs_images)
+
+    @classmethod
+    def from_config(cls, section: DescribeConfig) -> RelationsDescriber:
+        from logscan.describe.registry import DESCRIBERS
+
+        opts: RelationsOptions = section.plugin_options(cls.name)
+        if opts.source not in DESCRIBERS or opts.source == cls.name:
+            raise ConfigError(
+                f"[describe.relations]: source {opts.source!r} is not a describer "
+                f"(known: {', '.join(n for n in DESCRIBERS if n != cls.name)})"
+            )
+        inner = DESCRIBERS[opts.source].from_config(replace(section, describer=opts.source))
+        return cls(inner, opts)
+
+    @property
+    def fingerprint(self) -> str:
+        o = self.options
+        return make_key(
+            self.name,
+            RELATIONS_VERSION,
+            self.source.fingerprint,
+            o.contain,
+            o.larger,
+            o.motion_tol,
+            o.horizon,
+            o.lane_width,
+            o.lane,
+        )
+
+    def describe(self, frames: Sequence[Frame], context: DescribeContext) -> list[SceneDescription]:
+        descs = self.source.describe(frames, context)
+        memo: dict[Any, Any] = context.memo
+        out = []
+        for f, d in zip(frames, descs, strict=True):
+            key = (self.name, "tracks", f.topic)
+            previous = memo.get(key, {})
+            if d.observed and d.objects:
+                d = relate_frame(d, _size_of(f, d), previous, self.options)
+                memo[key] = {o.track_id: o.box for o in d.objects if o.track_id and o.box}
+            out.append(d)
+        return out
+
+    def links(self, context: DescribeContext) -> tuple[PerceptionLink, ...]:
+        return self.source.links(context)
+
+    def needed_topics(self, info: LogInfo) -> list[str]:
+        return self.source.needed_topics(info)
+
+
+__all__ = ["RELATIONS_VERSION", "RelationsDescriber", "RelationsOptions", "relate_frame"]

@@ -1,0 +1,172 @@
+"""The relations stage on label-only perception: boxes and track ids give the context."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import perception_logs as pl
+import pytest
+
+from logscan.config import DescribeConfig
+from logscan.describe import DESCRIBERS, context_for, describer_from_config, make_describer
+from logscan.describe.relations import RelationsDescriber, RelationsOptions, relate_frame
+from logscan.errors import ConfigError
+from logscan.logs import open_log, sample_frames
+from logscan.logs.typestore import ros2_typestore
+from logscan.records import SceneDescription, SceneObject
+
+CAM = "/sensors/front/image/compressed"
+W, H = 160, 120
+
+
+def _frames(ts, times):
+    ok, buf = cv2.imencode(".jpg", np.full((H, W, 3), 90, np.uint8))
+    assert ok
+    out = []
+    for t in times:
+        img = ts.types["sensor_msgs/msg/CompressedImage"](
+            header=pl.header(ts, t, "camera_front_optical_frame"),
+            format="jpeg",
+            data=np.frombuffer(buf.tobytes(), np.uint8),
+        )
+        out.append((CAM, "sensor_msgs/msg/CompressedImage", t, img))
+    return out
+
+
+def _label_only_log(tmp: Path, carried: bool) -> Path:
+    """A drive whose stack logs class names only: a truck moving across the lane, and a
+    traffic light whose box lies in the truck's upper part and moves with it (``carried``)
+    or hangs still above the road."""
+    ts = ros2_typestore()
+    times = pl.camera_times(rate_hz=10.0, seconds=4.0)
+    msgs = _frames(ts, times)
+    for i, t in enumerate(times):
+        x = 74.0 + 0.4 * i  # the truck drifts right, within the lane
+        dets = [
+            ("truck", 0.9, "7", (x, 70.0, 40.0, 30.0)),
+            ("tree", 0.8, "8", (10.0, 60.0, 12.0, 30.0)),
+        ]
+        light = (x, 62.0, 6.0, 12.0) if carried else (100.0, 20.0, 6.0, 12.0)
+        dets.append(("traffic light", 0.85, "9", light))
+        msgs.append(
+            (
+                "/perception/front/detections",
+                "vision_msgs/msg/Detection2DArray",
+                t + 60 * pl.SEC // 1000,
+                pl.detections(ts, t, "camera_front_optical_frame", dets),
+            )
+        )
+    return pl.write_mcap_cdr(tmp / ("carried.mcap" if carried else "overhead.mcap"), ts, msgs)
+
+
+def _describe(path: Path, describer) -> list[SceneDescription]:
+    with open_log(path) as lg:
+        ctx = context_for(lg, describer)
+        frames = list(sample_frames(lg, CAM, rate_hz=2.0))
+        # two batches, as a scan sends them: motion must carry across the boundary
+        half = len(frames) // 2
+        return describer.describe(frames[:half], ctx) + describer.describe(frames[half:], ctx)
+
+
+def _phrases(descs: list[SceneDescription], label: str) -> list[str]:
+    return [o.phrase for d in descs for o in d.objects if o.label == label]
+
+
+def test_relations_carried_traffic_light_is_on_the_truck_and_moving_with_it(tmp_path: Path) -> None:
+    d = RelationsDescriber(make_describer("annotations"))
+    descs = _describe(_label_only_log(tmp_path, carried=True), d)
+    lights = _phrases(descs, "traffic light")
+    assert lights and all(p.startswith("traffic light on the truck") for p in lights)
+    # every frame after the first knows the previous boxes, across the batch boundary too
+    assert lights[0] == "traffic light on the truck"
+    assert all(p == "traffic light on the truck, moving with it" for p in lights[1:])
+    assert all(p.endswith("in the ego lane") for p in _phrases(descs, "truck"))
+    assert all(p == "tree left of the road" for p in _phrases(descs, "tree"))
+
+
+def test_relations_overhead_traffic_light_is_above_the_road(tmp_path: Path) -> None:
+    d = RelationsDescriber(make_describer("annotations"))
+    descs = _describe(_label_only_log(tmp_path, carried=False), d)
+    lights = _phrases(descs, "traffic light")
+    assert lights and set(lights) == {"traffic light above the road"}
+    # relations do not change labels, boxes or the state; they are kept apart too
+    plain = _describe(_label_only_log(tmp_path, carried=False), make_describer("annotations"))
+    for a, b in zip(descs, plain, strict=True):
+        assert a.state == b.state
+        assert [(o.label, o.box, o.track_id) for o in a.objects] == [
+            (o.label, o.box, o.track_id) for o in b.objects
+        ]
+    assert descs[0].objects[0].attributes["relations"] == "in the ego lane"
+
+
+def test_relate_frame_in_front_of_when_boxes_share_the_ground() -> None:
+    building = SceneObject("building", box=(0.0, 10.0, 100.0, 80.0))
+    person = SceneObject("person", "walking", box=(40.0, 50.0, 50.0, 79.0))
+    sign = SceneObject("sign", box=(40.0, 20.0, 60.0, 40.0))
+    desc = SceneDescription((building, person, sign), "annotations")
+    out = relate_frame(desc, None, {}, RelationsOptions())
+    assert [o.phrase for o in out.objects] == [
+        "building",
+        "person walking, in front of the building",
+        "sign on the building",
+    ]
+
+
+def test_relate_frame_no_lane_relations_on_a_table_top() -> None:
+    bowl = SceneObject("green bowl", box=(10.0, 10.0, 60.0, 60.0))
+    block = SceneObject("red block", box=(20.0, 20.0, 30.0, 30.0))
+    desc = SceneDescription((bowl, block), "annotations", context={"block_color": "red"})
+    out = relate_frame(desc, (192, 144), {}, RelationsOptions())
+    assert [o.phrase for o in out.objects] == ["green bowl", "red block on the green bowl"]
+
+
+def test_relate_frame_without_boxes_or_unobserved_is_unchanged() -> None:
+    d = SceneDescription((SceneObject("car"),), "annotations")
+    assert relate_frame(d, (100, 100), {}, RelationsOptions()) is d
+    empty = SceneDescription((), "annotations", state="unmatched")
+    assert relate_frame(empty, (100, 100), {}, RelationsOptions()) is empty
+
+
+def test_relations_from_config_wraps_the_source_and_fingerprints_both() -> None:
+    assert "relations" in DESCRIBERS
+    cfg = DescribeConfig(
+        describer="relations", plugins={"relations": RelationsOptions(horizon=0.3)}
+    )
+    d = describer_from_config(cfg)
+    assert isinstance(d, RelationsDescriber) and d.source.name == "annotations"
+    assert d.expensive is False and d.needs_images is False
+    other = describer_from_config(DescribeConfig(describer="relations"))
+    assert d.fingerprint != other.fingerprint
+
+
+@pytest.mark.parametrize(
+    ("kw", "match"),
+    [
+        ({"contain": 0.0}, "contain"),
+        ({"larger": 0.5}, "larger"),
+        ({"lane": "sometimes"}, "lane"),
+        ({"source": "relations"}, "itself"),
+    ],
+)
+def test_relations_options_reject_bad_values(kw: dict, match: str) -> None:
+    with pytest.raises(ConfigError, match=match):
+        RelationsOptions(**kw)
+
+
+def test_relate_frame_moving_with_needs_the_same_displacement() -> None:
+    truck = SceneObject("truck", box=(40.0, 40.0, 80.0, 70.0), track_id="1")
+    light = SceneObject("traffic light", box=(55.0, 42.0, 61.0, 54.0), track_id="2")
+    desc = SceneDescription((truck, light), "annotations")
+    moved_together = {"1": (30.0, 40.0, 70.0, 70.0), "2": (45.0, 42.0, 51.0, 54.0)}
+    truck_only = {"1": (30.0, 40.0, 70.0, 70.0), "2": (55.0, 42.0, 61.0, 54.0)}
+    phrase = {
+        name: relate_frame(desc, None, prev, RelationsOptions()).objects[1].phrase
+        for name, prev in (("together", moved_together), ("apart", truck_only), ("new", {}))
+    }
+    assert phrase == {
+        "together": "traffic light on the truck, moving with it",
+        "apart": "traffic light on the truck",
+        "new": "traffic light on the truck",
+    }
