@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 from logscan.errors import ConfigError
 from logscan.fuse import (
@@ -23,10 +23,97 @@ from logscan.fuse import (
     fuse_observed,
     ratio,
 )
-from logscan.records import FrameResult, Interval
+from logscan.records import (
+    DetectorScore,
+    FrameResult,
+    Interval,
+    Reason,
+    SceneDescription,
+    Verdict,
+)
 
-#: At most this many distinct LLM reasons are kept per interval.
-MAX_REASONS = 10
+
+def _object_box(description: SceneDescription | None, name: str) -> tuple[float, ...] | None:
+    """The box of the described object the LLM named ``name`` (by phrase, then label)."""
+    if description is None:
+        return None
+    key = " ".join(name.lower().split())
+    boxed = [o for o in description.objects if o.box is not None]
+    for match in (
+        lambda o: o.phrase.lower() == key,
+        lambda o: o.label.lower() == key,
+        lambda o: bool(o.label) and (o.label.lower() in key or key in o.phrase.lower()),
+    ):
+        hits = [o for o in boxed if match(o)]
+        if len(hits) == 1:
+            return hits[0].box
+    return None
+
+
+def llm_reasons(verdict: Verdict | None, description: SceneDescription | None) -> list[Reason]:
+    """The LLM's per-object reasoning for the objects it called anomalous, as reasons
+    (with the object's box where the description has exactly one object of that name)."""
+    if verdict is None or verdict.label != "anomaly":
+        return []
+    score = 1.0 if verdict.score is None else float(verdict.score)
+    out = []
+    for o in verdict.objects:
+        if not o.anomaly:
+            continue
+        box = _object_box(description, o.object)
+        out.append(
+            Reason(
+                LLM_DETECTOR,
+                " ".join(f"{o.object}: {o.reasoning}".split()),
+                score,
+                LLM_THRESHOLD,
+                phrase=o.object,
+                box=None if box is None else (box[0], box[1], box[2], box[3]),
+            )
+        )
+    if not out:  # an anomaly verdict that named no object still says why it flagged
+        out.append(
+            Reason(
+                LLM_DETECTOR,
+                f"the LLM called the scene anomalous (score {score:.2f})",
+                score,
+                LLM_THRESHOLD,
+            )
+        )
+    return out
+
+
+def strength(reason: Reason) -> float:
+    """How far past its threshold a reason's score is (NaN: weakest)."""
+    q = ratio(reason.score, reason.offset)
+    return -math.inf if math.isnan(q) else q
+
+
+def union_reasons(groups: Sequence[Sequence[Reason]]) -> tuple[Reason, ...]:
+    """Every distinct reason of ``groups`` (equal records once), strongest first (stable)."""
+    seen: dict[Reason, None] = {}
+    for group in groups:
+        for r in group:
+            seen.setdefault(r, None)
+    return tuple(sorted(seen, key=lambda r: -strength(r)))
+
+
+def flag_reasons(
+    detector_reasons: Mapping[str, Sequence[Reason]],
+    scores: Sequence[DetectorScore],
+    verdict: Verdict | None,
+    description: SceneDescription | None,
+) -> tuple[Reason, ...]:
+    """A scanned frame's reasons: those of the detectors that flagged it, and the LLM's."""
+    fired = [detector_reasons.get(s.detector, ()) for s in scores if s.flag]
+    return union_reasons([*fired, llm_reasons(verdict, description)])
+
+
+def frame_reasons(result: FrameResult) -> tuple[Reason, ...]:
+    """A frame's reasons: those stored with it, else the LLM's (for results built without)."""
+    if result.reasons:
+        return result.reasons
+    return tuple(llm_reasons(result.verdict, result.description))
 
 
 def _make_interval(iid: int, frames: Sequence[FrameResult]) -> Interval:
@@ -40,13 +127,6 @@ def _make_interval(iid: int, frames: Sequence[FrameResult]) -> Interval:
         vals = [ratio(s.score, s.threshold) for s in pool if not math.isnan(s.score)]
         if vals and max(vals) > peak:
             peak, peak_t = max(vals), r.t_ns
-    reasons: list[str] = []
-    for r in frames:
-        if r.verdict is None:
-            continue
-        for reason in r.verdict.reasons:
-            if reason not in reasons and len(reasons) < MAX_REASONS:
-                reasons.append(reason)
     return Interval(
         id=iid,
         log=frames[0].log,
@@ -57,7 +137,7 @@ def _make_interval(iid: int, frames: Sequence[FrameResult]) -> Interval:
         detectors=tuple(sorted(fired)),
         peak_t_ns=peak_t,
         peak_score=peak if peak > -math.inf else float("nan"),
-        reasons=tuple(reasons),
+        reasons=union_reasons([frame_reasons(r) for r in frames]),
     )
 
 
@@ -120,12 +200,16 @@ def build_intervals(
 __all__ = [
     "LLM_DETECTOR",
     "LLM_THRESHOLD",
-    "MAX_REASONS",
     "FuseMode",
     "build_intervals",
     "effective_scores",
+    "flag_reasons",
+    "frame_reasons",
     "fuse",
     "fuse_frames",
     "fuse_observed",
+    "llm_reasons",
     "ratio",
+    "strength",
+    "union_reasons",
 ]

@@ -285,6 +285,27 @@ class Reason:
             out["box"] = [float(v) for v in self.box]
         return out
 
+    @classmethod
+    def from_json(cls, data: Any) -> Reason:
+        """The reason :meth:`to_json` wrote; a bare string (older runs) becomes its text."""
+        if isinstance(data, str):
+            return cls("", " ".join(data.split()), float("nan"), float("nan"))
+        if not isinstance(data, Mapping):
+            raise ValueError(f"not a reason: {data!r}")
+        box = data.get("box")
+        return cls(
+            detector=str(data.get("detector", "")),
+            text=str(data.get("text", "")),
+            score=float(data.get("score", float("nan"))),
+            offset=float(data.get("offset", float("nan"))),
+            phrase=data.get("phrase"),
+            nearest=data.get("nearest"),
+            target=data.get("target"),
+            box=None
+            if box is None
+            else (float(box[0]), float(box[1]), float(box[2]), float(box[3])),
+        )
+
 
 @dataclass(frozen=True, slots=True)
 class FrameResult:
@@ -300,6 +321,8 @@ class FrameResult:
     #: ``True`` flagged, ``False`` judged normal, ``None`` unobserved (no fused detector saw it).
     fused_flag: bool | None = False
     interval_id: int | None = None
+    #: Why the detectors that flagged this frame (and the LLM, for its anomalous objects) did.
+    reasons: tuple[Reason, ...] = ()
 
     def score_of(self, detector: str) -> DetectorScore | None:
         for s in self.scores:
@@ -325,7 +348,8 @@ class Interval:
     detectors: tuple[str, ...]
     peak_t_ns: int
     peak_score: float
-    reasons: tuple[str, ...] = ()
+    #: The union of its frames' reasons, strongest (score / threshold) first.
+    reasons: tuple[Reason, ...] = ()
 
     @property
     def duration_s(self) -> float:

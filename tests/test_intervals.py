@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from dataclasses import replace
 import math
 
 import numpy as np
@@ -182,19 +183,20 @@ def test_build_intervals_peak_detectors_and_reasons() -> None:
     # ratios: frame 0 knn 1.5, llm 1.8; frame 1 gmm 3.0; frame 2 only llm fired: 1.8
     assert iv.peak_t_ns == T0 + STEP
     assert iv.peak_score == pytest.approx(3.0)
-    assert iv.reasons == ("sign: odd", "sign: very odd")
+    assert [r.text for r in iv.reasons] == ["sign: odd", "sign: very odd"]
+    assert {r.detector for r in iv.reasons} == {"llm"}
     assert iv.duration_s == pytest.approx(1.0)
 
 
-def test_build_intervals_caps_reasons() -> None:
+def test_build_intervals_keeps_every_distinct_reason_once() -> None:
     frames = [
         FrameResult("a", "/c", T0 + i * STEP, f"d{i}", None, (DetectorScore("k", 2, 1, True),),
                     Verdict("anomaly", 1.0, (ObjectVerdict(f"o{i}", "r", True),)), fused_flag=True)
-        for i in range(15)
+        for i in [*range(15), 0]
     ]  # fmt: skip
+    frames[-1] = replace(frames[-1], t_ns=T0 + 15 * STEP)
     _, (iv,) = build_intervals(frames)
-    assert len(iv.reasons) == 10
-    assert iv.reasons[0] == "o0: r"
+    assert [r.text for r in iv.reasons] == [f"o{i}: r" for i in range(15)]
 
 
 def test_build_intervals_rejects_bad_settings() -> None:

@@ -22,6 +22,10 @@ Entity layout (``<t>`` is the topic as one path segment, ``<d>`` a detector)::
     flags/<t>/unobserved          Scalars 1, grey, at frames no fused detector observed
     camera/<t>/boxes              (at unobserved frames: one grey box over the whole image, labelled why)
     flags/<t>/interval            Scalars 0/1, inside a flagged interval
+    text/<t>/reasons              TextLog, one entry per flagged frame: why each detector
+                                  (and the LLM) flagged it
+    camera/<t>/reason_boxes       Boxes2D, magenta: the box of the object a reason names
+                                  (cleared at the next frame without one)
     events                        TextLog, one entry per interval at its start
 """
 
@@ -52,6 +56,8 @@ EVENTS_ENTITY = "events"
 _OK = (60, 180, 75)
 _BAD = (230, 50, 50)
 _GREY = (150, 150, 150)
+#: The box a reason names: distinct from the description's boxes (green/red).
+_REASON = (255, 0, 255)
 _PALETTE = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (148, 103, 189), (140, 86, 75),
             (227, 119, 194), (23, 190, 207), (188, 189, 34)]  # fmt: skip
 
@@ -226,9 +232,10 @@ class RecordingWriter:
             detectors[topic] = self._log_series(
                 rec, topic, rows, [i for i in spans if i.topic == topic]
             )
+            self._log_reasons(rec, topic, rows)
         for iv in sorted(spans, key=lambda i: (i.start_ns, i.id)):
             rec.set_time(TIMELINE, timestamp=_ts(iv.start_ns))
-            reasons = "; ".join(iv.reasons) if iv.reasons else "no LLM reasons"
+            reasons = "; ".join(r.text for r in iv.reasons) if iv.reasons else "no reasons"
             rec.log(
                 EVENTS_ENTITY,
                 rr.TextLog(
@@ -247,6 +254,38 @@ class RecordingWriter:
         if self._stack is not None:
             stack, self._stack = self._stack, None
             stack.close()  # fsync + rename over the target
+
+    @staticmethod
+    def _log_reasons(rec: rr.RecordingStream, topic: str, rows: list[FrameResult]) -> None:
+        """Per frame with reasons: a text log entry and the boxes its reasons name."""
+        t, base = topic_entity(topic), camera_entity(topic)
+        boxed_before = False
+        for r in rows:
+            rec.set_time(TIMELINE, timestamp=_ts(r.t_ns))
+            if r.reasons:
+                lines = [f"{x.detector}: {x.text}" if x.detector else x.text for x in r.reasons]
+                level = "WARN" if r.fused_flag else "INFO"
+                rec.log(f"text/{t}/reasons", rr.TextLog("\n".join(lines), level=level))
+            named = {(x.detector, x.box): x for x in r.reasons if x.box is not None}
+            if named:
+                rec.log(
+                    f"{base}/reason_boxes",
+                    rr.Boxes2D(
+                        array=np.array([b for _, b in named], dtype=np.float32).reshape(-1, 4),
+                        array_format=rr.Box2DFormat.XYXY,
+                        labels=[
+                            f"{x.detector}: {x.phrase or 'largest contribution'}"
+                            for x in named.values()
+                        ],
+                        colors=[_REASON] * len(named),
+                        radii=2.5,
+                        show_labels=True,
+                    ),
+                )
+                boxed_before = True
+            elif boxed_before:
+                rec.log(f"{base}/reason_boxes", rr.Clear(recursive=False))
+                boxed_before = False
 
     def _log_series(
         self, rec: rr.RecordingStream, topic: str, rows: list[FrameResult], spans: list[Interval]
@@ -366,6 +405,7 @@ def default_blueprint(
         texts += [
             rrb.TextDocumentView(origin=f"text/{t}/description", name=f"{prefix}description"),
             rrb.TextDocumentView(origin=f"text/{t}/llm", name=f"{prefix}LLM reasoning"),
+            rrb.TextLogView(origin=f"text/{t}/reasons", name=f"{prefix}why flagged"),
         ]
     texts.append(rrb.TextLogView(origin=EVENTS_ENTITY, name="intervals"))
     return rrb.Blueprint(

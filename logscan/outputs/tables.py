@@ -6,7 +6,10 @@ interval detectors and reasons) are JSON strings, so that every export format
 (CSV included) holds them losslessly. Per detector ``d`` there are
 ``score_<d>`` (float, NaN where it did not run), ``threshold_<d>`` and
 ``flag_<d>`` (nullable boolean: null where the detector did not score the
-frame). ``description_state`` says what the describer could see
+frame). ``reasons`` (per frame and per interval) is a JSON list of
+:meth:`~logscan.records.Reason.to_json` objects: why each detector that flagged
+the frame did, and the LLM's anomalous objects; an interval's are the union of
+its frames', strongest first. ``description_state`` says what the describer could see
 (``described``, ``empty``, ``unmatched``, ``no_source``) and
 ``perception_topic`` which topic described the frame; ``flag_fused`` is a
 nullable boolean, null where no fused detector observed the frame. The LLM appears as detector ``llm`` whenever a
@@ -34,6 +37,7 @@ from logscan.records import (
     FrameResult,
     Interval,
     ObjectVerdict,
+    Reason,
     SceneDescription,
     SceneObject,
     Verdict,
@@ -53,8 +57,8 @@ BASE_COLUMNS = (
     "objects",
     "context",
 )
-#: Base columns older runs may lack (read back as ``described`` / no topic).
-OPTIONAL_COLUMNS = ("description_state", "perception_topic")
+#: Base columns older runs may lack (read back as ``described`` / no topic / no reasons).
+OPTIONAL_COLUMNS = ("description_state", "perception_topic", "reasons")
 #: Trailing columns of the results table, in order.
 LLM_COLUMNS = (
     "llm_label",
@@ -66,7 +70,7 @@ LLM_COLUMNS = (
     "llm_error",
     "llm_cached",
 )
-TAIL_COLUMNS = ("flag_fused", "interval_id")
+TAIL_COLUMNS = ("flag_fused", "interval_id", "reasons")
 INTERVAL_COLUMNS = (
     "id",
     "log",
@@ -92,6 +96,18 @@ def _na(value: Any) -> bool:
     if value is None or value is pd.NA:
         return True
     return isinstance(value, float) and math.isnan(value)
+
+
+def reasons_json(reasons: Sequence[Reason | str]) -> str:
+    """Reasons as the ``reasons`` column holds them (a plain string stays a string)."""
+    return _dumps([r if isinstance(r, str) else r.to_json() for r in reasons])
+
+
+def reasons_from_json(value: Any) -> tuple[Reason, ...]:
+    """The reasons of a ``reasons`` cell (``()`` for null: a run from before reasons)."""
+    if _na(value):
+        return ()
+    return tuple(Reason.from_json(r) for r in json.loads(str(value)))
 
 
 def frame_scores(r: FrameResult) -> list[DetectorScore]:
@@ -171,6 +187,7 @@ def results_frame(results: Sequence[FrameResult]) -> pd.DataFrame:
         cols["llm_cached"].append(None if v is None else bool(v.cached))
         cols["flag_fused"].append(None if r.fused_flag is None else bool(r.fused_flag))
         cols["interval_id"].append(r.interval_id)
+        cols["reasons"].append(reasons_json(r.reasons))
     df = pd.DataFrame(cols)
     df["t_ns"] = df["t_ns"].astype("int64")
     df["description_t_ns"] = df["description_t_ns"].astype("Int64")
@@ -183,7 +200,7 @@ def results_frame(results: Sequence[FrameResult]) -> pd.DataFrame:
         df[f"threshold_{d}"] = df[f"threshold_{d}"].astype("float64")
         df[f"flag_{d}"] = df[f"flag_{d}"].astype("boolean")
     for c in ("log", "topic", "digest", "description", "describer", "description_state",
-              "perception_topic", "objects", "context", "llm_label", "llm_reasoning", "llm_model", "llm_backend", "llm_raw", "llm_error"):  # fmt: skip
+              "perception_topic", "objects", "context", "llm_label", "llm_reasoning", "llm_model", "llm_backend", "llm_raw", "llm_error", "reasons"):  # fmt: skip
         df[c] = df[c].astype("string")
     return df
 
@@ -284,6 +301,7 @@ def results_from_frame(df: pd.DataFrame) -> list[FrameResult]:
                 verdict=verdict,
                 fused_flag=None if _na(row["flag_fused"]) else bool(row["flag_fused"]),
                 interval_id=None if iid is None else int(iid),
+                reasons=reasons_from_json(row.get("reasons")),
             )
         )
     return out
@@ -303,7 +321,7 @@ def intervals_frame(intervals: Sequence[Interval]) -> pd.DataFrame:
             "detectors": [_dumps(list(i.detectors)) for i in intervals],
             "peak_t_ns": [int(i.peak_t_ns) for i in intervals],
             "peak_score": [float(i.peak_score) for i in intervals],
-            "reasons": [_dumps(list(i.reasons)) for i in intervals],
+            "reasons": [reasons_json(i.reasons) for i in intervals],
         },
         columns=list(INTERVAL_COLUMNS),
     )
@@ -332,7 +350,7 @@ def intervals_from_frame(df: pd.DataFrame) -> list[Interval]:
             detectors=tuple(json.loads(row["detectors"])),
             peak_t_ns=int(row["peak_t_ns"]),
             peak_score=float(row["peak_score"]),
-            reasons=tuple(json.loads(row["reasons"])),
+            reasons=reasons_from_json(row["reasons"]),
         )
         for row in df.to_dict("records")
     ]
@@ -367,6 +385,8 @@ __all__ = [
     "intervals_frame",
     "intervals_from_frame",
     "read_parquet",
+    "reasons_from_json",
+    "reasons_json",
     "results_frame",
     "results_from_frame",
     "write_parquet",

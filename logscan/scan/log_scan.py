@@ -25,8 +25,9 @@ from logscan.coverage import (
     images_only_note,
 )
 from logscan.errors import LogscanError
+from logscan.intervals import flag_reasons
 from logscan.models import profile_of
-from logscan.records import FrameResult, LogInfo, PerceptionLink, TopicInfo, Verdict
+from logscan.records import FrameResult, LogInfo, PerceptionLink, Reason, TopicInfo, Verdict
 from logscan.scan._batching import TRIM, batched
 from logscan.scan.context import ScanContext, describe_fingerprint
 from logscan.scan.records import LogOutcome, LogResult, LogStats, ScoredFrame
@@ -192,10 +193,11 @@ class _LogScan:
             descs, count = cached_map(describe, batch, ctx.cache)
             tally.add("describe_computations", count.computed)
             items = [DetectItem(f, d) for f, d in zip(batch, descs, strict=True)]
-            scores = self._detect(bundle, det_names, items)
+            scores, why = self._detect(bundle, det_names, items)
             for i, (frame, desc) in enumerate(zip(batch, descs, strict=True)):
                 fs = {d: float(scores[d][i]) for d in scores}
-                rows.append(ScoredFrame(frame.topic, frame.t_ns, frame.digest, desc, fs))
+                rs = {d: why[d][i] for d in why if why[d][i]}
+                rows.append(ScoredFrame(frame.topic, frame.t_ns, frame.digest, desc, fs, rs))
                 for sink in self.sinks:
                     sink.on_frame(self.name, frame, desc)
             ctx.progress.frames_done(len(batch))
@@ -210,15 +212,17 @@ class _LogScan:
 
     def _detect(
         self, bundle: DetectorBundle | None, names: Sequence[str], items: Sequence[DetectItem]
-    ) -> dict[str, np.ndarray]:
-        """Every detector's scores of a batch; NaN where a detector did not score a frame.
+    ) -> tuple[dict[str, np.ndarray], dict[str, list[tuple[Reason, ...]]]]:
+        """Every detector's scores of a batch (NaN where a detector did not score a frame)
+        and, per detector and frame, its reasons where it flagged the frame.
 
         Text detectors score only observed descriptions: an unobserved frame
         (``unmatched`` / ``no_source``) gets NaN from them, never the score of an empty text.
         """
         out: dict[str, np.ndarray] = {}
+        why: dict[str, list[tuple[Reason, ...]]] = {}
         if bundle is None or not names:
-            return out
+            return out, why
         for kind in ("image", "text"):
             dnames = [n for n in names if bundle.detectors[n].kind == kind]
             if not dnames:
@@ -230,9 +234,13 @@ class _LogScan:
             self.tally.add("detector_cache_hits", count.hits)
             for j, n in enumerate(dnames):
                 values = np.full(len(items), np.nan)
-                values[rows] = [v[j] for v in scored]
+                values[rows] = [v[j][0] for v in scored]
                 out[n] = values
-        return out
+                reasons: list[tuple[Reason, ...]] = [()] * len(items)
+                for i, v in zip(rows, scored, strict=True):
+                    reasons[i] = v[j][1]
+                why[n] = reasons
+        return out, why
 
     # -- coverage ---------------------------------------------------------------------------
     def _links(self, context: Any) -> dict[str, PerceptionLink]:
@@ -354,6 +362,7 @@ class _LogScan:
                 scores=tuple(per_frame[i]),
                 verdict=verdicts[i],
                 fused_flag=flags[i],
+                reasons=flag_reasons(row.reasons, per_frame[i], verdicts[i], row.description),
             )
             for i, row in enumerate(rows)
         ]

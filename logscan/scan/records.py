@@ -14,7 +14,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
 from typing import Any
 
-from logscan.records import FrameResult, Interval, SceneDescription
+from logscan.records import FrameResult, Interval, Reason, SceneDescription
 
 
 @dataclass(frozen=True, slots=True)
@@ -27,6 +27,8 @@ class ScoredFrame:
     description: SceneDescription
     #: Raw score per detector; NaN where the detector did not score the frame.
     scores: Mapping[str, float]
+    #: Per detector that flagged the frame, its ``explain()`` reasons (cached with the scores).
+    reasons: Mapping[str, tuple[Reason, ...]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)

@@ -22,7 +22,7 @@ import numpy as np
 from logscan.cache import Cache, make_key
 from logscan.codec import description_from_json, description_to_json
 from logscan.fuse import fuse_frames
-from logscan.records import DetectorScore, Frame, SceneDescription, Verdict
+from logscan.records import DetectorScore, Frame, Reason, SceneDescription, Verdict
 
 if TYPE_CHECKING:
     from logscan.describe.base import DescribeContext, Describer
@@ -165,10 +165,22 @@ class DetectItem:
     description: SceneDescription
 
 
+#: One detector's output for one item: its raw score and, where it flagged, its reasons.
+Scored = tuple[float, tuple[Reason, ...]]
+
+
 class DetectStage:
-    """One detector kind of a bundle: item -> one raw score per detector of that kind."""
+    """One detector kind of a bundle: item -> per detector of that kind, its raw score and,
+    when the score is past the detector's threshold, the detector's ``explain()`` reasons.
+
+    Both are cached under one key per detector and content, which names the bundle's
+    fingerprint and the detector's threshold: a warm rescan reads them back, a refitted
+    or recalibrated detector computes them again.
+    """
 
     namespace = NS_DETECT
+    #: Bumped when what a stored value holds changes (v2: the score and its reasons).
+    VALUE_FORMAT = "score+reasons-v2"
 
     def __init__(self, bundle: DetectorBundle, kind: DetectorKind, names: Sequence[str]) -> None:
         self.bundle = bundle
@@ -184,25 +196,50 @@ class DetectStage:
 
     def keys(self, item: DetectItem) -> tuple[str, ...]:
         c = self.content(item)
-        return tuple(make_key(NS_DETECT, self.fingerprint, n, c) for n in self.names)
+        return tuple(
+            make_key(
+                NS_DETECT,
+                self.fingerprint,
+                self.VALUE_FORMAT,
+                n,
+                repr(threshold_of(self.bundle.detectors[n])),
+                c,
+            )
+            for n in self.names
+        )
 
-    def compute(self, items: Sequence[DetectItem]) -> list[tuple[float, ...]]:
+    def compute(self, items: Sequence[DetectItem]) -> list[tuple[Scored, ...]]:
         if self.kind == "image":
             from logscan.models import prepare_image
 
-            images = [prepare_image(it.frame.image) for it in items]
-            fresh = self.bundle.score_images(images, names=list(self.names))
+            batch: list = [prepare_image(it.frame.image) for it in items]
+            fresh = self.bundle.score_images(batch, names=list(self.names))
         else:
             batch = [it.description for it in items]
             fresh = {n: self.bundle.score(n, batch) for n in self.names}
         cols = [np.asarray(fresh[n], dtype=np.float64) for n in self.names]
-        return [tuple(float(c[i]) for c in cols) for i in range(len(items))]
+        why: list[dict[int, tuple[Reason, ...]]] = []
+        for n, col in zip(self.names, cols, strict=True):
+            over = [i for i in range(len(items)) if col[i] > threshold_of(self.bundle.detectors[n])]
+            got = self.bundle.explain(n, [batch[i] for i in over]) if over else []
+            why.append({i: tuple(rs) for i, rs in zip(over, got, strict=True)})
+        return [
+            tuple((float(c[i]), w.get(i, ())) for c, w in zip(cols, why, strict=True))
+            for i in range(len(items))
+        ]
 
-    def encode(self, out: tuple[float, ...]) -> tuple[bytes, ...]:
-        return tuple(json.dumps(float(v)).encode() for v in out)
+    def encode(self, out: tuple[Scored, ...]) -> tuple[bytes, ...]:
+        return tuple(
+            json.dumps({"score": float(v), "reasons": [r.to_json() for r in rs]}).encode()
+            for v, rs in out
+        )
 
-    def decode(self, values: Sequence[bytes]) -> tuple[float, ...]:
-        return tuple(float(json.loads(v)) for v in values)
+    def decode(self, values: Sequence[bytes]) -> tuple[Scored, ...]:
+        out = []
+        for v in values:
+            d = json.loads(v)
+            out.append((float(d["score"]), tuple(Reason.from_json(r) for r in d["reasons"])))
+        return tuple(out)
 
 
 # --------------------------------------------------------------------------- judge
@@ -308,6 +345,7 @@ __all__ = [
     "FusionPolicy",
     "JudgeStage",
     "MapCount",
+    "Scored",
     "Stage",
     "cached_map",
     "threshold_of",

@@ -50,7 +50,7 @@ def test_export_json_decodes_nested_columns(run_dir: Path, scan: Scan, tmp_path:
     assert first["interval_id"] == 0 and rows[0]["interval_id"] is None
     assert first["t_ns"] == scan.results[6].t_ns
     ivs = json.loads(intervals_path.read_text())
-    assert ivs[0]["reasons"] == list(scan.intervals[0].reasons)
+    assert ivs[0]["reasons"] == [r.to_json() for r in scan.intervals[0].reasons]
 
 
 def test_export_parquet_copies_or_reuses(run_dir: Path, tmp_path: Path) -> None:

@@ -71,7 +71,8 @@ def test_recording_holds_frames_scores_and_intervals(scan: Scan, tmp_path: Path)
     t = "camera_front_image_compressed"
     assert sorted(views) == sorted(
         [("2D", CAM), ("TextLog", "events"), ("TimeSeries", f"flags/{t}"),
-         ("TextDocument", f"text/{t}/description"), ("TextDocument", f"text/{t}/llm")]
+         ("TextDocument", f"text/{t}/description"), ("TextDocument", f"text/{t}/llm"),
+         ("TextLog", f"text/{t}/reasons")]
         + [("TimeSeries", f"scores/{t}/{d}") for d in ("knn", "mahalanobis", "llm")]
     )  # fmt: skip
     summary = reader.store().summary()
