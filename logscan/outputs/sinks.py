@@ -58,17 +58,41 @@ class OutputSink(Protocol):
 
 
 class ThumbnailSink(OutputSink):
-    """A small JPEG per sampled frame under ``thumbs/``; :meth:`column` names them per row."""
+    """A small JPEG per sampled frame under ``thumbs/``; :meth:`column` names them per row.
+
+    When a log is done, the thumbnail of each frame whose reasons name a box (the
+    offending object, the region of largest reconstruction error) gets that box drawn
+    in magenta, labelled with the detector and the object.
+    """
 
     def __init__(self, run_dir: Path) -> None:
         self.run_dir = Path(run_dir)
         self._paths: dict[tuple[str, str, int], str] = {}
+        self._widths: dict[tuple[str, str, int], int] = {}
 
     def on_frame(self, log: str, frame: Frame, description: SceneDescription) -> None:
         from logscan.outputs.thumbs import write_thumbnail
 
         rel = write_thumbnail(self.run_dir, dataclasses.replace(frame, log=log))
         self._paths[(log, frame.topic, frame.t_ns)] = rel
+        self._widths[(log, frame.topic, frame.t_ns)] = frame.width
+
+    def on_log_done(
+        self, log: str, results: Sequence[FrameResult] | None, intervals: Sequence[Interval]
+    ) -> None:
+        from logscan.outputs.thumbs import highlight_thumbnail
+
+        for r in results or ():
+            key = (r.log, r.topic, r.t_ns)
+            boxes = {
+                x.box: f"{x.detector}: {x.phrase}" if x.phrase else x.detector
+                for x in r.reasons
+                if x.box is not None
+            }
+            if boxes and key in self._paths:
+                highlight_thumbnail(
+                    self.run_dir, self._paths[key], list(boxes.items()), self._widths[key]
+                )
 
     def column(self, results: Sequence[FrameResult]) -> list[str]:
         """The ``thumb`` column of the results table ("" for a frame without a thumbnail)."""

@@ -7,6 +7,7 @@ a stable relative path.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import cv2
@@ -15,7 +16,7 @@ import numpy as np
 from logscan._io import atomic_write_bytes
 from logscan.errors import OutputError
 from logscan.outputs._names import slug
-from logscan.records import Frame
+from logscan.records import Box, Frame
 
 THUMBS_DIR = "thumbs"
 JPEG_QUALITY = 85
@@ -53,4 +54,46 @@ def write_thumbnail(run_dir: Path, frame: Frame, *, width: int = 320) -> str:
     return rel
 
 
-__all__ = ["THUMBS_DIR", "encode_jpeg", "thumbnail_relpath", "write_thumbnail"]
+#: The colour (RGB) of a box a reason names: the same magenta as in the recordings.
+REASON_RGB = (255, 0, 255)
+
+
+def highlight_thumbnail(
+    run_dir: Path,
+    rel: str,
+    boxes: Sequence[tuple[Box, str]],
+    frame_width: int,
+) -> None:
+    """Draw ``boxes`` (frame pixels, each with a short label) onto the thumbnail at ``rel``.
+
+    The thumbnail is rewritten in place (atomically); boxes are scaled to its width.
+    """
+    path = Path(run_dir) / rel
+    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if bgr is None:
+        raise OutputError(f"{str(path)!r}: cannot read the thumbnail to highlight")
+    k = bgr.shape[1] / max(1, int(frame_width))
+    colour = REASON_RGB[::-1]
+    for box, label in boxes:
+        x0, y0, x1, y1 = (round(v * k) for v in box)
+        cv2.rectangle(bgr, (x0, y0), (x1, y1), colour, 2)
+        if label:
+            text = label[:40]
+            (tw, th), _ = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, 0.4, 1)
+            ty = y0 - 3 if y0 - th - 4 >= 0 else min(bgr.shape[0] - 2, y1 + th + 3)
+            cv2.rectangle(bgr, (x0, ty - th - 2), (x0 + tw + 2, ty + 2), colour, -1)
+            cv2.putText(bgr, text, (x0 + 1, ty), cv2.FONT_HERSHEY_SIMPLEX, 0.4, (255, 255, 255), 1)
+    ok, buf = cv2.imencode(".jpg", bgr, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+    if not ok:
+        raise OutputError(f"{str(path)!r}: cannot encode the highlighted thumbnail")
+    atomic_write_bytes(path, buf.tobytes())
+
+
+__all__ = [
+    "REASON_RGB",
+    "THUMBS_DIR",
+    "encode_jpeg",
+    "highlight_thumbnail",
+    "thumbnail_relpath",
+    "write_thumbnail",
+]

@@ -12,6 +12,7 @@ detector kind so image detectors share one backbone pass) and judge
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -222,7 +223,12 @@ class DetectStage:
         for n, col in zip(self.names, cols, strict=True):
             over = [i for i in range(len(items)) if col[i] > threshold_of(self.bundle.detectors[n])]
             got = self.bundle.explain(n, [batch[i] for i in over]) if over else []
-            why.append({i: tuple(rs) for i, rs in zip(over, got, strict=True)})
+            why.append(
+                {
+                    i: tuple(_in_frame(r, items[i].frame, batch[i]) for r in rs)
+                    for i, rs in zip(over, got, strict=True)
+                }
+            )
         return [
             tuple((float(c[i]), w.get(i, ())) for c, w in zip(cols, why, strict=True))
             for i in range(len(items))
@@ -240,6 +246,15 @@ class DetectStage:
             d = json.loads(v)
             out.append((float(d["score"]), tuple(Reason.from_json(r) for r in d["reasons"])))
         return tuple(out)
+
+
+def _in_frame(reason: Reason, frame: Frame, scored: object) -> Reason:
+    """``reason`` with its box in the frame's pixels (image detectors see a downscaled copy)."""
+    if reason.box is None or not isinstance(scored, np.ndarray) or scored.shape[1] == frame.width:
+        return reason
+    k = frame.width / scored.shape[1]
+    x0, y0, x1, y1 = reason.box
+    return dataclasses.replace(reason, box=(x0 * k, y0 * k, x1 * k, y1 * k))
 
 
 # --------------------------------------------------------------------------- judge
