@@ -15,7 +15,7 @@ import getpass
 import hashlib
 import json
 import os
-from collections.abc import Iterator, Mapping
+from collections.abc import Callable, Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from datetime import datetime, timezone
@@ -247,13 +247,147 @@ def stale(intervals: pd.DataFrame, reviews: Mapping[str, Review]) -> list[Review
     return [r for k, r in sorted(reviews.items()) if k not in keys]
 
 
+# --------------------------------------------------------------------------- verdicts teach
+def _log_path(meta: Mapping[str, Any], log: str, run_dir: Path) -> Path:
+    """Where the scanned log ``log`` of a run lies (its ``root`` joined with the log's name)."""
+    if "root" not in meta:
+        raise ReviewError(f"{str(run_dir)!r}: run.json names no scanned root")
+    root = Path(str(meta["root"]))
+    return root if root.is_file() or root.name == log else root / log
+
+
+def _run_meta(run_dir: Path) -> dict[str, Any]:
+    path = run_dir / "run.json"
+    try:
+        return dict(json.loads(path.read_text(encoding="utf-8")))
+    except (OSError, ValueError) as err:
+        raise ReviewError(f"{str(path)!r}: cannot read the run: {err}") from err
+
+
+def accepted_reviews(run_dir: Path | str) -> list[Review]:
+    """The intervals a reviewer accepted as benign in ``run_dir`` (log, camera and times)."""
+    return [r for _, r in sorted(load_reviews(run_dir).items()) if r.verdict == "accepted"]
+
+
+def accepted_nominal(
+    cfg: Any, runs: Sequence[Path | str], profile: str, *, warn: Callable[[str], None]
+) -> tuple[list[Any], list[Any], list[str], list[str], str]:
+    """The frames and descriptions of the intervals accepted in ``runs`` whose log has
+    ``profile``, sampled and described as a scan with ``cfg`` sees them.
+
+    Returns (images, observed descriptions, group per image, group per description,
+    digest of what was taken). A log that is gone or unreadable is named in one line
+    through ``warn`` and skipped; so is an accepted interval of which no frame is found.
+    """
+    from logscan.describe import context_for, describer_from_config
+    from logscan.errors import LogscanError as _LogscanError
+    from logscan.logs import open_log, sample_frames
+    from logscan.models import prepare_image
+
+    describer = describer_from_config(cfg.describe)
+    images: list[Any] = []
+    descs: list[Any] = []
+    groups: list[str] = []
+    desc_groups: list[str] = []
+    h = hashlib.sha256(b"logscan-accepted-v1\n")
+    for run in runs:
+        run_dir = Path(run)
+        meta = _run_meta(run_dir)
+        by_log: dict[str, list[Review]] = {}
+        for rev in accepted_reviews(run_dir):
+            if (meta.get("logs", {}).get(rev.log) or {}).get("profile") == profile:
+                by_log.setdefault(rev.log, []).append(rev)
+        for log, revs in sorted(by_log.items()):
+            path = _log_path(meta, log, run_dir)
+            group = f"accepted:{run_dir.name}/{log}"
+            try:
+                with open_log(path) as lg:
+                    context = context_for(lg, describer, lg.info)
+                    for topic in sorted({r.topic for r in revs}):
+                        spans = [(r.start_ns, r.end_ns) for r in revs if r.topic == topic]
+                        frames = [
+                            f
+                            for f in sample_frames(
+                                lg, topic, rate_hz=cfg.rate_hz, time_source=cfg.time_source
+                            )
+                            if any(a <= f.t_ns <= b for a, b in spans)
+                        ]
+                        if not frames:
+                            warn(
+                                f"{path}: no frame of {topic} in its accepted interval(s): skipped"
+                            )
+                            continue
+                        for f, d in zip(frames, describer.describe(frames, context), strict=True):
+                            images.append(prepare_image(f.image))
+                            groups.append(group)
+                            h.update(f.digest.encode())
+                            if d.observed:
+                                descs.append(d)
+                                desc_groups.append(group)
+                                h.update(d.digest().encode())
+            except _LogscanError as err:
+                warn(f"accepted intervals of {log} ({run_dir}) not used: {err}")
+    return images, descs, groups, desc_groups, h.hexdigest()
+
+
+def fit_with_accepted(
+    cfg: Any,
+    nominal_dir: Path,
+    out: Path,
+    runs: Sequence[Path | str],
+    *,
+    notes: list[str] | None = None,
+    warn: Callable[[str], None],
+) -> dict[str, Path]:
+    """``logscan fit`` on ``nominal_dir`` plus the accepted intervals of ``runs``: one bundle
+    per profile; the bundle's fingerprint names the accepted data, so scores cached for the
+    bundle fitted without it are never reused."""
+    import dataclasses
+
+    from logscan.models import collect_nominal, fit_profile, fitted_names, save_bundle_atomic
+
+    written: dict[str, Path] = {}
+    for profile in cfg.profiles:
+        data = collect_nominal(cfg, nominal_dir, profile)
+        images, descs, groups, desc_groups, digest = accepted_nominal(cfg, runs, profile, warn=warn)
+        if images:
+            data = dataclasses.replace(
+                data,
+                images=[*data.images, *images],
+                descriptions=[*data.descriptions, *descs],
+                groups=[*data.groups, *groups],
+                description_groups=[*data.description_groups, *desc_groups],
+                fingerprint=hashlib.sha256(f"{data.fingerprint}+{digest}".encode()).hexdigest(),
+            )
+            if notes is not None:
+                notes.append(
+                    f"{profile}: {len(images)} frame(s) of accepted intervals added to the "
+                    f"{len(data.images) - len(images)} nominal frame(s)"
+                )
+        if not data.images:
+            continue
+        names, note = fitted_names(cfg, data)
+        if note and notes is not None:
+            notes.append(note)
+        if not names:
+            continue
+        save_bundle_atomic(fit_profile(cfg, data, names), out / profile)
+        written[profile] = out / profile
+    if not written:
+        raise ReviewError(f"{str(nominal_dir)!r}: no nominal logs with a camera found")
+    return written
+
+
 __all__ = [
     "REVIEWS_FILE",
     "STATES",
     "VERDICTS",
     "Review",
     "ReviewError",
+    "accepted_nominal",
+    "accepted_reviews",
     "find_interval",
+    "fit_with_accepted",
     "interval_key",
     "load_intervals",
     "load_reviews",

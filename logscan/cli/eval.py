@@ -53,11 +53,19 @@ def eval_command(
             "--exclude", "-x", help="Glob of logs to leave out, e.g. 'nominal/*' (repeatable)."
         ),
     ] = None,
+    reviews: Annotated[
+        bool,
+        typer.Option(
+            "--reviews",
+            help="Logs without labels take their ground truth from the run's review verdicts "
+            "(confirmed intervals anomalous, accepted ones normal).",
+        ),
+    ] = False,
 ) -> None:
     """TPR/FNR/TNR/FPR (paper Tables 1/3), manipulation Tables 5/6, AUROC/AUPRC per detector."""
     with one_line_errors():
         try:
-            result, written = run_eval(run, groundtruth, exclude or (), warn=warn)
+            result, written = run_eval(run, groundtruth, exclude or (), warn=warn, reviews=reviews)
         except LogscanError:
             raise
         except (OSError, ValueError, KeyError) as err:

@@ -88,6 +88,16 @@ def scan_command(
         ),
     ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
+    accepted: Annotated[
+        list[Path] | None,
+        typer.Option(
+            "--accepted",
+            exists=True,
+            file_okay=False,
+            help="A run whose accepted intervals are nominal too: the detectors are fitted on "
+            "--nominal plus them (repeatable).",
+        ),
+    ] = None,
 ) -> None:
     """Scan a log directory: sample, describe, detect, fuse, and write results, recordings and a report."""
     overrides: dict[str, Any] = {
@@ -110,6 +120,12 @@ def scan_command(
     with one_line_errors():
         cfg = load_config(config, overrides)
         run_dir = out or default_out(path)
+        if accepted:
+            from logscan.cli._accepted import models_with_accepted
+
+            overrides["scan.models"] = str(models_with_accepted(cfg, path, run_dir, accepted))
+            overrides["scan.nominal"] = None  # fitted now: the scan loads the bundles
+            cfg = load_config(config, overrides)
         with rich_bars(disable=as_json or not err_console.is_terminal) as bars:
             progress = make_progress(bars, quiet=as_json)
             try:

@@ -177,16 +177,32 @@ def run_eval(
     exclude: Sequence[str] = (),
     *,
     warn: Callable[[str], None] = log.warning,
+    reviews: bool = False,
 ) -> tuple[EvalResult, list[Path]]:
     """Evaluate one run directory end to end; return the result and the files written.
 
     Logs matching an ``exclude`` glob (e.g. the nominal logs the detectors were
-    fitted on) are dropped from both the results and the ground truth.
+    fitted on) are dropped from both the results and the ground truth. With
+    ``reviews``, the logs without labels take their ground truth from the run's
+    review verdicts (:mod:`logscan.evaluate.reviewed`).
     """
     results, meta, intervals = load_run(run_dir)
     if exclude:
         results = results[~results["log"].astype(str).map(lambda x: excluded(x, exclude))]
-    truth = resolve_groundtruth(run_dir, meta, results, groundtruth, warn=warn)
+    if reviews:
+        from logscan.evaluate.reviewed import truth_from_reviews, with_reviews
+
+        try:
+            labels: GroundTruth | None = resolve_groundtruth(
+                run_dir, meta, results, groundtruth, warn=warn
+            )
+        except ConfigError:
+            if groundtruth is not None:
+                raise
+            labels = None  # no labels at all: the reviews are the whole ground truth
+        truth = with_reviews(labels, truth_from_reviews(run_dir, meta, intervals, warn=warn))
+    else:
+        truth = resolve_groundtruth(run_dir, meta, results, groundtruth, warn=warn)
     if exclude:
         kept = {k: v for k, v in truth.logs.items() if not excluded(k, exclude)}
         truth = GroundTruth(logs=kept, source=truth.source)
