@@ -146,3 +146,25 @@ def test_confirm_verdicts_round_trip_through_eval_reviews(loop: dict[str, Path])
     # with the labels back, the labelled logs keep their labels (reviews fill only the gaps)
     labelled = json.loads(_cli("eval", str(loop["run1"]), "--reviews", "--json"))
     assert labelled["groundtruth"]["source"].startswith("topic ")
+
+
+def test_verdicts_reach_the_recording_as_a_merged_review_sidecar(loop: dict[str, Path]) -> None:
+    import rerun as rr
+
+    from logscan.outputs.rerun_review import REVIEW_ENTITY, recording_id, review_sidecar
+
+    meta = json.loads((loop["run1"] / "run.json").read_text())
+    for log, verdict in ((BENIGN, "accepted"), (ANOMALY, "confirmed")):
+        rrd = loop["run1"] / meta["rrd"][log]
+        side = review_sidecar(rrd)
+        assert side.is_file() and recording_id(side) == recording_id(rrd)  # merged by the viewer
+        texts = []
+        for chunk in rr.chunk.RrdReader(side).stream():
+            if chunk.entity_path == f"/{REVIEW_ENTITY}":
+                batch = chunk.to_record_batch()
+                col = next(n for n in batch.schema.names if n.endswith("TextLog:text"))
+                texts += [v[0] for v in batch.column(col).to_pylist()]
+        assert texts and all(f": {verdict} by " in t for t in texts), texts
+    iid = int(_intervals(loop["run1"]).query("log == @BENIGN")["id"].iloc[0])
+    cmd = _cli("view", str(loop["run1"]), "--interval", str(iid), "--dry-run")
+    assert str(review_sidecar(loop["run1"] / meta["rrd"][BENIGN])) in cmd

@@ -56,6 +56,24 @@ def _rerender(run: Path) -> None:
         )
 
 
+def _record(run: Path, log: str) -> None:
+    """Rewrite the log's review sidecar recording, when the run has a recording of it."""
+    from logscan.errors import LogscanError
+    from logscan.outputs.rerun_review import write_review_recording
+    from logscan.review import load_intervals, load_reviews
+    from logscan.scan.run import Run
+
+    try:
+        rel = Run.load(run).meta.get("rrd", {}).get(log)
+        if not rel:
+            return
+        ivs = load_intervals(run).to_dict("records")
+        path = write_review_recording(run / rel, log, ivs, load_reviews(run))
+        console.print(f"recording: {path}", highlight=False)
+    except LogscanError as err:
+        warn(f"the verdict is stored, but the recording's review state was not updated ({err})")
+
+
 def review_command(
     run: Annotated[Path, typer.Argument(exists=True, file_okay=False, help="A run directory.")],
     accept: Annotated[
@@ -114,6 +132,7 @@ def review_command(
                     soft_wrap=True,
                 )
             _rerender(run)
+            _record(run, str(iv["log"]))
             return
         rows = review_queue(run, include_all=all_)
         old = stale(load_intervals(run), load_reviews(run))

@@ -86,6 +86,9 @@ def view_command(
     with one_line_errors():
         rrd, window = resolve(target, interval)
         cmd = [rerun_binary(), str(rrd)]
+        reviews = rrd.with_suffix(".reviews.rrd")  # review state (logscan review), merged
+        if reviews.is_file():
+            cmd.append(str(reviews))
         if window is not None:
             bp = interval_blueprint(rrd, *window, rrd.with_suffix(f".interval{interval}.rbl"))
             cmd.append(str(bp))
