@@ -8,6 +8,11 @@ Commands that live outside the package come in through the ``logscan.commands``
 entry-point group: each entry names a ``register(app)`` callable. The sample-log
 generator (``tools/samplegen``, a development tool) adds ``logscan samples`` that way;
 where it is not installed, ``logscan samples`` says how to install it in one line.
+
+Start-up stays cheap: a core command's module is imported only when that command
+runs (or its own ``--help`` is asked for); ``logscan --help`` lists the core commands
+from :data:`SUMMARIES`, so ``logscan info`` never pays for torch, pandas or the scan
+package (``tests/cli/test_lazy_imports.py``, ``bench/cli.py``).
 """
 
 from __future__ import annotations
@@ -16,10 +21,16 @@ import importlib
 import sys
 from collections.abc import Iterable
 from importlib.metadata import EntryPoint, entry_points
+from typing import TYPE_CHECKING
 
 import typer
+import typer.main
+from typer.core import TyperCommand, TyperGroup
 
 from logscan.cli._common import fail
+
+if TYPE_CHECKING:
+    from typer._click import Command, HelpFormatter  # typer's vendored click
 
 #: Command modules, in the order ``logscan --help`` lists them.
 COMMANDS = (
@@ -35,6 +46,32 @@ COMMANDS = (
     "cache",
     "llm",
 )
+
+#: First paragraph of each core command's help, for ``logscan --help`` without importing
+#: the command modules (a test checks them against the commands' own help).
+SUMMARIES = {
+    "scan": "Scan a log directory: sample, describe, detect, fuse, and write results, "
+    "recordings and a report.",
+    "info": "List every log under PATH: format, time span, each topic's type, count, rate and "
+    "role, and per camera the perception that describes it, its lag and the coverage a scan "
+    "would get.",
+    "frames": "Sample camera frames at RATE Hz and write them as <topic>/<t_ns>.jpg|png plus "
+    "index.csv.",
+    "view": "Open the rerun viewer on a recording (analytics disabled).",
+    "report": "Rebuild index.html and the per-log pages from results.parquet (and eval.json if "
+    "present).",
+    "review": "List the open intervals of RUN, or record a verdict on one (stored in "
+    "RUN/reviews.json).",
+    "export": "Export a run's tables, or extract the event clips of its intervals.",
+    "eval": "TPR/FNR/TNR/FPR (paper Tables 1/3), manipulation Tables 5/6, AUROC/AUPRC per "
+    "detector.",
+    "fit": "Fit the detectors on nominal logs (one bundle per profile found).",
+    "cache": "Inspect or clear the result cache (LLM answers, descriptions, features).",
+    "llm": "Check an OpenAI-compatible LLM endpoint.",
+}
+
+#: ``ctx.meta`` key set while the top-level help lists the commands.
+_LISTING = "logscan.cli.listing"
 
 #: The entry-point group of command plugins.
 COMMAND_GROUP = "logscan.commands"
@@ -80,23 +117,61 @@ def load_plugins(target: typer.Typer, plugins: Iterable[EntryPoint]) -> list[str
     return loaded
 
 
+def load_command(name: str) -> Command | None:
+    """The click command of core command ``name``: imports ``logscan.cli.<name>`` now."""
+    try:
+        module = importlib.import_module(f"logscan.cli.{name}")
+    except ModuleNotFoundError as err:  # pragma: no cover - only while a command is being built
+        if err.name != f"logscan.cli.{name}":
+            raise
+        return None
+    holder = typer.Typer(
+        add_completion=False, pretty_exceptions_enable=False, rich_markup_mode=None
+    )
+    module.register(holder)
+    return typer.main.get_group(holder).commands.get(name)
+
+
+class LazyGroup(TyperGroup):
+    """The ``logscan`` group: core commands are loaded by name, on first use."""
+
+    def list_commands(self, ctx: typer.Context) -> list[str]:
+        return [*COMMANDS, *(n for n in self.commands if n not in COMMANDS)]
+
+    def get_command(self, ctx: typer.Context, cmd_name: str) -> Command | None:
+        if cmd_name in COMMANDS and cmd_name not in self.commands:
+            if ctx.meta.get(_LISTING):  # the listing only needs the one-line summary
+                return TyperCommand(cmd_name, help=SUMMARIES[cmd_name])
+            command = load_command(cmd_name)
+            if command is None:  # pragma: no cover - only while a command is being built
+                return None
+            self.commands[cmd_name] = command
+        return super().get_command(ctx, cmd_name)
+
+    def format_help(self, ctx: typer.Context, formatter: HelpFormatter) -> None:
+        ctx.meta[_LISTING] = True
+        try:
+            super().format_help(ctx, formatter)
+        finally:
+            ctx.meta.pop(_LISTING, None)
+
+
+def _root() -> None:
+    """Find semantic anomalies in recorded robot logs (MCAP, ROS 1 .bag, ROS 2 bags)."""
+
+
 def build_app(plugins: Iterable[EntryPoint]) -> typer.Typer:
-    """The ``logscan`` command: the modules in :data:`COMMANDS`, then ``plugins``."""
+    """The ``logscan`` command: the modules in :data:`COMMANDS` (loaded lazily), then ``plugins``."""
     target = typer.Typer(
         name="logscan",
+        cls=LazyGroup,
+        rich_markup_mode=None,  # plain help: typer's rich help costs 0.2 s of imports per call
         help="Find semantic anomalies in recorded robot logs (MCAP, ROS 1 .bag, ROS 2 bags).",
         no_args_is_help=True,
         add_completion=False,
         pretty_exceptions_enable=False,
     )
-    for name in COMMANDS:
-        try:
-            module = importlib.import_module(f"logscan.cli.{name}")
-        except ModuleNotFoundError as err:  # pragma: no cover - only while a command is being built
-            if err.name != f"logscan.cli.{name}":
-                raise
-            continue
-        module.register(target)
+    target.callback()(_root)  # a group even when no plugin adds a registered command
     loaded = load_plugins(target, plugins)
     for name, hint in KNOWN_PLUGINS.items():
         if name not in loaded:
@@ -111,4 +186,15 @@ def main() -> None:
     app()
 
 
-__all__ = ["COMMAND_GROUP", "KNOWN_PLUGINS", "app", "build_app", "load_plugins", "main"]
+__all__ = [
+    "COMMANDS",
+    "COMMAND_GROUP",
+    "KNOWN_PLUGINS",
+    "SUMMARIES",
+    "LazyGroup",
+    "app",
+    "build_app",
+    "load_command",
+    "load_plugins",
+    "main",
+]

@@ -8,7 +8,6 @@ from typing import Annotated
 import typer
 
 from logscan.cli._common import console, one_line_errors
-from logscan.clips import export_clips, parse_duration
 
 
 def export_command(
@@ -36,6 +35,8 @@ def export_command(
                 raise typer.BadParameter(f"--format must be csv, json or parquet, not {fmt!r}")
             written += export_tables(run, fmt, out)  # type: ignore[arg-type]
         if clips:
+            from logscan.clips import export_clips, parse_duration
+
             written += export_clips(run, pad_ns=parse_duration(pad), out=out)
     for path in written:
         console.print(str(path))

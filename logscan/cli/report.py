@@ -8,13 +8,14 @@ from typing import Annotated
 import typer
 
 from logscan.cli._common import console, one_line_errors
-from logscan.reporting import rebuild_report
 
 
 def report_command(
     run: Annotated[Path, typer.Argument(exists=True, file_okay=False, help="A run directory.")],
 ) -> None:
     """Rebuild index.html and the per-log pages from results.parquet (and eval.json if present)."""
+    from logscan.reporting import rebuild_report
+
     with one_line_errors():
         index = rebuild_report(run)
     console.print(f"report: {index}")

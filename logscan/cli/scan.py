@@ -4,16 +4,15 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import Annotated, Any
+from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
 from rich.markup import escape
-from rich.table import Table
 
 from logscan.cli._common import console, err_console, fail, one_line_errors, warn
-from logscan.cli._progress import make_progress, rich_bars
-from logscan.config import llm_overrides, load_config
-from logscan.scan import default_out, scan
+
+if TYPE_CHECKING:
+    from rich.table import Table
 
 
 def scan_command(
@@ -90,6 +89,12 @@ def scan_command(
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
 ) -> None:
     """Scan a log directory: sample, describe, detect, fuse, and write results, recordings and a report."""
+    from rich.table import Table
+
+    from logscan.cli._progress import make_progress, rich_bars
+    from logscan.config import llm_overrides, load_config
+    from logscan.scan import default_out, scan
+
     overrides: dict[str, Any] = {
         "scan.nominal": str(nominal) if nominal else None,
         "scan.models": str(models) if models else None,
@@ -169,6 +174,8 @@ def scan_command(
 
 def coverage_table(logs: dict[str, Any]) -> Table | None:
     """Per log and camera: description states and coverage (fully covered cameras summed up)."""
+    from rich.table import Table
+
     t = Table(title="perception coverage (2 Hz frames)")
     for col in ("log", "camera", "perception", "described", "empty", "unmatched", "no source",
                 "coverage", "lag"):  # fmt: skip

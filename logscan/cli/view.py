@@ -13,7 +13,6 @@ import typer
 
 from logscan.cli._common import fail, one_line_errors
 from logscan.errors import LogscanError
-from logscan.scan.run import Run
 
 
 def rerun_binary() -> str:
@@ -57,6 +56,8 @@ def resolve(target: Path, interval: int | None) -> tuple[Path, tuple[int, int] |
         if interval is not None:
             raise LogscanError("--interval needs a run directory, not a single .rrd")
         return target, None
+    from logscan.scan.run import Run
+
     run = Run.load(target)
     if interval is None:
         rrds = sorted(run.meta.get("rrd", {}).values())

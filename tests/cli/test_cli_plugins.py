@@ -9,6 +9,7 @@ from importlib.metadata import EntryPoint
 
 import pytest
 import typer
+import typer.main
 from typer.testing import CliRunner
 
 from logscan.cli import COMMAND_GROUP, KNOWN_PLUGINS, build_app, load_plugins
@@ -71,5 +72,9 @@ def test_missing_known_plugin_says_how_to_install_in_one_line() -> None:
 def test_the_real_app_has_every_core_command() -> None:
     from logscan.cli import COMMANDS, app
 
-    names = {c.name for c in app.registered_commands} | {g.name for g in app.registered_groups}
+    group = typer.main.get_command(app)
+    ctx = typer.Context(group)
+    names = set(group.list_commands(ctx))  # type: ignore[attr-defined]
     assert set(COMMANDS) <= names and "samples" in names
+    for name in COMMANDS:  # each core command's module loads on first use
+        assert group.get_command(ctx, name).name == name  # type: ignore[attr-defined]

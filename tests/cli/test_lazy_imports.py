@@ -1,0 +1,144 @@
+"""Start-up: ``logscan --help``, ``info``, ``frames``, ``export``, ``cache`` stay light.
+
+Each command runs in a fresh interpreter (``python -m logscan.cli``) that reports, at
+exit, which heavy modules it imported: the scan package, torch and pandas belong to
+``logscan scan``, never to looking at a log.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from logscan.cli import COMMANDS, SUMMARIES, app, load_command
+
+ROOT = Path(__file__).resolve().parents[2]
+HEAVY = ("torch", "transformers", "pandas", "pyarrow", "logscan.scan", "rerun", "logscan.detectors")
+CAM = "/cam/left/compressed"
+
+_PROBE = """
+import atexit, json, runpy, sys
+atexit.register(lambda: print("MODULES " + json.dumps(sorted(sys.modules)), file=sys.stderr))
+sys.argv = ["logscan", *json.loads(sys.argv[1])]
+runpy.run_module("logscan.cli", run_name="__main__", alter_sys=True)
+"""
+
+
+def _run(args: list[str], cwd: Path) -> tuple[int, str, set[str]]:
+    """Exit code, stdout and the imported modules of ``logscan ARGS`` in a fresh process."""
+    env = dict(
+        os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
+    )
+    proc = subprocess.run(
+        [sys.executable, "-c", _PROBE, json.dumps(args)],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    mods = [ln for ln in proc.stderr.splitlines() if ln.startswith("MODULES ")]
+    assert mods, proc.stderr
+    return proc.returncode, proc.stdout, set(json.loads(mods[-1][len("MODULES ") :]))
+
+
+@pytest.fixture(scope="module")
+def small_mcap(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A 2 s ROS 2 MCAP: a 5 Hz JPEG camera on an unusual topic name and a string topic."""
+    from mcap_ros2.writer import Writer
+
+    from logscan.logs.typestore import ros2_typestore
+
+    ts = ros2_typestore()
+    path = tmp_path_factory.mktemp("lazy") / "tiny.mcap"
+    with open(path, "wb") as fh:
+        w = Writer(fh)
+        img_t = "sensor_msgs/msg/CompressedImage"
+        img = w.register_msgdef(img_t, ts.generate_msgdef(img_t, ros_version=2)[0])
+        txt = w.register_msgdef("std_msgs/msg/String", "string data")
+        for i in range(10):
+            t = 1_700_000_000_000_000_000 + i * 200_000_000
+            ok, buf = cv2.imencode(".jpg", np.full((24, 32, 3), 20 * i, np.uint8))
+            assert ok
+            stamp = {"sec": t // 10**9, "nanosec": t % 10**9}
+            w.write_message(
+                CAM,
+                img,
+                {
+                    "header": {"stamp": stamp, "frame_id": "cam"},
+                    "format": "jpeg",
+                    "data": buf.tobytes(),
+                },
+                log_time=t,
+                publish_time=t,
+            )
+            w.write_message("/note", txt, {"data": f"n{i}"}, log_time=t, publish_time=t)
+        w.finish()
+    return path
+
+
+def _heavy(mods: set[str]) -> list[str]:
+    return [m for m in HEAVY if m in mods]
+
+
+def test_info_imports_no_heavy_module(small_mcap: Path, tmp_path: Path) -> None:
+    code, out, mods = _run(["info", str(small_mcap)], tmp_path)
+    assert code == 0, out
+    assert CAM in out and "camera" in out  # it did read the log
+    assert _heavy(mods) == []
+    assert "logscan.cli.info" in mods and "logscan.cli.scan" not in mods
+
+
+def test_help_imports_no_command_module(tmp_path: Path) -> None:
+    code, out, mods = _run(["--help"], tmp_path)
+    assert code == 0
+    for name in COMMANDS:
+        assert name in out
+    assert _heavy(mods) == []
+    assert not {m for m in mods if m.startswith("logscan.cli.") and m != "logscan.cli._common"}
+    assert "numpy" not in mods and "logscan.logs" not in mods
+
+
+def test_frames_export_cache_stay_light(small_mcap: Path, tmp_path: Path) -> None:
+    code, out, mods = _run(["frames", str(small_mcap), "--out", str(tmp_path / "f")], tmp_path)
+    assert code == 0, out
+    written = len(list((tmp_path / "f").rglob("*.jpg")))
+    assert written >= 4 and f"wrote {written} images" in out  # 2 Hz over 1.8 s
+    assert _heavy(mods) == []
+    for args in (["export", "--help"], ["cache", "stats", "--cache", str(tmp_path / "c.sqlite")]):
+        code, out, mods = _run(args, tmp_path)
+        assert code == 0, (args, out)
+        assert _heavy(mods) == [], args
+
+
+def test_scan_does_load_the_scan_package(tmp_path: Path) -> None:
+    """The probe can see a heavy import: ``scan --help`` loads the scan command's module."""
+    code, _, mods = _run(["scan", "--help"], tmp_path)
+    assert code == 0
+    assert "logscan.cli.scan" in mods
+
+
+@pytest.mark.parametrize("name", COMMANDS)
+def test_listing_summary_is_the_commands_own_help(name: str) -> None:
+    command = load_command(name)
+    assert command is not None
+    own = " ".join((command.help or "").split("\n\n")[0].split())
+    assert SUMMARIES[name] == own
+
+
+def test_every_core_command_runs_through_the_lazy_group(tmp_path: Path) -> None:
+    for name in COMMANDS:
+        out = CliRunner().invoke(app, [name, "--help"])
+        assert out.exit_code == 0, (name, out.output)
+    out = CliRunner().invoke(app, ["cache", "stats", "--cache", str(tmp_path / "none.sqlite")])
+    assert out.exit_code == 0 and "no cache at" in out.output
+    out = CliRunner().invoke(app, ["no-such-command"])
+    assert out.exit_code == 2 and "No such command" in out.output
