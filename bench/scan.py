@@ -1,22 +1,30 @@
-"""Benchmark ``logscan scan``: first scan vs warm rescan, and peak memory vs log length.
+"""Benchmark ``logscan scan``: cold scan vs incremental rescans, and peak memory vs log length.
 
     python bench/scan.py [--root sample_logs] [--llm none|local] [--detectors embedding,mahalanobis]
+                         [--no-memory]
 
-1. First scan of the tree with a fresh cache, then a rescan of the unchanged
-   tree with the warm cache: wall times and their ratio (the rescan should
-   recompute nothing; its cost is frame decoding and writing outputs).
+1. Cold scan of the tree (fresh cache, fresh run directory), then, whole-process,
+   each in its own process:
+   * a warm rescan of the unchanged tree into the same run directory: every log
+     is reused from its per-log part without being opened (target >= 50x faster
+     than the cold scan); its tables must equal the cold scan's;
+   * one log touched (mtime changed): exactly that log is rescanned
+     (``run.json["incremental"]`` counters), the tables still equal;
+   * for reference, a rescan into a *new* run directory with the warm cache (what
+     the result cache alone gives: every log opened and decoded again).
+   Wall and CPU seconds are printed (the machine is shared: CPU seconds and the
+   ratios are the comparable numbers), with the load average.
 2. Peak memory (max RSS of the scanning process) for one drive log and for the
    same log made 10x as long (its messages repeated with shifted timestamps):
    the ratio shows whether memory grows with log length (streaming means it
-   should stay near 1x).
-
-Each scan runs in its own process so RSS is measured cleanly.
+   should stay near 1x). ``--no-memory`` skips it.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -32,14 +40,78 @@ def scan_cmd(root: Path, out: Path, cache: Path, extra: list[str]) -> list[str]:
             "--cache", str(cache), "--json", *extra]  # fmt: skip
 
 
-def run_scan(root: Path, out: Path, cache: Path, extra: list[str]) -> tuple[float, dict]:
+def _children_cpu() -> float:
+    import resource
+
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
+def run_scan(root: Path, out: Path, cache: Path, extra: list[str]) -> tuple[float, float, dict]:
+    """Wall seconds, CPU seconds and the ``--json`` summary of one whole-process scan."""
     cmd = scan_cmd(root, out, cache, extra)
-    t0 = time.perf_counter()
+    c0, t0 = _children_cpu(), time.perf_counter()
     proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
     wall = time.perf_counter() - t0
     if proc.returncode not in (0, 1):
         sys.exit(f"scan failed ({proc.returncode}):\n{proc.stderr[-3000:]}")
-    return wall, json.loads(proc.stdout)
+    return wall, _children_cpu() - c0, json.loads(proc.stdout)
+
+
+def same_tables(a: Path, b: Path) -> str:
+    """ "equal" when two run directories hold the same results and intervals, else what differs."""
+    import pandas as pd
+
+    for name in ("results.parquet", "intervals.parquet"):
+        x, y = pd.read_parquet(a / name), pd.read_parquet(b / name)
+        try:
+            pd.testing.assert_frame_equal(x, y)
+        except AssertionError as err:
+            return f"{name} differs: {' '.join(str(err).split())[:200]}"
+    return "equal"
+
+
+def incremental(root: Path, tmp: Path, extra: list[str]) -> None:
+    """Cold scan, warm rescan of the same run, one log touched, and a fresh run on a warm cache."""
+    import os
+
+    cache = tmp / "cache" / "cache.sqlite"
+    run = tmp / "run"
+    root = Path(shutil.copytree(root, tmp / "tree"))  # touched below: a copy, never the samples
+    cold, cold_cpu, s1 = run_scan(root, run, cache, extra)
+    shutil.copytree(run, tmp / "run-cold", ignore=shutil.ignore_patterns("parts"))
+    warm, warm_cpu, s2 = run_scan(root, run, cache, extra)
+    print(
+        f"cold scan            : {cold:7.1f} s wall {cold_cpu:7.1f} s cpu  ({s1['frames']} frames, "
+        f"{s1['logs']} logs, {s1['detector_computations']} detector computations, "
+        f"{s1['llm_requests']} LLM requests; {s1['frames'] / cold:.1f} frames/s)"
+    )
+    print(
+        f"warm rescan, same run: {warm:7.1f} s wall {warm_cpu:7.1f} s cpu  (logs reused "
+        f"{s2['logs_reused']}, rescanned {s2['logs_rescanned']}; tables vs cold: "
+        f"{same_tables(tmp / 'run-cold', run)})"
+    )
+    print(
+        f"ratio cold/warm      : {cold / warm:7.1f}x wall {cold_cpu / warm_cpu:7.1f}x cpu "
+        f"(target >= 50x)"
+    )
+    from logscan.logs import find_logs
+
+    touched = next(p for p in find_logs(root) if "nominal" not in p.relative_to(root).parts)
+    st = touched.stat()
+    os.utime(touched, ns=(st.st_atime_ns, st.st_mtime_ns + 1_000_000_000))
+    t1, c1, _ = run_scan(root, run, cache, extra)
+    counters = json.loads((run / "run.json").read_text())["incremental"]
+    print(
+        f"one log touched      : {t1:7.1f} s wall {c1:7.1f} s cpu  ({touched.name}: logs rescanned "
+        f"{counters['logs_rescanned']}, reused {counters['logs_reused']}, removed "
+        f"{counters['logs_removed']}; tables vs cold: {same_tables(tmp / 'run-cold', run)})"
+    )
+    fresh, fresh_cpu, _ = run_scan(root, tmp / "run-new", cache, extra)
+    print(
+        f"new run, warm cache  : {fresh:7.1f} s wall {fresh_cpu:7.1f} s cpu  "
+        f"({cold / fresh:.1f}x faster than cold: the result cache alone)"
+    )
 
 
 def peak_rss(root: Path, out: Path, cache: Path, extra: list[str]) -> tuple[int, float]:
@@ -110,24 +182,20 @@ def main() -> None:
     ap.add_argument(
         "--long-log", type=Path, default=ROOT / "sample_logs/drive/nominal_stop_sign_01.mcap"
     )
+    ap.add_argument("--no-memory", action="store_true", help="skip the peak-RSS measurement")
     args = ap.parse_args()
     extra = ["--llm", args.llm] + (["--detectors", args.detectors] if args.detectors else [])
 
     with tempfile.TemporaryDirectory(prefix="logscan-bench-") as tmpd:
         tmp = Path(tmpd)
-        cache = tmp / "cache" / "cache.sqlite"
+        load = os.getloadavg()
         print(
-            f"# scan of {args.root} (llm={args.llm}, detectors={args.detectors or 'profile default'})"
+            f"# scan of {args.root} (llm={args.llm}, detectors={args.detectors or 'profile default'}"
+            f"); load average {load[0]:.2f} {load[1]:.2f} on {os.cpu_count()} cpus"
         )
-        cold, s1 = run_scan(args.root, tmp / "run1", cache, extra)
-        warm, s2 = run_scan(args.root, tmp / "run2", cache, extra)
-        print(
-            f"first scan       : {cold:7.1f} s  ({s1['frames']} frames, {s1['detector_computations']} detector computations, {s1['llm_requests']} LLM requests)"
-        )
-        print(
-            f"warm rescan      : {warm:7.1f} s  ({s2['detector_computations']} detector computations, {s2['llm_requests']} LLM requests)"
-        )
-        print(f"ratio first/warm : {cold / warm:7.1f}x")
+        incremental(args.root, tmp, extra)
+        if args.no_memory:
+            return
 
         # Memory vs length: one log, then the same log 10x as long. Both scans compute
         # every stage (each gets a fresh result cache) but share the fitted models, so

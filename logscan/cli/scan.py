@@ -133,6 +133,9 @@ def scan_command(
         for key in (
             "logs",
             "logs_failed",
+            "logs_reused",
+            "logs_rescanned",
+            "logs_removed",
             "frames",
             "frames_flagged",
             "frames_unobserved",

@@ -47,7 +47,7 @@ from logscan.distributed.worker import (
 )
 from logscan.errors import ConfigError
 from logscan.scan.context import ScanContext, shared_endpoint
-from logscan.scan.executors import ExecutorReport, ScanJob, breaker_lines, finish_log
+from logscan.scan.executors import ExecutorReport, ScanJob, breaker_lines, complete_log
 from logscan.scan.log_scan import profile_of_log, replay_log, scan_one
 from logscan.scan.records import LogOutcome, LogStats
 from logscan.scan.run import Progress, Run
@@ -316,7 +316,7 @@ class _RayScan:
         job, ctx = self.job, self.ctx
         outcomes: list[LogOutcome] = []
         assembled = LogStats()
-        next_id = 0
+        next_id = job.first_interval_id
         for path, name in zip(job.paths, job.names, strict=True):
             task = phase1.results.get(name)
             if task is None:  # Ray gave up on the task: compute the log here
@@ -330,7 +330,7 @@ class _RayScan:
                         replay_log(ctx, path, name, job.sinks)
             if outcome.result is not None:
                 next_id += len(outcome.result.intervals)
-            finish_log(job.sinks, outcome)
+            complete_log(job, outcome)
             outcomes.append(outcome)
         return outcomes, assembled
 

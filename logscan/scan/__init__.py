@@ -109,6 +109,7 @@ class _Scan:
     def run(self) -> Run:
         from logscan.logs import find_logs
         from logscan.outputs.tables import intervals_frame, results_frame
+        from logscan.scan.incremental import PartStore, settings_key
 
         ctx, start = self.ctx, time.perf_counter()
         nominal = ctx.models.nominal_dir(self.root)
@@ -116,30 +117,84 @@ class _Scan:
         names = [log_id(p, self.root) for p in paths]
         self.run_dir.mkdir(parents=True, exist_ok=True)
         outputs = _outputs(ctx, self.run_dir)
-        report = self.executor.run(ScanJob(ctx, self.root, paths, names, outputs.sinks))
+        parts = PartStore(
+            self.run_dir,
+            settings_key(ctx, nominal),
+            thumbs=outputs.thumbs,
+            recordings=outputs.recordings is not None,
+        )
+        self.plan = plan = parts.plan(paths, names)  # unchanged logs are not opened
+        job = ScanJob(
+            ctx,
+            self.root,
+            plan.scan_paths,
+            plan.scan_names,
+            outputs.sinks,
+            first_interval_id=plan.next_interval_id(),
+            on_log_done=lambda o: self._store(parts, outputs, o),
+        )
+        report = self.executor.run(job)
+        parts.remove(plan.removed)
+        fresh = {o.name: o for o in report.outcomes}
+        outcomes = [
+            plan.reused[n].outcome() if n in plan.reused else fresh[n]
+            for n in names
+            if n in plan.reused or n in fresh
+        ]
         errors = list(report.errors)
         if not paths:  # never a silent success: nothing was scanned
             errors.append(f"{str(self.root)!r}: no log found to scan ({_formats()})")
         summary = ScanSummary.of(
-            report.outcomes,
+            outcomes,
             logs=len(paths),
             errors=errors,
             warnings=report.warnings,
-            notes=ctx.models.notes,
+            notes=[*ctx.models.notes, *plan.notes],
             wall_s=time.perf_counter() - start,
         )
+        summary.logs_reused = len(plan.reused)
+        summary.logs_rescanned = len(fresh)
+        summary.logs_removed = len(plan.removed)
         ctx.progress.stage("outputs")
-        done = [o.result for o in report.outcomes if o.result is not None]
+        done = [o.result for o in outcomes if o.result is not None]
         results = [r for res in done for r in res.results]
         frames_df = results_frame(results)
         if len(frames_df):
-            thumbs = outputs.thumbs
-            frames_df["thumb"] = thumbs.column(results) if thumbs else [""] * len(results)
+            frames_df["thumb"] = plan.thumb_column(results, outputs.thumbs)
         intervals_df = intervals_frame([iv for res in done for iv in res.intervals])
         meta = self.meta(report, summary, done, outputs)
         for sink in outputs.sinks:
             sink.on_run_done(self.run_dir, frames_df, intervals_df, meta)
         return Run(self.run_dir, frames_df, intervals_df, meta)
+
+    def _detectors(self, profile: str) -> dict[str, Any]:
+        """``run.json["detectors"]`` entries of ``profile``'s loaded bundle."""
+        bundle = self.ctx.models.loaded().get(profile)
+        out: dict[str, Any] = {}
+        if bundle is None:
+            return out
+        for d in self.ctx.settings.detectors.get(profile, ()):
+            if d in bundle.detectors:
+                det = bundle.detectors[d]
+                out[d] = {
+                    "threshold": threshold_of(det),
+                    "kind": det.kind,
+                    "fingerprint": bundle.fingerprint,
+                }
+        return out
+
+    def _store(self, parts: Any, outputs: _Outputs, outcome: LogOutcome) -> None:
+        """Keep a finished log as a per-log part of the run (what a rescan reuses)."""
+        res = outcome.result
+        if res is None:
+            return
+        recording = outputs.recordings.recordings.get(outcome.name) if outputs.recordings else None
+        parts.save(
+            outcome,
+            detectors={res.profile: self._detectors(res.profile)},
+            models=self.ctx.models.describe_models(),
+            recording=recording,
+        )
 
     def meta(
         self,
@@ -150,17 +205,12 @@ class _Scan:
     ) -> dict[str, Any]:
         ctx, s = self.ctx, self.ctx.settings
         detectors: dict[str, Any] = {}
-        for profile, bundle in ctx.models.loaded().items():
-            if bundle is None:
-                continue
-            for d in s.detectors.get(profile, ()):
-                if d in bundle.detectors:
-                    det = bundle.detectors[d]
-                    detectors.setdefault(d, {})[profile] = {
-                        "threshold": threshold_of(det),
-                        "kind": det.kind,
-                        "fingerprint": bundle.fingerprint,
-                    }
+        for profile in ctx.models.loaded():
+            for d, entry in self._detectors(profile).items():
+                detectors.setdefault(d, {})[profile] = entry
+        for d, by_profile in self.plan.detectors().items():  # what the reused logs were scored by
+            for profile, entry in by_profile.items():
+                detectors.setdefault(d, {}).setdefault(profile, entry)
         llm_models = sorted(sum((o.stats for o in report.outcomes), LogStats()).llm_models)
         mode = report.llm_mode or next((r.llm_mode for r in done if r.llm_mode), None)
         llm: dict[str, Any] = {
@@ -171,7 +221,9 @@ class _Scan:
             **({"mode": dict(mode)} if mode else {}),
             **({"breaker": summary.llm_breaker} if summary.llm_breaker else {}),
         }
-        recordings = outputs.recordings.recordings if outputs.recordings else {}
+        recordings = dict(outputs.recordings.recordings) if outputs.recordings else {}
+        recordings.update(self.plan.recordings())
+        models = list(dict.fromkeys([*ctx.models.describe_models(), *self.plan.models()]))
         return run_meta(
             root=self.root,
             out=self.run_dir,
@@ -179,11 +231,12 @@ class _Scan:
             detectors=detectors,
             fused=s.fused,
             llm=llm,
-            models=ctx.models.describe_models() + llm_models,
-            recordings=recordings,
+            models=models + llm_models,
+            recordings={n: recordings[n] for n in sorted(recordings)},
             logs={r.name: dict(r.meta) for r in done},
             summary=summary,
             executor=report.meta,
+            incremental=self.plan.counters(),
         )
 
 

@@ -13,7 +13,7 @@ imported on first use, so the local path never imports Ray or
 from __future__ import annotations
 
 import importlib
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol
@@ -36,6 +36,10 @@ class ScanJob:
     paths: Sequence[Path]
     names: Sequence[str]
     sinks: Sequence[OutputSink] = ()
+    #: The first interval id of the logs computed now (ids stay unique beside reused logs).
+    first_interval_id: int = 0
+    #: Called with each finished log after the sinks (``_Scan`` stores it as a per-log part).
+    on_log_done: Callable[[LogOutcome], None] | None = None
 
 
 @dataclass(frozen=True)
@@ -83,6 +87,13 @@ def finish_log(sinks: Sequence[OutputSink], outcome: LogOutcome) -> None:
             sink.on_log_done(outcome.name, res.results, res.intervals)
 
 
+def complete_log(job: ScanJob, outcome: LogOutcome) -> None:
+    """A log is done: tell the sinks, then the job's ``on_log_done`` (which stores its part)."""
+    finish_log(job.sinks, outcome)
+    if job.on_log_done is not None:
+        job.on_log_done(outcome)
+
+
 class LocalExecutor:
     """The logs one after another in this process (stops when the LLM endpoint fails for good)."""
 
@@ -91,14 +102,14 @@ class LocalExecutor:
     def run(self, job: ScanJob) -> ExecutorReport:
         ctx = job.ctx
         outcomes: list[LogOutcome] = []
-        next_id = 0
+        next_id = job.first_interval_id
         errors: list[str] = []
         warnings: list[str] = []
         for path, name in zip(job.paths, job.names, strict=True):
             outcome = scan_one(ctx, path, name, job.sinks, first_interval_id=next_id)
             if outcome.result is not None:
                 next_id += len(outcome.result.intervals)
-            finish_log(job.sinks, outcome)
+            complete_log(job, outcome)
             outcomes.append(outcome)
             errors, warnings, stop = breaker_lines(
                 outcomes, len(job.paths), ctx.settings.keep_going
@@ -135,6 +146,7 @@ __all__ = [
     "LocalExecutor",
     "ScanJob",
     "breaker_lines",
+    "complete_log",
     "finish_log",
     "get_executor",
 ]

@@ -97,6 +97,10 @@ class ScanSummary:
     frames_no_source: int = 0
     frames_unobserved: int = 0
     logs_images_only: int = 0
+    #: Incremental scanning: logs reused from the run's parts, scanned now, and gone.
+    logs_reused: int = 0
+    logs_rescanned: int = 0
+    logs_removed: int = 0
     errors: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
@@ -206,6 +210,7 @@ def run_meta(
     logs: Mapping[str, Any],
     summary: ScanSummary,
     executor: Mapping[str, Any] | None = None,
+    incremental: Mapping[str, Any] | None = None,
 ) -> dict[str, Any]:
     """``run.json``: what was scanned, how, with which models, and the summary."""
     meta: dict[str, Any] = {
@@ -225,6 +230,8 @@ def run_meta(
     }
     if executor is not None:
         meta["executor"] = dict(executor)
+    if incremental is not None:
+        meta["incremental"] = dict(incremental)
     return meta
 
 

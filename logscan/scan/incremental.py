@@ -1,0 +1,438 @@
+"""Per-log incremental scanning: a log that did not change is not opened again.
+
+Every log a scan finishes is stored in the run directory as a *part*
+(``parts/<slug>/``: ``results.parquet`` with its thumbnail column,
+``intervals.parquet`` and ``part.json``, written in that order, each atomically;
+``part.json`` is the commit record). The next scan of the same run directory
+reuses a part, with the log's recording and thumbnails, without opening the log,
+when
+
+* the log's cheap content fingerprint (:func:`log_fingerprint`: size, mtime and a
+  hash of the first and last 64 KiB of each of its files, where an MCAP keeps its
+  summary and a bag its index) is unchanged, and
+* the scan settings (:func:`settings_key`: the config minus where and how fast it
+  runs, logscan's version, and a fingerprint of the detectors' source: the
+  ``--models`` bundle files, or the nominal logs they are fitted on) are unchanged,
+* and the recording and thumbnails it lists are still there.
+
+A changed log, or one whose part is missing or unreadable, is scanned again; a
+changed setting rescans every log. A log whose LLM verdicts failed is not stored
+(the next scan asks again). Logs that left the tree leave the run: their part,
+recording, thumbnails and report page are deleted. Since parts are written as
+each log finishes, a scan that crashed resumes with the logs it had finished.
+Counters go to ``run.json["incremental"]`` and the summary (``logs_reused``,
+``logs_rescanned``, ``logs_removed``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import hashlib
+import json
+import logging
+import shutil
+from collections.abc import Iterable, Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+from logscan import __version__
+from logscan._io import atomic_write_text
+from logscan.outputs._names import slug
+from logscan.scan.records import LogOutcome, LogResult, LogStats
+
+if TYPE_CHECKING:
+    from logscan.outputs.sinks import ThumbnailSink
+    from logscan.records import FrameResult
+    from logscan.scan.context import ScanContext
+
+log = logging.getLogger("logscan")
+
+PARTS_DIR = "parts"
+#: Bumped when a part's layout changes (older parts are then rescanned).
+PART_FORMAT = 1
+#: Bytes hashed at each end of each file of a log.
+EDGE_BYTES = 64 * 1024
+#: Config keys that change where or how fast a scan runs, never its results.
+VOLATILE_KEYS = frozenset(
+    {
+        "executor",
+        "ray_address",
+        "cache",
+        "llm.concurrency",
+        "llm.keep_going",
+        "llm.capabilities_ttl_s",
+    }
+)
+#: Counters of work done: a reused log did none of it in this scan.
+WORK_COUNTERS = (
+    "describe_computations",
+    "detector_computations",
+    "detector_cache_hits",
+    "llm_requests",
+    "llm_retried",
+    "llm_failed",
+    "llm_cache_hits",
+)
+
+
+def _files_of(path: Path) -> list[Path]:
+    if path.is_file():
+        return [path]
+    return sorted(p for p in path.rglob("*") if p.is_file())
+
+
+def log_fingerprint(path: Path) -> str:
+    """A cheap content fingerprint of a log file or ROS 2 bag folder (no full read).
+
+    Per file: its name within the log, size, mtime in ns, and the first and last
+    :data:`EDGE_BYTES` (an MCAP's footer and summary, a ROS 1 bag's header and
+    index, a ROS 2 bag's ``metadata.yaml`` whole).
+    """
+    path = Path(path)
+    h = hashlib.sha256()
+    for f in _files_of(path):
+        st = f.stat()
+        rel = f.name if f == path else f.relative_to(path).as_posix()
+        h.update(f"{rel}\0{st.st_size}\0{st.st_mtime_ns}\0".encode())
+        with open(f, "rb") as fh:
+            h.update(fh.read(EDGE_BYTES))
+            if st.st_size > EDGE_BYTES:
+                fh.seek(max(EDGE_BYTES, st.st_size - EDGE_BYTES))
+                h.update(fh.read(EDGE_BYTES))
+    return h.hexdigest()
+
+
+def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, Mapping) and v:
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def models_fingerprint(ctx: ScanContext, nominal: Path | None) -> str:
+    """What the detectors are built from: the ``--models`` bundle files, else the nominal logs."""
+    from logscan.logs import find_logs
+
+    h = hashlib.sha256()
+    models = ctx.config.models
+    if models:
+        root = Path(models)
+        for f in _files_of(root) if root.exists() else []:
+            st = f.stat()
+            h.update(f"{f.relative_to(root).as_posix()}\0{st.st_size}\0{st.st_mtime_ns}\0".encode())
+        return "models:" + h.hexdigest()
+    if nominal is None:
+        return "none"
+    for p in find_logs(nominal):
+        h.update(f"{p.relative_to(nominal).as_posix()}\0{log_fingerprint(p)}\0".encode())
+    return "nominal:" + h.hexdigest()
+
+
+def settings_key(ctx: ScanContext, nominal: Path | None) -> str:
+    """The fingerprint of everything besides the log that a log's results depend on."""
+    cfg = {k: v for k, v in _flatten(ctx.config.to_dict()).items() if k not in VOLATILE_KEYS}
+    doc = {
+        "version": __version__,
+        "part_format": PART_FORMAT,
+        "config": cfg,
+        "models": models_fingerprint(ctx, nominal),
+    }
+    return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()
+
+
+@dataclass(frozen=True)
+class StoredLog:
+    """A reused log: its result as stored, and its thumbnail per frame."""
+
+    result: LogResult
+    thumbs: tuple[str, ...]
+    detectors: Mapping[str, Any]
+    models: tuple[str, ...]
+    recording: str | None
+
+    def outcome(self) -> LogOutcome:
+        return LogOutcome(self.result.name, self.result, None, self.result.stats)
+
+
+@dataclass
+class Plan:
+    """Which logs a scan reuses, which it scans, and which left the run."""
+
+    reused: dict[str, StoredLog] = field(default_factory=dict)
+    scan_paths: list[Path] = field(default_factory=list)
+    scan_names: list[str] = field(default_factory=list)
+    removed: list[str] = field(default_factory=list)
+    #: One line per reused part that could not be used, and why (the log is rescanned).
+    notes: list[str] = field(default_factory=list)
+
+    def next_interval_id(self) -> int:
+        """The first interval id free beside the reused logs' (which keep theirs: recordings show them)."""
+        return 1 + max(
+            (iv.id for st in self.reused.values() for iv in st.result.intervals), default=-1
+        )
+
+    def thumb_column(
+        self, results: Sequence[FrameResult], thumbs: ThumbnailSink | None
+    ) -> list[str]:
+        """The ``thumb`` column: from the sink for scanned logs, from the parts for reused ones."""
+        stored: dict[tuple[str, str, int], str] = {}
+        for st in self.reused.values():
+            for r, t in zip(st.result.results, st.thumbs, strict=False):
+                stored[(r.log, r.topic, r.t_ns)] = t
+        fresh = thumbs.column(results) if thumbs is not None else [""] * len(results)
+        return [
+            f or stored.get((r.log, r.topic, r.t_ns), "")
+            for r, f in zip(results, fresh, strict=True)
+        ]
+
+    def detectors(self) -> dict[str, dict[str, Any]]:
+        """``run.json["detectors"]`` entries (detector -> profile -> entry) of the reused logs."""
+        out: dict[str, dict[str, Any]] = {}
+        for st in self.reused.values():
+            for profile, dets in st.detectors.items():
+                for d, entry in dets.items():
+                    out.setdefault(d, {}).setdefault(profile, entry)
+        return out
+
+    def recordings(self) -> dict[str, str]:
+        return {n: st.recording for n, st in self.reused.items() if st.recording}
+
+    def models(self) -> list[str]:
+        return list(dict.fromkeys(m for st in self.reused.values() for m in st.models))
+
+    def counters(self) -> dict[str, Any]:
+        return {
+            "logs_reused": len(self.reused),
+            "logs_rescanned": len(self.scan_names),
+            "logs_removed": len(self.removed),
+            "removed": list(self.removed),
+        }
+
+
+def _stats_json(stats: LogStats) -> dict[str, Any]:
+    d = dataclasses.asdict(stats)
+    d["warnings"] = list(stats.warnings)
+    d["notes"] = list(stats.notes)
+    d["llm_models"] = sorted(stats.llm_models)
+    return d
+
+
+def _stats_of(d: Mapping[str, Any]) -> LogStats:
+    own = {f.name for f in dataclasses.fields(LogStats)}
+    kw = {k: v for k, v in d.items() if k in own}
+    kw["warnings"] = tuple(kw.get("warnings", ()))
+    kw["notes"] = tuple(kw.get("notes", ()))
+    kw["llm_models"] = frozenset(kw.get("llm_models", ()))
+    return LogStats(**kw)
+
+
+def reused_stats(stats: LogStats) -> LogStats:
+    """A reused log's stats: its results counted, the work it cost once not counted again."""
+    return dataclasses.replace(stats, **{k: 0 for k in WORK_COUNTERS})
+
+
+class PartStore:
+    """The per-log parts of one run directory."""
+
+    def __init__(
+        self,
+        run_dir: Path,
+        key: str,
+        *,
+        thumbs: ThumbnailSink | None = None,
+        recordings: bool = False,
+    ) -> None:
+        self.run_dir = Path(run_dir)
+        self.key = key
+        self.thumbs = thumbs
+        self.recordings = recordings
+        self._fingerprints: dict[str, str] = {}
+        self._paths: dict[str, Path] = {}
+
+    @property
+    def root(self) -> Path:
+        return self.run_dir / PARTS_DIR
+
+    def part_dir(self, name: str) -> Path:
+        return self.root / slug(name)
+
+    # -- planning ---------------------------------------------------------------------
+    def plan(self, paths: Sequence[Path], names: Sequence[str]) -> Plan:
+        """Fingerprint every log; reuse the parts that match, list the logs that left."""
+        out = Plan()
+        for path, name in zip(paths, names, strict=True):
+            self._paths[name] = path
+            try:
+                self._fingerprints[name] = log_fingerprint(path)
+            except OSError as err:  # the scan reports the unreadable log
+                out.notes.append(f"{name}: not fingerprinted ({err}): scanned")
+                self._fingerprints[name] = ""
+            stored = self._load(name, self._fingerprints[name], out.notes)
+            if stored is None:
+                out.scan_paths.append(path)
+                out.scan_names.append(name)
+            else:
+                out.reused[name] = stored
+        out.removed = sorted(set(self._stored_names()) - set(names))
+        return out
+
+    def _stored_names(self) -> Iterable[str]:
+        if not self.root.is_dir():
+            return []
+        names = []
+        for meta in self.root.glob("*/part.json"):
+            try:
+                names.append(str(json.loads(meta.read_text(encoding="utf-8"))["name"]))
+            except (OSError, ValueError, KeyError):
+                shutil.rmtree(meta.parent, ignore_errors=True)  # a broken part is no part
+        return names
+
+    def _load(self, name: str, fingerprint: str, notes: list[str]) -> StoredLog | None:
+        from logscan.outputs.tables import intervals_from_frame, read_parquet, results_from_frame
+
+        d = self.part_dir(name)
+        meta_path = d / "part.json"
+        if not fingerprint or not meta_path.is_file():
+            return None
+        try:
+            doc = json.loads(meta_path.read_text(encoding="utf-8"))
+        except (OSError, ValueError) as err:
+            notes.append(f"{name}: stored part unreadable ({err}): rescanned")
+            return None
+        if doc.get("name") != name or doc.get("format") != PART_FORMAT:
+            return None
+        if doc.get("fingerprint") != fingerprint or doc.get("settings") != self.key:
+            return None
+        rec = doc.get("recording")
+        if self.recordings and (not rec or not (self.run_dir / rec).is_file()):
+            return None  # the recording is gone (or recordings were off): scan again
+        try:
+            frames = read_parquet(d / "results.parquet")
+            intervals = intervals_from_frame(read_parquet(d / "intervals.parquet"))
+            results = results_from_frame(frames)
+        except Exception as err:  # a part damaged on disk is rescanned, never trusted
+            notes.append(f"{name}: stored part unreadable ({type(err).__name__}: {err}): rescanned")
+            return None
+        thumbs = tuple(str(t) for t in frames["thumb"]) if "thumb" in frames.columns else ()
+        if self.thumbs is not None and (
+            len(thumbs) != len(results)
+            or any(not t or not (self.run_dir / t).is_file() for t in thumbs)
+        ):
+            return None  # thumbnails missing (or were off): scan again
+        result = LogResult(
+            name=name,
+            profile=str(doc["profile"]),
+            results=tuple(results),
+            intervals=tuple(intervals),
+            stats=reused_stats(_stats_of(doc.get("stats", {}))),
+            meta=dict(doc.get("meta", {})),
+            llm_mode=doc.get("llm_mode"),
+        )
+        return StoredLog(
+            result,
+            thumbs,
+            dict(doc.get("detectors", {})),
+            tuple(doc.get("models", ())),
+            rec if self.recordings else None,
+        )
+
+    # -- storing ----------------------------------------------------------------------
+    def save(
+        self,
+        outcome: LogOutcome,
+        *,
+        detectors: Mapping[str, Any],
+        models: Sequence[str],
+        recording: str | None,
+    ) -> bool:
+        """Store a finished log's part (not a failed log, nor one whose LLM verdicts failed)."""
+        from logscan.outputs.tables import intervals_frame, results_frame, write_parquet
+
+        res = outcome.result
+        name = outcome.name
+        if res is None or name not in self._fingerprints or not self._fingerprints[name]:
+            return False
+        st = res.stats
+        if st.llm_failed or st.llm_skipped_by_breaker or st.llm_breaker:
+            self.drop(name)  # the next scan asks the LLM again
+            return False
+        d = self.part_dir(name)
+        stale = self._old_thumbs(name)
+        (d / "part.json").unlink(missing_ok=True)  # uncommitted while its tables change
+        frames = results_frame(res.results)
+        if self.thumbs is not None and len(frames):
+            frames["thumb"] = self.thumbs.column(res.results)
+            stale -= set(frames["thumb"])
+        self._delete_thumbs(stale)  # frames the log no longer has
+        write_parquet(frames, d / "results.parquet")
+        write_parquet(intervals_frame(res.intervals), d / "intervals.parquet")
+        doc = {
+            "format": PART_FORMAT,
+            "name": name,
+            "fingerprint": self._fingerprints[name],
+            "settings": self.key,
+            "profile": res.profile,
+            "stats": _stats_json(st),
+            "meta": dict(res.meta),
+            "llm_mode": dict(res.llm_mode) if res.llm_mode else None,
+            "detectors": dict(detectors),
+            "models": list(models),
+            "recording": recording,
+        }
+        atomic_write_text(d / "part.json", json.dumps(doc, indent=1, default=str))
+        return True
+
+    def drop(self, name: str) -> None:
+        shutil.rmtree(self.part_dir(name), ignore_errors=True)
+
+    def _old_thumbs(self, name: str) -> set[str]:
+        """The thumbnails the stored part of ``name`` lists (empty when none is readable)."""
+        import pandas as pd
+
+        path = self.part_dir(name) / "results.parquet"
+        try:
+            col = pd.read_parquet(path, columns=["thumb"])["thumb"]
+        except Exception:  # no part, or one without thumbnails
+            return set()
+        return {str(t) for t in col if isinstance(t, str) and t}
+
+    def _delete_thumbs(self, rels: Iterable[str]) -> None:
+        parents = set()
+        for rel in rels:
+            p = self.run_dir / rel
+            p.unlink(missing_ok=True)
+            parents.add(p.parent)
+        for parent in parents:
+            with contextlib.suppress(OSError):
+                parent.rmdir()  # only once empty
+
+    # -- logs that left the run ---------------------------------------------------------
+    def remove(self, names: Iterable[str]) -> None:
+        """Delete the parts, recordings, thumbnails and report pages of logs no longer scanned."""
+        from logscan.outputs.report_data import log_page_relpath
+        from logscan.outputs.sinks import recording_relpath
+
+        for name in names:
+            self._delete_thumbs(self._old_thumbs(name))
+            self.drop(name)
+            (self.run_dir / recording_relpath(name)).unlink(missing_ok=True)
+            (self.run_dir / log_page_relpath(name)).unlink(missing_ok=True)
+
+
+__all__ = [
+    "EDGE_BYTES",
+    "PARTS_DIR",
+    "PartStore",
+    "Plan",
+    "StoredLog",
+    "log_fingerprint",
+    "models_fingerprint",
+    "reused_stats",
+    "settings_key",
+]
