@@ -205,6 +205,14 @@ def evaluate_corpus(
             "n_eval_logs": len(evals),
             "fit_s": round(fit_s, 1),
             "thresholds": bundle.thresholds,
+            "nominal_scores": {
+                n: {
+                    f"q{int(q * 100)}": round(float(np.quantile(cal, q)), 3)
+                    for q in (0.5, 0.9, 0.95, 1.0)
+                }
+                for n, det in bundle.detectors.items()
+                if (cal := getattr(det, "calibration_scores_", None)) is not None and len(cal)
+            },
             "fused": [d for d in ScanConfigFused(domain) if d in bundle.detectors],
             "detectors": {
                 n: {

@@ -33,6 +33,8 @@ from logscan.detectors.base import (
     DEFAULT_QUANTILE,
     BaseDetector,
     InputKind,
+    calibration_split,
+    take,
 )
 from logscan.detectors.embedding_reasons import explain_novelty, explain_target
 from logscan.detectors.text import (
@@ -66,6 +68,9 @@ class EmbeddingDetector(BaseDetector):
         level: str = "object",
         mode: str = "auto",
         novelty_gate: float = 0.1,
+        background: str = "auto",
+        background_margin: float = 0.0,
+        calibration: str = "holdout",
         model_path: str | None = None,
         quantile: float = DEFAULT_QUANTILE,
         calibration_fraction: float = DEFAULT_CALIBRATION_FRACTION,
@@ -79,7 +84,18 @@ class EmbeddingDetector(BaseDetector):
         self.k_scene = k_scene
         self.level = level
         self.mode = mode
+        if calibration not in ("holdout", "cross"):
+            raise DetectorError(
+                f"embedding: calibration {calibration!r} is not 'holdout' or 'cross'"
+            )
+        if isinstance(background_margin, bool) or not isinstance(background_margin, (int, float)):
+            raise DetectorError(
+                f"embedding: background_margin must be a number, got {background_margin!r}"
+            )
         self.novelty_gate = novelty_gate
+        self.background = background
+        self.background_margin = float(background_margin)
+        self.calibration = calibration
         self.model_path = model_path
 
     def encoder(self) -> TextEncoder:
@@ -104,19 +120,79 @@ class EmbeddingDetector(BaseDetector):
         self.scene_texts_ = scenes
         self.scene_bank_ = enc.encode(scenes)
         self.target_texts_ = targets
+        self.background_texts_ = self._background_texts(
+            {o.label.strip().lower() for d in descs for o in d.objects}
+        )
+        self.background_bank_ = (
+            enc.encode(self.background_texts_)
+            if self.background_texts_
+            else np.zeros((0, self.object_bank_.shape[1] if objects else 384), np.float32)
+        )
+
+    def _background_texts(self, known: set[str]) -> list[str]:
+        """The background phrases (``background``: ``auto`` = the shipped driving
+        vocabulary, ``none``, or a TOML file of the same form), without the classes the
+        nominal data names (``known`` labels): there the nominal data wins."""
+        if self.background in ("none", ""):
+            return []
+        from logscan.detectors.embedding_background import background_phrases
+
+        path = None if self.background == "auto" else self.background
+        return background_phrases("driving", path, known)
+
+    def fit(self, X: Any, *, groups: Sequence[str] | None = None) -> EmbeddingDetector:
+        """``calibration="cross"``: every nominal group (log) is scored against a bank
+        fitted on all the others and ``offset_`` is the ``quantile`` of the pooled
+        scores (each log in turn is the unseen one, whatever its phrasing style);
+        ``"holdout"``: the shared held-out split (a quarter of the logs), as every
+        detector calibrates. Then the bank is refitted on all of ``X``."""
+        descs = self._check_input(X)
+        if groups is not None and len(groups) != len(descs):
+            raise DetectorError(f"fit: {len(groups)} groups for {len(descs)} nominal samples")
+        uniq = list(dict.fromkeys(map(str, groups))) if groups is not None else []
+        if self.calibration == "cross" and groups is not None and len(uniq) >= 2:
+            folds = [np.array([i for i, g in enumerate(groups) if str(g) == u]) for u in uniq]
+        else:
+            folds = [calibration_split(len(descs), self.calibration_fraction, groups)]
+        pooled: list[np.ndarray] = []
+        for held in folds:
+            rest = np.setdiff1d(np.arange(len(descs)), held)
+            self._fit(take(descs, rest))
+            self.fitted_ = True
+            pooled.append(np.asarray(self._score(take(descs, held)), dtype=np.float64))
+        scores = np.concatenate(pooled)
+        scores = scores[np.isfinite(scores)]
+        if scores.size == 0:
+            raise DetectorError(f"detector {self.name!r}: no finite nominal scores to calibrate on")
+        self.offset_ = float(np.quantile(scores, self.quantile))
+        self.n_calibration_ = int(scores.size)
+        #: The held-out nominal scores the threshold was taken from (the report's distribution).
+        self.calibration_scores_ = np.sort(scores)
+        self._fit(descs)
+        return self
 
     # -- scoring --------------------------------------------------------------
-    def object_novelty(self, texts: Sequence[str]) -> np.ndarray:
-        """kNN cosine distance of object texts to the nominal object phrases."""
+    def object_novelty(self, texts: Sequence[str], background: bool = False) -> np.ndarray:
+        """kNN cosine distance of object texts to the nominal object phrases; with
+        ``background``, no more than the distance to the nearest background phrase plus
+        ``background_margin`` (so a nominal match always wins over a background one)."""
+        if not texts:
+            return np.zeros(0, dtype=np.float64)
+        emb = self.encoder().encode(list(texts))
         if self.object_bank_.shape[0] == 0:
-            return np.ones(len(texts), dtype=np.float64)
-        return knn_distance(self.encoder().encode(list(texts)), self.object_bank_, self.k_object)
+            out = np.ones(len(texts), dtype=np.float64)
+        else:
+            out = knn_distance(emb, self.object_bank_, self.k_object)
+        bank = getattr(self, "background_bank_", None)
+        if background and bank is not None and bank.shape[0]:
+            out = np.minimum(out, knn_distance(emb, bank, 1) + self.background_margin)
+        return out
 
     def _novelty_scores(self, descs: Sequence[SceneDescription]) -> np.ndarray:
         out = np.zeros(len(descs), dtype=np.float64)
         if self.level in ("object", "both"):
             texts = [object_text(o) for d in descs for o in d.objects]
-            nov = self.object_novelty(texts)
+            nov = self.object_novelty(texts, background=True)
             pos = 0
             for i, d in enumerate(descs):
                 n = len(d.objects)
@@ -217,11 +293,19 @@ class EmbeddingDetector(BaseDetector):
 
     # -- persistence --------------------------------------------------------
     def _state_arrays(self) -> dict[str, np.ndarray]:
-        return {"object_bank": self.object_bank_, "scene_bank": self.scene_bank_}
+        return {
+            "object_bank": self.object_bank_,
+            "scene_bank": self.scene_bank_,
+            "background_bank": self.background_bank_,
+            "calibration_scores": getattr(self, "calibration_scores_", np.zeros(0)),
+        }
 
     def _set_state_arrays(self, arrays: Mapping[str, np.ndarray]) -> None:
         self.object_bank_ = arrays["object_bank"]
         self.scene_bank_ = arrays["scene_bank"]
+        self.background_bank_ = arrays.get("background_bank", np.zeros((0, 384), np.float32))
+        if "calibration_scores" in arrays and arrays["calibration_scores"].size:
+            self.calibration_scores_ = arrays["calibration_scores"]
 
     def _extra_meta(self) -> dict[str, Any]:
         return {
@@ -229,6 +313,7 @@ class EmbeddingDetector(BaseDetector):
             "scenes": self.scene_texts_,
             "targets": self.target_texts_,
             "colours": self.colours_,
+            "background": self.background_texts_,
         }
 
     def _set_extra_meta(self, meta: Mapping[str, Any]) -> None:
@@ -236,6 +321,7 @@ class EmbeddingDetector(BaseDetector):
         self.scene_texts_ = list(meta["scenes"])
         self.target_texts_ = list(meta["targets"])
         self.colours_ = list(meta["colours"])
+        self.background_texts_ = list(meta.get("background", []))
 
 
 def _as_descriptions(batch: Any, who: str) -> list[SceneDescription]:

@@ -41,14 +41,21 @@ def explain_novelty(det: EmbeddingDetector, desc: SceneDescription) -> list[Reas
     out: list[Reason] = []
     if det.level in ("object", "both") and desc.objects:
         texts = [object_text(o) for o in desc.objects]
-        dist = det.object_novelty(texts)
+        dist = det.object_novelty(texts, background=True)
+        nominal_dist = det.object_novelty(texts)
         near = det.nearest(texts, det.object_bank_, det.object_texts_)
+        bg_near = det.nearest(texts, det.background_bank_, det.background_texts_)
         order = [int(j) for j in np.argsort(-dist, kind="stable")]
         # In object mode the score is the largest distance: every object above the
         # threshold would flag the frame alone. Otherwise name the largest contributor.
         over = [j for j in order if dist[j] > off] or order[:1]
         for j in over[:MAX_REASONS]:
-            if near[j] is None:
+            if dist[j] < nominal_dist[j] and bg_near[j] is not None:
+                text = (
+                    f'"{texts[j]}" — {_num(dist[j])} from the ordinary "{bg_near[j]}" '
+                    f'(background vocabulary; nearest nominal "{near[j]}"), threshold {_num(off)}'
+                )
+            elif near[j] is None:
                 text = f'"{texts[j]}": no nominal object phrases to compare with, threshold {_num(off)}'
             else:
                 text = (
