@@ -8,7 +8,8 @@ light") still yields "traffic light on the truck, moving with it":
 * **containment** -- an object whose box lies (``contain`` share of its area)
   inside a clearly larger box and does not reach that box's bottom edge (it is
   not standing on the ground in front of it) is ``on the <other>``; one that
-  does reach it is ``in front of the <other>``;
+  does reach it is ``in front of the <other>`` (forward cameras only: on a table
+  top seen from above, contained is always ``on``);
 * **motion** -- with track ids, an object ``on`` another whose box moved by the
   same amount as the other's since the previous described frame (within
   ``motion_tol`` of the carrier's width), while the carrier moved at all, is
@@ -136,8 +137,10 @@ def relate_frame(
             if host is not None:
                 h = objs[host]
                 assert h.box is not None
+                # a forward camera: reaching the other's bottom edge means standing on the
+                # ground in front of it; seen from above (a table top) it is always "on"
                 reaches_bottom = o.box[3] >= h.box[3] - 0.1 * (h.box[3] - h.box[1])
-                if reaches_bottom:
+                if reaches_bottom and lane:
                     rel.append(f"in front of {_the(h.label)}")
                 else:
                     rel.append(f"on {_the(h.label)}")

@@ -117,9 +117,14 @@ def test_relate_frame_in_front_of_when_boxes_share_the_ground() -> None:
 def test_relate_frame_no_lane_relations_on_a_table_top() -> None:
     bowl = SceneObject("green bowl", box=(10.0, 10.0, 60.0, 60.0))
     block = SceneObject("red block", box=(20.0, 20.0, 30.0, 30.0))
-    desc = SceneDescription((bowl, block), "annotations", context={"block_color": "red"})
+    low = SceneObject("red block", box=(30.0, 48.0, 40.0, 59.0))  # at the bowl's bottom edge
+    desc = SceneDescription((bowl, block, low), "annotations", context={"block_color": "red"})
     out = relate_frame(desc, (192, 144), {}, RelationsOptions())
-    assert [o.phrase for o in out.objects] == ["green bowl", "red block on the green bowl"]
+    assert [o.phrase for o in out.objects] == [
+        "green bowl",
+        "red block on the green bowl",
+        "red block on the green bowl",  # seen from above: never "in front of"
+    ]
 
 
 def test_relate_frame_without_boxes_or_unobserved_is_unchanged() -> None:
