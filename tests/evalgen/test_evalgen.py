@@ -1,0 +1,73 @@
+"""The second evaluation corpus: independent of the samples, with a fixed split (tools/evalgen)."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+sys.path.insert(0, str(ROOT / "tools" / "evalgen"))
+
+from logscan_evalgen.generate import write_drive, write_episode  # noqa: E402
+from logscan_evalgen.tasks import NEUTRAL, SEMANTIC, episodes  # noqa: E402
+from logscan_evalgen.world import FIT_KINDS, UNSEEN_BENIGN, drives  # noqa: E402
+
+from logscan.describe import context_for, make_describer  # noqa: E402
+from logscan.logs import open_log, sample_frames  # noqa: E402
+
+
+def test_split_is_fixed_and_fit_logs_show_only_fitting_classes() -> None:
+    ds, es = drives(), episodes()
+    fit = [d for d in ds if d.split == "fit"]
+    assert [d.name for d in fit] == [f"fit/drive/street_{i:02d}" for i in range(1, 5)]
+    assert all(o.kind.label in FIT_KINDS and not o.anomaly for d in fit for o in d.objects)
+    assert {d.style for d in ds} == {"labels", "short", "long"}
+    unseen = {o.kind.label for d in ds if d.split == "eval" for o in d.objects} & set(UNSEEN_BENIGN)
+    assert len(unseen) >= 5
+    assert sum(bool(d.anomaly_spans) for d in ds) == 6
+    assert [e.scenario for e in es if e.split == "fit"] == ["baseline", "baseline"]
+    assert sum(e.scenario == "semantic_distractor" for e in es) == 4
+
+
+def test_vocabulary_shares_no_distractor_or_strange_object_with_the_samples() -> None:
+    from logscan_samplegen import scenarios
+
+    # whole object names ("toy brick" is not the samples' "android toy")
+    sample_names = {d.name for d in scenarios.DISTRACTORS}
+    ours = {t.noun for t in (*SEMANTIC, *NEUTRAL)} | {f"{t.colour} {t.noun}" for t in SEMANTIC}
+    assert not ours & sample_names
+    assert not any(n.split()[-1] in sample_names for n in ours)
+    assert not {"elephant", "billboard", "poster", "airplane", "boat"} & {
+        o.kind.label for d in drives() for o in d.objects
+    }
+
+
+def test_a_label_only_drive_is_read_with_track_ids_and_full_coverage(tmp_path: Path) -> None:
+    d = next(d for d in drives() if d.name.endswith("carried_traffic_light"))
+    rel, truth = write_drive(d, tmp_path, 0)
+    assert truth["anomaly_intervals"] and truth["domain"] == "driving"
+    describer = make_describer("annotations")
+    with open_log(tmp_path / rel) as lg:
+        cam = lg.info.topics_with_role("camera")[0].name
+        frames = list(sample_frames(lg, cam, rate_hz=2.0))
+        descs = describer.describe(frames, context_for(lg, describer))
+    assert all(x.observed for x in descs)
+    labels = {o.label for x in descs for o in x.objects}
+    assert "traffic light" in labels and "truck" in labels  # class names only, no predicate
+    assert all(o.track_id for x in descs for o in x.objects)
+    json.dumps(truth)  # the sidecar record is plain JSON
+
+
+def test_an_episode_names_its_task_colours_only_in_the_instruction(tmp_path: Path) -> None:
+    e = next(e for e in episodes() if e.scenario == "semantic_distractor")
+    rel, truth = write_episode(e, tmp_path, 0)
+    assert truth["scenario"] == "semantic_distractor" and truth["anomaly_intervals"]
+    describer = make_describer("annotations")
+    with open_log(tmp_path / rel) as lg:
+        cam = lg.info.topics_with_role("camera")[0].name
+        descs = describer.describe(
+            list(sample_frames(lg, cam, rate_hz=2.0)), context_for(lg, describer)
+        )
+    assert all(x.observed for x in descs)
+    assert descs[0].context["block_color"] == e.block and descs[0].context["bowl_color"] == e.bowl
