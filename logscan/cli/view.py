@@ -86,12 +86,12 @@ def view_command(
     with one_line_errors():
         rrd, window = resolve(target, interval)
         cmd = [rerun_binary(), str(rrd)]
-        reviews = rrd.with_suffix(".reviews.rrd")  # review state (logscan review), merged
-        if reviews.is_file():
-            cmd.append(str(reviews))
         if window is not None:
             bp = interval_blueprint(rrd, *window, rrd.with_suffix(f".interval{interval}.rbl"))
             cmd.append(str(bp))
+        reviews = rrd.with_suffix(".reviews.rrd")  # review state (logscan review), merged
+        if reviews.is_file():
+            cmd.append(str(reviews))
     env = dict(os.environ, RERUN_ANALYTICS="0", CI=os.environ.get("CI", "1"))
     if dry_run:
         typer.echo(" ".join(cmd))
