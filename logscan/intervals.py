@@ -90,12 +90,16 @@ def strength(reason: Reason) -> float:
 
 
 def union_reasons(groups: Sequence[Sequence[Reason]]) -> tuple[Reason, ...]:
-    """Every distinct reason of ``groups`` (equal records once), strongest first (stable)."""
-    seen: dict[Reason, None] = {}
+    """Every distinct reason of ``groups``, strongest first (stable).
+
+    Reasons that read the same (one detector, one text: the same object at the same
+    distance in several frames) count once, with the box of the first one seen.
+    """
+    seen: dict[tuple[str, str], Reason] = {}
     for group in groups:
         for r in group:
-            seen.setdefault(r, None)
-    return tuple(sorted(seen, key=lambda r: -strength(r)))
+            seen.setdefault((r.detector, r.text), r)
+    return tuple(sorted(seen.values(), key=lambda r: -strength(r)))
 
 
 def flag_reasons(

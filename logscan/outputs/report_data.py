@@ -136,7 +136,7 @@ def reason_lines(iv: Mapping[str, Any], rows: Sequence[Mapping[str, Any]]) -> tu
     ``([], "none")`` when none of those exist.
     """
     stored = [reason_text(r) for r in json_list(iv.get("reasons"))]
-    stored = [r for r in stored if r]
+    stored = list(dict.fromkeys(r for r in stored if r))  # a line once, first (strongest) first
     if stored:
         return stored, "detectors"
     peak_t = int(iv["peak_t_ns"])

@@ -235,3 +235,10 @@ def test_reasons_round_trip_through_the_results_and_intervals_tables() -> None:
     assert back[0].reasons == intervals[0].reasons == (a, c)
     # a results table from before reasons reads back with none
     assert all(r.reasons == () for r in results_from_frame(df.drop(columns="reasons")))
+
+
+def test_reasons_that_read_the_same_count_once_in_an_interval() -> None:
+    a0 = Reason("embedding", '"elephant" — 0.4', 0.4, 0.1, phrase="elephant", box=(1, 1, 5, 5))
+    a1 = dataclasses.replace(a0, box=(2, 2, 6, 6))  # the same object a frame later
+    _, (iv,) = build_intervals([_result(0, (a0,)), _result(1, (a1,))])
+    assert iv.reasons == (a0,)
