@@ -244,9 +244,13 @@ class RecordingWriter:
                     level="WARN",
                 ),
             )
-        rec.send_blueprint(
-            default_blueprint(list(self._topics), detectors), make_active=True, make_default=True
+        first = min(spans, key=lambda i: (i.start_ns, i.id)) if spans else None
+        bp = default_blueprint(
+            list(self._topics),
+            detectors,
+            select=None if first is None else (first.start_ns, first.end_ns),
         )
+        rec.send_blueprint(bp, make_active=True, make_default=True)
         rec.flush()
         rec.disconnect()
         self._rec = None
@@ -366,14 +370,29 @@ class RecordingWriter:
 
 
 def default_blueprint(
-    topics: Sequence[str] = (), detectors: Mapping[str, Sequence[str]] | None = None
+    topics: Sequence[str] = (),
+    detectors: Mapping[str, Sequence[str]] | None = None,
+    *,
+    select: tuple[int, int] | None = None,
 ) -> rrb.Blueprint:
     """The recordings' layout: cameras | score and flag plots | description, LLM text, intervals.
 
     With ``topics`` (and, per topic, its ``detectors``) every camera and detector
     gets its own view; without them (e.g. ``logscan view`` on any recording) the
     views are rooted at the top-level entities and show whatever is there.
+    ``select`` (start, end ns; the first flagged interval) opens the time panel paused
+    on that range, looping over it.
     """
+    panel: list[rrb.TimePanel] = []
+    if select is not None:
+        panel.append(
+            rrb.TimePanel(
+                timeline=TIMELINE,
+                play_state="paused",
+                loop_mode="selection",
+                time_selection=rrb.components.AbsoluteTimeRange(int(select[0]), int(select[1])),
+            )
+        )
     detectors = detectors or {}
     if not topics:
         return rrb.Blueprint(
@@ -415,6 +434,7 @@ def default_blueprint(
             rrb.Vertical(*texts),
             column_shares=[2, 2, 1.4],
         ),
+        *panel,
         collapse_panels=False,
     )
 

@@ -97,3 +97,32 @@ def test_recording_logs_the_reasons_box_and_why_text_at_flagged_frames(tmp_path:
     assert rows["/camera/cam/reason_boxes"] == 2
     assert rows["/text/cam/reasons"] == 2
     assert texts == [f"embedding: {BOXED.text}", f"mahalanobis: {PLAIN.text}"]
+
+
+def test_recordings_blueprint_opens_on_the_first_flagged_interval(tmp_path: Path) -> None:
+    from logscan.records import Interval
+
+    path = tmp_path / "b.rrd"
+    frames = [_frame(i) for i in range(6)]
+    results = [_result(f, (BOXED,) if i in (1, 2, 4) else ()) for i, f in enumerate(frames)]
+    ivs = [
+        Interval(
+            1, LOG, TOPIC, frames[4].t_ns, frames[4].t_ns, 1, ("embedding",), frames[4].t_ns, 4.0
+        ),
+        Interval(
+            0, LOG, TOPIC, frames[1].t_ns, frames[2].t_ns, 2, ("embedding",), frames[1].t_ns, 4.0
+        ),
+    ]
+    with RecordingWriter(path, log_name=LOG, recording_id="r2") as w:
+        for f in frames:
+            w.add_frame(f, _desc(), None)
+        w.finish(results, ivs)
+    reader = rr.chunk.RrdReader(path)
+    (blueprint,) = reader.blueprints()
+    selections = []
+    for chunk in reader.stream(store=blueprint):
+        batch = chunk.to_record_batch()
+        if "TimePanelBlueprint:time_selection" in batch.schema.names:
+            col = batch.column(batch.schema.names.index("TimePanelBlueprint:time_selection"))
+            selections += [v[0] for v in col.to_pylist()]
+    assert selections == [{"min": frames[1].t_ns, "max": frames[2].t_ns}]
