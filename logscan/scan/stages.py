@@ -249,12 +249,16 @@ class DetectStage:
 
 
 def _in_frame(reason: Reason, frame: Frame, scored: object) -> Reason:
-    """``reason`` with its box in the frame's pixels (image detectors see a downscaled copy)."""
-    if reason.box is None or not isinstance(scored, np.ndarray) or scored.shape[1] == frame.width:
+    """``reason`` as the scan keeps it: its box in the frame's pixels (image detectors see a
+    downscaled copy), without the heat map (not cached, and a frame-sized array per flagged
+    frame would make memory grow with the log; a warm rescan reads the same reason back)."""
+    box = reason.box
+    if box is not None and isinstance(scored, np.ndarray) and scored.shape[1] != frame.width:
+        k = frame.width / scored.shape[1]
+        box = (box[0] * k, box[1] * k, box[2] * k, box[3] * k)
+    if box == reason.box and reason.heatmap is None:
         return reason
-    k = frame.width / scored.shape[1]
-    x0, y0, x1, y1 = reason.box
-    return dataclasses.replace(reason, box=(x0 * k, y0 * k, x1 * k, y1 * k))
+    return dataclasses.replace(reason, box=box, heatmap=None)
 
 
 # --------------------------------------------------------------------------- judge

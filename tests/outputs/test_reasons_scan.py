@@ -18,6 +18,7 @@ import pytest
 from logscan.cache import Cache
 from logscan.detectors import DETECTORS, DetectorBundle, fit_bundle
 from logscan.intervals import build_intervals, flag_reasons, union_reasons
+from logscan.models import prepare_image
 from logscan.outputs.tables import (
     intervals_frame,
     intervals_from_frame,
@@ -242,3 +243,28 @@ def test_reasons_that_read_the_same_count_once_in_an_interval() -> None:
     a1 = dataclasses.replace(a0, box=(2, 2, 6, 6))  # the same object a frame later
     _, (iv,) = build_intervals([_result(0, (a0,)), _result(1, (a1,))])
     assert iv.reasons == (a0,)
+
+
+def test_the_scan_keeps_no_heat_map_and_boxes_in_the_frames_pixels(
+    bundle: DetectorBundle, odd_items: list[DetectItem]
+) -> None:
+    rng = np.random.default_rng(3)
+    wide = [DetectItem(_frame(100 + i, np.repeat(np.repeat(_tiles(rng), 16, 0), 16, 1)), it.description)
+            for i, it in enumerate(odd_items[:2])]  # fmt: skip
+    assert wide[0].frame.width == W * 16  # wider than the detectors' input: downscaled for them
+    stage = _stage(bundle, "image")
+    got, _ = cached_map(stage, wide, Cache(None))
+    j = stage.names.index("autoencoder")
+    explained = 0
+    for item, per_det in zip(wide, got, strict=True):
+        _score, reasons = per_det[j]
+        if not reasons:
+            continue
+        explained += 1
+        (r,) = reasons
+        assert r.heatmap is None and r.box is not None
+        small = prepare_image(item.frame.image)
+        (raw,) = bundle.explain("autoencoder", [small])[0]
+        k = item.frame.width / small.shape[1]
+        assert k == 2 and r.box == pytest.approx(tuple(v * k for v in raw.box))
+    assert explained, "the autoencoder flagged none of the wide odd frames"
