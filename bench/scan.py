@@ -1,7 +1,7 @@
 """Benchmark ``logscan scan``: cold scan vs incremental rescans, and peak memory vs log length.
 
     python bench/scan.py [--root sample_logs] [--llm none|local] [--detectors embedding,mahalanobis]
-                         [--no-memory]
+                         [--no-memory] [--profile ROOT] [--backbone]
 
 1. Cold scan of the tree (fresh cache, fresh run directory), then, whole-process,
    each in its own process:
@@ -14,7 +14,10 @@
      the result cache alone gives: every log opened and decoded again).
    Wall and CPU seconds are printed (the machine is shared: CPU seconds and the
    ratios are the comparable numbers), with the load average.
-2. Peak memory (max RSS of the scanning process) for one drive log and for the
+2. ``--profile ROOT`` instead: the stage profile of one in-process cold scan of
+   ROOT (exclusive seconds per stage: open/read, decode, describe, backbone,
+   detectors, fitting, llm, each sink; see ``bench/_stages.py``) and frames/s.
+3. Peak memory (max RSS of the scanning process) for one drive log and for the
    same log made 10x as long (its messages repeated with shifted timestamps):
    the ratio shows whether memory grows with log length (streaming means it
    should stay near 1x). ``--no-memory`` skips it.
@@ -183,8 +186,38 @@ def main() -> None:
         "--long-log", type=Path, default=ROOT / "sample_logs/drive/nominal_stop_sign_01.mcap"
     )
     ap.add_argument("--no-memory", action="store_true", help="skip the peak-RSS measurement")
+    ap.add_argument(
+        "--profile",
+        type=Path,
+        default=None,
+        metavar="ROOT",
+        help="only print the stage profile of an in-process cold scan of ROOT",
+    )
+    ap.add_argument(
+        "--backbone",
+        action="store_true",
+        help="only measure the backbone options (bench/_backbone.py)",
+    )
     args = ap.parse_args()
+    if args.backbone:
+        sys.path.insert(0, str(Path(__file__).parent))
+        from _backbone import measure_backbone
+
+        measure_backbone()
+        return
     extra = ["--llm", args.llm] + (["--detectors", args.detectors] if args.detectors else [])
+
+    if args.profile is not None:
+        sys.path.insert(0, str(Path(__file__).parent))
+        from _stages import profile_scan
+
+        overrides: dict[str, object] = {"llm.backend": args.llm}
+        if args.detectors:
+            overrides["scan.detectors"] = args.detectors.split(",")
+        with tempfile.TemporaryDirectory(prefix="logscan-profile-") as tmpd:
+            print(f"# load average {os.getloadavg()[0]:.2f} on {os.cpu_count()} cpus")
+            profile_scan(args.profile, Path(tmpd) / "run", Path(tmpd) / "cache.sqlite", overrides)
+        return
 
     with tempfile.TemporaryDirectory(prefix="logscan-bench-") as tmpd:
         tmp = Path(tmpd)

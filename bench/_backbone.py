@@ -1,0 +1,85 @@
+"""EfficientNet-Lite0 backbone options, measured against the shipped path (for bench/scan.py).
+
+Each variant extracts features of the same ``n`` 640x480 frames, interleaved with
+the baseline (``FeatureExtractor.extract`` as shipped: ``torch.no_grad``, NCHW,
+batch 32) over ``repeat`` rounds; medians of wall and process-CPU seconds, frames/s,
+and the largest feature difference against the baseline (parity).
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+from collections.abc import Callable
+
+import numpy as np
+
+
+def _frames(n: int) -> list[np.ndarray]:
+    rng = np.random.default_rng(0)
+    yy, xx = np.mgrid[0:480, 0:640]
+    base = np.dstack([xx * 255 // 640, yy * 255 // 480, (xx + yy) * 127 // 1120 + 64])
+    return [
+        np.clip(base + rng.integers(-20, 21, base.shape), 0, 255).astype(np.uint8) for _ in range(n)
+    ]
+
+
+def measure_backbone(n: int = 64, repeat: int = 3) -> None:
+    import torch
+
+    from logscan.detectors.features import FeatureExtractor
+
+    frames = _frames(n)
+    ref = FeatureExtractor()
+    module = ref.module.eval()
+
+    def shipped() -> np.ndarray:
+        return ref.extract(frames).pooled
+
+    def variant(*, inference: bool, channels_last: bool, batch: int) -> Callable[[], np.ndarray]:
+        mod = module.to(memory_format=torch.channels_last) if channels_last else module
+
+        def run() -> np.ndarray:
+            out = []
+            ctx = torch.inference_mode() if inference else torch.no_grad()
+            with ctx:
+                for i in range(0, n, batch):
+                    x = ref.preprocess(frames[i : i + batch])
+                    if channels_last:
+                        x = x.contiguous(memory_format=torch.channels_last)
+                    y = mod(x)
+                    y = y[0] if isinstance(y, tuple) else y
+                    out.append(y.float().reshape(y.shape[0], -1).numpy())
+            return np.concatenate(out)
+
+        return run
+
+    variants: dict[str, Callable[[], np.ndarray]] = {
+        "shipped (no_grad, NCHW, batch 32)": shipped,
+        "inference_mode": variant(inference=True, channels_last=False, batch=32),
+        "inference_mode + channels_last": variant(inference=True, channels_last=True, batch=32),
+        "inference_mode, batch 64": variant(inference=True, channels_last=False, batch=64),
+        "inference_mode, batch 8": variant(inference=True, channels_last=False, batch=8),
+    }
+    base = shipped()
+    walls: dict[str, list[float]] = {k: [] for k in variants}
+    cpus: dict[str, list[float]] = {k: [] for k in variants}
+    diffs: dict[str, float] = {}
+    for _ in range(repeat):
+        for name, fn in variants.items():
+            c0, t0 = time.process_time(), time.perf_counter()
+            got = fn()
+            walls[name].append(time.perf_counter() - t0)
+            cpus[name].append(time.process_time() - c0)
+            diffs[name] = float(np.abs(got - base).max())
+        module.to(memory_format=torch.contiguous_format)
+    print(
+        f"# backbone: {n} frames 640x480, {torch.get_num_threads()} torch threads, {repeat} rounds"
+    )
+    b_wall = statistics.median(walls["shipped (no_grad, NCHW, batch 32)"])
+    for name in variants:
+        w, c = statistics.median(walls[name]), statistics.median(cpus[name])
+        print(
+            f"  {name:36s} {w:6.2f} s wall {c:6.2f} s cpu  {n / w:6.1f} frames/s  "
+            f"{b_wall / w:4.2f}x  max |diff| {diffs[name]:.2e}"
+        )
