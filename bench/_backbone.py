@@ -1,8 +1,8 @@
 """EfficientNet-Lite0 backbone options, measured against the shipped path (for bench/scan.py).
 
 Each variant extracts features of the same ``n`` 640x480 frames, interleaved with
-the baseline (``FeatureExtractor.extract`` as shipped: ``torch.no_grad``, NCHW,
-batch 32) over ``repeat`` rounds; medians of wall and process-CPU seconds, frames/s,
+the baseline (the extractor before: ``torch.no_grad``, NCHW, batch 32) over
+``repeat`` rounds, beside ``FeatureExtractor.extract`` as shipped now; medians of wall and process-CPU seconds, frames/s,
 and the largest feature difference against the baseline (parity).
 """
 
@@ -24,7 +24,7 @@ def _frames(n: int) -> list[np.ndarray]:
     ]
 
 
-def measure_backbone(n: int = 64, repeat: int = 3) -> None:
+def measure_backbone(n: int = 48, repeat: int = 3) -> None:
     import torch
 
     from logscan.detectors.features import FeatureExtractor
@@ -34,14 +34,15 @@ def measure_backbone(n: int = 64, repeat: int = 3) -> None:
     module = ref.module.eval()
 
     def shipped() -> np.ndarray:
+        module.to(memory_format=torch.channels_last)  # as FeatureExtractor.module loads it
         return ref.extract(frames).pooled
 
     def variant(*, inference: bool, channels_last: bool, batch: int) -> Callable[[], np.ndarray]:
-        mod = module.to(memory_format=torch.channels_last) if channels_last else module
-
         def run() -> np.ndarray:
             out = []
             ctx = torch.inference_mode() if inference else torch.no_grad()
+            fmt = torch.channels_last if channels_last else torch.contiguous_format
+            mod = module.to(memory_format=fmt)  # in place; every variant sets its own
             with ctx:
                 for i in range(0, n, batch):
                     x = ref.preprocess(frames[i : i + batch])
@@ -55,13 +56,14 @@ def measure_backbone(n: int = 64, repeat: int = 3) -> None:
         return run
 
     variants: dict[str, Callable[[], np.ndarray]] = {
-        "shipped (no_grad, NCHW, batch 32)": shipped,
+        "before (no_grad, NCHW, batch 32)": variant(inference=False, channels_last=False, batch=32),
+        "FeatureExtractor.extract (shipped)": shipped,
         "inference_mode": variant(inference=True, channels_last=False, batch=32),
         "inference_mode + channels_last": variant(inference=True, channels_last=True, batch=32),
         "inference_mode, batch 64": variant(inference=True, channels_last=False, batch=64),
         "inference_mode, batch 8": variant(inference=True, channels_last=False, batch=8),
     }
-    base = shipped()
+    base = variants["before (no_grad, NCHW, batch 32)"]()
     walls: dict[str, list[float]] = {k: [] for k in variants}
     cpus: dict[str, list[float]] = {k: [] for k in variants}
     diffs: dict[str, float] = {}
@@ -72,11 +74,10 @@ def measure_backbone(n: int = 64, repeat: int = 3) -> None:
             walls[name].append(time.perf_counter() - t0)
             cpus[name].append(time.process_time() - c0)
             diffs[name] = float(np.abs(got - base).max())
-        module.to(memory_format=torch.contiguous_format)
     print(
         f"# backbone: {n} frames 640x480, {torch.get_num_threads()} torch threads, {repeat} rounds"
     )
-    b_wall = statistics.median(walls["shipped (no_grad, NCHW, batch 32)"])
+    b_wall = statistics.median(walls["before (no_grad, NCHW, batch 32)"])
     for name in variants:
         w, c = statistics.median(walls[name]), statistics.median(cpus[name])
         print(
