@@ -34,7 +34,7 @@ def measure_backbone(n: int = 48, repeat: int = 3) -> None:
     module = ref.module.eval()
 
     def shipped() -> np.ndarray:
-        module.to(memory_format=torch.channels_last)  # as FeatureExtractor.module loads it
+        module.to(memory_format=torch.contiguous_format)  # as FeatureExtractor.module loads it
         return ref.extract(frames).pooled
 
     def variant(*, inference: bool, channels_last: bool, batch: int) -> Callable[[], np.ndarray]:

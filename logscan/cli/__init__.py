@@ -30,7 +30,7 @@ from typer.core import TyperCommand, TyperGroup
 from logscan.cli._common import fail
 
 if TYPE_CHECKING:
-    from typer._click import Command, HelpFormatter  # typer's vendored click
+    from typer._click import Command, Context, HelpFormatter  # typer's vendored click
 
 #: Command modules, in the order ``logscan --help`` lists them.
 COMMANDS = (
@@ -135,10 +135,10 @@ def load_command(name: str) -> Command | None:
 class LazyGroup(TyperGroup):
     """The ``logscan`` group: core commands are loaded by name, on first use."""
 
-    def list_commands(self, ctx: typer.Context) -> list[str]:
+    def list_commands(self, ctx: Context) -> list[str]:
         return [*COMMANDS, *(n for n in self.commands if n not in COMMANDS)]
 
-    def get_command(self, ctx: typer.Context, cmd_name: str) -> Command | None:
+    def get_command(self, ctx: Context, cmd_name: str) -> Command | None:
         if cmd_name in COMMANDS and cmd_name not in self.commands:
             if ctx.meta.get(_LISTING):  # the listing only needs the one-line summary
                 return TyperCommand(cmd_name, help=SUMMARIES[cmd_name])
@@ -148,7 +148,7 @@ class LazyGroup(TyperGroup):
             self.commands[cmd_name] = command
         return super().get_command(ctx, cmd_name)
 
-    def format_help(self, ctx: typer.Context, formatter: HelpFormatter) -> None:
+    def format_help(self, ctx: Context, formatter: HelpFormatter) -> None:
         ctx.meta[_LISTING] = True
         try:
             super().format_help(ctx, formatter)

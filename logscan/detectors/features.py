@@ -132,7 +132,7 @@ class FeatureExtractor:
     @property
     def module(self) -> nn.Module:
         if self._module is None:
-            self._module = load_lite0(self.weights_path).to(memory_format=torch.channels_last)
+            self._module = load_lite0(self.weights_path)
         return self._module
 
     def identity(self) -> dict[str, Any]:
@@ -171,19 +171,14 @@ class FeatureExtractor:
         return torch.from_numpy(out).permute(0, 3, 1, 2).contiguous()
 
     def extract(self, images: Sequence[np.ndarray] | np.ndarray) -> BackboneFeatures:
-        """Run the backbone over ``images`` in batches of ``batch_size``.
-
-        Under ``torch.inference_mode`` with the input (and Lite0's weights) in
-        channels-last layout: the same features as NCHW under ``no_grad`` (a test
-        checks), measured faster on CPU (``bench/scan.py --backbone``).
-        """
+        """Run the backbone over ``images`` in batches of ``batch_size``."""
         module = self.module
         pooled: list[np.ndarray] = []
         logits: list[np.ndarray] = []
-        with torch.inference_mode():
+        with torch.no_grad():
             for start in range(0, len(images), self.batch_size):
                 x = self.preprocess(images[start : start + self.batch_size])
-                out = module(x.contiguous(memory_format=torch.channels_last))
+                out = module(x)
                 if isinstance(out, tuple):
                     pooled.append(out[0].float().numpy())
                     logits.append(out[1].float().numpy())
