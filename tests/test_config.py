@@ -102,7 +102,7 @@ fused = ["embedding"]
         (
             "[describe]\ndescriber = 'yolo'\n",
             r"describe.describer = 'yolo' is not a known describer "
-            r"\(valid: 'annotations', 'owlvit', 'vlm'\)",
+            r"\(valid: 'annotations', 'owlvit', 'relations', 'vlm'\)",
         ),
         ("[describe]\ndescriber = 'owlvit'\n", r"needs \[describe.owlvit\] weights"),
         ("[describe]\ndescriber = 'vlm'\n", r"needs \[describe.vlm\] model"),
