@@ -182,7 +182,7 @@ def evaluate_corpus(
         dgroups = [x.rel for x in nominal for d in x.descriptions if d.observed]
         t1 = time.perf_counter()
         bundle = fit_bundle(
-            DETECTORS,
+            detectors,
             images=images,
             descriptions=descs,
             seed=0,
