@@ -108,9 +108,27 @@ def flag_reasons(
     verdict: Verdict | None,
     description: SceneDescription | None,
 ) -> tuple[Reason, ...]:
-    """A scanned frame's reasons: those of the detectors that flagged it, and the LLM's."""
-    fired = [detector_reasons.get(s.detector, ()) for s in scores if s.flag]
+    """A scanned frame's reasons: those of the detectors that flagged it, and the LLM's.
+
+    A reason that names an object phrase (a text detector's) takes its box from this
+    frame's description: text detectors' reasons are cached by the description's text,
+    which frames with the same objects at other places share.
+    """
+    fired = [
+        [_anchored(r, description) for r in detector_reasons.get(s.detector, ())]
+        for s in scores
+        if s.flag
+    ]
     return union_reasons([*fired, llm_reasons(verdict, description)])
+
+
+def _anchored(reason: Reason, description: SceneDescription | None) -> Reason:
+    if reason.phrase is None:
+        return reason  # an image detector's: its box is in this frame's own pixels
+    box = _object_box(description, reason.phrase)
+    if box is None:
+        return dataclasses.replace(reason, box=None)
+    return dataclasses.replace(reason, box=(box[0], box[1], box[2], box[3]))
 
 
 def frame_reasons(result: FrameResult) -> tuple[Reason, ...]:

@@ -40,7 +40,7 @@ from logscan.errors import ConfigError, DescribeError
 from logscan.records import Box, Frame, LogInfo, PerceptionLink, SceneDescription, SceneObject
 
 if TYPE_CHECKING:
-    from logscan.config import DescribeConfig
+    from logscan.sections import DescribeConfig
     from logscan.describe.base import DescribeContext, Describer
 
 #: Bump when the relation rules or their wording change (part of the fingerprint).

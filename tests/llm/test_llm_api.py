@@ -23,7 +23,7 @@ def test_all_lists_exactly_the_public_names() -> None:
 
 def test_registries_name_every_implementation() -> None:
     assert set(llm.BACKENDS) == {"openai", "local", "llamacpp"}
-    assert set(describe.DESCRIBERS) == {"annotations", "owlvit", "vlm"}
+    assert set(describe.DESCRIBERS) == {"annotations", "owlvit", "relations", "vlm"}
     for name, cls in llm.BACKENDS.items():
         assert cls.name == name
     for name, cls in describe.DESCRIBERS.items():
