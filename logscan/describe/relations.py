@@ -40,8 +40,8 @@ from logscan.errors import ConfigError, DescribeError
 from logscan.records import Box, Frame, LogInfo, PerceptionLink, SceneDescription, SceneObject
 
 if TYPE_CHECKING:
-    from logscan.sections import DescribeConfig
     from logscan.describe.base import DescribeContext, Describer
+    from logscan.sections import DescribeConfig
 
 #: Bump when the relation rules or their wording change (part of the fingerprint).
 RELATIONS_VERSION = 1
