@@ -234,7 +234,8 @@ def _stats_of(d: Mapping[str, Any]) -> LogStats:
 
 def reused_stats(stats: LogStats) -> LogStats:
     """A reused log's stats: its results counted, the work it cost once not counted again."""
-    return dataclasses.replace(stats, **{k: 0 for k in WORK_COUNTERS})
+    zeros: dict[str, Any] = dict.fromkeys(WORK_COUNTERS, 0)
+    return dataclasses.replace(stats, **zeros)
 
 
 class PartStore:
