@@ -13,7 +13,7 @@ import hashlib
 import logging
 import shutil
 import tempfile
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -298,16 +298,23 @@ def save_bundle_atomic(bundle: Any, dest: Path) -> None:
 
 
 def fit_models(
-    cfg: ScanConfig, nominal_dir: Path, out: Path, notes: list[str] | None = None
+    cfg: ScanConfig,
+    nominal_dir: Path,
+    out: Path,
+    notes: list[str] | None = None,
+    extend: Callable[[str, NominalData], NominalData] | None = None,
 ) -> dict[str, Path]:
     """``logscan fit``: fit one bundle per profile found under ``nominal_dir``.
 
     ``notes`` (if given) receives one line per profile whose text detectors were
-    skipped (a camera-only nominal set).
+    skipped (a camera-only nominal set). ``extend`` (if given) may add to a profile's
+    nominal data before it is fitted (``logscan fit --accepted``).
     """
     written: dict[str, Path] = {}
     for profile in cfg.profiles:
         data = collect_nominal(cfg, nominal_dir, profile)
+        if extend is not None:
+            data = extend(profile, data)
         if not data.images:
             continue
         names, note = fitted_names(cfg, data)

@@ -344,35 +344,27 @@ def fit_with_accepted(
     bundle fitted without it are never reused."""
     import dataclasses
 
-    from logscan.models import collect_nominal, fit_profile, fitted_names, save_bundle_atomic
+    from logscan.models import NominalData, fit_models
 
-    written: dict[str, Path] = {}
-    for profile in cfg.profiles:
-        data = collect_nominal(cfg, nominal_dir, profile)
+    def extend(profile: str, data: NominalData) -> NominalData:
         images, descs, groups, desc_groups, digest = accepted_nominal(cfg, runs, profile, warn=warn)
-        if images:
-            data = dataclasses.replace(
-                data,
-                images=[*data.images, *images],
-                descriptions=[*data.descriptions, *descs],
-                groups=[*data.groups, *groups],
-                description_groups=[*data.description_groups, *desc_groups],
-                fingerprint=hashlib.sha256(f"{data.fingerprint}+{digest}".encode()).hexdigest(),
+        if not images:
+            return data
+        if notes is not None:
+            notes.append(
+                f"{profile}: {len(images)} frame(s) of accepted intervals added to the "
+                f"{len(data.images)} nominal frame(s)"
             )
-            if notes is not None:
-                notes.append(
-                    f"{profile}: {len(images)} frame(s) of accepted intervals added to the "
-                    f"{len(data.images) - len(images)} nominal frame(s)"
-                )
-        if not data.images:
-            continue
-        names, note = fitted_names(cfg, data)
-        if note and notes is not None:
-            notes.append(note)
-        if not names:
-            continue
-        save_bundle_atomic(fit_profile(cfg, data, names), out / profile)
-        written[profile] = out / profile
+        return dataclasses.replace(
+            data,
+            images=[*data.images, *images],
+            descriptions=[*data.descriptions, *descs],
+            groups=[*data.groups, *groups],
+            description_groups=[*data.description_groups, *desc_groups],
+            fingerprint=hashlib.sha256(f"{data.fingerprint}+{digest}".encode()).hexdigest(),
+        )
+
+    written = fit_models(cfg, nominal_dir, out, notes, extend=extend)
     if not written:
         raise ReviewError(f"{str(nominal_dir)!r}: no nominal logs with a camera found")
     return written
