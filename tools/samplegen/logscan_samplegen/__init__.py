@@ -7,9 +7,41 @@ sheet; the output depends only on the seeds in :mod:`.scenarios`.
 
 from __future__ import annotations
 
-from logscan_samplegen.generate import LogResult, SampleSet, generate_log, generate_samples, select
-from logscan_samplegen.perception import NOISE_RATES
-from logscan_samplegen.scenarios import DISTRACTORS, SAMPLE_SET, Distractor, LogSpec
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from logscan_samplegen.generate import (
+        LogResult,
+        SampleSet,
+        generate_log,
+        generate_samples,
+        select,
+    )
+    from logscan_samplegen.perception import NOISE_RATES
+    from logscan_samplegen.scenarios import DISTRACTORS, SAMPLE_SET, Distractor, LogSpec
+
+#: Where each public name lives: imported on first use, so that ``logscan --help`` (which
+#: registers the ``samples`` command from :mod:`logscan_samplegen.cli`) renders nothing.
+_LAZY = {
+    "LogResult": "generate",
+    "SampleSet": "generate",
+    "generate_log": "generate",
+    "generate_samples": "generate",
+    "select": "generate",
+    "NOISE_RATES": "perception",
+    "DISTRACTORS": "scenarios",
+    "SAMPLE_SET": "scenarios",
+    "Distractor": "scenarios",
+    "LogSpec": "scenarios",
+}
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        return getattr(importlib.import_module(f"logscan_samplegen.{_LAZY[name]}"), name)
+    raise AttributeError(f"module 'logscan_samplegen' has no attribute {name!r}")
+
 
 __all__ = [
     "DISTRACTORS",
