@@ -221,7 +221,8 @@ class DetectStage:
         cols = [np.asarray(fresh[n], dtype=np.float64) for n in self.names]
         why: list[dict[int, tuple[Reason, ...]]] = []
         for n, col in zip(self.names, cols, strict=True):
-            over = [i for i in range(len(items)) if col[i] > threshold_of(self.bundle.detectors[n])]
+            threshold = threshold_of(self.bundle.detectors[n])
+            over = [i for i in range(len(items)) if col[i] > threshold]
             got = self.bundle.explain(n, [batch[i] for i in over]) if over else []
             why.append(
                 {
@@ -251,8 +252,13 @@ class DetectStage:
 def _in_frame(reason: Reason, frame: Frame, scored: object) -> Reason:
     """``reason`` as the scan keeps it: its box in the frame's pixels (image detectors see a
     downscaled copy), without the heat map (not cached, and a frame-sized array per flagged
-    frame would make memory grow with the log; a warm rescan reads the same reason back)."""
-    box = reason.box
+    frame would make memory grow with the log; a warm rescan reads the same reason back).
+
+    A reason that names an object phrase (a text detector's) is kept without a box: it is
+    cached by the description's text, which frames with the same objects elsewhere share, so
+    :func:`logscan.intervals.flag_reasons` takes its box from each frame's own description.
+    """
+    box = None if reason.phrase is not None else reason.box
     if box is not None and isinstance(scored, np.ndarray) and scored.shape[1] != frame.width:
         k = frame.width / scored.shape[1]
         box = (box[0] * k, box[1] * k, box[2] * k, box[3] * k)

@@ -144,8 +144,14 @@ def test_embedding_reason_names_a_phrase_of_the_frame_and_of_the_nominal_set(
         assert top.phrase in phrases and top.phrase in ODD_PHRASES
         assert top.nearest in NOMINAL_PHRASES
         assert f'"{top.phrase}"' in top.text and f'"{top.nearest}"' in top.text
+        # cached without a box (frames with the same objects elsewhere share the entry) ...
+        assert all(r.box is None for r in reasons)
+        # ... and given the one of the phrase in this frame's description when flagged
         box = next(o.box for o in item.description.objects if o.phrase == top.phrase)
-        assert top.box == box
+        thr = threshold_of(bundle["embedding"])
+        flagged = [DetectorScore("embedding", score, thr, True)]
+        anchored = flag_reasons({"embedding": reasons}, flagged, None, item.description)
+        assert anchored[0].phrase == top.phrase and anchored[0].box == box
 
 
 def test_reasons_are_cached_with_the_scores_and_recomputed_for_a_changed_detector(
