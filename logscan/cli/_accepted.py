@@ -5,19 +5,31 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import Annotated, Any
 
-from logscan.cli._common import err_console, warn
+import typer
+
+from logscan.cli._common import note, warn
 from logscan.errors import ConfigError
 
 #: Where the bundles fitted with accepted data land inside the run directory.
 ACCEPTED_MODELS_DIR = "models-accepted"
 
+#: The ``--accepted RUN`` option of ``fit`` and ``scan``.
+AcceptedRuns = Annotated[
+    list[Path] | None,
+    typer.Option(
+        "--accepted",
+        exists=True,
+        file_okay=False,
+        help="A run whose accepted intervals (logscan review --accept) are nominal too: the "
+        "detectors are fitted on the nominal logs plus them (repeatable).",
+    ),
+]
+
 
 def models_with_accepted(cfg: Any, root: Path, run_dir: Path, runs: Sequence[Path]) -> Path:
     """Fit into ``run_dir/models-accepted`` and return it (``--nominal`` or ``root/nominal``)."""
-    from rich.markup import escape
-
     from logscan.review import fit_with_accepted
 
     if cfg.models:
@@ -30,9 +42,9 @@ def models_with_accepted(cfg: Any, root: Path, run_dir: Path, runs: Sequence[Pat
     out = Path(run_dir) / ACCEPTED_MODELS_DIR
     notes: list[str] = []
     fit_with_accepted(cfg, nominal, out, runs, notes=notes, warn=warn)
-    for note in notes:
-        err_console.print(f"[cyan]note:[/cyan] {escape(note)}", highlight=False, soft_wrap=True)
+    for n in notes:
+        note(n)
     return out
 
 
-__all__ = ["ACCEPTED_MODELS_DIR", "models_with_accepted"]
+__all__ = ["ACCEPTED_MODELS_DIR", "AcceptedRuns", "models_with_accepted"]

@@ -46,6 +46,13 @@ def warn(message: str) -> None:
     )
 
 
+def note(message: str) -> None:
+    """Print ``message`` as one note line (newlines folded, markup characters literal)."""
+    err_console.print(
+        f"[cyan]note:[/cyan] {_line(message)}", markup=True, highlight=False, soft_wrap=True
+    )
+
+
 @contextmanager
 def one_line_errors() -> Iterator[None]:
     """Turn a :class:`LogscanError` into one printed line and exit code 1.

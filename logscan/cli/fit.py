@@ -6,9 +6,9 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.markup import escape
 
-from logscan.cli._common import console, err_console, one_line_errors, warn
+from logscan.cli._accepted import AcceptedRuns
+from logscan.cli._common import console, note, one_line_errors, warn
 from logscan.config import load_config
 
 
@@ -21,15 +21,7 @@ def fit_command(
         Path | None, typer.Option("--config", "-c", exists=True, dir_okay=False)
     ] = None,
     detectors: Annotated[str | None, typer.Option(help="Comma-separated detector names.")] = None,
-    accepted: Annotated[
-        list[Path] | None,
-        typer.Option(
-            "--accepted",
-            exists=True,
-            file_okay=False,
-            help="A run whose accepted intervals (logscan review --accept) are nominal too (repeatable).",
-        ),
-    ] = None,
+    accepted: AcceptedRuns = None,
 ) -> None:
     """Fit the detectors on nominal logs (one bundle per profile found)."""
     from logscan.models import fit_models
@@ -43,8 +35,8 @@ def fit_command(
             written = fit_with_accepted(cfg, nominal, out, accepted, notes=notes, warn=warn)
         else:
             written = fit_models(cfg, nominal, out, notes)
-    for note in notes:
-        err_console.print(f"[cyan]note:[/cyan] {escape(note)}", highlight=False, soft_wrap=True)
+    for n in notes:
+        note(n)
     for profile, path in written.items():
         console.print(f"{profile}: {path}")
 

@@ -9,7 +9,8 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 from rich.markup import escape
 
-from logscan.cli._common import console, err_console, fail, one_line_errors, warn
+from logscan.cli._accepted import AcceptedRuns
+from logscan.cli._common import console, err_console, fail, note, one_line_errors, warn
 
 if TYPE_CHECKING:
     from rich.table import Table
@@ -87,16 +88,7 @@ def scan_command(
         ),
     ] = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
-    accepted: Annotated[
-        list[Path] | None,
-        typer.Option(
-            "--accepted",
-            exists=True,
-            file_okay=False,
-            help="A run whose accepted intervals are nominal too: the detectors are fitted on "
-            "--nominal plus them (repeatable).",
-        ),
-    ] = None,
+    accepted: AcceptedRuns = None,
 ) -> None:
     """Scan a log directory: sample, describe, detect, fuse, and write results, recordings and a report."""
     from rich.table import Table
@@ -139,9 +131,9 @@ def scan_command(
                 progress.close()
     s = run.summary
     for w in s.get("warnings", []):
-        warn(escape(w))
+        warn(w)
     for n in s.get("notes", []):
-        err_console.print(f"[cyan]note:[/cyan] {escape(n)}", highlight=False, soft_wrap=True)
+        note(n)
     if as_json:
         typer.echo(json.dumps({"run": str(run.dir), **s}, indent=2))
     else:

@@ -1,0 +1,18 @@
+"""One-line messages of the CLI: untrusted text (topic names, causes, LLM output) printed
+literally, once escaped, on one line."""
+
+from __future__ import annotations
+
+import pytest
+
+from logscan.cli import _common
+
+
+@pytest.mark.parametrize("say, label", [(_common.warn, "warning"), (_common.note, "note")])
+def test_a_message_with_markup_characters_prints_literally_on_one_line(
+    say, label: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    say("topic [/cam/front] [bold]unread[/bold]:\n  no decoder")
+    err = capsys.readouterr().err
+    assert err == f"{label}: topic [/cam/front] [bold]unread[/bold]: no decoder\n"
+    assert "\\[" not in err  # escaped once, not twice
