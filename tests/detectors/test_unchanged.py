@@ -107,10 +107,14 @@ def test_behaviour_matches_stored_values_of_the_old_code(now: dict[str, Any]) ->
         DATA.write_text(json.dumps(now, indent=1, sort_keys=True) + "\n")
     stored = json.loads(DATA.read_text())
     assert sorted(now) == sorted(stored)
+    # float32 nets train and score with CPU-specific kernels (summation order, FMA): on an
+    # AMD EPYC the autoencoder's scores differ from those stored on another CPU by 2.5e-7
+    # relative. A change of behaviour moves them by orders of magnitude more.
+    rtol = 1e-5
     for key, old in stored.items():
         new = now[key]
-        assert new["threshold"] == pytest.approx(old["threshold"], rel=1e-9, abs=1e-12), key
-        np.testing.assert_allclose(new["scores"], old["scores"], rtol=1e-9, atol=1e-12, err_msg=key)
+        assert new["threshold"] == pytest.approx(old["threshold"], rel=rtol, abs=1e-12), key
+        np.testing.assert_allclose(new["scores"], old["scores"], rtol=rtol, atol=1e-12, err_msg=key)
         assert new["flags"] == old["flags"], key
     # The data is not degenerate: some probes are flagged, some are not, and at least one
     # threshold is <= 0 (the kNN text detector), where ties at the threshold must not flag.
