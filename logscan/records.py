@@ -8,6 +8,7 @@ nanoseconds everywhere (log time unless a field says otherwise); images are
 
 from __future__ import annotations
 
+import base64
 import hashlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -255,9 +256,10 @@ class Reason:
     ``text`` is the one line a report shows; ``score`` is what the reason is about (the
     sample's score, or the part of it one object gave) against the detector's ``offset``
     (its threshold). Optional: the offending object's ``phrase``, the ``nearest`` nominal
-    phrase, the task ``target`` it resembles, its ``box``, and a ``heatmap`` (float32
-    ``(H, W)`` at the frame's size, e.g. reconstruction error) for an overlay; the heat map
-    is left out of comparisons and of :meth:`to_json`.
+    phrase, the task ``target`` it resembles, its ``box``, and a ``heatmap`` for an overlay:
+    a coarse uint8 ``(h, w)`` grid over the whole frame (e.g. the reconstruction error),
+    255 where the frame's value is largest (:func:`coarse_heatmap`); it is stored (base64
+    in :meth:`to_json`) but left out of comparisons.
     """
 
     detector: str
@@ -283,6 +285,10 @@ class Reason:
                 out[key] = getattr(self, key)
         if self.box is not None:
             out["box"] = [float(v) for v in self.box]
+        if self.heatmap is not None:
+            h, w = self.heatmap.shape
+            raw = np.ascontiguousarray(self.heatmap, dtype=np.uint8).tobytes()
+            out["heatmap"] = {"h": h, "w": w, "u8": base64.b64encode(raw).decode("ascii")}
         return out
 
     @classmethod
@@ -304,7 +310,40 @@ class Reason:
             box=None
             if box is None
             else (float(box[0]), float(box[1]), float(box[2]), float(box[3])),
+            heatmap=_heatmap_from_json(data.get("heatmap")),
         )
+
+
+#: The long side of a reason's stored heat map grid (cells).
+HEATMAP_CELLS = 32
+
+
+def coarse_heatmap(values: np.ndarray, cells: int = HEATMAP_CELLS) -> np.ndarray:
+    """``values`` (float ``(H, W)``, larger is worse) as a reason's heat map: averaged into a
+    grid of at most ``cells`` on the long side (the frame's aspect kept), scaled so that the
+    largest cell is 255. A map without any positive value is all zero."""
+    v = np.nan_to_num(np.asarray(values, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+    h, w = v.shape
+    k = min(1.0, cells / max(h, w))
+    gw, gh = max(1, round(w * k)), max(1, round(h * k))
+    ys = np.linspace(0, h, gh + 1).astype(int)
+    xs = np.linspace(0, w, gw + 1).astype(int)
+    sums = np.add.reduceat(np.add.reduceat(v, ys[:-1], axis=0), xs[:-1], axis=1)
+    grid = sums / (np.diff(ys)[:, None] * np.diff(xs)[None, :])
+    top = float(grid.max(initial=0.0))
+    if top <= 0.0:
+        return np.zeros((gh, gw), np.uint8)
+    return np.clip(np.rint(grid / top * 255.0), 0, 255).astype(np.uint8)
+
+
+def _heatmap_from_json(data: Any) -> np.ndarray | None:
+    if data is None:
+        return None
+    h, w = int(data["h"]), int(data["w"])
+    raw = base64.b64decode(str(data["u8"]), validate=True)
+    if len(raw) != h * w:
+        raise ValueError(f"heat map of {len(raw)} bytes is not {h}x{w}")
+    return np.frombuffer(raw, dtype=np.uint8).reshape(h, w).copy()
 
 
 @dataclass(frozen=True, slots=True)

@@ -31,7 +31,7 @@ from logscan.detectors.base import (
     ratio_text,
 )
 from logscan.errors import DetectorError
-from logscan.records import Reason
+from logscan.records import Reason, coarse_heatmap
 
 #: The heat map is split into GRID x GRID cells; a reason names the cell of largest error.
 GRID = 4
@@ -115,7 +115,8 @@ class AutoencoderDetector(BaseDetector):
         ]
 
     def explain(self, X: Any, indices: Sequence[int] | None = None) -> list[list[Reason]]:
-        """Score in multiples of the threshold, the heat map, and the cell of largest error."""
+        """Score in multiples of the threshold, the cell of largest error, and the error's
+        heat map (a coarse grid, :func:`~logscan.records.coarse_heatmap`) for an overlay."""
         self._check_fitted()
         images = self._check_input(X)
         idx = range(len(images)) if indices is None else [int(i) for i in indices]
@@ -129,7 +130,10 @@ class AutoencoderDetector(BaseDetector):
                 f"reconstruction error {ratio_text(float(score), self.offset_)}; "
                 f"largest in the region ({x0}, {y0})-({x1}, {y1}) of the {img.shape[1]}x{img.shape[0]} frame"
             )
-            out.append([Reason(self.name, text, float(score), self.offset_, box=box, heatmap=heat)])
+            reason = Reason(
+                self.name, text, float(score), self.offset_, box=box, heatmap=coarse_heatmap(heat)
+            )
+            out.append([reason])
         return out
 
     # -- persistence --------------------------------------------------------

@@ -26,6 +26,13 @@ Entity layout (``<t>`` is the topic as one path segment, ``<d>`` a detector)::
                                   (and the LLM) flagged it
     camera/<t>/reason_boxes       Boxes2D, magenta: the box of the object a reason names
                                   (cleared at the next frame without one)
+    heat/<t>                      Image: the autoencoder's reconstruction-error heat map of a
+                                  flagged frame (a reason's coarse grid, "inferno" colours,
+                                  scaled onto the frame's pixels by a Transform3D), in its own
+                                  view beside the camera: rerun 0.41 draws an RGBA image laid
+                                  over a JPEG frame opaque (seen with llvmpipe), so it is not
+                                  an overlay there as on the thumbnails; cleared at the next
+                                  frame without one
     events                        TextLog, one entry per interval at its start
 """
 
@@ -46,7 +53,7 @@ from logscan.errors import OutputError
 from logscan.fuse import LLM_DETECTOR
 from logscan.outputs._names import topic_entity
 from logscan.outputs.tables import frame_scores
-from logscan.outputs.thumbs import encode_jpeg
+from logscan.outputs.thumbs import encode_jpeg, heat_layer
 from logscan.records import Frame, FrameResult, Interval, SceneDescription, Verdict
 
 TIMELINE = "ros_time"
@@ -64,6 +71,10 @@ _PALETTE = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (148, 103, 189), (140
 
 def camera_entity(topic: str) -> str:
     return f"camera/{topic_entity(topic)}"
+
+
+def heat_entity(topic: str) -> str:
+    return f"heat/{topic_entity(topic)}"
 
 
 def _ts(t_ns: int) -> np.datetime64:
@@ -121,6 +132,7 @@ class RecordingWriter:
         self.application_id = application_id
         self.n_frames = 0
         self._topics: dict[str, None] = {}
+        self._sizes: dict[str, tuple[int, int]] = {}
         self._judged: set[tuple[str, int]] = set()
         self._stack: contextlib.ExitStack | None = None
         self._rec: rr.RecordingStream | None = None
@@ -170,6 +182,7 @@ class RecordingWriter:
         """Log one sampled frame with its boxes, description and LLM verdict."""
         rec = self._stream()
         self._topics.setdefault(frame.topic, None)
+        self._sizes[frame.topic] = (frame.width, frame.height)
         base = camera_entity(frame.topic)
         t = topic_entity(frame.topic)
         if frame.encoded is not None and frame.encoded_format in ("jpeg", "png"):
@@ -228,11 +241,13 @@ class RecordingWriter:
             by_topic.setdefault(r.topic, []).append(r)
             self._topics.setdefault(r.topic, None)
         detectors: dict[str, list[str]] = {}
+        heat: list[str] = []
         for topic, rows in by_topic.items():
             detectors[topic] = self._log_series(
                 rec, topic, rows, [i for i in spans if i.topic == topic]
             )
-            self._log_reasons(rec, topic, rows)
+            if self._log_reasons(rec, topic, rows):
+                heat.append(topic)
         for iv in sorted(spans, key=lambda i: (i.start_ns, i.id)):
             rec.set_time(TIMELINE, timestamp=_ts(iv.start_ns))
             reasons = "; ".join(r.text for r in iv.reasons) if iv.reasons else "no reasons"
@@ -249,6 +264,7 @@ class RecordingWriter:
             list(self._topics),
             detectors,
             select=None if first is None else (first.start_ns, first.end_ns),
+            heat=heat,
         )
         rec.send_blueprint(bp, make_active=True, make_default=True)
         rec.flush()
@@ -259,13 +275,20 @@ class RecordingWriter:
             stack, self._stack = self._stack, None
             stack.close()  # fsync + rename over the target
 
-    @staticmethod
-    def _log_reasons(rec: rr.RecordingStream, topic: str, rows: list[FrameResult]) -> None:
-        """Per frame with reasons: a text log entry and the boxes its reasons name."""
+    def _log_reasons(self, rec: rr.RecordingStream, topic: str, rows: list[FrameResult]) -> bool:
+        """Per frame with reasons: a text log entry, the boxes its reasons name and the heat
+        map one carries. True when some frame had a heat map."""
         t, base = topic_entity(topic), camera_entity(topic)
-        boxed_before = False
+        boxed_before = heat_before = any_heat = False
         for r in rows:
+            heat = [x.heatmap for x in r.reasons if x.heatmap is not None]
             rec.set_time(TIMELINE, timestamp=_ts(r.t_ns))
+            if heat and topic in self._sizes:
+                self._log_heat(rec, heat_entity(topic), heat[0], self._sizes[topic])
+                heat_before = any_heat = True
+            elif heat_before:
+                rec.log(heat_entity(topic), rr.Clear(recursive=False))
+                heat_before = False
             if r.reasons:
                 lines = [f"{x.detector}: {x.text}" if x.detector else x.text for x in r.reasons]
                 level = "WARN" if r.fused_flag else "INFO"
@@ -290,6 +313,17 @@ class RecordingWriter:
             elif boxed_before:
                 rec.log(f"{base}/reason_boxes", rr.Clear(recursive=False))
                 boxed_before = False
+        return any_heat
+
+    @staticmethod
+    def _log_heat(
+        rec: rr.RecordingStream, entity: str, heat: np.ndarray, size: tuple[int, int]
+    ) -> None:
+        """The coarse heat grid as a small image, scaled onto the frame's pixels."""
+        gh, gw = heat.shape
+        rgb, _ = heat_layer(heat, gw, gh)
+        rec.log(entity, rr.Transform3D(scale=[size[0] / gw, size[1] / gh, 1.0]))
+        rec.log(entity, rr.Image(rgb, color_model="RGB", magnification_filter="Linear"))
 
     def _log_series(
         self, rec: rr.RecordingStream, topic: str, rows: list[FrameResult], spans: list[Interval]
@@ -374,6 +408,7 @@ def default_blueprint(
     detectors: Mapping[str, Sequence[str]] | None = None,
     *,
     select: tuple[int, int] | None = None,
+    heat: Sequence[str] = (),
 ) -> rrb.Blueprint:
     """The recordings' layout: cameras | score and flag plots | description, LLM text, intervals.
 
@@ -381,7 +416,8 @@ def default_blueprint(
     gets its own view; without them (e.g. ``logscan view`` on any recording) the
     views are rooted at the top-level entities and show whatever is there.
     ``select`` (start, end ns; the first flagged interval) opens the time panel paused
-    on that range, looping over it.
+    on that range, looping over it. A topic in ``heat`` gets its heat-map view under
+    its camera's.
     """
     panel: list[rrb.TimePanel] = []
     if select is not None:
@@ -410,7 +446,13 @@ def default_blueprint(
             ),
             collapse_panels=False,
         )
-    cams = [rrb.Spatial2DView(origin=camera_entity(tp), name=tp) for tp in topics]
+    cams: list[rrb.View] = []
+    for tp in topics:
+        cams.append(rrb.Spatial2DView(origin=camera_entity(tp), name=tp))
+        if tp in heat:
+            cams.append(
+                rrb.Spatial2DView(origin=heat_entity(tp), name=f"{tp} reconstruction error")
+            )
     plots: list[rrb.View] = []
     texts: list[rrb.View] = []
     for tp in topics:

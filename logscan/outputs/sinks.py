@@ -62,7 +62,8 @@ class ThumbnailSink(OutputSink):
 
     When a log is done, the thumbnail of each frame whose reasons name a box (the
     offending object, the region of largest reconstruction error) gets that box drawn
-    in magenta, labelled with the detector and the object.
+    in magenta, labelled with the detector and the object, over the heat map a reason
+    carries (the autoencoder's reconstruction error).
     """
 
     def __init__(self, run_dir: Path) -> None:
@@ -89,9 +90,10 @@ class ThumbnailSink(OutputSink):
                 for x in r.reasons
                 if x.box is not None
             }
-            if boxes and key in self._paths:
+            heat = [x.heatmap for x in r.reasons if x.heatmap is not None]
+            if (boxes or heat) and key in self._paths:
                 highlight_thumbnail(
-                    self.run_dir, self._paths[key], list(boxes.items()), self._widths[key]
+                    self.run_dir, self._paths[key], list(boxes.items()), self._widths[key], heat
                 )
 
     def column(self, results: Sequence[FrameResult]) -> list[str]:

@@ -58,13 +58,33 @@ def write_thumbnail(run_dir: Path, frame: Frame, *, width: int = 320) -> str:
 REASON_RGB = (255, 0, 255)
 
 
+#: A heat map shows where it is at least this share of its largest value.
+HEAT_FLOOR = 0.35
+#: The heat colour's opacity at the largest value (it fades to 0 at the floor).
+HEAT_ALPHA = 0.6
+
+
+def heat_layer(heat: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+    """A reason's heat map (coarse uint8 grid, 255 = largest) at ``width`` x ``height``:
+    its colours (RGB uint8, matplotlib's "inferno") and opacity (float32 in [0, HEAT_ALPHA],
+    0 below ``HEAT_FLOOR`` of the largest value)."""
+    grid = np.asarray(heat, dtype=np.uint8)
+    big = cv2.resize(grid, (int(width), int(height)), interpolation=cv2.INTER_LINEAR)
+    rgb = cv2.cvtColor(cv2.applyColorMap(big, cv2.COLORMAP_INFERNO), cv2.COLOR_BGR2RGB)
+    level = big.astype(np.float32) / 255.0
+    alpha = np.clip((level - HEAT_FLOOR) / (1.0 - HEAT_FLOOR), 0.0, 1.0) * HEAT_ALPHA
+    return rgb, alpha.astype(np.float32)
+
+
 def highlight_thumbnail(
     run_dir: Path,
     rel: str,
     boxes: Sequence[tuple[Box, str]],
     frame_width: int,
+    heatmaps: Sequence[np.ndarray] = (),
 ) -> None:
-    """Draw ``boxes`` (frame pixels, each with a short label) onto the thumbnail at ``rel``.
+    """Draw ``heatmaps`` (reasons' coarse grids over the whole frame, see :func:`heat_layer`)
+    and then ``boxes`` (frame pixels, each with a short label) onto the thumbnail at ``rel``.
 
     The thumbnail is rewritten in place (atomically); boxes are scaled to its width.
     """
@@ -72,6 +92,10 @@ def highlight_thumbnail(
     bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
     if bgr is None:
         raise OutputError(f"{str(path)!r}: cannot read the thumbnail to highlight")
+    for heat in heatmaps:
+        rgb, alpha = heat_layer(heat, bgr.shape[1], bgr.shape[0])
+        a = alpha[..., None]
+        bgr = np.rint(bgr * (1.0 - a) + rgb[..., ::-1] * a).astype(np.uint8)
     k = bgr.shape[1] / max(1, int(frame_width))
     colour = REASON_RGB[::-1]
     for box, label in boxes:
@@ -90,9 +114,12 @@ def highlight_thumbnail(
 
 
 __all__ = [
+    "HEAT_ALPHA",
+    "HEAT_FLOOR",
     "REASON_RGB",
     "THUMBS_DIR",
     "encode_jpeg",
+    "heat_layer",
     "highlight_thumbnail",
     "thumbnail_relpath",
     "write_thumbnail",

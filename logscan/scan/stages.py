@@ -251,8 +251,7 @@ class DetectStage:
 
 def _in_frame(reason: Reason, frame: Frame, scored: object) -> Reason:
     """``reason`` as the scan keeps it: its box in the frame's pixels (image detectors see a
-    downscaled copy), without the heat map (not cached, and a frame-sized array per flagged
-    frame would make memory grow with the log; a warm rescan reads the same reason back).
+    downscaled copy); its heat map is a coarse grid over the whole frame, kept as it is.
 
     A reason that names an object phrase (a text detector's) is kept without a box: it is
     cached by the description's text, which frames with the same objects elsewhere share, so
@@ -262,9 +261,7 @@ def _in_frame(reason: Reason, frame: Frame, scored: object) -> Reason:
     if box is not None and isinstance(scored, np.ndarray) and scored.shape[1] != frame.width:
         k = frame.width / scored.shape[1]
         box = (box[0] * k, box[1] * k, box[2] * k, box[3] * k)
-    if box == reason.box and reason.heatmap is None:
-        return reason
-    return dataclasses.replace(reason, box=box, heatmap=None)
+    return reason if box == reason.box else dataclasses.replace(reason, box=box)
 
 
 # --------------------------------------------------------------------------- judge

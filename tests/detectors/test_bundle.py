@@ -162,7 +162,7 @@ def test_bundle_explains_flagged_frames_by_name(
         assert len(reasons) == 2 and all(r and r[0].detector == name for r in reasons)
         assert "x the threshold" in reasons[0][0].text
     heat = bundle.explain("autoencoder", probe, [1])[0][0].heatmap
-    assert heat is not None and heat.shape == probe.shape[1:3]
+    assert heat is not None and heat.dtype == np.uint8 and heat.max() == 255
 
 
 def test_fit_bundle_quantile_and_detector_tables(image_sets: dict[str, np.ndarray]) -> None:

@@ -198,13 +198,20 @@ def test_autoencoder_reason_has_heat_map_and_region_of_largest_error(
     frame[50:70, 98:126] = (255, 0, 255)  # a saturated patch the nominal roads never show
     (reasons,) = det.explain(frame[None])
     r = reasons[0]
-    assert r.heatmap is not None and r.heatmap.shape == frame.shape[:2]
-    assert r.heatmap.dtype == np.float32
+    # a coarse grid over the whole frame (the frame's aspect), 255 at its largest error
+    assert r.heatmap is not None and r.heatmap.dtype == np.uint8
+    gh, gw = r.heatmap.shape
+    assert max(gh, gw) <= 32 and gw / gh == pytest.approx(frame.shape[1] / frame.shape[0], rel=0.1)
+    assert r.heatmap.max() == 255
     assert r.score == pytest.approx(float(det.score_samples(frame[None])[0]), rel=1e-6)
     # The named region (one cell of a 4 x 4 grid) holds the patch.
     assert r.box == (96.0, 48.0, 128.0, 72.0)
     assert "x the threshold" in r.text and "(96, 48)-(128, 72)" in r.text
-    assert r.heatmap[50:70, 98:126].mean() > 3 * r.heatmap.mean()
+    ky, kx = gh / frame.shape[0], gw / frame.shape[1]
+    patch = r.heatmap[int(50 * ky) : int(70 * ky) + 1, int(98 * kx) : int(126 * kx) + 1]
+    assert patch.mean() > 3 * r.heatmap.mean()
+    hot = np.unravel_index(int(np.argmax(r.heatmap)), r.heatmap.shape)
+    assert 40 * ky <= hot[0] <= 80 * ky and 88 * kx <= hot[1] <= 136 * kx
 
 
 @pytest.mark.parametrize("name", ["mahalanobis", "scod"])

@@ -170,6 +170,13 @@ def test_reasons_are_cached_with_the_scores_and_recomputed_for_a_changed_detecto
     for name in cold:
         assert [s for s, _ in warm[name]] == [s for s, _ in cold[name]]
         assert [rs for _, rs in warm[name]] == [rs for _, rs in cold[name]]
+
+    def heat(run: dict[str, list]) -> list[bytes]:  # left out of Reason's equality
+        return [
+            r.heatmap.tobytes() for _, rs in run["autoencoder"] for r in rs if r.heatmap is not None
+        ]
+
+    assert heat(cold) and heat(warm) == heat(cold)  # the overlay survives the cache
     # a recalibrated detector (another threshold) is a new key: computed again
     stage = _stage(bundle, "text")
     before = stage.keys(odd_items[0])
@@ -268,7 +275,7 @@ def test_the_scan_keeps_no_heat_map_and_boxes_in_the_frames_pixels(
             continue
         explained += 1
         (r,) = reasons
-        assert r.heatmap is None and r.box is not None
+        assert r.box is not None and r.heatmap is not None and r.heatmap.max() == 255
         small = prepare_image(item.frame.image)
         (raw,) = bundle.explain("autoencoder", [small])[0]
         k = item.frame.width / small.shape[1]
