@@ -27,7 +27,7 @@ Entity layout (``<t>`` is the topic as one path segment, ``<d>`` a detector)::
     camera/<t>/reason_boxes       Boxes2D, magenta: the box of the object a reason names
                                   (cleared at the next frame without one)
     heat/<t>                      Image: the autoencoder's reconstruction-error heat map of a
-                                  flagged frame (a reason's coarse grid, "inferno" colours,
+                                  flagged frame (a reason's coarse grid, "jet" colours,
                                   scaled onto the frame's pixels by a Transform3D), in its own
                                   view beside the camera: rerun 0.41 draws an RGBA image laid
                                   over a JPEG frame opaque (seen with llvmpipe), so it is not
