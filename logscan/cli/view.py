@@ -30,7 +30,7 @@ def interval_blueprint(rrd: Path, start_ns: int, end_ns: int, out: Path) -> Path
     """A blueprint whose time panel selects (and loops over) one interval."""
     import rerun.blueprint as rrb
 
-    from logscan.outputs.rerun import default_blueprint
+    from logscan.outputs.blueprint import default_blueprint
 
     bp = default_blueprint()
     panel = rrb.TimePanel(

@@ -19,7 +19,7 @@ import rerun as rr
 
 from logscan._io import atomic_path
 from logscan.errors import OutputError
-from logscan.outputs.rerun import EVENTS_ENTITY, TIMELINE
+from logscan.outputs.blueprint import EVENTS_ENTITY, TIMELINE
 from logscan.review import Review, interval_key
 
 REVIEW_ENTITY = f"{EVENTS_ENTITY}/review"

@@ -176,7 +176,7 @@ def test_recording_takes_late_verdicts_from_results(scan: Scan, tmp_path: Path) 
 
 
 def test_default_blueprint_without_topics_saves(tmp_path: Path) -> None:
-    from logscan.outputs.rerun import default_blueprint
+    from logscan.outputs.blueprint import default_blueprint
 
     bp = default_blueprint()
     assert bp.root_container is not None
