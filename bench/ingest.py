@@ -11,7 +11,13 @@ times, per log, with a warm page cache:
 It prints both ratios per log (targets: >= 10x faster than naive, <= 1.5x the
 floor) and the peak RSS of a fresh process that runs the logscan sampling.
 
-    python bench/ingest.py [--seconds 60] [--workdir DIR] [--keep]
+``--whole-process`` times what a user runs instead, each in a fresh process (start-up
+and imports included): ``logscan frames LOG --rate 2 --out DIR`` against the naive
+reader as a script (``python -c``: rosbags, deserialise and decode every frame), on
+the MCAP (zstd) and ROS 1 bag logs; target >= 10x (issue 13 asks for a 120 s log:
+``--whole-process --seconds 120``).
+
+    python bench/ingest.py [--seconds 60] [--workdir DIR] [--keep] [--whole-process]
 """
 
 from __future__ import annotations
@@ -215,6 +221,77 @@ def peak_rss_mib(path: Path) -> tuple[float, float]:
     return before, after
 
 
+NAIVE_SCRIPT = """
+import sys, cv2, numpy as np
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import Stores, get_typestore
+n = 0
+with AnyReader([__import__("pathlib").Path(sys.argv[1])],
+               default_typestore=get_typestore(Stores.ROS2_HUMBLE)) as reader:
+    conns = [c for c in reader.connections if c.topic == sys.argv[2]]
+    for conn, _, raw in reader.messages(conns):
+        msg = reader.deserialize(raw, conn.msgtype)
+        img = cv2.imdecode(np.asarray(msg.data, np.uint8), cv2.IMREAD_COLOR)
+        cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
+        n += 1
+print(n)
+"""
+
+
+def _children_cpu() -> float:
+    ru = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return ru.ru_utime + ru.ru_stime
+
+
+def _process(cmd: list[str], repeats: int) -> tuple[float, float, str]:
+    """Best wall and best CPU seconds of ``repeats`` runs of ``cmd``, and its last stdout."""
+    import subprocess
+
+    walls, cpus, out = [], [], ""
+    for _ in range(repeats):
+        c, t = _children_cpu(), time.perf_counter()
+        proc = subprocess.run(cmd, capture_output=True, text=True, check=True)
+        walls.append(time.perf_counter() - t)
+        cpus.append(_children_cpu() - c)
+        out = proc.stdout
+    return min(walls), min(cpus), out
+
+
+def whole_process(logs: dict[str, Path], work: Path, n_frames: int, repeats: int) -> bool:
+    """``logscan frames --rate 2`` vs the naive reader script, each a fresh process."""
+    print(
+        f"whole process, best of {repeats}; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"
+    )
+    print(f"{'log':<10} {'logscan s':>10} {'naive s':>9} {'wall ratio':>11} {'cpu ratio':>10}")
+    ok = True
+    for name in ("mcap-zstd", "ros1-bag"):
+        path, out = logs[name], work / f"frames-{name}"
+        ls_w, ls_c, ls_out = _process(
+            [
+                sys.executable,
+                "-m",
+                "logscan.cli",
+                "frames",
+                str(path),
+                "--rate",
+                "2",
+                "--out",
+                str(out),
+            ],
+            repeats,
+        )
+        nv_w, nv_c, nv_out = _process(
+            [sys.executable, "-c", NAIVE_SCRIPT, str(path), TOPIC], repeats
+        )
+        if int(nv_out.split()[-1]) != n_frames or "frames of" not in ls_out:
+            print(f"{name}: unexpected output: logscan {ls_out!r}, naive {nv_out!r}")
+            ok = False
+        ok &= nv_w / ls_w >= 10
+        print(f"{name:<10} {ls_w:>10.2f} {nv_w:>9.2f} {nv_w / ls_w:>10.1f}x {nv_c / ls_c:>9.1f}x")
+    print("target: >= 10x faster than the naive reader, wall:", "met" if ok else "NOT met")
+    return ok
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0)
@@ -225,6 +302,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--repeats", type=int, default=5)
     ap.add_argument("--workdir", type=Path, default=None)
     ap.add_argument("--keep", action="store_true", help="keep the generated logs")
+    ap.add_argument(
+        "--whole-process",
+        action="store_true",
+        help="time `logscan frames` and the naive reader as whole processes instead",
+    )
     args = ap.parse_args(argv)
     work = args.workdir or Path(tempfile.mkdtemp(prefix="logscan-bench-"))
     work.mkdir(parents=True, exist_ok=True)
@@ -236,6 +318,11 @@ def main(argv: list[str] | None = None) -> int:
         f"generated {len(blobs)} frames ({mb:.0f} MB JPEG, {mb / len(blobs) * 1000:.0f} kB each) "
         f"in {time.perf_counter() - t:.1f} s -> {work}"
     )
+    if args.whole_process:
+        ok = whole_process(logs, work, len(blobs), max(1, min(args.repeats, 3)))
+        if not args.keep and args.workdir is None:
+            shutil.rmtree(work)
+        return 0 if ok else 1
     floor = make_floor(blobs, times)
     _, _, n_floor = best_of(floor, 1)
     print(
