@@ -62,6 +62,12 @@ def measure_backbone(n: int = 48, repeat: int = 3) -> None:
         "inference_mode + channels_last": variant(inference=True, channels_last=True, batch=32),
         "inference_mode, batch 64": variant(inference=True, channels_last=False, batch=64),
         "inference_mode, batch 8": variant(inference=True, channels_last=False, batch=8),
+        "no_grad, batch 1": variant(inference=False, channels_last=False, batch=1),
+        "no_grad, batch 2": variant(inference=False, channels_last=False, batch=2),
+        "no_grad, batch 4": variant(inference=False, channels_last=False, batch=4),
+        "no_grad, batch 8": variant(inference=False, channels_last=False, batch=8),
+        "no_grad, batch 16": variant(inference=False, channels_last=False, batch=16),
+        "no_grad + channels_last, batch 8": variant(inference=False, channels_last=True, batch=8),
     }
     base = variants["before (no_grad, NCHW, batch 32)"]()
     walls: dict[str, list[float]] = {k: [] for k in variants}

@@ -102,12 +102,22 @@ class BackboneFeatures:
         return BackboneFeatures(self.pooled[idx], None if self.logits is None else self.logits[idx])
 
 
+#: Frames per backbone pass. 8 keeps a batch's activations in cache on CPU: measured
+#: (``bench/scan.py --backbone``, 48 frames 640x480, 2 torch threads, AMD EPYC) 2.5x the
+#: frames/s of batch 32, the default before, with identical features (batch 4: the same
+#: speed; 16: 1.4x; 64: 0.8x; channels-last on top: 1.09x more, but features move by 7e-6).
+#: With one torch thread, batches of 8 and 32 differ by up to 2e-5 in the features.
+BATCH_SIZE = 8
+
+
 class FeatureExtractor:
     """uint8 RGB frames -> :class:`BackboneFeatures`, batched, under ``torch.no_grad``.
 
     Frames are resized (whole frame, no crop, so nothing at the border is lost)
     to ``image_size`` square. ``module`` replaces Lite0 with any torch module
     returning ``(N, D)`` features or a ``(features, logits)`` pair.
+
+    ``batch_size`` (default :data:`BATCH_SIZE`, read at each :meth:`extract`).
     """
 
     def __init__(
@@ -115,7 +125,7 @@ class FeatureExtractor:
         *,
         weights_path: str | None = None,
         image_size: int = 224,
-        batch_size: int = 32,
+        batch_size: int | None = None,
         normalisation: str = "tflite",
         module: nn.Module | None = None,
     ) -> None:
@@ -176,8 +186,9 @@ class FeatureExtractor:
         pooled: list[np.ndarray] = []
         logits: list[np.ndarray] = []
         with torch.no_grad():
-            for start in range(0, len(images), self.batch_size):
-                x = self.preprocess(images[start : start + self.batch_size])
+            n = self.batch_size or BATCH_SIZE
+            for start in range(0, len(images), n):
+                x = self.preprocess(images[start : start + n])
                 out = module(x)
                 if isinstance(out, tuple):
                     pooled.append(out[0].float().numpy())

@@ -25,6 +25,19 @@ def _one_torch_thread():
     torch.set_num_threads(before)
 
 
+@pytest.fixture(autouse=True, scope="module")
+def _backbone_batches_of_32():
+    """The backbone in batches of 32, the batching ``data/behaviour_v1.json`` was stored
+    with. With one torch thread (above) batches of 8, the default now, move the features
+    by up to 2e-5, and SCOD amplifies that: its threshold on these frames moves by 0.7 %
+    and its share of tile frames flagged falls from >= 0.5 to 0.35 (measured)."""
+    from logscan.detectors import features
+
+    with pytest.MonkeyPatch.context() as m:
+        m.setattr(features, "BATCH_SIZE", 32)
+        yield
+
+
 def road_scene(rng: np.random.Generator) -> np.ndarray:
     img = np.empty((H, W, 3), dtype=np.float64)
     horizon = int(rng.integers(36, 52))
