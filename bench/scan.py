@@ -1,7 +1,7 @@
 """Benchmark ``logscan scan``: cold scan vs incremental rescans, and peak memory vs log length.
 
     python bench/scan.py [--root sample_logs] [--llm none|local] [--detectors embedding,mahalanobis]
-                         [--no-memory] [--profile ROOT] [--backbone]
+                         [--no-memory] [--profile ROOT] [--backbone] [--baseline SRC]
 
 1. Cold scan of the tree (fresh cache, fresh run directory), then, whole-process,
    each in its own process:
@@ -34,6 +34,7 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 
@@ -50,37 +51,66 @@ def _children_cpu() -> float:
     return ru.ru_utime + ru.ru_stime
 
 
-def run_scan(root: Path, out: Path, cache: Path, extra: list[str]) -> tuple[float, float, dict]:
-    """Wall seconds, CPU seconds and the ``--json`` summary of one whole-process scan."""
+def run_scan(
+    root: Path, out: Path, cache: Path, extra: list[str], source: Path | None = None
+) -> tuple[float, float, dict]:
+    """Wall seconds, CPU seconds and the ``--json`` summary of one whole-process scan
+    (of the logscan in ``source``, a checkout of another revision, when given)."""
     cmd = scan_cmd(root, out, cache, extra)
+    env = None if source is None else {**os.environ, "PYTHONPATH": str(source)}
     c0, t0 = _children_cpu(), time.perf_counter()
-    proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False, env=env)
     wall = time.perf_counter() - t0
     if proc.returncode not in (0, 1):
         sys.exit(f"scan failed ({proc.returncode}):\n{proc.stderr[-3000:]}")
     return wall, _children_cpu() - c0, json.loads(proc.stdout)
 
 
-def same_tables(a: Path, b: Path) -> str:
-    """ "equal" when two run directories hold the same results and intervals, else what differs."""
+def _canonical(run: Path) -> tuple[Any, Any]:
+    """The run's tables with each interval named by where it is, not by its number: reused
+    logs keep their interval ids, a rescanned log's get the next free ones (a cold scan
+    numbers them in log order), so only the numbering may differ."""
     import pandas as pd
 
-    for name in ("results.parquet", "intervals.parquet"):
-        x, y = pd.read_parquet(a / name), pd.read_parquet(b / name)
+    results, intervals = (
+        pd.read_parquet(run / "results.parquet"),
+        pd.read_parquet(run / "intervals.parquet"),
+    )
+    where = {
+        int(r.id): f"{r.log}|{r.topic}|{r.start_ns}" for r in intervals.itertuples(index=False)
+    }
+    results["interval_id"] = [None if pd.isna(v) else where[int(v)] for v in results["interval_id"]]
+    intervals = intervals.assign(id=[where[int(v)] for v in intervals["id"]])
+    return results, intervals.sort_values("id").reset_index(drop=True)
+
+
+def same_tables(a: Path, b: Path) -> str:
+    """ "equal" when two run directories hold the same results and intervals (interval ids
+    compared by where the interval is), else what differs."""
+    import pandas as pd
+
+    for name, x, y in zip(("results", "intervals"), _canonical(a), _canonical(b), strict=True):
         try:
             pd.testing.assert_frame_equal(x, y)
         except AssertionError as err:
-            return f"{name} differs: {' '.join(str(err).split())[:200]}"
+            return f"{name} differ: {' '.join(str(err).split())[:200]}"
     return "equal"
 
 
-def incremental(root: Path, tmp: Path, extra: list[str]) -> None:
-    """Cold scan, warm rescan of the same run, one log touched, and a fresh run on a warm cache."""
-    import os
-
+def incremental(root: Path, tmp: Path, extra: list[str], baseline: Path | None = None) -> None:
+    """Cold scan, warm rescan of the same run, one log touched, and a fresh run on a warm cache;
+    with ``baseline`` (a checkout of an earlier revision) first that revision's cold scan."""
     cache = tmp / "cache" / "cache.sqlite"
     run = tmp / "run"
     root = Path(shutil.copytree(root, tmp / "tree"))  # touched below: a copy, never the samples
+    if baseline is not None:
+        b_cold, b_cpu, b = run_scan(
+            root, tmp / "run-base", tmp / "base-cache.sqlite", extra, source=baseline
+        )
+        print(
+            f"baseline cold scan   : {b_cold:7.1f} s wall {b_cpu:7.1f} s cpu  ({b['frames']} frames, "
+            f"{b['frames'] / b_cold:.1f} frames/s; {baseline})"
+        )
     cold, cold_cpu, s1 = run_scan(root, run, cache, extra)
     shutil.copytree(run, tmp / "run-cold", ignore=shutil.ignore_patterns("parts"))
     warm, warm_cpu, s2 = run_scan(root, run, cache, extra)
@@ -89,6 +119,11 @@ def incremental(root: Path, tmp: Path, extra: list[str]) -> None:
         f"{s1['logs']} logs, {s1['detector_computations']} detector computations, "
         f"{s1['llm_requests']} LLM requests; {s1['frames'] / cold:.1f} frames/s)"
     )
+    if baseline is not None:
+        print(
+            f"cold vs baseline     : {b_cold / cold:7.1f}x wall {b_cpu / cold_cpu:7.1f}x cpu, "
+            f"frames/s {s1['frames'] / cold / (b['frames'] / b_cold):.2f}x (target >= 2x)"
+        )
     print(
         f"warm rescan, same run: {warm:7.1f} s wall {warm_cpu:7.1f} s cpu  (logs reused "
         f"{s2['logs_reused']}, rescanned {s2['logs_rescanned']}; tables vs cold: "
@@ -187,6 +222,14 @@ def main() -> None:
     )
     ap.add_argument("--no-memory", action="store_true", help="skip the peak-RSS measurement")
     ap.add_argument(
+        "--baseline",
+        type=Path,
+        default=None,
+        metavar="SRC",
+        help="a checkout of an earlier revision (git worktree add SRC REV): its cold scan "
+        "first, run with this Python and SRC on PYTHONPATH",
+    )
+    ap.add_argument(
         "--profile",
         type=Path,
         default=None,
@@ -226,7 +269,7 @@ def main() -> None:
             f"# scan of {args.root} (llm={args.llm}, detectors={args.detectors or 'profile default'}"
             f"); load average {load[0]:.2f} {load[1]:.2f} on {os.cpu_count()} cpus"
         )
-        incremental(args.root, tmp, extra)
+        incremental(args.root, tmp, extra, args.baseline)
         if args.no_memory:
             return
 
