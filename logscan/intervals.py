@@ -159,7 +159,11 @@ def _make_interval(iid: int, frames: Sequence[FrameResult]) -> Interval:
         detectors=tuple(sorted(fired)),
         peak_t_ns=peak_t,
         peak_score=peak if peak > -math.inf else float("nan"),
-        reasons=union_reasons([frame_reasons(r) for r in frames]),
+        # the text and boxes of its frames' reasons; their heat maps stay with the frames
+        reasons=tuple(
+            dataclasses.replace(x, heatmap=None) if x.heatmap is not None else x
+            for x in union_reasons([frame_reasons(r) for r in frames])
+        ),
     )
 
 

@@ -65,9 +65,9 @@ HEAT_ALPHA = 0.6
 
 
 def heat_layer(heat: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
-    """A reason's heat map (coarse uint8 grid, 255 = largest) at ``width`` x ``height``:
-    its colours (RGB uint8, the "jet" colour map: blue to red at the peak) and opacity (float32 in [0, HEAT_ALPHA],
-    0 below ``HEAT_FLOOR`` of the largest value)."""
+    """A reason's heat map (coarse uint8 grid, 255 = largest) at ``width`` x ``height``: its
+    colours (RGB uint8, the "jet" colour map: blue to red at the peak) and opacity (float32
+    in [0, HEAT_ALPHA], 0 below ``HEAT_FLOOR`` of the largest value)."""
     grid = np.asarray(heat, dtype=np.uint8)
     big = cv2.resize(grid, (int(width), int(height)), interpolation=cv2.INTER_LINEAR)
     rgb = cv2.cvtColor(cv2.applyColorMap(big, cv2.COLORMAP_JET), cv2.COLOR_BGR2RGB)

@@ -119,3 +119,12 @@ def test_recording_logs_the_heat_image_scaled_onto_the_frame_in_its_own_view(
             if name.endswith("SpaceViewOrigin") or name.endswith(":space_origin"):
                 origins += [v[0] for v in batch.column(name).to_pylist() if v]
     assert "heat/cam" in origins and "camera/cam" in origins, origins
+
+
+def test_an_intervals_reasons_keep_the_text_and_leave_the_heat_maps_to_its_frames() -> None:
+    from logscan.intervals import build_intervals
+
+    frames = [_frame(i) for i in range(3)]
+    results, (iv,) = build_intervals([_result(f, (HOT,)) for f in frames])
+    assert all(r.reasons[0].heatmap is not None for r in results)
+    assert iv.reasons == (HOT,) and iv.reasons[0].heatmap is None
