@@ -43,6 +43,8 @@ InputKind = Literal["images", "features", "descriptions"]
 DetectorKind = Literal["image", "text"]
 
 DEFAULT_QUANTILE = 0.95
+#: Bins of the held-out nominal score histogram a fitted detector keeps (report, run.json).
+CALIBRATION_BINS = 24
 DEFAULT_CALIBRATION_FRACTION = 0.25
 
 D = TypeVar("D", bound="BaseDetector")
@@ -129,6 +131,8 @@ class BaseDetector:
     kind: ClassVar[DetectorKind] = "image"
 
     quantile: float
+    #: The nominal score histogram read back by :meth:`load` (``calibration_summary``).
+    calibration_summary_: dict[str, Any] | None = None
     calibration_fraction: float
 
     def __init_subclass__(cls, **kwargs: Any) -> None:
@@ -203,6 +207,8 @@ class BaseDetector:
             raise DetectorError(f"detector {self.name!r}: no finite nominal scores to calibrate on")
         self.offset_ = float(np.quantile(scores, self.quantile))
         self.n_calibration_ = int(cal.size)
+        #: The held-out nominal scores the threshold was taken from (the report's distribution).
+        self.calibration_scores_ = np.sort(scores)
         if self.refit_after_calibration:
             self._fit(X)
         return self
@@ -237,6 +243,19 @@ class BaseDetector:
             self.offset_,
             **extra,
         )
+
+    def calibration_summary(self) -> dict[str, Any] | None:
+        """The held-out nominal scores the threshold was taken from, as a histogram:
+        ``n``, ``min``, ``max``, ``quantile`` and ``counts`` (:data:`CALIBRATION_BINS` equal
+        bins from ``min`` to ``max``); ``None`` for a detector saved before it was kept."""
+        scores = getattr(self, "calibration_scores_", None)
+        if scores is None or not len(scores):
+            return self.calibration_summary_
+        s = np.asarray(scores, dtype=np.float64)
+        lo, hi = float(s.min()), float(s.max())
+        counts, _ = np.histogram(s, bins=CALIBRATION_BINS, range=(lo, hi if hi > lo else lo + 1.0))
+        return {"n": int(s.size), "min": lo, "max": hi, "quantile": float(self.quantile),
+                "counts": [int(c) for c in counts]}  # fmt: skip
 
     # -- state --------------------------------------------------------------
     @property
@@ -281,6 +300,7 @@ class BaseDetector:
             "config": self.get_config(),
             "offset": self.offset_,
             "n_calibration": getattr(self, "n_calibration_", None),
+            "calibration": self.calibration_summary(),
             "extra": self._extra_meta(),
         }
         buf = io.BytesIO()
@@ -336,6 +356,8 @@ class BaseDetector:
         det.offset_ = float(offset)
         if meta.get("n_calibration") is not None:
             det.n_calibration_ = int(meta["n_calibration"])
+        if isinstance(meta.get("calibration"), Mapping):
+            det.calibration_summary_ = dict(meta["calibration"])
         det.fitted_ = True
         return det
 
@@ -383,6 +405,7 @@ def as_images(batch: Any, who: str) -> list[np.ndarray]:
 
 
 __all__ = [
+    "CALIBRATION_BINS",
     "DEFAULT_CALIBRATION_FRACTION",
     "DEFAULT_QUANTILE",
     "DETECTOR_FORMAT_VERSION",

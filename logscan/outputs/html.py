@@ -31,10 +31,12 @@ from logscan.outputs.report_data import (
     json_list,
     log_page_relpath,
     log_start,
+    nominal_distributions,
     peak_row,
     queue,
     ratio,
     rel_s,
+    without_nominal,
 )
 from logscan.outputs.tables import detector_names
 from logscan.outputs.timeline import timeline_svg
@@ -130,7 +132,8 @@ def _index(
     review_error: str | None,
 ) -> str:
     q = queue(frames, intervals, reviews)
-    judged = [("detectors", meta.get("detectors", detector_names(frames))),
+    dets = meta.get("detectors", detector_names(frames))
+    judged = [("detectors", without_nominal(dets)),
               ("models", meta.get("models")), ("LLM", meta.get("llm"))]  # fmt: skip
     skip = {"detectors", "models", "llm", "llm_note", "rrd", "title", "created", "logs", "summary"}
     details = [(k, v) for k, v in meta.items() if k not in skip]
@@ -159,6 +162,7 @@ def _index(
         notices=note,
         coverage=coverage_rows(meta, logs),
         judged=judged,
+        distributions=nominal_distributions(dets),
         details=details,
         stale=stale(with_keys(intervals), reviews) if reviews else [],
         extra=[{"title": t, "html": h} for t, h in extra_sections],

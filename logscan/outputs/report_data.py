@@ -219,6 +219,76 @@ def queue(
     return out
 
 
+#: The nominal-score histograms of "How this was judged": size in SVG units.
+DIST_W, DIST_H, DIST_BASE = 280, 64, 52
+
+
+def nominal_distributions(detectors: Any) -> list[dict[str, Any]]:
+    """Per detector and profile of ``run.json["detectors"]`` that kept its held-out nominal
+    scores, what the report draws: histogram bars (SVG geometry), the threshold's position
+    (clamped to the edge, ``outside`` saying which, when it lies beyond the scores)."""
+    out: list[dict[str, Any]] = []
+    if not isinstance(detectors, Mapping):
+        return out
+    for name, by_profile in sorted(detectors.items()):
+        if not isinstance(by_profile, Mapping):
+            continue
+        for profile, entry in sorted(by_profile.items()):
+            nominal = entry.get("nominal") if isinstance(entry, Mapping) else None
+            if not isinstance(nominal, Mapping) or not nominal.get("counts"):
+                continue
+            counts = [int(c) for c in nominal["counts"]]
+            lo, hi = float(nominal["min"]), float(nominal["max"])
+            thr = float(entry.get("threshold", math.nan))
+            width, top = DIST_W / len(counts), max(counts) or 1
+            bars = [
+                (round(i * width, 2), round(DIST_BASE - c / top * (DIST_BASE - 4), 2),
+                 round(max(width - 1, 0.5), 2), round(c / top * (DIST_BASE - 4), 2))
+                for i, c in enumerate(counts)
+                if c
+            ]  # fmt: skip
+            span = hi - lo
+            if span > 0:
+                pos = (thr - lo) / span
+                outside = "above" if pos > 1 else "below" if pos < 0 else ""
+            else:  # every nominal score is the same (e.g. 0: all phrases seen in fitting)
+                pos = 0.0 if thr <= lo else 1.0
+                outside = "above" if thr > lo else "below" if thr < lo else ""
+            out.append(
+                {
+                    "detector": str(name),
+                    "profile": str(profile),
+                    "n": int(nominal.get("n", sum(counts))),
+                    "min": lo,
+                    "max": hi,
+                    "quantile": nominal.get("quantile"),
+                    "threshold": thr,
+                    "bars": bars,
+                    "tx": round(min(max(pos, 0.0), 1.0) * DIST_W, 2),
+                    "outside": outside,
+                    "w": DIST_W,
+                    "h": DIST_H,
+                    "base": DIST_BASE,
+                }
+            )
+    return out
+
+
+def without_nominal(detectors: Any) -> Any:
+    """``run.json["detectors"]`` without the histograms (drawn apart, not listed as values)."""
+    if not isinstance(detectors, Mapping):
+        return detectors
+    return {
+        name: {
+            p: {k: v for k, v in e.items() if k != "nominal"} if isinstance(e, Mapping) else e
+            for p, e in by_profile.items()
+        }
+        if isinstance(by_profile, Mapping)
+        else by_profile
+        for name, by_profile in detectors.items()
+    }
+
+
 __all__ = [
     "detector_scores",
     "interval_rows",
@@ -227,9 +297,11 @@ __all__ = [
     "llm_reasons",
     "log_page_relpath",
     "log_start",
+    "nominal_distributions",
     "queue",
     "ratio",
     "reason_lines",
     "reason_text",
     "rel_s",
+    "without_nominal",
 ]

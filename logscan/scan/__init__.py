@@ -180,6 +180,7 @@ class _Scan:
                     "threshold": threshold_of(det),
                     "kind": det.kind,
                     "fingerprint": bundle.fingerprint,
+                    "nominal": det.calibration_summary(),
                 }
         return out
 
