@@ -107,13 +107,19 @@ fi
 # first import, but not where PYTHONDONTWRITEBYTECODE is set (as on this machine and its CI):
 # there every process compiled torch and transformers again, 14 s of a 34 s scan of 51 frames
 # and 106 s of the suite's 350 s (measured). Test folders and Ray's libraries logscan does
-# not use are left out (13k of 18k files, 26 s on 2 cores); a file written for another Python
-# (torch ships one for 3.12) fails to compile and is one this Python never imports.
+# not use are left out (13k of 18k files, 26 s on 2 cores). A file written for another Python
+# (torch ships one for 3.12) fails with a SyntaxError and is one this Python never imports:
+# those are counted in one line and listed in $bc_errors; any other failure fails the step.
+bc_errors=.venv/.logscan-bytecode-errors.txt
 byte_compile() {
-  local site
+  local site failed syntax
   site=$("$VPY" -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
   PYTHONDONTWRITEBYTECODE= "$VPY" -m compileall -q -j0 \
-    -x '/tests?/|/ray/(rllib|tune|train|serve)/|/site-packages/(pip|setuptools)/' "$site" >/dev/null || true
+    -x '/tests?/|/ray/(rllib|tune|train|serve)/|/site-packages/(pip|setuptools)/' "$site" \
+    >"$bc_errors" 2>&1 || true
+  failed=$(grep -c '^\*\*\* Error compiling' "$bc_errors" || true)
+  syntax=$(grep -c '^SyntaxError' "$bc_errors" || true)
+  if [ "$failed" != "$syntax" ]; then cat "$bc_errors"; return 1; fi
 }
 bc_stamp=".venv/.logscan-bytecode-$(ls -d .venv/lib/python3*/site-packages/*.dist-info | sha256sum | cut -c1-16)"
 if [ -e "$bc_stamp" ]; then
@@ -121,6 +127,10 @@ if [ -e "$bc_stamp" ]; then
 else
   rm -f .venv/.logscan-bytecode-*
   step "bytecode of the installed packages (once)" byte_compile
+  n_bad=$(grep -c '^\*\*\* Error compiling' "$bc_errors" || true)
+  if [ "$n_bad" != 0 ]; then
+    echo "setup: note: $n_bad installed file(s) are for another Python and were not compiled ($bc_errors)"
+  fi
   touch "$bc_stamp"
 fi
 if [ $dev = 1 ] && ! command -v chromium >/dev/null 2>&1; then
