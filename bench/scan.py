@@ -1,7 +1,8 @@
 """Benchmark ``logscan scan``: cold scan vs incremental rescans, and peak memory vs log length.
 
     python bench/scan.py [--root sample_logs] [--llm none|local] [--detectors embedding,mahalanobis]
-                         [--no-memory] [--profile ROOT] [--backbone] [--baseline SRC]
+                         [--no-memory | --memory-only] [--profile ROOT] [--backbone]
+                         [--baseline SRC]
 
 1. Cold scan of the tree (fresh cache, fresh run directory), then, whole-process,
    each in its own process:
@@ -222,6 +223,9 @@ def main() -> None:
     )
     ap.add_argument("--no-memory", action="store_true", help="skip the peak-RSS measurement")
     ap.add_argument(
+        "--memory-only", action="store_true", help="only the peak-RSS measurement (step 3)"
+    )
+    ap.add_argument(
         "--baseline",
         type=Path,
         default=None,
@@ -269,7 +273,8 @@ def main() -> None:
             f"# scan of {args.root} (llm={args.llm}, detectors={args.detectors or 'profile default'}"
             f"); load average {load[0]:.2f} {load[1]:.2f} on {os.cpu_count()} cpus"
         )
-        incremental(args.root, tmp, extra, args.baseline)
+        if not args.memory_only:
+            incremental(args.root, tmp, extra, args.baseline)
         if args.no_memory:
             return
 

@@ -18,7 +18,13 @@ from functools import lru_cache
 from typing import Any
 from urllib.parse import quote
 
-from jinja2 import Environment, PackageLoader, StrictUndefined
+from jinja2 import (
+    BytecodeCache,
+    Environment,
+    FileSystemBytecodeCache,
+    PackageLoader,
+    StrictUndefined,
+)
 from markupsafe import Markup, escape
 
 TEMPLATES = "outputs/templates"
@@ -100,11 +106,28 @@ TRUSTED_USES = frozenset(
 )
 
 
+def _bytecode_cache() -> BytecodeCache | None:
+    """Compiled templates under ``~/.cache/logscan/jinja`` (Jinja checks each against its
+    source), so a process that renders one page does not compile the templates first;
+    ``None`` (compile in memory) where that folder cannot be made."""
+    import os
+    from pathlib import Path
+
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    folder = Path(base) / "logscan" / "jinja"
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return None
+    return FileSystemBytecodeCache(str(folder))
+
+
 @lru_cache(maxsize=1)
 def environment() -> Environment:
-    """The shared environment (templates are compiled once per process)."""
+    """The shared environment (templates are compiled once per process, or read compiled)."""
     env = Environment(
         loader=PackageLoader("logscan", TEMPLATES),
+        bytecode_cache=_bytecode_cache(),
         autoescape=True,
         undefined=StrictUndefined,
         trim_blocks=True,
@@ -118,6 +141,19 @@ def environment() -> Environment:
 def render(name: str, **context: Any) -> str:
     """Render template ``name`` with ``context``."""
     return environment().get_template(name).render(**context)
+
+
+@lru_cache(maxsize=1)
+def templates_digest() -> str:
+    """A digest of every template and asset: part of the key of a page rendered from them."""
+    from importlib import resources
+
+    h = hashlib.sha256()
+    root = resources.files("logscan") / TEMPLATES
+    for entry in sorted(root.iterdir(), key=lambda e: e.name):
+        if entry.is_file():
+            h.update(entry.name.encode() + b"\0" + entry.read_bytes() + b"\0")
+    return h.hexdigest()
 
 
 @lru_cache(maxsize=8)
@@ -140,6 +176,7 @@ __all__ = [
     "ratio",
     "render",
     "sha256_source",
+    "templates_digest",
     "trusted",
     "url",
     "wbr",

@@ -18,7 +18,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 
 from logscan import __version__
@@ -43,6 +42,8 @@ def prepare_image(image: np.ndarray) -> np.ndarray:
     h, w = image.shape[:2]
     if w <= MAX_DETECTOR_WIDTH:
         return image
+    import cv2  # here: a rescan that reuses every log never loads OpenCV
+
     scale = MAX_DETECTOR_WIDTH / w
     return cv2.resize(
         image, (MAX_DETECTOR_WIDTH, max(1, round(h * scale))), interpolation=cv2.INTER_AREA

@@ -2,16 +2,48 @@
 
 Formats: MCAP of any profile, ROS 1 ``.bag``, ROS 2 bag folders and bare ``.db3``.
 See docs/architecture.md (``logs/``) for the contract other stages rely on.
+Importing this package is light: the names below are loaded on first use (a
+rescan that reuses every log never imports the image decoder or the writers).
 """
 
 from __future__ import annotations
 
-from logscan.logs.base import LogReader, RawMessage, topic_role
-from logscan.logs.clip import write_clip
-from logscan.logs.discover import find_logs, open_log
-from logscan.logs.formats import FORMATS
-from logscan.logs.images import DecodedImage, decode_image
-from logscan.logs.sampling import SampleStats, sample_frames, select_sample_indices
+import importlib
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from logscan.logs.base import LogReader, RawMessage, topic_role
+    from logscan.logs.clip import write_clip
+    from logscan.logs.discover import find_logs, open_log
+    from logscan.logs.formats import FORMATS
+    from logscan.logs.images import DecodedImage, decode_image
+    from logscan.logs.sampling import SampleStats, sample_frames, select_sample_indices
+
+_LAZY = {
+    "FORMATS": "logscan.logs.formats",
+    "DecodedImage": "logscan.logs.images",
+    "LogReader": "logscan.logs.base",
+    "RawMessage": "logscan.logs.base",
+    "SampleStats": "logscan.logs.sampling",
+    "decode_image": "logscan.logs.images",
+    "find_logs": "logscan.logs.discover",
+    "open_log": "logscan.logs.discover",
+    "sample_frames": "logscan.logs.sampling",
+    "select_sample_indices": "logscan.logs.sampling",
+    "topic_role": "logscan.logs.base",
+    "write_clip": "logscan.logs.clip",
+}
+
+
+def __getattr__(name: str) -> Any:
+    try:
+        module = _LAZY[name]
+    except KeyError:
+        raise AttributeError(f"module 'logscan.logs' has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value
+
 
 __all__ = [
     "FORMATS",

@@ -14,7 +14,6 @@ still one log, its files ordered by start time, with a warning.
 from __future__ import annotations
 
 import heapq
-import re
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -25,9 +24,8 @@ import numpy as np
 from logscan.errors import LogReadError
 from logscan.logs.base import RawMessage, ReaderBase, one_line
 from logscan.logs.mcap_reader import McapLog
+from logscan.logs.split import split_parts
 from logscan.records import LogInfo, TopicInfo
-
-_PART = re.compile(r"^(?P<stem>.+)_(?P<k>\d+)\.(?P<ext>mcap|db3)$")
 
 
 @dataclass(frozen=True, slots=True)
@@ -85,32 +83,6 @@ def read_metadata(folder: Path) -> BagMetadata:
         topic_counts=counts,
         topic_types=types,
     )
-
-
-def split_parts(folder: Path) -> list[Path]:
-    """The files of a split bag in a folder without ``metadata.yaml``, else ``[]``.
-
-    rosbag2 names them ``<folder name>_<k>.<ext>`` with ``k`` from 0; the folder
-    counts as one bag when it holds two or more such files of one kind and no
-    other log files.
-    """
-    if not folder.is_dir():
-        return []
-    parts: dict[int, Path] = {}
-    exts = set()
-    for p in folder.iterdir():
-        if p.name.startswith(".") or not p.is_file():
-            continue
-        m = _PART.match(p.name)
-        if m is None or m["stem"] != folder.name:
-            if p.suffix in (".mcap", ".db3", ".bag"):
-                return []  # another log beside them: not one bag
-            continue
-        parts[int(m["k"])] = p
-        exts.add(m["ext"])
-    if len(parts) < 2 or len(exts) != 1 or sorted(parts) != list(range(len(parts))):
-        return []
-    return [parts[k] for k in sorted(parts)]
 
 
 def count_warnings(path: Path, meta: BagMetadata, topics: Sequence[TopicInfo]) -> list[str]:

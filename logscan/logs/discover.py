@@ -8,12 +8,13 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from logscan.errors import LogReadError
-from logscan.logs.bag_mcap import McapBag, read_metadata, split_parts
-from logscan.logs.bag_reader import RosbagLog
-from logscan.logs.base import LogReader
 from logscan.logs.formats import BAG_DIR, FORMATS, format_key
+
+if TYPE_CHECKING:
+    from logscan.logs.base import LogReader
 
 
 def open_bag_dir(path: Path) -> LogReader:
@@ -23,6 +24,10 @@ def open_bag_dir(path: Path) -> LogReader:
     compressed bags to rosbags. A folder of split files without a usable
     ``metadata.yaml`` is read as one bag (with a warning).
     """
+    from logscan.logs.bag_mcap import McapBag, read_metadata
+    from logscan.logs.bag_reader import RosbagLog
+    from logscan.logs.split import split_parts
+
     if (path / "metadata.yaml").is_file():
         try:
             meta = read_metadata(path)
@@ -44,6 +49,8 @@ def open_bag_dir(path: Path) -> LogReader:
 
 def is_bag_dir(path: Path) -> bool:
     """A ROS 2 bag folder: a directory with a ``metadata.yaml``, or split files without one."""
+    from logscan.logs.split import split_parts
+
     return path.is_dir() and ((path / "metadata.yaml").is_file() or bool(split_parts(path)))
 
 

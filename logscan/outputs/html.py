@@ -16,6 +16,7 @@ the queue is already sorted and complete.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -27,6 +28,7 @@ from logscan import _templates as tpl
 from logscan._io import atomic_write_text
 from logscan.errors import OutputError
 from logscan.outputs.coverage_html import coverage_rows, flagged_count, notices, unobserved_count
+from logscan.outputs.page_keys import is_current, page_key, write_keyed
 from logscan.outputs.report_data import (
     json_list,
     log_page_relpath,
@@ -226,7 +228,7 @@ def _card(q: dict[str, Any], start: int | None, detectors: Sequence[str]) -> dic
     }
 
 
-def _log_page(
+def _log_inputs(
     run_dir: Path,
     log: str,
     frames: pd.DataFrame,
@@ -234,12 +236,26 @@ def _log_page(
     meta: Mapping[str, Any],
     reviews: Mapping[str, Review],
     sel: pd.DataFrame,
-) -> str:
+) -> dict[str, Any]:
+    """Everything a log's page is rendered from (and keyed by)."""
     ivs = intervals[intervals["log"] == log] if len(intervals) else intervals
-    start = log_start(sel, log)
     rel = (meta.get("rrd") or {}).get(log)
-    rrd = None if rel is None else str(Path(run_dir) / str(rel))
-    dets = detector_names(frames)
+    return {
+        "log": log,
+        "run_dir": str(run_dir),
+        "sel": sel,
+        "ivs": ivs,
+        "rrd": None if rel is None else str(Path(run_dir) / str(rel)),
+        "dets": list(detector_names(frames)),
+        "notices": notices(meta, log),
+        "coverage": coverage_rows(meta, [log]),
+        "reviews": sorted((k, dataclasses.asdict(r)) for k, r in reviews.items()),
+    }
+
+
+def _log_page(inputs: Mapping[str, Any], reviews: Mapping[str, Review]) -> str:
+    log, sel, ivs, dets = inputs["log"], inputs["sel"], inputs["ivs"], inputs["dets"]
+    start = log_start(sel, log)
     timelines = []
     for topic in sorted(set(sel["topic"].astype(str))) if len(sel) else []:
         tsel = sel[sel["topic"] == topic].sort_values("t_ns")
@@ -258,10 +274,10 @@ def _log_page(
         title=f"logscan · {log}",
         log=log,
         sub=sub,
-        rrd=rrd,
-        run_dir=str(run_dir),
-        notices=notices(meta, log),
-        coverage=coverage_rows(meta, [log]),
+        rrd=inputs["rrd"],
+        run_dir=inputs["run_dir"],
+        notices=inputs["notices"],
+        coverage=inputs["coverage"],
         timelines=timelines,
         queue=[_card(r, start, dets) for r in q],
     )
@@ -305,9 +321,14 @@ def write_report(
     by_log, empty = _by_log(frames), frames.iloc[0:0]
     try:
         atomic_write_text(run_dir / SCRIPT, tpl.asset(SCRIPT))
-        for log in logs:
-            page = _log_page(run_dir, log, frames, intervals, meta, revs, by_log.get(log, empty))
-            atomic_write_text(run_dir / log_page_relpath(log), page)
+        for log in logs:  # a page whose inputs are unchanged is kept as it is
+            inputs = _log_inputs(
+                run_dir, log, frames, intervals, meta, revs, by_log.get(log, empty)
+            )
+            path = run_dir / log_page_relpath(log)
+            key = page_key(*inputs.values())
+            if not is_current(path, key):
+                write_keyed(path, _log_page(inputs, revs), key)
         index = run_dir / "index.html"
         page = _index(run_dir, frames, intervals, meta, logs, extra_sections, revs, review_error)
         atomic_write_text(index, page)

@@ -108,7 +108,7 @@ class _Scan:
 
     def run(self) -> Run:
         from logscan.logs import find_logs
-        from logscan.outputs.tables import intervals_frame, results_frame
+        from logscan.outputs.tables import concat_results, intervals_frame, results_frame
         from logscan.scan.incremental import PartStore, settings_key
 
         ctx, start = self.ctx, time.perf_counter()
@@ -157,10 +157,18 @@ class _Scan:
         summary.logs_removed = len(plan.removed)
         ctx.progress.stage("outputs")
         done = [o.result for o in outcomes if o.result is not None]
-        results = [r for res in done for r in res.results]
-        frames_df = results_frame(results)
-        if len(frames_df):
-            frames_df["thumb"] = plan.thumb_column(results, outputs.thumbs)
+        tables = []  # per log, in the tree's order: a reused log's stored rows as they are
+        for res in done:
+            if res.name in plan.reused:
+                tables.append(plan.reused[res.name].frames)
+                continue
+            table = results_frame(res.results)
+            thumbs = outputs.thumbs.column(res.results) if outputs.thumbs else None
+            table["thumb"] = thumbs if thumbs is not None else [""] * len(table)
+            tables.append(table)
+        frames_df = concat_results(tables)
+        if not len(frames_df) and "thumb" in frames_df.columns:
+            frames_df = frames_df.drop(columns=["thumb"])
         intervals_df = intervals_frame([iv for res in done for iv in res.intervals])
         meta = self.meta(report, summary, done, outputs)
         for sink in outputs.sinks:

@@ -1,9 +1,10 @@
 """Per-log incremental scanning: a log that did not change is not opened again.
 
 Every log a scan finishes is stored in the run directory as a *part*
-(``parts/<slug>/``: ``results.parquet`` with its thumbnail column,
-``intervals.parquet`` and ``part.json``, written in that order, each atomically;
-``part.json`` is the commit record). The next scan of the same run directory
+(``parts/<slug>/``: ``results.parquet`` with its thumbnail column, then
+``part.json`` with its intervals, stats and meta, each written atomically;
+``part.json`` is the commit record). A reused log's rows are kept as the
+stored table and concatenated into the run's tables as they are. The next scan of the same run directory
 reuses a part, with the log's recording and thumbnails, without opening the log,
 when
 
@@ -43,15 +44,16 @@ from logscan.outputs._names import slug
 from logscan.scan.records import LogOutcome, LogResult, LogStats
 
 if TYPE_CHECKING:
+    import pandas as pd
+
     from logscan.outputs.sinks import ThumbnailSink
-    from logscan.records import FrameResult
     from logscan.scan.context import ScanContext
 
 log = logging.getLogger("logscan")
 
 PARTS_DIR = "parts"
 #: Bumped when a part's layout changes (older parts are then rescanned).
-PART_FORMAT = 1
+PART_FORMAT = 2
 #: Bytes hashed at each end of each file of a log.
 EDGE_BYTES = 64 * 1024
 #: Config keys that change where or how fast a scan runs, never its results.
@@ -148,10 +150,15 @@ def settings_key(ctx: ScanContext, nominal: Path | None) -> str:
 
 @dataclass(frozen=True)
 class StoredLog:
-    """A reused log: its result as stored, and its thumbnail per frame."""
+    """A reused log: its result as stored and its rows of the results table.
+
+    The frames stay a table (``frames``, with the ``thumb`` column): a rescan
+    concatenates the reused logs' tables and never rebuilds their frame results,
+    so ``result.results`` is empty; its intervals, stats and meta are whole.
+    """
 
     result: LogResult
-    thumbs: tuple[str, ...]
+    frames: pd.DataFrame
     detectors: Mapping[str, Any]
     models: tuple[str, ...]
     recording: str | None
@@ -176,20 +183,6 @@ class Plan:
         return 1 + max(
             (iv.id for st in self.reused.values() for iv in st.result.intervals), default=-1
         )
-
-    def thumb_column(
-        self, results: Sequence[FrameResult], thumbs: ThumbnailSink | None
-    ) -> list[str]:
-        """The ``thumb`` column: from the sink for scanned logs, from the parts for reused ones."""
-        stored: dict[tuple[str, str, int], str] = {}
-        for st in self.reused.values():
-            for r, t in zip(st.result.results, st.thumbs, strict=False):
-                stored[(r.log, r.topic, r.t_ns)] = t
-        fresh = thumbs.column(results) if thumbs is not None else [""] * len(results)
-        return [
-            f or stored.get((r.log, r.topic, r.t_ns), "")
-            for r, f in zip(results, fresh, strict=True)
-        ]
 
     def detectors(self) -> dict[str, dict[str, Any]]:
         """``run.json["detectors"]`` entries (detector -> profile -> entry) of the reused logs."""
@@ -295,7 +288,7 @@ class PartStore:
         return names
 
     def _load(self, name: str, fingerprint: str, notes: list[str]) -> StoredLog | None:
-        from logscan.outputs.tables import intervals_from_frame, read_parquet, results_from_frame
+        from logscan.outputs.tables import check_results_columns, intervals_from_json, read_parquet
 
         d = self.part_dir(name)
         meta_path = d / "part.json"
@@ -315,21 +308,21 @@ class PartStore:
             return None  # the recording is gone (or recordings were off): scan again
         try:
             frames = read_parquet(d / "results.parquet")
-            intervals = intervals_from_frame(read_parquet(d / "intervals.parquet"))
-            results = results_from_frame(frames)
+            check_results_columns(frames)
+            intervals = intervals_from_json(doc["intervals"])
         except Exception as err:  # a part damaged on disk is rescanned, never trusted
             notes.append(f"{name}: stored part unreadable ({type(err).__name__}: {err}): rescanned")
             return None
-        thumbs = tuple(str(t) for t in frames["thumb"]) if "thumb" in frames.columns else ()
-        if self.thumbs is not None and (
-            len(thumbs) != len(results)
-            or any(not t or not (self.run_dir / t).is_file() for t in thumbs)
+        if "thumb" not in frames.columns:
+            frames["thumb"] = ""
+        if self.thumbs is not None and any(
+            not t or not (self.run_dir / str(t)).is_file() for t in frames["thumb"].fillna("")
         ):
             return None  # thumbnails missing (or were off): scan again
         result = LogResult(
             name=name,
             profile=str(doc["profile"]),
-            results=tuple(results),
+            results=(),
             intervals=tuple(intervals),
             stats=reused_stats(_stats_of(doc.get("stats", {}))),
             meta=dict(doc.get("meta", {})),
@@ -337,7 +330,7 @@ class PartStore:
         )
         return StoredLog(
             result,
-            thumbs,
+            frames,
             dict(doc.get("detectors", {})),
             tuple(doc.get("models", ())),
             rec if self.recordings else None,
@@ -353,7 +346,7 @@ class PartStore:
         recording: str | None,
     ) -> bool:
         """Store a finished log's part (not a failed log, nor one whose LLM verdicts failed)."""
-        from logscan.outputs.tables import intervals_frame, results_frame, write_parquet
+        from logscan.outputs.tables import intervals_json, results_frame, write_parquet
 
         res = outcome.result
         name = outcome.name
@@ -372,7 +365,7 @@ class PartStore:
             stale -= set(frames["thumb"])
         self._delete_thumbs(stale)  # frames the log no longer has
         write_parquet(frames, d / "results.parquet")
-        write_parquet(intervals_frame(res.intervals), d / "intervals.parquet")
+        (d / "intervals.parquet").unlink(missing_ok=True)  # parts of format 1 kept them there
         doc = {
             "format": PART_FORMAT,
             "name": name,
@@ -385,6 +378,7 @@ class PartStore:
             "detectors": dict(detectors),
             "models": list(models),
             "recording": recording,
+            "intervals": intervals_json(res.intervals),
         }
         atomic_write_text(d / "part.json", json.dumps(doc, indent=1, default=str))
         return True

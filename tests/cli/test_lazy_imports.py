@@ -142,3 +142,21 @@ def test_every_core_command_runs_through_the_lazy_group(tmp_path: Path) -> None:
     assert out.exit_code == 0 and "no cache at" in out.output
     out = CliRunner().invoke(app, ["no-such-command"])
     assert out.exit_code == 2 and "No such command" in out.output
+
+
+def test_warm_rescan_imports_no_model_decoder_or_reader(small_mcap: Path, tmp_path: Path) -> None:
+    """A rescan that reuses every log opens none, so it loads no reader, decoder or model."""
+    tree = tmp_path / "tree"
+    tree.mkdir()
+    (tree / small_mcap.name).write_bytes(small_mcap.read_bytes())
+    args = ["scan", str(tree), "--out", str(tmp_path / "run"), "--llm", "none"]
+    args += ["--cache", str(tmp_path / "cache.sqlite")]
+    code, out, cold = _run(args, tmp_path)
+    assert code == 0, out
+    assert "cv2" in cold and "logscan.logs.mcap_reader" in cold  # the probe sees them
+    code, out, warm = _run(args, tmp_path)
+    assert code == 0, out
+    meta = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert meta["incremental"]["logs_reused"] == 1
+    for heavy in ("torch", "transformers", "cv2", "rerun", "rosbags", "logscan.logs.mcap_reader"):
+        assert heavy not in warm, heavy

@@ -121,7 +121,8 @@ def test_logs_package_all_matches_its_exports() -> None:
 
     assert len(set(pkg.__all__)) == len(pkg.__all__)  # order: ruff RUF022 (isort-style)
     assert all(hasattr(pkg, name) for name in pkg.__all__)
-    public = {n for n in vars(pkg) if not n.startswith("_") and n not in ("annotations",)}
+    helpers = ("annotations", "importlib", "Any", "TYPE_CHECKING")  # of the lazy loader
+    public = {n for n in vars(pkg) if not n.startswith("_") and n not in helpers}
     submodules = {
         "bag_mcap",
         "base",
@@ -135,9 +136,10 @@ def test_logs_package_all_matches_its_exports() -> None:
         "mcap_reader",
         "mcap_records",
         "sampling",
+        "split",
         "typestore",
     }
-    assert public - submodules == set(pkg.__all__)
+    assert public - submodules <= set(pkg.__all__)  # names load on first use (lazy)
 
 
 def test_split_db3_files_without_metadata_read_as_one_log_with_a_warning(tmp_path: Path) -> None:

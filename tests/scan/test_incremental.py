@@ -122,6 +122,16 @@ def test_warm_rescan_reuses_every_log_without_opening_it(
     assert set(_meta(run)["logs"]) == set(LOGS)
 
 
+def test_rescan_keeps_the_pages_whose_inputs_did_not_change(work: tuple[Path, Path]) -> None:
+    tree, run = work
+    scan(tree, _config(run.parent), out=run)  # the copy's pages name another run folder
+    pages = _mtimes(run, "logs")
+    index = (run / "index.html").stat().st_mtime_ns
+    scan(tree, _config(run.parent), out=run)
+    assert _mtimes(run, "logs") == pages  # nothing a log page shows changed: not rewritten
+    assert (run / "index.html").stat().st_mtime_ns != index  # the index shows the scan time
+
+
 def test_touching_one_log_rescans_that_log_only(
     work: tuple[Path, Path], no_open: list[str]
 ) -> None:

@@ -1,0 +1,107 @@
+"""Rendered pages keyed by their inputs, so a rescan rewrites only the pages that changed.
+
+A page written by :func:`write_keyed` ends with a comment holding the digest of
+everything it was rendered from (:func:`page_key`): the data (tables hashed
+cell by cell, with their columns and dtypes), the templates and assets, the
+source of the modules that render, and logscan's version. :func:`is_current`
+reads that comment back from the end of the file. The key lives in the page
+itself, so a page and its key are replaced together by one atomic write: an
+interrupted report never leaves a key that vouches for another page's text.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import pandas as pd
+
+from logscan import __version__
+from logscan import _templates as tpl
+from logscan._io import atomic_write_text
+
+_MARK = "<!-- logscan page key "
+_END = " -->\n"
+#: Bytes read from a page's end to find its key (the mark, 64 hex digits, the end).
+_TAIL = 128
+
+#: Modules whose code shapes a page's text (their source is part of every key).
+RENDERERS = (
+    "logscan.outputs.html",
+    "logscan.outputs.report_data",
+    "logscan.outputs.timeline",
+    "logscan.outputs.coverage_html",
+    "logscan.outputs.page_keys",
+    "logscan._templates",
+)
+
+
+@lru_cache(maxsize=1)
+def _code_digest() -> str:
+    import importlib.util
+
+    h = hashlib.sha256(__version__.encode())
+    h.update(tpl.templates_digest().encode())
+    for name in RENDERERS:
+        spec = importlib.util.find_spec(name)
+        origin = spec.origin if spec is not None else None
+        h.update(name.encode() + b"\0")
+        if origin:
+            h.update(Path(origin).read_bytes())
+    return h.hexdigest()
+
+
+def _feed(h: Any, value: Any) -> None:
+    if isinstance(value, pd.DataFrame):
+        h.update(
+            b"frame\0"
+            + json.dumps([list(map(str, value.columns)), list(map(str, value.dtypes))]).encode()
+        )
+        if len(value) and len(value.columns):
+            h.update(pd.util.hash_pandas_object(value, index=False).to_numpy().tobytes())
+        return
+    h.update(json.dumps(value, sort_keys=True, default=str).encode())
+
+
+def page_key(*inputs: Any) -> str:
+    """The digest of a page's inputs (tables, JSON-able values) and of the code that renders it."""
+    h = hashlib.sha256(_code_digest().encode())
+    for value in inputs:
+        h.update(b"\1")
+        _feed(h, value)
+    return h.hexdigest()
+
+
+def stored_key(path: Path) -> str | None:
+    """The key a page at ``path`` was written with, or ``None`` (no page, no key, unreadable)."""
+    try:
+        with open(path, "rb") as fh:
+            fh.seek(0, 2)
+            size = fh.tell()
+            fh.seek(max(0, size - _TAIL))
+            tail = fh.read().decode("ascii", "replace")
+    except OSError:
+        return None
+    at = tail.rfind(_MARK)
+    if at < 0 or not tail.endswith(_END):
+        return None
+    key = tail[at + len(_MARK) : -len(_END)]
+    return key if len(key) == 64 and all(c in "0123456789abcdef" for c in key) else None
+
+
+def is_current(path: Path, key: str) -> bool:
+    """Whether the page at ``path`` was rendered from inputs with digest ``key``."""
+    return stored_key(path) == key
+
+
+def write_keyed(path: Path, text: str, key: str) -> None:
+    """Write a page atomically with its key at the end."""
+    if not text.endswith("\n"):
+        text += "\n"
+    atomic_write_text(path, f"{text}{_MARK}{key}{_END}")
+
+
+__all__ = ["RENDERERS", "is_current", "page_key", "stored_key", "write_keyed"]
