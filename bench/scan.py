@@ -30,6 +30,7 @@ import argparse
 import json
 import os
 import shutil
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -226,6 +227,9 @@ def main() -> None:
         "--memory-only", action="store_true", help="only the peak-RSS measurement (step 3)"
     )
     ap.add_argument(
+        "--repeat", type=int, default=3, help="peak-RSS scans per length (median; default 3)"
+    )
+    ap.add_argument(
         "--baseline",
         type=Path,
         default=None,
@@ -290,16 +294,22 @@ def main() -> None:
         mem_extra = [*extra, "--nominal", str(args.root / "nominal")]
         models = tmp / "fit" / "models"
         peak_rss(one, tmp / "warmup", tmp / "fit" / "cache.sqlite", mem_extra)  # fit once
-        measured = {}
-        for name, root in (("1x", one), ("10x", ten)):
-            cache_dir = tmp / f"cache-{name}"
-            shutil.copytree(models, cache_dir / "models")
-            measured[name] = peak_rss(
-                root, tmp / f"run-{name}", cache_dir / "cache.sqlite", mem_extra
-            )
-        (rss1, t1), (rss10, t10) = measured["1x"], measured["10x"]
-        print(f"peak RSS 1x log  : {rss1:7d} MiB  ({t1:.1f} s)")
-        print(f"peak RSS 10x log : {rss10:7d} MiB  ({t10:.1f} s)")
+        runs: dict[str, list[tuple[int, float]]] = {"1x": [], "10x": []}
+        for k in range(args.repeat):  # alternated, so a slow spell hits both lengths
+            for name, root in (("1x", one), ("10x", ten)):
+                cache_dir = tmp / f"cache-{name}-{k}"
+                shutil.copytree(models, cache_dir / "models")
+                runs[name].append(
+                    peak_rss(root, tmp / f"run-{name}-{k}", cache_dir / "cache.sqlite", mem_extra)
+                )
+        for name, got in runs.items():
+            shown = ", ".join(f"{r} MiB" for r, _ in got)
+            print(f"peak RSS {name:3s} log : {shown}")
+        (rss1, t1), (rss10, t10) = (
+            (statistics.median(r for r, _ in runs[n]), statistics.median(t for _, t in runs[n]))
+            for n in ("1x", "10x")
+        )
+        print(f"median 1x / 10x  : {rss1:.0f} / {rss10:.0f} MiB ({t1:.1f} s / {t10:.1f} s)")
         print(f"ratio 10x/1x     : {rss10 / rss1:7.2f}x (memory), {t10 / t1:.1f}x (time)")
 
 

@@ -4,7 +4,8 @@ A describer turns sampled camera frames into :class:`SceneDescription` records,
 one per frame and in the same order, each with a ``state`` saying what it could
 see, and says per camera how it describes that camera (:meth:`Describer.links`).
 ``DescribeContext`` carries what a describer may need besides pixels: the log's
-topic table, the (small) perception / task / scene topics preloaded, and the log
+topic table, its perception / task / scene topics (perception streamed from the
+log at each use, see :class:`LogMessages`), and the log
 times and frame ids of the cameras (for lag measurement and ``frame_id``
 association); :func:`load_context` builds it from an open log.
 """
@@ -14,7 +15,7 @@ from __future__ import annotations
 import json
 import numbers
 import re
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Iterator, Mapping, Sequence
 from dataclasses import dataclass, field
 from types import SimpleNamespace
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol, runtime_checkable
@@ -44,7 +45,9 @@ class DescribeContext:
     """
 
     info: LogInfo
-    messages: Mapping[str, Sequence[Message]] = field(default_factory=dict)
+    #: Per topic, its decoded messages in log order; iterate them, do not index them
+    #: (:class:`LogMessages` reads a perception topic from the log at each iteration).
+    messages: Mapping[str, Iterable[Message]] = field(default_factory=dict)
     camera_times: Mapping[str, Sequence[int]] = field(default_factory=dict)
     camera_frame_ids: Mapping[str, str] = field(default_factory=dict)
     #: Per topic, (count, first error) of messages the reader could not decode.
@@ -102,31 +105,113 @@ def context_topics(info: LogInfo) -> list[str]:
     ]
 
 
+class LogMessages(Mapping[str, Iterable[Message]]):
+    """The context topics of an open log, by topic: each value is iterable again.
+
+    Small topics (task, scene, ``VisionInfo``) are read once and kept; perception
+    topics, which grow with the log, are read and decoded each time they are
+    iterated and never kept, so a describer holds only what it parses out of them
+    (its memo) and an hour-long log costs no more decoded messages than a minute.
+    Messages that cannot be decoded are counted into ``undecodable`` (per topic:
+    count and first error) when a topic has been read to its end the first time.
+    """
+
+    def __init__(
+        self,
+        log: Any,
+        streamed: Sequence[str],
+        kept: Mapping[str, Sequence[Message]],
+        undecodable: dict[str, tuple[int, str]],
+    ) -> None:
+        self._log = log
+        self._kept = dict(kept)
+        self._streamed = [t for t in streamed if t not in self._kept]
+        self._undecodable = undecodable
+        self._counted: set[str] = set()
+
+    def __getitem__(self, topic: str) -> Iterable[Message]:
+        if topic in self._kept:
+            return self._kept[topic]
+        if topic in self._streamed:
+            return _Streamed(self, topic)
+        raise KeyError(topic)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter([*self._kept, *self._streamed])
+
+    def __len__(self) -> int:
+        return len(self._kept) + len(self._streamed)
+
+    def read(self, topic: str) -> Iterator[Message]:
+        """Decode ``topic``'s messages from the log, in log order."""
+        n, first = 0, ""
+        for raw in self._log.raw_messages([topic]):
+            try:
+                data = self._log.decode(raw)
+            except LogscanError as err:  # one bad message must not hide the others
+                first = first or str(err)
+                n += 1
+                continue
+            yield Message(raw.topic, raw.msgtype, raw.log_time_ns, data)
+        if topic not in self._counted:  # a whole pass: its count is the topic's
+            self._counted.add(topic)
+            if n:
+                self._undecodable[topic] = (n, first)
+
+
+class _Streamed:
+    """One streamed topic of :class:`LogMessages`: each iteration reads it again."""
+
+    def __init__(self, owner: LogMessages, topic: str) -> None:
+        self._owner, self._topic = owner, topic
+
+    def __iter__(self) -> Iterator[Message]:
+        return self._owner.read(self._topic)
+
+
+def _decode_all(
+    log: Any, topics: Sequence[str], undecodable: dict[str, tuple[int, str]]
+) -> dict[str, list[Message]]:
+    messages: dict[str, list[Message]] = {t: [] for t in topics}
+    if not topics:
+        return messages
+    for raw in log.raw_messages(list(topics)):
+        try:
+            data = log.decode(raw)
+        except LogscanError as err:  # one bad message must not hide the others
+            n, first = undecodable.get(raw.topic, (0, str(err)))
+            undecodable[raw.topic] = (n + 1, first)
+            continue
+        messages[raw.topic].append(Message(raw.topic, raw.msgtype, raw.log_time_ns, data))
+    return messages
+
+
 def load_context(
     log: Any, info: LogInfo | None = None, extra_topics: Sequence[str] = ()
 ) -> DescribeContext:
-    """Build the :class:`DescribeContext` of an open log reader.
+    """Build the :class:`DescribeContext` of an open log reader (use it while the log is open).
 
-    Reads the context topics (:func:`context_topics`, plus ``extra_topics`` that
-    are in the log, e.g. a configured perception topic), every camera's message
-    log times (from the reader's index) and the ``frame_id`` of each camera's
-    first message. A camera whose times or frame id cannot be read is left out
-    of those maps (the describer then measures on the frames it is given).
+    The context topics (:func:`context_topics`, plus ``extra_topics`` that are in
+    the log, e.g. a configured perception topic) become a :class:`LogMessages`:
+    task, scene and ``VisionInfo`` topics read now, perception topics read when a
+    describer iterates them. Also read: every camera's message log times (from
+    the reader's index) and the ``frame_id`` of each camera's first message. A
+    camera whose times or frame id cannot be read is left out of those maps (the
+    describer then measures on the frames it is given).
     """
     info = info if info is not None else log.info
     names = {t.name for t in info.topics}
     topics = list(dict.fromkeys([*context_topics(info), *(t for t in extra_topics if t in names)]))
-    messages: dict[str, list[Message]] = {t: [] for t in topics}
+    role = {t.name: t for t in info.topics}
+    small = [
+        t
+        for t in topics
+        if t not in extra_topics
+        and (role[t].role in ("task", "scene") or role[t].msgtype.endswith(VISION_INFO_SUFFIX))
+    ]
     undecodable: dict[str, tuple[int, str]] = {}
-    if topics:
-        for raw in log.raw_messages(topics):
-            try:
-                data = log.decode(raw)
-            except LogscanError as err:  # one bad message must not hide the others
-                n, first = undecodable.get(raw.topic, (0, str(err)))
-                undecodable[raw.topic] = (n + 1, first)
-                continue
-            messages[raw.topic].append(Message(raw.topic, raw.msgtype, raw.log_time_ns, data))
+    kept = _decode_all(log, small, undecodable)
+    messages = LogMessages(log, [t for t in topics if t not in kept], kept, undecodable)
     times: dict[str, Sequence[int]] = {}
     frame_ids: dict[str, str] = {}
     for cam in info.topics_with_role("camera"):
@@ -270,6 +355,7 @@ __all__ = [
     "VISION_INFO_SUFFIX",
     "DescribeContext",
     "Describer",
+    "LogMessages",
     "as_sequence",
     "check_lengths",
     "clean_text",

@@ -126,18 +126,25 @@ def plan_coverage(
 def vision_infos(context: DescribeContext) -> list[str]:
     """One line per logged ``vision_msgs/VisionInfo``: the pipeline and its database version."""
     lines = []
+    kinds = {t.name: t.msgtype for t in context.info.topics}
     for topic, msgs in context.messages.items():
-        for m in msgs[-1:] if msgs and msgs[0].msgtype.endswith("VisionInfo") else ():
-            method = field_of(m.data, "method", default="") or "?"
-            version = field_of(m.data, "database_version", default="?")
-            location = field_of(m.data, "database_location", default="")
-            note = (
-                f"; labels at {str(location)!r} (a parameter-server entry a log does not hold: "
-                "give a labels file)"
-                if location
-                else ""
-            )
-            lines.append(f"{topic}: method {str(method)!r}, database version {version}{note}")
+        if topic in kinds and not kinds[topic].endswith("VisionInfo"):
+            continue  # (a perception topic is not read again for this)
+        last = None
+        for m in msgs:  # the latest one is the pipeline's state
+            last = m
+        if last is None or not last.msgtype.endswith("VisionInfo"):
+            continue
+        method = field_of(last.data, "method", default="") or "?"
+        version = field_of(last.data, "database_version", default="?")
+        location = field_of(last.data, "database_location", default="")
+        note = (
+            f"; labels at {str(location)!r} (a parameter-server entry a log does not hold: "
+            "give a labels file)"
+            if location
+            else ""
+        )
+        lines.append(f"{topic}: method {str(method)!r}, database version {version}{note}")
     return lines
 
 

@@ -27,7 +27,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
 import pandas as pd
 
 from logscan._io import atomic_path
@@ -279,44 +278,6 @@ def check_results_columns(df: pd.DataFrame) -> None:
         raise OutputError(f"results table lacks columns {missing!r}")
 
 
-def concat_results(tables: Sequence[pd.DataFrame]) -> pd.DataFrame:
-    """One results table from per-log ones (each made by :func:`results_frame`).
-
-    The same table :func:`results_frame` makes of all their frames at once: the
-    detector columns of every table, in its order, with NaN scores and NA flags
-    in the rows of a log that lacks a detector. Columns beyond the results
-    table's own (``thumb``) follow, in the order first seen.
-    """
-    if not tables:
-        return results_frame([])
-    seen: dict[str, None] = {}
-    extra: dict[str, None] = {}
-    for t in tables:
-        for d in detector_names(t):
-            seen.setdefault(d, None)
-    names = sorted(n for n in seen if n != LLM_DETECTOR)
-    names += [LLM_DETECTOR] if LLM_DETECTOR in seen else []
-    per_det = [f"{k}_{d}" for d in names for k in ("score", "threshold", "flag")]
-    own = {*BASE_COLUMNS, *LLM_COLUMNS, *TAIL_COLUMNS, *per_det}
-    for t in tables:
-        for c in t.columns:
-            if c not in own:
-                extra.setdefault(c, None)
-    columns = [*BASE_COLUMNS, *per_det, *LLM_COLUMNS, *TAIL_COLUMNS, *extra]
-    aligned = []
-    for t in tables:
-        add: dict[str, Any] = {}
-        for d in names:
-            if f"score_{d}" not in t.columns:
-                add[f"score_{d}"] = np.full(len(t), np.nan)
-                add[f"threshold_{d}"] = np.full(len(t), np.nan)
-                add[f"flag_{d}"] = pd.array([pd.NA] * len(t), dtype="boolean")
-        aligned.append((t.assign(**add) if add else t).reindex(columns=columns))
-    if len(aligned) == 1:
-        return aligned[0].reset_index(drop=True)
-    return pd.concat(aligned, ignore_index=True)
-
-
 def results_from_frame(df: pd.DataFrame) -> list[FrameResult]:
     """Rebuild the frame results of a results table (the inverse of :func:`results_frame`)."""
     check_results_columns(df)
@@ -400,47 +361,6 @@ def intervals_from_frame(df: pd.DataFrame) -> list[Interval]:
     ]
 
 
-def intervals_json(intervals: Sequence[Interval]) -> list[dict[str, Any]]:
-    """The intervals as JSON records (what a run's per-log part stores)."""
-    return [
-        {
-            "id": int(i.id),
-            "log": i.log,
-            "topic": i.topic,
-            "start_ns": int(i.start_ns),
-            "end_ns": int(i.end_ns),
-            "n_frames": int(i.n_frames),
-            "detectors": list(i.detectors),
-            "peak_t_ns": int(i.peak_t_ns),
-            "peak_score": float(i.peak_score),
-            "reasons": reasons_json(i.reasons),
-        }
-        for i in intervals
-    ]
-
-
-def intervals_from_json(records: Sequence[Any]) -> list[Interval]:
-    """The inverse of :func:`intervals_json`; raises :class:`OutputError` on a malformed record."""
-    try:
-        return [
-            Interval(
-                id=int(r["id"]),
-                log=str(r["log"]),
-                topic=str(r["topic"]),
-                start_ns=int(r["start_ns"]),
-                end_ns=int(r["end_ns"]),
-                n_frames=int(r["n_frames"]),
-                detectors=tuple(str(d) for d in r["detectors"]),
-                peak_t_ns=int(r["peak_t_ns"]),
-                peak_score=float(r["peak_score"]),
-                reasons=reasons_from_json(r["reasons"]),
-            )
-            for r in records
-        ]
-    except (KeyError, TypeError, ValueError) as err:
-        raise OutputError(f"malformed interval record: {type(err).__name__}: {err}") from err
-
-
 def write_parquet(df: pd.DataFrame, path: Path) -> None:
     """Write ``df`` to ``path`` as parquet, atomically."""
     try:
@@ -466,13 +386,10 @@ __all__ = [
     "OPTIONAL_COLUMNS",
     "TAIL_COLUMNS",
     "check_results_columns",
-    "concat_results",
     "detector_names",
     "frame_scores",
     "intervals_frame",
     "intervals_from_frame",
-    "intervals_from_json",
-    "intervals_json",
     "read_parquet",
     "reasons_from_json",
     "reasons_json",

@@ -108,7 +108,8 @@ class _Scan:
 
     def run(self) -> Run:
         from logscan.logs import find_logs
-        from logscan.outputs.tables import concat_results, intervals_frame, results_frame
+        from logscan.outputs.part_tables import concat_results
+        from logscan.outputs.tables import intervals_frame, results_frame
         from logscan.scan.incremental import PartStore, settings_key
 
         ctx, start = self.ctx, time.perf_counter()

@@ -288,7 +288,8 @@ class PartStore:
         return names
 
     def _load(self, name: str, fingerprint: str, notes: list[str]) -> StoredLog | None:
-        from logscan.outputs.tables import check_results_columns, intervals_from_json, read_parquet
+        from logscan.outputs.part_tables import intervals_from_json
+        from logscan.outputs.tables import check_results_columns, read_parquet
 
         d = self.part_dir(name)
         meta_path = d / "part.json"
@@ -346,7 +347,8 @@ class PartStore:
         recording: str | None,
     ) -> bool:
         """Store a finished log's part (not a failed log, nor one whose LLM verdicts failed)."""
-        from logscan.outputs.tables import intervals_json, results_frame, write_parquet
+        from logscan.outputs.part_tables import intervals_json
+        from logscan.outputs.tables import results_frame, write_parquet
 
         res = outcome.result
         name = outcome.name

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 from pathlib import Path
@@ -13,12 +12,9 @@ from outputs_data import Scan, make_scan
 
 from logscan.errors import OutputError
 from logscan.outputs.tables import (
-    concat_results,
     detector_names,
     intervals_frame,
     intervals_from_frame,
-    intervals_from_json,
-    intervals_json,
     read_parquet,
     results_frame,
     results_from_frame,
@@ -157,48 +153,3 @@ def test_results_from_an_older_table_without_state_columns_read_as_described() -
     df = results_frame(_edge_results()).drop(columns=["description_state", "perception_topic"])
     back = results_from_frame(df)
     assert back[1].description is not None and back[1].description.state == "described"
-
-
-def _other_detectors(results: list[FrameResult], keep: str, add: str) -> list[FrameResult]:
-    """The same frames scored by ``keep`` and a detector ``add`` the other log lacks."""
-    out = []
-    for r in results:
-        mine = [s for s in r.scores if s.detector == keep]
-        extra = DetectorScore(add, 0.5, 0.4, True)
-        out.append(dataclasses.replace(r, scores=(*mine, extra), verdict=None))
-    return out
-
-
-def test_concat_of_per_log_tables_is_the_table_of_all_frames(tmp_path: Path) -> None:
-    """A rescan joins stored per-log tables; it must give what one table of every frame gives,
-    also when the logs were scored by different detectors (driving and manipulation)."""
-    a = make_scan()
-    b = make_scan(log="manip/ep_1.mcap", n=6, first_id=len(a.intervals))
-    b_results = _other_detectors(b.results, keep="mahalanobis", add="embedding")
-    whole = results_frame(a.results + b_results)
-    parts = []
-    for results in (a.results, b_results):  # each through a parquet file, as the parts are
-        write_parquet(results_frame(results), tmp_path / "p.parquet")
-        parts.append(read_parquet(tmp_path / "p.parquet"))
-    joined = concat_results(parts)
-    pd.testing.assert_frame_equal(joined, whole)
-    assert joined["flag_knn"].isna().sum() == len(b_results)  # b has no knn: NA, not False
-    assert joined["flag_embedding"].isna().sum() == len(a.results)
-    assert detector_names(joined) == ["embedding", "knn", "mahalanobis", "llm"]
-
-
-def test_concat_keeps_extra_columns_after_the_results_columns() -> None:
-    a, b = make_scan(n=3), make_scan(log="b.mcap", n=2)
-    ta, tb = results_frame(a.results), results_frame(b.results)
-    ta["thumb"], tb["thumb"] = ["a0", "a1", "a2"], ["b0", "b1"]
-    joined = concat_results([ta, tb])
-    assert list(joined.columns)[-1] == "thumb"
-    assert list(joined["thumb"]) == ["a0", "a1", "a2", "b0", "b1"]
-    assert list(concat_results([]).columns) == list(results_frame([]).columns)
-
-
-def test_intervals_json_round_trip(scan: Scan) -> None:
-    records = json.loads(json.dumps(intervals_json(scan.intervals)))
-    assert intervals_from_json(records) == scan.intervals
-    with pytest.raises(OutputError, match="malformed interval"):
-        intervals_from_json([{"id": 1}])

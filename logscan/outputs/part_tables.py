@@ -1,0 +1,111 @@
+"""The tables of a run's per-log parts: joined into the run's tables, intervals as JSON.
+
+A rescan keeps a reused log's rows as the table its part stores and joins the
+tables of all logs with :func:`concat_results`, which gives the table
+:func:`~logscan.outputs.tables.results_frame` makes of all their frames at once.
+A part keeps its intervals as JSON records in ``part.json``
+(:func:`intervals_json`), read back without a parquet file per log.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from logscan.errors import OutputError
+from logscan.fuse import LLM_DETECTOR
+from logscan.outputs.tables import (
+    BASE_COLUMNS,
+    LLM_COLUMNS,
+    TAIL_COLUMNS,
+    detector_names,
+    reasons_from_json,
+    reasons_json,
+    results_frame,
+)
+from logscan.records import Interval
+
+
+def concat_results(tables: Sequence[pd.DataFrame]) -> pd.DataFrame:
+    """One results table from per-log ones (each made by :func:`results_frame`).
+
+    The same table :func:`results_frame` makes of all their frames at once: the
+    detector columns of every table, in its order, with NaN scores and NA flags
+    in the rows of a log that lacks a detector. Columns beyond the results
+    table's own (``thumb``) follow, in the order first seen.
+    """
+    if not tables:
+        return results_frame([])
+    seen: dict[str, None] = {}
+    extra: dict[str, None] = {}
+    for t in tables:
+        for d in detector_names(t):
+            seen.setdefault(d, None)
+    names = sorted(n for n in seen if n != LLM_DETECTOR)
+    names += [LLM_DETECTOR] if LLM_DETECTOR in seen else []
+    per_det = [f"{k}_{d}" for d in names for k in ("score", "threshold", "flag")]
+    own = {*BASE_COLUMNS, *LLM_COLUMNS, *TAIL_COLUMNS, *per_det}
+    for t in tables:
+        for c in t.columns:
+            if c not in own:
+                extra.setdefault(c, None)
+    columns = [*BASE_COLUMNS, *per_det, *LLM_COLUMNS, *TAIL_COLUMNS, *extra]
+    aligned = []
+    for t in tables:
+        add: dict[str, Any] = {}
+        for d in names:
+            if f"score_{d}" not in t.columns:
+                add[f"score_{d}"] = np.full(len(t), np.nan)
+                add[f"threshold_{d}"] = np.full(len(t), np.nan)
+                add[f"flag_{d}"] = pd.array([pd.NA] * len(t), dtype="boolean")
+        aligned.append((t.assign(**add) if add else t).reindex(columns=columns))
+    if len(aligned) == 1:
+        return aligned[0].reset_index(drop=True)
+    return pd.concat(aligned, ignore_index=True)
+
+
+def intervals_json(intervals: Sequence[Interval]) -> list[dict[str, Any]]:
+    """The intervals as JSON records (what a run's per-log part stores)."""
+    return [
+        {
+            "id": int(i.id),
+            "log": i.log,
+            "topic": i.topic,
+            "start_ns": int(i.start_ns),
+            "end_ns": int(i.end_ns),
+            "n_frames": int(i.n_frames),
+            "detectors": list(i.detectors),
+            "peak_t_ns": int(i.peak_t_ns),
+            "peak_score": float(i.peak_score),
+            "reasons": reasons_json(i.reasons),
+        }
+        for i in intervals
+    ]
+
+
+def intervals_from_json(records: Sequence[Any]) -> list[Interval]:
+    """The inverse of :func:`intervals_json`; raises :class:`OutputError` on a malformed record."""
+    try:
+        return [
+            Interval(
+                id=int(r["id"]),
+                log=str(r["log"]),
+                topic=str(r["topic"]),
+                start_ns=int(r["start_ns"]),
+                end_ns=int(r["end_ns"]),
+                n_frames=int(r["n_frames"]),
+                detectors=tuple(str(d) for d in r["detectors"]),
+                peak_t_ns=int(r["peak_t_ns"]),
+                peak_score=float(r["peak_score"]),
+                reasons=reasons_from_json(r["reasons"]),
+            )
+            for r in records
+        ]
+    except (KeyError, TypeError, ValueError) as err:
+        raise OutputError(f"malformed interval record: {type(err).__name__}: {err}") from err
+
+
+__all__ = ["concat_results", "intervals_from_json", "intervals_json"]
