@@ -28,7 +28,7 @@ from logscan import _templates as tpl
 from logscan._io import atomic_write_text
 from logscan.errors import OutputError
 from logscan.outputs.coverage_html import coverage_rows, flagged_count, notices, unobserved_count
-from logscan.outputs.page_keys import is_current, page_key, write_keyed
+from logscan.outputs.page_keys import Rows, is_current, page_key, row_hashes, write_keyed
 from logscan.outputs.report_data import (
     json_list,
     log_page_relpath,
@@ -321,12 +321,12 @@ def write_report(
     by_log, empty = _by_log(frames), frames.iloc[0:0]
     try:
         atomic_write_text(run_dir / SCRIPT, tpl.asset(SCRIPT))
+        hashes = row_hashes(frames)  # once: each page's key takes its log's rows' hashes
         for log in logs:  # a page whose inputs are unchanged is kept as it is
-            inputs = _log_inputs(
-                run_dir, log, frames, intervals, meta, revs, by_log.get(log, empty)
-            )
+            sel = by_log.get(log, empty)
+            inputs = _log_inputs(run_dir, log, frames, intervals, meta, revs, sel)
             path = run_dir / log_page_relpath(log)
-            key = page_key(*inputs.values())
+            key = page_key(Rows.of(sel, hashes), *(v for k, v in inputs.items() if k != "sel"))
             if not is_current(path, key):
                 write_keyed(path, _log_page(inputs, revs), key)
         index = run_dir / "index.html"

@@ -13,10 +13,12 @@ from __future__ import annotations
 
 import hashlib
 import json
+from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import pandas as pd
 
 from logscan import __version__
@@ -54,7 +56,37 @@ def _code_digest() -> str:
     return h.hexdigest()
 
 
+@dataclass(frozen=True)
+class Rows:
+    """Rows of a table as a key input: its columns, dtypes and per-row hashes, taken from
+    :func:`row_hashes` of a larger table (hashed once for all the pages cut from it)."""
+
+    columns: tuple[str, ...]
+    dtypes: tuple[str, ...]
+    hashes: np.ndarray
+
+    @classmethod
+    def of(cls, part: pd.DataFrame, hashes: pd.Series) -> Rows:
+        """``part`` (rows of the table ``hashes`` was computed on) as a key input."""
+        return cls(
+            tuple(map(str, part.columns)),
+            tuple(map(str, part.dtypes)),
+            hashes.loc[part.index].to_numpy(dtype=np.uint64),
+        )
+
+
+def row_hashes(df: pd.DataFrame) -> pd.Series:
+    """One 64-bit hash per row of ``df`` (its cells only, not its index)."""
+    if not len(df) or not len(df.columns):
+        return pd.Series(np.zeros(len(df), dtype=np.uint64), index=df.index)
+    return pd.util.hash_pandas_object(df, index=False)
+
+
 def _feed(h: Any, value: Any) -> None:
+    if isinstance(value, Rows):
+        h.update(b"rows\0" + json.dumps([value.columns, value.dtypes]).encode())
+        h.update(value.hashes.tobytes())
+        return
     if isinstance(value, pd.DataFrame):
         h.update(
             b"frame\0"
@@ -104,4 +136,4 @@ def write_keyed(path: Path, text: str, key: str) -> None:
     atomic_write_text(path, f"{text}{_MARK}{key}{_END}")
 
 
-__all__ = ["RENDERERS", "is_current", "page_key", "stored_key", "write_keyed"]
+__all__ = ["RENDERERS", "Rows", "is_current", "page_key", "row_hashes", "stored_key", "write_keyed"]
