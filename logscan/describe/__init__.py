@@ -8,9 +8,9 @@ below are loaded on first use.
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING, Any
 
+from logscan._lazy import lazy_getattr
 from logscan.describe.registry import DESCRIBERS, describer_from_config
 from logscan.errors import ConfigError
 
@@ -38,14 +38,7 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str) -> Any:
-    try:
-        module = _LAZY[name]
-    except KeyError:
-        raise AttributeError(f"module 'logscan.describe' has no attribute {name!r}") from None
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
+__getattr__ = lazy_getattr(__name__, globals(), _LAZY)
 
 
 def context_for(log: Any, describer: Describer, info: LogInfo | None = None) -> DescribeContext:

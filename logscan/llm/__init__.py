@@ -13,9 +13,9 @@ Importing this package is light: the names below are loaded on first use.
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING, Any
 
+from logscan._lazy import lazy_getattr
 from logscan.errors import ConfigError
 from logscan.llm.registry import BACKENDS, NO_BACKEND, backend_class, backend_from_config, uses_llm
 
@@ -50,14 +50,7 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str) -> Any:
-    try:
-        module, _, attr = _LAZY[name].partition(":")
-    except KeyError:
-        raise AttributeError(f"module 'logscan.llm' has no attribute {name!r}") from None
-    value = getattr(importlib.import_module(module), attr or name)
-    globals()[name] = value
-    return value
+__getattr__ = lazy_getattr(__name__, globals(), _LAZY)
 
 
 def make_backend(name: str, **options: Any) -> LLMBackend:

@@ -8,8 +8,9 @@ rescan that reuses every log never imports the image decoder or the writers).
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from logscan._lazy import lazy_getattr
 
 if TYPE_CHECKING:
     from logscan.logs.base import LogReader, RawMessage, topic_role
@@ -35,14 +36,7 @@ _LAZY = {
 }
 
 
-def __getattr__(name: str) -> Any:
-    try:
-        module = _LAZY[name]
-    except KeyError:
-        raise AttributeError(f"module 'logscan.logs' has no attribute {name!r}") from None
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
+__getattr__ = lazy_getattr(__name__, globals(), _LAZY)
 
 
 __all__ = [

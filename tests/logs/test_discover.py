@@ -121,7 +121,7 @@ def test_logs_package_all_matches_its_exports() -> None:
 
     assert len(set(pkg.__all__)) == len(pkg.__all__)  # order: ruff RUF022 (isort-style)
     assert all(hasattr(pkg, name) for name in pkg.__all__)
-    helpers = ("annotations", "importlib", "Any", "TYPE_CHECKING")  # of the lazy loader
+    helpers = ("annotations", "lazy_getattr", "TYPE_CHECKING")  # of the lazy loader
     public = {n for n in vars(pkg) if not n.startswith("_") and n not in helpers}
     submodules = {
         "bag_mcap",
