@@ -36,20 +36,22 @@ import json, sys, time
 from logscan.config import load_config
 mode, root, out, overrides = sys.argv[1], sys.argv[2], sys.argv[3], json.loads(sys.argv[4])
 cfg = load_config(None, overrides)
-t = time.perf_counter()
+t, c = time.perf_counter(), time.process_time()
 if mode == "ray":
     from logscan.distributed import RayOptions, run_ray
-    run = run_ray(cfg, root, out, options=RayOptions(local_num_cpus=int(sys.argv[5])))
+    opts = RayOptions(local_num_cpus=int(sys.argv[5]), outputs=sys.argv[6])
+    run = run_ray(cfg, root, out, options=opts)
 else:
     from logscan.scan import scan
     run = scan(root, cfg, out=out)
 print("RESULT " + json.dumps({"scan_s": time.perf_counter() - t, "summary": run.summary,
-      "executor": run.meta.get("executor")}, default=str))
+      "driver_cpu_s": time.process_time() - c, "executor": run.meta.get("executor")}, default=str))
 """
 
 
-def make_tree(root: Path, n_logs: int, duration_s: float) -> Path:
-    """Write ``n_logs`` driving logs plus two nominal ones with the sample generator."""
+def make_tree(root: Path, n_logs: int, duration_s: float, nominal_s: float | None = None) -> Path:
+    """Write ``n_logs`` driving logs plus two nominal ones (``nominal_s`` long, default
+    ``duration_s``) with the sample generator."""
     from logscan_samplegen.generate import generate_log
     from logscan_samplegen.scenarios import SAMPLE_SET
 
@@ -59,13 +61,20 @@ def make_tree(root: Path, n_logs: int, duration_s: float) -> Path:
         for i, s in ((i, base[i % len(base)]) for i in range(n_logs))
     ]
     nominal = [s for s in SAMPLE_SET if s.name.startswith("nominal/drive_")][:2]
-    for spec in (*drive, *nominal):
+    for spec in drive:
         generate_log(dataclasses.replace(spec, duration_s=duration_s), root)
+    for spec in nominal:
+        generate_log(dataclasses.replace(spec, duration_s=nominal_s or duration_s), root)
     return root
 
 
 def run_child(
-    mode: str, root: Path, out: Path, overrides: dict[str, Any], workers: int
+    mode: str,
+    root: Path,
+    out: Path,
+    overrides: dict[str, Any],
+    workers: int,
+    outputs: str = "auto",
 ) -> dict[str, Any]:
     env = dict(os.environ, OPENAI_API_KEY=os.environ.get("OPENAI_API_KEY", "bench-key"))
     args = [
@@ -77,6 +86,7 @@ def run_child(
         str(out),
         json.dumps(overrides),
         str(workers),
+        outputs,
     ]
     t = time.perf_counter()
     proc = subprocess.run(args, capture_output=True, text=True, env=env, cwd=tempfile.gettempdir())
@@ -100,7 +110,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--detectors", default="embedding")
     ap.add_argument("--workers", type=int, default=2, help="CPUs of the local Ray cluster")
     ap.add_argument("--json-out", type=Path, default=None)
+    ap.add_argument(
+        "--driver-cpu",
+        action="store_true",
+        help="instead: the driver's CPU seconds for --n-logs logs and for the same logs 5x as "
+        "long (nominal logs kept short), tasks writing the outputs vs the driver replaying them",
+    )
     args = ap.parse_args(argv)
+    if args.driver_cpu:
+        return driver_cpu(args)
 
     from logscan._io import atomic_write_text
 
@@ -179,6 +197,37 @@ def main(argv: list[str] | None = None) -> int:
     }
     if args.json_out:
         atomic_write_text(args.json_out, json.dumps(report, indent=2, default=str))
+    return 0
+
+
+def driver_cpu(args: argparse.Namespace) -> int:
+    """Driver CPU seconds (its own process, not the Ray workers) vs log length."""
+    work = Path(tempfile.mkdtemp(prefix="logscan-bench-ray-cpu-"))
+    overrides: dict[str, Any] = {
+        "scan.detectors": [d for d in args.detectors.split(",") if d],
+        "llm.backend": "none",
+    }
+    print(
+        f"# {args.n_logs} logs of {args.duration:g} s and of {5 * args.duration:g} s; "
+        f"{args.workers} workers; load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs"
+    )
+    cpu: dict[tuple[str, int], float] = {}
+    for k in (1, 5):
+        root = make_tree(work / f"logs-{k}x", args.n_logs, k * args.duration, args.duration)
+        for outputs in ("workers", "driver"):
+            ov = {**overrides, "scan.cache": str(work / f"cache-{k}-{outputs}" / "c.sqlite")}
+            res = run_child("ray", root, work / f"run-{k}-{outputs}", ov, args.workers, outputs)
+            cpu[(outputs, k)] = res["driver_cpu_s"]
+            ex = res["executor"]
+            print(
+                f"{k}x logs, outputs by {outputs:7s}: driver CPU {res['driver_cpu_s']:6.2f} s, "
+                f"wall {res['scan_s']:6.2f} s, {res['summary']['frames']} frames, "
+                f"driver replayed {ex['replayed_logs']} logs",
+                flush=True,
+            )
+    for outputs in ("workers", "driver"):
+        r = cpu[(outputs, 5)] / cpu[(outputs, 1)]
+        print(f"driver CPU 5x/1x, outputs by {outputs}: {r:.2f}x (target <= 1.2x)")
     return 0
 
 

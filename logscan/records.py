@@ -394,6 +394,22 @@ class Interval:
     def duration_s(self) -> float:
         return (self.end_ns - self.start_ns) / 1e9
 
+    @property
+    def key(self) -> str:
+        """Its stable id (:func:`interval_key`): the same in every run, unlike :attr:`id`."""
+        return interval_key(self.log, self.topic, self.start_ns, self.end_ns)
+
+
+def interval_key(log: str, topic: str, start_ns: int, end_ns: int) -> str:
+    """The stable id of an interval: ``iv-`` and 12 hex digits of its log, camera and times.
+
+    ``Interval.id`` numbers the intervals of one run (and moves when another log
+    gains one); the key does not, so reviews and the per-log outputs a log keeps
+    across rescans (its recording) name intervals by it.
+    """
+    text = "\0".join((log, topic, str(int(start_ns)), str(int(end_ns))))
+    return "iv-" + hashlib.sha256(text.encode("utf-8")).hexdigest()[:12]
+
 
 def as_plain(value: Any) -> Any:
     """Convert records (recursively) to JSON-ready builtins; arrays are dropped."""

@@ -26,6 +26,7 @@ import pandas as pd
 
 from logscan._io import atomic_write_text
 from logscan.errors import LogscanError
+from logscan.records import interval_key
 
 REVIEWS_FILE = "reviews.json"
 VERSION = 1
@@ -36,12 +37,6 @@ STATES = ("open", "accepted", "confirmed")
 
 class ReviewError(LogscanError):
     """A verdict could not be stored, or ``reviews.json`` could not be read."""
-
-
-def interval_key(log: str, topic: str, start_ns: int, end_ns: int) -> str:
-    """The stable id of an interval: ``iv-`` and 12 hex digits of its log, camera and times."""
-    text = "\0".join((log, topic, str(int(start_ns)), str(int(end_ns))))
-    return "iv-" + hashlib.sha256(text.encode("utf-8")).hexdigest()[:12]
 
 
 @dataclass(frozen=True)

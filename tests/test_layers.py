@@ -37,6 +37,7 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
                 "errors",
                 "records",
                 "_io",
+                "_lazy",
                 "_templates",
                 "codec",
                 "registry",

@@ -9,9 +9,15 @@ the log's outcome — results, intervals and :class:`~logscan.scan.records.LogSt
 every LLM counter included — with its new cache entries. The driver merges each
 shard into the run's cache as it arrives (a killed driver resumes from it).
 
+A task also writes the log's per-frame outputs (thumbnails and its rerun
+recording, which depend on that log alone: a recording names intervals by their
+stable ``iv-`` key, not by run-wide number) straight into the run directory, when
+every node sees it (``RayOptions.outputs``: a one-node cluster by default).
+
 Phase 2 (assemble) walks the logs in order on the driver: the task's outcome is
-the log's (interval ids shifted to run-wide ones), and the per-frame outputs
-(recordings, thumbnails) are streamed to the sinks by replaying the log's
+the log's (interval ids shifted to run-wide ones) and the outputs it wrote are
+listed; the driver reads no frame. Where the tasks could not write the outputs
+(``outputs = "driver"``), they are streamed to the sinks by replaying the log's
 frames and cached descriptions. A log whose Ray task did not finish (retries
 exhausted) is scanned here instead. The run's summary is the sum of the logs'
 stats, exactly as in a local scan.
@@ -29,7 +35,7 @@ from collections import deque
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 from logscan.cache import Cache
 from logscan.config import ScanConfig
@@ -46,6 +52,7 @@ from logscan.distributed.worker import (
     pack_bundle,
 )
 from logscan.errors import ConfigError
+from logscan.outputs.sinks import RecordingSink, ThumbnailSink
 from logscan.scan.context import ScanContext, shared_endpoint
 from logscan.scan.executors import ExecutorReport, ScanJob, breaker_lines, complete_log
 from logscan.scan.log_scan import profile_of_log, replay_log, scan_one
@@ -83,6 +90,11 @@ class RayOptions:
     threads_per_task: int | None = None
     #: A picklable Progress the workers report to (tests use it to inject faults).
     worker_progress: Progress | None = None
+    #: Who writes a log's thumbnails and recording: ``workers`` (each task, into the run
+    #: directory: it must be on a file system every node sees, like the logs), ``driver``
+    #: (replays each log's frames after the compute phase), or ``auto``: the workers on a
+    #: one-node cluster, else the driver.
+    outputs: Literal["auto", "workers", "driver"] = "auto"
 
 
 # --------------------------------------------------------------------------- driver side
@@ -232,6 +244,10 @@ class _RayScan:
         self.ray, self.job, self.opts = ray, job, opts
         self.ctx = job.ctx
         self.progress = job.ctx.progress
+        self.thumbs: ThumbnailSink | None = None
+        self.recs: RecordingSink | None = None
+        self.on_workers = False
+        self.replayed = 0  # logs whose frames the driver read again to write their outputs
 
     def _actor(self, cls: type, *args: Any, **options: Any) -> Any:
         from ray.util.scheduling_strategies import NodeAffinitySchedulingStrategy
@@ -255,6 +271,11 @@ class _RayScan:
             opts.cache_access == "auto" and (main.path is None or nodes > 1)
         )
         server = self._actor(CacheServer, main, max_concurrency=8) if use_server else None
+        self.thumbs = next((x for x in job.sinks if isinstance(x, ThumbnailSink)), None)
+        self.recs = next((x for x in job.sinks if isinstance(x, RecordingSink)), None)
+        self.on_workers = (self.thumbs or self.recs) is not None and (
+            opts.outputs == "workers" or (opts.outputs == "auto" and nodes == 1)
+        )
         limiter = None
         if shared_endpoint(ctx.config):  # a shared endpoint; an embedded model is per worker
             llm = ctx.config.llm
@@ -306,6 +327,8 @@ class _RayScan:
             "workers": dict(phase1.workers),
             "compute": {**computed, "shard_entries": phase1.shard_entries},
             "assemble": assembled.counters(),
+            "outputs": "workers" if self.on_workers else "driver",
+            "replayed_logs": self.replayed,
             "failed_tasks": dict(phase1.failed),
             "llm_limiter": limiter_stats,
         }
@@ -324,15 +347,29 @@ class _RayScan:
                 assembled = assembled + outcome.stats
             else:
                 outcome = task.outcome
+                if task.outputs is not None:  # the task wrote them: list them, nothing per frame
+                    if self.thumbs is not None:
+                        self.thumbs.adopt(name, task.outputs.thumbs, task.outputs.widths)
+                    if self.recs is not None:
+                        self.recs.adopt(name, task.outputs.recording)
                 if outcome.result is not None:
                     outcome = dataclasses.replace(outcome, result=outcome.result.shifted(next_id))
-                    if job.sinks:
+                    if job.sinks and task.outputs is None:
                         replay_log(ctx, path, name, job.sinks)
+                        self.replayed += 1
             if outcome.result is not None:
                 next_id += len(outcome.result.intervals)
             complete_log(job, outcome)
             outcomes.append(outcome)
         return outcomes, assembled
+
+    def _run_dir(self) -> str | None:
+        """Where the tasks write the per-log outputs (``None``: the driver writes them)."""
+        if not self.on_workers:
+            return None
+        sink = self.thumbs if self.thumbs is not None else self.recs
+        assert sink is not None
+        return str(sink.run_dir.resolve())
 
     def _fan_out(
         self,
@@ -359,6 +396,9 @@ class _RayScan:
                 limiter=limiter,
                 progress=opts.worker_progress,
                 threads=opts.threads_per_task,
+                run_dir=self._run_dir(),
+                thumbnails=self.on_workers and self.thumbs is not None,
+                recordings=self.on_workers and self.recs is not None,
             )
             for path, name in zip(job.paths, job.names, strict=True)
         )

@@ -19,7 +19,7 @@ import shutil
 import tarfile
 import tempfile
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Literal
@@ -34,7 +34,9 @@ from logscan.distributed.overlay import (
     OverlayCache,
     SqliteReader,
 )
+from logscan.outputs.sinks import OutputSink, RecordingSink, ThumbnailSink
 from logscan.scan.context import ScanContext
+from logscan.scan.executors import finish_log
 from logscan.scan.log_scan import scan_one
 from logscan.scan.records import LogOutcome
 from logscan.scan.run import Progress
@@ -57,17 +59,24 @@ class TaskSpec:
     limiter: Any = None
     progress: Progress | None = None
     threads: int | None = None
+    #: The run directory, where the task writes the log's thumbnails and recording
+    #: itself (``None``: the driver writes them, replaying the log's frames).
+    run_dir: str | None = None
+    thumbnails: bool = False
+    recordings: bool = False
 
 
 @dataclass
 class TaskResult:
-    """What a compute task returns: the log's outcome and its cache shard."""
+    """What a compute task returns: the log's outcome and its cache shard, and, where it
+    wrote the log's outputs, its thumbnail per frame and its recording (run-relative)."""
 
     outcome: LogOutcome
     entries: list[Entry]
     node: str
     pid: int
     seconds: float
+    outputs: LogOutputs | None = None
 
     @property
     def name(self) -> str:
@@ -178,8 +187,10 @@ def compute_log(spec: TaskSpec, bundles: Mapping[str, bytes | None]) -> TaskResu
         spec.cfg, cache=cache, progress=spec.progress, limiter=limiter, bundles=loaded
     )
     ctx.models.nominal_dir(Path(spec.root))  # a profile not shipped is fitted as locally
+    sinks = per_log_sinks(spec)
     try:
-        outcome = scan_one(ctx, Path(spec.path), spec.name, first_interval_id=0)
+        outcome = scan_one(ctx, Path(spec.path), spec.name, sinks, first_interval_id=0)
+        finish_log(sinks, outcome)  # thumbnails highlighted, recording committed, here
     finally:
         if isinstance(reader, SqliteReader):
             reader.close()
@@ -189,7 +200,44 @@ def compute_log(spec: TaskSpec, bundles: Mapping[str, bytes | None]) -> TaskResu
         node=node_id(),
         pid=os.getpid(),
         seconds=time.perf_counter() - start,
+        outputs=LogOutputs.of(spec.name, sinks, outcome) if spec.run_dir is not None else None,
     )
+
+
+@dataclass(frozen=True)
+class LogOutputs:
+    """The per-log outputs a task wrote: thumbnail per ``(topic, t_ns)``, recording path."""
+
+    thumbs: Mapping[tuple[str, int], str]
+    widths: Mapping[tuple[str, int], int]
+    recording: str | None
+
+    @classmethod
+    def of(cls, name: str, sinks: Sequence[OutputSink], outcome: LogOutcome) -> LogOutputs:
+        thumbs: dict[tuple[str, int], str] = {}
+        widths: dict[tuple[str, int], int] = {}
+        recording = None
+        for sink in sinks:
+            if isinstance(sink, ThumbnailSink):
+                got = sink.written(name)
+                thumbs = {(t, ns): rel for (t, ns), (rel, _) in got.items()}
+                widths = {(t, ns): w for (t, ns), (_, w) in got.items()}
+            elif isinstance(sink, RecordingSink) and outcome.result is not None:
+                recording = sink.recordings.get(name)
+        return cls(thumbs, widths, recording)
+
+
+def per_log_sinks(spec: TaskSpec) -> list[OutputSink]:
+    """The sinks of the outputs that depend on one log only (none without a run directory)."""
+    if spec.run_dir is None:
+        return []
+    run_dir = Path(spec.run_dir)
+    sinks: list[OutputSink] = []
+    if spec.thumbnails:
+        sinks.append(ThumbnailSink(run_dir))
+    if spec.recordings:
+        sinks.append(RecordingSink(run_dir))
+    return sinks
 
 
 class ComputeActor:
@@ -204,10 +252,12 @@ __all__ = [
     "CacheAccess",
     "CacheServer",
     "ComputeActor",
+    "LogOutputs",
     "TaskResult",
     "TaskSpec",
     "compute_log",
     "node_id",
     "pack_bundle",
+    "per_log_sinks",
     "unpack_bundle",
 ]

@@ -249,7 +249,7 @@ class RecordingWriter:
             rec.log(
                 EVENTS_ENTITY,
                 rr.TextLog(
-                    f"interval {iv.id} on {iv.topic}: {iv.duration_s:.1f} s, {iv.n_frames} frames, "
+                    f"interval {iv.key} on {iv.topic}: {iv.duration_s:.1f} s, {iv.n_frames} frames, "
                     f"detectors {', '.join(iv.detectors) or '-'}, peak {iv.peak_score:.2f}; {reasons}",
                     level="WARN",
                 ),

@@ -70,6 +70,25 @@ class ThumbnailSink(OutputSink):
         self.run_dir = Path(run_dir)
         self._paths: dict[tuple[str, str, int], str] = {}
         self._widths: dict[tuple[str, str, int], int] = {}
+        self._adopted: set[str] = set()
+
+    def written(self, log: str) -> dict[tuple[str, int], tuple[str, int]]:
+        """``log``'s thumbnails: ``(topic, t_ns) -> (path relative to the run, frame width)``."""
+        return {
+            (topic, t): (rel, self._widths[(name, topic, t)])
+            for (name, topic, t), rel in self._paths.items()
+            if name == log
+        }
+
+    def adopt(
+        self, log: str, paths: Mapping[tuple[str, int], str], widths: Mapping[tuple[str, int], int]
+    ) -> None:
+        """Thumbnails of ``log`` written and highlighted elsewhere (a Ray task): listed here,
+        not drawn on again when the log is done."""
+        for (topic, t), rel in paths.items():
+            self._paths[(log, topic, t)] = rel
+            self._widths[(log, topic, t)] = int(widths.get((topic, t), 0))
+        self._adopted.add(log)
 
     def on_frame(self, log: str, frame: Frame, description: SceneDescription) -> None:
         from logscan.outputs.thumbs import write_thumbnail
@@ -83,6 +102,8 @@ class ThumbnailSink(OutputSink):
     ) -> None:
         from logscan.outputs.thumbs import highlight_thumbnail
 
+        if log in self._adopted:
+            return
         for r in results or ():
             key = (r.log, r.topic, r.t_ns)
             boxes = {
@@ -112,11 +133,19 @@ class RecordingSink(OutputSink):
         self.run_dir = Path(run_dir)
         self._open: dict[str, RecordingWriter] = {}
         self._done: dict[str, str] = {}
+        self._adopted: set[str] = set()
 
     @property
     def recordings(self) -> Mapping[str, str]:
         """Log name -> recording path relative to the run directory (``run.json["rrd"]``)."""
         return MappingProxyType(self._done)
+
+    def adopt(self, log: str, relpath: str | None) -> None:
+        """``log``'s recording, written and committed elsewhere (a Ray task); ``None``: it
+        has none (its scan failed there)."""
+        self._adopted.add(log)
+        if relpath is not None:
+            self._done[log] = relpath
 
     def _writer(self, log: str) -> RecordingWriter:
         if log not in self._open:
@@ -138,6 +167,8 @@ class RecordingSink(OutputSink):
     def on_log_done(
         self, log: str, results: Sequence[FrameResult] | None, intervals: Sequence[Interval]
     ) -> None:
+        if log in self._adopted:
+            return
         if results is None:
             writer = self._open.pop(log, None)
             if writer is not None:

@@ -179,7 +179,7 @@ class Plan:
     notes: list[str] = field(default_factory=list)
 
     def next_interval_id(self) -> int:
-        """The first interval id free beside the reused logs' (which keep theirs: recordings show them)."""
+        """The first interval id free beside the reused logs' (which keep theirs: the report's numbers stay)."""
         return 1 + max(
             (iv.id for st in self.reused.values() for iv in st.result.intervals), default=-1
         )

@@ -36,6 +36,7 @@ from logscan.distributed import (
     run_ray,
 )
 from logscan.errors import CacheError, ConfigError
+from logscan.records import interval_key
 from logscan.scan import Progress, Run, scan
 
 LOGS = [
@@ -383,3 +384,46 @@ def test_run_ray_in_memory_cache_matches_local(
     pd.testing.assert_frame_equal(local_run.intervals, run.intervals, check_exact=True)
     counts = {st.namespace: st.entries for st in memory.stats()}
     assert counts == {st.namespace: st.entries for st in Cache(ray_cold[1]).stats()}
+
+
+def _events(path: Path) -> list[str]:
+    """The interval entries of a recording (``/events`` text log)."""
+    import rerun as rr
+
+    out: list[str] = []
+    for chunk in rr.chunk.RrdReader(path).stream():
+        if chunk.entity_path == "/events" and not chunk.is_static:
+            batch = chunk.to_record_batch()
+            col = next(n for n in batch.schema.names if n.startswith("TextLog:text"))
+            out += [str(v[0]) for v in batch.column(batch.schema.names.index(col)).to_pylist()]
+    return out
+
+
+@pytest.mark.slow
+def test_run_ray_tasks_write_thumbnails_and_recordings_driver_reads_no_frame(
+    tree: Path, server: FakeLLMServer, ray_cold: tuple[Run, Path, int], tmp_path: Path
+) -> None:
+    """Per-log outputs come from the tasks: the driver replays no log, and the recordings and
+    thumbnails equal those the driver-side replay writes (``outputs = "driver"``)."""
+    _, cache, _ = ray_cold
+    runs = {}
+    for mode in ("workers", "driver"):
+        cfg = _cfg(server, cache, recordings=True, report=True)
+        runs[mode] = run_ray(cfg, tree, tmp_path / mode, options=RayOptions(outputs=mode))
+    ex = runs["workers"].meta["executor"]
+    assert ex["outputs"] == "workers" and ex["replayed_logs"] == 0
+    assert runs["driver"].meta["executor"]["replayed_logs"] == 3  # the broken log has none
+    a, b = runs["workers"], runs["driver"]
+    assert list(a.frames["thumb"]) == list(b.frames["thumb"]) and a.frames["thumb"].all()
+    for rel in a.frames["thumb"]:
+        assert (tmp_path / "workers" / rel).read_bytes() == (tmp_path / "driver" / rel).read_bytes()
+    assert a.meta["rrd"] == b.meta["rrd"] and len(a.meta["rrd"]) == 3
+    for log, rel in a.meta["rrd"].items():
+        events = _events(tmp_path / "workers" / rel)
+        assert events == _events(tmp_path / "driver" / rel)
+        ivs = a.intervals[a.intervals["log"] == log]
+        assert len(events) == len(ivs)
+        for (_, iv), text in zip(ivs.sort_values("start_ns").iterrows(), events, strict=True):
+            key = interval_key(log, str(iv["topic"]), int(iv["start_ns"]), int(iv["end_ns"]))
+            assert text.startswith(f"interval {key} on ")  # the stable id, not a run-wide number
+    assert (tmp_path / "workers" / "index.html").is_file()
