@@ -17,6 +17,7 @@ the queue is already sorted and complete.
 from __future__ import annotations
 
 import dataclasses
+import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -28,7 +29,14 @@ from logscan import _templates as tpl
 from logscan._io import atomic_write_text
 from logscan.errors import OutputError
 from logscan.outputs.coverage_html import coverage_rows, flagged_count, notices, unobserved_count
-from logscan.outputs.page_keys import Rows, is_current, page_key, row_hashes, write_keyed
+from logscan.outputs.page_keys import (
+    Rows,
+    is_current,
+    page_key,
+    read_keyed,
+    row_hashes,
+    write_keyed,
+)
 from logscan.outputs.report_data import (
     json_list,
     log_page_relpath,
@@ -49,6 +57,8 @@ SCRIPT = "report.js"
 #: Results columns no page shows (dropped first: selecting rows of wide text columns is slow).
 _UNUSED = ("digest", "describer", "objects", "context", "llm_raw", "llm_model", "llm_backend",
            "llm_error", "llm_cached", "description_t_ns", "perception_topic")  # fmt: skip
+#: The scan's time on the index (the one part of it that changes with every scan).
+_CREATED = re.compile(r'<span class="created">[^<]*</span>')
 _REASON_NOTE = {
     "detectors": "The reasons stored with the interval (from its detectors and the LLM).",
     "llm": "The LLM's reasons for the objects it called anomalous.",
@@ -143,15 +153,13 @@ def _index(
     if review_error:
         note = [("warnings", [review_error]), *note]
     title = str(meta.get("title") or f"logscan report · {Path(run_dir).name}")
-    created = meta.get("created")
-    sub = f"{tpl.plural(len(logs), 'log')} · {tpl.plural(len(intervals), 'interval')}" + (
-        f" · {created}" if created else ""
-    )
+    sub = f"{tpl.plural(len(logs), 'log')} · {tpl.plural(len(intervals), 'interval')}"
     return _page(
         "index.html.j2",
         root="",
         title=title,
         sub=sub,
+        created=meta.get("created") or "",
         counts=_counts(frames, q, logs),
         n_warnings=sum(len(lines) for kind, lines in note if kind == "warnings"),
         llm_note=meta.get("llm_note"),
@@ -330,8 +338,29 @@ def write_report(
             if not is_current(path, key):
                 write_keyed(path, _log_page(inputs, revs), key)
         index = run_dir / "index.html"
-        page = _index(run_dir, frames, intervals, meta, logs, extra_sections, revs, review_error)
-        atomic_write_text(index, page)
+        # keyed without the scan's time: an unchanged run only gets its time replaced
+        created = str(meta.get("created") or "")
+        summary = {**(meta.get("summary") or {}), "wall_s": None}
+        steady = {**meta, "created": None, "summary": summary}
+        reviewed = sorted((k, dataclasses.asdict(r)) for k, r in revs.items())
+        inputs = (
+            str(run_dir),
+            logs,
+            intervals,
+            steady,
+            list(extra_sections),
+            reviewed,
+            review_error,
+        )
+        key = page_key(Rows.of(frames, hashes), bool(created), *inputs)
+        kept = read_keyed(index, key)
+        if kept is not None and created:
+            kept = _CREATED.sub(lambda _: f'<span class="created">{esc(created)}</span>', kept, 1)
+        if kept is None:
+            kept = _index(
+                run_dir, frames, intervals, meta, logs, extra_sections, revs, review_error
+            )
+        write_keyed(index, kept, key)
     except OSError as err:
         raise OutputError(f"{str(run_dir)!r}: cannot write the HTML report: {err}") from err
     return index

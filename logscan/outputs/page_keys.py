@@ -129,6 +129,18 @@ def is_current(path: Path, key: str) -> bool:
     return stored_key(path) == key
 
 
+def read_keyed(path: Path, key: str) -> str | None:
+    """The page at ``path`` without its key line, when it was rendered with ``key``."""
+    if not is_current(path, key):
+        return None
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return None
+    at = text.rfind(_MARK)
+    return text[:at] if at >= 0 else None
+
+
 def write_keyed(path: Path, text: str, key: str) -> None:
     """Write a page atomically with its key at the end."""
     if not text.endswith("\n"):
@@ -136,4 +148,13 @@ def write_keyed(path: Path, text: str, key: str) -> None:
     atomic_write_text(path, f"{text}{_MARK}{key}{_END}")
 
 
-__all__ = ["RENDERERS", "Rows", "is_current", "page_key", "row_hashes", "stored_key", "write_keyed"]
+__all__ = [
+    "RENDERERS",
+    "Rows",
+    "is_current",
+    "page_key",
+    "read_keyed",
+    "row_hashes",
+    "stored_key",
+    "write_keyed",
+]

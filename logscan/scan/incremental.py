@@ -3,10 +3,9 @@
 Every log a scan finishes is stored in the run directory as a *part*
 (``parts/<slug>/``: ``results.parquet`` with its thumbnail column, then
 ``part.json`` with its intervals, stats and meta, each written atomically;
-``part.json`` is the commit record). A reused log's rows are kept as the
-stored table and concatenated into the run's tables as they are. The next scan of the same run directory
-reuses a part, with the log's recording and thumbnails, without opening the log,
-when
+``part.json`` is the commit record). The next scan of the same run directory
+reuses a part, with the log's recording and thumbnails, without opening the log
+(its rows are the stored table, joined into the run's tables as they are), when
 
 * the log's cheap content fingerprint (:func:`log_fingerprint`: size, mtime and a
   hash of the first and last 64 KiB of each of its files, where an MCAP keeps its

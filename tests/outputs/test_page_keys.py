@@ -84,3 +84,27 @@ def test_a_page_with_another_key_is_rendered_again(tmp_path: Path) -> None:
     frames = results_frame(a.results)
     write_report(tmp_path, frames, intervals_frame(a.intervals), {})
     assert stored_key(page) != "f" * 64
+
+
+def test_index_of_an_unchanged_run_gets_only_its_time_replaced(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import logscan.outputs.html as html
+
+    a = make_scan()
+    frames, intervals = results_frame(a.results), intervals_frame(a.intervals)
+    meta = {"created": "2026-12-13T13:00:00Z", "summary": {"wall_s": 1.0}}
+    write_report(tmp_path, frames, intervals, meta)
+    first = (tmp_path / "index.html").read_text()
+    rendered: list[int] = []
+    real = html._index
+    monkeypatch.setattr(html, "_index", lambda *a, **k: rendered.append(1) or real(*a, **k))
+    later = {"created": "2026-12-14T09:30:00Z", "summary": {"wall_s": 2.5}}
+    write_report(tmp_path, frames, intervals, later)
+    assert rendered == []  # the same run but for its time and duration: not rendered again
+    text = (tmp_path / "index.html").read_text()
+    assert '<span class="created">2026-12-14T09:30:00Z</span>' in text
+    assert text.replace("2026-12-14T09:30:00Z", "2026-12-13T13:00:00Z") == first
+    write_report(tmp_path, frames, intervals, {**later, "title": "<b>fleet</b> A"})
+    assert rendered == [1]  # anything else the index shows renders it again
+    assert "&lt;b&gt;fleet&lt;/b&gt; A" in (tmp_path / "index.html").read_text()
