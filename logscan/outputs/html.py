@@ -352,7 +352,7 @@ def write_report(
             reviewed,
             review_error,
         )
-        key = page_key(Rows.of(frames, hashes), bool(created), *inputs)
+        key = page_key(Rows.of(frames, hashes), bool(created), *steady_inputs, review_error)
         kept = read_keyed(index, key)
         if kept is not None and created:
             kept = _CREATED.sub(lambda _: f'<span class="created">{esc(created)}</span>', kept, 1)
