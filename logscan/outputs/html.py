@@ -343,7 +343,9 @@ def write_report(
         summary = {**(meta.get("summary") or {}), "wall_s": None}
         steady = {**meta, "created": None, "summary": summary}
         reviewed = sorted((k, dataclasses.asdict(r)) for k, r in revs.items())
-        inputs = (
+        key = page_key(
+            Rows.of(frames, hashes),
+            bool(created),
             str(run_dir),
             logs,
             intervals,
@@ -352,7 +354,6 @@ def write_report(
             reviewed,
             review_error,
         )
-        key = page_key(Rows.of(frames, hashes), bool(created), *steady_inputs, review_error)
         kept = read_keyed(index, key)
         if kept is not None and created:
             kept = _CREATED.sub(lambda _: f'<span class="created">{esc(created)}</span>', kept, 1)
