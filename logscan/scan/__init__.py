@@ -110,7 +110,12 @@ class _Scan:
         from logscan.logs import find_logs
         from logscan.outputs.part_tables import concat_results
         from logscan.outputs.tables import intervals_frame, results_frame
-        from logscan.scan.incremental import PartStore, settings_key
+        from logscan.scan.incremental import (
+            PARTS_ATTR,
+            PartStore,
+            reusable_run_table,
+            settings_key,
+        )
 
         ctx, start = self.ctx, time.perf_counter()
         nominal = ctx.models.nominal_dir(self.root)
@@ -158,18 +163,27 @@ class _Scan:
         summary.logs_removed = len(plan.removed)
         ctx.progress.stage("outputs")
         done = [o.result for o in outcomes if o.result is not None]
-        tables = []  # per log, in the tree's order: a reused log's stored rows as they are
-        for res in done:
-            if res.name in plan.reused:
-                tables.append(plan.reused[res.name].frames)
-                continue
-            table = results_frame(res.results)
-            thumbs = outputs.thumbs.column(res.results) if outputs.thumbs else None
-            table["thumb"] = thumbs if thumbs is not None else [""] * len(table)
-            tables.append(table)
-        frames_df = concat_results(tables)
-        if not len(frames_df) and "thumb" in frames_df.columns:
-            frames_df = frames_df.drop(columns=["thumb"])
+        digests = [(res.name, parts.digest(res.name)) for res in done]
+        stored = [(n, d) for n, d in digests if d is not None]
+        frames_df = None
+        if len(stored) == len(done) and all(res.name in plan.reused for res in done):
+            frames_df = reusable_run_table(self.run_dir, stored)  # nothing changed
+        if frames_df is None:
+            tables = []  # per log, in the tree's order: a reused log's stored rows as they are
+            for res in done:
+                if res.name in plan.reused:
+                    tables.append(plan.reused[res.name].table())
+                    continue
+                table = results_frame(res.results)
+                thumbs = outputs.thumbs.column(res.results) if outputs.thumbs else None
+                table["thumb"] = thumbs if thumbs is not None else [""] * len(table)
+                tables.append(table)
+            frames_df = concat_results(tables)
+            if not len(frames_df) and "thumb" in frames_df.columns:
+                frames_df = frames_df.drop(columns=["thumb"])
+        frames_df.attrs.clear()
+        if len(stored) == len(done):  # the next scan takes this table as it is, if no part changes
+            frames_df.attrs[PARTS_ATTR] = [list(p) for p in stored]
         intervals_df = intervals_frame([iv for res in done for iv in res.intervals])
         meta = self.meta(report, summary, done, outputs)
         for sink in outputs.sinks:

@@ -52,7 +52,7 @@ log = logging.getLogger("logscan")
 
 PARTS_DIR = "parts"
 #: Bumped when a part's layout changes (older parts are then rescanned).
-PART_FORMAT = 2
+PART_FORMAT = 3
 #: Bytes hashed at each end of each file of a log.
 EDGE_BYTES = 64 * 1024
 #: Config keys that change where or how fast a scan runs, never its results.
@@ -149,18 +149,31 @@ def settings_key(ctx: ScanContext, nominal: Path | None) -> str:
 
 @dataclass(frozen=True)
 class StoredLog:
-    """A reused log: its result as stored and its rows of the results table.
+    """A reused log: its result as stored, and where its rows of the results table are.
 
-    The frames stay a table (``frames``, with the ``thumb`` column): a rescan
-    concatenates the reused logs' tables and never rebuilds their frame results,
-    so ``result.results`` is empty; its intervals, stats and meta are whole.
+    The frames stay a table (:meth:`table`, with the ``thumb`` column, read on first
+    use): a rescan joins the reused logs' tables, or takes the run's own table when it
+    was made of exactly these parts (``digest``), and never rebuilds their frame
+    results, so ``result.results`` is empty; its intervals, stats and meta are whole.
     """
 
     result: LogResult
-    frames: pd.DataFrame
+    table_path: Path
+    #: sha256 of the part's ``results.parquet`` (checked when the part was planned).
+    digest: str
     detectors: Mapping[str, Any]
     models: tuple[str, ...]
     recording: str | None
+
+    def table(self) -> pd.DataFrame:
+        """The log's rows of the results table, as stored."""
+        from logscan.outputs.tables import check_results_columns, read_parquet
+
+        frames = read_parquet(self.table_path)
+        check_results_columns(frames)
+        if "thumb" not in frames.columns:
+            frames["thumb"] = ""
+        return frames
 
     def outcome(self) -> LogOutcome:
         return LogOutcome(self.result.name, self.result, None, self.result.stats)
@@ -207,6 +220,37 @@ class Plan:
         }
 
 
+def file_digest(path: Path) -> str:
+    """sha256 of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+#: ``results.parquet`` attribute (``DataFrame.attrs``, kept in the file) listing the
+#: ``[log, part digest]`` the table was joined from, in order.
+PARTS_ATTR = "logscan_parts"
+
+
+def reusable_run_table(run_dir: Path, parts: Sequence[tuple[str, str]]) -> pd.DataFrame | None:
+    """The run's ``results.parquet`` when it was joined from exactly ``parts`` (an unchanged
+    tree: one read instead of one per log), else ``None``."""
+    from logscan.outputs.tables import read_parquet
+
+    path = Path(run_dir) / "results.parquet"
+    if not parts or not path.is_file():
+        return None
+    try:
+        table = read_parquet(path)
+    except Exception:  # an unreadable run table is rebuilt from the parts
+        return None
+    if table.attrs.get(PARTS_ATTR) != [list(p) for p in parts]:
+        return None
+    return table
+
+
 def _stats_json(stats: LogStats) -> dict[str, Any]:
     d = dataclasses.asdict(stats)
     d["warnings"] = list(stats.warnings)
@@ -247,6 +291,7 @@ class PartStore:
         self.recordings = recordings
         self._fingerprints: dict[str, str] = {}
         self._paths: dict[str, Path] = {}
+        self._digests: dict[str, str] = {}
 
     @property
     def root(self) -> Path:
@@ -288,7 +333,6 @@ class PartStore:
 
     def _load(self, name: str, fingerprint: str, notes: list[str]) -> StoredLog | None:
         from logscan.outputs.part_tables import intervals_from_json
-        from logscan.outputs.tables import check_results_columns, read_parquet
 
         d = self.part_dir(name)
         meta_path = d / "part.json"
@@ -306,17 +350,22 @@ class PartStore:
         rec = doc.get("recording")
         if self.recordings and (not rec or not (self.run_dir / rec).is_file()):
             return None  # the recording is gone (or recordings were off): scan again
-        try:
-            frames = read_parquet(d / "results.parquet")
-            check_results_columns(frames)
+        try:  # a part damaged on disk is rescanned, never trusted
             intervals = intervals_from_json(doc["intervals"])
-        except Exception as err:  # a part damaged on disk is rescanned, never trusted
+            digest = file_digest(d / "results.parquet")
+        except Exception as err:
             notes.append(f"{name}: stored part unreadable ({type(err).__name__}: {err}): rescanned")
             return None
-        if "thumb" not in frames.columns:
-            frames["thumb"] = ""
-        if self.thumbs is not None and any(
-            not t or not (self.run_dir / str(t)).is_file() for t in frames["thumb"].fillna("")
+        if digest != doc.get("results_sha256"):
+            notes.append(
+                f"{name}: stored part unreadable (its results table changed on disk): rescanned"
+            )
+            return None
+        thumbs = doc.get("thumbs")
+        if self.thumbs is not None and (
+            thumbs is None
+            or len(thumbs) != doc.get("n_frames")
+            or any(not t or not (self.run_dir / str(t)).is_file() for t in thumbs)
         ):
             return None  # thumbnails missing (or were off): scan again
         result = LogResult(
@@ -328,9 +377,11 @@ class PartStore:
             meta=dict(doc.get("meta", {})),
             llm_mode=doc.get("llm_mode"),
         )
+        self._digests[name] = digest
         return StoredLog(
             result,
-            frames,
+            d / "results.parquet",
+            digest,
             dict(doc.get("detectors", {})),
             tuple(doc.get("models", ())),
             rec if self.recordings else None,
@@ -367,6 +418,7 @@ class PartStore:
         self._delete_thumbs(stale)  # frames the log no longer has
         write_parquet(frames, d / "results.parquet")
         (d / "intervals.parquet").unlink(missing_ok=True)  # parts of format 1 kept them there
+        digest = file_digest(d / "results.parquet")
         doc = {
             "format": PART_FORMAT,
             "name": name,
@@ -380,9 +432,17 @@ class PartStore:
             "models": list(models),
             "recording": recording,
             "intervals": intervals_json(res.intervals),
+            "results_sha256": digest,
+            "n_frames": len(frames),
+            "thumbs": [str(t) for t in frames["thumb"]] if "thumb" in frames.columns else None,
         }
         atomic_write_text(d / "part.json", json.dumps(doc, indent=1, default=str))
+        self._digests[name] = digest
         return True
+
+    def digest(self, name: str) -> str | None:
+        """sha256 of ``name``'s stored results table (reused or saved by this scan), if any."""
+        return self._digests.get(name)
 
     def drop(self, name: str) -> None:
         shutil.rmtree(self.part_dir(name), ignore_errors=True)

@@ -132,6 +132,40 @@ def test_rescan_keeps_the_pages_whose_inputs_did_not_change(work: tuple[Path, Pa
     assert (run / "index.html").stat().st_mtime_ns != index  # the index shows the scan time
 
 
+def test_unchanged_tree_takes_the_run_table_touched_log_joins_the_parts(
+    work: tuple[Path, Path], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from logscan.scan.incremental import PARTS_ATTR, StoredLog
+
+    tree, run = work
+    read: list[str] = []
+    real = StoredLog.table
+    monkeypatch.setattr(
+        StoredLog, "table", lambda self: read.append(self.result.name) or real(self)
+    )
+    before = _table(run)
+    assert [n for n, _ in before.attrs[PARTS_ATTR]] == sorted(LOGS)  # the parts it was joined from
+    scan(tree, _config(run.parent), out=run)
+    assert read == []  # no part table read: the run's table was made of exactly these parts
+    pd.testing.assert_frame_equal(_table(run), before)
+    os.utime(tree / LOGS[1])  # one log changes: the others' rows come from their parts
+    scan(tree, _config(run.parent), out=run)
+    assert sorted(read) == sorted(n for n in LOGS if n != LOGS[1])
+    after = _table(run)
+    cols = ["log", "topic", "t_ns", "digest", "description", "interval_id", "thumb"]
+    pd.testing.assert_frame_equal(after[cols], before[cols])
+    read.clear()
+    part = next(p for p in (run / PARTS_DIR).glob("*/part.json") if LOGS[0] in p.read_text())
+    doc = json.loads(part.read_text())
+    table = pd.read_parquet(run / "results.parquet")
+    table.attrs[PARTS_ATTR] = [
+        [n, "0" * 64 if n == LOGS[0] else d] for n, d in table.attrs[PARTS_ATTR]
+    ]
+    table.to_parquet(run / "results.parquet", index=False)  # a table of another part of LOGS[0]
+    scan(tree, _config(run.parent), out=run)
+    assert sorted(read) == sorted(LOGS) and doc["results_sha256"] != "0" * 64  # not taken
+
+
 def test_touching_one_log_rescans_that_log_only(
     work: tuple[Path, Path], no_open: list[str]
 ) -> None:
@@ -293,7 +327,8 @@ def test_new_interval_ids_start_after_the_reused_ones() -> None:
 
     def stored(name: str, ids: list[int]) -> StoredLog:
         ivs = tuple(Interval(i, name, "/cam", 0, 1, 1, ("d",), 0, 1.0) for i in ids)
-        return StoredLog(LogResult(name, "driving", (), ivs, LogStats()), (), {}, (), None)
+        result = LogResult(name, "driving", (), ivs, LogStats())
+        return StoredLog(result, Path("unused.parquet"), "", {}, (), None)
 
     plan = Plan()
     assert plan.next_interval_id() == 0
