@@ -38,7 +38,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from logscan import __version__
-from logscan._io import atomic_write_text
+from logscan._io import atomic_write_text, sha256_file
 from logscan.outputs._names import slug
 from logscan.scan.records import LogOutcome, LogResult, LogStats
 
@@ -220,15 +220,6 @@ class Plan:
         }
 
 
-def file_digest(path: Path) -> str:
-    """sha256 of a file's bytes."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 #: ``results.parquet`` attribute (``DataFrame.attrs``, kept in the file) listing the
 #: ``[log, part digest]`` the table was joined from, in order.
 PARTS_ATTR = "logscan_parts"
@@ -352,7 +343,7 @@ class PartStore:
             return None  # the recording is gone (or recordings were off): scan again
         try:  # a part damaged on disk is rescanned, never trusted
             intervals = intervals_from_json(doc["intervals"])
-            digest = file_digest(d / "results.parquet")
+            digest = sha256_file(d / "results.parquet")
         except Exception as err:
             notes.append(f"{name}: stored part unreadable ({type(err).__name__}: {err}): rescanned")
             return None
@@ -418,7 +409,7 @@ class PartStore:
         self._delete_thumbs(stale)  # frames the log no longer has
         write_parquet(frames, d / "results.parquet")
         (d / "intervals.parquet").unlink(missing_ok=True)  # parts of format 1 kept them there
-        digest = file_digest(d / "results.parquet")
+        digest = sha256_file(d / "results.parquet")
         doc = {
             "format": PART_FORMAT,
             "name": name,
