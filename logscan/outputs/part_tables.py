@@ -10,6 +10,7 @@ A part keeps its intervals as JSON records in ``part.json``
 from __future__ import annotations
 
 from collections.abc import Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -22,6 +23,7 @@ from logscan.outputs.tables import (
     LLM_COLUMNS,
     TAIL_COLUMNS,
     detector_names,
+    read_parquet,
     reasons_from_json,
     reasons_json,
     results_frame,
@@ -108,4 +110,30 @@ def intervals_from_json(records: Sequence[Any]) -> list[Interval]:
         raise OutputError(f"malformed interval record: {type(err).__name__}: {err}") from err
 
 
-__all__ = ["concat_results", "intervals_from_json", "intervals_json"]
+#: ``results.parquet`` attribute (``DataFrame.attrs``, kept in the file) listing the
+#: ``[log, part digest]`` the table was joined from, in order.
+PARTS_ATTR = "logscan_parts"
+
+
+def reusable_run_table(run_dir: Path, parts: Sequence[tuple[str, str]]) -> pd.DataFrame | None:
+    """The run's ``results.parquet`` when it was joined from exactly ``parts`` (an unchanged
+    tree: one read instead of one per log), else ``None``."""
+    path = Path(run_dir) / "results.parquet"
+    if not parts or not path.is_file():
+        return None
+    try:
+        table = read_parquet(path)
+    except Exception:  # an unreadable run table is rebuilt from the parts
+        return None
+    if table.attrs.get(PARTS_ATTR) != [list(p) for p in parts]:
+        return None
+    return table
+
+
+__all__ = [
+    "PARTS_ATTR",
+    "concat_results",
+    "intervals_from_json",
+    "intervals_json",
+    "reusable_run_table",
+]

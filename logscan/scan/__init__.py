@@ -108,14 +108,9 @@ class _Scan:
 
     def run(self) -> Run:
         from logscan.logs import find_logs
-        from logscan.outputs.part_tables import concat_results
+        from logscan.outputs.part_tables import PARTS_ATTR, concat_results, reusable_run_table
         from logscan.outputs.tables import intervals_frame, results_frame
-        from logscan.scan.incremental import (
-            PARTS_ATTR,
-            PartStore,
-            reusable_run_table,
-            settings_key,
-        )
+        from logscan.scan.incremental import PartStore, settings_key
 
         ctx, start = self.ctx, time.perf_counter()
         nominal = ctx.models.nominal_dir(self.root)

@@ -40,7 +40,7 @@ from typing import TYPE_CHECKING, Any
 from logscan import __version__
 from logscan._io import atomic_write_text, sha256_file
 from logscan.outputs._names import slug
-from logscan.scan.records import LogOutcome, LogResult, LogStats
+from logscan.scan.records import LogOutcome, LogResult, LogStats, stats_from_json, stats_to_json
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -220,45 +220,6 @@ class Plan:
         }
 
 
-#: ``results.parquet`` attribute (``DataFrame.attrs``, kept in the file) listing the
-#: ``[log, part digest]`` the table was joined from, in order.
-PARTS_ATTR = "logscan_parts"
-
-
-def reusable_run_table(run_dir: Path, parts: Sequence[tuple[str, str]]) -> pd.DataFrame | None:
-    """The run's ``results.parquet`` when it was joined from exactly ``parts`` (an unchanged
-    tree: one read instead of one per log), else ``None``."""
-    from logscan.outputs.tables import read_parquet
-
-    path = Path(run_dir) / "results.parquet"
-    if not parts or not path.is_file():
-        return None
-    try:
-        table = read_parquet(path)
-    except Exception:  # an unreadable run table is rebuilt from the parts
-        return None
-    if table.attrs.get(PARTS_ATTR) != [list(p) for p in parts]:
-        return None
-    return table
-
-
-def _stats_json(stats: LogStats) -> dict[str, Any]:
-    d = dataclasses.asdict(stats)
-    d["warnings"] = list(stats.warnings)
-    d["notes"] = list(stats.notes)
-    d["llm_models"] = sorted(stats.llm_models)
-    return d
-
-
-def _stats_of(d: Mapping[str, Any]) -> LogStats:
-    own = {f.name for f in dataclasses.fields(LogStats)}
-    kw = {k: v for k, v in d.items() if k in own}
-    kw["warnings"] = tuple(kw.get("warnings", ()))
-    kw["notes"] = tuple(kw.get("notes", ()))
-    kw["llm_models"] = frozenset(kw.get("llm_models", ()))
-    return LogStats(**kw)
-
-
 def reused_stats(stats: LogStats) -> LogStats:
     """A reused log's stats: its results counted, the work it cost once not counted again."""
     zeros: dict[str, Any] = dict.fromkeys(WORK_COUNTERS, 0)
@@ -364,7 +325,7 @@ class PartStore:
             profile=str(doc["profile"]),
             results=(),
             intervals=tuple(intervals),
-            stats=reused_stats(_stats_of(doc.get("stats", {}))),
+            stats=reused_stats(stats_from_json(doc.get("stats", {}))),
             meta=dict(doc.get("meta", {})),
             llm_mode=doc.get("llm_mode"),
         )
@@ -416,7 +377,7 @@ class PartStore:
             "fingerprint": self._fingerprints[name],
             "settings": self.key,
             "profile": res.profile,
-            "stats": _stats_json(st),
+            "stats": stats_to_json(st),
             "meta": dict(res.meta),
             "llm_mode": dict(res.llm_mode) if res.llm_mode else None,
             "detectors": dict(detectors),

@@ -126,4 +126,23 @@ class LogOutcome:
     stats: LogStats = field(default_factory=LogStats)
 
 
-__all__ = ["LogOutcome", "LogResult", "LogStats", "ScoredFrame"]
+def stats_to_json(stats: LogStats) -> dict[str, Any]:
+    """``stats`` as JSON-ready values (what a run's per-log part stores)."""
+    d = dataclasses.asdict(stats)
+    d["warnings"] = list(stats.warnings)
+    d["notes"] = list(stats.notes)
+    d["llm_models"] = sorted(stats.llm_models)
+    return d
+
+
+def stats_from_json(d: Mapping[str, Any]) -> LogStats:
+    """The inverse of :func:`stats_to_json`; keys it does not know are ignored."""
+    own = {f.name for f in dataclasses.fields(LogStats)}
+    kw = {k: v for k, v in d.items() if k in own}
+    kw["warnings"] = tuple(kw.get("warnings", ()))
+    kw["notes"] = tuple(kw.get("notes", ()))
+    kw["llm_models"] = frozenset(kw.get("llm_models", ()))
+    return LogStats(**kw)
+
+
+__all__ = ["LogOutcome", "LogResult", "LogStats", "ScoredFrame", "stats_from_json", "stats_to_json"]

@@ -135,7 +135,8 @@ def test_rescan_keeps_the_pages_whose_inputs_did_not_change(work: tuple[Path, Pa
 def test_unchanged_tree_takes_the_run_table_touched_log_joins_the_parts(
     work: tuple[Path, Path], monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from logscan.scan.incremental import PARTS_ATTR, StoredLog
+    from logscan.outputs.part_tables import PARTS_ATTR
+    from logscan.scan.incremental import StoredLog
 
     tree, run = work
     read: list[str] = []
