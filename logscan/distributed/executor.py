@@ -93,7 +93,7 @@ class RayOptions:
     #: Who writes a log's thumbnails and recording: ``workers`` (each task, into the run
     #: directory: it must be on a file system every node sees, like the logs), ``driver``
     #: (replays each log's frames after the compute phase), or ``auto``: the workers on a
-    #: one-node cluster, else the driver.
+    #: one-node cluster of this machine, else (several nodes, ``ray://``) the driver.
     outputs: Literal["auto", "workers", "driver"] = "auto"
 
 
@@ -273,8 +273,10 @@ class _RayScan:
         server = self._actor(CacheServer, main, max_concurrency=8) if use_server else None
         self.thumbs = next((x for x in job.sinks if isinstance(x, ThumbnailSink)), None)
         self.recs = next((x for x in job.sinks if isinstance(x, RecordingSink)), None)
+        # auto: only where the one node is this machine (not a remote ray:// cluster)
+        here = nodes == 1 and not opts.address.startswith("ray://")
         self.on_workers = (self.thumbs or self.recs) is not None and (
-            opts.outputs == "workers" or (opts.outputs == "auto" and nodes == 1)
+            opts.outputs == "workers" or (opts.outputs == "auto" and here)
         )
         limiter = None
         if shared_endpoint(ctx.config):  # a shared endpoint; an embedded model is per worker
