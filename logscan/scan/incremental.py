@@ -220,6 +220,13 @@ class Plan:
         }
 
 
+def _thumbs_of(frames: pd.DataFrame) -> list[str] | None:
+    """A stored table's thumbnail per frame; ``None`` when it was stored without them."""
+    if "thumb" in frames.columns:
+        return [str(t) for t in frames["thumb"]]
+    return [] if not len(frames) else None
+
+
 def reused_stats(stats: LogStats) -> LogStats:
     """A reused log's stats: its results counted, the work it cost once not counted again."""
     zeros: dict[str, Any] = dict.fromkeys(WORK_COUNTERS, 0)
@@ -386,7 +393,7 @@ class PartStore:
             "intervals": intervals_json(res.intervals),
             "results_sha256": digest,
             "n_frames": len(frames),
-            "thumbs": [str(t) for t in frames["thumb"]] if "thumb" in frames.columns else None,
+            "thumbs": _thumbs_of(frames),
         }
         atomic_write_text(d / "part.json", json.dumps(doc, indent=1, default=str))
         self._digests[name] = digest
@@ -433,14 +440,5 @@ class PartStore:
             (self.run_dir / log_page_relpath(name)).unlink(missing_ok=True)
 
 
-__all__ = [
-    "EDGE_BYTES",
-    "PARTS_DIR",
-    "PartStore",
-    "Plan",
-    "StoredLog",
-    "log_fingerprint",
-    "models_fingerprint",
-    "reused_stats",
-    "settings_key",
-]
+__all__ = ["EDGE_BYTES", "PARTS_DIR", "PartStore", "Plan", "StoredLog", "log_fingerprint",
+           "models_fingerprint", "reused_stats", "settings_key"]  # fmt: skip

@@ -335,3 +335,12 @@ def test_new_interval_ids_start_after_the_reused_ones() -> None:
     assert plan.next_interval_id() == 0
     plan.reused = {"a": stored("a", [3, 4]), "b": stored("b", [7])}
     assert plan.next_interval_id() == 8
+
+
+def test_a_log_without_frames_is_reused_too(tmp_path: Path) -> None:
+    from logscan.scan.incremental import _thumbs_of
+
+    empty = pd.DataFrame({"log": pd.Series([], dtype="string")})
+    assert _thumbs_of(empty) == []  # nothing to check: the part is reusable
+    assert _thumbs_of(pd.DataFrame({"log": ["a"]})) is None  # stored without thumbnails
+    assert _thumbs_of(pd.DataFrame({"log": ["a"], "thumb": ["thumbs/a.jpg"]})) == ["thumbs/a.jpg"]
