@@ -23,8 +23,8 @@ from logscan.outputs.tables import (
     LLM_COLUMNS,
     TAIL_COLUMNS,
     detector_names,
+    interval_of,
     read_parquet,
-    reasons_from_json,
     reasons_json,
     results_frame,
 )
@@ -91,21 +91,7 @@ def intervals_json(intervals: Sequence[Interval]) -> list[dict[str, Any]]:
 def intervals_from_json(records: Sequence[Any]) -> list[Interval]:
     """The inverse of :func:`intervals_json`; raises :class:`OutputError` on a malformed record."""
     try:
-        return [
-            Interval(
-                id=int(r["id"]),
-                log=str(r["log"]),
-                topic=str(r["topic"]),
-                start_ns=int(r["start_ns"]),
-                end_ns=int(r["end_ns"]),
-                n_frames=int(r["n_frames"]),
-                detectors=tuple(str(d) for d in r["detectors"]),
-                peak_t_ns=int(r["peak_t_ns"]),
-                peak_score=float(r["peak_score"]),
-                reasons=reasons_from_json(r["reasons"]),
-            )
-            for r in records
-        ]
+        return [interval_of(r, r["detectors"]) for r in records]
     except (KeyError, TypeError, ValueError) as err:
         raise OutputError(f"malformed interval record: {type(err).__name__}: {err}") from err
 

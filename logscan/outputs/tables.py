@@ -339,26 +339,29 @@ def intervals_frame(intervals: Sequence[Interval]) -> pd.DataFrame:
     return df
 
 
+def interval_of(row: Any, detectors: Sequence[str]) -> Interval:
+    """One interval from a row of the intervals table (or a part's JSON record), with its
+    ``detectors`` already parsed (the table keeps them as JSON text, a record as a list)."""
+    return Interval(
+        id=int(row["id"]),
+        log=str(row["log"]),
+        topic=str(row["topic"]),
+        start_ns=int(row["start_ns"]),
+        end_ns=int(row["end_ns"]),
+        n_frames=int(row["n_frames"]),
+        detectors=tuple(str(d) for d in detectors),
+        peak_t_ns=int(row["peak_t_ns"]),
+        peak_score=float(row["peak_score"]),
+        reasons=reasons_from_json(row["reasons"]),
+    )
+
+
 def intervals_from_frame(df: pd.DataFrame) -> list[Interval]:
     """Rebuild the intervals of an intervals table (the inverse of :func:`intervals_frame`)."""
     missing = [c for c in INTERVAL_COLUMNS if c not in df.columns and c != "duration_s"]
     if missing:
         raise OutputError(f"intervals table lacks columns {missing!r}")
-    return [
-        Interval(
-            id=int(row["id"]),
-            log=str(row["log"]),
-            topic=str(row["topic"]),
-            start_ns=int(row["start_ns"]),
-            end_ns=int(row["end_ns"]),
-            n_frames=int(row["n_frames"]),
-            detectors=tuple(json.loads(row["detectors"])),
-            peak_t_ns=int(row["peak_t_ns"]),
-            peak_score=float(row["peak_score"]),
-            reasons=reasons_from_json(row["reasons"]),
-        )
-        for row in df.to_dict("records")
-    ]
+    return [interval_of(row, json.loads(row["detectors"])) for row in df.to_dict("records")]
 
 
 def write_parquet(df: pd.DataFrame, path: Path) -> None:
@@ -388,6 +391,7 @@ __all__ = [
     "check_results_columns",
     "detector_names",
     "frame_scores",
+    "interval_of",
     "intervals_frame",
     "intervals_from_frame",
     "read_parquet",
