@@ -239,13 +239,14 @@ def _card(q: dict[str, Any], start: int | None, detectors: Sequence[str]) -> dic
 def _log_inputs(
     run_dir: Path,
     log: str,
-    frames: pd.DataFrame,
     intervals: pd.DataFrame,
     meta: Mapping[str, Any],
-    reviews: Mapping[str, Review],
     sel: pd.DataFrame,
+    dets: list[str],
+    reviewed: list[tuple[str, dict[str, Any]]],
 ) -> dict[str, Any]:
-    """Everything a log's page is rendered from (and keyed by)."""
+    """Everything a log's page is rendered from (and keyed by); ``dets`` are the run's
+    detectors, ``reviewed`` its reviews as plain data (both the same for every page)."""
     ivs = intervals[intervals["log"] == log] if len(intervals) else intervals
     rel = (meta.get("rrd") or {}).get(log)
     return {
@@ -254,10 +255,10 @@ def _log_inputs(
         "sel": sel,
         "ivs": ivs,
         "rrd": None if rel is None else str(Path(run_dir) / str(rel)),
-        "dets": list(detector_names(frames)),
+        "dets": dets,
         "notices": notices(meta, log),
         "coverage": coverage_rows(meta, [log]),
-        "reviews": sorted((k, dataclasses.asdict(r)) for k, r in reviews.items()),
+        "reviews": reviewed,
     }
 
 
@@ -330,9 +331,11 @@ def write_report(
     try:
         atomic_write_text(run_dir / SCRIPT, tpl.asset(SCRIPT))
         hashes = row_hashes(frames)  # once: each page's key takes its log's rows' hashes
+        dets = list(detector_names(frames))
+        reviewed = sorted((k, dataclasses.asdict(r)) for k, r in revs.items())
         for log in logs:  # a page whose inputs are unchanged is kept as it is
             sel = by_log.get(log, empty)
-            inputs = _log_inputs(run_dir, log, frames, intervals, meta, revs, sel)
+            inputs = _log_inputs(run_dir, log, intervals, meta, sel, dets, reviewed)
             path = run_dir / log_page_relpath(log)
             key = page_key(Rows.of(sel, hashes), *(v for k, v in inputs.items() if k != "sel"))
             if not is_current(path, key):
@@ -342,7 +345,6 @@ def write_report(
         created = str(meta.get("created") or "")
         summary = {**(meta.get("summary") or {}), "wall_s": None}
         steady = {**meta, "created": None, "summary": summary}
-        reviewed = sorted((k, dataclasses.asdict(r)) for k, r in revs.items())
         key = page_key(
             Rows.of(frames, hashes),
             bool(created),
