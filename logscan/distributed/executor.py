@@ -351,7 +351,7 @@ class _RayScan:
                 outcome = task.outcome
                 if task.outputs is not None:  # the task wrote them: list them, nothing per frame
                     if self.thumbs is not None:
-                        self.thumbs.adopt(name, task.outputs.thumbs, task.outputs.widths)
+                        self.thumbs.adopt(name, task.outputs.thumbs)
                     if self.recs is not None:
                         self.recs.adopt(name, task.outputs.recording)
                 if outcome.result is not None:

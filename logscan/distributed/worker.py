@@ -206,25 +206,22 @@ def compute_log(spec: TaskSpec, bundles: Mapping[str, bytes | None]) -> TaskResu
 
 @dataclass(frozen=True)
 class LogOutputs:
-    """The per-log outputs a task wrote: thumbnail per ``(topic, t_ns)``, recording path."""
+    """The per-log outputs a task wrote: per ``(topic, t_ns)`` its thumbnail (run-relative
+    path, frame width), and the recording's path."""
 
-    thumbs: Mapping[tuple[str, int], str]
-    widths: Mapping[tuple[str, int], int]
+    thumbs: Mapping[tuple[str, int], tuple[str, int]]
     recording: str | None
 
     @classmethod
     def of(cls, name: str, sinks: Sequence[OutputSink], outcome: LogOutcome) -> LogOutputs:
-        thumbs: dict[tuple[str, int], str] = {}
-        widths: dict[tuple[str, int], int] = {}
+        thumbs: dict[tuple[str, int], tuple[str, int]] = {}
         recording = None
         for sink in sinks:
             if isinstance(sink, ThumbnailSink):
-                got = sink.written(name)
-                thumbs = {(t, ns): rel for (t, ns), (rel, _) in got.items()}
-                widths = {(t, ns): w for (t, ns), (_, w) in got.items()}
+                thumbs = sink.written(name)
             elif isinstance(sink, RecordingSink) and outcome.result is not None:
                 recording = sink.recordings.get(name)
-        return cls(thumbs, widths, recording)
+        return cls(thumbs, recording)
 
 
 def per_log_sinks(spec: TaskSpec) -> list[OutputSink]:

@@ -80,14 +80,12 @@ class ThumbnailSink(OutputSink):
             if name == log
         }
 
-    def adopt(
-        self, log: str, paths: Mapping[tuple[str, int], str], widths: Mapping[tuple[str, int], int]
-    ) -> None:
-        """Thumbnails of ``log`` written and highlighted elsewhere (a Ray task): listed here,
-        not drawn on again when the log is done."""
-        for (topic, t), rel in paths.items():
+    def adopt(self, log: str, written: Mapping[tuple[str, int], tuple[str, int]]) -> None:
+        """Thumbnails of ``log`` written and highlighted elsewhere (a Ray task; ``written`` as
+        :meth:`written` gives them): listed here, not drawn on again when the log is done."""
+        for (topic, t), (rel, width) in written.items():
             self._paths[(log, topic, t)] = rel
-            self._widths[(log, topic, t)] = int(widths.get((topic, t), 0))
+            self._widths[(log, topic, t)] = int(width)
         self._adopted.add(log)
 
     def on_frame(self, log: str, frame: Frame, description: SceneDescription) -> None:
