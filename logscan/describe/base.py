@@ -144,19 +144,7 @@ class LogMessages(Mapping[str, Iterable[Message]]):
 
     def read(self, topic: str) -> Iterator[Message]:
         """Decode ``topic``'s messages from the log, in log order."""
-        n, first = 0, ""
-        for raw in self._log.raw_messages([topic]):
-            try:
-                data = self._log.decode(raw)
-            except LogscanError as err:  # one bad message must not hide the others
-                first = first or str(err)
-                n += 1
-                continue
-            yield Message(raw.topic, raw.msgtype, raw.log_time_ns, data)
-        if topic not in self._counted:  # a whole pass: its count is the topic's
-            self._counted.add(topic)
-            if n:
-                self._undecodable[topic] = (n, first)
+        return _decoded(self._log, [topic], self._undecodable, self._counted)
 
 
 class _Streamed:
@@ -169,21 +157,26 @@ class _Streamed:
         return self._owner.read(self._topic)
 
 
-def _decode_all(
-    log: Any, topics: Sequence[str], undecodable: dict[str, tuple[int, str]]
-) -> dict[str, list[Message]]:
-    messages: dict[str, list[Message]] = {t: [] for t in topics}
-    if not topics:
-        return messages
+def _decoded(
+    log: Any, topics: Sequence[str], undecodable: dict[str, tuple[int, str]], counted: set[str]
+) -> Iterator[Message]:
+    """The decoded messages of ``topics``, in log order. A message that cannot be decoded is
+    skipped (one bad message must not hide the others); once the whole pass is read, each
+    topic not ``counted`` yet gets its count of them (and the first error) in ``undecodable``."""
+    bad: dict[str, tuple[int, str]] = {}
     for raw in log.raw_messages(list(topics)):
         try:
             data = log.decode(raw)
-        except LogscanError as err:  # one bad message must not hide the others
-            n, first = undecodable.get(raw.topic, (0, str(err)))
-            undecodable[raw.topic] = (n + 1, first)
+        except LogscanError as err:
+            n, first = bad.get(raw.topic, (0, str(err)))
+            bad[raw.topic] = (n + 1, first)
             continue
-        messages[raw.topic].append(Message(raw.topic, raw.msgtype, raw.log_time_ns, data))
-    return messages
+        yield Message(raw.topic, raw.msgtype, raw.log_time_ns, data)
+    for topic in topics:
+        if topic not in counted:
+            counted.add(topic)
+            if topic in bad:
+                undecodable[topic] = bad[topic]
 
 
 def load_context(
@@ -210,7 +203,10 @@ def load_context(
         and (role[t].role in ("task", "scene") or role[t].msgtype.endswith(VISION_INFO_SUFFIX))
     ]
     undecodable: dict[str, tuple[int, str]] = {}
-    kept = _decode_all(log, small, undecodable)
+    kept: dict[str, list[Message]] = {t: [] for t in small}
+    if small:
+        for m in _decoded(log, small, undecodable, set()):
+            kept[m.topic].append(m)
     messages = LogMessages(log, [t for t in topics if t not in kept], kept, undecodable)
     times: dict[str, Sequence[int]] = {}
     frame_ids: dict[str, str] = {}
