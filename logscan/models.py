@@ -141,11 +141,25 @@ def collect_nominal(cfg: ScanConfig, nominal_dir: Path, profile: str) -> Nominal
             (profile, cfg.detectors_for(profile), cfg.seed, cfg.rate_hz, d.describer, __version__)
         ).encode()
     )
+    versions = _behaviour_versions(cfg.detectors_for(profile))
+    if versions:  # only detectors whose scores changed since (the others keep their fingerprints)
+        h.update(repr(versions).encode())
     if cfg.detect != DetectConfig():  # default settings keep the fingerprints of before [detect]
         h.update(repr(cfg.detect.__dict__).encode())
     return NominalData(
         profile, images, descriptions, groups, used, h.hexdigest(), desc_groups, corrupt
     )
+
+
+def _behaviour_versions(names: Sequence[str]) -> dict[str, int]:
+    """The detectors among ``names`` whose ``behaviour_version`` is above 1."""
+    from logscan.detectors.registry import DETECTORS
+
+    return {
+        n: DETECTORS[n].behaviour_version
+        for n in names
+        if n in DETECTORS and DETECTORS[n].behaviour_version > 1
+    }
 
 
 class ModelStore:

@@ -22,7 +22,12 @@ light") still yields "traffic light on the truck, moving with it":
   ``right of the road``.
 
 The relations go into the object's predicate (after a logged predicate, joined
-by ", ") and into ``attributes["relations"]``; labels, boxes, scores and the
+by ", ") and into ``attributes["relations"]``. On forward cameras every boxed
+object also gets ``attributes["lane"]``: where it stands relative to the ego lane
+(``ego lane``, ``left of the road``, ``right of the road``, ``above the road``),
+for an object ``on`` another the place of the one carrying it (a sign on a truck in
+the ego lane is in the ego lane). Detectors read that attribute instead of parsing
+words (the embedding detector weighs novelty by it). Labels, boxes, scores and the
 description's state are untouched. A frame without boxes gains nothing, and an
 unobserved frame stays unobserved. Motion needs the previous frame of the same
 camera: the stage remembers, per camera, the boxes of the last frame it saw in
@@ -44,7 +49,7 @@ if TYPE_CHECKING:
     from logscan.sections import DescribeConfig
 
 #: Bump when the relation rules or their wording change (part of the fingerprint).
-RELATIONS_VERSION = 1
+RELATIONS_VERSION = 2
 #: Context keys that mark a manipulation (table-top) scene: no ego lane there.
 TASK_KEYS = ("task", "block_color", "bowl_color")
 
@@ -129,11 +134,17 @@ def relate_frame(
     lane = opts.lane == "always" or (
         opts.lane == "auto" and not any(desc.context.get(k) for k in TASK_KEYS)
     )
+    hosts = [_host(i, objs, opts) if o.box is not None else None for i, o in enumerate(objs)]
+    own_lane = [
+        _lane_relation(o.box, size, opts) if lane and size is not None and o.box else None
+        for o in objs
+    ]
     out: list[SceneObject] = []
     for i, o in enumerate(objs):
         rel: list[str] = []
+        place = own_lane[i]
         if o.box is not None:
-            host = _host(i, objs, opts)
+            host = hosts[i]
             if host is not None:
                 h = objs[host]
                 assert h.box is not None
@@ -146,16 +157,31 @@ def relate_frame(
                     rel.append(f"on {_the(h.label)}")
                     if _moves_with(o, h, previous, opts):
                         rel.append("moving with it")
-            if lane and size is not None and not (host is not None and rel[0].startswith("on ")):
-                rel.append(_lane_relation(o.box, size, opts))
+                    place = _carrier_place(host, hosts, own_lane)
+            if place is not None and not (host is not None and rel[0].startswith("on ")):
+                rel.append(place)
         if not rel:
             out.append(o)
             continue
         text = ", ".join(rel)
         predicate = f"{o.predicate}, {text}" if o.predicate else text
         attrs = {**o.attributes, "relations": text}
+        if place is not None:
+            attrs["lane"] = place.removeprefix("in the ")
         out.append(replace(o, predicate=predicate, attributes=attrs))
     return replace(desc, objects=tuple(out))
+
+
+def _carrier_place(
+    host: int, hosts: Sequence[int | None], own_lane: Sequence[str | None]
+) -> str | None:
+    """The place of what carries an object: its host's own place, or, where the host is
+    itself ``on`` something, that one's (followed up the chain, cycles cut)."""
+    seen = {host}
+    while (up := hosts[host]) is not None and up not in seen:
+        seen.add(up)
+        host = up
+    return own_lane[host]
 
 
 def _host(i: int, objs: Sequence[SceneObject], opts: RelationsOptions) -> int | None:

@@ -126,6 +126,12 @@ class BaseDetector:
     #: Whether fit refits on all nominal data after calibrating on a held-out part
     #: (true only where more data can only lower nominal scores).
     refit_after_calibration: ClassVar[bool] = False
+    #: Bumped when the scores of the same config change; part of the nominal fingerprint,
+    #: so bundles fitted by an older version are refitted, not mixed with new scores.
+    behaviour_version: ClassVar[int] = 1
+    #: Config keys added after bundles were saved, with the value that gives the behaviour
+    #: of before: :meth:`load` uses it where a saved config lacks the key.
+    saved_before: ClassVar[Mapping[str, Any]] = {}
 
     #: Derived from ``input_kind``: ``"text"`` for descriptions, else ``"image"``.
     kind: ClassVar[DetectorKind] = "image"
@@ -332,6 +338,8 @@ class BaseDetector:
                 f"{str(root)!r}: holds detector {meta.get('name')!r}, not {cls.name!r}"
             )
         config = dict(meta["config"])
+        for key, old in cls.saved_before.items():  # a key added later: the behaviour of before
+            config.setdefault(key, old)
         if "quantile" not in config and meta.get("quantile") is not None:
             config["quantile"] = meta["quantile"]  # written before the quantile was config
         try:

@@ -11,13 +11,21 @@ from the task text:
   object is judged alone so that an unusual combination of ordinary words
   ("stop sign on a billboard") is not averaged away by a familiar scene; with
   ``level="scene"`` / ``"both"`` the scene text's kNN distance is used / added.
+  Each object's distance is weighted by its relevance to the policy
+  (:mod:`logscan.detectors.embedding_relevance`): 1 in the ego lane or where its
+  place is unknown, ``off_lane_weight`` beside or above the road unless it
+  resembles a ``reactive`` class (a sign, a light, a road user).
 * ``target`` score (when a description's context names task targets, e.g.
   ``block_color``/``bowl_color`` -> "purple block", "green bowl"): for each
   object unlike anything nominal (novelty above ``novelty_gate``), how much more
   it resembles this task's target ("purple block") than the same noun in any
   other colour met in nominal task contexts ("red block", ...), plus the same
   contrast for the colour word alone ("purple" vs "red", ...), clipped at 0.
-  A distractor that looks like what the robot must grasp is anomalous; an
+  The other colours are those of the nominal task contexts *and* the basic colour
+  terms (``colour_terms``, default :data:`BASIC_COLOUR_TERMS`), so a block of a
+  colour no nominal task used ("teal block" beside a "yellow block" task) is
+  compared with the colours it does resemble, not only with the few the nominal
+  tasks happened to name. A distractor that looks like what the robot must grasp is anomalous; an
   unfamiliar but unrelated one is not, and nominal frames score exactly 0.
 """
 
@@ -37,6 +45,7 @@ from logscan.detectors.base import (
     take,
 )
 from logscan.detectors.embedding_reasons import explain_novelty, explain_target
+from logscan.detectors.embedding_relevance import DRIVING_REACTIVE, relevance
 from logscan.detectors.text import (
     DISTANCE_DECIMALS,
     TARGET_KEYS,
@@ -50,7 +59,24 @@ from logscan.detectors.text import (
     task_targets,
 )
 from logscan.errors import DetectorError
-from logscan.records import Reason, SceneDescription
+from logscan.records import Reason, SceneDescription, SceneObject
+
+#: The eleven basic colour terms of English (Berlin & Kay, "Basic Color Terms", 1969),
+#: in the spelling the task texts use ("gray"); ``grey`` counts as the same term.
+BASIC_COLOUR_TERMS = (
+    "black",
+    "white",
+    "red",
+    "green",
+    "yellow",
+    "blue",
+    "brown",
+    "purple",
+    "pink",
+    "orange",
+    "gray",
+)
+_SAME_COLOUR = {"grey": "gray"}
 
 
 class EmbeddingDetector(BaseDetector):
@@ -59,6 +85,9 @@ class EmbeddingDetector(BaseDetector):
     name: ClassVar[str] = "embedding"
     input_kind: ClassVar[InputKind] = "descriptions"
     refit_after_calibration: ClassVar[bool] = True  # a larger bank only lowers distances
+    #: 2: relevance weights (``off_lane_weight``, ``reactive``) and the basic colour terms.
+    behaviour_version: ClassVar[int] = 2
+    saved_before: ClassVar[Mapping[str, Any]] = {"off_lane_weight": 1.0, "colour_terms": []}
 
     def __init__(
         self,
@@ -71,6 +100,9 @@ class EmbeddingDetector(BaseDetector):
         background: str = "auto",
         background_margin: float = 0.0,
         calibration: str = "holdout",
+        colour_terms: Sequence[str] = BASIC_COLOUR_TERMS,
+        off_lane_weight: float = 0.3,
+        reactive: Sequence[str] = DRIVING_REACTIVE,
         model_path: str | None = None,
         quantile: float = DEFAULT_QUANTILE,
         calibration_fraction: float = DEFAULT_CALIBRATION_FRACTION,
@@ -96,6 +128,27 @@ class EmbeddingDetector(BaseDetector):
         self.background = background
         self.background_margin = float(background_margin)
         self.calibration = calibration
+        if isinstance(colour_terms, str) or not all(
+            isinstance(c, str) and c.strip() for c in colour_terms
+        ):
+            raise DetectorError(
+                f"embedding: colour_terms must be a list of colour words, got {colour_terms!r}"
+            )
+        self.colour_terms = [c.strip().lower() for c in colour_terms]
+        if (
+            isinstance(off_lane_weight, bool)
+            or not isinstance(off_lane_weight, (int, float))
+            or not 0.0 <= off_lane_weight <= 1.0
+        ):
+            raise DetectorError(
+                f"embedding: off_lane_weight must be a number in [0, 1], got {off_lane_weight!r}"
+            )
+        self.off_lane_weight = float(off_lane_weight)
+        if isinstance(reactive, str) or not all(isinstance(c, str) and c.strip() for c in reactive):
+            raise DetectorError(
+                f"embedding: reactive must be a list of class names, got {reactive!r}"
+            )
+        self.reactive = [c.strip() for c in reactive]
         self.model_path = model_path
 
     def encoder(self) -> TextEncoder:
@@ -188,11 +241,21 @@ class EmbeddingDetector(BaseDetector):
             out = np.minimum(out, knn_distance(emb, bank, 1) + self.background_margin)
         return out
 
+    def relevance(self, objects: Sequence[SceneObject]) -> np.ndarray:
+        """Each object's relevance weight to the policy (``embedding_relevance``)."""
+        return relevance(
+            objects,
+            self.encoder(),
+            off_lane_weight=self.off_lane_weight,
+            reactive=self.reactive,
+        )
+
     def _novelty_scores(self, descs: Sequence[SceneDescription]) -> np.ndarray:
         out = np.zeros(len(descs), dtype=np.float64)
         if self.level in ("object", "both"):
-            texts = [object_text(o) for d in descs for o in d.objects]
-            nov = self.object_novelty(texts, background=True)
+            objs = [o for d in descs for o in d.objects]
+            nov = self.object_novelty([object_text(o) for o in objs], background=True)
+            nov = nov * self.relevance(objs)
             pos = 0
             for i, d in enumerate(descs):
                 n = len(d.objects)
@@ -205,10 +268,14 @@ class EmbeddingDetector(BaseDetector):
 
     def _contrast(self, emb: np.ndarray, target: str) -> np.ndarray:
         """How much more each object resembles ``target`` than the same noun in any other
-        nominal colour, plus the same contrast for the bare colour word."""
+        colour (nominal task colours and the basic colour terms), plus the same contrast
+        for the bare colour word."""
         enc = self.encoder()
         colour, _, noun = target.rpartition(" ")
-        others = [c for c in self.colours_ if c != colour]
+        key = _SAME_COLOUR.get(colour.lower(), colour.lower())
+        others = sorted(
+            {c for c in (*self.colours_, *self.colour_terms) if _SAME_COLOUR.get(c, c) != key}
+        )
         total = np.zeros(emb.shape[0], dtype=np.float64)
         for own, alts in ((target, [f"{c} {noun}" for c in others]), (colour, others)):
             sim = emb @ enc.encode([own])[0].astype(np.float64)
@@ -335,6 +402,7 @@ def _as_descriptions(batch: Any, who: str) -> list[SceneDescription]:
 
 
 __all__ = [
+    "BASIC_COLOUR_TERMS",
     "DISTANCE_DECIMALS",
     "TARGET_KEYS",
     "EmbeddingDetector",

@@ -41,7 +41,9 @@ def explain_novelty(det: EmbeddingDetector, desc: SceneDescription) -> list[Reas
     out: list[Reason] = []
     if det.level in ("object", "both") and desc.objects:
         texts = [object_text(o) for o in desc.objects]
-        dist = det.object_novelty(texts, background=True)
+        raw = det.object_novelty(texts, background=True)
+        weight = det.relevance(desc.objects)
+        dist = raw * weight
         nominal_dist = det.object_novelty(texts)
         near = det.nearest(texts, det.object_bank_, det.object_texts_)
         bg_near = det.nearest(texts, det.background_bank_, det.background_texts_)
@@ -50,18 +52,18 @@ def explain_novelty(det: EmbeddingDetector, desc: SceneDescription) -> list[Reas
         # threshold would flag the frame alone. Otherwise name the largest contributor.
         over = [j for j in order if dist[j] > off] or order[:1]
         for j in over[:MAX_REASONS]:
-            if dist[j] < nominal_dist[j] and bg_near[j] is not None:
+            if raw[j] < nominal_dist[j] and bg_near[j] is not None:
                 text = (
-                    f'"{texts[j]}" — {_num(dist[j])} from the ordinary "{bg_near[j]}" '
-                    f'(background vocabulary; nearest nominal "{near[j]}"), threshold {_num(off)}'
+                    f'"{texts[j]}" — {_num(raw[j])} from the ordinary "{bg_near[j]}" '
+                    f'(background vocabulary; nearest nominal "{near[j]}")'
                 )
             elif near[j] is None:
-                text = f'"{texts[j]}": no nominal object phrases to compare with, threshold {_num(off)}'
+                text = f'"{texts[j]}": no nominal object phrases to compare with'
             else:
-                text = (
-                    f'"{texts[j]}" — {_num(dist[j])} from nearest nominal "{near[j]}", '
-                    f"threshold {_num(off)}"
-                )
+                text = f'"{texts[j]}" — {_num(raw[j])} from nearest nominal "{near[j]}"'
+            if weight[j] < 1.0:
+                text += f", weighed {_num(weight[j])} off the ego lane (score {_num(dist[j])})"
+            text += f", threshold {_num(off)}"
             out.append(
                 Reason(
                     det.name,

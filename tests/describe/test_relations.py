@@ -175,3 +175,42 @@ def test_relate_frame_moving_with_needs_the_same_displacement() -> None:
         "apart": "traffic light on the truck",
         "new": "traffic light on the truck",
     }
+
+
+def test_relations_lane_attribute_gives_a_carried_object_its_carriers_place(tmp_path: Path) -> None:
+    descs = _describe(
+        _label_only_log(tmp_path, carried=True), RelationsDescriber(make_describer("annotations"))
+    )
+    lanes = {(o.label, o.attributes.get("lane")) for x in descs for o in x.objects}
+    # the light stands on the truck, so it is where the truck is; its text keeps "on the truck"
+    assert lanes == {
+        ("truck", "ego lane"),
+        ("traffic light", "ego lane"),
+        ("tree", "left of the road"),
+    }
+
+
+def test_relate_frame_lane_attribute_beside_above_and_follows_a_chain_of_hosts() -> None:
+    size = (200, 100)  # horizon at y=40, ego lane around x=100
+    billboard = SceneObject("billboard", box=(150.0, 50.0, 195.0, 90.0))
+    poster = SceneObject("poster", box=(155.0, 55.0, 190.0, 75.0))
+    sign = SceneObject("stop sign", box=(160.0, 58.0, 170.0, 66.0))
+    light = SceneObject("traffic light", box=(95.0, 10.0, 100.0, 30.0))
+    desc = SceneDescription((billboard, poster, sign, light), "annotations")
+    out = relate_frame(desc, size, {}, RelationsOptions())
+    assert [o.attributes.get("lane") for o in out.objects] == [
+        "right of the road",
+        "right of the road",  # on the billboard
+        "right of the road",  # on the poster on the billboard
+        "above the road",
+    ]
+    assert out.objects[2].phrase == "stop sign on the poster"
+    # no place without the image size, and none on a table top
+    assert all(
+        "lane" not in o.attributes for o in relate_frame(desc, None, {}, RelationsOptions()).objects
+    )
+    table = SceneDescription((billboard, sign), "annotations", context={"block_color": "red"})
+    assert all(
+        "lane" not in o.attributes
+        for o in relate_frame(table, size, {}, RelationsOptions()).objects
+    )

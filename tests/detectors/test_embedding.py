@@ -160,6 +160,66 @@ def test_embedding_flags_lookalike_not_unrelated_distractor() -> None:
     assert det.score_samples([_manip("red", "yellow", lookalike)])[0] < scores[0]
 
 
+def test_embedding_a_decoy_of_a_colour_no_nominal_task_named_is_no_lookalike() -> None:
+    """The target contrast compares with the basic colour terms, not only the nominal ones:
+    with four nominal colours, a white bowl beside a red-bowl task was "more like the red
+    bowl than like any other (nominal) bowl"; a yellow look-alike stays one."""
+    four = ["red", "green", "blue", "yellow"]
+    nominal = [_manip(b, w) for b in four for w in four if b != w]
+    lookalike = SceneObject("toy brick", attributes={"description": "a small yellow plastic cube"})
+    probe = [_manip("yellow", "red", SceneObject(x)) for x in ("white bowl", "orange block")]
+    probe.append(_manip("yellow", "red", lookalike))
+    only_nominal = EmbeddingDetector(colour_terms=[]).fit(nominal).score_samples(probe)
+    basic = EmbeddingDetector().fit(nominal).score_samples(probe)
+    assert only_nominal[0] > 0 and only_nominal[1] > 0  # the old comparison: false alarms
+    assert basic[0] == 0.0 and basic[1] == 0.0
+    assert basic[2] > 0.1
+
+
+def _alone(label: str, predicate: str = "", lane: str | None = None) -> SceneDescription:
+    attrs = {"lane": lane} if lane else {}
+    return SceneDescription((SceneObject(label, predicate, attributes=attrs),), "test")
+
+
+def test_embedding_novelty_beside_the_road_is_weighed_down_unless_it_looks_like_a_sign(
+    driving: EmbeddingDetector,
+) -> None:
+    piano = [_alone("piano", "on the crosswalk", lane) for lane in ("ego lane", None)]
+    piano.append(_alone("piano", "on the crosswalk", "right of the road"))
+    ego, unknown, beside = driving.score_samples(piano)
+    assert ego > driving.offset_
+    assert unknown == ego  # a place logscan does not know is never discounted
+    assert beside == pytest.approx(driving.off_lane_weight * ego, abs=1e-4)
+    # a sign beside the road matters wherever it stands (the reactive classes)
+    sign = [
+        _alone("stop sign", "painted on a billboard", lane)
+        for lane in ("ego lane", "left of the road")
+    ]
+    s_ego, s_beside = driving.score_samples(sign)
+    assert s_beside == pytest.approx(s_ego, abs=1e-4) and s_ego > 0
+    reason = driving.explain([piano[2]])[0][0].text
+    assert "weighed 0.3 off the ego lane" in reason and "piano" in reason
+    # weight 1 switches it off
+    flat = EmbeddingDetector(off_lane_weight=1.0).fit(_scenes(150, 0))
+    assert flat.score_samples(piano[2:])[0] == pytest.approx(ego, abs=1e-4)
+
+
+@pytest.mark.parametrize(
+    "kw",
+    [
+        {"off_lane_weight": 1.5},
+        {"off_lane_weight": True},
+        {"off_lane_weight": "low"},
+        {"reactive": "stop sign"},
+        {"reactive": ["stop sign", ""]},
+        {"colour_terms": "red"},
+    ],
+)
+def test_embedding_rejects_bad_relevance_and_colour_options(kw: dict) -> None:
+    with pytest.raises(DetectorError, match=next(iter(kw))):
+        EmbeddingDetector(**kw)
+
+
 # -- reasons --------------------------------------------------------------------------------------
 def test_embedding_reason_names_the_odd_phrase_and_the_nearest_nominal_one(
     driving: EmbeddingDetector,
@@ -222,3 +282,34 @@ def test_embedding_target_reason_names_the_target_it_resembles() -> None:
 def test_embedding_reason_for_an_empty_scene_says_so(driving: EmbeddingDetector) -> None:
     (reasons,) = driving.explain([SceneDescription((), "test")])
     assert reasons[0].text.startswith("no objects: score 0")
+
+
+def test_embedding_bundle_saved_before_the_relevance_keys_loads_with_the_old_behaviour(
+    driving: EmbeddingDetector, tmp_path: Path
+) -> None:
+    """A detector saved without ``off_lane_weight`` / ``colour_terms`` was calibrated
+    without them: it loads scoring as it did (weight 1, nominal colours only)."""
+    import json
+
+    driving.save(tmp_path / "det")
+    meta_path = tmp_path / "det" / "detector.json"
+    meta = json.loads(meta_path.read_text())
+    for key in ("off_lane_weight", "colour_terms", "reactive"):
+        del meta["config"][key]
+    meta_path.write_text(json.dumps(meta))
+    old = EmbeddingDetector.load(tmp_path / "det")
+    assert old.off_lane_weight == 1.0 and old.colour_terms == []
+    beside = _alone("piano", "on the crosswalk", "right of the road")
+    ego = _alone("piano", "on the crosswalk", "ego lane")
+    assert old.score_samples([beside])[0] == driving.score_samples([ego])[0]
+    assert EmbeddingDetector.load(tmp_path / "det").behaviour_version == 2
+
+
+def test_nominal_fingerprint_changes_with_a_detectors_behaviour_version(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    from logscan.models import _behaviour_versions
+
+    assert _behaviour_versions(["embedding", "mahalanobis"]) == {"embedding": 2}
+    monkeypatch.setattr(EmbeddingDetector, "behaviour_version", 3)
+    assert _behaviour_versions(["embedding", "mahalanobis", "nope"]) == {"embedding": 3}

@@ -4,6 +4,10 @@ code before the scikit-learn redesign (commit c76a403): the redesign changed no 
 ``data/behaviour_v1.json`` was written by this module's :func:`behaviour` on that commit
 (``LOGSCAN_WRITE_BEHAVIOUR=1 pytest tests/detectors/test_unchanged.py``); it is never rewritten
 by a normal run. Only the bundle API that both versions share is used here.
+
+Later changes of behaviour that were meant are switched off here by their own keys, so
+the rest stays pinned: the manipulation bundle compares with its nominal colours only
+(``colour_terms = []``; the basic colour terms are tested in ``test_embedding.py``).
 """
 
 from __future__ import annotations
@@ -78,7 +82,13 @@ def behaviour() -> dict[str, Any]:
     scores = drive.score_images(probe_images)
     scores.update(drive.score_descriptions(_drive(24, 14, odd=True)))
     nominal = [_manip(b, w) for b in _COLOURS for w in _COLOURS if b != w]
-    manip = fit_bundle(["embedding"], images=None, descriptions=nominal, seed=0)
+    manip = fit_bundle(
+        ["embedding"],
+        images=None,
+        descriptions=nominal,
+        seed=0,
+        config={"embedding": {"colour_terms": []}},
+    )
     lookalike = SceneObject("toy brick", attributes={"description": "a small purple plastic cube"})
     sandal = SceneObject("sandal", attributes={"description": "a black leather sandal"})
     probe = [_manip("purple", "green", lookalike), _manip("red", "blue", sandal)]

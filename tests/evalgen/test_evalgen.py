@@ -71,3 +71,25 @@ def test_an_episode_names_its_task_colours_only_in_the_instruction(tmp_path: Pat
         )
     assert all(x.observed for x in descs)
     assert descs[0].context["block_color"] == e.block and descs[0].context["bowl_color"] == e.bowl
+
+
+def test_dev_split_shares_no_scene_object_with_the_evaluation_split() -> None:
+    """What is tuned on (``--corpus dev``) is not what is reported (``eval/``)."""
+    from logscan_evalgen.dev import dev_drives, dev_episodes
+
+    ev = [d for d in drives() if d.split == "eval"]
+    dev = dev_drives()
+    assert all(d.split == "dev" and d.name.startswith("dev/drive/") for d in dev)
+    ordinary = set(FIT_KINDS)
+    eval_new = {o.kind.label for d in ev for o in d.objects} - ordinary
+    dev_new = {o.kind.label for d in dev for o in d.objects} - ordinary
+    assert dev_new and eval_new and not dev_new & eval_new
+    assert not {o.kind.long for d in dev for o in d.objects if o.anomaly} & {
+        o.kind.long for d in ev for o in d.objects if o.anomaly
+    }
+    assert {d.seed for d in dev}.isdisjoint({d.seed for d in drives()})
+    eval_things = {e.distractor.noun for e in episodes() if e.distractor}
+    dev_eps = dev_episodes()
+    dev_things = {e.distractor.noun for e in dev_eps if e.distractor}
+    assert len(dev_things) == 8 and not dev_things & eval_things
+    assert {e.scenario for e in dev_eps} == {"semantic_distractor", "neutral_distractor"}

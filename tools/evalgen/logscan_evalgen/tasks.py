@@ -11,7 +11,18 @@ from typing import Literal
 
 from logscan_evalgen.world import MH, MW, Style
 
-__all__ = ["COLOURS", "MH", "MW", "NEUTRAL", "SEMANTIC", "Episode", "Thing", "episodes"]
+__all__ = [
+    "COLOURS",
+    "MH",
+    "MW",
+    "NEUTRAL",
+    "PHRASINGS",
+    "SEMANTIC",
+    "Episode",
+    "Thing",
+    "episodes",
+    "with_instructions",
+]
 
 # --------------------------------------------------------------------------- manipulation
 
@@ -81,7 +92,7 @@ NEUTRAL: tuple[Thing, ...] = (
 @dataclass(frozen=True)
 class Episode:
     name: str
-    split: Literal["fit", "eval"]
+    split: Literal["fit", "eval", "dev"]
     style: Style
     seed: int
     block: str
@@ -173,12 +184,25 @@ def episodes() -> list[Episode]:
                 "baseline",
             )
         )
-    phr = [
-        "Place the {b} blocks into the {w} bowl.",
-        "please put all {b} blocks in the {w} bowl",
-        "Task: move the {b} blocks into a {w} bowl",
-    ]
+    return with_instructions(out)
+
+
+#: The task instruction, phrased three ways (one per episode, in turn).
+PHRASINGS = (
+    "Place the {b} blocks into the {w} bowl.",
+    "please put all {b} blocks in the {w} bowl",
+    "Task: move the {b} blocks into a {w} bowl",
+)
+
+
+def with_instructions(eps: list[Episode], offset: int = 0) -> list[Episode]:
+    """The episodes with their instruction set, the phrasings taken in turn from ``offset``."""
     return [
-        Episode(**{**e.__dict__, "instruction": phr[j % 3].format(b=e.block, w=e.bowl)})
-        for j, e in enumerate(out)
+        Episode(
+            **{
+                **e.__dict__,
+                "instruction": PHRASINGS[(j + offset) % 3].format(b=e.block, w=e.bowl),
+            }
+        )
+        for j, e in enumerate(eps)
     ]

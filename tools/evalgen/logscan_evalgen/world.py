@@ -51,7 +51,7 @@ class Placed:
 @dataclass(frozen=True)
 class Drive:
     name: str
-    split: Literal["fit", "eval"]
+    split: Literal["fit", "eval", "dev"]
     style: Style
     convention: Convention
     seed: int

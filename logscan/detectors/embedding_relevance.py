@@ -1,0 +1,78 @@
+"""How much an object's novelty matters to the policy: where it is, and what it resembles.
+
+The paper's definition of a semantic anomaly is an observation that may make the
+policy misbehave, not merely an unfamiliar one. A strange object beside the road
+("newspaper box", "row of bicycles at a rack") is new to a small nominal set but
+harmless; the same strangeness in the ego lane, or on a vehicle ahead, is not. So
+the embedding detector's novelty of each object is multiplied by a *relevance*
+weight in [0, 1]:
+
+* **1** for an object in the ego lane (``attributes["lane"] == "ego lane"``, which
+  the ``relations`` stage writes from the boxes, for a carried object the carrier's
+  place), and for an object whose place is not known (no boxes, no relations stage,
+  a camera that is not forward): logscan never discounts what it cannot place;
+* elsewhere (left or right of the road, above it): the larger of ``off_lane_weight``
+  and the object's resemblance to a class the policy reacts to (``reactive``: the
+  cosine similarity, clipped to [0, 1], of its label to the nearest of those class
+  names), so a stop sign or a person beside the road keeps its weight and so does
+  anything that looks like one (a stop sign printed on a billboard).
+
+The reactive classes are a documented list, configurable per detector
+(``[detect.embedding] reactive = [...]``); the default is :data:`DRIVING_REACTIVE`.
+``off_lane_weight = 1`` turns the weighting off. On the development corpus
+``off_lane_weight`` 0.3 / 0.5 / 1.0 measured drive TNR 0.96 / 0.87 / 0.63 at TPR 1.00
+(road users among the reactive classes, as a first version had them); 0.3 is the default.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from logscan.records import SceneObject
+
+if TYPE_CHECKING:
+    from logscan.detectors.text import TextEncoder
+
+#: The attribute value of an object in the ego lane (``describe.relations``).
+EGO_LANE = "ego lane"
+#: The classes a driving policy reacts to wherever they stand: traffic control (the
+#: traffic-control group of the shipped background vocabulary, plus the common sign
+#: kinds). Road users are not in it: where the policy must react to one, in the ego
+#: lane, the weight is 1 anyway, and beside the road an unfamiliar thing named like
+#: a road user (a row of parked bicycles) is ordinary. Measured on the development
+#: corpus (``tools/evalgen --corpus dev``), adding car, truck, bus, motorcycle,
+#: pedestrian and cyclist lowered drive TNR from 1.00 to 0.96 at the same TPR.
+DRIVING_REACTIVE = (
+    "traffic light",
+    "traffic sign",
+    "stop sign",
+    "speed limit sign",
+    "yield sign",
+)
+
+
+def relevance(
+    objects: Sequence[SceneObject],
+    encoder: TextEncoder,
+    *,
+    off_lane_weight: float,
+    reactive: Sequence[str],
+) -> np.ndarray:
+    """The relevance weight of each object (see the module docstring)."""
+    w = np.ones(len(objects), dtype=np.float64)
+    off = [i for i, o in enumerate(objects) if o.attributes.get("lane", EGO_LANE) != EGO_LANE]
+    if not off or off_lane_weight >= 1.0:
+        return w
+    w[off] = off_lane_weight
+    if reactive:
+        emb = encoder.encode([objects[i].label for i in off]).astype(np.float64)
+        bank = encoder.encode(list(reactive)).astype(np.float64)
+        resemblance = np.clip((emb @ bank.T).max(axis=1), 0.0, 1.0)
+        w[off] = np.maximum(off_lane_weight, resemblance)
+    return w
+
+
+__all__ = ["DRIVING_REACTIVE", "EGO_LANE", "relevance"]
