@@ -5,6 +5,10 @@ interval flagged on a neutral distractor (a benign tool) is accepted; ``logscan 
 --accepted`` and ``scan --accepted`` take its frames in as nominal data, so the rescan
 no longer flags it and changes nothing else; ``--confirm`` verdicts come back as ground
 truth from ``logscan eval --reviews``.
+
+The scans compare task colours with the nominal ones only (``colour_terms = []``): with
+the basic colour terms the embedding detector no longer flags that neutral distractor,
+and this test needs a benign false alarm to accept.
 """
 
 from __future__ import annotations
@@ -55,7 +59,10 @@ def loop(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     (tmp / "nominal").mkdir()
     for name in NOMINAL:
         shutil.copy(SAMPLES / "nominal" / name, tmp / "nominal" / name)
+    cfg = tmp / "logscan.toml"
+    cfg.write_text("[detect.embedding]\ncolour_terms = []\n")
     common = ["--detectors", "embedding", "--cache", str(tmp / "cache" / "c.sqlite"), "--json"]
+    common += ["--config", str(cfg)]
     paths = {"tmp": tmp, "tree": tmp / "tree", "run1": tmp / "run1", "run2": tmp / "run2"}
     _cli("scan", str(tmp / "tree"), "--nominal", str(tmp / "nominal"), "--out", str(paths["run1"]), *common)  # fmt: skip
     ivs = _intervals(paths["run1"])

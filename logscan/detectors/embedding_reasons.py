@@ -5,7 +5,7 @@ number the score is made of), the nearest nominal phrase and the threshold, e.g.
 ``"elephant: walking on the road" — 0.43 from nearest nominal "pedestrian: on the
 sidewalk", threshold 0.05``. Target resemblance (manipulation): the unfamiliar object
 that looks like the task's target, and by how much more than like the same noun in
-another nominal colour.
+another colour (nominal or basic).
 """
 
 from __future__ import annotations
@@ -129,7 +129,7 @@ def explain_target(det: EmbeddingDetector, desc: SceneDescription) -> list[Reaso
             Reason(
                 det.name,
                 f'"{text}" resembles the task target "{target}" by {_num(float(best[j]))} more '
-                f"than the same noun in other nominal colours (nearest nominal "
+                f"than the same noun in other colours (nearest nominal "
                 f'"{near[j]}", novelty {_num(float(nov[novel[j]]))}), threshold {_num(off)}',
                 float(best[j]),
                 off,
