@@ -17,7 +17,20 @@ fused detectors without the LLM, which is off by default):
   against the others (driving: steps outside intervals; manipulation: every step
   of neutral and baseline episodes).
 
-Usage: ``python bench/detector_quality.py [--corpus sample_logs --corpus eval_logs] [--json out.json]``.
+Beside the configured fusion, three candidate fusions of every fitted detector of the
+domain, none of them tuned on labels: ``any`` (a detector flags), ``2of`` (two do) and
+``fisher`` (a one-class combination fitted on nominal data only: each detector's score
+becomes its p-value among the held-out nominal scores its threshold came from, and
+Fisher's statistic -2 sum(log p) is flagged above the chi-squared 95 % quantile with 2k
+degrees of freedom; its AUROC is that of the statistic).
+
+With ``--llm local|llamacpp`` the embedded LLM (SmolLM2-135M) judges every evaluated
+step too, per scene (``llm``) and per object (``llm:object``: each object alone, the
+step scored by its most anomalous object), each distinct prompt once, and gets two
+rows: its label as fusion reads it and the AUROC of its P(anomaly), beside the detectors.
+
+Usage: ``python bench/detector_quality.py [--corpus sample_logs --corpus eval_logs] [--llm llamacpp] [--json out.json]``.
+Tune on the development corpus (``logscan_evalgen --corpus dev``), report on ``eval_logs``.
 Reads ground truth only here, never inside a detector; nothing is tuned on the evaluated split.
 """
 
@@ -152,8 +165,109 @@ def fused_flags(
     return np.array([bool(f) for f in flags], dtype=bool)
 
 
+def _judge(backend: object, domain: str, descs: Sequence[SceneDescription], what: str) -> list:
+    from logscan.llm import Monitor
+
+    t0 = time.perf_counter()
+    verdicts = Monitor(backend, profile=domain).judge(list(descs))  # type: ignore[arg-type]
+    print(
+        f"llm {domain}: {len(descs)} distinct {what} in {time.perf_counter() - t0:.0f} s",
+        file=sys.stderr,
+    )
+    return verdicts
+
+
+def _judged(v: object) -> tuple[float, bool]:
+    score, label = getattr(v, "score", None), getattr(v, "label", None)
+    ok = score is not None and label in ("normal", "anomaly")
+    return (float(score) if ok else np.nan, label == "anomaly")  # type: ignore[arg-type]
+
+
+def llm_scores(
+    backend_name: str, domain: str, evals: Sequence[LogData]
+) -> dict[str, dict[str, tuple[np.ndarray, np.ndarray]]]:
+    """Per evaluated log, the embedded LLM's P(anomaly) per step (NaN where undescribed or
+    undetermined) and its flag (label ``anomaly``, as fusion reads it), two ways:
+
+    * ``llm``: the scene (every object of the step in one prompt), as the monitor asks;
+    * ``llm:object``: each object alone (a one-object scene with the step's task
+      context), the step's score the largest, flagged when any object is.
+
+    Each distinct description (scene, or object with its context) is asked once; the
+    shared prompt prefix stays cached, so an object costs only its own tokens."""
+    from logscan.detectors.text import object_text
+    from logscan.llm import make_backend
+
+    backend = make_backend(backend_name, n_ctx=4096)
+    scenes: dict[str, SceneDescription] = {}
+    objects: dict[str, SceneDescription] = {}
+    for x in evals:
+        for d in x.descriptions:
+            if d.observed:
+                scenes.setdefault(d.digest(), d)
+                for o in d.objects:
+                    one = SceneDescription((o,), d.source, d.context)
+                    objects.setdefault(repr((object_text(o), sorted(d.context.items()))), one)
+    by_scene = {
+        k: _judged(v)
+        for k, v in zip(
+            scenes, _judge(backend, domain, list(scenes.values()), "scenes"), strict=True
+        )
+    }
+    by_object = {
+        k: _judged(v)
+        for k, v in zip(
+            objects, _judge(backend, domain, list(objects.values()), "objects"), strict=True
+        )
+    }
+    out: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]] = {"llm": {}, "llm:object": {}}
+    for x in evals:
+        sc, obj = [], []
+        for d in x.descriptions:
+            if not d.observed:
+                sc.append((np.nan, False))
+                obj.append((np.nan, False))
+                continue
+            sc.append(by_scene[d.digest()])
+            got = [by_object[repr((object_text(o), sorted(d.context.items())))] for o in d.objects]
+            finite = [g[0] for g in got if np.isfinite(g[0])]
+            obj.append((max(finite) if finite else np.nan, any(g[1] for g in got)))
+        for name, rows in (("llm", sc), ("llm:object", obj)):
+            out[name][x.rel] = (
+                np.array([r[0] for r in rows], dtype=np.float64),
+                np.array([r[1] for r in rows], dtype=np.float64),
+            )
+    return out
+
+
+FUSIONS = ("any", "2of", "fisher")
+
+
+def nominal_p(det: object, s: np.ndarray) -> np.ndarray:
+    """P-value of each score among the detector's held-out nominal scores (NaN -> 1)."""
+    cal = np.sort(np.asarray(getattr(det, "calibration_scores_", np.zeros(0)), dtype=np.float64))
+    ge = cal.size - np.searchsorted(cal, np.nan_to_num(s, nan=-np.inf), side="left")
+    return (1.0 + ge) / (cal.size + 1.0)
+
+
+def candidate_fusions(bundle: DetectorBundle, s: dict[str, np.ndarray]) -> None:
+    """Add ``fuse:any`` / ``fuse:2of`` / ``fuse:fisher`` flags (and the Fisher statistic)."""
+    from scipy.stats import chi2
+
+    names = [n for n in bundle.detectors if n in s]
+    flags = np.stack([bundle.flag(n, s[n]) for n in names])
+    s["fuse:any"] = flags.any(axis=0).astype(np.float64)
+    s["fuse:2of"] = (flags.sum(axis=0) >= 2).astype(np.float64)
+    stat = -2.0 * sum(np.log(nominal_p(bundle.detectors[n], s[n])) for n in names)
+    s["fuse:fisher#score"] = stat
+    s["fuse:fisher"] = (stat > chi2.ppf(0.95, 2 * len(names))).astype(np.float64)
+
+
 def evaluate_corpus(
-    root: Path, describer: str = "annotations", detectors: Sequence[str] = DETECTORS
+    root: Path,
+    describer: str = "annotations",
+    detectors: Sequence[str] = DETECTORS,
+    llm: str | None = None,
 ) -> dict[str, object]:
     truth = json.loads((root / "groundtruth.json").read_text())["logs"]
     t0 = time.perf_counter()
@@ -198,8 +312,15 @@ def evaluate_corpus(
             for n, v in bundle.score_descriptions(x.descriptions).items():
                 s[n] = np.where(observed, v, np.nan)
             s["fused"] = fused_flags(bundle, x, s, domain).astype(np.float64)
+            candidate_fusions(bundle, s)
             scores[x.rel] = s
-        names = [*detectors, "fused"]
+        names = [*detectors, "fused", *(f"fuse:{f}" for f in FUSIONS)]
+        if llm:
+            for name, per_log in llm_scores(llm, domain, evals).items():
+                for rel, (p_anomaly, flag) in per_log.items():
+                    scores[rel][name] = p_anomaly
+                    scores[rel][f"{name}#flag"] = flag
+                names.append(name)
         report[domain] = {
             "n_nominal_frames": len(images),
             "n_eval_logs": len(evals),
@@ -238,12 +359,12 @@ def _auroc(
     scores: dict[str, dict[str, np.ndarray]],
     truth: dict[str, dict[str, object]],
 ) -> float | None:
-    if name == "fused":
+    if name == "fused" or name in ("fuse:any", "fuse:2of"):
         return None
     pos: list[np.ndarray] = []
     neg: list[np.ndarray] = []
     for x in evals:
-        s = scores[x.rel][name]
+        s = scores[x.rel].get(f"{name}#score", scores[x.rel][name])
         intervals = truth[x.rel]["anomaly_intervals"]
         inside = _in_intervals(x.t_ns, intervals) if intervals else np.zeros(len(s), bool)  # type: ignore[arg-type]
         if domain == "manipulation" and truth[x.rel]["scenario"] == "semantic_distractor":
@@ -257,8 +378,10 @@ def _auroc(
 
 
 def _flags(name: str, bundle: DetectorBundle, s: dict[str, np.ndarray]) -> np.ndarray:
-    if name == "fused":
-        return s["fused"] > 0.5
+    if name == "fused" or name.startswith("fuse:"):
+        return s[name] > 0.5
+    if name.startswith("llm"):
+        return s[f"{name}#flag"] > 0.5
     return bundle.flag(name, s[name])
 
 
@@ -273,7 +396,7 @@ def table(reports: Sequence[dict[str, object]]) -> str:
             f"{'detector':<12} {'drv TPR':>8} {'drv TNR':>8} {'drv AUROC':>10} "
             f"{'semantic':>9} {'neutral':>8} {'base FPR':>9} {'man AUROC':>10}"
         )
-        for n in [*DETECTORS, "fused"]:
+        for n in [*DETECTORS, "fused", *(f"fuse:{f}" for f in FUSIONS), "llm", "llm:object"]:
             if n not in (drv or {}).get("detectors", {}) and n not in (man or {}).get(
                 "detectors", {}
             ):  # type: ignore[union-attr]
@@ -358,6 +481,12 @@ def main() -> None:
         "--detectors", default=",".join(DETECTORS), help="comma-separated detectors to fit"
     )
     ap.add_argument(
+        "--llm",
+        choices=("local", "llamacpp"),
+        default=None,
+        help="also judge every evaluated step with the embedded LLM (its own row and AUROC)",
+    )
+    ap.add_argument(
         "--threads", type=int, default=None, help="torch threads (1 is fastest on a busy box)"
     )
     args = ap.parse_args()
@@ -371,7 +500,7 @@ def main() -> None:
     if not roots:
         roots = [p for p in (Path("sample_logs"), Path("eval_logs")) if p.is_dir()]
     dets = tuple(d for d in args.detectors.split(",") if d)
-    reports = [evaluate_corpus(r, args.describer, dets) for r in roots]
+    reports = [evaluate_corpus(r, args.describer, dets, args.llm) for r in roots]
     text = json.dumps({"corpora": reports}, indent=2, sort_keys=True, default=float)
     print(text)
     print(table(reports))

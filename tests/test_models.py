@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
+import shutil
+from pathlib import Path
+
 import numpy as np
+import pytest
 
 from logscan.config import load_config
 from logscan.models import MIN_NOMINAL_DESCRIPTIONS, NominalData, fitted_names
 from logscan.records import SceneDescription, SceneObject
+
+SAMPLES = Path(__file__).resolve().parents[1] / "sample_logs"
 
 
 def _data(n_images: int, n_descriptions: int, profile: str = "driving") -> NominalData:
@@ -38,3 +44,20 @@ def test_a_profile_with_only_text_detectors_fits_nothing_on_images_alone() -> No
     cfg = load_config(None, {"scan.detectors": ["embedding"]})
     names, note = fitted_names(cfg, _data(40, 2, "manipulation"))
     assert names == [] and note is not None
+
+
+def test_nominal_fingerprint_changes_with_a_detectors_behaviour_version(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A cached bundle is not reused once a detector's scores of the same config changed."""
+    from logscan.detectors import EmbeddingDetector
+    from logscan.models import _behaviour_versions, collect_nominal
+
+    (tmp_path / "nominal").mkdir()
+    shutil.copy(SAMPLES / "nominal" / "drive_stop_sign_01.mcap", tmp_path / "nominal")
+    cfg = load_config(None)
+    before = collect_nominal(cfg, tmp_path / "nominal", "driving").fingerprint
+    assert _behaviour_versions(["embedding", "mahalanobis"]) == {"embedding": 3}
+    monkeypatch.setattr(EmbeddingDetector, "behaviour_version", 4)
+    assert _behaviour_versions(["embedding", "mahalanobis", "nope"]) == {"embedding": 4}
+    assert collect_nominal(cfg, tmp_path / "nominal", "driving").fingerprint != before

@@ -45,7 +45,7 @@ from logscan.detectors.base import (
     take,
 )
 from logscan.detectors.embedding_reasons import explain_novelty, explain_target
-from logscan.detectors.embedding_relevance import DRIVING_REACTIVE, relevance
+from logscan.detectors.embedding_relevance import DRIVING_REACTIVE, ordinary_classes, relevance
 from logscan.detectors.text import (
     DISTANCE_DECIMALS,
     TARGET_KEYS,
@@ -85,8 +85,9 @@ class EmbeddingDetector(BaseDetector):
     name: ClassVar[str] = "embedding"
     input_kind: ClassVar[InputKind] = "descriptions"
     refit_after_calibration: ClassVar[bool] = True  # a larger bank only lowers distances
-    #: 2: relevance weights (``off_lane_weight``, ``reactive``) and the basic colour terms.
-    behaviour_version: ClassVar[int] = 2
+    #: 2: relevance weights (``off_lane_weight``, ``reactive``) and the basic colour terms;
+    #: 3: a reactive look-alike must be nearer a reactive class than an ordinary one.
+    behaviour_version: ClassVar[int] = 3
     saved_before: ClassVar[Mapping[str, Any]] = {"off_lane_weight": 1.0, "colour_terms": []}
 
     def __init__(
@@ -176,6 +177,7 @@ class EmbeddingDetector(BaseDetector):
         self.background_texts_ = self._background_texts(
             {o.label.strip().lower() for d in descs for o in d.objects}
         )
+        self.ordinary_classes_ = self._ordinary_classes()
         self.background_bank_ = (
             enc.encode(self.background_texts_)
             if self.background_texts_
@@ -192,6 +194,17 @@ class EmbeddingDetector(BaseDetector):
 
         path = None if self.background == "auto" else self.background
         return background_phrases("driving", path, known)
+
+    def _ordinary_classes(self) -> list[str]:
+        """The background vocabulary's driving classes that are not ``reactive`` (all of
+        them, also those the nominal data names): what a reactive look-alike is not."""
+        if self.background in ("none", ""):
+            return []
+        from logscan.detectors.embedding_background import background_groups
+
+        path = None if self.background == "auto" else self.background
+        classes = [c for g in background_groups("driving", path).values() for c in g["classes"]]
+        return ordinary_classes(classes, self.reactive)
 
     def fit(self, X: Any, *, groups: Sequence[str] | None = None) -> EmbeddingDetector:
         """``calibration="cross"``: every nominal group (log) is scored against a bank
@@ -248,6 +261,7 @@ class EmbeddingDetector(BaseDetector):
             self.encoder(),
             off_lane_weight=self.off_lane_weight,
             reactive=self.reactive,
+            ordinary=getattr(self, "ordinary_classes_", ()),
         )
 
     def _novelty_scores(self, descs: Sequence[SceneDescription]) -> np.ndarray:
@@ -381,6 +395,7 @@ class EmbeddingDetector(BaseDetector):
             "targets": self.target_texts_,
             "colours": self.colours_,
             "background": self.background_texts_,
+            "ordinary_classes": self.ordinary_classes_,
         }
 
     def _set_extra_meta(self, meta: Mapping[str, Any]) -> None:
@@ -389,6 +404,7 @@ class EmbeddingDetector(BaseDetector):
         self.target_texts_ = list(meta["targets"])
         self.colours_ = list(meta["colours"])
         self.background_texts_ = list(meta.get("background", []))
+        self.ordinary_classes_ = list(meta.get("ordinary_classes", []))
 
 
 def _as_descriptions(batch: Any, who: str) -> list[SceneDescription]:

@@ -1,7 +1,7 @@
 """The background vocabulary: what is ordinary beyond the user's nominal logs.
 
 ``vocabulary/background.toml`` (package data) lists ordinary object classes from
-public datasets' class lists (COCO, Cityscapes, Mapillary Vistas; the sources
+public datasets' class lists (COCO, Cityscapes, Mapillary Vistas, nuScenes; the sources
 are named in the file) in groups, each with the placements where the group is
 ordinary. :func:`background_phrases` turns a profile's groups into phrases
 ("mailbox", "mailbox by the road", ...) that the embedding detector adds to its
@@ -28,12 +28,13 @@ else:  # pragma: no cover - Python 3.10
 #: The shipped file (package data).
 SHIPPED = "vocabulary/background.toml"
 #: The lists a group may carry its classes in (one per source).
-SOURCE_KEYS = ("coco", "cityscapes", "vistas", "classes")
+SOURCE_KEYS = ("coco", "cityscapes", "vistas", "nuscenes", "classes")
 
 
 def _clean(name: str) -> str:
-    """``traffic sign (front)`` -> ``traffic sign``; lower case, single spaces."""
-    return re.sub(r"\s+", " ", re.sub(r"\(.*?\)", " ", name)).strip().lower()
+    """``traffic sign (front)`` -> ``traffic sign``, ``traffic_cone`` -> ``traffic cone``;
+    lower case, single spaces."""
+    return re.sub(r"[\s_]+", " ", re.sub(r"\(.*?\)", " ", name)).strip().lower()
 
 
 @cache

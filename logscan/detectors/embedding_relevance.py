@@ -11,11 +11,15 @@ weight in [0, 1]:
   the ``relations`` stage writes from the boxes, for a carried object the carrier's
   place), and for an object whose place is not known (no boxes, no relations stage,
   a camera that is not forward): logscan never discounts what it cannot place;
-* elsewhere (left or right of the road, above it): the larger of ``off_lane_weight``
-  and the object's resemblance to a class the policy reacts to (``reactive``: the
-  cosine similarity, clipped to [0, 1], of its label to the nearest of those class
-  names), so a stop sign or a person beside the road keeps its weight and so does
-  anything that looks like one (a stop sign printed on a billboard).
+* elsewhere (left or right of the road, above it): ``off_lane_weight``, unless the
+  object looks like a class the policy reacts to (``reactive``): then the larger of
+  ``off_lane_weight`` and its resemblance (the cosine similarity, clipped to [0, 1],
+  of its label to the nearest reactive class name). "Looks like" means its label is
+  nearer to a reactive class than to every *ordinary* class (the background
+  vocabulary's classes that are not reactive): a stop sign printed on a billboard
+  is nearer "stop sign" than "billboard" and keeps its weight; a "traffic barrel" or
+  a "signal cabinet" shares a word with "traffic light" but is nearer "traffic
+  cone" or "junction box", and does not.
 
 The reactive classes are a documented list, configurable per detector
 (``[detect.embedding] reactive = [...]``); the default is :data:`DRIVING_REACTIVE`.
@@ -60,8 +64,10 @@ def relevance(
     *,
     off_lane_weight: float,
     reactive: Sequence[str],
+    ordinary: Sequence[str] = (),
 ) -> np.ndarray:
-    """The relevance weight of each object (see the module docstring)."""
+    """The relevance weight of each object (see the module docstring); ``ordinary`` are
+    the non-reactive class names a look-alike must be nearer to a reactive one than to."""
     w = np.ones(len(objects), dtype=np.float64)
     off = [i for i, o in enumerate(objects) if o.attributes.get("lane", EGO_LANE) != EGO_LANE]
     if not off or off_lane_weight >= 1.0:
@@ -70,9 +76,21 @@ def relevance(
     if reactive:
         emb = encoder.encode([objects[i].label for i in off]).astype(np.float64)
         bank = encoder.encode(list(reactive)).astype(np.float64)
-        resemblance = np.clip((emb @ bank.T).max(axis=1), 0.0, 1.0)
-        w[off] = np.maximum(off_lane_weight, resemblance)
+        resemblance = (emb @ bank.T).max(axis=1)
+        looks_like = np.ones(len(off), dtype=bool)
+        if ordinary:
+            plain = encoder.encode(list(ordinary)).astype(np.float64)
+            looks_like = resemblance > (emb @ plain.T).max(axis=1)
+        w[off] = np.where(
+            looks_like, np.maximum(off_lane_weight, np.clip(resemblance, 0.0, 1.0)), w[off]
+        )
     return w
 
 
-__all__ = ["DRIVING_REACTIVE", "EGO_LANE", "relevance"]
+def ordinary_classes(classes: Sequence[str], reactive: Sequence[str]) -> list[str]:
+    """The background ``classes`` that are not reactive (compared in lower case)."""
+    react = {c.strip().lower() for c in reactive}
+    return sorted({c for c in classes if c.strip().lower() not in react})
+
+
+__all__ = ["DRIVING_REACTIVE", "EGO_LANE", "ordinary_classes", "relevance"]

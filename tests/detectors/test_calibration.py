@@ -45,6 +45,12 @@ def test_shipped_background_names_its_sources_and_groups() -> None:
     phrases = set(background_phrases("driving"))
     assert {"mailbox", "mailbox by the road", "traffic light above the road", "bus"} <= phrases
     assert "traffic sign" in phrases  # "traffic sign (front)" is cleaned
+    # nuScenes' detection classes, underscores read as spaces
+    assert {"traffic cone by the road", "construction vehicle", "barrier"} <= phrases
+    from importlib import resources
+
+    text = resources.files("logscan.detectors").joinpath("vocabulary/background.toml").read_text()
+    assert "nuScenes" in text and "Caesar et al." in text  # the source is named
     # animals and off-road vehicles are not ordinary near the ego lane
     assert not any(p.split()[0] in ("cow", "boat", "airplane", "elephant") for p in phrases)
     assert background_groups("manipulation") == {}

@@ -197,6 +197,12 @@ def test_embedding_novelty_beside_the_road_is_weighed_down_unless_it_looks_like_
     ]
     s_ego, s_beside = driving.score_samples(sign)
     assert s_beside == pytest.approx(s_ego, abs=1e-4) and s_ego > 0
+    # a name that only shares a word with a sign's is nearer an ordinary class: no weight
+    barrel = [_alone("traffic barrel", "", lane) for lane in ("ego lane", "right of the road")]
+    b_ego, b_beside = driving.score_samples(barrel)
+    assert b_ego > 0 and b_beside == pytest.approx(driving.off_lane_weight * b_ego, abs=1e-4)
+    assert "traffic cone" in driving.ordinary_classes_
+    assert "stop sign" not in driving.ordinary_classes_
     reason = driving.explain([piano[2]])[0][0].text
     assert "weighed 0.3 off the ego lane" in reason and "piano" in reason
     # weight 1 switches it off
@@ -302,14 +308,4 @@ def test_embedding_bundle_saved_before_the_relevance_keys_loads_with_the_old_beh
     beside = _alone("piano", "on the crosswalk", "right of the road")
     ego = _alone("piano", "on the crosswalk", "ego lane")
     assert old.score_samples([beside])[0] == driving.score_samples([ego])[0]
-    assert EmbeddingDetector.load(tmp_path / "det").behaviour_version == 2
-
-
-def test_nominal_fingerprint_changes_with_a_detectors_behaviour_version(
-    monkeypatch: pytest.MonkeyPatch,
-) -> None:
-    from logscan.models import _behaviour_versions
-
-    assert _behaviour_versions(["embedding", "mahalanobis"]) == {"embedding": 2}
-    monkeypatch.setattr(EmbeddingDetector, "behaviour_version", 3)
-    assert _behaviour_versions(["embedding", "mahalanobis", "nope"]) == {"embedding": 3}
+    assert old.ordinary_classes_ == driving.ordinary_classes_  # the extra meta is kept

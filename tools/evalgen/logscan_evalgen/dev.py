@@ -7,8 +7,9 @@ scenes share nothing with ``eval/`` but the fitting classes:
 
 * other seeds (1000+), other durations;
 * other ordinary objects absent from the fitting drives (bike rack, utility pole,
-  phone booth, road barrier, scooter, newspaper box, bollard: none of them an
-  ``eval/`` object);
+  phone booth, road barrier, scooter, newspaper box, traffic barrel, signal cabinet,
+  bollard: none of them an ``eval/`` object; the two with "traffic"/"signal" in their
+  names test that a name like a sign's does not make a roadside object matter);
 * other anomalies (a stop sign carried on a truck, a speed limit sign on a bus, a
   stop sign printed on a billboard beside the road -- off the ego lane, so only its
   resemblance to a sign makes it matter --, a tyre, a horse, a ladder, a refrigerator;
@@ -82,6 +83,24 @@ DEV_UNSEEN: dict[str, Kind] = {
             (230, 200, 40),
             "box",
             (9, 14),
+            "verge",
+        ),
+        _k(
+            "traffic barrel",
+            "by the road",
+            "orange and white traffic barrel at the roadworks",
+            (245, 120, 30),
+            "round",
+            (9, 13),
+            "verge",
+        ),
+        _k(
+            "signal cabinet",
+            "on the sidewalk",
+            "grey traffic signal control cabinet at the corner",
+            (140, 140, 140),
+            "box",
+            (10, 14),
             "verge",
         ),
         _k(
