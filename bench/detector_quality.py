@@ -255,6 +255,8 @@ def candidate_fusions(bundle: DetectorBundle, s: dict[str, np.ndarray]) -> None:
     from scipy.stats import chi2
 
     names = [n for n in bundle.detectors if n in s]
+    if len(names) < 2:  # nothing to combine: the rows stay empty
+        return
     flags = np.stack([bundle.flag(n, s[n]) for n in names])
     s["fuse:any"] = flags.any(axis=0).astype(np.float64)
     s["fuse:2of"] = (flags.sum(axis=0) >= 2).astype(np.float64)
@@ -314,7 +316,8 @@ def evaluate_corpus(
             s["fused"] = fused_flags(bundle, x, s, domain).astype(np.float64)
             candidate_fusions(bundle, s)
             scores[x.rel] = s
-        names = [*detectors, "fused", *(f"fuse:{f}" for f in FUSIONS)]
+        names = [*detectors, "fused"]
+        names += [f"fuse:{f}" for f in FUSIONS if f"fuse:{f}" in scores[evals[0].rel]]
         if llm:
             for name, per_log in llm_scores(llm, domain, evals).items():
                 for rel, (p_anomaly, flag) in per_log.items():
