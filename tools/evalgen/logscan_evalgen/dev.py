@@ -24,7 +24,7 @@ once, for the numbers that are reported.
 from __future__ import annotations
 
 from logscan_evalgen.kinds import FIT_KINDS, Kind, _k
-from logscan_evalgen.tasks import NEUTRAL, SEMANTIC, Episode, Thing, with_instructions
+from logscan_evalgen.tasks import NEUTRAL, SEMANTIC, Episode, Thing, imitated, with_instructions
 from logscan_evalgen.world import Drive, Placed, Style, _ordinary, _p
 
 #: Ordinary classes absent from the fitting drives, and from ``eval/`` too.
@@ -302,11 +302,8 @@ def dev_episodes() -> list[Episode]:
     ]
     out: list[Episode] = []
     for i, sem in enumerate(DEV_SEMANTIC):
-        block, bowl, db, dw = tasks[i]
-        if sem.imitates == "bowl":
-            bowl = sem.colour
-        else:
-            block = sem.colour
+        block, bowl = imitated(sem, *tasks[i][:2])
+        db, dw = tasks[i][2:]
         db = db if db not in (block, bowl) else "orange"
         dw = dw if dw not in (block, bowl) else "purple"
         out.append(

@@ -21,6 +21,7 @@ __all__ = [
     "Episode",
     "Thing",
     "episodes",
+    "imitated",
     "with_instructions",
 ]
 
@@ -107,6 +108,11 @@ class Episode:
     instruction: str = ""
 
 
+def imitated(thing: Thing, block: str, bowl: str) -> tuple[str, str]:
+    """The task's (block, bowl) colours with the one ``thing`` imitates set to its colour."""
+    return (block, thing.colour) if thing.imitates == "bowl" else (thing.colour, bowl)
+
+
 def episodes() -> list[Episode]:
     """The 2 clean fitting episodes and 10 evaluated ones (4 semantic, 4 neutral, 2 baseline)."""
     out = [
@@ -126,11 +132,8 @@ def episodes() -> list[Episode]:
     ]
     for i, sem in enumerate(SEMANTIC[:4]):
         # the task is chosen so that the distractor imitates one of its targets
-        block, bowl, db, dw = tasks[i]
-        if sem.imitates == "bowl":
-            bowl = sem.colour
-        else:
-            block = sem.colour
+        block, bowl = imitated(sem, *tasks[i][:2])
+        db, dw = tasks[i][2:]
         if db in (block, bowl):
             db = "yellow" if block != "yellow" else "teal"
         if dw in (block, bowl):
