@@ -61,7 +61,7 @@ def explain_novelty(det: EmbeddingDetector, desc: SceneDescription) -> list[Reas
                 text = f'"{texts[j]}": no nominal object phrases to compare with'
             else:
                 text = f'"{texts[j]}" — {_num(raw[j])} from nearest nominal "{near[j]}"'
-            if weight[j] < 1.0:
+            if weight[j] < 0.995:  # a weight that prints as 1 is not worth a word
                 text += f", weighed {_num(weight[j])} off the ego lane (score {_num(dist[j])})"
             text += f", threshold {_num(off)}"
             out.append(
