@@ -19,7 +19,8 @@ weight in [0, 1]:
   vocabulary's classes that are not reactive): a stop sign printed on a billboard
   is nearer "stop sign" than "billboard" and keeps its weight; a "traffic barrel" or
   a "signal cabinet" shares a word with "traffic light" but is nearer "traffic
-  cone" or "junction box", and does not.
+  cone" or "junction box", and does not. With ``background = "none"`` there are no
+  ordinary classes to compare with, and the resemblance alone decides.
 
 The reactive classes are a documented list, configurable per detector
 (``[detect.embedding] reactive = [...]``); the default is :data:`DRIVING_REACTIVE`.
