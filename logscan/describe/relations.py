@@ -17,8 +17,8 @@ light") still yields "traffic light on the truck, moving with it":
 * **position relative to the ego lane** (frames without task context: a forward
   camera) -- an object whose bottom edge lies above the ``horizon`` line is
   ``above the road``; one on the ground is ``in the ego lane`` when its bottom
-  centre lies within the lane wedge (``lane_width`` of the image width at the
-  bottom row, narrowing to the vanishing point), else ``left of the road`` /
+  edge overlaps the lane wedge (``lane_width`` of the image width at the bottom
+  row, narrowing to the vanishing point), else ``left of the road`` /
   ``right of the road``.
 
 The relations go into the object's predicate (after a logged predicate, joined
@@ -49,7 +49,7 @@ if TYPE_CHECKING:
     from logscan.sections import DescribeConfig
 
 #: Bump when the relation rules or their wording change (part of the fingerprint).
-RELATIONS_VERSION = 2
+RELATIONS_VERSION = 3
 #: Context keys that mark a manipulation (table-top) scene: no ego lane there.
 TASK_KEYS = ("task", "block_color", "bowl_color")
 
@@ -226,7 +226,9 @@ def _lane_relation(b: Box, size: tuple[int, int], opts: RelationsOptions) -> str
     cx = (b[0] + b[2]) / 2.0
     depth = (bottom - horizon) / max(1.0, h - horizon)  # 0 at the horizon, 1 at the bottom row
     half = opts.lane_width * w / 2.0 * max(depth, 0.05)
-    if abs(cx - w / 2.0) <= half:
+    # the box's bottom edge overlaps the wedge: a car half in the lane is in it, and far
+    # away, where the wedge is a few pixels wide, the box's own width decides
+    if abs(cx - w / 2.0) <= half + (b[2] - b[0]) / 2.0:
         return "in the ego lane"
     return "left of the road" if cx < w / 2.0 else "right of the road"
 

@@ -214,3 +214,21 @@ def test_relate_frame_lane_attribute_beside_above_and_follows_a_chain_of_hosts()
         "lane" not in o.attributes
         for o in relate_frame(table, size, {}, RelationsOptions()).objects
     )
+
+
+def test_relate_frame_far_away_the_boxs_own_width_decides_the_ego_lane() -> None:
+    """Near the horizon the lane wedge is a few pixels wide: an object whose box overlaps
+    it is in the lane (the boat of the samples, 9 px left of centre, 16 px wide), one
+    whose box lies beside it is not."""
+    size = (320, 240)  # horizon at y=96, wedge half-width ~3 px at y=104
+    boat = SceneObject("boat", box=(142.8, 95.2, 158.7, 103.7))
+    beside = SceneObject("bench", box=(120.0, 98.0, 136.0, 103.7))
+    half_in = SceneObject("car", box=(82.0, 150.0, 122.0, 200.0))  # 2 px into the wedge
+    out = relate_frame(
+        SceneDescription((boat, beside, half_in), "annotations"), size, {}, RelationsOptions()
+    )
+    assert [o.attributes["lane"] for o in out.objects] == [
+        "ego lane",
+        "left of the road",
+        "ego lane",
+    ]
