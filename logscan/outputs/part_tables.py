@@ -17,12 +17,12 @@ import numpy as np
 import pandas as pd
 
 from logscan.errors import OutputError
-from logscan.fuse import LLM_DETECTOR
 from logscan.outputs.tables import (
     BASE_COLUMNS,
     LLM_COLUMNS,
     TAIL_COLUMNS,
     detector_names,
+    detector_order,
     interval_of,
     read_parquet,
     reasons_json,
@@ -41,13 +41,8 @@ def concat_results(tables: Sequence[pd.DataFrame]) -> pd.DataFrame:
     """
     if not tables:
         return results_frame([])
-    seen: dict[str, None] = {}
     extra: dict[str, None] = {}
-    for t in tables:
-        for d in detector_names(t):
-            seen.setdefault(d, None)
-    names = sorted(n for n in seen if n != LLM_DETECTOR)
-    names += [LLM_DETECTOR] if LLM_DETECTOR in seen else []
+    names = detector_order(d for t in tables for d in detector_names(t))
     per_det = [f"{k}_{d}" for d in names for k in ("score", "threshold", "flag")]
     own = {*BASE_COLUMNS, *LLM_COLUMNS, *TAIL_COLUMNS, *per_det}
     for t in tables:

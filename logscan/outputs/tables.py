@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -129,13 +129,15 @@ def _object_json(o: SceneObject) -> dict[str, Any]:
     return d
 
 
+def detector_order(names: Iterable[str]) -> list[str]:
+    """The order of a results table's detector columns: sorted, the LLM last."""
+    seen = set(names)
+    ordered = sorted(n for n in seen if n != LLM_DETECTOR)
+    return [*ordered, LLM_DETECTOR] if LLM_DETECTOR in seen else ordered
+
+
 def _names_in_order(results: Sequence[FrameResult]) -> list[str]:
-    seen: dict[str, None] = {}
-    for r in results:
-        for s in frame_scores(r):
-            seen.setdefault(s.detector, None)
-    names = sorted(n for n in seen if n != LLM_DETECTOR)
-    return [*names, LLM_DETECTOR] if LLM_DETECTOR in seen else names
+    return detector_order(s.detector for r in results for s in frame_scores(r))
 
 
 def results_frame(results: Sequence[FrameResult]) -> pd.DataFrame:
@@ -390,6 +392,7 @@ __all__ = [
     "TAIL_COLUMNS",
     "check_results_columns",
     "detector_names",
+    "detector_order",
     "frame_scores",
     "interval_of",
     "intervals_frame",
