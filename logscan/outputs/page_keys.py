@@ -83,17 +83,12 @@ def row_hashes(df: pd.DataFrame) -> pd.Series:
 
 
 def _feed(h: Any, value: Any) -> None:
+    if isinstance(value, pd.DataFrame):  # a whole table: its rows, hashed here
+        table = value.reset_index(drop=True)  # (positions: an index may repeat labels)
+        value = Rows.of(table, row_hashes(table))
     if isinstance(value, Rows):
         h.update(b"rows\0" + json.dumps([value.columns, value.dtypes]).encode())
         h.update(value.hashes.tobytes())
-        return
-    if isinstance(value, pd.DataFrame):
-        h.update(
-            b"frame\0"
-            + json.dumps([list(map(str, value.columns)), list(map(str, value.dtypes))]).encode()
-        )
-        if len(value) and len(value.columns):
-            h.update(pd.util.hash_pandas_object(value, index=False).to_numpy().tobytes())
         return
     h.update(json.dumps(value, sort_keys=True, default=str).encode())
 
