@@ -1,7 +1,8 @@
 """The tables of a run's per-log parts: joined into the run's tables, intervals as JSON.
 
-A rescan keeps a reused log's rows as the table its part stores and joins the
-tables of all logs with :func:`concat_results`, which gives the table
+A freshly scanned log's rows are :func:`log_table` (what its part stores, and
+what the run joins: built once). A rescan keeps a reused log's rows as the table
+its part stores and joins the tables of all logs with :func:`concat_results`, which gives the table
 :func:`~logscan.outputs.tables.results_frame` makes of all their frames at once.
 A part keeps its intervals as JSON records in ``part.json``
 (:func:`intervals_json`), read back without a parquet file per log.
@@ -11,7 +12,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 import pandas as pd
@@ -28,7 +29,19 @@ from logscan.outputs.tables import (
     reasons_json,
     results_frame,
 )
-from logscan.records import Interval
+from logscan.records import FrameResult, Interval
+
+if TYPE_CHECKING:
+    from logscan.outputs.sinks import ThumbnailSink
+
+
+def log_table(results: Sequence[FrameResult], thumbs: ThumbnailSink | None) -> pd.DataFrame:
+    """A freshly scanned log's rows of the results table, with its thumbnail per frame
+    where thumbnails are on (what its part stores)."""
+    frames = results_frame(results)
+    if thumbs is not None and len(frames):
+        frames["thumb"] = thumbs.column(results)
+    return frames
 
 
 def concat_results(tables: Sequence[pd.DataFrame]) -> pd.DataFrame:
@@ -116,5 +129,6 @@ __all__ = [
     "concat_results",
     "intervals_from_json",
     "intervals_json",
+    "log_table",
     "reusable_run_table",
 ]

@@ -108,8 +108,13 @@ class _Scan:
 
     def run(self) -> Run:
         from logscan.logs import find_logs
-        from logscan.outputs.part_tables import PARTS_ATTR, concat_results, reusable_run_table
-        from logscan.outputs.tables import intervals_frame, results_frame
+        from logscan.outputs.part_tables import (
+            PARTS_ATTR,
+            concat_results,
+            log_table,
+            reusable_run_table,
+        )
+        from logscan.outputs.tables import intervals_frame
         from logscan.scan.incremental import PartStore, settings_key
 
         ctx, start = self.ctx, time.perf_counter()
@@ -169,9 +174,11 @@ class _Scan:
                 if res.name in plan.reused:
                     tables.append(plan.reused[res.name].table())
                     continue
-                table = results_frame(res.results)
-                thumbs = outputs.thumbs.column(res.results) if outputs.thumbs else None
-                table["thumb"] = thumbs if thumbs is not None else [""] * len(table)
+                table = parts.take_table(res.name)  # as its part was written, if it was
+                if table is None:
+                    table = log_table(res.results, outputs.thumbs)
+                if "thumb" not in table.columns:
+                    table["thumb"] = [""] * len(table)
                 tables.append(table)
             frames_df = concat_results(tables)
             if not len(frames_df) and "thumb" in frames_df.columns:

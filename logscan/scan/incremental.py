@@ -251,6 +251,7 @@ class PartStore:
         self._fingerprints: dict[str, str] = {}
         self._paths: dict[str, Path] = {}
         self._digests: dict[str, str] = {}
+        self._tables: dict[str, pd.DataFrame] = {}
 
     @property
     def root(self) -> Path:
@@ -356,8 +357,8 @@ class PartStore:
         recording: str | None,
     ) -> bool:
         """Store a finished log's part (not a failed log, nor one whose LLM verdicts failed)."""
-        from logscan.outputs.part_tables import intervals_json
-        from logscan.outputs.tables import results_frame, write_parquet
+        from logscan.outputs.part_tables import intervals_json, log_table
+        from logscan.outputs.tables import write_parquet
 
         res = outcome.result
         name = outcome.name
@@ -370,9 +371,8 @@ class PartStore:
         d = self.part_dir(name)
         stale = self._old_thumbs(name)
         (d / "part.json").unlink(missing_ok=True)  # uncommitted while its tables change
-        frames = results_frame(res.results)
-        if self.thumbs is not None and len(frames):
-            frames["thumb"] = self.thumbs.column(res.results)
+        frames = log_table(res.results, self.thumbs)
+        if "thumb" in frames.columns:
             stale -= set(frames["thumb"])
         self._delete_thumbs(stale)  # frames the log no longer has
         write_parquet(frames, d / "results.parquet")
@@ -397,7 +397,13 @@ class PartStore:
         }
         atomic_write_text(d / "part.json", json.dumps(doc, indent=1, default=str))
         self._digests[name] = digest
+        self._tables[name] = frames
         return True
+
+    def take_table(self, name: str) -> pd.DataFrame | None:
+        """The results table :meth:`save` wrote for ``name`` in this scan (handed over once,
+        so the run's table is not built a second time), else ``None``."""
+        return self._tables.pop(name, None)
 
     def digest(self, name: str) -> str | None:
         """sha256 of ``name``'s stored results table (reused or saved by this scan), if any."""
