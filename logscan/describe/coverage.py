@@ -16,7 +16,14 @@ from typing import Any
 
 import numpy as np
 
-from logscan.describe.base import DescribeContext, Describer, field_of, load_context, stamp_to_ns
+from logscan.describe.base import (
+    VISION_INFO_SUFFIX,
+    DescribeContext,
+    Describer,
+    field_of,
+    load_context,
+    stamp_to_ns,
+)
 from logscan.errors import LogscanError
 from logscan.records import Frame, PerceptionLink
 
@@ -128,12 +135,12 @@ def vision_infos(context: DescribeContext) -> list[str]:
     lines = []
     kinds = {t.name: t.msgtype for t in context.info.topics}
     for topic, msgs in context.messages.items():
-        if topic in kinds and not kinds[topic].endswith("VisionInfo"):
+        if topic in kinds and not kinds[topic].endswith(VISION_INFO_SUFFIX):
             continue  # (a perception topic is not read again for this)
         last = None
         for m in msgs:  # the latest one is the pipeline's state
             last = m
-        if last is None or not last.msgtype.endswith("VisionInfo"):
+        if last is None or not last.msgtype.endswith(VISION_INFO_SUFFIX):
             continue
         method = field_of(last.data, "method", default="") or "?"
         version = field_of(last.data, "database_version", default="?")

@@ -12,6 +12,7 @@ from typing import TYPE_CHECKING
 
 from logscan.errors import LogReadError
 from logscan.logs.formats import BAG_DIR, FORMATS, format_key
+from logscan.logs.split import split_parts
 
 if TYPE_CHECKING:
     from logscan.logs.base import LogReader
@@ -26,7 +27,6 @@ def open_bag_dir(path: Path) -> LogReader:
     """
     from logscan.logs.bag_mcap import McapBag, read_metadata
     from logscan.logs.bag_reader import RosbagLog
-    from logscan.logs.split import split_parts
 
     if (path / "metadata.yaml").is_file():
         try:
@@ -49,8 +49,6 @@ def open_bag_dir(path: Path) -> LogReader:
 
 def is_bag_dir(path: Path) -> bool:
     """A ROS 2 bag folder: a directory with a ``metadata.yaml``, or split files without one."""
-    from logscan.logs.split import split_parts
-
     return path.is_dir() and ((path / "metadata.yaml").is_file() or bool(split_parts(path)))
 
 
