@@ -14,7 +14,7 @@ from the task text:
   Each object's distance is weighted by its relevance to the policy
   (:mod:`logscan.detectors.embedding_relevance`): 1 in the ego lane or where its
   place is unknown, ``off_lane_weight`` beside or above the road unless it
-  resembles a ``reactive`` class (a sign, a light, a road user).
+  looks like a ``reactive`` class (a traffic sign or light).
 * ``target`` score (when a description's context names task targets, e.g.
   ``block_color``/``bowl_color`` -> "purple block", "green bowl"): for each
   object unlike anything nominal (novelty above ``novelty_gate``), how much more
@@ -129,13 +129,9 @@ class EmbeddingDetector(BaseDetector):
         self.background = background
         self.background_margin = float(background_margin)
         self.calibration = calibration
-        if isinstance(colour_terms, str) or not all(
-            isinstance(c, str) and c.strip() for c in colour_terms
-        ):
-            raise DetectorError(
-                f"embedding: colour_terms must be a list of colour words, got {colour_terms!r}"
-            )
-        self.colour_terms = [c.strip().lower() for c in colour_terms]
+        self.colour_terms = [
+            c.lower() for c in _words(colour_terms, "colour_terms", "colour words")
+        ]
         if (
             isinstance(off_lane_weight, bool)
             or not isinstance(off_lane_weight, (int, float))
@@ -145,11 +141,7 @@ class EmbeddingDetector(BaseDetector):
                 f"embedding: off_lane_weight must be a number in [0, 1], got {off_lane_weight!r}"
             )
         self.off_lane_weight = float(off_lane_weight)
-        if isinstance(reactive, str) or not all(isinstance(c, str) and c.strip() for c in reactive):
-            raise DetectorError(
-                f"embedding: reactive must be a list of class names, got {reactive!r}"
-            )
-        self.reactive = [c.strip() for c in reactive]
+        self.reactive = _words(reactive, "reactive", "class names")
         self.model_path = model_path
 
     def encoder(self) -> TextEncoder:
@@ -405,6 +397,13 @@ class EmbeddingDetector(BaseDetector):
         self.colours_ = list(meta["colours"])
         self.background_texts_ = list(meta.get("background", []))
         self.ordinary_classes_ = list(meta.get("ordinary_classes", []))
+
+
+def _words(value: Any, key: str, what: str) -> list[str]:
+    """``value`` as a list of non-empty, stripped strings, else DetectorError naming ``key``."""
+    if isinstance(value, str) or not all(isinstance(c, str) and c.strip() for c in value):
+        raise DetectorError(f"embedding: {key} must be a list of {what}, got {value!r}")
+    return [c.strip() for c in value]
 
 
 def _as_descriptions(batch: Any, who: str) -> list[SceneDescription]:
