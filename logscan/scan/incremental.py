@@ -142,6 +142,7 @@ def settings_key(ctx: ScanContext, nominal: Path | None) -> str:
         "version": __version__,
         "part_format": PART_FORMAT,
         "config": cfg,
+        "describer": ctx.describer.fingerprint,  # its rules' versions (RELATIONS_VERSION, ...)
         "models": models_fingerprint(ctx, nominal),
     }
     return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()

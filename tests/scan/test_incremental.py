@@ -304,6 +304,20 @@ def test_settings_key_follows_the_nominal_logs(tmp_path: Path) -> None:
     assert settings_key(ctx, nominal) != key
 
 
+def test_settings_key_follows_the_describers_rules(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """New relation rules in the same logscan version rescan every log (the describer's
+    fingerprint carries RELATIONS_VERSION), not reuse descriptions made by the old ones."""
+    from logscan.describe import relations
+
+    cfg = _config(tmp_path, **{"describe.describer": "relations"})
+    key = settings_key(ScanContext.from_config(cfg), None)
+    assert settings_key(ScanContext.from_config(cfg), None) == key
+    monkeypatch.setattr(relations, "RELATIONS_VERSION", relations.RELATIONS_VERSION + 1)
+    assert settings_key(ScanContext.from_config(cfg), None) != key
+
+
 def test_a_log_whose_llm_failed_is_not_stored(tmp_path: Path) -> None:
     log = tmp_path / "x.mcap"
     shutil.copy2(SAMPLES / LOGS[0], log)
