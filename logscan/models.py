@@ -25,6 +25,7 @@ from logscan.cache import Cache
 from logscan.config import DetectConfig, ScanConfig
 from logscan.errors import DetectorError, LogscanError
 from logscan.records import LogInfo, SceneDescription
+from logscan.versions import detector_versions
 
 log = logging.getLogger("logscan")
 
@@ -141,7 +142,7 @@ def collect_nominal(cfg: ScanConfig, nominal_dir: Path, profile: str) -> Nominal
             (profile, cfg.detectors_for(profile), cfg.seed, cfg.rate_hz, d.describer, __version__)
         ).encode()
     )
-    versions = _behaviour_versions(cfg.detectors_for(profile))
+    versions = detector_versions(cfg.detectors_for(profile))
     if versions:  # only detectors whose scores changed since (the others keep their fingerprints)
         h.update(repr(versions).encode())
     if cfg.detect != DetectConfig():  # default settings keep the fingerprints of before [detect]
@@ -149,17 +150,6 @@ def collect_nominal(cfg: ScanConfig, nominal_dir: Path, profile: str) -> Nominal
     return NominalData(
         profile, images, descriptions, groups, used, h.hexdigest(), desc_groups, corrupt
     )
-
-
-def _behaviour_versions(names: Sequence[str]) -> dict[str, int]:
-    """The detectors among ``names`` whose ``behaviour_version`` is above 1."""
-    from logscan.detectors.registry import DETECTORS
-
-    return {
-        n: DETECTORS[n].behaviour_version
-        for n in names
-        if n in DETECTORS and DETECTORS[n].behaviour_version > 1
-    }
 
 
 class ModelStore:

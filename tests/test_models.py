@@ -50,14 +50,14 @@ def test_nominal_fingerprint_changes_with_a_detectors_behaviour_version(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     """A cached bundle is not reused once a detector's scores of the same config changed."""
-    from logscan.detectors import EmbeddingDetector
-    from logscan.models import _behaviour_versions, collect_nominal
+    from logscan import versions
+    from logscan.models import collect_nominal
 
     (tmp_path / "nominal").mkdir()
     shutil.copy(SAMPLES / "nominal" / "drive_stop_sign_01.mcap", tmp_path / "nominal")
     cfg = load_config(None)
     before = collect_nominal(cfg, tmp_path / "nominal", "driving").fingerprint
-    assert _behaviour_versions(["embedding", "mahalanobis"]) == {"embedding": 3}
-    monkeypatch.setattr(EmbeddingDetector, "behaviour_version", 4)
-    assert _behaviour_versions(["embedding", "mahalanobis", "nope"]) == {"embedding": 4}
+    assert versions.detector_versions(["embedding", "mahalanobis"]) == {"embedding": 3}
+    monkeypatch.setitem(versions.DETECTOR_BEHAVIOUR, "embedding", 4)
+    assert versions.detector_versions(["embedding", "mahalanobis", "nope"]) == {"embedding": 4}
     assert collect_nominal(cfg, tmp_path / "nominal", "driving").fingerprint != before

@@ -126,9 +126,8 @@ class BaseDetector:
     #: Whether fit refits on all nominal data after calibrating on a held-out part
     #: (true only where more data can only lower nominal scores).
     refit_after_calibration: ClassVar[bool] = False
-    #: Bumped when the scores of the same config change; part of the nominal fingerprint,
-    #: so bundles fitted by an older version are refitted, not mixed with new scores.
-    behaviour_version: ClassVar[int] = 1
+    #: (A detector's behaviour version, bumped when the scores of the same config change,
+    #: is in :data:`logscan.versions.DETECTOR_BEHAVIOUR`, readable without importing it.)
     #: Config keys added after bundles were saved, with the value that gives the behaviour
     #: of before: :meth:`load` uses it where a saved config lacks the key.
     saved_before: ClassVar[Mapping[str, Any]] = {}

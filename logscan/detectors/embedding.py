@@ -85,9 +85,6 @@ class EmbeddingDetector(BaseDetector):
     name: ClassVar[str] = "embedding"
     input_kind: ClassVar[InputKind] = "descriptions"
     refit_after_calibration: ClassVar[bool] = True  # a larger bank only lowers distances
-    #: 2: relevance weights (``off_lane_weight``, ``reactive``) and the basic colour terms;
-    #: 3: a reactive look-alike must be nearer a reactive class than an ordinary one.
-    behaviour_version: ClassVar[int] = 3
     saved_before: ClassVar[Mapping[str, Any]] = {"off_lane_weight": 1.0, "colour_terms": []}
 
     def __init__(

@@ -44,6 +44,13 @@ def log_table(results: Sequence[FrameResult], thumbs: ThumbnailSink | None) -> p
     return frames
 
 
+def thumbs_of(frames: pd.DataFrame) -> list[str] | None:
+    """A part table's thumbnail per frame; ``None`` when it was stored without them."""
+    if "thumb" in frames.columns:
+        return [str(t) for t in frames["thumb"]]
+    return [] if not len(frames) else None
+
+
 def concat_results(tables: Sequence[pd.DataFrame]) -> pd.DataFrame:
     """One results table from per-log ones (each made by :func:`results_frame`).
 
@@ -131,4 +138,5 @@ __all__ = [
     "intervals_json",
     "log_table",
     "reusable_run_table",
+    "thumbs_of",
 ]

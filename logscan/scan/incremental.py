@@ -41,6 +41,7 @@ from logscan import __version__
 from logscan._io import atomic_write_text, sha256_file
 from logscan.outputs._names import slug
 from logscan.scan.records import LogOutcome, LogResult, LogStats, stats_from_json, stats_to_json
+from logscan.versions import detector_versions
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -143,6 +144,7 @@ def settings_key(ctx: ScanContext, nominal: Path | None) -> str:
         "part_format": PART_FORMAT,
         "config": cfg,
         "describer": ctx.describer.fingerprint,  # its rules' versions (RELATIONS_VERSION, ...)
+        "detectors": detector_versions(d for ds in ctx.settings.detectors.values() for d in ds),
         "models": models_fingerprint(ctx, nominal),
     }
     return hashlib.sha256(json.dumps(doc, sort_keys=True, default=str).encode()).hexdigest()
@@ -219,13 +221,6 @@ class Plan:
             "logs_removed": len(self.removed),
             "removed": list(self.removed),
         }
-
-
-def _thumbs_of(frames: pd.DataFrame) -> list[str] | None:
-    """A stored table's thumbnail per frame; ``None`` when it was stored without them."""
-    if "thumb" in frames.columns:
-        return [str(t) for t in frames["thumb"]]
-    return [] if not len(frames) else None
 
 
 def reused_stats(stats: LogStats) -> LogStats:
@@ -358,7 +353,7 @@ class PartStore:
         recording: str | None,
     ) -> bool:
         """Store a finished log's part (not a failed log, nor one whose LLM verdicts failed)."""
-        from logscan.outputs.part_tables import intervals_json, log_table
+        from logscan.outputs.part_tables import intervals_json, log_table, thumbs_of
         from logscan.outputs.tables import write_parquet
 
         res = outcome.result
@@ -394,7 +389,7 @@ class PartStore:
             "intervals": intervals_json(res.intervals),
             "results_sha256": digest,
             "n_frames": len(frames),
-            "thumbs": _thumbs_of(frames),
+            "thumbs": thumbs_of(frames),
         }
         atomic_write_text(d / "part.json", json.dumps(doc, indent=1, default=str))
         self._digests[name] = digest

@@ -318,6 +318,21 @@ def test_settings_key_follows_the_describers_rules(
     assert settings_key(ScanContext.from_config(cfg), None) != key
 
 
+def test_settings_key_follows_the_detectors_behaviour_versions(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Parts scored by an older version of a detector are rescanned, not mixed with new scores."""
+    from logscan import versions
+
+    cfg = _config(tmp_path, **{"scan.detectors": ["embedding"]})
+    key = settings_key(ScanContext.from_config(cfg), None)
+    monkeypatch.setitem(versions.DETECTOR_BEHAVIOUR, "embedding", 99)
+    bumped = settings_key(ScanContext.from_config(cfg), None)
+    assert bumped != key
+    monkeypatch.setitem(versions.DETECTOR_BEHAVIOUR, "mahalanobis", 2)  # a detector not scored
+    assert settings_key(ScanContext.from_config(cfg), None) == bumped
+
+
 def test_a_log_whose_llm_failed_is_not_stored(tmp_path: Path) -> None:
     log = tmp_path / "x.mcap"
     shutil.copy2(SAMPLES / LOGS[0], log)
@@ -352,9 +367,9 @@ def test_new_interval_ids_start_after_the_reused_ones() -> None:
 
 
 def test_a_log_without_frames_is_reused_too(tmp_path: Path) -> None:
-    from logscan.scan.incremental import _thumbs_of
+    from logscan.outputs.part_tables import thumbs_of
 
     empty = pd.DataFrame({"log": pd.Series([], dtype="string")})
-    assert _thumbs_of(empty) == []  # nothing to check: the part is reusable
-    assert _thumbs_of(pd.DataFrame({"log": ["a"]})) is None  # stored without thumbnails
-    assert _thumbs_of(pd.DataFrame({"log": ["a"], "thumb": ["thumbs/a.jpg"]})) == ["thumbs/a.jpg"]
+    assert thumbs_of(empty) == []  # nothing to check: the part is reusable
+    assert thumbs_of(pd.DataFrame({"log": ["a"]})) is None  # stored without thumbnails
+    assert thumbs_of(pd.DataFrame({"log": ["a"], "thumb": ["thumbs/a.jpg"]})) == ["thumbs/a.jpg"]

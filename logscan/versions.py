@@ -1,0 +1,30 @@
+"""Behaviour versions of the detectors, readable without importing a detector.
+
+A detector's version is bumped when the scores of the same config change. It is
+part of the fingerprint of a fitted bundle (``models.collect_nominal``: cached
+bundles of an older version are refitted) and of a rescan's settings key
+(``scan.incremental.settings_key``: per-log parts scored by an older version are
+rescanned, not mixed with new scores). It lives here, not on the detector classes,
+because the detectors package imports torch, and a rescan that reuses every log
+must not. A detector not listed is at version 1; a plugin detector whose scores
+change adds itself here.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+
+#: Detector name -> behaviour version (listed when above 1).
+#: embedding 2: relevance weights (``off_lane_weight``, ``reactive``) and the basic colour
+#: terms; 3: a reactive look-alike must be nearer a reactive class than an ordinary one.
+DETECTOR_BEHAVIOUR: dict[str, int] = {"embedding": 3}
+
+
+def detector_versions(names: Iterable[str]) -> dict[str, int]:
+    """The detectors among ``names`` above version 1, with their versions (sorted by name)."""
+    return {
+        n: DETECTOR_BEHAVIOUR[n] for n in sorted(set(names)) if DETECTOR_BEHAVIOUR.get(n, 1) > 1
+    }
+
+
+__all__ = ["DETECTOR_BEHAVIOUR", "detector_versions"]
