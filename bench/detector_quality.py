@@ -195,10 +195,13 @@ def llm_scores(
 
     Each distinct description (scene, or object with its context) is asked once; the
     shared prompt prefix stays cached, so an object costs only its own tokens."""
-    from logscan.detectors.text import object_text
     from logscan.llm import make_backend
 
     backend = make_backend(backend_name, n_ctx=4096)
+
+    def alone(d: SceneDescription, o: object) -> SceneDescription:
+        return SceneDescription((o,), d.source, d.context)  # type: ignore[arg-type]
+
     scenes: dict[str, SceneDescription] = {}
     objects: dict[str, SceneDescription] = {}
     for x in evals:
@@ -206,20 +209,14 @@ def llm_scores(
             if d.observed:
                 scenes.setdefault(d.digest(), d)
                 for o in d.objects:
-                    one = SceneDescription((o,), d.source, d.context)
-                    objects.setdefault(repr((object_text(o), sorted(d.context.items()))), one)
-    by_scene = {
-        k: _judged(v)
-        for k, v in zip(
-            scenes, _judge(backend, domain, list(scenes.values()), "scenes"), strict=True
-        )
-    }
-    by_object = {
-        k: _judged(v)
-        for k, v in zip(
-            objects, _judge(backend, domain, list(objects.values()), "objects"), strict=True
-        )
-    }
+                    one = alone(d, o)
+                    objects.setdefault(one.digest(), one)
+
+    def judged(asked: dict[str, SceneDescription], what: str) -> dict[str, tuple[float, bool]]:
+        verdicts = _judge(backend, domain, list(asked.values()), what)
+        return {k: _judged(v) for k, v in zip(asked, verdicts, strict=True)}
+
+    by_scene, by_object = judged(scenes, "scenes"), judged(objects, "objects")
     out: dict[str, dict[str, tuple[np.ndarray, np.ndarray]]] = {"llm": {}, "llm:object": {}}
     for x in evals:
         sc, obj = [], []
@@ -229,7 +226,7 @@ def llm_scores(
                 obj.append((np.nan, False))
                 continue
             sc.append(by_scene[d.digest()])
-            got = [by_object[repr((object_text(o), sorted(d.context.items())))] for o in d.objects]
+            got = [by_object[alone(d, o).digest()] for o in d.objects]
             finite = [g[0] for g in got if np.isfinite(g[0])]
             obj.append((max(finite) if finite else np.nan, any(g[1] for g in got)))
         for name, rows in (("llm", sc), ("llm:object", obj)):
