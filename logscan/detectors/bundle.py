@@ -150,11 +150,17 @@ class DetectorBundle:
         return {n: self.flag(n, s) for n, s in scores.items()}
 
     def score_images(
-        self, images: np.ndarray | Sequence[np.ndarray], names: Sequence[str] | None = None
+        self,
+        images: np.ndarray | Sequence[np.ndarray],
+        names: Sequence[str] | None = None,
+        *,
+        features: dict[tuple[Any, ...], BackboneFeatures] | None = None,
     ) -> dict[str, np.ndarray]:
-        """Image detectors' scores (all, or ``names``); backbone features computed once."""
+        """Image detectors' scores (all, or ``names``); backbone features computed once per
+        backbone configuration, into ``features`` when given (pass the same dict to
+        :meth:`explain` so that reasons for these frames do not run the backbone again)."""
         out: dict[str, np.ndarray] = {}
-        feats: dict[tuple[Any, ...], BackboneFeatures] = {}
+        feats = {} if features is None else features
         for name in names if names is not None else list(self.detectors):
             det = self[name]
             if det.kind != "image":
@@ -169,12 +175,18 @@ class DetectorBundle:
         }
 
     def explain(
-        self, name: str, batch: Any, indices: Sequence[int] | None = None
+        self,
+        name: str,
+        batch: Any,
+        indices: Sequence[int] | None = None,
+        *,
+        features: dict[tuple[Any, ...], BackboneFeatures] | None = None,
     ) -> list[list[Reason]]:
         """Reasons of one detector for the samples ``indices`` of ``batch`` (frames or
-        descriptions, as for :meth:`score`), one list per sample."""
+        descriptions, as for :meth:`score`), one list per sample. ``features``: the dict
+        :meth:`score_images` filled for the same ``batch``, so its backbone pass is reused."""
         det = self[name]
-        data = _input_for(det, batch, {}) if det.kind == "image" else batch
+        data = _input_for(det, batch, {} if features is None else features)
         return det.explain(data, indices)
 
     # -- persistence --------------------------------------------------------

@@ -210,11 +210,13 @@ class DetectStage:
         )
 
     def compute(self, items: Sequence[DetectItem]) -> list[tuple[Scored, ...]]:
+        # The batch's backbone features, computed once for the scores and the reasons.
+        features: dict = {}
         if self.kind == "image":
             from logscan.models import prepare_image
 
             batch: list = [prepare_image(it.frame.image) for it in items]
-            fresh = self.bundle.score_images(batch, names=list(self.names))
+            fresh = self.bundle.score_images(batch, names=list(self.names), features=features)
         else:
             batch = [it.description for it in items]
             fresh = {n: self.bundle.score(n, batch) for n in self.names}
@@ -223,7 +225,7 @@ class DetectStage:
         for n, col in zip(self.names, cols, strict=True):
             threshold = threshold_of(self.bundle.detectors[n])
             over = [i for i in range(len(items)) if col[i] > threshold]
-            got = self.bundle.explain(n, [batch[i] for i in over]) if over else []
+            got = self.bundle.explain(n, batch, over, features=features) if over else []
             why.append(
                 {
                     i: tuple(_in_frame(r, items[i].frame, batch[i]) for r in rs)

@@ -165,6 +165,33 @@ def test_bundle_explains_flagged_frames_by_name(
     assert heat is not None and heat.dtype == np.uint8 and heat.max() == 255
 
 
+def test_bundle_explain_reuses_the_scores_backbone_pass(
+    bundle: DetectorBundle, image_sets: dict[str, np.ndarray], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from logscan.detectors import features as features_mod
+
+    probe = list(image_sets["ood"][:5])
+    passes: list[int] = []
+    extract = features_mod.FeatureExtractor.extract
+
+    def counted(self: features_mod.FeatureExtractor, images: object) -> object:
+        passes.append(len(images))  # type: ignore[arg-type]
+        return extract(self, images)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(features_mod.FeatureExtractor, "extract", counted)
+    memo: dict = {}
+    scores = bundle.score_images(probe, features=memo)
+    assert passes == [5]
+    reasons = bundle.explain("mahalanobis", probe, [1, 3], features=memo)
+    # No second backbone pass, and each reason carries exactly the score the frame got
+    # (a pass over the subset alone batches differently and can move features by ~1e-5).
+    assert passes == [5]
+    assert [r[0].score for r in reasons] == [scores["mahalanobis"][1], scores["mahalanobis"][3]]
+    # Without the dict the features are computed again (the probe can fail).
+    bundle.explain("mahalanobis", probe, [1])
+    assert passes == [5, 5]
+
+
 def test_fit_bundle_quantile_and_detector_tables(image_sets: dict[str, np.ndarray]) -> None:
     images = image_sets["train"][:24]
     a = fit_bundle(["autoencoder"], images=images, descriptions=None, config=CONFIG, quantile=0.5)
