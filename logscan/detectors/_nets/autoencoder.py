@@ -57,8 +57,14 @@ def train_autoencoder(
     torch.manual_seed(seed)
     perm = torch.randperm(n, generator=gen)
     n_val = max(1, round(val_fraction * n))
+    # Trained channels-last: oneDNN's transposed-convolution backward is 1.4-1.7x faster
+    # so (bench/scan.py --autoencoder); the trained model goes back to the default layout,
+    # in which it is scored and saved as before.
+    cl = torch.channels_last
+    x = x.contiguous(memory_format=cl)
     val, train = x[perm[:n_val]], x[perm[n_val:]]
     model = ConvAutoencoder(width, latent)
+    model.to(memory_format=cl)  # type: ignore[call-overload]  # documented; not in the stubs
     opt = torch.optim.Adam(model.parameters(), lr=lr)
     best, best_state, stale, history = float("inf"), model.state_dict(), 0, []
     for _epoch in range(epochs):
@@ -82,6 +88,7 @@ def train_autoencoder(
             if stale >= patience:
                 break
     model.load_state_dict(best_state)
+    model.to(memory_format=torch.contiguous_format)  # type: ignore[call-overload]
     model.eval()
     return model, history
 
