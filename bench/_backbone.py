@@ -2,8 +2,11 @@
 
 Each variant extracts features of the same ``n`` 640x480 frames, interleaved with
 the baseline (the extractor before: ``torch.no_grad``, NCHW, batch 32) over
-``repeat`` rounds, beside ``FeatureExtractor.extract`` as shipped now; medians of wall and process-CPU seconds, frames/s,
-and the largest feature difference against the baseline (parity).
+``repeat`` rounds, beside ``FeatureExtractor.extract`` as shipped now on each runtime
+(``runtime = "auto"`` is ONNX Runtime where installed); medians of wall and process-CPU
+seconds, frames/s, and the largest feature difference against the baseline (parity).
+Then the MiniLM text encoder on both runtimes: a fresh encoder per round (what a scan
+process pays: the load, then one forward pass per distinct text), texts/s and parity.
 """
 
 from __future__ import annotations
@@ -30,12 +33,16 @@ def measure_backbone(n: int = 48, repeat: int = 3) -> None:
     from logscan.detectors.features import FeatureExtractor
 
     frames = _frames(n)
-    ref = FeatureExtractor()
+    ref = FeatureExtractor(runtime="torch")
+    onnx = FeatureExtractor(runtime="onnxruntime")
     module = ref.module.eval()
 
     def shipped() -> np.ndarray:
         module.to(memory_format=torch.contiguous_format)  # as FeatureExtractor.module loads it
         return ref.extract(frames).pooled
+
+    def shipped_onnx() -> np.ndarray:
+        return onnx.extract(frames).pooled
 
     def variant(*, inference: bool, channels_last: bool, batch: int) -> Callable[[], np.ndarray]:
         def run() -> np.ndarray:
@@ -55,9 +62,11 @@ def measure_backbone(n: int = 48, repeat: int = 3) -> None:
 
         return run
 
+    shipped_onnx()  # the graph exported (once per machine) before anything is timed
     variants: dict[str, Callable[[], np.ndarray]] = {
         "before (no_grad, NCHW, batch 32)": variant(inference=False, channels_last=False, batch=32),
-        "FeatureExtractor.extract (shipped)": shipped,
+        "FeatureExtractor.extract, torch": shipped,
+        "FeatureExtractor.extract, onnxruntime": shipped_onnx,
         "inference_mode": variant(inference=True, channels_last=False, batch=32),
         "inference_mode + channels_last": variant(inference=True, channels_last=True, batch=32),
         "inference_mode, batch 64": variant(inference=True, channels_last=False, batch=64),
@@ -90,3 +99,34 @@ def measure_backbone(n: int = 48, repeat: int = 3) -> None:
             f"  {name:36s} {w:6.2f} s wall {c:6.2f} s cpu  {n / w:6.1f} frames/s  "
             f"{b_wall / w:4.2f}x  max |diff| {diffs[name]:.2e}"
         )
+
+    measure_text(repeat)
+
+
+def measure_text(repeat: int = 3, n: int = 200) -> None:
+    """MiniLM on torch and on ONNX Runtime: a fresh encoder per round, ``n`` distinct texts."""
+    from logscan.detectors.text import TextEncoder
+
+    texts = [
+        f"{a} {b} beside the road"
+        for a in ("red", "small", "parked", "old", "tall")
+        for b in ("car", "sign", "tree", "bench", "cone", "van", "kiosk", "pole")
+    ] * 5
+    texts = [f"{t} {i}" for i, t in enumerate(texts[:n])]  # fmt: skip
+    TextEncoder(runtime="onnxruntime").encode(texts[:1])  # exported before timing
+    walls: dict[str, list[float]] = {"torch": [], "onnxruntime": []}
+    out: dict[str, np.ndarray] = {}
+    for _ in range(repeat):
+        for runtime in walls:
+            t0 = time.perf_counter()
+            out[runtime] = TextEncoder(runtime=runtime).encode(texts)
+            walls[runtime].append(time.perf_counter() - t0)
+    diff = float(np.abs(out["torch"] - out["onnxruntime"]).max())
+    base = statistics.median(walls["torch"])
+    print(
+        f"# MiniLM: {len(texts)} texts, a fresh encoder per round (load included), {repeat} rounds"
+    )
+    for runtime, w in walls.items():
+        m = statistics.median(w)
+        print(f"  {runtime:36s} {m:6.2f} s wall  {len(texts) / m:6.1f} texts/s  {base / m:4.2f}x"
+              f"  max |diff| {diff if runtime != 'torch' else 0.0:.2e}")  # fmt: skip

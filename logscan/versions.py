@@ -17,7 +17,9 @@ from collections.abc import Iterable
 #: Detector name -> behaviour version (listed when above 1).
 #: embedding 2: relevance weights (``off_lane_weight``, ``reactive``) and the basic colour
 #: terms; 3: a reactive look-alike must be nearer a reactive class than an ordinary one.
-DETECTOR_BEHAVIOUR: dict[str, int] = {"embedding": 3}
+#: mahalanobis, scod 2 and embedding 4: the backbone and MiniLM run on ONNX Runtime where it
+#: is installed (outputs ~1e-5 from torch's; where it is not, a refit scores as before).
+DETECTOR_BEHAVIOUR: dict[str, int] = {"embedding": 4, "mahalanobis": 2, "scod": 2}
 
 
 def detector_versions(names: Iterable[str]) -> dict[str, int]:

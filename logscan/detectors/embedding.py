@@ -46,6 +46,7 @@ from logscan.detectors.base import (
 )
 from logscan.detectors.embedding_reasons import explain_novelty, explain_target
 from logscan.detectors.embedding_relevance import DRIVING_REACTIVE, ordinary_classes, relevance
+from logscan.detectors.onnx_runtime import resolve_runtime
 from logscan.detectors.text import (
     DISTANCE_DECIMALS,
     TARGET_KEYS,
@@ -85,7 +86,11 @@ class EmbeddingDetector(BaseDetector):
     name: ClassVar[str] = "embedding"
     input_kind: ClassVar[InputKind] = "descriptions"
     refit_after_calibration: ClassVar[bool] = True  # a larger bank only lowers distances
-    saved_before: ClassVar[Mapping[str, Any]] = {"off_lane_weight": 1.0, "colour_terms": []}
+    saved_before: ClassVar[Mapping[str, Any]] = {
+        "off_lane_weight": 1.0,
+        "colour_terms": [],
+        "runtime": "torch",
+    }
 
     def __init__(
         self,
@@ -102,6 +107,7 @@ class EmbeddingDetector(BaseDetector):
         off_lane_weight: float = 0.3,
         reactive: Sequence[str] = DRIVING_REACTIVE,
         model_path: str | None = None,
+        runtime: str = "auto",
         quantile: float = DEFAULT_QUANTILE,
         calibration_fraction: float = DEFAULT_CALIBRATION_FRACTION,
     ) -> None:
@@ -140,9 +146,11 @@ class EmbeddingDetector(BaseDetector):
         self.off_lane_weight = float(off_lane_weight)
         self.reactive = _words(reactive, "reactive", "class names")
         self.model_path = model_path
+        #: MiniLM's runtime, resolved here ("auto" is never kept; see ``TextEncoder``).
+        self.runtime = resolve_runtime(runtime)
 
     def encoder(self) -> TextEncoder:
-        return shared_encoder(self.model_path)
+        return shared_encoder(self.model_path, self.runtime)
 
     def _check_input(self, X: Any) -> list[SceneDescription]:
         return _as_descriptions(X, self.name)

@@ -17,6 +17,7 @@ from sklearn.mixture import GaussianMixture
 
 from logscan.detectors.base import DEFAULT_CALIBRATION_FRACTION, DEFAULT_QUANTILE
 from logscan.detectors.features import BackboneFeatures, FeatureDetector
+from logscan.detectors.onnx_runtime import resolve_runtime
 from logscan.errors import DetectorError
 
 _GMM_ARRAYS = ("weights_", "means_", "covariances_", "precisions_cholesky_")
@@ -38,6 +39,7 @@ class MahalanobisDetector(FeatureDetector):
         weights_path: str | None = None,
         image_size: int = 224,
         normalisation: str = "tflite",
+        runtime: str = "auto",
         quantile: float = DEFAULT_QUANTILE,
         calibration_fraction: float = DEFAULT_CALIBRATION_FRACTION,
     ) -> None:
@@ -50,6 +52,7 @@ class MahalanobisDetector(FeatureDetector):
         self.weights_path = weights_path
         self.image_size = image_size
         self.normalisation = normalisation
+        self.runtime = resolve_runtime(runtime)
 
     def _fit(self, feats: BackboneFeatures) -> None:
         x = np.asarray(feats.pooled, dtype=np.float64)

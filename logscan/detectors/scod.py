@@ -17,6 +17,7 @@ import torch
 from logscan.detectors._nets.scod import ClassifierHead, Scod, train_head
 from logscan.detectors.base import DEFAULT_CALIBRATION_FRACTION, DEFAULT_QUANTILE
 from logscan.detectors.features import BackboneFeatures, FeatureDetector
+from logscan.detectors.onnx_runtime import resolve_runtime
 from logscan.errors import DetectorError
 
 
@@ -45,6 +46,7 @@ class ScodDetector(FeatureDetector):
         weights_path: str | None = None,
         image_size: int = 224,
         normalisation: str = "tflite",
+        runtime: str = "auto",
         quantile: float = DEFAULT_QUANTILE,
         calibration_fraction: float = DEFAULT_CALIBRATION_FRACTION,
     ) -> None:
@@ -60,6 +62,7 @@ class ScodDetector(FeatureDetector):
         self.weights_path = weights_path
         self.image_size = image_size
         self.normalisation = normalisation
+        self.runtime = resolve_runtime(runtime)
 
     def _targets(self, feats: BackboneFeatures) -> tuple[np.ndarray, np.ndarray]:
         """Soft targets ``(N, C)`` and the class ids they stand for."""

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from logscan.detectors.onnx_runtime import TextSession, resolve_runtime
 from logscan.errors import DetectorError
 from logscan.records import SceneDescription, SceneObject
 
@@ -35,20 +36,33 @@ def minilm_path() -> Path:
 
 
 class TextEncoder:
-    """Sentence embeddings (mean-pooled MiniLM, L2-normalised) with a per-process memo."""
+    """Sentence embeddings (mean-pooled MiniLM, L2-normalised) with a per-process memo.
 
-    def __init__(self, model_path: str | None = None) -> None:
+    ``runtime``: ``"torch"`` (transformers), ``"onnxruntime"`` (the same model exported once,
+    tokenised by ``tokenizers``: no transformers import after the first time, 3.4x the texts
+    per second here) or ``"auto"`` (ONNX Runtime where installed). Vectors of the two are
+    about 1e-7 apart (``tests/detectors/test_onnx_runtime.py``).
+    """
+
+    def __init__(self, model_path: str | None = None, runtime: str = "auto") -> None:
         self.model_path = Path(model_path) if model_path else minilm_path()
+        self.runtime = resolve_runtime(runtime)
         self._memo: dict[str, np.ndarray] = {}
         self._lock = threading.Lock()
         self._model: Any = None
         self._tokenizer: Any = None
+        self._onnx: Any = None
 
     def _load(self) -> None:
-        if self._model is not None:
+        if self._model is not None or self._onnx is not None:
             return
         os.environ.setdefault("HF_HUB_OFFLINE", "1")
         os.environ.setdefault("TRANSFORMERS_OFFLINE", "1")
+        if self.runtime == "onnxruntime":
+            import torch
+
+            self._onnx = TextSession(self.model_path, torch.get_num_threads())
+            return
         try:
             from transformers import AutoModel, AutoTokenizer
 
@@ -57,10 +71,21 @@ class TextEncoder:
         except (OSError, ValueError) as err:
             raise DetectorError(f"{str(self.model_path)!r}: cannot load MiniLM: {err}") from err
 
-    def encode(self, texts: Sequence[str]) -> np.ndarray:
-        """``(N, 384)`` float32 unit vectors; repeated texts are embedded once per process."""
+    def _encode_one(self, text: str) -> np.ndarray:
+        if self._onnx is not None:
+            return self._onnx.encode_one(text)
         import torch
 
+        enc = self._tokenizer([text], truncation=True, return_tensors="pt")
+        with torch.no_grad():
+            hidden = self._model(**enc).last_hidden_state
+        mask = enc["attention_mask"].unsqueeze(-1).to(hidden.dtype)
+        pooled = (hidden * mask).sum(1) / mask.sum(1).clamp_min(1e-9)
+        pooled = torch.nn.functional.normalize(pooled, dim=1)
+        return pooled[0].numpy().astype(np.float32)
+
+    def encode(self, texts: Sequence[str]) -> np.ndarray:
+        """``(N, 384)`` float32 unit vectors; repeated texts are embedded once per process."""
         with self._lock:
             todo = sorted({t for t in texts if t not in self._memo})
             if todo:
@@ -70,28 +95,23 @@ class TextEncoder:
                 # reproduce a fresh one bit for bit. Texts are memoised, so this costs
                 # little (the distinct phrases of a fleet are few).
                 for text in todo:
-                    enc = self._tokenizer([text], truncation=True, return_tensors="pt")
-                    with torch.no_grad():
-                        hidden = self._model(**enc).last_hidden_state
-                    mask = enc["attention_mask"].unsqueeze(-1).to(hidden.dtype)
-                    pooled = (hidden * mask).sum(1) / mask.sum(1).clamp_min(1e-9)
-                    pooled = torch.nn.functional.normalize(pooled, dim=1)
-                    self._memo[text] = pooled[0].numpy().astype(np.float32)
+                    self._memo[text] = self._encode_one(text)
             if not texts:
                 return np.zeros((0, 384), dtype=np.float32)
             return np.stack([self._memo[t] for t in texts])
 
 
-_ENCODERS: dict[str | None, TextEncoder] = {}
+_ENCODERS: dict[tuple[str | None, str], TextEncoder] = {}
 _ENC_LOCK = threading.Lock()
 
 
-def shared_encoder(model_path: str | None = None) -> TextEncoder:
-    """One loaded MiniLM per model path per process."""
+def shared_encoder(model_path: str | None = None, runtime: str = "auto") -> TextEncoder:
+    """One loaded MiniLM per model path and runtime per process."""
+    key = (model_path, resolve_runtime(runtime))
     with _ENC_LOCK:
-        if model_path not in _ENCODERS:
-            _ENCODERS[model_path] = TextEncoder(model_path)
-        return _ENCODERS[model_path]
+        if key not in _ENCODERS:
+            _ENCODERS[key] = TextEncoder(model_path, key[1])
+        return _ENCODERS[key]
 
 
 def object_text(obj: SceneObject) -> str:

@@ -7,7 +7,9 @@ by a normal run. Only the bundle API that both versions share is used here.
 
 Later changes of behaviour that were meant are switched off here by their own keys, so
 the rest stays pinned: the manipulation bundle compares with its nominal colours only
-(``colour_terms = []``; the basic colour terms are tested in ``test_embedding.py``).
+(``colour_terms = []``; the basic colour terms are tested in ``test_embedding.py``), and the
+image detectors run their backbone on torch, as the old code did (``runtime = "torch"``;
+ONNX Runtime's features, about 1e-5 away, are checked in ``test_onnx_runtime.py``).
 """
 
 from __future__ import annotations
@@ -26,8 +28,8 @@ from logscan.records import SceneDescription, SceneObject
 
 DATA = Path(__file__).parent / "data" / "behaviour_v1.json"
 CONFIG = {
-    "mahalanobis": {"image_size": TEST_IMAGE_SIZE},
-    "scod": {"image_size": TEST_IMAGE_SIZE, "epochs": 120},
+    "mahalanobis": {"image_size": TEST_IMAGE_SIZE, "runtime": "torch"},
+    "scod": {"image_size": TEST_IMAGE_SIZE, "epochs": 120, "runtime": "torch"},
     "autoencoder": {"size": 32, "epochs": 6},
 }
 _NOMINAL = [
