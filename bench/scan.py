@@ -58,10 +58,14 @@ def run_scan(
 ) -> tuple[float, float, dict]:
     """Wall seconds, CPU seconds and the ``--json`` summary of one whole-process scan
     (of the logscan in ``source``, a checkout of another revision, when given)."""
-    cmd = scan_cmd(root, out, cache, extra)
-    env = None if source is None else {**os.environ, "PYTHONPATH": str(source)}
+    cmd = scan_cmd(root.resolve(), out.resolve(), cache.resolve(), extra)
+    env = None if source is None else {**os.environ, "PYTHONPATH": str(source.resolve())}
+    # Run from the source's own folder: `python -m` puts the working directory first on
+    # sys.path, so run from this checkout a baseline's PYTHONPATH would be shadowed by the
+    # logscan beside it (the baselines measured before this fix ran the current code).
+    cwd = ROOT if source is None else source.resolve()
     c0, t0 = _children_cpu(), time.perf_counter()
-    proc = subprocess.run(cmd, capture_output=True, text=True, check=False, env=env)
+    proc = subprocess.run(cmd, capture_output=True, text=True, check=False, env=env, cwd=cwd)
     wall = time.perf_counter() - t0
     if proc.returncode not in (0, 1):
         sys.exit(f"scan failed ({proc.returncode}):\n{proc.stderr[-3000:]}")
@@ -106,6 +110,14 @@ def incremental(root: Path, tmp: Path, extra: list[str], baseline: Path | None =
     run = tmp / "run"
     root = Path(shutil.copytree(root, tmp / "tree"))  # touched below: a copy, never the samples
     if baseline is not None:
+        which = subprocess.run(
+            [sys.executable, "-c", "import logscan; print(logscan.__file__)"],
+            capture_output=True, text=True, check=True, cwd=baseline.resolve(),
+            env={**os.environ, "PYTHONPATH": str(baseline.resolve())},
+        ).stdout.strip()  # fmt: skip
+        print(f"baseline logscan     : {which}")
+        if not Path(which).resolve().is_relative_to(baseline.resolve()):
+            sys.exit(f"the baseline would run {which}, not the checkout {baseline}")
         b_cold, b_cpu, b = run_scan(
             root, tmp / "run-base", tmp / "base-cache.sqlite", extra, source=baseline
         )
