@@ -18,8 +18,9 @@ from collections.abc import Iterable
 #: embedding 2: relevance weights (``off_lane_weight``, ``reactive``) and the basic colour
 #: terms; 3: a reactive look-alike must be nearer a reactive class than an ordinary one.
 #: mahalanobis, scod 2 and embedding 4: the backbone and MiniLM run on ONNX Runtime where it
-#: is installed (outputs ~1e-5 from torch's; where it is not, a refit scores as before).
-DETECTOR_BEHAVIOUR: dict[str, int] = {"embedding": 4, "mahalanobis": 2, "scod": 2}
+#: is installed (outputs ~1e-5 from torch's; where it is not, a refit scores as before);
+#: embedding 5: the lanes beside the ego lane weigh 1, like the ego lane.
+DETECTOR_BEHAVIOUR: dict[str, int] = {"embedding": 5, "mahalanobis": 2, "scod": 2}
 
 
 def detector_versions(names: Iterable[str]) -> dict[str, int]:

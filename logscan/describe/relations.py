@@ -18,13 +18,15 @@ light") still yields "traffic light on the truck, moving with it":
   camera) -- an object whose bottom edge lies above the ``horizon`` line is
   ``above the road``; one on the ground is ``in the ego lane`` when its bottom
   edge overlaps the lane wedge (``lane_width`` of the image width at the bottom
-  row, narrowing to the vanishing point), else ``left of the road`` /
-  ``right of the road``.
+  row, narrowing to the vanishing point), ``in the left lane`` / ``in the right
+  lane`` when it overlaps the lane beside it (one more lane width out), else
+  ``left of the road`` / ``right of the road``.
 
 The relations go into the object's predicate (after a logged predicate, joined
 by ", ") and into ``attributes["relations"]``. On forward cameras every boxed
 object also gets ``attributes["lane"]``: where it stands relative to the ego lane
-(``ego lane``, ``left of the road``, ``right of the road``, ``above the road``),
+(``ego lane``, ``left lane``, ``right lane``, ``left of the road``, ``right of the
+road``, ``above the road``),
 for an object ``on`` another the place of the one carrying it (a sign on a truck in
 the ego lane is in the ego lane). Detectors read that attribute instead of parsing
 words (the embedding detector weighs novelty by it). Labels, boxes, scores and the
@@ -49,7 +51,7 @@ if TYPE_CHECKING:
     from logscan.sections import DescribeConfig
 
 #: Bump when the relation rules or their wording change (part of the fingerprint).
-RELATIONS_VERSION = 3
+RELATIONS_VERSION = 4
 #: Context keys that mark a manipulation (table-top) scene: no ego lane there.
 TASK_KEYS = ("task", "block_color", "bowl_color")
 
@@ -228,9 +230,14 @@ def _lane_relation(b: Box, size: tuple[int, int], opts: RelationsOptions) -> str
     half = opts.lane_width * w / 2.0 * max(depth, 0.05)
     # the box's bottom edge overlaps the wedge: a car half in the lane is in it, and far
     # away, where the wedge is a few pixels wide, the box's own width decides
-    if abs(cx - w / 2.0) <= half + (b[2] - b[0]) / 2.0:
+    gap = abs(cx - w / 2.0) - (b[2] - b[0]) / 2.0  # from the centre line to the nearer edge
+    if gap <= half:
         return "in the ego lane"
-    return "left of the road" if cx < w / 2.0 else "right of the road"
+    side = "left" if cx < w / 2.0 else "right"
+    # one lane width (2 * half) beyond the ego lane's edge: the lane beside it, on the road
+    if gap <= 3.0 * half:
+        return f"in the {side} lane"
+    return f"{side} of the road"
 
 
 def _size_of(frame: Frame, desc: SceneDescription) -> tuple[int, int] | None:

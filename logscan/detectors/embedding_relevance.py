@@ -7,10 +7,13 @@ harmless; the same strangeness in the ego lane, or on a vehicle ahead, is not. S
 the embedding detector's novelty of each object is multiplied by a *relevance*
 weight in [0, 1]:
 
-* **1** for an object in the ego lane (``attributes["lane"] == "ego lane"``, which
-  the ``relations`` stage writes from the boxes, for a carried object the carrier's
-  place), and for an object whose place is not known (no boxes, no relations stage,
-  a camera that is not forward): logscan never discounts what it cannot place;
+* **1** for an object on the road: in the ego lane or the lane beside it
+  (``attributes["lane"]`` ``ego lane``, ``left lane``, ``right lane``, which the
+  ``relations`` stage writes from the boxes, for a carried object the carrier's
+  place: what stands in the next lane can cross into the ego lane, as the oncoming
+  lane's elephant of the samples does), and for an object whose place is not known
+  (no boxes, no relations stage, a camera that is not forward): logscan never
+  discounts what it cannot place;
 * elsewhere (left or right of the road, above it): ``off_lane_weight``, unless the
   object looks like a class the policy reacts to (``reactive``): then the larger of
   ``off_lane_weight`` and its resemblance (the cosine similarity, clipped to [0, 1],
@@ -43,6 +46,8 @@ if TYPE_CHECKING:
 
 #: The attribute value of an object in the ego lane (``describe.relations``).
 EGO_LANE = "ego lane"
+#: The places on the road (weight 1): the ego lane and the lanes beside it.
+ON_ROAD = frozenset({EGO_LANE, "left lane", "right lane"})
 #: The classes a driving policy reacts to wherever they stand: traffic control (the
 #: traffic-control group of the shipped background vocabulary, plus the common sign
 #: kinds). Road users are not in it: where the policy must react to one, in the ego
@@ -70,7 +75,7 @@ def relevance(
     """The relevance weight of each object (see the module docstring); ``ordinary`` are
     the non-reactive class names a look-alike must be nearer to a reactive one than to."""
     w = np.ones(len(objects), dtype=np.float64)
-    off = [i for i, o in enumerate(objects) if o.attributes.get("lane", EGO_LANE) != EGO_LANE]
+    off = [i for i, o in enumerate(objects) if o.attributes.get("lane", EGO_LANE) not in ON_ROAD]
     if not off or off_lane_weight >= 1.0:
         return w
     w[off] = off_lane_weight
@@ -94,4 +99,4 @@ def ordinary_classes(classes: Sequence[str], reactive: Sequence[str]) -> list[st
     return sorted({c for c in classes if c.strip().lower() not in react})
 
 
-__all__ = ["DRIVING_REACTIVE", "EGO_LANE", "ordinary_classes", "relevance"]
+__all__ = ["DRIVING_REACTIVE", "EGO_LANE", "ON_ROAD", "ordinary_classes", "relevance"]

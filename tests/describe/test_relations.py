@@ -192,9 +192,10 @@ def test_relations_lane_attribute_gives_a_carried_object_its_carriers_place(tmp_
 
 def test_relate_frame_lane_attribute_beside_above_and_follows_a_chain_of_hosts() -> None:
     size = (200, 100)  # horizon at y=40, ego lane around x=100
-    billboard = SceneObject("billboard", box=(150.0, 50.0, 195.0, 90.0))
-    poster = SceneObject("poster", box=(155.0, 55.0, 190.0, 75.0))
-    sign = SceneObject("stop sign", box=(160.0, 58.0, 170.0, 66.0))
+    # far off (bottom at y=60: the ego lane 100 +- 12 px there, the lane beside it 24 more)
+    billboard = SceneObject("billboard", box=(150.0, 42.0, 195.0, 60.0))
+    poster = SceneObject("poster", box=(155.0, 44.0, 190.0, 55.0))
+    sign = SceneObject("stop sign", box=(160.0, 46.0, 170.0, 52.0))
     light = SceneObject("traffic light", box=(95.0, 10.0, 100.0, 30.0))
     desc = SceneDescription((billboard, poster, sign, light), "annotations")
     out = relate_frame(desc, size, {}, RelationsOptions())
@@ -232,3 +233,24 @@ def test_relate_frame_far_away_the_boxs_own_width_decides_the_ego_lane() -> None
         "left of the road",
         "ego lane",
     ]
+
+
+def test_relate_frame_the_lanes_beside_the_ego_lane_are_on_the_road() -> None:
+    """One lane width beyond the ego lane's edge is the lane beside it (the samples' elephant
+    in the oncoming lane), farther out is beside the road."""
+    # horizon at y=40; at y=70 the ego lane is 100 +- 17.5 px, the lanes beside it 35 more
+    # (at the bottom row the three lanes fill the image: lane_width 0.35 each)
+    size = (200, 100)
+    oncoming = SceneObject("elephant", box=(50.0, 50.0, 70.0, 70.0))  # edge 30 px out
+    parked = SceneObject("car", box=(140.0, 60.0, 160.0, 70.0))  # edge 40 px out
+    kerb = SceneObject("bollard", box=(160.0, 60.0, 163.0, 70.0))  # edge 60 px out: > 52.5
+    far = SceneObject("bench", box=(0.0, 62.0, 5.0, 70.0))  # the left edge of the image
+    desc = SceneDescription((oncoming, parked, kerb, far), "annotations")
+    out = relate_frame(desc, size, {}, RelationsOptions())
+    assert [o.attributes["lane"] for o in out.objects] == [
+        "left lane",
+        "right lane",
+        "right of the road",
+        "left of the road",
+    ]
+    assert out.objects[0].phrase == "elephant in the left lane"

@@ -189,6 +189,9 @@ def test_embedding_novelty_beside_the_road_is_weighed_down_unless_it_looks_like_
     ego, unknown, beside = driving.score_samples(piano)
     assert ego > driving.offset_
     assert unknown == ego  # a place logscan does not know is never discounted
+    # the lanes beside the ego lane are on the road too
+    lanes = [_alone("piano", "on the crosswalk", lane) for lane in ("left lane", "right lane")]
+    assert list(driving.score_samples(lanes)) == [ego, ego]
     assert beside == pytest.approx(driving.off_lane_weight * ego, abs=1e-4)
     # a sign beside the road matters wherever it stands (the reactive classes)
     sign = [

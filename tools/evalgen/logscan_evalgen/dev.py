@@ -13,7 +13,7 @@ scenes share nothing with ``eval/`` but the fitting classes:
 * other anomalies (a stop sign carried on a truck, a speed limit sign on a bus, a
   stop sign printed on a billboard beside the road -- off the ego lane, so only its
   resemblance to a sign makes it matter --, a tyre, a horse, a ladder, a refrigerator;
-  a stop sign lying on the road);
+  a stop sign lying on the road; a camel in the lane beside the ego lane, v4);
 * other manipulation distractors (the catalogues' unused entries and new ones)
   and other tasks.
 
@@ -205,6 +205,18 @@ _FALLEN_STOP = _k(
 )
 
 
+#: An anomaly in the lane beside the ego lane (oncoming traffic's side), not in the ego lane.
+_CAMEL = _k(
+    "camel",
+    "in the next lane",
+    "camel walking along the oncoming lane",
+    (190, 150, 90),
+    "animal",
+    (30, 28),
+    "lane",
+)
+
+
 def _mix(unseen: bool) -> dict[str, Kind]:
     mix = dict(FIT_KINDS)
     if unseen:
@@ -214,7 +226,7 @@ def _mix(unseen: bool) -> dict[str, Kind]:
 
 
 def dev_drives() -> list[Drive]:
-    """11 development drives: 3 nominal with unseen ordinary objects, 8 with an anomaly."""
+    """12 development drives: 3 nominal with unseen ordinary objects, 9 with an anomaly."""
     styles: tuple[Style, ...] = ("long", "labels", "short")
     out: list[Drive] = []
     for i in range(3):
@@ -255,6 +267,7 @@ def dev_drives() -> list[Drive]:
             ],
         ),
         ("fallen_stop_sign", [_p(_FALLEN_STOP, 5.0, 10.0, 0.0, "700", anomaly=True)]),
+        ("camel_in_next_lane", [_p(_CAMEL, 4.0, 11.0, -0.6, "700", anomaly=True)]),
         *(
             (f"{name}_on_road", [_p(kind, 4.0 + j, 9.5 + j, 0.0, "700", anomaly=True)])
             for j, (name, kind) in enumerate(DEV_ANOMALIES.items())
