@@ -172,9 +172,10 @@ def test_onnx_text_vectors_equal_transformers_vectors(cache: Path) -> None:
     # The same token ids as transformers' BERT tokenizer (truncation at 512, no padding).
     tok = AutoTokenizer.from_pretrained(torch_enc.model_path, local_files_only=True)
     for text in TEXTS:
-        assert onnx_enc._onnx.tokenizer.encode(text).ids == tok([text], truncation=True)[
-            "input_ids"
-        ][0], text
+        assert (
+            onnx_enc._onnx.tokenizer.encode(text).ids
+            == tok([text], truncation=True)["input_ids"][0]
+        ), text
     assert len(list(cache.glob("minilm-*.onnx"))) == 1
 
 
