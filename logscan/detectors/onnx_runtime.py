@@ -38,12 +38,26 @@ EXPORT_VERSION = 1
 OPSET = 17
 
 
-def onnx_available() -> bool:
-    """Whether ONNX Runtime and the ``onnx`` package (torch's exporter needs it) are
-    installed (found, not imported: the check costs no import)."""
-    from importlib.util import find_spec
+_AVAILABLE: list[bool] = []
 
-    return find_spec("onnxruntime") is not None and find_spec("onnx") is not None
+
+def onnx_available() -> bool:
+    """Whether ONNX Runtime and the ``onnx`` package (torch's exporter needs it) import.
+    Checked once per process; an installed but broken ONNX Runtime (a missing shared
+    library) says so in one line and counts as absent, so ``auto`` runs on torch."""
+    if not _AVAILABLE:
+        from importlib.util import find_spec
+
+        ok = find_spec("onnxruntime") is not None and find_spec("onnx") is not None
+        if ok:
+            try:
+                import onnx  # noqa: F401
+                import onnxruntime  # noqa: F401
+            except (ImportError, OSError) as err:
+                log.warning("ONNX Runtime is installed but does not import (%s): using torch", err)
+                ok = False
+        _AVAILABLE.append(ok)
+    return _AVAILABLE[0]
 
 
 def resolve_runtime(runtime: str) -> str:

@@ -195,3 +195,26 @@ def test_an_embedding_bundle_saved_before_the_runtime_loads_on_torch(tmp_path: P
     del meta["config"]["runtime"]
     meta_path.write_text(json.dumps(meta))
     assert EmbeddingDetector.load(tmp_path / "e").runtime == "torch"
+
+
+def test_a_broken_onnxruntime_install_falls_back_to_torch_saying_so(
+    monkeypatch: pytest.MonkeyPatch, caplog: pytest.LogCaptureFixture
+) -> None:
+    import builtins
+    import sys
+
+    real_import = builtins.__import__
+
+    def broken(name: str, *a: object, **kw: object) -> object:
+        if name == "onnxruntime":
+            raise ImportError("libonnxruntime.so: cannot open shared object file")
+        return real_import(name, *a, **kw)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(ob, "_AVAILABLE", [])
+    monkeypatch.delitem(sys.modules, "onnxruntime", raising=False)
+    monkeypatch.setattr(builtins, "__import__", broken)
+    with caplog.at_level(logging.WARNING, logger=ob.log.name):
+        assert ob.resolve_runtime("auto") == "torch"
+    assert ob.onnx_available() is False
+    (line,) = [r.getMessage() for r in caplog.records]
+    assert "does not import" in line and "libonnxruntime.so" in line
