@@ -146,8 +146,10 @@ class EmbeddingDetector(BaseDetector):
         self.off_lane_weight = float(off_lane_weight)
         self.reactive = _words(reactive, "reactive", "class names")
         self.model_path = model_path
-        #: MiniLM's runtime, resolved here ("auto" is never kept; see ``TextEncoder``).
-        self.runtime = resolve_runtime(runtime)
+        #: The text encoder's runtime, resolved here ("auto" is never kept; see
+        #: ``TextEncoder``). ``auto`` runs a user's own model (``model_path``) on torch: its
+        #: export is only known to work for the shipped BERT-style MiniLM.
+        self.runtime = resolve_runtime("torch" if model_path and runtime == "auto" else runtime)
 
     def encoder(self) -> TextEncoder:
         return shared_encoder(self.model_path, self.runtime)

@@ -1,7 +1,8 @@
 """The offline networks on ONNX Runtime (CPU): the same weights, more frames and texts per second.
 
-Both shipped networks can run here: EfficientNet-Lite0 (about 2.7x torch's frames/s with
-the preprocessing, ``bench/scan.py --backbone``) and the MiniLM text encoder. Each is
+Both shipped networks can run here: EfficientNet-Lite0 (1.4x torch's frames/s, 1.7x less
+CPU, ``bench/scan.py --backbone``) and the MiniLM text encoder (1.9x, the load included,
+and no transformers import). Each is
 exported from its torch model once per weights file and torch/onnx version to
 ``~/.cache/logscan/onnx`` (written atomically; a file that does not load is exported
 again; where the folder cannot be written the graph runs from memory) and run by an

@@ -39,8 +39,8 @@ class TextEncoder:
     """Sentence embeddings (mean-pooled MiniLM, L2-normalised) with a per-process memo.
 
     ``runtime``: ``"torch"`` (transformers), ``"onnxruntime"`` (the same model exported once,
-    tokenised by ``tokenizers``: no transformers import after the first time, 3.4x the texts
-    per second here) or ``"auto"`` (ONNX Runtime where installed). Vectors of the two are
+    tokenised by ``tokenizers``: no transformers import after the first time; 1.9x the texts
+    per second here, the load included, ``bench/scan.py --backbone``) or ``"auto"`` (ONNX Runtime where installed). Vectors of the two are
     about 1e-7 apart (``tests/detectors/test_onnx_runtime.py``).
     """
 

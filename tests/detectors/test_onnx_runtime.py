@@ -189,6 +189,11 @@ def test_an_embedding_bundle_saved_before_the_runtime_loads_on_torch(tmp_path: P
     ]
     det = EmbeddingDetector(background="none").fit(descs)
     assert det.get_config()["runtime"] == "onnxruntime"
+    # a user's own text model runs on torch unless ONNX Runtime is asked for by name
+    assert EmbeddingDetector(model_path=str(tmp_path)).runtime == "torch"
+    assert EmbeddingDetector(model_path=str(tmp_path), runtime="onnxruntime").runtime == (
+        "onnxruntime"
+    )
     det.save(tmp_path / "e")
     meta_path = tmp_path / "e" / "detector.json"
     meta = json.loads(meta_path.read_text())
