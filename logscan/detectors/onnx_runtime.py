@@ -82,13 +82,38 @@ def cache_dir() -> Path:
 
 
 def export_path(name: str, *identity: object) -> Path:
-    """Where the graph ``name`` of these weights is kept: the versions of torch, onnx and
-    this exporter are in its key, so an upgrade exports again instead of reusing it."""
+    """Where the graph ``name`` (one network, size and weights) is kept: the versions of
+    torch, onnx and this exporter are in its key, so an upgrade exports again instead of
+    reusing it, and the export then removes the graphs of ``name`` the older versions wrote."""
     import onnx
     import torch
 
     key = repr((identity, torch.__version__, onnx.__version__, EXPORT_VERSION))
     return cache_dir() / f"{name}-{hashlib.sha256(key.encode()).hexdigest()[:16]}.onnx"
+
+
+def _prune(path: Path) -> None:
+    """Remove the other versions' graphs of the same name as ``path`` (``<name>-<key>.onnx``)."""
+    name = path.stem.rsplit("-", 1)[0]
+    for old in path.parent.glob(f"{name}-*.onnx"):
+        if old != path and old.stem.rsplit("-", 1)[0] == name:
+            try:
+                old.unlink()
+                log.info("%s: removed (a graph of an older torch, onnx or logscan)", old)
+            except OSError:
+                pass  # another process's, or read-only: harmless
+
+
+def content_tag(path: Path) -> str:
+    """A cheap fingerprint of a weights file: its size and its first and last MiB (the same
+    file in another virtual environment has the same tag; a changed one, a new tag)."""
+    size = path.stat().st_size
+    h = hashlib.sha256(str(size).encode())
+    with open(path, "rb") as fh:
+        h.update(fh.read(1 << 20))
+        fh.seek(max(0, size - (1 << 20)))
+        h.update(fh.read(1 << 20))
+    return h.hexdigest()[:16]
 
 
 def _trace(module: Any, args: tuple[Any, ...], inputs: list[str], outputs: list[str],
@@ -149,6 +174,7 @@ class OnnxSession:
         try:
             atomic_write_bytes(path, data)
             source = str(path)
+            _prune(path)
         except OutputError as err:  # a read-only cache: run from memory
             log.info("%s: cannot cache the exported graph (%s); running it from memory", path, err)
         try:
@@ -186,7 +212,8 @@ class BackboneSession:
             axes = {"x": {0: "n"}, "pooled": {0: "n"}, "logits": {0: "n"}}
             return _trace(module(), (x,), ["x"], ["pooled", "logits"], axes)
 
-        path = export_path(f"efficientnet-lite0-{image_size}", weights_sha256, image_size)
+        name = f"efficientnet-lite0-{image_size}-{weights_sha256[:8]}"
+        path = export_path(name, weights_sha256, image_size)
         self.session = session(path, export, threads)
 
     def __call__(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -215,7 +242,7 @@ class TextSession:
 
         weights = model_path / "model.safetensors"
         try:
-            stat = weights.stat()
+            tag = content_tag(weights)
             self.tokenizer = Tokenizer.from_file(str(model_path / "tokenizer.json"))
         except Exception as err:  # tokenizers raises plain Exceptions
             raise DetectorError(
@@ -248,8 +275,7 @@ class TextSession:
                 ["input_ids", "attention_mask", "token_type_ids"], ["hidden"], axes,
             )  # fmt: skip
 
-        ident = (str(model_path.resolve()), stat.st_size, stat.st_mtime_ns)
-        self.session = session(export_path("minilm", *ident), export, threads)
+        self.session = session(export_path(f"minilm-{tag[:8]}", tag), export, threads)
 
     def encode_one(self, text: str) -> np.ndarray:
         enc = self.tokenizer.encode(text)

@@ -223,3 +223,32 @@ def test_a_broken_onnxruntime_install_falls_back_to_torch_saying_so(
     assert ob.onnx_available() is False
     (line,) = [r.getMessage() for r in caplog.records]
     assert "does not import" in line and "libonnxruntime.so" in line
+
+
+def test_an_export_removes_the_older_versions_graphs_of_the_same_network(
+    cache: Path, tmp_path: Path
+) -> None:
+    from logscan.detectors.features import LITE0_SHA256
+
+    cache.mkdir(parents=True)
+    name = f"efficientnet-lite0-{TEST_IMAGE_SIZE}-{LITE0_SHA256[:8]}"
+    older = cache / f"{name}-0123456789abcdef.onnx"  # what an older torch or onnx wrote
+    other_size = cache / f"efficientnet-lite0-224-{LITE0_SHA256[:8]}-0123456789abcdef.onnx"
+    other_net = cache / "minilm-1234abcd-0123456789abcdef.onnx"
+    for p in (older, other_size, other_net):
+        p.write_bytes(b"stale")
+    _, onnx_fx = _pair()
+    onnx_fx.extract(frames("road", 1, 46))
+    assert not older.exists() and other_size.exists() and other_net.exists()
+    (current,) = cache.glob(f"{name}-*.onnx")  # the new graph alone
+    assert current != older and current.stat().st_size > 1_000_000
+    # The text encoder's graph is keyed by the weights' content, not their path: the same
+    # model in another virtual environment reuses it.
+    weights = tmp_path / "w.bin"
+    weights.write_bytes(bytes(range(256)) * 20000)
+    copy = tmp_path / "elsewhere" / "w.bin"
+    copy.parent.mkdir()
+    copy.write_bytes(weights.read_bytes())
+    assert ob.content_tag(weights) == ob.content_tag(copy)
+    copy.write_bytes(weights.read_bytes()[:-1] + b"x")
+    assert ob.content_tag(weights) != ob.content_tag(copy)
