@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import functools
 import logging
 import time
 from collections import deque
@@ -39,6 +40,7 @@ from typing import Any, ClassVar, Literal
 
 from logscan.cache import Cache
 from logscan.config import ScanConfig
+from logscan.distributed import windows
 from logscan.distributed.limiter import ActorLimiter, LeaseLimiter
 from logscan.distributed.overlay import merge_shards
 from logscan.distributed.worker import (
@@ -95,6 +97,9 @@ class RayOptions:
     #: (replays each log's frames after the compute phase), or ``auto``: the workers on a
     #: one-node cluster of this machine, else (several nodes, ``ray://``) the driver.
     outputs: Literal["auto", "workers", "driver"] = "auto"
+    #: Logs longer than two windows of this many seconds of log time get one window task
+    #: per window first (``distributed/windows.py``); ``0`` never splits.
+    window_s: float = 300.0
 
 
 # --------------------------------------------------------------------------- driver side
@@ -293,9 +298,13 @@ class _RayScan:
             self.ctx = dataclasses.replace(ctx, limiter=ActorLimiter(limiter))
         dispatch: _Dispatch = _ActorPool(ray, opts) if opts.actors > 0 else _Dispatch(ray, opts)
         pending: dict[Any, str] = {}
+        planned = windows.plan(job.paths, job.names, opts.window_s, ctx.settings.time_source)
         try:
             try:
-                phase1 = self._fan_out(dispatch, bundles_ref, server, limiter, pending)
+                spec = functools.partial(self._spec, server, limiter)
+                split = self._fan_out(dispatch, bundles_ref, pending, [spec(*w) for w in planned])
+                logs = [spec(p, n) for p, n in zip(job.paths, job.names, strict=True)]
+                phase1 = self._fan_out(dispatch, bundles_ref, pending, logs)
             finally:
                 for ref in pending:  # interrupted: leave no task running for nobody
                     with contextlib.suppress(Exception):
@@ -333,6 +342,9 @@ class _RayScan:
             "replayed_logs": self.replayed,
             "failed_tasks": dict(phase1.failed),
             "llm_limiter": limiter_stats,
+            "windows": windows.work_summary(
+                planned, (r.outcome.stats for r in split.results.values()), split.failed
+            ),
         }
         return ExecutorReport(outcomes, errors, warnings, meta)
 
@@ -373,44 +385,48 @@ class _RayScan:
         assert sink is not None
         return str(sink.run_dir.resolve())
 
+    def _spec(
+        self, server: Any, limiter: Any, path: Path, name: str, window: Any = None
+    ) -> TaskSpec:
+        """The task of one log (or of one time window of it: no outputs)."""
+        main, opts = self.ctx.cache, self.opts
+        return TaskSpec(
+            cfg=self.ctx.config,
+            root=str(self.job.root.resolve()),
+            path=_task_path(path),
+            name=name,
+            cache_path=str(main.path.resolve()) if main.path is not None else None,
+            cache_access=opts.cache_access,
+            driver_node=node_id(),
+            cache_server=server,
+            limiter=limiter,
+            progress=opts.worker_progress,
+            threads=opts.threads_per_task,
+            run_dir=self._run_dir() if window is None else None,
+            thumbnails=self.on_workers and self.thumbs is not None and window is None,
+            recordings=self.on_workers and self.recs is not None and window is None,
+            window=window,
+        )
+
     def _fan_out(
-        self,
-        dispatch: _Dispatch,
-        bundles_ref: Any,
-        server: Any,
-        limiter: Any,
-        pending: dict[Any, str],
+        self, dispatch: _Dispatch, bundles_ref: Any, pending: dict[Any, str], specs: list[TaskSpec]
     ) -> _Phase1:
-        """Submit one task per log; merge each shard into the run's cache as it arrives."""
-        ray, opts, job = self.ray, self.opts, self.job
+        """Submit the tasks; merge each shard into the run's cache as it arrives."""
+        ray = self.ray
         main = self.ctx.cache
         nodes = sum(1 for n in ray.nodes() if n.get("Alive"))
-        queue: deque[TaskSpec] = deque(
-            TaskSpec(
-                cfg=self.ctx.config,
-                root=str(job.root.resolve()),
-                path=_task_path(path),
-                name=name,
-                cache_path=str(main.path.resolve()) if main.path is not None else None,
-                cache_access=opts.cache_access,
-                driver_node=node_id(),
-                cache_server=server,
-                limiter=limiter,
-                progress=opts.worker_progress,
-                threads=opts.threads_per_task,
-                run_dir=self._run_dir(),
-                thumbnails=self.on_workers and self.thumbs is not None,
-                recordings=self.on_workers and self.recs is not None,
-            )
-            for path, name in zip(job.paths, job.names, strict=True)
-        )
-        label = f"ray: {len(job.paths)} logs on {nodes} node(s)"
-        self.progress.log_started(label, len(job.paths))
+        queue: deque[TaskSpec] = deque(specs)
+        what = "windows of long logs" if specs and specs[0].window is not None else "logs"
+        label = f"ray: {len(specs)} {what} on {nodes} node(s)"
+        if not specs:
+            return _Phase1()
+        self.progress.log_started(label, len(specs))
         out = _Phase1()
         while queue or pending:
             while queue and dispatch.ready():
                 spec = queue.popleft()
-                pending[dispatch.submit(spec, bundles_ref)] = spec.name
+                at = "" if spec.window is None else f" @ {spec.window[0]}"
+                pending[dispatch.submit(spec, bundles_ref)] = spec.name + at
             done, _ = ray.wait(list(pending), num_returns=1)
             name = pending.pop(done[0])
             dispatch.done(done[0])
@@ -418,9 +434,7 @@ class _RayScan:
                 res: TaskResult = ray.get(done[0])
             except ray.exceptions.RayError as err:
                 out.failed[name] = type(err).__name__
-                log.warning(
-                    "ray task for %s failed after retries (%s); assembling computes it", name, err
-                )
+                log.warning("ray task for %s failed after retries (%s); computed later", name, err)
                 self.progress.frames_done(1)
                 continue
             merge_shards(main, [res.entries])  # merged as it arrives: a killed driver resumes

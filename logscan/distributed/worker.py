@@ -64,6 +64,9 @@ class TaskSpec:
     run_dir: str | None = None
     thumbnails: bool = False
     recordings: bool = False
+    #: A window task (``distributed.windows``): only these ``[lo, hi)`` log-time frames,
+    #: for their cache shard; no outputs, and its result is not the log's.
+    window: tuple[int, int] | None = None
 
 
 @dataclass
@@ -187,9 +190,9 @@ def compute_log(spec: TaskSpec, bundles: Mapping[str, bytes | None]) -> TaskResu
         spec.cfg, cache=cache, progress=spec.progress, limiter=limiter, bundles=loaded
     )
     ctx.models.nominal_dir(Path(spec.root))  # a profile not shipped is fitted as locally
-    sinks = per_log_sinks(spec)
+    sinks = per_log_sinks(spec) if spec.window is None else []
     try:
-        outcome = scan_one(ctx, Path(spec.path), spec.name, sinks, first_interval_id=0)
+        outcome = scan_one(ctx, Path(spec.path), spec.name, sinks, window=spec.window)
         finish_log(sinks, outcome)  # thumbnails highlighted, recording committed, here
     finally:
         if isinstance(reader, SqliteReader):
@@ -200,7 +203,11 @@ def compute_log(spec: TaskSpec, bundles: Mapping[str, bytes | None]) -> TaskResu
         node=node_id(),
         pid=os.getpid(),
         seconds=time.perf_counter() - start,
-        outputs=LogOutputs.of(spec.name, sinks, outcome) if spec.run_dir is not None else None,
+        outputs=(
+            LogOutputs.of(spec.name, sinks, outcome)
+            if spec.run_dir is not None and spec.window is None
+            else None
+        ),
     )
 
 

@@ -200,16 +200,23 @@ def sample_frames(
     rate_hz: float = 2.0,
     time_source: TimeSource = "log",
     stats: SampleStats | None = None,
+    window: tuple[int, int] | None = None,
 ) -> Iterator[Frame]:
     """Yield the ``rate_hz`` sample of a camera topic as decoded frames, in time order.
 
     Corrupt frames are skipped and recorded in ``stats`` (pass one to read them).
     With ``time_source="header"`` the grid runs on header stamps; ``Frame.t_ns``
     stays the log time and ``Frame.stamp_ns`` holds the stamp.
+
+    ``window = (lo, hi)``: only the chosen frames whose grid time (log time, or the stamp)
+    lies in ``[lo, hi)``, on the grid of the whole topic, so windows that partition the
+    log yield exactly the one pass's frames, none twice (indexed logs only).
     """
     st = stats if stats is not None else SampleStats()
     st.topic, st.rate_hz = topic, rate_hz
     period = period_ns(rate_hz)
+    if window is not None and not log.indexed:
+        raise ValueError("sampling a time window needs an indexed log")
     if time_source == "log" and not log.indexed:
         for picked in _stream_select(log, topic, period, st):
             frame = _frame(log, picked, st)
@@ -225,6 +232,8 @@ def sample_frames(
         raise ValueError(f"time_source must be 'log' or 'header', got {time_source!r}")
     st.messages = int(times.size)
     sel = select_sample_indices(times, rate_hz)
+    if window is not None:
+        sel = sel[(times[sel] >= window[0]) & (times[sel] < window[1])]
     chosen = positions[sel]
     when = {int(positions[j]): int(times[j]) for j in sel}
     if times.size:

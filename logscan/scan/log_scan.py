@@ -88,10 +88,17 @@ class _LogScan:
     """One log's scan; :meth:`run` returns its result, :attr:`tally` holds what it did so far."""
 
     def __init__(
-        self, ctx: ScanContext, path: Path, name: str, sinks: Sequence[OutputSink]
+        self,
+        ctx: ScanContext,
+        path: Path,
+        name: str,
+        sinks: Sequence[OutputSink],
+        window: tuple[int, int] | None = None,
     ) -> None:
         self.ctx, self.path, self.name, self.sinks = ctx, Path(path), name, tuple(sinks)
         self.tally = _Tally()
+        #: Only the frames of this time window (``sample_frames``): a Ray window task.
+        self.window = window
 
     def run(self, first_interval_id: int = 0) -> LogResult:
         from logscan.describe import context_for
@@ -187,8 +194,9 @@ class _LogScan:
         ctx, s, tally = self.ctx, self.ctx.settings, self.tally
         stats = SampleStats()
         stream = sample_frames(
-            lg, camera, rate_hz=s.rate_hz, time_source=s.time_source, stats=stats
-        )
+            lg, camera, rate_hz=s.rate_hz, time_source=s.time_source, stats=stats,
+            window=self.window,
+        )  # fmt: skip
         for batch in batched(stream, s.batch_size):
             descs, count = cached_map(describe, batch, ctx.cache)
             tally.add("describe_computations", count.computed)
@@ -387,9 +395,10 @@ def scan_one(
     sinks: Sequence[OutputSink] = (),
     *,
     first_interval_id: int = 0,
+    window: tuple[int, int] | None = None,
 ) -> LogOutcome:
     """:func:`scan_log` that never raises: a bad log becomes a one-line error, the batch goes on."""
-    job = _LogScan(ctx, path, name, sinks)
+    job = _LogScan(ctx, path, name, sinks, window)
     try:
         result = job.run(first_interval_id)
     except LogscanError as err:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import dataclasses
+import itertools
 import json
 import os
 import sqlite3
@@ -34,6 +35,7 @@ from logscan.distributed import (
     SqliteReader,
     merge_shards,
     run_ray,
+    windows,
 )
 from logscan.errors import CacheError, ConfigError
 from logscan.records import interval_key
@@ -427,3 +429,43 @@ def test_run_ray_tasks_write_thumbnails_and_recordings_driver_reads_no_frame(
             key = interval_key(log, str(iv["topic"]), int(iv["start_ns"]), int(iv["end_ns"]))
             assert text.startswith(f"interval {key} on ")  # the stable id, not a run-wide number
     assert (tmp_path / "workers" / "index.html").is_file()
+
+
+@pytest.mark.slow
+def test_run_ray_splits_long_logs_into_time_windows_frame_for_frame(
+    tree: Path, server: FakeLLMServer, cluster: Any, local_run: Run, tmp_path: Path
+) -> None:
+    """With 2 s windows every 8 s log is split: window tasks compute the frames' scores and
+    LLM answers, the logs' own tasks find them all cached, and the rows and intervals equal
+    the local scan's frame for frame (no frame twice or missing at a window edge)."""
+    server.reset()
+    run = run_ray(
+        _cfg(server, tmp_path / "cache.sqlite"), tree, tmp_path / "run",
+        options=RayOptions(window_s=2.0),
+    )  # fmt: skip
+    # Every column equal but the provenance of the LLM answers: the log's own task read
+    # them from the cache its window tasks filled in this run.
+    same = [c for c in local_run.frames.columns if c != "llm_cached"]
+    _assert_same_rows(local_run.frames[same], run.frames[same])
+    assert not local_run.frames["llm_cached"].any() and run.frames["llm_cached"].all()
+    pd.testing.assert_frame_equal(local_run.intervals, run.intervals, check_exact=True)
+    assert not run.frames.duplicated(["log", "topic", "t_ns"]).any()
+    win = run.meta["executor"]["windows"]
+    assert win["logs_split"] == 3 and win["tasks"] == 12 and win["failed_tasks"] == {}
+    # The windows did the work; the logs' own tasks computed nothing again.
+    assert win["detector_computations"] > 0 and win["llm_requests"] > 0
+    assert run.summary["detector_computations"] == 0 and run.summary["llm_requests"] == 0
+    assert run.summary["detector_cache_hits"] == len(run.frames)
+    assert run.summary["errors"] == local_run.summary["errors"]  # the broken log, once
+    # window_s = 0 never splits
+    assert windows.log_windows(next(tree.rglob("*.mcap")), 0.0, "log") == []
+
+
+def test_log_windows_cover_the_log_once_and_only_long_indexed_logs(tree: Path) -> None:
+    log = next(p for p in sorted(tree.rglob("*.mcap")) if p.name != "broken.mcap")
+    ws = windows.log_windows(log, 2.0, "log")
+    assert len(ws) == 4 and all(b - a == 2_000_000_000 for a, b in ws[:-1])
+    assert all(a[1] == b[0] for a, b in itertools.pairwise(ws))  # contiguous: no gap, no overlap
+    assert windows.log_windows(log, 4.0, "log") == []  # not longer than two windows
+    assert windows.log_windows(log, 2.0, "header") == []  # header-time grids are not split
+    assert windows.log_windows(tree / "drive" / "broken.mcap", 2.0, "log") == []

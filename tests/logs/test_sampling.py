@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 from pathlib import Path
 
 import numpy as np
@@ -217,3 +218,29 @@ def test_select_sample_indices_full_uint64_span_does_not_overflow() -> None:
     assert select_sample_indices(np.array(times, dtype=np.uint64), 1e-9).tolist() == (
         _reference_choice(times, 1e-9)
     )
+
+
+def test_time_windows_partition_the_one_pass_sample_exactly(tmp_path: Path) -> None:
+    """Windows that partition the log yield the one pass's frames, none twice or missing,
+    also where a window edge falls on a grid time or between a slot's candidates."""
+    rng = np.random.default_rng(3)
+    times = sorted(set(t + int(rng.integers(-20, 20)) * 1_000_000 for t in times_at(30.0, 12.0)))
+    path = tmp_path / "w.mcap"
+    write_mcap_cdr(path, times)
+    with open_log(path) as lg:
+        whole = [(f.t_ns, f.digest) for f in sample_frames(lg, CAM, 2.0)]
+        # an edge on a chosen frame's time, one 1 ns after it, one 1 ns before a chosen
+        # frame (after the other candidates of its slot), and the ends
+        t3, t10 = whole[3][0], whole[10][0]
+        edges = [times[0], t3, t3 + 1, t10 - 1, times[-1] + 1]
+        parts = [
+            [(f.t_ns, f.digest) for f in sample_frames(lg, CAM, 2.0, window=(a, b))]
+            for a, b in itertools.pairwise(edges)
+        ]
+    assert [x for p in parts for x in p] == whole
+    assert len(whole) == 25 and all(parts)
+    assert parts[1] == [whole[3]]  # [t, t + 1 ns): exactly the frame chosen at t
+    assert parts[3][0] == whole[10]
+    with pytest.raises(ValueError, match="indexed"), open_log(path) as lg:
+        lg.indexed = False  # type: ignore[misc]
+        list(sample_frames(lg, CAM, 2.0, window=(edges[0], edges[1])))
