@@ -2,6 +2,7 @@
 
     python bench/ray.py                      # 6 generated driving logs, MiniLM detector, fake LLM
     python bench/ray.py --logs sample_logs --llm none --workers 2
+    python bench/ray.py --windows            # a log 10x longer than the others, split
 
 Each scan runs in a fresh interpreter (so both pay their own imports and model
 loads), cold (empty cache) and then warm (same cache). The Ray run starts a
@@ -39,7 +40,8 @@ cfg = load_config(None, overrides)
 t, c = time.perf_counter(), time.process_time()
 if mode == "ray":
     from logscan.distributed import RayOptions, run_ray
-    opts = RayOptions(local_num_cpus=int(sys.argv[5]), outputs=sys.argv[6])
+    opts = RayOptions(local_num_cpus=int(sys.argv[5]), outputs=sys.argv[6],
+                      window_s=float(sys.argv[7]))
     run = run_ray(cfg, root, out, options=opts)
 else:
     from logscan.scan import scan
@@ -75,6 +77,7 @@ def run_child(
     overrides: dict[str, Any],
     workers: int,
     outputs: str = "auto",
+    window_s: float = 300.0,
 ) -> dict[str, Any]:
     env = dict(os.environ, OPENAI_API_KEY=os.environ.get("OPENAI_API_KEY", "bench-key"))
     args = [
@@ -87,6 +90,7 @@ def run_child(
         json.dumps(overrides),
         str(workers),
         outputs,
+        str(window_s),
     ]
     t = time.perf_counter()
     proc = subprocess.run(args, capture_output=True, text=True, env=env, cwd=tempfile.gettempdir())
@@ -116,9 +120,17 @@ def main(argv: list[str] | None = None) -> int:
         help="instead: the driver's CPU seconds for --n-logs logs and for the same logs 5x as "
         "long (nominal logs kept short), tasks writing the outputs vs the driver replaying them",
     )
+    ap.add_argument(
+        "--windows",
+        action="store_true",
+        help="instead: --n-logs logs plus one 10x as long, local vs Ray with window_s = "
+        "--duration (only the long log is split); the tables must be equal frame for frame",
+    )
     args = ap.parse_args(argv)
     if args.driver_cpu:
         return driver_cpu(args)
+    if args.windows:
+        return split_long_log(args)
 
     from logscan._io import atomic_write_text
 
@@ -198,6 +210,80 @@ def main(argv: list[str] | None = None) -> int:
     if args.json_out:
         atomic_write_text(args.json_out, json.dumps(report, indent=2, default=str))
     return 0
+
+
+def _llm_overrides(args: argparse.Namespace) -> tuple[Any, dict[str, Any]]:
+    """The fake LLM server (started) and its config, or none (``--llm none``)."""
+    if args.llm != "fake":
+        return None, {"llm.backend": "none"}
+    sys.path.insert(0, str(REPO / "tests" / "llm"))
+    from fakeserver import FakeLLMServer
+
+    server = FakeLLMServer(latency_s=args.latency).start()
+    return server, {
+        "llm.backend": "openai",
+        "llm.openai.base_url": server.base_url,
+        "llm.openai.model": "fake-llm",
+        "llm.concurrency": args.concurrency,
+    }
+
+
+def split_long_log(args: argparse.Namespace) -> int:
+    """One log 10x as long as the others: split into windows on Ray, equal to local."""
+    import pandas as pd
+
+    from logscan_samplegen.generate import generate_log
+    from logscan_samplegen.scenarios import SAMPLE_SET
+
+    work = Path(tempfile.mkdtemp(prefix="logscan-bench-ray-win-"))
+    root = make_tree(work / "logs", args.n_logs, args.duration)
+    spec = next(s for s in SAMPLE_SET if s.name.startswith("drive/"))
+    generate_log(
+        dataclasses.replace(spec, name="drive/long_10x", duration_s=10 * args.duration), root
+    )
+    server, llm = _llm_overrides(args)
+    overrides = {"scan.detectors": [d for d in args.detectors.split(",") if d], **llm}
+    print(f"# {args.n_logs} logs of {args.duration:g} s and one of {10 * args.duration:g} s; "
+          f"window_s {args.duration:g}; {args.workers} workers; llm {args.llm}; load average "
+          f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")  # fmt: skip
+    res: dict[str, Any] = {}
+    try:
+        for mode in ("local", "ray"):
+            ov = {**overrides, "scan.cache": str(work / f"cache-{mode}" / "c.sqlite")}
+            if server is not None:
+                server.reset()
+            res[mode] = run_child(
+                mode, root, work / f"run-{mode}", ov, args.workers, window_s=args.duration
+            )
+            s = res[mode]["summary"]
+            print(f"{mode:5s}: scan {res[mode]['scan_s']:6.1f} s, {s['frames']} frames, "
+                  f"{s['detector_computations']} detector computations, "
+                  f"{s['llm_requests']} LLM requests", flush=True)  # fmt: skip
+    finally:
+        if server is not None:
+            server.stop()
+    ex = res["ray"]["executor"]
+    win = ex["windows"]
+    long_task = next(v for k, v in ex["task_s"].items() if "long_10x" in k)
+    others = sorted(v for k, v in ex["task_s"].items() if "long_10x" not in k)
+    print(f"windows: {win['tasks']} tasks over {win['logs_split']} log(s), "
+          f"{win['detector_computations']} detector computations, {win['llm_requests']} LLM "
+          f"requests; the long log's own task {long_task:.2f} s (the others: median "
+          f"{others[len(others) // 2]:.2f} s)")  # fmt: skip
+    a = pd.read_parquet(work / "run-local" / "results.parquet")
+    b = pd.read_parquet(work / "run-ray" / "results.parquet")
+    cols = [c for c in a.columns if c != "llm_cached" and not c.startswith("score_")]
+    same = len(a) == len(b) and a[cols].equals(b[cols])
+    scores = [c for c in a.columns if c.startswith("score_")]
+    close = same and all(
+        ((a[c] - b[c]).abs().fillna(0) <= 1e-6 * a[c].abs().fillna(0) + 1e-7).all() for c in scores
+    )
+    ia = pd.read_parquet(work / "run-local" / "intervals.parquet")
+    ib = pd.read_parquet(work / "run-ray" / "intervals.parquet")
+    print(f"results local vs Ray: {len(a)} vs {len(b)} rows, every column but llm_cached "
+          f"{'equal' if same else 'DIFFERENT'}, scores {'within 1e-6' if close else 'DIFFERENT'}; "
+          f"intervals {'equal' if ia.equals(ib) else 'DIFFERENT'}")  # fmt: skip
+    return 0 if same and close and ia.equals(ib) else 1
 
 
 def driver_cpu(args: argparse.Namespace) -> int:
