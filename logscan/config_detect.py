@@ -12,6 +12,9 @@ from typing import Any
 
 from logscan.errors import ConfigError
 
+#: The values of ``[detect] calibration_groups``.
+CALIBRATION_GROUPS = ("log", "camera", "none")
+
 
 @dataclass(frozen=True)
 class DetectConfig:
@@ -22,6 +25,11 @@ class DetectConfig:
     quantile: float = 0.95
     #: Share of the nominal data (whole logs where there are several) held out to calibrate.
     calibration_fraction: float = 0.25
+    #: What is held out whole for calibration, so the threshold is measured on data the
+    #: detector has not seen: ``log`` (each nominal log), ``camera`` (each camera of each
+    #: log: a fleet whose cameras differ more than its drives) or ``none`` (contiguous
+    #: blocks of frames, for a nominal set of one long log).
+    calibration_groups: str = "log"
     #: ``[detect.<name>]`` tables: keyword options of that detector (e.g.
     #: ``[detect.mahalanobis] n_components = 16``); they may set ``quantile`` too.
     detectors: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
@@ -55,6 +63,11 @@ def validate_detect(d: DetectConfig, where: str = "config") -> None:
     q = d.quantile
     if isinstance(q, bool) or not isinstance(q, (int, float)) or not 0.0 < q < 1.0:
         raise ConfigError(f"{where}: detect.quantile must be a number with 0 < q < 1, got {q!r}")
+    if d.calibration_groups not in CALIBRATION_GROUPS:
+        raise ConfigError(
+            f"{where}: detect.calibration_groups must be one of "
+            f"{', '.join(CALIBRATION_GROUPS)}, got {d.calibration_groups!r}"
+        )
     f = d.calibration_fraction
     if isinstance(f, bool) or not isinstance(f, (int, float)) or not 0.0 < f <= 0.5:
         raise ConfigError(
@@ -77,4 +90,4 @@ def validate_detect(d: DetectConfig, where: str = "config") -> None:
             raise ConfigError(f"{where}: [detect.{name}]: {err}") from err
 
 
-__all__ = ["DetectConfig", "detect_from_mapping", "validate_detect"]
+__all__ = ["CALIBRATION_GROUPS", "DetectConfig", "detect_from_mapping", "validate_detect"]

@@ -77,6 +77,11 @@ class NominalData:
     corrupt_frames: int = 0
 
 
+def _group(path: Path, camera: str, by: str) -> str:
+    """The calibration group of a nominal frame (``[detect] calibration_groups``)."""
+    return {"log": str(path), "camera": f"{path}#{camera}", "none": ""}[by]
+
+
 def collect_nominal(cfg: ScanConfig, nominal_dir: Path, profile: str) -> NominalData:
     """Sample and describe every log of ``profile`` under ``nominal_dir``."""
     from logscan.describe import context_for, describer_from_config
@@ -84,6 +89,7 @@ def collect_nominal(cfg: ScanConfig, nominal_dir: Path, profile: str) -> Nominal
     from logscan.logs.sampling import SampleStats
 
     d = cfg.describe
+    d_cfg = cfg.detect
     describer = describer_from_config(cfg.describe)
     images: list[np.ndarray] = []
     descriptions: list[SceneDescription] = []
@@ -124,14 +130,15 @@ def collect_nominal(cfg: ScanConfig, nominal_dir: Path, profile: str) -> Nominal
                     if not frames:
                         continue
                     descs = describer.describe(frames, context)
+                    group = _group(path, cam.name, d_cfg.calibration_groups)
                     for f, desc in zip(frames, descs, strict=True):
                         images.append(prepare_image(f.image))
-                        groups.append(str(path))
+                        groups.append(group)
                         h.update(f.digest.encode())
                         h.update(desc.state.encode())
                         if desc.observed:
                             descriptions.append(desc)
-                            desc_groups.append(str(path))
+                            desc_groups.append(group)
                             h.update(desc.digest().encode())
         except LogscanError as err:
             log.warning("nominal log %s skipped: %s", path, err)

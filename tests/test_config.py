@@ -351,6 +351,7 @@ def test_detect_section_defaults_and_toml(tmp_path: Path) -> None:
 [detect]
 quantile = 0.99
 calibration_fraction = 0.2
+calibration_groups = "camera"
 
 [detect.mahalanobis]
 n_components = 16
@@ -362,6 +363,10 @@ quantile = 0.9
     )
     cfg = load_config(path)
     assert cfg.detect.quantile == 0.99 and cfg.detect.calibration_fraction == 0.2
+    assert (
+        cfg.detect.calibration_groups == "camera"
+        and load_config().detect.calibration_groups == "log"
+    )
     assert dict(cfg.detect.detectors) == {
         "mahalanobis": {"n_components": 16},
         "autoencoder": {"size": 32, "quantile": 0.9},
@@ -382,6 +387,10 @@ quantile = 0.9
             r"calibration_fraction must be a number in \(0, 0.5\]",
         ),
         ("[detect]\nquantlie = 0.9", r"\[detect\]: unknown setting 'quantlie'"),
+        (
+            '[detect]\ncalibration_groups = "drive"',
+            r"calibration_groups must be one of log, camera, none, got 'drive'",
+        ),
         ("[detect.mahalanobiss]\nn_components = 3", r"\[detect.mahalanobiss\]: unknown detector"),
         ("[detect.scod]\nkk = 3", r"\[detect.scod\]: detector 'scod': unknown option\(s\) 'kk'"),
         ("[detect.autoencoder]\nsize = 30", r"\[detect.autoencoder\]: autoencoder: size 30"),

@@ -61,3 +61,27 @@ def test_nominal_fingerprint_changes_with_a_detectors_behaviour_version(
     monkeypatch.setitem(versions.DETECTOR_BEHAVIOUR, "embedding", 6)
     assert versions.detector_versions(["embedding", "autoencoder", "nope"]) == {"embedding": 6}
     assert collect_nominal(cfg, tmp_path / "nominal", "driving").fingerprint != before
+
+
+@pytest.mark.parametrize(
+    ("by", "expect"),
+    [("log", "{path}"), ("camera", "{path}#/camera/front/image/compressed"), ("none", "")],
+)
+def test_calibration_groups_decide_what_is_held_out_whole(
+    by: str, expect: str, tmp_path: Path
+) -> None:
+    """``[detect] calibration_groups``: whole logs (default), each camera of each log, or
+    none (contiguous blocks); a non-default choice is part of the bundle's fingerprint."""
+    from logscan.models import collect_nominal
+
+    (tmp_path / "nominal").mkdir()
+    src = SAMPLES / "nominal" / "drive_stop_sign_01.mcap"
+    shutil.copy(src, tmp_path / "nominal")
+    path = tmp_path / "nominal" / src.name
+    data = collect_nominal(
+        load_config(None, {"detect.calibration_groups": by}), tmp_path / "nominal", "driving"
+    )
+    assert set(data.groups) == {expect.format(path=path)}
+    assert set(data.description_groups) <= set(data.groups)
+    default = collect_nominal(load_config(None), tmp_path / "nominal", "driving").fingerprint
+    assert (data.fingerprint == default) == (by == "log")
