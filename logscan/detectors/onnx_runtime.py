@@ -43,16 +43,16 @@ _AVAILABLE: list[bool] = []
 
 
 def onnx_available() -> bool:
-    """Whether ONNX Runtime and the ``onnx`` package (torch's exporter needs it) import.
-    Checked once per process; an installed but broken ONNX Runtime (a missing shared
-    library) says so in one line and counts as absent, so ``auto`` runs on torch."""
+    """Whether ONNX Runtime imports and the ``onnx`` package (torch's exporter needs it)
+    is installed. Checked once per process; an installed but broken ONNX Runtime (a
+    missing shared library) says so in one line and counts as absent, so ``auto`` runs on
+    torch. ``onnx`` itself is not imported (0.8 s here): only an export needs it."""
     if not _AVAILABLE:
         from importlib.util import find_spec
 
         ok = find_spec("onnxruntime") is not None and find_spec("onnx") is not None
         if ok:
             try:
-                import onnx  # noqa: F401
                 import onnxruntime  # noqa: F401
             except (ImportError, OSError) as err:
                 log.warning("ONNX Runtime is installed but does not import (%s): using torch", err)
@@ -85,10 +85,11 @@ def export_path(name: str, *identity: object) -> Path:
     """Where the graph ``name`` (one network, size and weights) is kept: the versions of
     torch, onnx and this exporter are in its key, so an upgrade exports again instead of
     reusing it, and the export then removes the graphs of ``name`` the older versions wrote."""
-    import onnx
+    from importlib.metadata import version
+
     import torch
 
-    key = repr((identity, torch.__version__, onnx.__version__, EXPORT_VERSION))
+    key = repr((identity, torch.__version__, version("onnx"), EXPORT_VERSION))
     return cache_dir() / f"{name}-{hashlib.sha256(key.encode()).hexdigest()[:16]}.onnx"
 
 
