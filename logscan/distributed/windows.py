@@ -24,6 +24,8 @@ from typing import Any
 from logscan.errors import LogscanError
 from logscan.scan.records import LogStats
 
+#: The shortest window (1 s): shorter ones would be mostly task overhead.
+MIN_WINDOW_NS = 1_000_000_000
 #: The counters a window task's work is reported by (run.json ``executor.windows``).
 WORK_COUNTERS = ("describe_computations", "detector_computations", "llm_requests")
 
@@ -43,12 +45,15 @@ def log_windows(path: Path, window_s: float, time_source: str) -> list[tuple[int
                 return []
     except LogscanError:
         return []
-    cams = [t for t in info.topics_with_role("camera") if t.start_ns is not None]
-    if not cams:
+    spans = [
+        (int(t.start_ns), int(t.end_ns))
+        for t in info.topics_with_role("camera")
+        if t.start_ns is not None and t.end_ns is not None
+    ]
+    if not spans:
         return []
-    start = min(int(t.start_ns) for t in cams if t.start_ns is not None)
-    end = max(int(t.end_ns) for t in cams if t.end_ns is not None) + 1
-    step = round(window_s * 1e9)
+    start, end = min(a for a, _ in spans), max(b for _, b in spans) + 1
+    step = max(round(window_s * 1e9), MIN_WINDOW_NS)
     if end - start <= 2 * step:
         return []
     edges = list(range(start, end, step))[1:]
@@ -78,4 +83,4 @@ def work_summary(
     }
 
 
-__all__ = ["WORK_COUNTERS", "log_windows", "plan", "work_summary"]
+__all__ = ["MIN_WINDOW_NS", "WORK_COUNTERS", "log_windows", "plan", "work_summary"]

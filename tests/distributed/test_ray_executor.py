@@ -469,3 +469,4 @@ def test_log_windows_cover_the_log_once_and_only_long_indexed_logs(tree: Path) -
     assert windows.log_windows(log, 4.0, "log") == []  # not longer than two windows
     assert windows.log_windows(log, 2.0, "header") == []  # header-time grids are not split
     assert windows.log_windows(tree / "drive" / "broken.mcap", 2.0, "log") == []
+    assert len(windows.log_windows(log, 1e-9, "log")) == 8  # never shorter than 1 s
