@@ -25,7 +25,7 @@ from __future__ import annotations
 
 from logscan_evalgen.kinds import FIT_KINDS, Kind, _k
 from logscan_evalgen.tasks import NEUTRAL, SEMANTIC, Episode, Thing, imitated, with_instructions
-from logscan_evalgen.world import Drive, Placed, Style, _ordinary, _p
+from logscan_evalgen.world import Drive, Placed, Style, _ordinary, _p, benign_mix
 
 #: Ordinary classes absent from the fitting drives, and from ``eval/`` too.
 DEV_UNSEEN: dict[str, Kind] = {
@@ -218,11 +218,7 @@ _CAMEL = _k(
 
 
 def _mix(unseen: bool) -> dict[str, Kind]:
-    mix = dict(FIT_KINDS)
-    if unseen:
-        mix = {k: v for k, v in mix.items() if k not in ("fire hydrant", "lamp post")}
-        mix.update(DEV_UNSEEN)
-    return mix
+    return benign_mix(unseen, ("fire hydrant", "lamp post"), DEV_UNSEEN)
 
 
 def dev_drives() -> list[Drive]:

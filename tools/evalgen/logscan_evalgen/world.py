@@ -92,12 +92,17 @@ def _ordinary(kinds: dict[str, Kind], seed: int, duration: float, first_track: i
     return out
 
 
-def _benign_mix(seed: int, unseen: bool) -> dict[str, Kind]:
+def benign_mix(unseen: bool, dropped: tuple[str, ...], extra: dict[str, Kind]) -> dict[str, Kind]:
+    """The fitting classes; with ``unseen``, without ``dropped`` and with ``extra`` instead."""
     mix = dict(FIT_KINDS)
     if unseen:
-        mix = {k: v for k, v in mix.items() if k not in ("building", "bus")}
-        mix.update(UNSEEN_BENIGN)
+        mix = {k: v for k, v in mix.items() if k not in dropped}
+        mix.update(extra)
     return mix
+
+
+def _benign_mix(unseen: bool) -> dict[str, Kind]:
+    return benign_mix(unseen, ("building", "bus"), UNSEEN_BENIGN)
 
 
 def drives() -> list[Drive]:
@@ -123,7 +128,7 @@ def drives() -> list[Drive]:
         )  # type: ignore[arg-type]
     for i in range(4):
         seed = 200 + i
-        objs = _ordinary(_benign_mix(seed, unseen=True), seed, dur, 1)
+        objs = _ordinary(_benign_mix(True), seed, dur, 1)
         out.append(
             Drive(
                 f"eval/drive/nominal_{i + 1:02d}",
@@ -161,7 +166,7 @@ def drives() -> list[Drive]:
         seed = 300 + i
         base = [
             o
-            for o in _ordinary(_benign_mix(seed, unseen=i % 2 == 0), seed, dur, 1)
+            for o in _ordinary(_benign_mix(i % 2 == 0), seed, dur, 1)
             if o.kind.placement != "lane"
         ]
         out.append(
