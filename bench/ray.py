@@ -138,24 +138,11 @@ def main(argv: list[str] | None = None) -> int:
     root = (
         args.logs.resolve() if args.logs else make_tree(work / "logs", args.n_logs, args.duration)
     )
+    server, llm = _llm_overrides(args)
     overrides: dict[str, Any] = {
         "scan.detectors": [d for d in args.detectors.split(",") if d],
-        "llm.backend": "none",
+        **llm,
     }
-    server = None
-    if args.llm == "fake":
-        sys.path.insert(0, str(REPO / "tests" / "llm"))
-        from fakeserver import FakeLLMServer
-
-        server = FakeLLMServer(latency_s=args.latency).start()
-        overrides.update(
-            {
-                "llm.backend": "openai",
-                "llm.openai.base_url": server.base_url,
-                "llm.openai.model": "fake-llm",
-                "llm.concurrency": args.concurrency,
-            }
-        )
     rows: dict[str, dict[str, Any]] = {}
     try:
         for mode in ("local", "ray"):
