@@ -17,7 +17,6 @@ from sklearn.mixture import GaussianMixture
 
 from logscan.detectors.base import DEFAULT_CALIBRATION_FRACTION, DEFAULT_QUANTILE
 from logscan.detectors.features import BackboneFeatures, FeatureDetector
-from logscan.detectors.onnx_runtime import resolve_runtime
 from logscan.errors import DetectorError
 
 _GMM_ARRAYS = ("weights_", "means_", "covariances_", "precisions_cholesky_")
@@ -49,10 +48,7 @@ class MahalanobisDetector(FeatureDetector):
         self.covariance_type = covariance_type
         self.reg_covar = reg_covar
         self.seed = seed
-        self.weights_path = weights_path
-        self.image_size = image_size
-        self.normalisation = normalisation
-        self.runtime = resolve_runtime(runtime)
+        self._init_backbone(weights_path, image_size, normalisation, runtime)
 
     def _fit(self, feats: BackboneFeatures) -> None:
         x = np.asarray(feats.pooled, dtype=np.float64)

@@ -222,14 +222,6 @@ class BackboneSession:
         return pooled, logits
 
 
-def backbone_session(
-    module: Callable[[], Any], weights_sha256: str, image_size: int, threads: int
-) -> BackboneSession:
-    """Lite0 for these weights and size; ``module()`` gives the torch model to export (called
-    only where the graph is not cached yet)."""
-    return BackboneSession(module, weights_sha256, image_size, threads)
-
-
 class TextSession:
     """A BERT-style sentence encoder on ONNX Runtime, tokenised by ``tokenizers`` (no
     transformers import once the graph is exported): text -> mean-pooled unit vector."""
@@ -295,7 +287,6 @@ __all__ = [
     "BackboneSession",
     "OnnxSession",
     "TextSession",
-    "backbone_session",
     "export_path",
     "onnx_available",
     "resolve_runtime",

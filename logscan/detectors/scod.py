@@ -17,7 +17,6 @@ import torch
 from logscan.detectors._nets.scod import ClassifierHead, Scod, train_head
 from logscan.detectors.base import DEFAULT_CALIBRATION_FRACTION, DEFAULT_QUANTILE
 from logscan.detectors.features import BackboneFeatures, FeatureDetector
-from logscan.detectors.onnx_runtime import resolve_runtime
 from logscan.errors import DetectorError
 
 
@@ -59,10 +58,7 @@ class ScodDetector(FeatureDetector):
         self.epochs = epochs
         self.lr = lr
         self.seed = seed
-        self.weights_path = weights_path
-        self.image_size = image_size
-        self.normalisation = normalisation
-        self.runtime = resolve_runtime(runtime)
+        self._init_backbone(weights_path, image_size, normalisation, runtime)
 
     def _targets(self, feats: BackboneFeatures) -> tuple[np.ndarray, np.ndarray]:
         """Soft targets ``(N, C)`` and the class ids they stand for."""
