@@ -12,9 +12,9 @@ from the task text:
   ("stop sign on a billboard") is not averaged away by a familiar scene; with
   ``level="scene"`` / ``"both"`` the scene text's kNN distance is used / added.
   Each object's distance is weighted by its relevance to the policy
-  (:mod:`logscan.detectors.embedding_relevance`): 1 in the ego lane or where its
-  place is unknown, ``off_lane_weight`` beside or above the road unless it
-  looks like a ``reactive`` class (a traffic sign or light).
+  (:mod:`logscan.detectors.embedding_relevance`): 1 on the road (the ego lane and
+  the lanes beside it) or where its place is unknown, ``off_lane_weight`` beside
+  or above the road unless it looks like a ``reactive`` class (a traffic sign or light).
 * ``target`` score (when a description's context names task targets, e.g.
   ``block_color``/``bowl_color`` -> "purple block", "green bowl"): for each
   object unlike anything nominal (novelty above ``novelty_gate``), how much more

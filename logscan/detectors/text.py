@@ -38,10 +38,11 @@ def minilm_path() -> Path:
 class TextEncoder:
     """Sentence embeddings (mean-pooled MiniLM, L2-normalised) with a per-process memo.
 
-    ``runtime``: ``"torch"`` (transformers), ``"onnxruntime"`` (the same model exported once,
-    tokenised by ``tokenizers``: no transformers import after the first time; 1.9x the texts
-    per second here, the load included, ``bench/scan.py --backbone``) or ``"auto"`` (ONNX Runtime where installed). Vectors of the two are
-    about 1e-7 apart (``tests/detectors/test_onnx_runtime.py``).
+    ``runtime``: ``"torch"`` (transformers), ``"onnxruntime"`` (the same model exported
+    once, tokenised by ``tokenizers``: no transformers import after the first time; 1.9x
+    the texts per second here, the load included, ``bench/scan.py --backbone``) or
+    ``"auto"`` (ONNX Runtime where installed). Vectors of the two are about 1e-7 apart
+    (``tests/detectors/test_onnx_runtime.py``).
     """
 
     def __init__(self, model_path: str | None = None, runtime: str = "auto") -> None:
