@@ -120,6 +120,24 @@ class Frame:
 
 
 @dataclass(frozen=True, slots=True)
+class EncodedFrame:
+    """One sampled camera frame as the bytes of an image file (``logscan frames``).
+
+    ``data`` is the source's own JPEG/PNG stream, checked to decode, or for a raw
+    image a lossless PNG of its pixels; ``digest`` is that of the raw message, as in
+    :class:`Frame`.
+    """
+
+    log: str
+    topic: str
+    t_ns: int
+    data: bytes
+    format: str  # "jpeg" | "png"
+    digest: str
+    stamp_ns: int | None = None
+
+
+@dataclass(frozen=True, slots=True)
 class SceneObject:
     """One object of a scene description."""
 

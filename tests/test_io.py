@@ -56,3 +56,72 @@ def test_atomic_write_keeps_a_long_but_valid_name(tmp_path: Path) -> None:
     name = "n" * 250 + ".jpg"  # the temporary file's name must not overflow 255 bytes
     atomic_write_bytes(tmp_path / name, b"data")
     assert [p.name for p in tmp_path.iterdir()] == [name]
+
+
+def test_background_writes_land_every_file_and_hold_few_in_memory(tmp_path: Path) -> None:
+    import threading
+
+    from logscan import _io
+
+    started: list[str] = []
+    real = _io.atomic_write_bytes
+
+    def slow(path: Path | str, data: bytes) -> None:
+        started.append(threading.current_thread().name)
+        real(path, data)
+
+    _io.atomic_write_bytes, saved = slow, _io.atomic_write_bytes  # type: ignore[assignment]
+    try:
+        with _io.background_writes() as write:
+            for i in range(40):
+                write(tmp_path / "d" / f"{i}.bin", bytes([i]) * 1000)
+    finally:
+        _io.atomic_write_bytes = saved  # type: ignore[assignment]
+    assert sorted(p.name for p in (tmp_path / "d").iterdir()) == sorted(
+        f"{i}.bin" for i in range(40)
+    )
+    assert all((tmp_path / "d" / f"{i}.bin").read_bytes() == bytes([i]) * 1000 for i in range(40))
+    assert len(started) == 40 and all(n.startswith("logscan-write") for n in started)
+
+
+def test_background_writes_raise_the_first_failure_from_the_next_write_or_on_exit(
+    tmp_path: Path,
+) -> None:
+    import time
+
+    from logscan._io import background_writes
+    from logscan.errors import OutputError
+
+    with pytest.raises(OutputError, match="NUL byte"), background_writes() as write:
+        write(tmp_path / "a.bin", b"a")
+        write(tmp_path / "b\x00.bin", b"b")  # fails on the writer thread
+        write(tmp_path / "c.bin", b"c")
+        deadline = time.monotonic() + 10
+        while not (tmp_path / "c.bin").exists() and time.monotonic() < deadline:
+            time.sleep(0.01)
+        write(tmp_path / "later.bin", b"x")  # raises before it is queued
+    assert (tmp_path / "a.bin").read_bytes() == b"a" and (tmp_path / "c.bin").exists()
+    assert not (tmp_path / "later.bin").exists()
+    with pytest.raises(OutputError, match="NUL byte"), background_writes() as write:
+        write(tmp_path / "d\x00.bin", b"d")  # nothing after it: raised on exit
+    assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_atomic_write_bytes_leaves_no_temporary_file_when_the_write_fails(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import os
+
+    from logscan import _io
+
+    (tmp_path / "keep.txt").write_text("old")
+
+    def full(fd: int, data: object) -> int:
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(_io.os, "write", full)
+    with pytest.raises(OSError, match="No space"):
+        _io.atomic_write_bytes(tmp_path / "keep.txt", b"new")
+    monkeypatch.setattr(_io.os, "write", os.write)
+    assert (tmp_path / "keep.txt").read_text() == "old"
+    assert [p.name for p in tmp_path.iterdir()] == ["keep.txt"]

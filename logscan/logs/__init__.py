@@ -18,7 +18,12 @@ if TYPE_CHECKING:
     from logscan.logs.discover import find_logs, open_log
     from logscan.logs.formats import FORMATS
     from logscan.logs.images import DecodedImage, decode_image
-    from logscan.logs.sampling import SampleStats, sample_frames, select_sample_indices
+    from logscan.logs.sampling import (
+        SampleStats,
+        sample_encoded,
+        sample_frames,
+        select_sample_indices,
+    )
 
 _LAZY = {
     "FORMATS": "logscan.logs.formats",
@@ -29,6 +34,7 @@ _LAZY = {
     "decode_image": "logscan.logs.images",
     "find_logs": "logscan.logs.discover",
     "open_log": "logscan.logs.discover",
+    "sample_encoded": "logscan.logs.sampling",
     "sample_frames": "logscan.logs.sampling",
     "select_sample_indices": "logscan.logs.sampling",
     "topic_role": "logscan.logs.base",
@@ -48,6 +54,7 @@ __all__ = [
     "decode_image",
     "find_logs",
     "open_log",
+    "sample_encoded",
     "sample_frames",
     "select_sample_indices",
     "topic_role",

@@ -16,13 +16,11 @@ from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import cv2
-
-from logscan._io import atomic_write_bytes, atomic_write_text
+from logscan._io import atomic_write_text, background_writes
 from logscan.errors import LogReadError, LogscanError
 from logscan.logs.discover import find_logs, open_log
-from logscan.logs.sampling import SampleStats, TimeSource, sample_frames
-from logscan.records import Frame, LogInfo
+from logscan.logs.sampling import SampleStats, TimeSource, sample_encoded
+from logscan.records import LogInfo
 
 
 @dataclass(frozen=True, slots=True)
@@ -101,17 +99,6 @@ def corrupt_summary(
     )
 
 
-def _image_bytes(frame: Frame) -> tuple[bytes, str]:
-    if frame.encoded is not None and frame.encoded_format in ("jpeg", "png"):
-        return frame.encoded, "jpg" if frame.encoded_format == "jpeg" else "png"
-    ok, buf = cv2.imencode(".png", cv2.cvtColor(frame.image, cv2.COLOR_RGB2BGR))
-    if not ok:
-        raise LogReadError(
-            f"{frame.log!r}: cannot encode frame {frame.topic} @ {frame.t_ns} as PNG"
-        )
-    return buf.tobytes(), "png"
-
-
 def export_frames(
     log_path: Path | str,
     out_dir: Path | str,
@@ -123,11 +110,14 @@ def export_frames(
 
     A topic that fails to read, or yields no good frame, is an entry in
     ``errors``; the other topics are still written, and so is ``index.csv``.
+    Compressed frames are written as they were logged (checked, never re-encoded), raw
+    ones as PNG; the files are written on a background thread while the next frames
+    are read.
     """
     out = Path(out_dir)
     result = ExportResult(index=out / "index.csv")
     rows: list[tuple[str, int, str]] = []
-    with open_log(log_path) as log:
+    with open_log(log_path) as log, background_writes() as write:
         result.warnings = list(log.info.warnings)
         cameras = [t.name for t in log.info.topics_with_role("camera")]
         wanted = list(topics) if topics else cameras
@@ -144,13 +134,13 @@ def export_frames(
             result.stats.append(stats)
             names: set[str] = set()
             try:
-                for frame in sample_frames(log, topic, rate_hz, time_source, stats):
-                    data, ext = _image_bytes(frame)
+                for frame in sample_encoded(log, topic, rate_hz, time_source, stats):
+                    ext = "jpg" if frame.format == "jpeg" else "png"
                     name, k = f"{frame.t_ns}.{ext}", 1
                     while name in names:  # header-time sampling may pick equal log times
                         name, k = f"{frame.t_ns}-{k}.{ext}", k + 1
                     names.add(name)
-                    atomic_write_bytes(out / slug / name, data)
+                    write(out / slug / name, frame.data)
                     rows.append((topic, frame.t_ns, f"{slug}/{name}"))
             except LogReadError as err:
                 result.errors.append(str(err))

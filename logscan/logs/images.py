@@ -127,21 +127,49 @@ def _imdecode_quiet(buf: np.ndarray, flags: int) -> tuple[np.ndarray | None, lis
     return img, ours
 
 
-def decode_compressed(blob: bytes, fmt: str = "") -> DecodedImage:
-    """Decode JPEG/PNG bytes to RGB; grey and 16-bit images are brought to 8-bit RGB.
-
-    A frame the codec calls damaged (a libjpeg "Corrupt JPEG data" warning, even
-    when it returns pixels) is a :class:`DecodeError` quoting the codec's words.
-    """
+def _checked_decode(blob: bytes, fmt: str, flags: int | None = None) -> tuple[np.ndarray, str, int]:
+    """Decode the compressed image in ``blob`` (``flags``: the imdecode mode, default full
+    colour for JPEG and as stored for PNG): the pixels, the container kind and the offset
+    of the JPEG/PNG stream in ``blob``. Damage the codec reports is a :class:`DecodeError`."""
     kind, off = _container(blob, fmt)
     buf = np.frombuffer(blob, dtype=np.uint8, offset=off)
-    flags = cv2.IMREAD_COLOR if kind == "jpeg" else cv2.IMREAD_UNCHANGED
+    if flags is None:
+        flags = cv2.IMREAD_COLOR if kind == "jpeg" else cv2.IMREAD_UNCHANGED
     img, warnings = _imdecode_quiet(buf, flags) if len(buf) else (None, [])
     if warnings:
         raise DecodeError(f"corrupt {kind} image ({len(blob)} bytes): {warnings[0]}")
     if img is None:
         raise DecodeError(f"corrupt {kind} image ({len(blob)} bytes, format {fmt!r})")
-    return DecodedImage(_to_rgb8(img, "bgr"), blob, kind)
+    return img, kind, off
+
+
+def decode_compressed(blob: bytes, fmt: str = "") -> DecodedImage:
+    """Decode JPEG/PNG bytes to RGB; grey and 16-bit images are brought to 8-bit RGB.
+
+    A frame the codec calls damaged (a libjpeg "Corrupt JPEG data" warning, even
+    when it returns pixels) is a :class:`DecodeError` quoting the codec's words.
+    ``encoded`` is the JPEG/PNG stream itself (a ``compressedDepth`` message's 12-byte
+    depth header left out), so it can be written as an image file as it is.
+    """
+    img, kind, off = _checked_decode(blob, fmt)
+    return DecodedImage(_to_rgb8(img, "bgr"), blob[off:] if off else blob, kind)
+
+
+def check_compressed(blob: bytes, fmt: str = "") -> tuple[bytes, str]:
+    """The JPEG/PNG stream in ``blob`` and its kind, after the codec read all of it.
+
+    The same verdict as :func:`decode_compressed` at a third of its cost for JPEG:
+    libjpeg decodes at 1/8 scale in grey, which still reads every entropy-coded block
+    (where damage shows) but skips the inverse DCT at full size, the chroma upsampling
+    and the colour conversion (0.84 against 2.67 ms a 640x480 frame here; on 3000
+    randomly damaged frames, flipped bits, truncations, inserted, zeroed and repeated
+    bytes, both said "corrupt" for the same 2117: ``tests/logs/test_images.py``).
+    A PNG is decoded in full: zlib has no cheaper pass.
+    """
+    kind, _ = _container(blob, fmt)
+    flags = cv2.IMREAD_REDUCED_GRAYSCALE_8 if kind == "jpeg" else None
+    _, kind, off = _checked_decode(blob, fmt, flags)
+    return (blob[off:] if off else blob), kind
 
 
 def _to_rgb8(img: np.ndarray, order: str) -> np.ndarray:
@@ -196,6 +224,29 @@ def decode_raw(
     return _to_rgb8(img, order)
 
 
+def _message_error(msg: Any, msgtype: str, err: Exception) -> DecodeError:
+    return DecodeError(f"cannot decode {msgtype or type(msg).__name__} image: {err}")
+
+
+def _not_an_image(msg: Any, msgtype: str) -> DecodeError:
+    return DecodeError(f"{msgtype or type(msg).__name__!r} is not an image message")
+
+
+def _raw_pixels(msg: Any) -> np.ndarray:
+    big = bool(getattr(msg, "is_bigendian", False))
+    return decode_raw(
+        msg.data, int(msg.width), int(msg.height), str(msg.encoding), int(msg.step), big
+    )
+
+
+def _is_compressed(msg: Any) -> bool:
+    return hasattr(msg, "format") and not hasattr(msg, "encoding")
+
+
+def _is_raw(msg: Any) -> bool:
+    return hasattr(msg, "encoding") and hasattr(msg, "width")
+
+
 def decode_image(msg: Any, msgtype: str = "") -> DecodedImage:
     """Decode any supported camera message object (attribute access) to RGB.
 
@@ -203,19 +254,45 @@ def decode_image(msg: Any, msgtype: str = "") -> DecodedImage:
     message is corrupt or of an unknown encoding.
     """
     try:
-        if hasattr(msg, "format") and not hasattr(msg, "encoding"):
+        if _is_compressed(msg):
             return decode_compressed(_as_bytes(msg.data), str(msg.format))
-        if hasattr(msg, "encoding") and hasattr(msg, "width"):
-            big = bool(getattr(msg, "is_bigendian", False))
-            img = decode_raw(
-                msg.data, int(msg.width), int(msg.height), str(msg.encoding), int(msg.step), big
-            )
-            return DecodedImage(img, None, None)
+        if _is_raw(msg):
+            return DecodedImage(_raw_pixels(msg), None, None)
     except DecodeError:
         raise
     except (ValueError, TypeError, AttributeError, cv2.error) as err:
-        raise DecodeError(f"cannot decode {msgtype or type(msg).__name__} image: {err}") from err
-    raise DecodeError(f"{msgtype or type(msg).__name__!r} is not an image message")
+        raise _message_error(msg, msgtype, err) from err
+    raise _not_an_image(msg, msgtype)
 
 
-__all__ = ["DecodedImage", "decode_compressed", "decode_image", "decode_raw"]
+def image_file_bytes(msg: Any, msgtype: str = "") -> tuple[bytes, str]:
+    """Any supported camera message as the bytes of an image file and its kind.
+
+    A compressed image is its own JPEG/PNG stream, checked by :func:`check_compressed`
+    (never decoded to full-size pixels); a raw image is decoded and written as a
+    lossless PNG (RGB). The same frames are corrupt as for :func:`decode_image`.
+    """
+    try:
+        if _is_compressed(msg):
+            return check_compressed(_as_bytes(msg.data), str(msg.format))
+        if _is_raw(msg):
+            rgb = _raw_pixels(msg)
+            ok, buf = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+            if not ok:
+                raise DecodeError(f"cannot encode a {rgb.shape[1]}x{rgb.shape[0]} image as PNG")
+            return buf.tobytes(), "png"
+    except DecodeError:
+        raise
+    except (ValueError, TypeError, AttributeError, cv2.error) as err:
+        raise _message_error(msg, msgtype, err) from err
+    raise _not_an_image(msg, msgtype)
+
+
+__all__ = [
+    "DecodedImage",
+    "check_compressed",
+    "decode_compressed",
+    "decode_image",
+    "decode_raw",
+    "image_file_bytes",
+]

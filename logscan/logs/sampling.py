@@ -10,18 +10,19 @@ nothing is invented across a gap in the stream.
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Iterator, Sequence
+from collections.abc import Callable, Iterator, Sequence
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, TypeVar
 
 import numpy as np
 
 from logscan.errors import DecodeError, LogReadError
 from logscan.logs.base import LogReader, RawMessage
-from logscan.logs.images import decode_image
-from logscan.records import Frame
+from logscan.logs.images import decode_image, image_file_bytes
+from logscan.records import EncodedFrame, Frame
 
 TimeSource = Literal["log", "header"]
+T = TypeVar("T")
 
 
 @dataclass(slots=True)
@@ -140,18 +141,26 @@ def _stamp_ns(msg: Any) -> int | None:
     return None
 
 
-def _frame(
-    log: LogReader, raw: RawMessage, stats: SampleStats, decoded: Any = None
-) -> Frame | None:
+def _checked(
+    log: LogReader, raw: RawMessage, stats: SampleStats, convert: Callable[[Any, str], T]
+) -> tuple[Any, T] | None:
+    """``(message, convert(message))``, or None with the frame recorded as corrupt."""
     try:
-        msg = decoded if decoded is not None else log.decode(raw)
-        img = decode_image(msg, raw.msgtype)
+        msg = log.decode(raw)
+        return msg, convert(msg, raw.msgtype)
     except DecodeError as err:
         text = str(err)
         if str(log.path) not in text:
             text = f"{str(log.path)!r}: {raw.topic} @ {raw.log_time_ns}: {text}"
         stats.corrupt.append((raw.log_time_ns, text))
         return None
+
+
+def _frame(log: LogReader, raw: RawMessage, stats: SampleStats) -> Frame | None:
+    got = _checked(log, raw, stats, decode_image)
+    if got is None:
+        return None
+    msg, img = got
     stats.sampled += 1
     return Frame(
         log=str(log.path),
@@ -162,6 +171,23 @@ def _frame(
         stamp_ns=_stamp_ns(msg),
         encoded=img.encoded,
         encoded_format=img.encoded_format,
+    )
+
+
+def _encoded(log: LogReader, raw: RawMessage, stats: SampleStats) -> EncodedFrame | None:
+    got = _checked(log, raw, stats, image_file_bytes)
+    if got is None:
+        return None
+    msg, (data, fmt) = got
+    stats.sampled += 1
+    return EncodedFrame(
+        log=str(log.path),
+        topic=raw.topic,
+        t_ns=raw.log_time_ns,
+        data=data,
+        format=fmt,
+        digest=hashlib.sha256(raw.data).hexdigest(),
+        stamp_ns=_stamp_ns(msg),
     )
 
 
@@ -212,6 +238,34 @@ def sample_frames(
     lies in ``[lo, hi)``, on the grid of the whole topic, so windows that partition the
     log yield exactly the one pass's frames, none twice (indexed logs only).
     """
+    return _sample(log, topic, rate_hz, time_source, stats, window, _frame)
+
+
+def sample_encoded(
+    log: LogReader,
+    topic: str,
+    rate_hz: float = 2.0,
+    time_source: TimeSource = "log",
+    stats: SampleStats | None = None,
+    window: tuple[int, int] | None = None,
+) -> Iterator[EncodedFrame]:
+    """The frames :func:`sample_frames` yields, as image-file bytes instead of pixels.
+
+    The same frames, the same corrupt ones skipped (checked without a full-size decode:
+    :func:`~logscan.logs.images.image_file_bytes`); what ``logscan frames`` writes.
+    """
+    return _sample(log, topic, rate_hz, time_source, stats, window, _encoded)
+
+
+def _sample(
+    log: LogReader,
+    topic: str,
+    rate_hz: float,
+    time_source: TimeSource,
+    stats: SampleStats | None,
+    window: tuple[int, int] | None,
+    build: Callable[[LogReader, RawMessage, SampleStats], T | None],
+) -> Iterator[T]:
     st = stats if stats is not None else SampleStats()
     st.topic, st.rate_hz = topic, rate_hz
     period = period_ns(rate_hz)
@@ -219,7 +273,7 @@ def sample_frames(
         raise ValueError("sampling a time window needs an indexed log")
     if time_source == "log" and not log.indexed:
         for picked in _stream_select(log, topic, period, st):
-            frame = _frame(log, picked, st)
+            frame = build(log, picked, st)
             if frame is not None:
                 yield frame
         return
@@ -239,12 +293,12 @@ def sample_frames(
     if times.size:
         st.empty_slots, st.gaps = _gap_counts(_slots(np.sort(times), int(times.min()), period))
     rank = {int(i): k for k, i in enumerate(chosen)}
-    frames: list[Frame | None] = [None] * len(chosen)
+    frames: list[T | None] = [None] * len(chosen)
     for i, raw in log.fetch(topic, sorted(rank)):
         if isinstance(raw, LogReadError):  # a damaged chunk or record: count it, go on
             st.corrupt.append((when[int(i)], str(raw)))
             continue
-        frame = _frame(log, raw, st)
+        frame = build(log, raw, st)
         if time_source == "log":
             if frame is not None:
                 yield frame
@@ -286,6 +340,7 @@ __all__ = [
     "TimeSource",
     "as_times",
     "period_ns",
+    "sample_encoded",
     "sample_frames",
     "select_sample_indices",
 ]

@@ -133,3 +133,94 @@ def test_decode_compressed_damaged_jpeg_is_corrupt_and_libjpeg_is_captured(
         decode_compressed(bytes(blob))
     assert decode_compressed(bytes(cv2.imencode(".jpg", img)[1])).image.shape == (96, 128, 3)
     assert "Corrupt JPEG" not in capfd.readouterr().err
+
+
+def _damaged(blobs: list[bytes], n: int, seed: int) -> list[bytes]:
+    """``n`` copies of the blobs with random damage: flipped bits, truncation, inserted,
+    zeroed and repeated bytes (the kinds a failing disk or a dropped packet leaves)."""
+    import random
+
+    rnd = random.Random(seed)
+    out = []
+    for _ in range(n):
+        b = bytearray(rnd.choice(blobs))
+        kind, size = rnd.randrange(5), len(b)
+        at = rnd.randrange(size)
+        if kind == 0:
+            for _ in range(rnd.randint(1, 5)):
+                b[rnd.randrange(size)] ^= 1 << rnd.randrange(8)
+        elif kind == 1:
+            b = b[: max(2, at)]
+        elif kind == 2:
+            b[at:at] = bytes(rnd.randrange(256) for _ in range(rnd.randint(1, 20)))
+        elif kind == 3:
+            span = len(b[at : at + rnd.randint(1, 200)])
+            b[at : at + span] = bytes(span)
+        else:
+            b[at:at] = b[at : at + rnd.randint(1, 200)]
+        out.append(bytes(b))
+    return out
+
+
+def _verdict(fn: object, blob: bytes) -> str:
+    try:
+        fn(blob)  # type: ignore[operator]
+    except DecodeError:
+        return "corrupt"
+    return "ok"
+
+
+def test_check_compressed_says_corrupt_exactly_where_the_full_decode_does() -> None:
+    from logscan.logs.images import check_compressed, decode_compressed
+
+    rng = np.random.default_rng(5)
+    scene = cv2.GaussianBlur(rng.integers(0, 255, (120, 160, 3), dtype=np.uint8), (5, 5), 0)
+    blobs = [
+        cv2.imencode(".jpg", scene)[1].tobytes(),
+        cv2.imencode(".jpg", scene, [cv2.IMWRITE_JPEG_PROGRESSIVE, 1])[1].tobytes(),
+        cv2.imencode(".jpg", scene[:, :, 0])[1].tobytes(),
+        cv2.imencode(
+            ".jpg",
+            scene,
+            [cv2.IMWRITE_JPEG_SAMPLING_FACTOR, cv2.IMWRITE_JPEG_SAMPLING_FACTOR_444],
+        )[1].tobytes(),
+    ]
+    cases = blobs + _damaged(blobs, 400, seed=11)
+    full = [_verdict(decode_compressed, b) for b in cases]
+    cheap = [_verdict(check_compressed, b) for b in cases]
+    assert cheap == full
+    assert 100 < full.count("corrupt") < 390  # both verdicts occur, often
+    assert all(v == "ok" for v in cheap[: len(blobs)])
+    data, kind = check_compressed(blobs[0])
+    assert kind == "jpeg" and data == blobs[0]
+
+
+def test_compressed_depth_payload_is_the_png_stream_without_its_depth_header() -> None:
+    from logscan.logs.images import check_compressed, decode_compressed, image_file_bytes
+
+    depth = (np.arange(48, dtype=np.uint16).reshape(6, 8) * 1000).astype(np.uint16)
+    png = cv2.imencode(".png", depth)[1].tobytes()
+    blob = b"\x00" * 12 + png  # compressedDepth: a 12-byte depth-quantisation header first
+    assert decode_compressed(blob, "16UC1; compressedDepth png").encoded == png
+    assert check_compressed(blob, "16UC1; compressedDepth png") == (png, "png")
+    msg = SimpleNamespace(format="16UC1; compressedDepth png", data=blob)
+    assert image_file_bytes(msg) == (png, "png")
+    again = cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED)
+    assert np.array_equal(again, depth)
+
+
+def test_image_file_bytes_of_a_raw_image_is_a_lossless_png_of_its_pixels() -> None:
+    from logscan.logs.images import image_file_bytes
+
+    data, kind = image_file_bytes(
+        _raw("bgr8", np.ascontiguousarray(RGB[:, :, ::-1]).reshape(-1), 24)
+    )
+    assert kind == "png" and data.startswith(b"\x89PNG")
+    back = cv2.cvtColor(
+        cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB
+    )
+    assert np.array_equal(back, RGB)
+    with pytest.raises(DecodeError, match="too short"):
+        image_file_bytes(_raw("rgb8", b"\x00" * 10, 24))
+    with pytest.raises(DecodeError, match="not an image"):
+        image_file_bytes(SimpleNamespace(data="hello"), "std_msgs/msg/String")

@@ -244,3 +244,74 @@ def test_time_windows_partition_the_one_pass_sample_exactly(tmp_path: Path) -> N
     with pytest.raises(ValueError, match="indexed"), open_log(path) as lg:
         lg.indexed = False  # type: ignore[misc]
         list(sample_frames(lg, CAM, 2.0, window=(edges[0], edges[1])))
+
+
+def _damaged_even(path: Path, times: list[int]) -> Path:
+    """foxglove JSON MCAP of noise JPEGs, every even one with restart markers spliced into
+    its entropy data (libjpeg warns and still returns pixels)."""
+    import base64
+    import json
+
+    import cv2
+
+    rng = np.random.default_rng(2)
+    with open(path, "wb") as fh:
+        w = McapWriter(fh, chunk_size=4096, compression=CompressionType.NONE)
+        w.start(profile="", library="logscan-tests")
+        sid = w.register_schema("foxglove.CompressedImage", "jsonschema", b"{}")
+        cid = w.register_channel(CAM, "json", sid)
+        for i, t in enumerate(times):
+            noise = rng.integers(0, 255, (48, 64, 3), dtype=np.uint8)
+            data = bytearray(cv2.imencode(".jpg", noise)[1].tobytes())
+            if i % 2 == 0:
+                mid = len(data) // 2
+                data[mid : mid + 20] = b"\xff\xd0" * 10
+            stamp = {"sec": (t - 7 * MS) // 10**9, "nsec": (t - 7 * MS) % 10**9}
+            body = {"timestamp": stamp, "format": "jpeg", "data": base64.b64encode(data).decode()}
+            w.add_message(cid, t, json.dumps(body).encode(), t)
+        w.finish()
+    return path
+
+
+@pytest.mark.parametrize("mode", ["log", "header", "stream"])
+def test_sample_encoded_is_the_frames_sample_as_file_bytes_with_the_same_corrupt_ones(
+    mode: str, tmp_path: Path
+) -> None:
+    from logscan.logs import sample_encoded
+
+    path = _damaged_even(tmp_path / "d.mcap", times_at(10, 3))
+    source = "header" if mode == "header" else "log"
+    out = []
+    for sample in (sample_frames, sample_encoded):
+        stats = SampleStats()
+        with open_log(path) as lg:
+            if mode == "stream":
+                lg.indexed = False  # type: ignore[misc]
+            got = list(sample(lg, CAM, 2.0, source, stats))  # type: ignore[operator]
+        out.append((got, stats))
+    (frames, fst), (encoded, est) = out
+    assert [(e.t_ns, e.digest, e.stamp_ns) for e in encoded] == [
+        (f.t_ns, f.digest, f.stamp_ns) for f in frames
+    ]
+    assert [e.data for e in encoded] == [f.encoded for f in frames]
+    assert {e.format for e in encoded} == {"jpeg"}
+    assert est.corrupt == fst.corrupt and est.sampled == fst.sampled
+    assert (len(est.corrupt), len(frames)) == (3, 4)  # both kinds of frame were met
+
+
+def test_sample_encoded_writes_a_raw_camera_as_png_of_the_same_pixels(tmp_path: Path) -> None:
+    import cv2
+    from logfiles import write_mcap_json
+
+    from logscan.logs import sample_encoded
+
+    path = write_mcap_json(tmp_path / "raw.mcap", times_at(10, 2), raw=True)
+    with open_log(path) as lg:
+        topic = lg.info.topics_with_role("camera")[0].name
+        frames = list(sample_frames(lg, topic, 2.0))
+        encoded = list(sample_encoded(lg, topic, 2.0))
+    assert len(encoded) == len(frames) == 5
+    for f, e in zip(frames, encoded, strict=True):
+        assert e.format == "png"
+        back = cv2.imdecode(np.frombuffer(e.data, np.uint8), cv2.IMREAD_COLOR)
+        assert np.array_equal(back[:, :, ::-1], f.image)
