@@ -20,7 +20,13 @@ from collections.abc import Iterable
 #: mahalanobis, scod 2 and embedding 4: the backbone and MiniLM run on ONNX Runtime where it
 #: is installed (outputs ~1e-5 from torch's; where it is not, a refit scores as before);
 #: embedding 5: the lanes beside the ego lane weigh 1, like the ego lane.
-DETECTOR_BEHAVIOUR: dict[str, int] = {"embedding": 5, "mahalanobis": 2, "scod": 2}
+#: autoencoder 2: trained 25 epochs at batch 16 and learning rate 3e-3 (was 60 at 32 and 2e-3).
+DETECTOR_BEHAVIOUR: dict[str, int] = {
+    "autoencoder": 2,
+    "embedding": 5,
+    "mahalanobis": 2,
+    "scod": 2,
+}
 
 
 def detector_versions(names: Iterable[str]) -> dict[str, int]:

@@ -57,9 +57,13 @@ def test_nominal_fingerprint_changes_with_a_detectors_behaviour_version(
     shutil.copy(SAMPLES / "nominal" / "drive_stop_sign_01.mcap", tmp_path / "nominal")
     cfg = load_config(None)
     before = collect_nominal(cfg, tmp_path / "nominal", "driving").fingerprint
-    assert versions.detector_versions(["embedding", "autoencoder"]) == {"embedding": 5}
+    assert versions.detector_versions(["embedding", "autoencoder"]) == {
+        "autoencoder": 2,
+        "embedding": 5,
+    }
     monkeypatch.setitem(versions.DETECTOR_BEHAVIOUR, "embedding", 6)
-    assert versions.detector_versions(["embedding", "autoencoder", "nope"]) == {"embedding": 6}
+    assert versions.detector_versions(["embedding", "scod", "nope"]) == {"embedding": 6, "scod": 2}
+    assert versions.detector_versions(["nope"]) == {}
     assert collect_nominal(cfg, tmp_path / "nominal", "driving").fingerprint != before
 
 

@@ -3,7 +3,15 @@
 Trained on nominal frames (downscaled to ``size`` square) with an L2 loss,
 Adam, a seeded shuffle and early stopping on a held-out tenth of the frames
 (the net and its loop: ``_nets/autoencoder.py``). Pure torch on CPU; a few
-hundred 64 px frames train in seconds to minutes. A flagged frame is explained
+hundred 64 px frames train in seconds.
+
+The schedule (25 epochs at batch 16, learning rate 3e-3) replaced 60 epochs at batch 32
+and 2e-3: 25/60 of the image passes, and on the sample episodes' 205 training frames
+325 updates instead of 420. Measured by ``bench/detector_quality.py
+--detectors autoencoder`` (AUROC old -> new): sample drives 0.65 -> 0.65, sample
+episodes 0.40 -> 0.39, dev-corpus drives 0.73 -> 0.76, dev episodes 0.71 -> 0.67; the
+sample manipulation fit took 15 -> 9 s in that run. The baseline is weak either way (on
+the sample episodes it ranks neutral distractors above semantic ones). A flagged frame is explained
 by its reconstruction-error heat map and the region where the error is largest.
 """
 
@@ -49,9 +57,9 @@ class AutoencoderDetector(BaseDetector):
         size: int = 64,
         width: int = 16,
         latent: int = 16,
-        epochs: int = 60,
-        batch_size: int = 32,
-        lr: float = 2e-3,
+        epochs: int = 25,
+        batch_size: int = 16,
+        lr: float = 3e-3,
         patience: int = 6,
         val_fraction: float = 0.1,
         seed: int = 0,

@@ -9,7 +9,9 @@ Later changes of behaviour that were meant are switched off here by their own ke
 the rest stays pinned: the manipulation bundle compares with its nominal colours only
 (``colour_terms = []``; the basic colour terms are tested in ``test_embedding.py``), and the
 image detectors run their backbone on torch, as the old code did (``runtime = "torch"``;
-ONNX Runtime's features, about 1e-5 away, are checked in ``test_onnx_runtime.py``).
+ONNX Runtime's features, about 1e-5 away, are checked in ``test_onnx_runtime.py``), and
+the autoencoder trains at its old batch size and learning rate (``batch_size = 32``,
+``lr = 2e-3``; the epochs were set here all along).
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ DATA = Path(__file__).parent / "data" / "behaviour_v1.json"
 CONFIG = {
     "mahalanobis": {"image_size": TEST_IMAGE_SIZE, "runtime": "torch"},
     "scod": {"image_size": TEST_IMAGE_SIZE, "epochs": 120, "runtime": "torch"},
-    "autoencoder": {"size": 32, "epochs": 6},
+    "autoencoder": {"size": 32, "epochs": 6, "batch_size": 32, "lr": 2e-3},
 }
 _NOMINAL = [
     ("car", "parked at the curb"), ("truck", "in the next lane"), ("pedestrian", "on the sidewalk"),
