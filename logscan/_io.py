@@ -84,36 +84,71 @@ def atomic_write_bytes(path: Path | str, data: bytes) -> None:
             tmp_path.unlink()
 
 
-#: Writes a :func:`background_writes` writer lets wait before the caller waits for one.
+#: Writes a :class:`BackgroundWriter` lets wait before the caller waits for one.
 _PENDING = 16
 
 
-@contextmanager
-def background_writes() -> Iterator[Callable[[Path | str, bytes], None]]:
-    """Yield ``write(path, data)``: :func:`atomic_write_bytes` on one background thread.
+class BackgroundWriter:
+    """:func:`atomic_write_bytes` on one background thread: ``write(path, data)`` returns at once.
 
     The file system's time (open, write, fsync, rename: about 1.5 ms a file on this
     machine's overlay disk) overlaps the caller's work, and files land in call order.
     At most 16 writes wait (the caller then blocks on the oldest), so memory stays
-    bounded. The first write that failed is raised from a later ``write`` or on exit;
-    the writes not started by then are cancelled.
+    bounded. :meth:`flush` returns when every write so far has landed; the first write
+    that failed is raised from a later :meth:`write` or :meth:`flush`, and the writes
+    not started by then are cancelled. :meth:`close` flushes and stops the thread.
     """
-    pending: deque[Future[None]] = deque()
-    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="logscan-write") as pool:
 
-        def write(path: Path | str, data: bytes) -> None:
-            while pending and (len(pending) >= _PENDING or pending[0].done()):
-                pending.popleft().result()
-            pending.append(pool.submit(atomic_write_bytes, path, data))
+    def __init__(self) -> None:
+        self._pool: ThreadPoolExecutor | None = None
+        self._pending: deque[Future[None]] = deque()
 
+    def write(self, path: Path | str, data: bytes) -> None:
+        pending = self._pending
+        while pending and (len(pending) >= _PENDING or pending[0].done()):
+            self._settle(pending.popleft())
+        if self._pool is None:
+            self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="logscan-write")
+        pending.append(self._pool.submit(atomic_write_bytes, path, data))
+
+    def flush(self) -> None:
+        while self._pending:
+            self._settle(self._pending.popleft())
+
+    def _settle(self, fut: Future[None]) -> None:
         try:
-            yield write
-            while pending:
-                pending.popleft().result()
+            fut.result()
         except BaseException:
-            for fut in pending:
-                fut.cancel()
+            self.cancel()
             raise
+
+    def cancel(self) -> None:
+        """Drop the writes not started yet (the one running finishes)."""
+        for fut in self._pending:
+            fut.cancel()
+        self._pending.clear()
+
+    def close(self) -> None:
+        try:
+            self.flush()
+        finally:
+            if self._pool is not None:
+                self._pool.shutdown(wait=True)
+                self._pool = None
+
+
+@contextmanager
+def background_writes() -> Iterator[Callable[[Path | str, bytes], None]]:
+    """Yield the ``write`` of a :class:`BackgroundWriter`, closed (every write landed, the
+    first failure raised) when the block ends; on an exception the waiting writes are dropped."""
+    writer = BackgroundWriter()
+    try:
+        yield writer.write
+    except BaseException:
+        writer.cancel()
+        writer.close()
+        raise
+    writer.close()
 
 
 def atomic_write_text(path: Path | str, text: str) -> None:
@@ -130,6 +165,7 @@ def sha256_file(path: Path | str) -> str:
 
 
 __all__ = [
+    "BackgroundWriter",
     "atomic_path",
     "atomic_write_bytes",
     "atomic_write_text",
