@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any, Protocol
 
 import pandas as pd
 
-from logscan._io import atomic_write_text
+from logscan._io import BackgroundWriter, atomic_write_text
 from logscan.outputs._names import slug
 from logscan.records import Frame, FrameResult, Interval, SceneDescription
 
@@ -64,10 +64,17 @@ class ThumbnailSink(OutputSink):
     offending object, the region of largest reconstruction error) gets that box drawn
     in magenta, labelled with the detector and the object, over the heat map a reason
     carries (the autoencoder's reconstruction error).
+
+    The files are written on a background thread while the scan goes on (1.5 ms a file
+    on this machine's disk, against 0.3 ms to encode it); every one of a log's files has
+    landed, and the thread has stopped, before the log is done. A write that failed is
+    raised from a later frame's ``on_frame`` (that log fails) or from ``on_log_done``
+    (the scan stops, one line).
     """
 
     def __init__(self, run_dir: Path) -> None:
         self.run_dir = Path(run_dir)
+        self._writer = BackgroundWriter()
         self._paths: dict[tuple[str, str, int], str] = {}
         self._widths: dict[tuple[str, str, int], int] = {}
         self._adopted: set[str] = set()
@@ -91,7 +98,9 @@ class ThumbnailSink(OutputSink):
     def on_frame(self, log: str, frame: Frame, description: SceneDescription) -> None:
         from logscan.outputs.thumbs import write_thumbnail
 
-        rel = write_thumbnail(self.run_dir, dataclasses.replace(frame, log=log))
+        rel = write_thumbnail(
+            self.run_dir, dataclasses.replace(frame, log=log), write=self._writer.write
+        )
         self._paths[(log, frame.topic, frame.t_ns)] = rel
         self._widths[(log, frame.topic, frame.t_ns)] = frame.width
 
@@ -100,6 +109,7 @@ class ThumbnailSink(OutputSink):
     ) -> None:
         from logscan.outputs.thumbs import highlight_thumbnail
 
+        self._writer.close()  # the part stored next lists these files; highlighting reads them
         if log in self._adopted:
             return
         for r in results or ():

@@ -7,7 +7,7 @@ a stable relative path.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import cv2
@@ -47,10 +47,18 @@ def encode_jpeg(
     return buf.tobytes()
 
 
-def write_thumbnail(run_dir: Path, frame: Frame, *, width: int = 320) -> str:
-    """Write a ``width``-pixel-wide JPEG of ``frame`` under ``run_dir/thumbs/``; return its relative path."""
+def write_thumbnail(
+    run_dir: Path,
+    frame: Frame,
+    *,
+    width: int = 320,
+    write: Callable[[Path, bytes], None] = atomic_write_bytes,
+) -> str:
+    """Write a ``width``-pixel-wide JPEG of ``frame`` under ``run_dir/thumbs/``; return its
+    relative path. ``write`` stores the bytes (atomically: :func:`~logscan._io.atomic_write_bytes`
+    here, or a :class:`~logscan._io.BackgroundWriter`'s ``write``)."""
     rel = thumbnail_relpath(frame.log, frame.topic, frame.t_ns)
-    atomic_write_bytes(Path(run_dir) / rel, encode_jpeg(frame.image, width=width))
+    write(Path(run_dir) / rel, encode_jpeg(frame.image, width=width))
     return rel
 
 

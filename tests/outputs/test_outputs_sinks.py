@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+import pytest
 import rerun as rr
 
 from logscan.outputs.sinks import (
@@ -65,6 +66,7 @@ def test_recording_sink_records_a_log_without_frames(tmp_path: Path) -> None:
 def test_thumbnail_sink_names_each_row(tmp_path: Path) -> None:
     sink = ThumbnailSink(tmp_path)
     sink.on_frame("a.mcap", _frame(5), SceneDescription(objects=(), source="test"))
+    sink.on_log_done("a.mcap", [_result("a.mcap", 5)], [])  # its files have landed by now
     col = sink.column([_result("a.mcap", 5), _result("a.mcap", 6)])
     assert col[1] == "" and (tmp_path / col[0]).is_file() and col[0].endswith(".jpg")
 
@@ -76,3 +78,35 @@ def test_tables_sink_writes_results_intervals_and_run_json(tmp_path: Path) -> No
     assert json.loads((tmp_path / "run.json").read_text()) == {"summary": {"logs": 1}}
     assert (tmp_path / "intervals.parquet").is_file()
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]  # no temp file left
+
+
+def test_thumbnail_sink_files_have_landed_when_the_log_is_done_and_a_failure_is_raised(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import threading
+
+    from logscan import _io
+    from logscan.errors import OutputError
+
+    threads: set[str] = set()
+    real = _io.atomic_write_bytes
+
+    def recorded(path: Path | str, data: bytes) -> None:
+        threads.add(threading.current_thread().name)
+        if "999" in Path(path).name:
+            raise OutputError(f"{str(path)!r}: cannot write here: No space left on device")
+        real(path, data)
+
+    monkeypatch.setattr(_io, "atomic_write_bytes", recorded)
+    sink = ThumbnailSink(tmp_path)
+    times = list(range(1_000, 41_000, 1_000))  # more frames than the writer lets wait
+    for t in times:
+        sink.on_frame("a.mcap", _frame(t), SceneDescription(objects=(), source="test"))
+    sink.on_log_done("a.mcap", [_result("a.mcap", t) for t in times], [])
+    paths = sink.column([_result("a.mcap", t) for t in times])
+    assert all((tmp_path / p).is_file() for p in paths) and len(set(paths)) == 40
+    assert threads and all(n.startswith("logscan-write") for n in threads)
+    assert sink._writer._pool is None  # the writer's thread stopped with the log
+    sink.on_frame("b.mcap", _frame(999), SceneDescription(objects=(), source="test"))
+    with pytest.raises(OutputError, match="No space left"):
+        sink.on_log_done("b.mcap", [_result("b.mcap", 999)], [])
