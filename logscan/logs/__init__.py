@@ -17,13 +17,9 @@ if TYPE_CHECKING:
     from logscan.logs.clip import write_clip
     from logscan.logs.discover import find_logs, open_log
     from logscan.logs.formats import FORMATS
+    from logscan.logs.grid import select_sample_indices
     from logscan.logs.images import DecodedImage, decode_image
-    from logscan.logs.sampling import (
-        SampleStats,
-        sample_encoded,
-        sample_frames,
-        select_sample_indices,
-    )
+    from logscan.logs.sampling import SampleStats, sample_encoded, sample_frames
 
 _LAZY = {
     "FORMATS": "logscan.logs.formats",
@@ -36,7 +32,7 @@ _LAZY = {
     "open_log": "logscan.logs.discover",
     "sample_encoded": "logscan.logs.sampling",
     "sample_frames": "logscan.logs.sampling",
-    "select_sample_indices": "logscan.logs.sampling",
+    "select_sample_indices": "logscan.logs.grid",
     "topic_role": "logscan.logs.base",
     "write_clip": "logscan.logs.clip",
 }

@@ -15,12 +15,15 @@ import re
 from collections.abc import Collection, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from logscan._io import atomic_write_text, background_writes
 from logscan.errors import LogReadError, LogscanError
 from logscan.logs.discover import find_logs, open_log
-from logscan.logs.sampling import SampleStats, TimeSource, sample_encoded
 from logscan.records import LogInfo
+
+if TYPE_CHECKING:  # the sampler (and the image decoder, cv2) load only for ``logscan frames``
+    from logscan.logs.sampling import SampleStats, TimeSource
 
 
 @dataclass(frozen=True, slots=True)
@@ -114,6 +117,8 @@ def export_frames(
     ones as PNG; the files are written on a background thread while the next frames
     are read.
     """
+    from logscan.logs.sampling import SampleStats, sample_encoded
+
     out = Path(out_dir)
     result = ExportResult(index=out / "index.csv")
     rows: list[tuple[str, int, str]] = []

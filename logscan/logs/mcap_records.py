@@ -1,5 +1,6 @@
 """Low-level MCAP pieces for :mod:`logscan.logs.mcap_reader`: record layout, lazy
-chunk decompression and the per-schema payload decoders (mcap's decoder
+chunk decompression and the per-schema payload decoders (ROS 2 CDR with a ``ros2msg``
+schema through rosbags' generated deserialisers, the rest through mcap's decoder
 factories for ROS 2 CDR, ROS 1 and protobuf; JSON into namespaces).
 """
 
@@ -131,10 +132,50 @@ def typestore_decoder(msgtype: str) -> Callable[[bytes], Any] | None:
     return decode
 
 
+#: The line between the definitions of a ``ros2msg`` schema (the first is the schema's own).
+_MSG_SEPARATOR = "\n" + "=" * 80 + "\n"
+
+
+def ros2msg_decoder(schema: Schema) -> Callable[[bytes], Any] | None:
+    """A CDR decoder built by rosbags from a ``ros2msg`` schema (its own definition, then
+    ``MSG: pkg/Type`` sections), or None where rosbags cannot read the schema.
+
+    rosbags generates a deserialiser per type: 0.09 ms a ``vision_msgs/Detection2DArray``
+    of the sample drives against 0.26 ms with ``mcap_ros2``'s interpreter (the sample
+    tree decodes 13458 messages a cold scan). The messages carry the same fields and
+    values; arrays of numbers come as numpy arrays (``tests/logs/test_mcap_reader.py``).
+    """
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    name = schema.name if "/msg/" in schema.name else schema.name.replace("/", "/msg/", 1)
+    try:
+        own, *deps = schema.data.decode("utf-8").split(_MSG_SEPARATOR)
+        types = dict(get_types_from_msg(own, name))
+        for section in deps:
+            head, _, body = section.partition("\n")
+            if not head.startswith("MSG: "):
+                return None
+            types.update(get_types_from_msg(body, head[5:].strip()))
+        store = get_typestore(Stores.EMPTY)
+        store.register(types)
+        store.get_msgdef(name)  # every nested type resolved now, not at the first message
+    except Exception:  # rosbags raises its own errors, or anything, on a schema it cannot read
+        return None
+
+    def decode(data: bytes) -> Any:
+        return store.deserialize_cdr(data, name)
+
+    return decode
+
+
 def _make_decoder(
     path: Path, ch: Channel, enc: str, schema: Schema | None
 ) -> Callable[[bytes], Any]:
     factory: Any = None
+    if enc == "cdr" and schema is not None and schema.encoding == "ros2msg":
+        fast = ros2msg_decoder(schema)
+        if fast is not None:
+            return fast
     if enc == "cdr":
         from mcap_ros2.decoder import DecoderFactory as Ros2Factory
 

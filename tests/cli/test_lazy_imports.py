@@ -95,6 +95,7 @@ def test_info_imports_no_heavy_module(small_mcap: Path, tmp_path: Path) -> None:
     assert CAM in out and "camera" in out  # it did read the log
     assert _heavy(mods) == []
     assert "logscan.cli.info" in mods and "logscan.cli.scan" not in mods
+    assert "cv2" not in mods and "logscan.logs.images" not in mods  # no frame is decoded
 
 
 def test_help_imports_no_command_module(tmp_path: Path) -> None:

@@ -131,6 +131,7 @@ def test_logs_package_all_matches_its_exports() -> None:
         "discover",
         "export",
         "formats",
+        "grid",
         "images",
         "mcap_index",
         "mcap_reader",

@@ -344,3 +344,67 @@ def test_mcap_log_times_beyond_int64_are_read_and_sampled(chunked: bool, tmp_pat
         assert [r.log_time_ns for r in log.raw_messages(["/x"], times[-2], None)] == times[-2:]
     chosen = select_sample_indices(got, 2.0)
     assert chosen.tolist() == [*range(0, 100, 5), 99]
+
+
+def _plain(v: Any) -> Any:
+    """A decoded message as builtins: fields by name, byte arrays as bytes, other arrays as lists."""
+    if isinstance(v, np.ndarray):
+        return v.tobytes() if v.dtype == np.uint8 else [_plain(x) for x in v.tolist()]
+    if isinstance(v, (bytes, bytearray, memoryview)):
+        return bytes(v)
+    if isinstance(v, (list, tuple)):
+        return [_plain(x) for x in v]
+    if v is None or isinstance(v, (int, float, str, bool)):
+        return v
+    names = getattr(v, "__dataclass_fields__", None) or getattr(v, "__slots__", None) or vars(v)
+    return {n: _plain(getattr(v, n)) for n in names if not n.startswith("__")}
+
+
+@pytest.mark.parametrize(
+    "log", ["drive/strange_object_01.mcap", "drive/anomalous_stop_sign_02.mcap"]
+)
+def test_ros2msg_decoder_gives_what_mcap_ros2_gives(log: str) -> None:
+    """rosbags' generated deserialisers against mcap_ros2's, message for message (detections
+    with nested hypotheses and poses, compressed and raw images, strings, floats)."""
+    from mcap_ros2.decoder import DecoderFactory
+
+    path = Path(__file__).resolve().parents[2] / "sample_logs" / log
+    pairs: dict[int, tuple[Any, Any]] = {}
+    seen: dict[str, int] = {}
+    with open(path, "rb") as fh:
+        for schema, _ch, msg in make_reader(fh).iter_messages():
+            assert schema is not None and schema.encoding == "ros2msg"
+            if schema.id not in pairs:
+                fast = mrec.ros2msg_decoder(schema)
+                assert fast is not None, schema.name
+                pairs[schema.id] = (DecoderFactory().decoder_for("cdr", schema), fast)
+            if seen.get(schema.name, 0) >= 60:  # enough of each type (a raw image is 0.9 MB)
+                continue
+            reference, fast = pairs[schema.id]
+            assert _plain(fast(msg.data)) == _plain(reference(msg.data)), schema.name
+            seen[schema.name] = seen.get(schema.name, 0) + 1
+    assert len(seen) >= 3 and sum(seen.values()) >= 150, seen
+    with open_log(path) as lg:  # and the reader uses it
+        cam = lg.info.topics_with_role("camera")[0].name
+        assert len(list(sample_frames(lg, cam, 2.0))) > 10
+
+
+def test_ros2msg_decoder_refuses_a_schema_it_cannot_resolve_and_mcap_ros2_is_used() -> None:
+    from mcap.records import Schema
+
+    partial = Schema(id=1, name="my_msgs/msg/Thing", encoding="ros2msg", data=b"Nested n\nint32 k")
+    assert mrec.ros2msg_decoder(partial) is None  # Nested is not defined in the schema
+    bad = Schema(id=2, name="my_msgs/msg/Bad", encoding="ros2msg", data=b"this is not a definition")
+    assert mrec.ros2msg_decoder(bad) is None
+    whole = Schema(
+        id=3,
+        name="my_msgs/msg/Thing",
+        encoding="ros2msg",
+        data=b"Nested n\nint32 k\n" + b"=" * 80 + b"\nMSG: my_msgs/Nested\nfloat64 x\nstring s",
+    )
+    decode = mrec.ros2msg_decoder(whole)
+    assert decode is not None
+    payload = b"\x00\x01\x00\x00" + struct.pack("<d", 1.5) + struct.pack("<I", 3) + b"ab\x00"
+    payload += b"\x00" * (-len(payload) % 4) + struct.pack("<i", 7)
+    got = decode(payload)
+    assert (got.n.x, got.n.s, got.k) == (1.5, "ab", 7)
