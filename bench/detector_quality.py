@@ -74,7 +74,7 @@ def _shrink(img: np.ndarray) -> np.ndarray:
     return cv2.resize(img, (MAX_WIDTH, round(h * MAX_WIDTH / w)), interpolation=cv2.INTER_AREA)
 
 
-def read_log(path: Path, root: Path, describer_name: str = "annotations") -> LogData:
+def read_log(path: Path, root: Path, describer_name: str = "relations") -> LogData:
     """Sample the first camera at 2 Hz and describe it from the logged perception."""
     describer = make_describer("annotations")
     if describer_name == "relations":
@@ -264,7 +264,7 @@ def candidate_fusions(bundle: DetectorBundle, s: dict[str, np.ndarray]) -> None:
 
 def evaluate_corpus(
     root: Path,
-    describer: str = "annotations",
+    describer: str = "relations",
     detectors: Sequence[str] = DETECTORS,
     llm: str | None = None,
 ) -> dict[str, object]:
@@ -476,7 +476,12 @@ def main() -> None:
     )
     ap.add_argument("--samples", type=Path, default=None, help="alias of one --corpus")
     ap.add_argument("--json", type=Path, default=None)
-    ap.add_argument("--describer", choices=("annotations", "relations"), default="annotations")
+    ap.add_argument(
+        "--describer",
+        choices=("annotations", "relations"),
+        default="relations",
+        help="how descriptions are made (default relations, the scan's default)",
+    )
     ap.add_argument(
         "--detectors", default=",".join(DETECTORS), help="comma-separated detectors to fit"
     )

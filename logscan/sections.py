@@ -51,7 +51,7 @@ class DescribeConfig:
     #: Where the describer registry lives (``"module:attr"``, loaded on first use).
     REGISTRY: ClassVar[str] = "logscan.describe.registry:DESCRIBERS"
 
-    describer: str = "annotations"
+    describer: str = "relations"
     #: Per describer, its validated ``[describe.<name>]`` table (an ``Options`` instance).
     plugins: Mapping[str, Any] = field(default_factory=dict)
 

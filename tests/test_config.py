@@ -193,7 +193,7 @@ label = "obj.type"
         assert moved in msg
     openai = cfg.llm.plugin_options()
     assert (openai.base_url, openai.model, openai.breaker_threshold) == (URL, "qwen", 5)
-    ann = cfg.describe.plugin_options()
+    ann = cfg.describe.plugin_options("annotations")
     assert (ann.labels, ann.tolerance_ms, dict(ann.json)) == (
         str(labels),
         40,
@@ -338,7 +338,8 @@ def test_the_readme_configuration_example_loads_without_a_warning(tmp_path: Path
         warnings.simplefilter("error")
         cfg = load_config(write(tmp_path, block))
     assert cfg.llm.backend == "openai" and cfg.llm.plugin_options().model
-    assert cfg.describe.plugin_options().match == "auto"
+    assert cfg.describe.describer == "relations"
+    assert cfg.describe.plugin_options("annotations").match == "auto"
 
 
 # -- [detect] ----------------------------------------------------------------------------------

@@ -96,6 +96,12 @@ class Describer(Protocol):
     def needed_topics(self, info: LogInfo) -> list[str]: ...
 
 
+def history_ns(describer: Describer) -> int:
+    """How far back in the log a frame's description depends on earlier frames (a
+    describer's optional ``history_ns``; 0 for one that describes each frame alone)."""
+    return max(0, int(getattr(describer, "history_ns", 0) or 0))
+
+
 def context_topics(info: LogInfo) -> list[str]:
     """The topics a describer reads besides the cameras: perception, task, scene, VisionInfo."""
     return [
@@ -357,6 +363,7 @@ __all__ = [
     "clean_text",
     "context_topics",
     "field_of",
+    "history_ns",
     "json_payload",
     "load_context",
     "model_links",

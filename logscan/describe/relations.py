@@ -13,7 +13,10 @@ light") still yields "traffic light on the truck, moving with it":
 * **motion** -- with track ids, an object ``on`` another whose box moved by the
   same amount as the other's since the previous described frame (within
   ``motion_tol`` of the carrier's width), while the carrier moved at all, is
-  ``moving with it``;
+  ``moving with it``; a previous frame more than ``motion_gap_s`` earlier is not
+  compared with (motion across a gap in the perception says nothing), so a
+  description depends on at most that much of the log before it (``history_ns``:
+  a Ray window task describes that span first, and windows equal one pass);
 * **position relative to the ego lane** (frames without task context: a forward
   camera) -- an object whose bottom edge lies above the ``horizon`` line is
   ``above the road``; one on the ground is ``in the ego lane`` when its bottom
@@ -51,7 +54,7 @@ if TYPE_CHECKING:
     from logscan.sections import DescribeConfig
 
 #: Bump when the relation rules or their wording change (part of the fingerprint).
-RELATIONS_VERSION = 4
+RELATIONS_VERSION = 5
 #: Context keys that mark a manipulation (table-top) scene: no ego lane there.
 TASK_KEYS = ("task", "block_color", "bowl_color")
 
@@ -70,6 +73,8 @@ class RelationsOptions:
     larger: float = 2.0
     #: Largest difference of two tracks' displacements, in carrier widths, for "moving with".
     motion_tol: float = 0.15
+    #: The previous described frame counts for motion only this many seconds back.
+    motion_gap_s: float = 2.0
     #: The horizon line, as a fraction of the image height from the top.
     horizon: float = 0.4
     #: The ego lane's width at the bottom row, as a fraction of the image width.
@@ -83,6 +88,7 @@ class RelationsOptions:
             ("horizon", 0.0, 1.0),
             ("lane_width", 0.0, 1.0),
             ("motion_tol", 0.0, 10.0),
+            ("motion_gap_s", 0.0, 3600.0),
         ):
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not lo < v <= hi:
@@ -292,7 +298,13 @@ class RelationsDescriber:
             o.horizon,
             o.lane_width,
             o.lane,
+            o.motion_gap_s,
         )
+
+    @property
+    def history_ns(self) -> int:
+        """How far back in the log a frame's description looks (the motion rule's gap)."""
+        return round(self.options.motion_gap_s * 1e9)
 
     def describe(self, frames: Sequence[Frame], context: DescribeContext) -> list[SceneDescription]:
         descs = self.source.describe(frames, context)
@@ -300,10 +312,13 @@ class RelationsDescriber:
         out = []
         for f, d in zip(frames, descs, strict=True):
             key = (self.name, "tracks", f.topic)
-            previous = memo.get(key, {})
+            t_prev, previous = memo.get(key, (None, {}))
+            if t_prev is None or not 0 <= f.t_ns - t_prev <= self.history_ns:
+                previous = {}
             if d.observed and d.objects:
                 d = relate_frame(d, _size_of(f, d), previous, self.options)
-                memo[key] = {o.track_id: o.box for o in d.objects if o.track_id and o.box}
+                boxes = {o.track_id: o.box for o in d.objects if o.track_id and o.box}
+                memo[key] = (f.t_ns, boxes)
             out.append(d)
         return out
 

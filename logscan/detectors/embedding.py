@@ -45,11 +45,18 @@ from logscan.detectors.base import (
     take,
 )
 from logscan.detectors.embedding_reasons import explain_novelty, explain_target
-from logscan.detectors.embedding_relevance import DRIVING_REACTIVE, ordinary_classes, relevance
+from logscan.detectors.embedding_relevance import (
+    BASIC_COLOUR_TERMS,
+    DRIVING_REACTIVE,
+    SAME_COLOUR,
+    ordinary_classes,
+    relevance,
+)
 from logscan.detectors.onnx_runtime import resolve_runtime
 from logscan.detectors.text import (
     DISTANCE_DECIMALS,
     TARGET_KEYS,
+    THRESHOLD_FLOOR,
     TextEncoder,
     knn_distance,
     minilm_path,
@@ -62,23 +69,6 @@ from logscan.detectors.text import (
 from logscan.errors import DetectorError
 from logscan.records import Reason, SceneDescription, SceneObject
 
-#: The eleven basic colour terms of English (Berlin & Kay, "Basic Color Terms", 1969),
-#: in the spelling the task texts use ("gray"); ``grey`` counts as the same term.
-BASIC_COLOUR_TERMS = (
-    "black",
-    "white",
-    "red",
-    "green",
-    "yellow",
-    "blue",
-    "brown",
-    "purple",
-    "pink",
-    "orange",
-    "gray",
-)
-_SAME_COLOUR = {"grey": "gray"}
-
 
 class EmbeddingDetector(BaseDetector):
     """kNN novelty of object phrases (and task-target resemblance) in MiniLM space."""
@@ -90,6 +80,7 @@ class EmbeddingDetector(BaseDetector):
         "off_lane_weight": 1.0,
         "colour_terms": [],
         "runtime": "torch",
+        "threshold_floor": 0.0,
     }
 
     def __init__(
@@ -105,6 +96,7 @@ class EmbeddingDetector(BaseDetector):
         calibration: str = "holdout",
         colour_terms: Sequence[str] = BASIC_COLOUR_TERMS,
         off_lane_weight: float = 0.3,
+        threshold_floor: float = THRESHOLD_FLOOR,
         reactive: Sequence[str] = DRIVING_REACTIVE,
         model_path: str | None = None,
         runtime: str = "auto",
@@ -124,26 +116,15 @@ class EmbeddingDetector(BaseDetector):
             raise DetectorError(
                 f"embedding: calibration {calibration!r} is not 'holdout' or 'cross'"
             )
-        if isinstance(background_margin, bool) or not isinstance(background_margin, (int, float)):
-            raise DetectorError(
-                f"embedding: background_margin must be a number, got {background_margin!r}"
-            )
         self.novelty_gate = novelty_gate
         self.background = background
-        self.background_margin = float(background_margin)
+        self.background_margin = _number(background_margin, "background_margin", None)
         self.calibration = calibration
         self.colour_terms = [
             c.lower() for c in _words(colour_terms, "colour_terms", "colour words")
         ]
-        if (
-            isinstance(off_lane_weight, bool)
-            or not isinstance(off_lane_weight, (int, float))
-            or not 0.0 <= off_lane_weight <= 1.0
-        ):
-            raise DetectorError(
-                f"embedding: off_lane_weight must be a number in [0, 1], got {off_lane_weight!r}"
-            )
-        self.off_lane_weight = float(off_lane_weight)
+        self.off_lane_weight = _number(off_lane_weight, "off_lane_weight", "[0, 1]")
+        self.threshold_floor = _number(threshold_floor, "threshold_floor", "[0, 1)")
         self.reactive = _words(reactive, "reactive", "class names")
         self.model_path = model_path
         #: The text encoder's runtime, resolved here ("auto" is never kept; see
@@ -210,7 +191,9 @@ class EmbeddingDetector(BaseDetector):
         fitted on all the others and ``offset_`` is the ``quantile`` of the pooled
         scores (each log in turn is the unseen one, whatever its phrasing style);
         ``"holdout"``: the shared held-out split (a quarter of the logs), as every
-        detector calibrates. Then the bank is refitted on all of ``X``."""
+        detector calibrates. Then the bank is refitted on all of ``X``. A novelty
+        threshold (nominal data without task targets) is at least ``threshold_floor``
+        (:data:`THRESHOLD_FLOOR`); ``calibrated_threshold_`` keeps the quantile itself."""
         descs = self._check_input(X)
         if groups is not None and len(groups) != len(descs):
             raise DetectorError(f"fit: {len(groups)} groups for {len(descs)} nominal samples")
@@ -229,12 +212,24 @@ class EmbeddingDetector(BaseDetector):
         scores = scores[np.isfinite(scores)]
         if scores.size == 0:
             raise DetectorError(f"detector {self.name!r}: no finite nominal scores to calibrate on")
-        self.offset_ = float(np.quantile(scores, self.quantile))
+        self.calibrated_threshold_ = float(np.quantile(scores, self.quantile))
         self.n_calibration_ = int(scores.size)
         #: The held-out nominal scores the threshold was taken from (the report's distribution).
         self.calibration_scores_ = np.sort(scores)
         self._fit(descs)
+        novelty = self.mode == "novelty" or (self.mode == "auto" and not self.target_texts_)
+        floor = self.threshold_floor if novelty else 0.0
+        self.offset_ = max(self.calibrated_threshold_, floor)
         return self
+
+    def calibration_summary(self) -> dict[str, Any] | None:
+        """The base summary, plus the calibrated quantile and the floor where the floor
+        raised the threshold above it."""
+        out = super().calibration_summary()
+        calibrated = getattr(self, "calibrated_threshold_", None)
+        if out is not None and calibrated is not None and self.offset_ > calibrated:
+            out = {**out, "calibrated": calibrated, "floor": self.offset_}
+        return out
 
     # -- scoring --------------------------------------------------------------
     def object_novelty(self, texts: Sequence[str], background: bool = False) -> np.ndarray:
@@ -285,9 +280,9 @@ class EmbeddingDetector(BaseDetector):
         for the bare colour word."""
         enc = self.encoder()
         colour, _, noun = target.rpartition(" ")
-        key = _SAME_COLOUR.get(colour.lower(), colour.lower())
+        key = SAME_COLOUR.get(colour.lower(), colour.lower())
         others = sorted(
-            {c for c in (*self.colours_, *self.colour_terms) if _SAME_COLOUR.get(c, c) != key}
+            {c for c in (*self.colours_, *self.colour_terms) if SAME_COLOUR.get(c, c) != key}
         )
         total = np.zeros(emb.shape[0], dtype=np.float64)
         for own, alts in ((target, [f"{c} {noun}" for c in others]), (colour, others)):
@@ -395,6 +390,7 @@ class EmbeddingDetector(BaseDetector):
             "colours": self.colours_,
             "background": self.background_texts_,
             "ordinary_classes": self.ordinary_classes_,
+            "calibrated_threshold": getattr(self, "calibrated_threshold_", None),
         }
 
     def _set_extra_meta(self, meta: Mapping[str, Any]) -> None:
@@ -404,6 +400,20 @@ class EmbeddingDetector(BaseDetector):
         self.colours_ = list(meta["colours"])
         self.background_texts_ = list(meta.get("background", []))
         self.ordinary_classes_ = list(meta.get("ordinary_classes", []))
+        if meta.get("calibrated_threshold") is not None:
+            self.calibrated_threshold_ = float(meta["calibrated_threshold"])
+
+
+def _number(value: Any, key: str, interval: str | None) -> float:
+    """``value`` as a float (in ``interval``, "[0, 1]" or "[0, 1)", where given), else
+    DetectorError naming ``key``."""
+    ok = not isinstance(value, bool) and isinstance(value, (int, float))
+    if ok and interval is not None:
+        ok = 0.0 <= value <= 1.0 if interval == "[0, 1]" else 0.0 <= value < 1.0
+    if not ok:
+        where = f" in {interval}" if interval else ""
+        raise DetectorError(f"embedding: {key} must be a number{where}, got {value!r}")
+    return float(value)
 
 
 def _words(value: Any, key: str, what: str) -> list[str]:
@@ -427,6 +437,7 @@ __all__ = [
     "BASIC_COLOUR_TERMS",
     "DISTANCE_DECIMALS",
     "TARGET_KEYS",
+    "THRESHOLD_FLOOR",
     "EmbeddingDetector",
     "TextEncoder",
     "minilm_path",

@@ -25,6 +25,10 @@ weight in [0, 1]:
   cone" or "junction box", and does not. With ``background = "none"`` there are no
   ordinary classes to compare with, and the resemblance alone decides.
 
+In manipulation the policy reacts to the task's targets: what resembles them in colour
+(:data:`BASIC_COLOUR_TERMS` and the nominal tasks' colours are what a target's colour is
+contrasted with) is what the target score measures.
+
 The reactive classes are a documented list, configurable per detector
 (``[detect.embedding] reactive = [...]``); the default is :data:`DRIVING_REACTIVE`.
 ``off_lane_weight = 1`` turns the weighting off. On the development corpus
@@ -64,6 +68,14 @@ DRIVING_REACTIVE = (
 )
 
 
+#: The eleven basic colour terms of English (Berlin & Kay, "Basic Color Terms", 1969),
+#: in the spelling the task texts use ("gray"); ``grey`` counts as the same term.
+BASIC_COLOUR_TERMS = (
+    "black", "white", "red", "green", "yellow", "blue", "brown", "purple", "pink", "orange", "gray",
+)  # fmt: skip
+SAME_COLOUR = {"grey": "gray"}
+
+
 def relevance(
     objects: Sequence[SceneObject],
     encoder: TextEncoder,
@@ -99,4 +111,12 @@ def ordinary_classes(classes: Sequence[str], reactive: Sequence[str]) -> list[st
     return sorted({c for c in classes if c.strip().lower() not in react})
 
 
-__all__ = ["DRIVING_REACTIVE", "EGO_LANE", "ON_ROAD", "ordinary_classes", "relevance"]
+__all__ = [
+    "BASIC_COLOUR_TERMS",
+    "DRIVING_REACTIVE",
+    "EGO_LANE",
+    "ON_ROAD",
+    "SAME_COLOUR",
+    "ordinary_classes",
+    "relevance",
+]

@@ -144,6 +144,16 @@ def names_target(label: str, target: str) -> bool:
 #: Cosine distances are rounded to this many decimals (see ``knn_distance``).
 DISTANCE_DECIMALS = 5
 
+#: The least novelty threshold: how far MiniLM puts two wordings of the same thing. Over
+#: 480 pairs (8 rewordings -- "near the"/"by the", "on the"/", on the", "next to"/"beside",
+#: "X"/"the X", "on the road"/"on the street", "left of"/"on the left of", "behind"/"in
+#: back of", "in front of"/", in front of" -- each of 60 random pairs of the 50 classes of
+#: the shipped background vocabulary) the distances are 0.039 at the median and 0.085 at
+#: the 90th percentile (``bench/wording_noise.py``). A nominal set with a small, closed
+#: vocabulary calibrates near 0 (every held-out phrase was seen), and a reworded
+#: ordinary object would then be novel; at least this far, it is not.
+THRESHOLD_FLOOR = 0.085
+
 
 def knn_distance(queries: np.ndarray, bank: np.ndarray, k: int) -> np.ndarray:
     """Mean cosine distance of each (unit) query to its k nearest (unit) bank vectors."""
@@ -163,6 +173,7 @@ def knn_distance(queries: np.ndarray, bank: np.ndarray, k: int) -> np.ndarray:
 __all__ = [
     "DISTANCE_DECIMALS",
     "TARGET_KEYS",
+    "THRESHOLD_FLOOR",
     "TextEncoder",
     "knn_distance",
     "minilm_path",

@@ -46,14 +46,7 @@ if TYPE_CHECKING:
 log = logging.getLogger("logscan")
 
 #: MonitorStats fields summed into LogStats as ``llm_<field>``.
-_LLM_COUNTERS = (
-    "requests",
-    "retried",
-    "failed",
-    "skipped_by_breaker",
-    "cache_hits",
-    "undetermined",
-)
+_LLM_COUNTERS = ("requests", "retried", "failed", "skipped_by_breaker", "cache_hits", "undetermined")  # fmt: skip
 
 
 class _Tally:
@@ -188,11 +181,17 @@ class _LogScan:
         det_names: Sequence[str],
         rows: list[ScoredFrame],
     ) -> int:
+        from logscan.describe.base import history_ns
         from logscan.logs import sample_frames
         from logscan.logs.sampling import SampleStats
 
         ctx, s, tally = self.ctx, self.ctx.settings, self.tally
         stats = SampleStats()
+        if self.window is not None and (back := history_ns(ctx.describer)):
+            lo = self.window[0]  # a window task: the describer sees what one pass showed it
+            span = (max(0, lo - back), lo)
+            prior = sample_frames(lg, camera, s.rate_hz, s.time_source, window=span)
+            cached_map(describe, list(prior), ctx.cache)
         stream = sample_frames(
             lg, camera, rate_hz=s.rate_hz, time_source=s.time_source, stats=stats,
             window=self.window,

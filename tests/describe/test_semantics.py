@@ -172,15 +172,17 @@ def test_describe_config_labels_and_json_sections(tmp_path: Path) -> None:
         '[describe.annotations.json]\nlabel = "obj.type"\nbox_format = "xywh"\n'
     )
     d = load_config(cfg_file).describe
-    opts = d.plugin_options()
+    opts = d.plugin_options("annotations")
     assert opts.labels == str(labels) and opts.json == {"label": "obj.type", "box_format": "xywh"}
     assert opts.tolerance_ms == 0.0  # derived from the log unless set
 
     from logscan.describe import describer_from_config
 
-    describer = describer_from_config(d)
-    assert describer.semantics.labels == {"0": "person", "1": "car"}  # type: ignore[attr-defined]
-    assert describer.semantics.json_map.box_format == "xywh"  # type: ignore[attr-defined]
+    describer = describer_from_config(d)  # the default: relations over these annotations
+    assert describer.name == "relations"
+    source = describer.source  # type: ignore[attr-defined]
+    assert source.semantics.labels == {"0": "person", "1": "car"}
+    assert source.semantics.json_map.box_format == "xywh"
 
 
 @pytest.mark.parametrize(

@@ -95,7 +95,7 @@ def test_background_makes_an_unseen_ordinary_class_not_novel_but_keeps_odd_place
     assert bg.score_samples(known)[0] == plain.score_samples(known)[0] == 0.0
     assert not any(t.startswith("traffic light") for t in bg.background_texts_)
     light = [SceneDescription((SceneObject("traffic light", "by the road"),), "t")]
-    assert bg.score_samples(light)[0] == plain.score_samples(light)[0] > bg.offset_
+    assert bg.score_samples(light)[0] == plain.score_samples(light)[0] > 0
 
 
 def test_background_and_calibration_survive_save_and_load(tmp_path: Path) -> None:
@@ -116,3 +116,32 @@ def test_background_and_calibration_survive_save_and_load(tmp_path: Path) -> Non
 def test_embedding_rejects_bad_calibration_options(kw: dict, match: str) -> None:
     with pytest.raises(DetectorError, match=match):
         EmbeddingDetector(**kw)
+
+
+def test_novelty_threshold_has_a_floor_at_the_wording_noise_and_target_mode_has_none() -> None:
+    from logscan.detectors.embedding import THRESHOLD_FLOOR
+
+    closed = [  # a closed vocabulary: every held-out phrase was seen, the quantile is 0
+        SceneDescription((SceneObject("car", "on the road"), SceneObject("tree", "by the road")), "t")
+        for _ in range(40)
+    ]
+    groups = [f"log{i % 4}" for i in range(40)]
+    det = EmbeddingDetector().fit(closed, groups=groups)
+    assert det.calibrated_threshold_ == 0.0 and det.offset_ == THRESHOLD_FLOOR == 0.085
+    summary = det.calibration_summary()
+    assert summary is not None and summary["calibrated"] == 0.0 and summary["floor"] == 0.085
+    reworded = [SceneDescription((SceneObject("the car", "on the road"),), "t")]
+    assert 0 < det.score_samples(reworded)[0] < det.offset_  # wording, not meaning
+    cow = [SceneDescription((SceneObject("cow", "on the road"),), "t")]
+    assert det.decision_function(cow)[0] > 0
+    off = EmbeddingDetector(threshold_floor=0.0).fit(closed, groups=groups)
+    assert off.offset_ == 0.0 and off.decision_function(reworded)[0] > 0
+    ctx = {"block_color": "red", "bowl_color": "blue"}
+    task = [
+        SceneDescription((SceneObject("red block"), SceneObject("blue bowl")), "t", context=ctx)
+        for _ in range(12)
+    ]
+    manip = EmbeddingDetector().fit(task, groups=[f"e{i % 3}" for i in range(12)])
+    assert manip.offset_ == manip.calibrated_threshold_ == 0.0  # target scores: no floor
+    with pytest.raises(DetectorError, match="threshold_floor"):
+        EmbeddingDetector(threshold_floor=1.5)

@@ -11,7 +11,8 @@ the rest stays pinned: the manipulation bundle compares with its nominal colours
 image detectors run their backbone on torch, as the old code did (``runtime = "torch"``;
 ONNX Runtime's features, about 1e-5 away, are checked in ``test_onnx_runtime.py``), and
 the autoencoder trains at its old batch size and learning rate (``batch_size = 32``,
-``lr = 2e-3``; the epochs were set here all along).
+``lr = 2e-3``; the epochs were set here all along), and the embedding threshold has no
+floor (``threshold_floor = 0``; the floor is tested in ``test_calibration.py``).
 """
 
 from __future__ import annotations
@@ -33,6 +34,7 @@ CONFIG = {
     "mahalanobis": {"image_size": TEST_IMAGE_SIZE, "runtime": "torch"},
     "scod": {"image_size": TEST_IMAGE_SIZE, "epochs": 120, "runtime": "torch"},
     "autoencoder": {"size": 32, "epochs": 6, "batch_size": 32, "lr": 2e-3},
+    "embedding": {"threshold_floor": 0.0},
 }
 _NOMINAL = [
     ("car", "parked at the curb"), ("truck", "in the next lane"), ("pedestrian", "on the sidewalk"),
