@@ -122,7 +122,9 @@ def test_novelty_threshold_has_a_floor_at_the_wording_noise_and_target_mode_has_
     from logscan.detectors.embedding import THRESHOLD_FLOOR
 
     closed = [  # a closed vocabulary: every held-out phrase was seen, the quantile is 0
-        SceneDescription((SceneObject("car", "on the road"), SceneObject("tree", "by the road")), "t")
+        SceneDescription(
+            (SceneObject("car", "on the road"), SceneObject("tree", "by the road")), "t"
+        )
         for _ in range(40)
     ]
     groups = [f"log{i % 4}" for i in range(40)]
