@@ -307,7 +307,16 @@ class RelationsDescriber:
         return round(self.options.motion_gap_s * 1e9)
 
     def describe(self, frames: Sequence[Frame], context: DescribeContext) -> list[SceneDescription]:
-        descs = self.source.describe(frames, context)
+        return self.relate(frames, self.source.describe(frames, context), context)
+
+    def relate(
+        self,
+        frames: Sequence[Frame],
+        descs: Sequence[SceneDescription],
+        context: DescribeContext,
+    ) -> list[SceneDescription]:
+        """The source's descriptions of ``frames`` (in time order) with their relations; the
+        scan calls this on every batch, also where the source's output came from the cache."""
         memo: dict[Any, Any] = context.memo
         out = []
         for f, d in zip(frames, descs, strict=True):

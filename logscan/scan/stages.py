@@ -74,6 +74,9 @@ class Stage(Protocol[In, Out]):
         """The output stored as ``values`` (one per key)."""
         ...
 
+    # Optional: ``finish(items, outputs) -> outputs``, applied by :func:`cached_map` to every
+    # batch's outputs, computed or read from the cache (what depends on the items' order).
+
 
 @dataclass(frozen=True)
 class MapCount:
@@ -90,6 +93,8 @@ def cached_map(
 
     An item counts as a hit only when every one of its keys is stored. Items
     without keys (``None``) are always computed (and count one computation each).
+    A stage's optional ``finish(items, outputs)`` then runs over the whole batch, hits
+    included.
     """
     out: list[Out | None] = [None] * len(items)
     missing: list[int] = []
@@ -119,18 +124,35 @@ def cached_map(
             entries.extend(zip(ks, stage.encode(value), strict=True))
         if entries:
             cache.put_many(stage.namespace, entries)
-    return [o for o in out if o is not None], MapCount(computed, hits)
+    done = [o for o in out if o is not None]
+    finish = getattr(stage, "finish", None)
+    if finish is not None:
+        done = finish(items, done)
+    return done, MapCount(computed, hits)
 
 
 # --------------------------------------------------------------------------- describe
 class DescribeStage:
-    """Frames -> scene descriptions; cached by frame digest where the describer is costly."""
+    """Frames -> scene descriptions; cached by frame digest where the describer is costly.
+
+    A describer that relates each frame to the ones before it over another describer's
+    output (``relations``: a ``source`` and a ``relate(frames, descriptions, context)``)
+    is split: the source's descriptions are what is cached (under the source's own
+    fingerprint, if it is costly), and ``relate`` runs on every batch in :meth:`finish`,
+    hits included, so a cached frame still sees the frames before it in this scan.
+    """
 
     namespace = NS_DESCRIBE
 
     def __init__(
         self, describer: Describer, context: DescribeContext, cached_as: str | None
     ) -> None:
+        source: Describer | None = getattr(describer, "source", None)
+        relate = getattr(describer, "relate", None)
+        self._relate = relate if source is not None and callable(relate) else None
+        if source is not None and self._relate is not None:
+            describer = source
+            cached_as = str(source.fingerprint) if getattr(source, "expensive", False) else None
         self.describer = describer
         self.context = context
         self._fingerprint = cached_as
@@ -146,6 +168,11 @@ class DescribeStage:
 
     def compute(self, items: Sequence[Frame]) -> list[SceneDescription]:
         return list(self.describer.describe(items, self.context))
+
+    def finish(
+        self, items: Sequence[Frame], outs: list[SceneDescription]
+    ) -> list[SceneDescription]:
+        return outs if self._relate is None else list(self._relate(items, outs, self.context))
 
     def encode(self, out: SceneDescription) -> tuple[bytes, ...]:
         return (json.dumps(description_to_json(out), separators=(",", ":")).encode(),)

@@ -273,3 +273,43 @@ def test_relations_motion_ignores_a_previous_frame_older_than_the_gap(tmp_path: 
     from logscan.describe.base import history_ns
 
     assert history_ns(make_describer("annotations")) == 0 and history_ns(near) == 2_000_000_000
+
+
+def test_relations_over_a_cached_source_relates_cache_hits_too(tmp_path: Path) -> None:
+    """With a costly source the scan caches the source's descriptions, not the related ones.
+    A first scan saw only the second half of the log (a window task, an interrupted scan);
+    a full scan then reads that half from the cache and must still relate its first frame
+    to the one before it, as a scan without a cache does."""
+    from logscan.cache import Cache
+    from logscan.scan.stages import DescribeStage, cached_map
+
+    path = _label_only_log(tmp_path, carried=True)
+    source = make_describer("annotations")
+    vars(source)["expensive"] = True  # as a model describer is: cached by frame digest
+    calls: list[int] = []
+    real = source.describe
+    vars(source)["describe"] = lambda fr, ctx: calls.append(len(fr)) or real(fr, ctx)
+    d = RelationsDescriber(source)
+    cache = Cache(tmp_path / "c.sqlite")
+
+    def scan(batches: list[slice]) -> tuple[list[SceneDescription], int, int]:
+        with open_log(path) as lg:
+            stage = DescribeStage(d, context_for(lg, d), str(d.fingerprint))
+            frames = list(sample_frames(lg, CAM, rate_hz=2.0))
+            out, computed, hits = [], 0, 0
+            for part in batches:
+                got, count = cached_map(stage, frames[part], cache)
+                out, computed, hits = out + got, computed + count.computed, hits + count.hits
+        return out, computed, hits
+
+    with open_log(path) as lg:
+        n = len(list(sample_frames(lg, CAM, rate_hz=2.0)))
+        reference = _describe(path, RelationsDescriber(make_describer("annotations")))
+    half = n // 2
+    scan([slice(half, None)])
+    full, computed, hits = scan([slice(0, half), slice(half, None)])
+    assert (computed, hits) == (half, n - half) and sum(calls) == n  # each frame once
+    assert full == reference
+    lights = _phrases(full, "traffic light")
+    assert lights[0] == "traffic light on the truck"
+    assert all(p == "traffic light on the truck, moving with it" for p in lights[1:])
