@@ -263,6 +263,8 @@ def nominal_distributions(detectors: Any) -> list[dict[str, Any]]:
                     "max": hi,
                     "quantile": nominal.get("quantile"),
                     "threshold": thr,
+                    # the embedding's floor raised the threshold above the quantile, which was:
+                    "calibrated": _number_or_none(nominal.get("calibrated")),
                     "bars": bars,
                     "tx": round(min(max(pos, 0.0), 1.0) * DIST_W, 2),
                     "outside": outside,
@@ -272,6 +274,13 @@ def nominal_distributions(detectors: Any) -> list[dict[str, Any]]:
                 }
             )
     return out
+
+
+def _number_or_none(value: Any) -> float | None:
+    try:
+        return None if value is None else float(value)
+    except (TypeError, ValueError):
+        return None
 
 
 def without_nominal(detectors: Any) -> Any:

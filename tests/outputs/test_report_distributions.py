@@ -109,3 +109,20 @@ def test_nominal_scores_all_equal_put_the_threshold_at_their_value(tmp_path: Pat
         tmp_path, results_frame([]), intervals_frame([]), _meta(summary, 0.0, name="embedding")
     ).read_text("utf-8")
     assert "17 held-out nominal scores, all 0; threshold 0" in index
+
+
+def test_a_threshold_the_floor_set_says_so_and_gives_the_quantile(tmp_path: Path) -> None:
+    from logscan.detectors import EmbeddingDetector
+    from logscan.records import SceneDescription, SceneObject
+
+    closed = [SceneDescription((SceneObject("car", "on the road"),), "t") for _ in range(20)]
+    det = EmbeddingDetector().fit(closed, groups=[f"log{i % 4}" for i in range(20)])
+    meta = _meta(det.calibration_summary(), det.offset_, name="embedding")
+    (d,) = nominal_distributions(meta["detectors"])
+    assert d["calibrated"] == 0.0 and d["threshold"] == 0.085
+    index = write_report(tmp_path, results_frame([]), intervals_frame([]), meta).read_text("utf-8")
+    assert "threshold 0.085 (the floor: two wordings of one thing are this far apart" in index
+    assert "their 95 % quantile is 0)" in index
+    plain = _fitted()  # no floor: the quantile is the threshold, said as before
+    (p,) = nominal_distributions(_meta(plain.calibration_summary(), plain.offset_)["detectors"])
+    assert p["calibrated"] is None
