@@ -15,30 +15,20 @@ import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal, Protocol, runtime_checkable
+from typing import TYPE_CHECKING, Literal
 
 from logscan.cache import Cache
 from logscan.config import ScanConfig
 from logscan.errors import ConfigError
 from logscan.models import ModelStore
 from logscan.scan.run import NullProgress, Progress
-from logscan.scan.stages import Cascade, FusionPolicy
+from logscan.scan.stages import Cascade, FusionPolicy, describe_fingerprint
 
 if TYPE_CHECKING:
     from logscan.describe.base import Describer
     from logscan.detectors import DetectorBundle
     from logscan.llm import LLMBackend, Monitor
     from logscan.llm.limited import Limiter
-
-
-@runtime_checkable
-class _CachedDescriber(Protocol):
-    """A describer whose descriptions are costly (a model per frame) and cached by fingerprint."""
-
-    expensive: bool
-
-    @property
-    def fingerprint(self) -> str: ...
 
 
 @dataclass(frozen=True)
@@ -134,13 +124,6 @@ def shared_endpoint(cfg: ScanConfig) -> bool:
     backend's declared ``remote`` capability decides, not its name.
     """
     return llm_kind(cfg) == "remote"
-
-
-def describe_fingerprint(describer: Describer) -> str | None:
-    """The cache fingerprint of a describer whose descriptions are cached, else ``None``."""
-    if isinstance(describer, _CachedDescriber) and describer.expensive:
-        return str(describer.fingerprint)
-    return None
 
 
 @dataclass

@@ -29,7 +29,7 @@ from logscan.intervals import flag_reasons
 from logscan.models import profile_of
 from logscan.records import FrameResult, LogInfo, PerceptionLink, Reason, TopicInfo, Verdict
 from logscan.scan._batching import TRIM, batched
-from logscan.scan.context import ScanContext, describe_fingerprint
+from logscan.scan.context import ScanContext
 from logscan.scan.records import LogOutcome, LogResult, LogStats, ScoredFrame
 from logscan.scan.stages import (
     DescribeStage,
@@ -120,7 +120,7 @@ class _LogScan:
             det_names = [
                 d for d in s.detectors[profile] if bundle is not None and d in bundle.detectors
             ]
-            describe = DescribeStage(ctx.describer, context, describe_fingerprint(ctx.describer))
+            describe = DescribeStage(ctx.describer, context)
             ctx.progress.stage("frames", expected)
             rows: list[ScoredFrame] = []
             corrupt: dict[str, int] = {}
@@ -423,7 +423,7 @@ def replay_log(ctx: ScanContext, path: Path, name: str, sinks: Sequence[OutputSi
     s = ctx.settings
     with open_log(path) as lg:
         context = context_for(lg, ctx.describer, lg.info)
-        describe = DescribeStage(ctx.describer, context, describe_fingerprint(ctx.describer))
+        describe = DescribeStage(ctx.describer, context)
         for cam in _cameras(ctx, lg.info):
             stream = sample_frames(lg, cam.name, rate_hz=s.rate_hz, time_source=s.time_source)
             for batch in batched(stream, s.batch_size):

@@ -16,7 +16,7 @@ import dataclasses
 import json
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Literal, Protocol, TypeVar
+from typing import TYPE_CHECKING, Literal, Protocol, TypeVar, runtime_checkable
 
 import numpy as np
 
@@ -132,6 +132,23 @@ def cached_map(
 
 
 # --------------------------------------------------------------------------- describe
+@runtime_checkable
+class _CachedDescriber(Protocol):
+    """A describer whose descriptions are costly (a model per frame) and cached by fingerprint."""
+
+    expensive: bool
+
+    @property
+    def fingerprint(self) -> str: ...
+
+
+def describe_fingerprint(describer: Describer) -> str | None:
+    """The cache fingerprint of a describer whose descriptions are cached, else ``None``."""
+    if isinstance(describer, _CachedDescriber) and describer.expensive:
+        return str(describer.fingerprint)
+    return None
+
+
 class DescribeStage:
     """Frames -> scene descriptions; cached by frame digest where the describer is costly.
 
@@ -140,22 +157,21 @@ class DescribeStage:
     is split: the source's descriptions are what is cached (under the source's own
     fingerprint, if it is costly), and ``relate`` runs on every batch in :meth:`finish`,
     hits included, so a cached frame still sees the frames before it in this scan.
+    What is cached, and under which key, follows from the describer
+    (:func:`describe_fingerprint`).
     """
 
     namespace = NS_DESCRIBE
 
-    def __init__(
-        self, describer: Describer, context: DescribeContext, cached_as: str | None
-    ) -> None:
+    def __init__(self, describer: Describer, context: DescribeContext) -> None:
         source: Describer | None = getattr(describer, "source", None)
         relate = getattr(describer, "relate", None)
         self._relate = relate if source is not None and callable(relate) else None
         if source is not None and self._relate is not None:
             describer = source
-            cached_as = str(source.fingerprint) if getattr(source, "expensive", False) else None
         self.describer = describer
         self.context = context
-        self._fingerprint = cached_as
+        self._fingerprint = describe_fingerprint(describer)
 
     @property
     def fingerprint(self) -> str:
@@ -399,5 +415,6 @@ __all__ = [
     "Scored",
     "Stage",
     "cached_map",
+    "describe_fingerprint",
     "threshold_of",
 ]

@@ -294,7 +294,7 @@ def test_relations_over_a_cached_source_relates_cache_hits_too(tmp_path: Path) -
 
     def scan(batches: list[slice]) -> tuple[list[SceneDescription], int, int]:
         with open_log(path) as lg:
-            stage = DescribeStage(d, context_for(lg, d), str(d.fingerprint))
+            stage = DescribeStage(d, context_for(lg, d))
             frames = list(sample_frames(lg, CAM, rate_hz=2.0))
             out, computed, hits = [], 0, 0
             for part in batches:
