@@ -13,12 +13,15 @@ import base64
 import os
 import tempfile
 import threading
-from typing import Any, NamedTuple
+from collections.abc import Callable
+from typing import Any, NamedTuple, TypeVar
 
 import cv2
 import numpy as np
 
 from logscan.errors import DecodeError
+
+T = TypeVar("T")
 
 _JPEG = b"\xff\xd8"
 _PNG = b"\x89PNG\r\n\x1a\n"
@@ -127,14 +130,16 @@ def _imdecode_quiet(buf: np.ndarray, flags: int) -> tuple[np.ndarray | None, lis
     return img, ours
 
 
-def _checked_decode(blob: bytes, fmt: str, flags: int | None = None) -> tuple[np.ndarray, str, int]:
-    """Decode the compressed image in ``blob`` (``flags``: the imdecode mode, default full
-    colour for JPEG and as stored for PNG): the pixels, the container kind and the offset
-    of the JPEG/PNG stream in ``blob``. Damage the codec reports is a :class:`DecodeError`."""
+def _checked_decode(blob: bytes, fmt: str, reduced: bool = False) -> tuple[np.ndarray, str, int]:
+    """Decode the compressed image in ``blob``: the pixels, the container kind and the
+    offset of the JPEG/PNG stream in ``blob``; damage the codec reports is a
+    :class:`DecodeError`. ``reduced``: a JPEG at 1/8 scale in grey (the check only)."""
     kind, off = _container(blob, fmt)
     buf = np.frombuffer(blob, dtype=np.uint8, offset=off)
-    if flags is None:
-        flags = cv2.IMREAD_COLOR if kind == "jpeg" else cv2.IMREAD_UNCHANGED
+    if kind == "jpeg":
+        flags = cv2.IMREAD_REDUCED_GRAYSCALE_8 if reduced else cv2.IMREAD_COLOR
+    else:
+        flags = cv2.IMREAD_UNCHANGED
     img, warnings = _imdecode_quiet(buf, flags) if len(buf) else (None, [])
     if warnings:
         raise DecodeError(f"corrupt {kind} image ({len(blob)} bytes): {warnings[0]}")
@@ -166,9 +171,7 @@ def check_compressed(blob: bytes, fmt: str = "") -> tuple[bytes, str]:
     bytes, both said "corrupt" for the same 2117: ``tests/logs/test_images.py``).
     A PNG is decoded in full: zlib has no cheaper pass.
     """
-    kind, _ = _container(blob, fmt)
-    flags = cv2.IMREAD_REDUCED_GRAYSCALE_8 if kind == "jpeg" else None
-    _, kind, off = _checked_decode(blob, fmt, flags)
+    _, kind, off = _checked_decode(blob, fmt, reduced=True)
     return (blob[off:] if off else blob), kind
 
 
@@ -224,27 +227,30 @@ def decode_raw(
     return _to_rgb8(img, order)
 
 
-def _message_error(msg: Any, msgtype: str, err: Exception) -> DecodeError:
-    return DecodeError(f"cannot decode {msgtype or type(msg).__name__} image: {err}")
-
-
-def _not_an_image(msg: Any, msgtype: str) -> DecodeError:
-    return DecodeError(f"{msgtype or type(msg).__name__!r} is not an image message")
-
-
-def _raw_pixels(msg: Any) -> np.ndarray:
-    big = bool(getattr(msg, "is_bigendian", False))
-    return decode_raw(
-        msg.data, int(msg.width), int(msg.height), str(msg.encoding), int(msg.step), big
-    )
-
-
-def _is_compressed(msg: Any) -> bool:
-    return hasattr(msg, "format") and not hasattr(msg, "encoding")
-
-
-def _is_raw(msg: Any) -> bool:
-    return hasattr(msg, "encoding") and hasattr(msg, "width")
+def _convert(
+    msg: Any,
+    msgtype: str,
+    compressed: Callable[[bytes, str], T],
+    raw: Callable[[np.ndarray], T],
+) -> T:
+    """``compressed(bytes, format)`` of a compressed camera message, ``raw(rgb)`` of a raw
+    one; anything that does not decode is a :class:`DecodeError` (no file name: callers
+    add it)."""
+    try:
+        if hasattr(msg, "format") and not hasattr(msg, "encoding"):
+            return compressed(_as_bytes(msg.data), str(msg.format))
+        if hasattr(msg, "encoding") and hasattr(msg, "width"):
+            big = bool(getattr(msg, "is_bigendian", False))
+            return raw(
+                decode_raw(
+                    msg.data, int(msg.width), int(msg.height), str(msg.encoding), int(msg.step), big
+                )
+            )
+    except DecodeError:
+        raise
+    except (ValueError, TypeError, AttributeError, cv2.error) as err:
+        raise DecodeError(f"cannot decode {msgtype or type(msg).__name__} image: {err}") from err
+    raise DecodeError(f"{msgtype or type(msg).__name__!r} is not an image message")
 
 
 def decode_image(msg: Any, msgtype: str = "") -> DecodedImage:
@@ -253,16 +259,14 @@ def decode_image(msg: Any, msgtype: str = "") -> DecodedImage:
     Raises :class:`DecodeError` (without a file name; callers add it) when the
     message is corrupt or of an unknown encoding.
     """
-    try:
-        if _is_compressed(msg):
-            return decode_compressed(_as_bytes(msg.data), str(msg.format))
-        if _is_raw(msg):
-            return DecodedImage(_raw_pixels(msg), None, None)
-    except DecodeError:
-        raise
-    except (ValueError, TypeError, AttributeError, cv2.error) as err:
-        raise _message_error(msg, msgtype, err) from err
-    raise _not_an_image(msg, msgtype)
+    return _convert(msg, msgtype, decode_compressed, lambda rgb: DecodedImage(rgb, None, None))
+
+
+def _png_file(rgb: np.ndarray) -> tuple[bytes, str]:
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise DecodeError(f"cannot encode a {rgb.shape[1]}x{rgb.shape[0]} image as PNG")
+    return buf.tobytes(), "png"
 
 
 def image_file_bytes(msg: Any, msgtype: str = "") -> tuple[bytes, str]:
@@ -272,20 +276,7 @@ def image_file_bytes(msg: Any, msgtype: str = "") -> tuple[bytes, str]:
     (never decoded to full-size pixels); a raw image is decoded and written as a
     lossless PNG (RGB). The same frames are corrupt as for :func:`decode_image`.
     """
-    try:
-        if _is_compressed(msg):
-            return check_compressed(_as_bytes(msg.data), str(msg.format))
-        if _is_raw(msg):
-            rgb = _raw_pixels(msg)
-            ok, buf = cv2.imencode(".png", cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
-            if not ok:
-                raise DecodeError(f"cannot encode a {rgb.shape[1]}x{rgb.shape[0]} image as PNG")
-            return buf.tobytes(), "png"
-    except DecodeError:
-        raise
-    except (ValueError, TypeError, AttributeError, cv2.error) as err:
-        raise _message_error(msg, msgtype, err) from err
-    raise _not_an_image(msg, msgtype)
+    return _convert(msg, msgtype, check_compressed, _png_file)
 
 
 __all__ = [
