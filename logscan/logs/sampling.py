@@ -17,11 +17,12 @@ import numpy as np
 from logscan.errors import DecodeError, LogReadError
 from logscan.logs.base import LogReader, RawMessage
 from logscan.logs.grid import as_times, gap_counts, period_ns, select_sample_indices, slots
-from logscan.logs.images import decode_image, image_file_bytes
+from logscan.logs.images import DecodedImage, decode_image, image_file_bytes
 from logscan.records import EncodedFrame, Frame
 
 TimeSource = Literal["log", "header"]
 T = TypeVar("T")
+V = TypeVar("V")
 
 
 @dataclass(slots=True)
@@ -60,27 +61,33 @@ def _stamp_ns(msg: Any) -> int | None:
     return None
 
 
-def _checked(
-    log: LogReader, raw: RawMessage, stats: SampleStats, convert: Callable[[Any, str], T]
-) -> tuple[Any, T] | None:
-    """``(message, convert(message))``, or None with the frame recorded as corrupt."""
+def _built(
+    log: LogReader,
+    raw: RawMessage,
+    stats: SampleStats,
+    convert: Callable[[Any, str], V],
+    make: Callable[[LogReader, RawMessage, Any, V], T],
+) -> T | None:
+    """``make(log, raw, message, convert(message))`` for a frame that decodes (counted as
+    sampled), or None with the frame recorded as corrupt."""
     try:
         msg = log.decode(raw)
-        return msg, convert(msg, raw.msgtype)
+        value = convert(msg, raw.msgtype)
     except DecodeError as err:
         text = str(err)
         if str(log.path) not in text:
             text = f"{str(log.path)!r}: {raw.topic} @ {raw.log_time_ns}: {text}"
         stats.corrupt.append((raw.log_time_ns, text))
         return None
+    stats.sampled += 1
+    return make(log, raw, msg, value)
 
 
 def _frame(log: LogReader, raw: RawMessage, stats: SampleStats) -> Frame | None:
-    got = _checked(log, raw, stats, decode_image)
-    if got is None:
-        return None
-    msg, img = got
-    stats.sampled += 1
+    return _built(log, raw, stats, decode_image, _frame_record)
+
+
+def _frame_record(log: LogReader, raw: RawMessage, msg: Any, img: DecodedImage) -> Frame:
     return Frame(
         log=str(log.path),
         topic=raw.topic,
@@ -94,17 +101,18 @@ def _frame(log: LogReader, raw: RawMessage, stats: SampleStats) -> Frame | None:
 
 
 def _encoded(log: LogReader, raw: RawMessage, stats: SampleStats) -> EncodedFrame | None:
-    got = _checked(log, raw, stats, image_file_bytes)
-    if got is None:
-        return None
-    msg, (data, fmt) = got
-    stats.sampled += 1
+    return _built(log, raw, stats, image_file_bytes, _encoded_record)
+
+
+def _encoded_record(
+    log: LogReader, raw: RawMessage, msg: Any, file: tuple[bytes, str]
+) -> EncodedFrame:
     return EncodedFrame(
         log=str(log.path),
         topic=raw.topic,
         t_ns=raw.log_time_ns,
-        data=data,
-        format=fmt,
+        data=file[0],
+        format=file[1],
         digest=hashlib.sha256(raw.data).hexdigest(),
         stamp_ns=_stamp_ns(msg),
     )
