@@ -102,11 +102,28 @@ def check_quantile(value: Any, what: str) -> float:
     return float(value)
 
 
+def check_number(
+    value: Any, what: str, interval: tuple[str, float, float, str] | None = None
+) -> float:
+    """``value`` as a float, in ``interval`` where given (``("(", 0, 0.5, "]")``: brackets
+    as written), else DetectorError naming ``what`` and the interval."""
+    ok = not isinstance(value, bool) and isinstance(value, (int, float))
+    where = ""
+    if interval is not None:
+        left, lo, hi, right = interval
+        where = f" in {left}{lo:g}, {hi:g}{right}"
+        if ok:
+            ok = (lo < value if left == "(" else lo <= value) and (
+                value < hi if right == ")" else value <= hi
+            )
+    if not ok:
+        raise DetectorError(f"{what} must be a number{where}, got {value!r}")
+    return float(value)
+
+
 def check_fraction(value: Any, what: str) -> float:
     """A calibration share in (0, 0.5] (a larger one would leave less to fit on than to test)."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 < value <= 0.5:
-        raise DetectorError(f"{what} must be a number in (0, 0.5], got {value!r}")
-    return float(value)
+    return check_number(value, what, ("(", 0, 0.5, "]"))
 
 
 class BaseDetector:
@@ -423,6 +440,7 @@ __all__ = [
     "as_images",
     "calibration_split",
     "check_fraction",
+    "check_number",
     "check_quantile",
     "ratio_text",
     "take",

@@ -42,6 +42,7 @@ from logscan.detectors.base import (
     BaseDetector,
     InputKind,
     calibration_split,
+    check_number,
     take,
 )
 from logscan.detectors.embedding_reasons import explain_novelty, explain_target
@@ -118,13 +119,17 @@ class EmbeddingDetector(BaseDetector):
             )
         self.novelty_gate = novelty_gate
         self.background = background
-        self.background_margin = _number(background_margin, "background_margin", None)
+        self.background_margin = check_number(background_margin, "embedding: background_margin")
         self.calibration = calibration
         self.colour_terms = [
             c.lower() for c in _words(colour_terms, "colour_terms", "colour words")
         ]
-        self.off_lane_weight = _number(off_lane_weight, "off_lane_weight", "[0, 1]")
-        self.threshold_floor = _number(threshold_floor, "threshold_floor", "[0, 1)")
+        self.off_lane_weight = check_number(
+            off_lane_weight, "embedding: off_lane_weight", ("[", 0, 1, "]")
+        )
+        self.threshold_floor = check_number(
+            threshold_floor, "embedding: threshold_floor", ("[", 0, 1, ")")
+        )
         self.reactive = _words(reactive, "reactive", "class names")
         self.model_path = model_path
         #: The text encoder's runtime, resolved here ("auto" is never kept; see
@@ -402,18 +407,6 @@ class EmbeddingDetector(BaseDetector):
         self.ordinary_classes_ = list(meta.get("ordinary_classes", []))
         if meta.get("calibrated_threshold") is not None:
             self.calibrated_threshold_ = float(meta["calibrated_threshold"])
-
-
-def _number(value: Any, key: str, interval: str | None) -> float:
-    """``value`` as a float (in ``interval``, "[0, 1]" or "[0, 1)", where given), else
-    DetectorError naming ``key``."""
-    ok = not isinstance(value, bool) and isinstance(value, (int, float))
-    if ok and interval is not None:
-        ok = 0.0 <= value <= 1.0 if interval == "[0, 1]" else 0.0 <= value < 1.0
-    if not ok:
-        where = f" in {interval}" if interval else ""
-        raise DetectorError(f"embedding: {key} must be a number{where}, got {value!r}")
-    return float(value)
 
 
 def _words(value: Any, key: str, what: str) -> list[str]:
