@@ -15,17 +15,13 @@ import json
 import math
 from datetime import datetime, timezone
 from functools import lru_cache
-from typing import Any
+from typing import TYPE_CHECKING, Any
 from urllib.parse import quote
 
-from jinja2 import (
-    BytecodeCache,
-    Environment,
-    FileSystemBytecodeCache,
-    PackageLoader,
-    StrictUndefined,
-)
 from markupsafe import Markup, escape
+
+if TYPE_CHECKING:  # Jinja is imported to render, not to key a page (a rescan that keeps them)
+    from jinja2 import BytecodeCache, Environment
 
 TEMPLATES = "outputs/templates"
 
@@ -113,6 +109,8 @@ def _bytecode_cache() -> BytecodeCache | None:
     import os
     from pathlib import Path
 
+    from jinja2 import FileSystemBytecodeCache
+
     base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
     folder = Path(base) / "logscan" / "jinja"
     try:
@@ -125,6 +123,8 @@ def _bytecode_cache() -> BytecodeCache | None:
 @lru_cache(maxsize=1)
 def environment() -> Environment:
     """The shared environment (templates are compiled once per process, or read compiled)."""
+    from jinja2 import Environment, PackageLoader, StrictUndefined
+
     env = Environment(
         loader=PackageLoader("logscan", TEMPLATES),
         bytecode_cache=_bytecode_cache(),

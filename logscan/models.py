@@ -16,9 +16,7 @@ import tempfile
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
-
-import numpy as np
+from typing import TYPE_CHECKING, Any
 
 from logscan import __version__
 from logscan.cache import Cache
@@ -26,6 +24,9 @@ from logscan.config import DetectConfig, ScanConfig
 from logscan.errors import DetectorError, LogscanError
 from logscan.records import LogInfo, SceneDescription
 from logscan.versions import detector_versions
+
+if TYPE_CHECKING:  # numpy is imported by what handles images, not to plan a scan
+    import numpy as np
 
 log = logging.getLogger("logscan")
 
@@ -277,6 +278,8 @@ def fit_profile(cfg: ScanConfig, data: NominalData, names: Sequence[str] | None 
     log.info(
         "fitting %s on %d nominal frames of %s", ", ".join(names), len(data.images), data.profile
     )
+    import numpy as np
+
     return fit_bundle(
         names,
         images=np.stack(data.images) if _same_shape(data.images) else data.images,

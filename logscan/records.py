@@ -1,20 +1,22 @@
 """Frozen records shared by every stage of logscan.
 
-This module sits at the bottom of the package: it imports nothing of logscan,
-so every stage can depend on it without creating cycles. Times are integer
-nanoseconds everywhere (log time unless a field says otherwise); images are
-``uint8`` RGB arrays of shape ``(H, W, 3)``; boxes are pixel ``(x0, y0, x1, y1)``.
+At the bottom of the package: it imports nothing of logscan (nor numpy, until an array is
+made), so every stage can depend on it without cycles. Times are integer nanoseconds (log
+time unless a field says otherwise); images are ``uint8`` RGB arrays of shape ``(H, W, 3)``;
+boxes are pixel ``(x0, y0, x1, y1)``.
 """
 
 from __future__ import annotations
 
 import base64
 import hashlib
+import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
 
 #: The role a topic plays for logscan, decided from its message type and name.
 TopicRole = Literal["camera", "perception", "task", "scene", "groundtruth", "outcome", "other"]
@@ -305,7 +307,7 @@ class Reason:
             out["box"] = [float(v) for v in self.box]
         if self.heatmap is not None:
             h, w = self.heatmap.shape
-            raw = np.ascontiguousarray(self.heatmap, dtype=np.uint8).tobytes()
+            raw = self.heatmap.astype("uint8", copy=False).tobytes()  # C order, as stored
             out["heatmap"] = {"h": h, "w": w, "u8": base64.b64encode(raw).decode("ascii")}
         return out
 
@@ -337,9 +339,10 @@ HEATMAP_CELLS = 32
 
 
 def coarse_heatmap(values: np.ndarray, cells: int = HEATMAP_CELLS) -> np.ndarray:
-    """``values`` (float ``(H, W)``, larger is worse) as a reason's heat map: averaged into a
-    grid of at most ``cells`` on the long side (the frame's aspect kept), scaled so that the
-    largest cell is 255. A map without any positive value is all zero."""
+    """``values`` (float ``(H, W)``, larger is worse) averaged into a grid of at most ``cells``
+    on the long side (aspect kept), the largest cell 255 (all zero without a positive value)."""
+    import numpy as np
+
     v = np.nan_to_num(np.asarray(values, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
     h, w = v.shape
     k = min(1.0, cells / max(h, w))
@@ -357,6 +360,8 @@ def coarse_heatmap(values: np.ndarray, cells: int = HEATMAP_CELLS) -> np.ndarray
 def _heatmap_from_json(data: Any) -> np.ndarray | None:
     if data is None:
         return None
+    import numpy as np
+
     h, w = int(data["h"]), int(data["w"])
     raw = base64.b64decode(str(data["u8"]), validate=True)
     if len(raw) != h * w:
@@ -421,9 +426,8 @@ class Interval:
 def interval_key(log: str, topic: str, start_ns: int, end_ns: int) -> str:
     """The stable id of an interval: ``iv-`` and 12 hex digits of its log, camera and times.
 
-    ``Interval.id`` numbers the intervals of one run (and moves when another log
-    gains one); the key does not, so reviews and the per-log outputs a log keeps
-    across rescans (its recording) name intervals by it.
+    ``Interval.id`` numbers one run's intervals (and moves when another log gains one); the
+    key does not, so reviews and the outputs a log keeps across rescans name intervals by it.
     """
     text = "\0".join((log, topic, str(int(start_ns)), str(int(end_ns))))
     return "iv-" + hashlib.sha256(text.encode("utf-8")).hexdigest()[:12]
@@ -431,7 +435,8 @@ def interval_key(log: str, topic: str, start_ns: int, end_ns: int) -> str:
 
 def as_plain(value: Any) -> Any:
     """Convert records (recursively) to JSON-ready builtins; arrays are dropped."""
-    if isinstance(value, np.ndarray):
+    np = sys.modules.get("numpy")  # not loaded: no value is an array
+    if np is not None and isinstance(value, np.ndarray):
         return None
     if hasattr(value, "__dataclass_fields__"):
         return {k: as_plain(getattr(value, k)) for k in value.__dataclass_fields__}
@@ -439,6 +444,6 @@ def as_plain(value: Any) -> Any:
         return {str(k): as_plain(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
         return [as_plain(v) for v in value]
-    if isinstance(value, np.generic):
+    if np is not None and isinstance(value, np.generic):
         return value.item()
     return value

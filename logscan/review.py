@@ -20,13 +20,14 @@ from contextlib import contextmanager
 from dataclasses import asdict, dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any, Literal
-
-import pandas as pd
+from typing import TYPE_CHECKING, Any, Literal
 
 from logscan._io import atomic_write_text
 from logscan.errors import LogscanError
 from logscan.records import interval_key
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 REVIEWS_FILE = "reviews.json"
 VERSION = 1
@@ -141,6 +142,8 @@ def _locked(run_dir: Path) -> Iterator[None]:
 
 def load_intervals(run_dir: Path | str) -> pd.DataFrame:
     """The run's intervals table, with a ``key`` column of stable ids."""
+    import pandas as pd
+
     run_dir = Path(run_dir)
     path = run_dir / "intervals.parquet"
     if not path.is_file():
@@ -154,6 +157,8 @@ def load_intervals(run_dir: Path | str) -> pd.DataFrame:
 
 def with_keys(intervals: pd.DataFrame) -> pd.DataFrame:
     """A copy of an intervals table with a ``key`` column of stable ids."""
+    import pandas as pd
+
     out = intervals.copy()
     out["key"] = pd.Series(
         [

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import re
+from collections.abc import Iterable
 
 _UNSAFE = re.compile(r"[^A-Za-z0-9]+")
 
@@ -27,4 +28,18 @@ def topic_entity(topic: str) -> str:
     return name or "topic"
 
 
-__all__ = ["slug", "topic_entity"]
+#: The report's script, beside ``index.html``.
+REPORT_SCRIPT = "report.js"
+
+
+def log_page_relpath(log: str) -> str:
+    """The per-log page of ``log``, relative to the run directory."""
+    return f"logs/{slug(log)}.html"
+
+
+def report_pages(logs: Iterable[str]) -> list[str]:
+    """Every file of a run's report for ``logs``, relative to the run directory."""
+    return ["index.html", REPORT_SCRIPT, *(log_page_relpath(log) for log in logs)]
+
+
+__all__ = ["REPORT_SCRIPT", "log_page_relpath", "report_pages", "slug", "topic_entity"]

@@ -17,7 +17,6 @@ the queue is already sorted and complete.
 from __future__ import annotations
 
 import dataclasses
-import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -28,13 +27,17 @@ from markupsafe import escape
 from logscan import _templates as tpl
 from logscan._io import atomic_write_text
 from logscan.errors import OutputError
+from logscan.outputs._names import REPORT_SCRIPT
 from logscan.outputs.coverage_html import coverage_rows, flagged_count, notices, unobserved_count
 from logscan.outputs.page_keys import (
+    RUN_ACTIVITY,
     Rows,
     is_current,
     page_key,
     read_keyed,
     row_hashes,
+    stamp_created,
+    steady_meta,
     write_keyed,
 )
 from logscan.outputs.report_data import (
@@ -53,12 +56,11 @@ from logscan.outputs.timeline import timeline_svg
 from logscan.review import STATES, Review, ReviewError, load_reviews, stale, with_keys
 
 MAX_THUMBS = 12
-SCRIPT = "report.js"
+SCRIPT = REPORT_SCRIPT
 #: Results columns no page shows (dropped first: selecting rows of wide text columns is slow).
 _UNUSED = ("digest", "describer", "objects", "context", "llm_raw", "llm_model", "llm_backend",
            "llm_error", "llm_cached", "description_t_ns", "perception_topic")  # fmt: skip
 #: The scan's time on the index (the one part of it that changes with every scan).
-_CREATED = re.compile(r'<span class="created">[^<]*</span>')
 _REASON_NOTE = {
     "detectors": "The reasons stored with the interval (from its detectors and the LLM).",
     "llm": "The LLM's reasons for the objects it called anomalous.",
@@ -147,7 +149,17 @@ def _index(
     dets = meta.get("detectors", detector_names(frames))
     judged = [("detectors", without_nominal(dets)),
               ("models", meta.get("models")), ("LLM", meta.get("llm"))]  # fmt: skip
-    skip = {"detectors", "models", "llm", "llm_note", "rrd", "title", "created", "logs", "summary"}
+    skip = {
+        "detectors",
+        "models",
+        "llm",
+        "llm_note",
+        "rrd",
+        "title",
+        "logs",
+        "summary",
+        *RUN_ACTIVITY,
+    }
     details = [(k, v) for k, v in meta.items() if k not in skip]
     note = notices(meta)
     if review_error:
@@ -343,8 +355,7 @@ def write_report(
         index = run_dir / "index.html"
         # keyed without the scan's time: an unchanged run only gets its time replaced
         created = str(meta.get("created") or "")
-        summary = {**(meta.get("summary") or {}), "wall_s": None}
-        steady = {**meta, "created": None, "summary": summary}
+        steady = steady_meta(meta)
         key = page_key(
             Rows.of(frames, hashes),
             bool(created),
@@ -358,7 +369,7 @@ def write_report(
         )
         kept = read_keyed(index, key)
         if kept is not None and created:
-            kept = _CREATED.sub(lambda _: f'<span class="created">{esc(created)}</span>', kept, 1)
+            kept = stamp_created(kept, created)
         if kept is None:
             kept = _index(
                 run_dir, frames, intervals, meta, logs, extra_sections, revs, review_error

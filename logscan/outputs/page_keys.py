@@ -12,18 +12,23 @@ interrupted report never leaves a key that vouches for another page's text.
 from __future__ import annotations
 
 import hashlib
+import html
 import json
+import re
+import sys
+from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
-
-import numpy as np
-import pandas as pd
+from typing import TYPE_CHECKING, Any
 
 from logscan import __version__
 from logscan import _templates as tpl
 from logscan._io import atomic_write_text
+
+if TYPE_CHECKING:  # pandas is imported where a table is keyed, not to read a key
+    import numpy as np
+    import pandas as pd
 
 _MARK = "<!-- logscan page key "
 _END = " -->\n"
@@ -42,7 +47,7 @@ RENDERERS = (
 
 
 @lru_cache(maxsize=1)
-def _code_digest() -> str:
+def code_digest() -> str:
     import importlib.util
 
     h = hashlib.sha256(__version__.encode())
@@ -68,6 +73,8 @@ class Rows:
     @classmethod
     def of(cls, part: pd.DataFrame, hashes: pd.Series) -> Rows:
         """``part`` (rows of the table ``hashes`` was computed on) as a key input."""
+        import numpy as np
+
         return cls(
             tuple(map(str, part.columns)),
             tuple(map(str, part.dtypes)),
@@ -77,13 +84,17 @@ class Rows:
 
 def row_hashes(df: pd.DataFrame) -> pd.Series:
     """One 64-bit hash per row of ``df`` (its cells only, not its index)."""
+    import numpy as np
+    import pandas as pd
+
     if not len(df) or not len(df.columns):
         return pd.Series(np.zeros(len(df), dtype=np.uint64), index=df.index)
     return pd.util.hash_pandas_object(df, index=False)
 
 
 def _feed(h: Any, value: Any) -> None:
-    if isinstance(value, pd.DataFrame):  # a whole table: its rows, hashed here
+    pd = sys.modules.get("pandas")  # not imported: no input is a table
+    if pd is not None and isinstance(value, pd.DataFrame):  # a whole table: its rows, hashed here
         table = value.reset_index(drop=True)  # (positions: an index may repeat labels)
         value = Rows.of(table, row_hashes(table))
     if isinstance(value, Rows):
@@ -95,7 +106,7 @@ def _feed(h: Any, value: Any) -> None:
 
 def page_key(*inputs: Any) -> str:
     """The digest of a page's inputs (tables, JSON-able values) and of the code that renders it."""
-    h = hashlib.sha256(_code_digest().encode())
+    h = hashlib.sha256(code_digest().encode())
     for value in inputs:
         h.update(b"\1")
         _feed(h, value)
@@ -136,6 +147,43 @@ def read_keyed(path: Path, key: str) -> str | None:
     return text[:at] if at >= 0 else None
 
 
+#: ``run.json`` top-level keys about the scan's own run, not its results.
+RUN_ACTIVITY = frozenset({"created", "incremental"})
+#: ``run.json["summary"]`` counters of the work a scan did (a rescan that reuses a log does
+#: none of it) and its time: not shown in the report, not part of its keys.
+SUMMARY_ACTIVITY = frozenset(
+    {
+        "wall_s",
+        "logs_reused",
+        "logs_rescanned",
+        "logs_removed",
+        "describe_computations",
+        "detector_computations",
+        "detector_cache_hits",
+        "llm_requests",
+        "llm_retried",
+        "llm_failed",
+        "llm_cache_hits",
+    }
+)
+
+
+def steady_meta(meta: Mapping[str, Any]) -> dict[str, Any]:
+    """``run.json`` without what says how the scan ran rather than what it found: the input
+    of the report's keys, so that rescanning an unchanged tree keeps the report."""
+    summary = {k: v for k, v in (meta.get("summary") or {}).items() if k not in SUMMARY_ACTIVITY}
+    return {**{k: v for k, v in meta.items() if k not in RUN_ACTIVITY}, "summary": summary}
+
+
+#: The scan's time in the index: the one part of a page its key leaves out.
+_CREATED = re.compile(r'<span class="created">[^<]*</span>')
+
+
+def stamp_created(text: str, created: str) -> str:
+    """``text`` (an index page) with its scan time replaced by ``created``."""
+    return _CREATED.sub(lambda _: f'<span class="created">{html.escape(created)}</span>', text, 1)
+
+
 def write_keyed(path: Path, text: str, key: str) -> None:
     """Write a page atomically with its key at the end."""
     if not text.endswith("\n"):
@@ -145,11 +193,16 @@ def write_keyed(path: Path, text: str, key: str) -> None:
 
 __all__ = [
     "RENDERERS",
+    "RUN_ACTIVITY",
+    "SUMMARY_ACTIVITY",
     "Rows",
+    "code_digest",
     "is_current",
     "page_key",
     "read_keyed",
     "row_hashes",
+    "stamp_created",
+    "steady_meta",
     "stored_key",
     "write_keyed",
 ]

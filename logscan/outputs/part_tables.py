@@ -17,19 +17,17 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 import pandas as pd
 
-from logscan.errors import OutputError
+from logscan.outputs.interval_records import intervals_from_json, intervals_json
 from logscan.outputs.tables import (
     BASE_COLUMNS,
     LLM_COLUMNS,
     TAIL_COLUMNS,
     detector_names,
     detector_order,
-    interval_of,
     read_parquet,
-    reasons_json,
     results_frame,
 )
-from logscan.records import FrameResult, Interval
+from logscan.records import FrameResult
 
 if TYPE_CHECKING:
     from logscan.outputs.sinks import ThumbnailSink
@@ -82,33 +80,6 @@ def concat_results(tables: Sequence[pd.DataFrame]) -> pd.DataFrame:
     if len(aligned) == 1:
         return aligned[0].reset_index(drop=True)
     return pd.concat(aligned, ignore_index=True)
-
-
-def intervals_json(intervals: Sequence[Interval]) -> list[dict[str, Any]]:
-    """The intervals as JSON records (what a run's per-log part stores)."""
-    return [
-        {
-            "id": int(i.id),
-            "log": i.log,
-            "topic": i.topic,
-            "start_ns": int(i.start_ns),
-            "end_ns": int(i.end_ns),
-            "n_frames": int(i.n_frames),
-            "detectors": list(i.detectors),
-            "peak_t_ns": int(i.peak_t_ns),
-            "peak_score": float(i.peak_score),
-            "reasons": reasons_json(i.reasons),
-        }
-        for i in intervals
-    ]
-
-
-def intervals_from_json(records: Sequence[Any]) -> list[Interval]:
-    """The inverse of :func:`intervals_json`; raises :class:`OutputError` on a malformed record."""
-    try:
-        return [interval_of(r, r["detectors"]) for r in records]
-    except (KeyError, TypeError, ValueError) as err:
-        raise OutputError(f"malformed interval record: {type(err).__name__}: {err}") from err
 
 
 #: ``results.parquet`` attribute (``DataFrame.attrs``, kept in the file) listing the

@@ -14,15 +14,10 @@ from typing import Any
 
 import pandas as pd
 
-from logscan.outputs._names import slug
+from logscan.outputs._names import log_page_relpath
 from logscan.review import Review, interval_key
 
 LLM = "llm"
-
-
-def log_page_relpath(log: str) -> str:
-    """The per-log page of ``log``, relative to the run directory."""
-    return f"logs/{slug(log)}.html"
 
 
 def json_list(value: Any) -> list[Any]:

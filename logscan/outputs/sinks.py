@@ -19,13 +19,13 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import TYPE_CHECKING, Any, Protocol
 
-import pandas as pd
-
 from logscan._io import BackgroundWriter, atomic_write_text
 from logscan.outputs._names import slug
 from logscan.records import Frame, FrameResult, Interval, SceneDescription
 
 if TYPE_CHECKING:  # rerun is imported only when recordings are written
+    import pandas as pd
+
     from logscan.outputs.rerun import RecordingWriter
 
 #: Where a log's recording lands inside the run directory.

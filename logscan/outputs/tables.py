@@ -32,12 +32,14 @@ import pandas as pd
 from logscan._io import atomic_path
 from logscan.errors import OutputError
 from logscan.fuse import LLM_DETECTOR, effective_scores, llm_score
+from logscan.outputs.interval_records import dumps as _dumps
+from logscan.outputs.interval_records import interval_of, reasons_from_json, reasons_json
+from logscan.outputs.interval_records import is_na as _na
 from logscan.records import (
     DetectorScore,
     FrameResult,
     Interval,
     ObjectVerdict,
-    Reason,
     SceneDescription,
     SceneObject,
     Verdict,
@@ -86,28 +88,6 @@ INTERVAL_COLUMNS = (
 )
 #: Columns holding JSON text (decoded by the JSON export).
 JSON_COLUMNS = ("objects", "context", "llm_reasoning", "detectors", "reasons")
-
-
-def _dumps(value: Any) -> str:
-    return json.dumps(value, ensure_ascii=False, separators=(",", ":"))
-
-
-def _na(value: Any) -> bool:
-    if value is None or value is pd.NA:
-        return True
-    return isinstance(value, float) and math.isnan(value)
-
-
-def reasons_json(reasons: Sequence[Reason | str]) -> str:
-    """Reasons as the ``reasons`` column holds them (a plain string stays a string)."""
-    return _dumps([r if isinstance(r, str) else r.to_json() for r in reasons])
-
-
-def reasons_from_json(value: Any) -> tuple[Reason, ...]:
-    """The reasons of a ``reasons`` cell (``()`` for null: a run from before reasons)."""
-    if _na(value):
-        return ()
-    return tuple(Reason.from_json(r) for r in json.loads(str(value)))
 
 
 def frame_scores(r: FrameResult) -> list[DetectorScore]:
@@ -339,23 +319,6 @@ def intervals_frame(intervals: Sequence[Interval]) -> pd.DataFrame:
     for c in ("log", "topic", "detectors", "reasons"):
         df[c] = df[c].astype("string")
     return df
-
-
-def interval_of(row: Any, detectors: Sequence[str]) -> Interval:
-    """One interval from a row of the intervals table (or a part's JSON record), with its
-    ``detectors`` already parsed (the table keeps them as JSON text, a record as a list)."""
-    return Interval(
-        id=int(row["id"]),
-        log=str(row["log"]),
-        topic=str(row["topic"]),
-        start_ns=int(row["start_ns"]),
-        end_ns=int(row["end_ns"]),
-        n_frames=int(row["n_frames"]),
-        detectors=tuple(str(d) for d in detectors),
-        peak_t_ns=int(row["peak_t_ns"]),
-        peak_score=float(row["peak_score"]),
-        reasons=reasons_from_json(row["reasons"]),
-    )
 
 
 def intervals_from_frame(df: pd.DataFrame) -> list[Interval]:

@@ -17,12 +17,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from logscan._lazy import lazy_getattr
 from logscan.cache import Cache
 from logscan.config import ScanConfig, load_config
 from logscan.errors import ConfigError
 from logscan.scan.context import ScanContext
 from logscan.scan.executors import EXECUTORS, Executor, ExecutorReport, ScanJob, get_executor
-from logscan.scan.log_scan import scan_log, scan_one
 from logscan.scan.records import LogOutcome, LogResult, LogStats, ScoredFrame
 from logscan.scan.run import (
     NullProgress,
@@ -37,7 +37,11 @@ from logscan.scan.run import (
 from logscan.scan.stages import threshold_of
 
 if TYPE_CHECKING:
+    import pandas as pd
+
     from logscan.outputs.sinks import OutputSink, RecordingSink, ThumbnailSink
+    from logscan.scan.incremental import PartStore, Plan
+    from logscan.scan.log_scan import scan_log, scan_one
 
 
 def _config(config: ScanConfig | Path | str | Mapping[str, Any] | None) -> ScanConfig:
@@ -108,13 +112,8 @@ class _Scan:
 
     def run(self) -> Run:
         from logscan.logs import find_logs
-        from logscan.outputs.part_tables import (
-            PARTS_ATTR,
-            concat_results,
-            log_table,
-            reusable_run_table,
-        )
-        from logscan.outputs.tables import intervals_frame
+        from logscan.outputs._names import report_pages
+        from logscan.scan import uptodate
         from logscan.scan.incremental import PartStore, settings_key
 
         ctx, start = self.ctx, time.perf_counter()
@@ -139,7 +138,8 @@ class _Scan:
             first_interval_id=plan.next_interval_id(),
             on_log_done=lambda o: self._store(parts, outputs, o),
         )
-        report = self.executor.run(job)
+        # nothing to scan: no executor starts (a Ray cluster, an LLM endpoint's probe)
+        report = self.executor.run(job) if plan.scan_paths else ExecutorReport([])
         parts.remove(plan.removed)
         fresh = {o.name: o for o in report.outcomes}
         outcomes = [
@@ -165,6 +165,39 @@ class _Scan:
         done = [o.result for o in outcomes if o.result is not None]
         digests = [(res.name, parts.digest(res.name)) for res in done]
         stored = [(n, d) for n, d in digests if d is not None]
+        meta = self.meta(report, summary, done, outputs)
+        key = None
+        if paths and len(stored) == len(done) == len(paths):
+            key = uptodate.run_key(self.run_dir, parts.key, stored, meta)
+        pages = report_pages(names) if ctx.settings.report else []
+        if len(plan.reused) == len(paths) and key and uptodate.is_current(self.run_dir, key, pages):
+            uptodate.restamp(self.run_dir, key, pages, meta)
+            return Run(self.run_dir, meta=meta)  # the tables are read if asked for
+        uptodate.invalidate(self.run_dir)
+        frames_df, intervals_df = self._tables(parts, plan, outputs, done, stored)
+        for sink in outputs.sinks:
+            sink.on_run_done(self.run_dir, frames_df, intervals_df, meta)
+        if key:
+            uptodate.commit(self.run_dir, key, pages)
+        return Run(self.run_dir, frames_df, intervals_df, meta)
+
+    def _tables(
+        self,
+        parts: PartStore,
+        plan: Plan,
+        outputs: _Outputs,
+        done: list[LogResult],
+        stored: list[tuple[str, str]],
+    ) -> tuple[pd.DataFrame, pd.DataFrame]:
+        """The run's results and intervals tables, joined from the logs' parts."""
+        from logscan.outputs.part_tables import (
+            PARTS_ATTR,
+            concat_results,
+            log_table,
+            reusable_run_table,
+        )
+        from logscan.outputs.tables import intervals_frame
+
         frames_df = None
         if len(stored) == len(done) and all(res.name in plan.reused for res in done):
             frames_df = reusable_run_table(self.run_dir, stored)  # nothing changed
@@ -187,10 +220,7 @@ class _Scan:
         if len(stored) == len(done):  # the next scan takes this table as it is, if no part changes
             frames_df.attrs[PARTS_ATTR] = [list(p) for p in stored]
         intervals_df = intervals_frame([iv for res in done for iv in res.intervals])
-        meta = self.meta(report, summary, done, outputs)
-        for sink in outputs.sinks:
-            sink.on_run_done(self.run_dir, frames_df, intervals_df, meta)
-        return Run(self.run_dir, frames_df, intervals_df, meta)
+        return frames_df, intervals_df
 
     def _detectors(self, profile: str) -> dict[str, Any]:
         """``run.json["detectors"]`` entries of ``profile``'s loaded bundle."""
@@ -286,6 +316,14 @@ __all__ = [
     "scan_log",
     "scan_one",
 ]
+
+
+# what scans a log (numpy, the stages) is loaded on first use: not by a rescan that reuses every log
+__getattr__ = lazy_getattr(
+    __name__,
+    globals(),
+    {"scan_log": "logscan.scan.log_scan", "scan_one": "logscan.scan.log_scan"},
+)
 
 
 class _ScanModule(types.ModuleType):

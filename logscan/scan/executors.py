@@ -20,7 +20,6 @@ from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 from logscan.errors import ConfigError
 from logscan.scan.context import ScanContext
-from logscan.scan.log_scan import scan_one
 from logscan.scan.records import LogOutcome
 
 if TYPE_CHECKING:
@@ -100,13 +99,15 @@ class LocalExecutor:
     name: ClassVar[str] = "local"
 
     def run(self, job: ScanJob) -> ExecutorReport:
+        from logscan.scan import log_scan  # (numpy and the stages: loaded only to scan)
+
         ctx = job.ctx
         outcomes: list[LogOutcome] = []
         next_id = job.first_interval_id
         errors: list[str] = []
         warnings: list[str] = []
         for path, name in zip(job.paths, job.names, strict=True):
-            outcome = scan_one(ctx, path, name, job.sinks, first_interval_id=next_id)
+            outcome = log_scan.scan_one(ctx, path, name, job.sinks, first_interval_id=next_id)
             if outcome.result is not None:
                 next_id += len(outcome.result.intervals)
             complete_log(job, outcome)

@@ -288,7 +288,7 @@ class PartStore:
         return names
 
     def _load(self, name: str, fingerprint: str, notes: list[str]) -> StoredLog | None:
-        from logscan.outputs.part_tables import intervals_from_json
+        from logscan.outputs.interval_records import intervals_from_json
 
         d = self.part_dir(name)
         meta_path = d / "part.json"
@@ -353,7 +353,8 @@ class PartStore:
         recording: str | None,
     ) -> bool:
         """Store a finished log's part (not a failed log, nor one whose LLM verdicts failed)."""
-        from logscan.outputs.part_tables import intervals_json, log_table, thumbs_of
+        from logscan.outputs.interval_records import intervals_json
+        from logscan.outputs.part_tables import log_table, thumbs_of
         from logscan.outputs.tables import write_parquet
 
         res = outcome.result
@@ -432,7 +433,7 @@ class PartStore:
     # -- logs that left the run ---------------------------------------------------------
     def remove(self, names: Iterable[str]) -> None:
         """Delete the parts, recordings, thumbnails and report pages of logs no longer scanned."""
-        from logscan.outputs.report_data import log_page_relpath
+        from logscan.outputs._names import log_page_relpath
         from logscan.outputs.sinks import recording_relpath
 
         for name in names:

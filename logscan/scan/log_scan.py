@@ -15,8 +15,6 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-import numpy as np
-
 from logscan.coverage import (
     CoverageError,
     corrupt_warning,
@@ -40,6 +38,8 @@ from logscan.scan.stages import (
 )
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from logscan.detectors import DetectorBundle
     from logscan.outputs.sinks import OutputSink
 
@@ -221,11 +221,12 @@ class _LogScan:
         self, bundle: DetectorBundle | None, names: Sequence[str], items: Sequence[DetectItem]
     ) -> tuple[dict[str, np.ndarray], dict[str, list[tuple[Reason, ...]]]]:
         """Every detector's scores of a batch (NaN where a detector did not score a frame)
-        and, per detector and frame, its reasons where it flagged the frame.
-
-        Text detectors score only observed descriptions: an unobserved frame
-        (``unmatched`` / ``no_source``) gets NaN from them, never the score of an empty text.
+        and, per detector and frame, its reasons where it flagged the frame. Text detectors
+        score only observed descriptions: an unobserved frame (``unmatched`` / ``no_source``)
+        gets NaN from them, never the score of an empty text.
         """
+        import numpy as np
+
         out: dict[str, np.ndarray] = {}
         why: dict[str, list[tuple[Reason, ...]]] = {}
         if bundle is None or not names:

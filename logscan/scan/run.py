@@ -12,13 +12,14 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import Any, Protocol
-
-import pandas as pd
+from typing import TYPE_CHECKING, Any, Protocol
 
 from logscan import __version__
 from logscan.errors import LogscanError
 from logscan.scan.records import LogOutcome, LogStats
+
+if TYPE_CHECKING:
+    import pandas as pd
 
 
 class Progress(Protocol):
@@ -141,18 +142,43 @@ def _unique(lines: Sequence[str]) -> list[str]:
     return list(dict.fromkeys(lines))
 
 
-@dataclass
 class Run:
-    """A finished scan: the same tables the CLI writes, as pandas DataFrames."""
+    """A finished scan: the same tables the CLI writes, as pandas DataFrames.
 
-    dir: Path
-    frames: pd.DataFrame
-    intervals: pd.DataFrame
-    meta: dict[str, Any]
+    A table not handed over is read from the run directory on first use (a rescan of
+    an unchanged tree keeps the run's tables as they are and reads none of them).
+    """
+
+    def __init__(
+        self,
+        dir: Path,
+        frames: pd.DataFrame | None = None,
+        intervals: pd.DataFrame | None = None,
+        meta: dict[str, Any] | None = None,
+    ) -> None:
+        self.dir = Path(dir)
+        self._frames = frames
+        self._intervals = intervals
+        self.meta: dict[str, Any] = dict(meta or {})
+
+    @property
+    def frames(self) -> pd.DataFrame:
+        if self._frames is None:
+            self._frames = _read_table(self.dir / "results.parquet", required=True)
+        return self._frames
+
+    @property
+    def intervals(self) -> pd.DataFrame:
+        if self._intervals is None:
+            self._intervals = _read_table(self.dir / "intervals.parquet", required=False)
+        return self._intervals
 
     @property
     def summary(self) -> dict[str, Any]:
         return dict(self.meta.get("summary", {}))
+
+    def __repr__(self) -> str:
+        return f"Run({str(self.dir)!r}, logs={self.summary.get('logs')})"
 
     @classmethod
     def load(cls, run_dir: Path | str) -> Run:
@@ -171,6 +197,8 @@ class Run:
 
 
 def _read_table(path: Path, *, required: bool) -> pd.DataFrame:
+    import pandas as pd
+
     if not path.is_file():
         if required:
             raise LogscanError(

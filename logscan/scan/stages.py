@@ -14,15 +14,13 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Literal, Protocol, TypeVar, runtime_checkable
 
-import numpy as np
-
 from logscan.cache import Cache, make_key
 from logscan.codec import description_from_json, description_to_json
-from logscan.fuse import fuse_frames
 from logscan.records import DetectorScore, Frame, Reason, SceneDescription, Verdict
 
 if TYPE_CHECKING:
@@ -263,6 +261,8 @@ class DetectStage:
         else:
             batch = [it.description for it in items]
             fresh = {n: self.bundle.score(n, batch) for n in self.names}
+        import numpy as np
+
         cols = [np.asarray(fresh[n], dtype=np.float64) for n in self.names]
         why: list[dict[int, tuple[Reason, ...]]] = []
         for n, col in zip(self.names, cols, strict=True):
@@ -303,8 +303,9 @@ def _in_frame(reason: Reason, frame: Frame, scored: object) -> Reason:
     :func:`logscan.intervals.flag_reasons` takes its box from each frame's own description.
     """
     box = None if reason.phrase is not None else reason.box
-    if box is not None and isinstance(scored, np.ndarray) and scored.shape[1] != frame.width:
-        k = frame.width / scored.shape[1]
+    width = getattr(scored, "shape", (0, frame.width))[1]  # the image the detector saw
+    if box is not None and width != frame.width:
+        k = frame.width / width
         box = (box[0] * k, box[1] * k, box[2] * k, box[3] * k)
     return reason if box == reason.box else dataclasses.replace(reason, box=box)
 
@@ -358,7 +359,7 @@ class Cascade:
         for name, score in scores.items():
             det = detectors[name]
             thr = threshold_of(det)
-            if np.isnan(score):
+            if math.isnan(score):
                 return True
             if score > thr:
                 return True
@@ -387,6 +388,8 @@ class FusionPolicy:
         known: Sequence[str],
     ) -> tuple[list[tuple[DetectorScore, ...]], list[bool | None]]:
         """Per frame, its detector scores and fused flag (``None``: no fused detector observed it)."""
+        from logscan.fuse import fuse_frames  # numpy: not loaded by a rescan that reuses every log
+
         return fuse_frames(
             scores,
             no_source,

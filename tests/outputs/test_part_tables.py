@@ -3,15 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
-import json
 from pathlib import Path
 
 import pandas as pd
 import pytest
 from outputs_data import Scan, make_scan
 
-from logscan.errors import OutputError
-from logscan.outputs.part_tables import concat_results, intervals_from_json, intervals_json
+from logscan.outputs.part_tables import concat_results
 from logscan.outputs.tables import detector_names, read_parquet, results_frame, write_parquet
 from logscan.records import DetectorScore, FrameResult
 
@@ -57,10 +55,3 @@ def test_concat_keeps_extra_columns_after_the_results_columns() -> None:
     assert list(joined.columns)[-1] == "thumb"
     assert list(joined["thumb"]) == ["a0", "a1", "a2", "b0", "b1"]
     assert list(concat_results([]).columns) == list(results_frame([]).columns)
-
-
-def test_intervals_json_round_trip(scan: Scan) -> None:
-    records = json.loads(json.dumps(intervals_json(scan.intervals)))
-    assert intervals_from_json(records) == scan.intervals
-    with pytest.raises(OutputError, match="malformed interval"):
-        intervals_from_json([{"id": 1}])

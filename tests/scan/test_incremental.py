@@ -13,7 +13,7 @@ import pandas as pd
 import pytest
 
 import logscan.logs
-import logscan.scan.executors as executors
+import logscan.scan.log_scan as log_scan
 from logscan.config import load_config
 from logscan.outputs.report_data import log_page_relpath
 from logscan.outputs.sinks import recording_relpath
@@ -225,7 +225,7 @@ def test_crashed_scan_resumes_from_the_finished_logs(
     tree, cold_run = cold
     run = tmp_path / "run"
     calls: list[str] = []
-    real = executors.scan_one
+    real = log_scan.scan_one
 
     def crash_on_second(ctx: Any, path: Path, name: str, *a: Any, **kw: Any) -> Any:
         calls.append(name)
@@ -233,10 +233,10 @@ def test_crashed_scan_resumes_from_the_finished_logs(
             raise KeyboardInterrupt  # the process dies mid-scan
         return real(ctx, path, name, *a, **kw)
 
-    monkeypatch.setattr(executors, "scan_one", crash_on_second)
+    monkeypatch.setattr(log_scan, "scan_one", crash_on_second)
     with pytest.raises(KeyboardInterrupt):
         scan(tree, _config(cold_run.parent), out=run)
-    monkeypatch.setattr(executors, "scan_one", real)
+    monkeypatch.setattr(log_scan, "scan_one", real)
     assert len(list((run / PARTS_DIR).glob("*/part.json"))) == 1
     result = scan(tree, _config(cold_run.parent), out=run)
     assert result.summary["logs_reused"] == 1 and result.summary["logs_rescanned"] == 2
