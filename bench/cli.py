@@ -4,8 +4,10 @@ Each command runs as a fresh process (``python -m logscan.cli ...``), ``--repeat
 times, interleaved with two baselines measured in the same run:
 
 * ``python -c pass``: the interpreter floor (site, the editable install finder);
-* ``python -c "import logscan.scan"``: what every command paid before the CLI
-  imported its command modules lazily (torch, pandas, pyarrow, rerun ...).
+* ``python -c "import pandas, logscan.scan.log_scan, logscan.outputs.html"``: the scan
+  stack (pandas, pyarrow, numpy, the stages, the report), what every command paid before
+  the CLI imported its command modules lazily (``import logscan.scan`` itself is light
+  now: it loads what scans a log on first use).
 
 It prints the median wall time of each, the ratio to both baselines, the targets
 (``--help`` <= 0.35 s, ``info`` <= 0.6 s wall on the 2-core dev machine), the CPU
@@ -46,6 +48,7 @@ HEAVY = (
     "rosbags",
 )
 TARGETS = {"--help": 0.35, "info": 0.6}
+EAGER = "import pandas, logscan.scan.log_scan, logscan.outputs.html"
 
 #: Runs the CLI in-process like ``python -m logscan.cli`` and prints, at exit, the heavy
 #: modules that were imported (a separate run from the timed ones).
@@ -99,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     py = sys.executable
     cases = {
         "python -c pass": [py, "-c", "pass"],
-        "import logscan.scan": [py, "-c", "import logscan.scan"],
+        EAGER: [py, "-c", EAGER],
         "--help": [py, "-m", "logscan.cli", "--help"],
         "info": [py, "-m", "logscan.cli", "info", str(a.log)],
     }
@@ -116,11 +119,11 @@ def main(argv: list[str] | None = None) -> int:
     cpu = {k: statistics.median(v) for k, v in cpus.items()}
     print(f"load average {os.getloadavg()[0]:.2f} {os.getloadavg()[1]:.2f} ({os.cpu_count()} cpus)")
     print(f"log: {a.log} ({a.log.stat().st_size / 1e6:.1f} MB), median of {a.repeat} runs")
-    floor, eager = med["python -c pass"], med["import logscan.scan"]
+    floor, eager = med["python -c pass"], med[EAGER]
     print(f"  {'python -c pass':22s} {floor:6.3f} s wall {cpu['python -c pass']:6.3f} s cpu")
     print(
-        f"  {'import logscan.scan':22s} {eager:6.3f} s wall {cpu['import logscan.scan']:6.3f} s cpu"
-        "   (the eager-import baseline)"
+        f"  {'eager import':22s} {eager:6.3f} s wall {cpu[EAGER]:6.3f} s cpu"
+        f"   (the baseline: {EAGER})"
     )
     ok = True
     for name in ("--help", "info"):
