@@ -149,22 +149,21 @@ def read_keyed(path: Path, key: str) -> str | None:
 
 #: ``run.json`` top-level keys about the scan's own run, not its results.
 RUN_ACTIVITY = frozenset({"created", "incremental"})
-#: ``run.json["summary"]`` counters of the work a scan did (a rescan that reuses a log does
-#: none of it) and its time: not shown in the report, not part of its keys.
+#: ``run.json["summary"]`` counters of the work a scan did: a log reused from its part did
+#: none of it in this scan (:func:`logscan.scan.incremental.reused_stats` zeroes them).
+WORK_COUNTERS = (
+    "describe_computations",
+    "detector_computations",
+    "detector_cache_hits",
+    "llm_requests",
+    "llm_retried",
+    "llm_failed",
+    "llm_cache_hits",
+)
+#: The summary's work counters, incremental counters and time: not shown in the report,
+#: not part of its keys.
 SUMMARY_ACTIVITY = frozenset(
-    {
-        "wall_s",
-        "logs_reused",
-        "logs_rescanned",
-        "logs_removed",
-        "describe_computations",
-        "detector_computations",
-        "detector_cache_hits",
-        "llm_requests",
-        "llm_retried",
-        "llm_failed",
-        "llm_cache_hits",
-    }
+    {*WORK_COUNTERS, "wall_s", "logs_reused", "logs_rescanned", "logs_removed"}
 )
 
 
@@ -195,6 +194,7 @@ __all__ = [
     "RENDERERS",
     "RUN_ACTIVITY",
     "SUMMARY_ACTIVITY",
+    "WORK_COUNTERS",
     "Rows",
     "code_digest",
     "is_current",

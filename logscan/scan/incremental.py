@@ -40,6 +40,7 @@ from typing import TYPE_CHECKING, Any
 from logscan import __version__
 from logscan._io import atomic_write_text, sha256_file
 from logscan.outputs._names import slug
+from logscan.outputs.page_keys import WORK_COUNTERS
 from logscan.scan.records import LogOutcome, LogResult, LogStats, stats_from_json, stats_to_json
 from logscan.versions import detector_versions
 
@@ -66,16 +67,6 @@ VOLATILE_KEYS = frozenset(
         "llm.keep_going",
         "llm.capabilities_ttl_s",
     }
-)
-#: Counters of work done: a reused log did none of it in this scan.
-WORK_COUNTERS = (
-    "describe_computations",
-    "detector_computations",
-    "detector_cache_hits",
-    "llm_requests",
-    "llm_retried",
-    "llm_failed",
-    "llm_cache_hits",
 )
 
 

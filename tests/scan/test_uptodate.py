@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -20,7 +21,8 @@ from logscan.outputs._names import report_pages
 from logscan.outputs.page_keys import RUN_ACTIVITY, SUMMARY_ACTIVITY, stamp_created, steady_meta
 from logscan.review import REVIEWS_FILE
 from logscan.scan import scan
-from logscan.scan.incremental import PARTS_DIR, WORK_COUNTERS
+from logscan.scan.incremental import PARTS_DIR, reused_stats
+from logscan.scan.records import LogStats
 from logscan.scan.uptodate import KEY_FILE, TABLES
 
 SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs" / "manip"
@@ -158,11 +160,12 @@ def test_touched_log_is_scanned_and_the_outputs_rewritten(work: tuple[Path, Path
 
 
 def test_activity_is_what_a_reused_log_does_not_redo() -> None:
-    """The report's keys leave out exactly the counters a reused log zeroes, the
-    incremental counters and the time: a rescan that reuses every log keeps the report."""
-    assert set(WORK_COUNTERS) | {"logs_reused", "logs_rescanned", "logs_removed", "wall_s"} == set(
-        SUMMARY_ACTIVITY
-    )
+    """The report's keys leave out the counters a reused log zeroes (and the incremental
+    counters and the time): a rescan that reuses every log keeps the report."""
+    ones = LogStats(**{f.name: 1 for f in dataclasses.fields(LogStats) if f.type in ("int", int)})
+    zeroed = {k for k, v in reused_stats(ones).counters().items() if v == 0}
+    assert zeroed and zeroed <= SUMMARY_ACTIVITY
+    assert {"wall_s", "logs_reused", "logs_rescanned", "logs_removed"} <= SUMMARY_ACTIVITY
     meta = {"created": "t", "incremental": {}, "root": "r", "summary": {"frames": 3, "wall_s": 1}}
     assert steady_meta(meta) == {"root": "r", "summary": {"frames": 3}}
     assert {"created", "incremental"} == RUN_ACTIVITY
