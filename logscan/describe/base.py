@@ -242,6 +242,14 @@ def model_links(info: LogInfo, source: str) -> tuple[PerceptionLink, ...]:
     )
 
 
+_MISSING = object()
+#: Dotted field names split once (``field_of`` runs for every field of every message).
+_PARTS: dict[str, tuple[str, ...]] = {}
+#: Per type, whether it is a Mapping (an ABC check on every field read costs more than
+#: the read).
+_MAPPING: dict[type, bool] = {}
+
+
 def field_of(obj: Any, *names: str, default: Any = None) -> Any:
     """Return the first present field among ``names`` of an object or a mapping.
 
@@ -249,23 +257,21 @@ def field_of(obj: Any, *names: str, default: Any = None) -> Any:
     namespaces; this reads any of them the same way. Dotted names walk nested fields.
     """
     for name in names:
+        parts = _PARTS.get(name)
+        if parts is None:
+            parts = _PARTS[name] = tuple(name.split("."))
         cur: Any = obj
-        ok = True
-        for part in name.split("."):
-            if cur is None:
-                ok = False
+        for part in parts:
+            kind = type(cur)
+            mapping = _MAPPING.get(kind)
+            if mapping is None:
+                if len(_MAPPING) > 4096:  # message classes made per log: keep it bounded
+                    _MAPPING.clear()
+                mapping = _MAPPING[kind] = isinstance(cur, Mapping)
+            cur = cur.get(part, _MISSING) if mapping else getattr(cur, part, _MISSING)
+            if cur is None or cur is _MISSING:
                 break
-            if isinstance(cur, Mapping):
-                if part not in cur:
-                    ok = False
-                    break
-                cur = cur[part]
-            elif hasattr(cur, part):
-                cur = getattr(cur, part)
-            else:
-                ok = False
-                break
-        if ok and cur is not None:
+        if cur is not None and cur is not _MISSING:
             return cur
     return default
 

@@ -97,3 +97,22 @@ def test_describing_a_ros1_bag_while_its_frames_are_sampled(tmp_path: Path) -> N
             states.extend(d.state for d in describer.describe([frame], ctx))
     assert got == alone and len(got) >= 10
     assert states == ["described"] * len(got)
+
+
+def test_field_of_reads_objects_mappings_and_dotted_names_alike() -> None:
+    from types import MappingProxyType, SimpleNamespace
+
+    from logscan.describe.base import field_of
+
+    msg = SimpleNamespace(header=SimpleNamespace(frame_id="cam", stamp=None), score=0.0)
+    assert field_of(msg, "header.frame_id") == "cam"
+    assert field_of(msg, "header.stamp", "header.frame_id") == "cam"  # None: the next name
+    assert field_of(msg, "score") == 0.0  # a falsy value is present
+    assert field_of(msg, "header.stamp.sec", default=-1) == -1  # walks through None: absent
+    doc = {"items": [1], "header": MappingProxyType({"frame_id": "lidar"})}
+    assert field_of(doc, "items") == [1]  # a key, never the mapping's method of that name
+    assert field_of(doc, "header.frame_id") == "lidar"  # any Mapping, not only dict
+    assert field_of(doc, "keys", default="none") == "none"
+    assert field_of(None, "header", default=3) == 3
+    for _ in range(2):  # the per-type and per-name memos give the same answers again
+        assert field_of([msg, doc][_], "header.frame_id") == ["cam", "lidar"][_]
