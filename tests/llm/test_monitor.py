@@ -58,13 +58,13 @@ def test_free_text_mode_parses_the_paper_format(llm_server) -> None:
 
 @pytest.mark.parametrize("fault", ["429", "500", "malformed", "truncated", "hang"])
 def test_every_fault_ends_as_verdict_or_undetermined(llm_server, fault: str) -> None:
-    llm_server.hang_s = 1.0
+    llm_server.hang_s = 3.0  # past the timeout, which a good answer on a busy box is not
     llm_server.script(Behaviour(fault, retry_after="0"), Behaviour(fault, retry_after="0"))
-    strict = monitor(llm_server, max_retries=0, timeout_s=0.3)
+    strict = monitor(llm_server, max_retries=0, timeout_s=1.0)
     (v,) = strict.judge([BILLBOARD])
     assert v.label == "undetermined" and v.score is None and v.error
     assert strict.stats.undetermined == 1 and strict.stats.errors == 1
-    patient = monitor(llm_server, max_retries=3, timeout_s=0.3)
+    patient = monitor(llm_server, max_retries=3, timeout_s=1.0)
     (v2,) = patient.judge([BILLBOARD])
     assert v2.label == "anomaly" and v2.error is None
 

@@ -55,9 +55,11 @@ def test_429_honours_retry_after(llm_server) -> None:
     "fault", ["500", "malformed", "truncated", "hang", Behaviour("status", status=503)]
 )
 def test_transient_faults_are_retried(llm_server, fault: object) -> None:
-    llm_server.hang_s = 2.0
+    # the timeout must cut the hang but not the good third answer on a busy CI box (0.3 s
+    # once timed out a good answer there: 4 attempts)
+    llm_server.hang_s = 4.0
     llm_server.script(fault, fault)  # type: ignore[arg-type]
-    b = backend(llm_server, timeout_s=0.3)
+    b = backend(llm_server, timeout_s=1.5)
     (text,) = asyncio.run(_many(b, 1))
     assert "Overall Scenario Classification" in text
     assert b.stats.attempts == 3 and b.stats.retries == 2 and len(llm_server.chat_requests) == 3
