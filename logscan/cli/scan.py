@@ -134,6 +134,10 @@ def scan_command(
         warn(w)
     for n in s.get("notes", []):
         note(n)
+    if run.meta.get("incremental", {}).get("outputs_kept") and not as_json:
+        note(
+            "no log, setting or verdict changed since this run's last scan: its tables and report are kept as they are"
+        )
     if as_json:
         typer.echo(json.dumps({"run": str(run.dir), **s}, indent=2))
     else:

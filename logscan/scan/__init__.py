@@ -170,7 +170,10 @@ class _Scan:
         if paths and len(stored) == len(done) == len(paths):
             key = uptodate.run_key(self.run_dir, parts.key, stored, meta)
         pages = report_pages(names) if ctx.settings.report else []
-        if len(plan.reused) == len(paths) and key and uptodate.is_current(self.run_dir, key, pages):
+        kept = key is not None and len(plan.reused) == len(paths)
+        kept = kept and uptodate.is_current(self.run_dir, key or "", pages)
+        meta["incremental"]["outputs_kept"] = kept  # (not a key input: scan activity)
+        if kept and key:
             uptodate.restamp(self.run_dir, key, pages, meta)
             return Run(self.run_dir, meta=meta)  # the tables are read if asked for
         uptodate.invalidate(self.run_dir)

@@ -8,7 +8,8 @@ and templates that render the report -- equal those the run directory's outputs
 were last written from, the scan writes only ``run.json`` (this scan's time and
 summary) and the index page's time stamp. No table is read or joined and no page
 is rendered (neither pandas nor numpy is imported): the rescan costs the logs'
-fingerprints and the parts' checks.
+fingerprints and the parts' checks. ``run.json["incremental"]["outputs_kept"]`` says
+whether a scan took this path, and ``logscan scan`` says so in one note.
 
 The key, with the size and mtime of every table and page it vouches for, is
 committed to ``parts/run-key`` after a scan's outputs are written, and removed

@@ -33,7 +33,8 @@ runpy.run_module("logscan.cli", run_name="__main__", alter_sys=True)
 
 
 def _run(args: list[str], cwd: Path) -> tuple[int, str, set[str]]:
-    """Exit code, stdout and the imported modules of ``logscan ARGS`` in a fresh process."""
+    """Exit code, stdout then stderr, and the imported modules of ``logscan ARGS`` in a
+    fresh process."""
     env = dict(
         os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
     )
@@ -47,7 +48,8 @@ def _run(args: list[str], cwd: Path) -> tuple[int, str, set[str]]:
     )
     mods = [ln for ln in proc.stderr.splitlines() if ln.startswith("MODULES ")]
     assert mods, proc.stderr
-    return proc.returncode, proc.stdout, set(json.loads(mods[-1][len("MODULES ") :]))
+    out = proc.stdout + proc.stderr
+    return proc.returncode, out, set(json.loads(mods[-1][len("MODULES ") :]))
 
 
 @pytest.fixture(scope="module")
@@ -155,9 +157,12 @@ def test_warm_rescan_imports_no_model_decoder_or_reader(small_mcap: Path, tmp_pa
     code, out, cold = _run(args, tmp_path)
     assert code == 0, out
     assert "cv2" in cold and "logscan.logs.mcap_reader" in cold  # the probe sees them
+    assert "pandas" in cold and "report are kept" not in out
     code, out, warm = _run(args, tmp_path)
     assert code == 0, out
     meta = json.loads((tmp_path / "run" / "run.json").read_text())
-    assert meta["incremental"]["logs_reused"] == 1
-    for heavy in ("torch", "transformers", "cv2", "rerun", "rosbags", "logscan.logs.mcap_reader"):
-        assert heavy not in warm, heavy
+    assert meta["incremental"]["logs_reused"] == 1 and meta["incremental"]["outputs_kept"]
+    assert "its tables and report are kept as they are" in " ".join(out.split())  # one note
+    heavy = ("torch", "transformers", "cv2", "rerun", "rosbags", "logscan.logs.mcap_reader")
+    for name in (*heavy, "pandas", "numpy"):  # the run's tables and report are kept
+        assert name not in warm, name

@@ -99,6 +99,7 @@ def test_cold_scan_stores_one_part_per_log(cold: tuple[Path, Path]) -> None:
         "logs_rescanned": 3,
         "logs_removed": 0,
         "removed": [],
+        "outputs_kept": False,
     }
     parts = sorted(json.loads(p.read_text())["name"] for p in (run / PARTS_DIR).glob("*/part.json"))
     assert parts == sorted(LOGS)

@@ -78,6 +78,7 @@ def test_first_rescan_after_a_cold_scan_keeps_every_table_and_page(
     assert _outputs(run) == {**before, "index.html": _outputs(run)["index.html"]}
     after = json.loads((run / "run.json").read_text())
     assert after["summary"]["logs_reused"] == 2 and after["summary"]["logs_rescanned"] == 0
+    assert after["incremental"]["outputs_kept"] and not meta["incremental"]["outputs_kept"]
     assert after["created"] >= meta["created"] and steady_meta(after) == steady_meta(meta)
     # the index only got this scan's time; its key line (the rendered page's) is unchanged
     assert (run / "index.html").read_text() == stamp_created(index, after["created"])
@@ -103,8 +104,9 @@ def test_changed_verdicts_render_the_report_again(work: tuple[Path, Path]) -> No
     tree, run = work
     before = _outputs(run)
     (run / REVIEWS_FILE).write_text(json.dumps({"version": 1, "reviews": {}}))
-    scan(tree, _config(run.parent), out=run)
+    again = scan(tree, _config(run.parent), out=run)
     assert _outputs(run)["results.parquet"] != before["results.parquet"]  # not kept: rewritten
+    assert again.meta["incremental"]["outputs_kept"] is False
 
 
 def test_an_output_deleted_or_edited_is_written_again(work: tuple[Path, Path]) -> None:
