@@ -337,6 +337,9 @@ def write_report(
         if col not in frames.columns:
             raise OutputError(f"{str(run_dir)!r}: results table has no {col!r} column")
     frames = frames.drop(columns=[c for c in _UNUSED if c in frames.columns])
+    # pandas deep-copies ``attrs`` into every column and row it hands out: the run table's
+    # list of parts (for the next scan, not for the report) doubled the report's time
+    frames.attrs = {}
     logs = _logs(frames, intervals, meta)
     revs, review_error = _reviews(run_dir, reviews)
     by_log, empty = _by_log(frames), frames.iloc[0:0]

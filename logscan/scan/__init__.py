@@ -182,6 +182,7 @@ class _Scan:
             sink.on_run_done(self.run_dir, frames_df, intervals_df, meta)
         if key:
             uptodate.commit(self.run_dir, key, pages)
+        frames_df.attrs.clear()  # written with the table; pandas would copy it into every column
         return Run(self.run_dir, frames_df, intervals_df, meta)
 
     def _tables(

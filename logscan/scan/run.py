@@ -206,9 +206,11 @@ def _read_table(path: Path, *, required: bool) -> pd.DataFrame:
             )
         return pd.DataFrame()
     try:
-        return pd.read_parquet(path)
+        table = pd.read_parquet(path)
     except (OSError, ValueError) as err:
         raise LogscanError(f"{str(path)!r}: cannot read results: {err}") from err
+    table.attrs.clear()  # the parts a scan joined it from: copied by pandas into every column
+    return table
 
 
 LLM_NOTES = {

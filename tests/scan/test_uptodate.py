@@ -19,10 +19,12 @@ import logscan.outputs.sinks as sinks
 from logscan.config import load_config
 from logscan.outputs._names import report_pages
 from logscan.outputs.page_keys import RUN_ACTIVITY, SUMMARY_ACTIVITY, stamp_created, steady_meta
+from logscan.outputs.part_tables import PARTS_ATTR
 from logscan.review import REVIEWS_FILE
 from logscan.scan import scan
 from logscan.scan.incremental import PARTS_DIR, reused_stats
 from logscan.scan.records import LogStats
+from logscan.scan.run import Run
 from logscan.scan.uptodate import KEY_FILE, TABLES
 
 SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs" / "manip"
@@ -84,6 +86,10 @@ def test_first_rescan_after_a_cold_scan_keeps_every_table_and_page(
     assert (run / "index.html").read_text() == stamp_created(index, after["created"])
     pd.testing.assert_frame_equal(again.frames, table)  # read from the run when asked
     assert again.summary == after["summary"]
+    # the file keeps the parts it was joined from (for the next scan); a Run's table does
+    # not carry them (pandas would deep-copy them into every column it hands out)
+    assert table.attrs[PARTS_ATTR] and again.frames.attrs == {}
+    assert Run.load(run).frames.attrs == {}
 
 
 def test_a_kept_run_loads_neither_pandas_nor_numpy(work: tuple[Path, Path]) -> None:
