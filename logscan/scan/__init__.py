@@ -170,12 +170,12 @@ class _Scan:
         if paths and len(stored) == len(done) == len(paths):
             key = uptodate.run_key(self.run_dir, parts.key, stored, meta)
         pages = report_pages(names) if ctx.settings.report else []
-        kept = key is not None and len(plan.reused) == len(paths)
-        kept = kept and uptodate.is_current(self.run_dir, key or "", pages)
-        meta["incremental"]["outputs_kept"] = kept  # (not a key input: scan activity)
-        if kept and key:
+        unchanged = len(plan.reused) == len(paths)
+        if key is not None and unchanged and uptodate.is_current(self.run_dir, key, pages):
+            meta["incremental"]["outputs_kept"] = True  # (not a key input: scan activity)
             uptodate.restamp(self.run_dir, key, pages, meta)
             return Run(self.run_dir, meta=meta)  # the tables are read if asked for
+        meta["incremental"]["outputs_kept"] = False
         uptodate.invalidate(self.run_dir)
         frames_df, intervals_df = self._tables(parts, plan, outputs, done, stored)
         for sink in outputs.sinks:
