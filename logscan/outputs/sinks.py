@@ -194,6 +194,11 @@ class RecordingSink(OutputSink):
             self._open.pop(log).__exit__(None, None, None)
 
 
+def write_run_json(run_dir: Path, meta: Mapping[str, Any]) -> None:
+    """``run_dir/run.json``, atomically."""
+    atomic_write_text(Path(run_dir) / "run.json", json.dumps(meta, indent=2, default=str))
+
+
 class TablesSink(OutputSink):
     """``results.parquet``, ``intervals.parquet`` and ``run.json``, each written atomically."""
 
@@ -204,7 +209,7 @@ class TablesSink(OutputSink):
 
         write_parquet(frames, run_dir / "results.parquet")
         write_parquet(intervals, run_dir / "intervals.parquet")
-        atomic_write_text(run_dir / "run.json", json.dumps(meta, indent=2, default=str))
+        write_run_json(run_dir, meta)
 
 
 class ReportSink(OutputSink):
@@ -226,4 +231,5 @@ __all__ = [
     "TablesSink",
     "ThumbnailSink",
     "recording_relpath",
+    "write_run_json",
 ]

@@ -99,9 +99,10 @@ def commit(run_dir: Path, key: str, pages: Sequence[str]) -> None:
 def restamp(run_dir: Path, key: str, pages: Sequence[str], meta: Mapping[str, Any]) -> None:
     """Keep the outputs: write ``run.json`` (this scan's time and summary) and the index's time."""
     from logscan.outputs.page_keys import stamp_created
+    from logscan.outputs.sinks import write_run_json
 
     run_dir = Path(run_dir)
-    atomic_write_text(run_dir / "run.json", json.dumps(meta, indent=2, default=str))
+    write_run_json(run_dir, meta)
     if "index.html" in pages:
         index = run_dir / "index.html"
         text = index.read_text(encoding="utf-8")
