@@ -8,7 +8,6 @@ so that a reader needs no second parse.
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 from typing import Any, Literal
 
@@ -16,6 +15,7 @@ import pandas as pd
 
 from logscan._io import atomic_path, atomic_write_text
 from logscan.errors import OutputError
+from logscan.outputs.interval_records import is_na
 from logscan.outputs.tables import JSON_COLUMNS, read_parquet, write_parquet
 
 TABLES = ("results", "intervals")
@@ -23,9 +23,7 @@ FORMATS = ("csv", "json", "parquet")
 
 
 def _plain(value: Any, column: str) -> Any:
-    if value is None or value is pd.NA:
-        return None
-    if isinstance(value, float) and math.isnan(value):
+    if is_na(value):
         return None
     if column in JSON_COLUMNS and isinstance(value, str):
         return json.loads(value)

@@ -15,6 +15,7 @@ from typing import Any
 import pandas as pd
 
 from logscan.outputs._names import log_page_relpath
+from logscan.outputs.interval_records import is_na
 from logscan.review import Review, interval_key
 
 LLM = "llm"
@@ -22,7 +23,7 @@ LLM = "llm"
 
 def json_list(value: Any) -> list[Any]:
     """A JSON list column's value as a list (``[]`` for null, ``[text]`` for non-JSON text)."""
-    if value is None or value is pd.NA or (isinstance(value, float) and math.isnan(value)):
+    if is_na(value):
         return []
     if isinstance(value, (list, tuple)):
         return list(value)
