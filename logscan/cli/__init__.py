@@ -17,11 +17,11 @@ package (``tests/cli/test_lazy_imports.py``, ``bench/cli.py``).
 
 from __future__ import annotations
 
+import gc
 import importlib
 import sys
 from collections.abc import Iterable
-from importlib.metadata import EntryPoint, entry_points
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import typer
 import typer.main
@@ -30,6 +30,8 @@ from typer.core import TyperCommand, TyperGroup
 from logscan.cli._common import fail
 
 if TYPE_CHECKING:
+    from importlib.metadata import EntryPoint
+
     from typer._click import Command, Context, HelpFormatter  # typer's vendored click
 
 #: Command modules, in the order ``logscan --help`` lists them.
@@ -69,6 +71,12 @@ SUMMARIES = {
     "cache": "Inspect or clear the result cache (LLM answers, descriptions, features).",
     "llm": "Check an OpenAI-compatible LLM endpoint.",
 }
+
+#: Commands whose outputs are all written and closed by logscan itself when they return:
+#: their process ends without a last garbage collection of the objects still alive, 0.1 s
+#: of a 1 s ``logscan frames`` here (``gc.freeze``; objects are still freed as their
+#: modules are torn down, only reference cycles are left to the operating system).
+QUICK_EXIT = frozenset({"info", "frames"})
 
 #: ``ctx.meta`` key set while the top-level help lists the commands.
 _LISTING = "logscan.cli.listing"
@@ -179,11 +187,39 @@ def build_app(plugins: Iterable[EntryPoint]) -> typer.Typer:
     return target
 
 
-app = build_app(entry_points(group=COMMAND_GROUP))
+def installed_plugins() -> list[EntryPoint]:
+    """The installed ``logscan.commands`` entry points (reads every installed package's
+    metadata: about 0.05 s, plus each plugin's own imports when it registers)."""
+    from importlib.metadata import entry_points
+
+    return list(entry_points(group=COMMAND_GROUP))
 
 
-def main() -> None:
-    app()
+_APP: typer.Typer | None = None
+
+
+def __getattr__(name: str) -> Any:
+    """``app``: the full command, plugins included, built on first use."""
+    global _APP
+    if name != "app":
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    if _APP is None:
+        _APP = build_app(installed_plugins())
+    return _APP
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Run ``logscan``. A core command (``logscan info ...``) runs without looking for
+    plugins: they add commands of their own names, which that command line does not name."""
+    args = sys.argv[1:] if argv is None else argv
+    try:
+        if args and args[0] in COMMANDS:
+            build_app(())(args, prog_name="logscan")
+        else:
+            __getattr__("app")(args, prog_name="logscan")
+    finally:
+        if args and args[0] in QUICK_EXIT:
+            gc.freeze()  # the exit's last collection skips what is alive now
 
 
 __all__ = [

@@ -7,6 +7,7 @@ exit, which heavy modules it imported: the scan package, torch and pandas belong
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import subprocess
@@ -23,10 +24,16 @@ from logscan.cli import COMMANDS, SUMMARIES, app, load_command
 ROOT = Path(__file__).resolve().parents[2]
 HEAVY = ("torch", "transformers", "pandas", "pyarrow", "logscan.scan", "rerun", "logscan.detectors")
 CAM = "/cam/left/compressed"
+#: Stands in the probe's module set for "the command froze the heap before exiting".
+FROZE = "<gc frozen>"
+#: A command plugin installed in this environment (the sample generator, with --dev).
+PLUGIN = "logscan_samplegen.cli"
 
 _PROBE = """
 import atexit, json, runpy, sys
+import gc
 atexit.register(lambda: print("MODULES " + json.dumps(sorted(sys.modules)), file=sys.stderr))
+atexit.register(lambda: print(f"FROZEN {gc.get_freeze_count()}", file=sys.stderr))
 sys.argv = ["logscan", *json.loads(sys.argv[1])]
 runpy.run_module("logscan.cli", run_name="__main__", alter_sys=True)
 """
@@ -47,9 +54,13 @@ def _run(args: list[str], cwd: Path) -> tuple[int, str, set[str]]:
         timeout=120,
     )
     mods = [ln for ln in proc.stderr.splitlines() if ln.startswith("MODULES ")]
-    assert mods, proc.stderr
+    frozen = [ln for ln in proc.stderr.splitlines() if ln.startswith("FROZEN ")]
+    assert mods and frozen, proc.stderr
     out = proc.stdout + proc.stderr
-    return proc.returncode, out, set(json.loads(mods[-1][len("MODULES ") :]))
+    names = set(json.loads(mods[-1][len("MODULES ") :]))
+    if int(frozen[-1].split()[1]):
+        names.add(FROZE)
+    return proc.returncode, out, names
 
 
 @pytest.fixture(scope="module")
@@ -98,6 +109,8 @@ def test_info_imports_no_heavy_module(small_mcap: Path, tmp_path: Path) -> None:
     assert _heavy(mods) == []
     assert "logscan.cli.info" in mods and "logscan.cli.scan" not in mods
     assert "cv2" not in mods and "logscan.logs.images" not in mods  # no frame is decoded
+    assert PLUGIN not in mods  # a core command looks for no plugin
+    assert FROZE in mods  # nothing left to finalise: the exit skips its last collection
 
 
 def test_help_imports_no_command_module(tmp_path: Path) -> None:
@@ -108,6 +121,8 @@ def test_help_imports_no_command_module(tmp_path: Path) -> None:
     assert _heavy(mods) == []
     assert not {m for m in mods if m.startswith("logscan.cli.") and m != "logscan.cli._common"}
     assert "numpy" not in mods and "logscan.logs" not in mods
+    if importlib.util.find_spec("logscan_samplegen") is not None:
+        assert PLUGIN in mods  # the listing names the plugins' commands too
 
 
 def test_frames_export_cache_stay_light(small_mcap: Path, tmp_path: Path) -> None:
@@ -115,7 +130,7 @@ def test_frames_export_cache_stay_light(small_mcap: Path, tmp_path: Path) -> Non
     assert code == 0, out
     written = len(list((tmp_path / "f").rglob("*.jpg")))
     assert written >= 4 and f"wrote {written} images" in out  # 2 Hz over 1.8 s
-    assert _heavy(mods) == []
+    assert _heavy(mods) == [] and FROZE in mods and PLUGIN not in mods
     for args in (["export", "--help"], ["cache", "stats", "--cache", str(tmp_path / "c.sqlite")]):
         code, out, mods = _run(args, tmp_path)
         assert code == 0, (args, out)
@@ -127,6 +142,7 @@ def test_scan_does_load_the_scan_package(tmp_path: Path) -> None:
     code, _, mods = _run(["scan", "--help"], tmp_path)
     assert code == 0
     assert "logscan.cli.scan" in mods
+    assert FROZE not in mods  # a scan's process ends the ordinary way
 
 
 @pytest.mark.parametrize("name", COMMANDS)
