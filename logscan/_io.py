@@ -87,21 +87,80 @@ def atomic_write_bytes(path: Path | str, data: bytes) -> None:
 #: Writes a :class:`BackgroundWriter` lets wait before the caller waits for one.
 _PENDING = 16
 
+#: Files a :class:`BackgroundWriter` writes before it makes them durable and renames them.
+_BATCH = 32
+
+
+class _Staged:
+    """Files written in full to temporary names beside their targets, not yet durable."""
+
+    def __init__(self) -> None:
+        self.files: list[tuple[int, Path, Path]] = []  # (open fd, temporary, target)
+
+    def add(self, path: Path | str, data: bytes) -> None:
+        target = Path(path)
+        fd, tmp = _temp_beside(target)
+        try:
+            view = memoryview(data)
+            while view:
+                view = view[os.write(fd, view) :]
+        except BaseException:
+            os.close(fd)
+            tmp.unlink(missing_ok=True)
+            raise
+        self.files.append((fd, tmp, target))
+
+    def commit(self) -> None:
+        """fsync every staged file, then rename each over its target, in the order written.
+
+        One fsync after another costs about a third of interleaving each with its write
+        (ext4 commits its journal once for the files written since the last one). A
+        failure removes the temporary files not renamed yet and is raised.
+        """
+        files, self.files = self.files, []
+        renamed = 0
+        try:
+            for i, (fd, _, _) in enumerate(files):
+                try:
+                    os.fsync(fd)
+                finally:
+                    os.close(fd)
+                    files[i] = (-1, files[i][1], files[i][2])
+            for _, tmp, target in files:
+                os.replace(tmp, target)
+                renamed += 1
+        finally:
+            for fd, tmp, _ in files[renamed:]:
+                if fd >= 0:
+                    os.close(fd)
+                tmp.unlink(missing_ok=True)
+
 
 class BackgroundWriter:
-    """:func:`atomic_write_bytes` on one background thread: ``write(path, data)`` returns at once.
+    """Atomic file writes on one background thread: ``write(path, data)`` returns at once.
 
-    The file system's time (open, write, fsync, rename: about 1.5 ms a file on this
-    machine's overlay disk) overlaps the caller's work, and files land in call order.
-    At most 16 writes wait (the caller then blocks on the oldest), so memory stays
-    bounded. :meth:`flush` returns when every write so far has landed; the first write
-    that failed is raised from a later :meth:`write` or :meth:`flush`, and the writes
-    not started by then are cancelled. :meth:`close` flushes and stops the thread.
+    Each file is written to a temporary name beside its target; every 32 files (and on
+    :meth:`flush`) the thread fsyncs them one after another and renames each over its
+    target, so a reader, or the disk after a crash, sees the old file or the whole new
+    one, as with :func:`atomic_write_bytes`, at a third of its cost a file (0.13 against
+    0.36 s for 241 frames of 80 kB on this machine's disk). The file system's time
+    overlaps the caller's work, files land in call order, and at most 16 writes wait
+    (the caller then blocks on the oldest), so memory stays bounded. :meth:`flush`
+    returns when every write so far has landed; the first write that failed is raised
+    from a later :meth:`write` or :meth:`flush`, and the writes not started by then are
+    cancelled (those written in full still land). :meth:`close` flushes and stops the
+    thread.
     """
 
     def __init__(self) -> None:
         self._pool: ThreadPoolExecutor | None = None
         self._pending: deque[Future[None]] = deque()
+        self._staged = _Staged()  # touched only on the writer thread
+
+    def _write(self, path: Path | str, data: bytes) -> None:
+        self._staged.add(path, data)
+        if len(self._staged.files) >= _BATCH:
+            self._staged.commit()
 
     def write(self, path: Path | str, data: bytes) -> None:
         pending = self._pending
@@ -109,11 +168,13 @@ class BackgroundWriter:
             self._settle(pending.popleft())
         if self._pool is None:
             self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="logscan-write")
-        pending.append(self._pool.submit(atomic_write_bytes, path, data))
+        pending.append(self._pool.submit(self._write, path, data))
 
     def flush(self) -> None:
         while self._pending:
             self._settle(self._pending.popleft())
+        if self._pool is not None:
+            self._pool.submit(self._staged.commit).result()
 
     def _settle(self, fut: Future[None]) -> None:
         try:
@@ -135,6 +196,7 @@ class BackgroundWriter:
             if self._pool is not None:
                 self._pool.shutdown(wait=True)
                 self._pool = None
+            self._staged.commit()  # a flush that raised on a write: land the rest
 
 
 @contextmanager

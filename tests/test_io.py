@@ -64,47 +64,91 @@ def test_background_writes_land_every_file_and_hold_few_in_memory(tmp_path: Path
     from logscan import _io
 
     started: list[str] = []
-    real = _io.atomic_write_bytes
+    waiting: list[int] = []
+    real = _io._Staged.add
 
-    def slow(path: Path | str, data: bytes) -> None:
+    def spy(self: _io._Staged, path: Path | str, data: bytes) -> None:
         started.append(threading.current_thread().name)
-        real(path, data)
+        real(self, path, data)
 
-    _io.atomic_write_bytes, saved = slow, _io.atomic_write_bytes  # type: ignore[assignment]
+    _io._Staged.add, saved = spy, _io._Staged.add  # type: ignore[method-assign]
     try:
         with _io.background_writes() as write:
-            for i in range(40):
+            writer = write.__self__  # type: ignore[attr-defined]
+            for i in range(100):
                 write(tmp_path / "d" / f"{i}.bin", bytes([i]) * 1000)
+                waiting.append(len(writer._pending))
     finally:
-        _io.atomic_write_bytes = saved  # type: ignore[assignment]
+        _io._Staged.add = saved  # type: ignore[method-assign]
     assert sorted(p.name for p in (tmp_path / "d").iterdir()) == sorted(
-        f"{i}.bin" for i in range(40)
+        f"{i}.bin" for i in range(100)
     )
-    assert all((tmp_path / "d" / f"{i}.bin").read_bytes() == bytes([i]) * 1000 for i in range(40))
-    assert len(started) == 40 and all(n.startswith("logscan-write") for n in started)
+    assert all((tmp_path / "d" / f"{i}.bin").read_bytes() == bytes([i]) * 1000 for i in range(100))
+    assert len(started) == 100 and all(n.startswith("logscan-write") for n in started)
+    assert max(waiting) <= _io._PENDING  # the caller waits rather than queue every file
+
+
+def test_background_writes_land_a_full_batch_before_the_flush_in_call_order(
+    tmp_path: Path,
+) -> None:
+    from logscan._io import _BATCH, BackgroundWriter
+
+    writer = BackgroundWriter()
+    try:
+        for i in range(_BATCH + 3):
+            writer.write(tmp_path / "same.bin", str(i).encode())  # the later write wins
+            writer.write(tmp_path / f"{i}.bin", b"x")
+        while writer._pending:
+            writer._pending.popleft().result()
+        # 2 * (_BATCH + 3) files written: the first two batches have landed, the rest
+        # wait for the flush under temporary names (never a partial file under its own)
+        landed = sorted(p.name for p in tmp_path.iterdir() if not p.name.startswith("."))
+        assert len(landed) == _BATCH + 1 and (tmp_path / "same.bin").exists()
+        assert len(list(tmp_path.glob(".*.tmp"))) == 2 * (_BATCH + 3) - 2 * _BATCH
+    finally:
+        writer.close()
+    assert (tmp_path / "same.bin").read_bytes() == str(_BATCH + 2).encode()
+    assert len(list(tmp_path.glob("*.bin"))) == _BATCH + 4
+    assert not list(tmp_path.glob(".*.tmp"))
 
 
 def test_background_writes_raise_the_first_failure_from_the_next_write_or_on_exit(
     tmp_path: Path,
 ) -> None:
-    import time
-
     from logscan._io import background_writes
     from logscan.errors import OutputError
 
     with pytest.raises(OutputError, match="NUL byte"), background_writes() as write:
+        writer = write.__self__  # type: ignore[attr-defined]
         write(tmp_path / "a.bin", b"a")
         write(tmp_path / "b\x00.bin", b"b")  # fails on the writer thread
         write(tmp_path / "c.bin", b"c")
-        deadline = time.monotonic() + 10
-        while not (tmp_path / "c.bin").exists() and time.monotonic() < deadline:
-            time.sleep(0.01)
+        writer._pending[-1].exception(timeout=10)  # c is written (its rename waits)
         write(tmp_path / "later.bin", b"x")  # raises before it is queued
-    assert (tmp_path / "a.bin").read_bytes() == b"a" and (tmp_path / "c.bin").exists()
+    # a and c were written in full before the failure was seen: they land
+    assert (tmp_path / "a.bin").read_bytes() == b"a" and (tmp_path / "c.bin").read_bytes() == b"c"
     assert not (tmp_path / "later.bin").exists()
     with pytest.raises(OutputError, match="NUL byte"), background_writes() as write:
         write(tmp_path / "d\x00.bin", b"d")  # nothing after it: raised on exit
     assert not list(tmp_path.glob(".*.tmp"))
+
+
+def test_background_writes_that_cannot_be_made_durable_leave_the_old_files(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from logscan import _io
+
+    (tmp_path / "keep.bin").write_bytes(b"old")
+
+    def broken(fd: int) -> None:
+        raise OSError(5, "Input/output error")
+
+    monkeypatch.setattr(_io.os, "fsync", broken)
+    with pytest.raises(OSError, match="Input/output"), _io.background_writes() as write:
+        write(tmp_path / "keep.bin", b"new")
+        write(tmp_path / "other.bin", b"x")
+    assert (tmp_path / "keep.bin").read_bytes() == b"old"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["keep.bin"]  # no temporary file
 
 
 def test_atomic_write_bytes_leaves_no_temporary_file_when_the_write_fails(

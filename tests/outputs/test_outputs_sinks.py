@@ -89,15 +89,15 @@ def test_thumbnail_sink_files_have_landed_when_the_log_is_done_and_a_failure_is_
     from logscan.errors import OutputError
 
     threads: set[str] = set()
-    real = _io.atomic_write_bytes
+    real = _io._Staged.add
 
-    def recorded(path: Path | str, data: bytes) -> None:
+    def recorded(self: _io._Staged, path: Path | str, data: bytes) -> None:
         threads.add(threading.current_thread().name)
         if "999" in Path(path).name:
             raise OutputError(f"{str(path)!r}: cannot write here: No space left on device")
-        real(path, data)
+        real(self, path, data)
 
-    monkeypatch.setattr(_io, "atomic_write_bytes", recorded)
+    monkeypatch.setattr(_io._Staged, "add", recorded)
     sink = ThumbnailSink(tmp_path)
     times = list(range(1_000, 41_000, 1_000))  # more frames than the writer lets wait
     for t in times:
