@@ -38,6 +38,7 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
                 "records",
                 "_io",
                 "_lazy",
+                "_threads",
                 "versions",
                 "_templates",
                 "codec",

@@ -14,6 +14,7 @@ from typing import Any, Literal, TypeVar
 
 import numpy as np
 
+from logscan._threads import ahead
 from logscan.errors import DecodeError, LogReadError
 from logscan.logs.base import LogReader, RawMessage
 from logscan.logs.grid import as_times, gap_counts, period_ns, select_sample_indices, slots
@@ -199,8 +200,7 @@ def _sample(
     if window is not None and not log.indexed:
         raise ValueError("sampling a time window needs an indexed log")
     if time_source == "log" and not log.indexed:
-        for picked in _stream_select(log, topic, period, st):
-            frame = build(log, picked, st)
+        for frame in ahead(_stream_select(log, topic, period, st), lambda raw: build(log, raw, st)):
             if frame is not None:
                 yield frame
         return
@@ -221,11 +221,15 @@ def _sample(
         st.empty_slots, st.gaps = gap_counts(slots(np.sort(times), int(times.min()), period))
     rank = {int(i): k for k, i in enumerate(chosen)}
     frames: list[T | None] = [None] * len(chosen)
-    for i, raw in log.fetch(topic, sorted(rank)):
+
+    def built(item: tuple[int, RawMessage | LogReadError]) -> tuple[int, T | None]:
+        i, raw = item
         if isinstance(raw, LogReadError):  # a damaged chunk or record: count it, go on
             st.corrupt.append((when[int(i)], str(raw)))
-            continue
-        frame = build(log, raw, st)
+            return i, None
+        return i, build(log, raw, st)
+
+    for i, frame in ahead(log.fetch(topic, sorted(rank)), built):
         if time_source == "log":
             if frame is not None:
                 yield frame
