@@ -44,7 +44,7 @@ from logscan.logs.base import (
     topic_role,
     u32_at,
 )
-from logscan.logs.typestore import ros1_typestore, ros2_typestore
+from logscan.logs.typestore import ros2_typestore
 from logscan.records import LogInfo, TopicInfo
 
 #: What rosbags, sqlite3, the bz2/lz4 decompressors and numpy raise on damaged bags.
@@ -105,7 +105,11 @@ class RosbagLog(ReaderBase):
             return
         if self.path.is_file() and self.path.stat().st_size == 0:
             raise LogReadError(f"{str(self.path)!r}: empty file (0 bytes)")
-        store = ros1_typestore() if self.is_ros1 else ros2_typestore()
+        # A ROS 1 bag carries every connection's definition (rosbags reads each as .msg
+        # text), so AnyReader never falls back to a default store there: building the
+        # Noetic one would cost 0.19 s (215 types) for nothing. ROS 2 bags up to Humble
+        # store no definitions and need it.
+        store = None if self.is_ros1 else ros2_typestore()
         paths = self._parts or [self.path]
         try:
             reader = AnyReader(paths, default_typestore=store)
