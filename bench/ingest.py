@@ -313,6 +313,10 @@ def main(argv: list[str] | None = None) -> int:
     t = time.perf_counter()
     times, blobs = make_jpegs(args.seconds, args.hz, args.width, args.height, args.quality)
     logs = write_logs(work, times, blobs)
+    # The logs a user reads were written long ago: put these on disk now, so that the first
+    # fsync of an exported frame does not wait for the kernel to write 288 MB of fresh logs
+    # (ext4 orders a journal commit after the data written before it).
+    os.sync()
     mb = sum(len(b) for b in blobs) / 1e6
     print(
         f"generated {len(blobs)} frames ({mb:.0f} MB JPEG, {mb / len(blobs) * 1000:.0f} kB each) "
