@@ -119,6 +119,13 @@ def _encoded_record(
     )
 
 
+def _in_turn(items: Iterator[Any], fn: Callable[[Any], Any]) -> Iterator[Any]:
+    """``fn`` of each item on this thread. Full decodes stay here: OpenCV already spreads
+    their colour conversion over the cores, and a helper thread cost 10-15 % more CPU
+    against the decode floor in ``bench/ingest.py`` for the same wall time."""
+    return map(fn, items)
+
+
 def _stream_select(
     log: LogReader, topic: str, period: int, stats: SampleStats
 ) -> Iterator[RawMessage]:
@@ -166,7 +173,7 @@ def sample_frames(
     lies in ``[lo, hi)``, on the grid of the whole topic, so windows that partition the
     log yield exactly the one pass's frames, none twice (indexed logs only).
     """
-    return _sample(log, topic, rate_hz, time_source, stats, window, _frame)
+    return _sample(log, topic, rate_hz, time_source, stats, window, _frame, _in_turn)
 
 
 def sample_encoded(
@@ -180,9 +187,12 @@ def sample_encoded(
     """The frames :func:`sample_frames` yields, as image-file bytes instead of pixels.
 
     The same frames, the same corrupt ones skipped (checked without a full-size decode:
-    :func:`~logscan.logs.images.image_file_bytes`); what ``logscan frames`` writes.
+    :func:`~logscan.logs.images.image_file_bytes`); what ``logscan frames`` writes. The
+    check runs on a helper thread while the next chosen messages are read
+    (:func:`~logscan._threads.ahead`): libjpeg's time then overlaps the read and
+    decompression, 0.55 against 0.70 s for 241 frames of a 120 s MCAP here.
     """
-    return _sample(log, topic, rate_hz, time_source, stats, window, _encoded)
+    return _sample(log, topic, rate_hz, time_source, stats, window, _encoded, ahead)
 
 
 def _sample(
@@ -193,6 +203,7 @@ def _sample(
     stats: SampleStats | None,
     window: tuple[int, int] | None,
     build: Callable[[LogReader, RawMessage, SampleStats], T | None],
+    run: Callable[[Iterator[Any], Callable[[Any], Any]], Iterator[Any]],
 ) -> Iterator[T]:
     st = stats if stats is not None else SampleStats()
     st.topic, st.rate_hz = topic, rate_hz
@@ -200,7 +211,7 @@ def _sample(
     if window is not None and not log.indexed:
         raise ValueError("sampling a time window needs an indexed log")
     if time_source == "log" and not log.indexed:
-        for frame in ahead(_stream_select(log, topic, period, st), lambda raw: build(log, raw, st)):
+        for frame in run(_stream_select(log, topic, period, st), lambda raw: build(log, raw, st)):
             if frame is not None:
                 yield frame
         return
@@ -229,7 +240,7 @@ def _sample(
             return i, None
         return i, build(log, raw, st)
 
-    for i, frame in ahead(log.fetch(topic, sorted(rank)), built):
+    for i, frame in run(log.fetch(topic, sorted(rank)), built):
         if time_source == "log":
             if frame is not None:
                 yield frame
