@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import hashlib
 import os
-import tempfile
 from collections import deque
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -16,33 +15,50 @@ from logscan.errors import OutputError
 #: Characters of the target's name kept in the temporary file's name (255 is the usual limit).
 _TMP_NAME = 64
 
+#: A new file, never an existing one or a link (as ``tempfile.mkstemp`` opens it).
+_CREATE = (
+    os.O_WRONLY
+    | os.O_CREAT
+    | os.O_EXCL
+    | getattr(os, "O_NOFOLLOW", 0)
+    | getattr(os, "O_CLOEXEC", 0)
+)
+
 
 def _temp_beside(target: Path) -> tuple[int, Path]:
     """An open, empty temporary file in ``target``'s folder (made if missing), with the
-    mode a plain ``open()`` would give it; an :class:`OutputError` for a path that cannot be."""
+    mode a plain ``open()`` would give it; an :class:`OutputError` for a path that cannot be.
+
+    The file is created with mode 0o666, so the kernel applies the process's umask as for
+    ``open()``: no ``umask``/``fchmod`` round trip (``os.umask`` reads by writing, which a
+    writer thread must not race with the main thread's file creation).
+    """
     if "\x00" in str(target):
         raise OutputError(f"{str(target)!r}: path contains a NUL byte")
     if any(len(os.fsencode(part)) > 255 for part in target.parts):
         raise OutputError(f"{str(target)[:200]!r}...: a path component is over 255 bytes")
-    try:
-        target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(
-            prefix=f".{target.name[:_TMP_NAME]}.", suffix=".tmp", dir=target.parent
-        )
-    except (OSError, ValueError) as err:
-        cause = getattr(err, "strerror", None) or err
-        raise OutputError(f"{str(target)!r}: cannot write here: {cause}") from err
-    # mkstemp creates 0600; give the file the mode a plain open() would (0666 & ~umask),
-    # so reports stay readable by a web server running as another user.
-    umask = os.umask(0)
-    os.umask(umask)
-    try:
-        os.fchmod(fd, 0o666 & ~umask)
-    except OSError:
-        os.close(fd)
-        os.unlink(tmp)
-        raise
-    return fd, Path(tmp)
+    prefix = f".{target.name[:_TMP_NAME]}."
+    made = False
+    while True:
+        tmp = target.parent / f"{prefix}{os.urandom(6).hex()}.tmp"
+        try:
+            return os.open(tmp, _CREATE, 0o666), tmp
+        except FileExistsError:
+            continue
+        except FileNotFoundError as err:
+            if made:
+                raise _cannot_write(target, err) from err
+        except OSError as err:
+            raise _cannot_write(target, err) from err
+        try:
+            target.parent.mkdir(parents=True, exist_ok=True)
+        except OSError as err:
+            raise _cannot_write(target, err) from err
+        made = True
+
+
+def _cannot_write(target: Path, err: OSError) -> OutputError:
+    return OutputError(f"{str(target)!r}: cannot write here: {err.strerror or err}")
 
 
 @contextmanager

@@ -36,6 +36,31 @@ def test_atomic_write_gives_the_usual_file_mode(tmp_path: Path) -> None:
     assert (tmp_path / "report.html").stat().st_mode & 0o777 == 0o644
 
 
+def test_atomic_write_leaves_the_umask_alone(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Reading the umask means setting it: a writer thread doing that would let the main
+    thread create files world-writable meanwhile. The kernel applies it instead."""
+    import os
+
+    from logscan import _io
+
+    def touched(mask: int) -> int:
+        raise AssertionError("os.umask called")
+
+    umask = os.umask(0o027)
+    try:
+        monkeypatch.setattr(_io.os, "umask", touched)
+        atomic_write_bytes(tmp_path / "deep" / "er" / "a.jpg", b"x")
+        with _io.background_writes() as write:
+            write(tmp_path / "b.jpg", b"y")
+    finally:
+        monkeypatch.undo()
+        os.umask(umask)
+    assert (tmp_path / "deep" / "er" / "a.jpg").stat().st_mode & 0o777 == 0o640
+    assert (tmp_path / "b.jpg").stat().st_mode & 0o777 == 0o640
+
+
 def test_atomic_path_rejects_impossible_paths_with_one_line(tmp_path: Path) -> None:
     from logscan.errors import OutputError
 
