@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import hashlib
 import os
+import re
+import time
 from collections import deque
 from collections.abc import Callable, Iterator
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -107,14 +109,48 @@ _PENDING = 16
 _BATCH = 32
 
 
+#: A temporary file of these writers (``.<name>.<random>.tmp``; ``tempfile.mkstemp`` named
+#: them with 8 characters before this module did with 12 hex digits).
+_OUR_TEMP = re.compile(r"\..+\.(?:[a-z0-9_]{8}|[0-9a-f]{12})\.tmp")
+
+#: A temporary file untouched this long was left by a process that died before renaming it.
+ORPHAN_AGE_S = 600.0
+
+
+def sweep_orphans(folder: Path, older_than_s: float = ORPHAN_AGE_S) -> int:
+    """Remove the temporary files of these writers in ``folder`` that no live write can own
+    (untouched for ``older_than_s``): a process killed while it staged frames leaves up to
+    32 behind. Returns how many were removed; a folder that cannot be listed is left alone."""
+    cutoff = time.time() - older_than_s
+    removed = 0
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return 0
+    for entry in entries:
+        if not (entry.name.startswith(".") and _OUR_TEMP.fullmatch(entry.name)):
+            continue
+        try:
+            if entry.is_file(follow_symlinks=False) and entry.stat().st_mtime < cutoff:
+                os.unlink(entry.path)
+                removed += 1
+        except OSError:
+            continue
+    return removed
+
+
 class _Staged:
     """Files written in full to temporary names beside their targets, not yet durable."""
 
     def __init__(self) -> None:
         self.files: list[tuple[int, Path, Path]] = []  # (open fd, temporary, target)
+        self._swept: set[Path] = set()
 
     def add(self, path: Path | str, data: bytes) -> None:
         target = Path(path)
+        if target.parent not in self._swept:  # once per folder: one listing
+            self._swept.add(target.parent)
+            sweep_orphans(target.parent)
         fd, tmp = _temp_beside(target)
         try:
             view = memoryview(data)
@@ -165,7 +201,8 @@ class BackgroundWriter:
     returns when every write so far has landed; the first write that failed is raised
     from a later :meth:`write` or :meth:`flush`, and the writes not started by then are
     cancelled (those written in full still land). :meth:`close` flushes and stops the
-    thread.
+    thread. The first write into a folder removes the temporary files a killed process
+    left there (:func:`sweep_orphans`).
     """
 
     def __init__(self) -> None:
@@ -249,4 +286,5 @@ __all__ = [
     "atomic_write_text",
     "background_writes",
     "sha256_file",
+    "sweep_orphans",
 ]

@@ -194,3 +194,28 @@ def test_atomic_write_bytes_leaves_no_temporary_file_when_the_write_fails(
     monkeypatch.setattr(_io.os, "write", os.write)
     assert (tmp_path / "keep.txt").read_text() == "old"
     assert [p.name for p in tmp_path.iterdir()] == ["keep.txt"]
+
+
+def test_the_first_write_into_a_folder_removes_the_orphans_of_a_killed_writer(
+    tmp_path: Path,
+) -> None:
+    import os
+    import time
+
+    from logscan._io import ORPHAN_AGE_S, background_writes
+
+    old = time.time() - ORPHAN_AGE_S - 60
+    orphans = [".1700.jpg.0123456789ab.tmp", ".1800.jpg.k2_x9qzt.tmp"]  # ours, mkstemp's
+    kept = [
+        ".1900.jpg.fedcba987654.tmp",  # fresh: a live writer may still rename it
+        ".notes.tmp",  # hidden, but not a name these writers make
+        "1600.jpg",
+    ]
+    for name in orphans + kept:
+        (tmp_path / name).write_bytes(b"x")
+    for name in orphans + kept[1:]:
+        os.utime(tmp_path / name, (old, old))
+    with background_writes() as write:
+        write(tmp_path / "2000.jpg", b"new")
+        write(tmp_path / "sub" / "2100.jpg", b"new")  # a folder without orphans
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["2000.jpg", "sub", *kept])
