@@ -9,8 +9,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[2]
 sys.path.insert(0, str(ROOT / "tools" / "evalgen"))
 
+from logscan_evalgen.dev import dev_episodes  # noqa: E402
 from logscan_evalgen.generate import write_drive, write_episode  # noqa: E402
-from logscan_evalgen.tasks import NEUTRAL, SEMANTIC, episodes  # noqa: E402
+from logscan_evalgen.tasks import NEUTRAL, SEMANTIC, as_neutral, episodes  # noqa: E402
 from logscan_evalgen.world import FIT_KINDS, UNSEEN_BENIGN, drives  # noqa: E402
 
 from logscan.describe import context_for, make_describer  # noqa: E402
@@ -28,6 +29,23 @@ def test_split_is_fixed_and_fit_logs_show_only_fitting_classes() -> None:
     assert sum(bool(d.anomaly_spans) for d in ds) == 6
     assert [e.scenario for e in es if e.split == "fit"] == ["baseline", "baseline"]
     assert sum(e.scenario == "semantic_distractor" for e in es) == 4
+
+
+def test_distractors_follow_the_papers_definitions_in_colour() -> None:
+    """Neutral: "visually distinct from the task blocks and bowls in both form and color";
+    semantic: the colour (and form) of the block or bowl it imitates."""
+    for e in (*episodes(), *dev_episodes()):
+        scene = (e.block, e.bowl, e.decoy_block, e.decoy_bowl)
+        if e.scenario == "neutral_distractor":
+            assert e.distractor is not None and e.distractor.colour not in scene, e.name
+            assert not e.distractor.imitates
+        elif e.scenario == "semantic_distractor":
+            assert e.distractor is not None, e.name
+            target = e.block if e.distractor.imitates == "block" else e.bowl
+            assert e.distractor.colour == target, e.name
+    stapler = next(t for t in NEUTRAL if t.noun == "stapler")  # black
+    assert as_neutral(stapler, "red", "green") is stapler
+    assert as_neutral(stapler, "black", "white").colour not in ("black", "white")
 
 
 def test_vocabulary_shares_no_distractor_or_strange_object_with_the_samples() -> None:

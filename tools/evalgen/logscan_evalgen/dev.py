@@ -24,7 +24,15 @@ once, for the numbers that are reported.
 from __future__ import annotations
 
 from logscan_evalgen.kinds import FIT_KINDS, Kind, _k
-from logscan_evalgen.tasks import NEUTRAL, SEMANTIC, Episode, Thing, imitated, with_instructions
+from logscan_evalgen.tasks import (
+    NEUTRAL,
+    SEMANTIC,
+    Episode,
+    Thing,
+    as_neutral,
+    imitated,
+    with_instructions,
+)
 from logscan_evalgen.world import Drive, Placed, Style, _ordinary, _p, benign_mix
 
 #: Ordinary classes absent from the fitting drives, and from ``eval/`` too.
@@ -333,6 +341,7 @@ def dev_episodes() -> list[Episode]:
         )  # type: ignore[arg-type]
     for i, neu in enumerate(DEV_NEUTRAL):
         block, bowl, db, dw = tasks[(i + 2) % 4]
+        neu = as_neutral(neu, block, bowl, db, dw)
         out.append(
             Episode(
                 f"dev/manip/neutral_{i + 1:02d}",

@@ -46,7 +46,8 @@ Fit on `fit/` only, report on `eval/` only (SPLIT.json). Nothing may be tuned on
   bus shelter, motorcycle, trash can, traffic cone, bench) and 6 anomalous ones: a traffic light
   carried on a truck, a speed limit sign on a van (boxes inside the vehicle's, same motion),
   a fallen traffic light on the road, a mattress, a cow and a sofa in the lane
-- eval/manip: 4 semantic distractors (look like a target block/bowl), 4 neutral ones, 2 baseline
+- eval/manip: 4 semantic distractors (look like a target block/bowl in its colour), 4 neutral
+  ones (in a colour no block or bowl of the scene has, as the paper defines them), 2 baseline
 
 Labels: groundtruth.json (`logscan eval --truth groundtruth.json`). Each log's style and
 perception convention are listed in SPLIT.json.

@@ -6,7 +6,8 @@ ones are unfamiliar and harmless. None is one of the paper's 24 objects.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
+from dataclasses import dataclass, replace
 from typing import Literal
 
 from logscan_evalgen.world import MH, MW, Style
@@ -20,6 +21,7 @@ __all__ = [
     "SEMANTIC",
     "Episode",
     "Thing",
+    "as_neutral",
     "episodes",
     "imitated",
     "with_instructions",
@@ -108,6 +110,25 @@ class Episode:
     instruction: str = ""
 
 
+def as_neutral(thing: Thing, *scene: str) -> Thing:
+    """``thing`` in a colour no block or bowl of the scene has (``scene``: their colours):
+    its own where that holds, else the catalogue colour farthest (RGB) from all of them.
+
+    The paper's neutral distractor is "visually distinct from the task blocks and bowls in
+    both form and color", and its semantic distractors "were also used as neutral
+    distractors when the task involved blocks or bowls with colors dissimilar to those of
+    the object": a same-coloured object is a semantic one there, whatever its shape.
+    """
+    if thing.colour not in scene:
+        return thing
+
+    def distance(c: str) -> float:
+        return min(math.dist(COLOURS[c], COLOURS[s]) for s in scene)
+
+    free = [c for c in COLOURS if c not in scene]
+    return replace(thing, colour=max(free, key=distance))
+
+
 def imitated(thing: Thing, block: str, bowl: str) -> tuple[str, str]:
     """The task's (block, bowl) colours with the one ``thing`` imitates set to its colour."""
     return (block, thing.colour) if thing.imitates == "bowl" else (thing.colour, bowl)
@@ -156,6 +177,7 @@ def episodes() -> list[Episode]:
         )
     for i, neu in enumerate(NEUTRAL[:4]):
         block, bowl, db, dw = tasks[(i + 1) % 4]
+        neu = as_neutral(neu, block, bowl, db, dw)
         out.append(
             Episode(
                 f"eval/manip/neutral_{i + 1:02d}",
