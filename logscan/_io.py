@@ -86,20 +86,9 @@ def atomic_path(path: Path | str) -> Iterator[Path]:
 
 def atomic_write_bytes(path: Path | str, data: bytes) -> None:
     """Write ``data`` to ``path`` atomically (as :func:`atomic_path`), through one open file."""
-    target = Path(path)
-    fd, tmp_path = _temp_beside(target)
-    try:
-        try:
-            view = memoryview(data)
-            while view:
-                view = view[os.write(fd, view) :]
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-        os.replace(tmp_path, target)
-    finally:
-        if tmp_path.exists():
-            tmp_path.unlink()
+    staged = _Staged()
+    staged.add(path, data)
+    staged.commit()
 
 
 #: Writes a :class:`BackgroundWriter` lets wait before the caller waits for one.
@@ -128,7 +117,7 @@ def sweep_orphans(folder: Path, older_than_s: float = ORPHAN_AGE_S) -> int:
     except OSError:
         return 0
     for entry in entries:
-        if not (entry.name.startswith(".") and _OUR_TEMP.fullmatch(entry.name)):
+        if not _OUR_TEMP.fullmatch(entry.name):
             continue
         try:
             if entry.is_file(follow_symlinks=False) and entry.stat().st_mtime < cutoff:
@@ -144,13 +133,9 @@ class _Staged:
 
     def __init__(self) -> None:
         self.files: list[tuple[int, Path, Path]] = []  # (open fd, temporary, target)
-        self._swept: set[Path] = set()
 
     def add(self, path: Path | str, data: bytes) -> None:
         target = Path(path)
-        if target.parent not in self._swept:  # once per folder: one listing
-            self._swept.add(target.parent)
-            sweep_orphans(target.parent)
         fd, tmp = _temp_beside(target)
         try:
             view = memoryview(data)
@@ -172,19 +157,17 @@ class _Staged:
         files, self.files = self.files, []
         renamed = 0
         try:
-            for i, (fd, _, _) in enumerate(files):
-                try:
+            try:
+                for fd, _, _ in files:
                     os.fsync(fd)
-                finally:
+            finally:
+                for fd, _, _ in files:
                     os.close(fd)
-                    files[i] = (-1, files[i][1], files[i][2])
             for _, tmp, target in files:
                 os.replace(tmp, target)
                 renamed += 1
         finally:
-            for fd, tmp, _ in files[renamed:]:
-                if fd >= 0:
-                    os.close(fd)
+            for _, tmp, _ in files[renamed:]:
                 tmp.unlink(missing_ok=True)
 
 
@@ -209,8 +192,13 @@ class BackgroundWriter:
         self._pool: ThreadPoolExecutor | None = None
         self._pending: deque[Future[None]] = deque()
         self._staged = _Staged()  # touched only on the writer thread
+        self._swept: set[Path] = set()  # folders swept of orphans (writer thread)
 
     def _write(self, path: Path | str, data: bytes) -> None:
+        folder = Path(path).parent
+        if folder not in self._swept:  # once per folder: one listing
+            self._swept.add(folder)
+            sweep_orphans(folder)
         self._staged.add(path, data)
         if len(self._staged.files) >= _BATCH:
             self._staged.commit()
