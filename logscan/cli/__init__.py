@@ -198,27 +198,31 @@ def installed_plugins() -> list[EntryPoint]:
 _APP: typer.Typer | None = None
 
 
-def __getattr__(name: str) -> Any:
-    """``app``: the full command, plugins included, built on first use."""
+def _full_app() -> typer.Typer:
+    """The full command, plugins included, built once."""
     global _APP
-    if name != "app":
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
     if _APP is None:
         _APP = build_app(installed_plugins())
     return _APP
+
+
+def __getattr__(name: str) -> Any:
+    """``app``: :func:`_full_app`, built on first use."""
+    if name != "app":
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    return _full_app()
 
 
 def main(argv: list[str] | None = None) -> None:
     """Run ``logscan``. A core command (``logscan info ...``) runs without looking for
     plugins: they add commands of their own names, which that command line does not name."""
     args = sys.argv[1:] if argv is None else argv
+    command = args[0] if args else None
     try:
-        if args and args[0] in COMMANDS:
-            build_app(())(args, prog_name="logscan")
-        else:
-            __getattr__("app")(args, prog_name="logscan")
+        app = build_app(()) if command in COMMANDS else _full_app()
+        app(args, prog_name="logscan")
     finally:
-        if args and args[0] in QUICK_EXIT:
+        if command in QUICK_EXIT:
             gc.freeze()  # the exit's last collection skips what is alive now
 
 
