@@ -17,13 +17,20 @@ from logscan.errors import LogscanError
 
 T = TypeVar("T")
 
-console = Console()
-err_console = Console(stderr=True)
+#: ``emoji=False``: rich would turn ``:smile:`` in a topic name or an LLM's reason into
+#: an emoji; untrusted text is printed as it is (markup is escaped by each caller).
+console = Console(emoji=False)
+err_console = Console(stderr=True, emoji=False)
 
 
 def _line(message: str) -> str:
     """Untrusted text (topic names, causes) as one line of literal text for rich."""
     return escape(" ".join(message.split()))
+
+
+def say(text: str) -> None:
+    """Print ``text`` on stdout as it is: no markup, emoji or highlighting (paths, topics)."""
+    console.print(text, markup=False, highlight=False, soft_wrap=True)
 
 
 def error(message: str) -> None:

@@ -19,6 +19,7 @@ import time
 from collections.abc import Callable
 from typing import IO, Any
 
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from logscan.cli._common import err_console
@@ -173,13 +174,15 @@ class RichStageProgress(PipelineProgress):
 
     def log_started(self, name: str, frames_expected: int) -> None:
         self.name = name
-        self.task = self.p.add_task(name, total=frames_expected)
+        self.task = self.p.add_task(escape(name), total=frames_expected)
 
     def stage(self, name: str, total: int | None = None) -> None:
         if self.task is None:
             return
         # a new bar length per stage (None: indeterminate, e.g. fitting the detectors)
-        self.p.update(self.task, description=f"{self.name} · {name}", total=total, completed=0)
+        self.p.update(
+            self.task, description=escape(f"{self.name} · {name}"), total=total, completed=0
+        )
 
     def frames_done(self, n: int) -> None:
         if self.task is not None:
@@ -192,7 +195,7 @@ class RichStageProgress(PipelineProgress):
                 self.task,
                 total=task.completed or 1,
                 completed=task.completed or 1,
-                description=name + (" [red]failed" if error else ""),
+                description=escape(name) + (" [red]failed" if error else ""),
             )
         if error:
             self.failed_line(name, error)
@@ -203,7 +206,9 @@ class RichStageProgress(PipelineProgress):
 
 
 def _print_error(name: str, error: str) -> None:
-    err_console.print(f"[red]error:[/red] {name}: {error}", highlight=False, soft_wrap=True)
+    err_console.print(
+        f"[red]error:[/red] {escape(name)}: {escape(error)}", highlight=False, soft_wrap=True
+    )
 
 
 def rich_bars(disable: bool) -> Progress:

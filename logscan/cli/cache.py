@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+from rich.markup import escape
 from rich.table import Table
 
 from logscan.cache import Cache
@@ -58,7 +59,9 @@ def stats_command(
     for r in rows:
         table.add_row(r.namespace, str(r.entries), str(r.bytes))
     table.add_row("total", str(sum(r.entries for r in rows)), str(sum(r.bytes for r in rows)))
-    console.print(f"[bold]{cache}[/bold]  {_disk_bytes(cache)} bytes on disk", highlight=False)
+    console.print(
+        f"[bold]{escape(str(cache))}[/bold]  {_disk_bytes(cache)} bytes on disk", highlight=False
+    )
     console.print(table)
 
 

@@ -15,7 +15,7 @@ from typing import Annotated
 
 import typer
 
-from logscan.cli._common import console, one_line_errors, warn
+from logscan.cli._common import console, one_line_errors, say, warn
 from logscan.errors import ConfigError, LogscanError
 from logscan.evaluate import rich_tables
 from logscan.evaluate.render import name_list, summary_lines
@@ -76,7 +76,7 @@ def eval_command(
         typer.echo(json.dumps(result.to_json(), indent=2, allow_nan=False))
         return
     m = result.match
-    console.print(f"ground truth: {result.groundtruth_source} ({len(m.matched)} log(s) matched)")
+    say(f"ground truth: {result.groundtruth_source} ({len(m.matched)} log(s) matched)")
     if m.unmatched:
         warn(f"{len(m.unmatched)} scanned log(s) have no ground truth: {name_list(m.unmatched)}")
     if m.missing:

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from logscan.cli._common import console, one_line_errors
+from logscan.cli._common import one_line_errors, say
 
 
 def export_command(
@@ -39,7 +39,7 @@ def export_command(
 
             written += export_clips(run, pad_ns=parse_duration(pad), out=out)
     for path in written:
-        console.print(str(path))
+        say(str(path))
 
 
 def register(app: typer.Typer) -> None:

@@ -8,7 +8,7 @@ from typing import Annotated
 import typer
 
 from logscan.cli._accepted import AcceptedRuns
-from logscan.cli._common import console, note, one_line_errors, warn
+from logscan.cli._common import note, one_line_errors, say, warn
 from logscan.config import load_config
 
 
@@ -38,7 +38,7 @@ def fit_command(
     for n in notes:
         note(n)
     for profile, path in written.items():
-        console.print(f"{profile}: {path}")
+        say(f"{profile}: {path}")
 
 
 def register(app: typer.Typer) -> None:

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from logscan.cli._common import console, error, fail, one_line_errors, warn
+from logscan.cli._common import error, fail, one_line_errors, say, warn
 from logscan.logs.export import corrupt_summary, export_frames
 
 
@@ -38,15 +38,11 @@ def frames_command(
     if summary is not None:
         warn(summary)
     for st in result.stats:
-        console.print(
+        say(
             f"{st.topic}: {st.sampled} frames of {st.messages} messages at {st.rate_hz:g} Hz"
-            f" ({st.gaps} gaps, {st.skipped} corrupt)",
-            highlight=False,
-            soft_wrap=True,
+            f" ({st.gaps} gaps, {st.skipped} corrupt)"
         )
-    console.print(
-        f"wrote {result.files} images and {result.index}", highlight=False, soft_wrap=True
-    )
+    say(f"wrote {result.files} images and {result.index}")
     for problem in result.errors:
         error(problem)
     if not result.stats:

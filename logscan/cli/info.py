@@ -51,7 +51,7 @@ def _print_table(info: LogInfo) -> None:
         )
     for row in rows:
         table.add_row(*(escape(cell) for cell in row))  # names from the log are literal text
-    wide = Console(width=max(console.width, table_width(rows)), highlight=False)
+    wide = Console(width=max(console.width, table_width(rows)), highlight=False, emoji=False)
     wide.print(table)  # never cut topic or type names
     console.print()
 
@@ -119,9 +119,9 @@ def _print_perception(plan: dict[str, Any], rate_hz: float) -> None:
         widest = max([len(col), *(len(r[k]) for r in rows)])
         table.add_column(col, justify="right" if k >= 4 else "left", min_width=widest, no_wrap=True)
     for row in rows:
-        table.add_row(*row)
+        table.add_row(*(escape(cell) for cell in row))  # topic names from the log
     console.print(f"perception per camera ({rate_hz:g} Hz frames):", highlight=False)
-    Console(width=max(console.width, table_width(rows)), highlight=False).print(table)
+    Console(width=max(console.width, table_width(rows)), highlight=False, emoji=False).print(table)
     for line in plan["vision_info"]:
         console.print(f"perception pipeline: {line}", highlight=False, soft_wrap=True)
     for c in plan["cameras"]:

@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
+from rich.markup import escape
 from rich.table import Table
 
 from logscan.cli._common import console, fail, one_line_errors, warn
@@ -72,14 +73,14 @@ def check_command(
             ):
                 t.add_column(col)
             for m in report.modes:
-                t.add_row(
+                t.add_row(  # the label and the error are the server's words
                     m.mode,
                     "yes" if m.accepted else "no",
                     "yes" if m.readable else "no",
-                    m.label or "-",
+                    escape(m.label or "-"),
                     "-" if m.logprobs is None else ("yes" if m.logprobs else "no"),
                     "-" if m.latency_s is None else f"{m.latency_s:.2f}",
-                    m.error[:160] or "-",
+                    escape(m.error[:160] or "-"),
                 )
             console.print(t)
             console.print(

@@ -7,7 +7,7 @@ from typing import Annotated
 
 import typer
 
-from logscan.cli._common import console, one_line_errors
+from logscan.cli._common import one_line_errors, say
 
 
 def report_command(
@@ -18,7 +18,7 @@ def report_command(
 
     with one_line_errors():
         index = rebuild_report(run)
-    console.print(f"report: {index}")
+    say(f"report: {index}")
 
 
 def register(app: typer.Typer) -> None:

@@ -10,7 +10,7 @@ import typer
 from rich.markup import escape
 from rich.table import Table
 
-from logscan.cli._common import console, fail, one_line_errors, warn
+from logscan.cli._common import console, fail, one_line_errors, say, warn
 
 
 def _row_json(r: dict[str, Any]) -> dict[str, Any]:
@@ -49,7 +49,7 @@ def _rerender(run: Path) -> None:
     from logscan.reporting import rebuild_report
 
     try:
-        console.print(f"report: {rebuild_report(run)}")
+        say(f"report: {rebuild_report(run)}")
     except LogscanError as err:
         warn(
             f"the verdict is stored, but the report was not re-rendered ({err}); run: logscan report {run}"

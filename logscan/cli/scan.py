@@ -168,7 +168,7 @@ def scan_command(
             "wall_s",
         ):
             t.add_row(key.replace("_", " "), str(s.get(key, "")))
-        t.add_row("judged by", ", ".join(run.meta.get("models", [])) or "-")
+        t.add_row("judged by", escape(", ".join(run.meta.get("models", []))) or "-")
         console.print(t)
         cov = coverage_table(run.meta.get("logs", {}))
         if cov is not None:

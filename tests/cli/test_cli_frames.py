@@ -144,3 +144,15 @@ def test_frames_topic_names_become_safe_unique_directories(tmp_path: Path) -> No
         assert (out / d).resolve().parent == out.resolve()
     assert dirs["/a/b"] == "a_b" and dirs["/a_b"].startswith("a_b-")
     assert all((out / r["file"]).is_file() for r in rows)
+
+
+def test_frames_prints_topic_and_path_names_as_they_are(tmp_path: Path) -> None:
+    """Markup, a stray closing tag and emoji codes in a topic name or a path are text."""
+    topic = "/cam/[bold]x[/bold]/:smile:/[/i]"
+    out = tmp_path / "out[red]:thumbs_up:"
+    log = _cams(tmp_path / "odd.mcap", {topic: [_jpeg(i) for i in range(4)]}, rate_hz=2.0)
+    res = runner.invoke(app, ["frames", str(log), "--out", str(out)])
+    assert res.exit_code == 0, res.output
+    assert f"{topic}: 4 frames of 4 messages" in res.stdout
+    assert f"wrote 4 images and {out / 'index.csv'}" in res.stdout
+    assert "😄" not in res.stdout and "\\[" not in res.stdout

@@ -16,3 +16,11 @@ def test_a_message_with_markup_characters_prints_literally_on_one_line(
     err = capsys.readouterr().err
     assert err == f"{label}: topic [/cam/front] [bold]unread[/bold]: no decoder\n"
     assert "\\[" not in err  # escaped once, not twice
+
+
+def test_emoji_codes_and_markup_print_as_they_are(capsys: pytest.CaptureFixture[str]) -> None:
+    _common.say("/cam/:smile:/[bold]x[/bold] [/i]")
+    _common.warn("topic /a:thumbs_up: unread")
+    out, err = capsys.readouterr()
+    assert out == "/cam/:smile:/[bold]x[/bold] [/i]\n"
+    assert err == "warning: topic /a:thumbs_up: unread\n"
