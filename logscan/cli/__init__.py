@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import gc
 import importlib
+import os
 import sys
 from collections.abc import Iterable
 from typing import TYPE_CHECKING, Any
@@ -77,6 +78,13 @@ SUMMARIES = {
 #: of a 1 s ``logscan frames`` here (``gc.freeze``; objects are still freed as their
 #: modules are torn down, only reference cycles are left to the operating system).
 QUICK_EXIT = frozenset({"info", "frames"})
+
+#: Commands that do no linear algebra. numpy's and OpenCV's OpenBLAS each start a thread
+#: per further core when they load, and those threads spin for a while waiting for work
+#: that never comes: 0.09 s of CPU per 0.3 s on 2 cores here, taken from the command's
+#: own reading and JPEG checking. For these commands they start none
+#: (``OPENBLAS_NUM_THREADS=1`` unless the user set it; it must be set before numpy loads).
+NO_BLAS_THREADS = frozenset({"info", "frames"})
 
 #: ``ctx.meta`` key set while the top-level help lists the commands.
 _LISTING = "logscan.cli.listing"
@@ -218,6 +226,8 @@ def main(argv: list[str] | None = None) -> None:
     plugins: they add commands of their own names, which that command line does not name."""
     args = sys.argv[1:] if argv is None else argv
     command = args[0] if args else None
+    if command in NO_BLAS_THREADS:
+        os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
     try:
         app = build_app(()) if command in COMMANDS else _full_app()
         app(args, prog_name="logscan")
@@ -230,6 +240,7 @@ __all__ = [
     "COMMANDS",
     "COMMAND_GROUP",
     "KNOWN_PLUGINS",
+    "NO_BLAS_THREADS",
     "SUMMARIES",
     "LazyGroup",
     "app",

@@ -91,7 +91,9 @@ def gap_counts(slots: np.ndarray) -> tuple[int, int]:
     """Empty grid slots between used ones, and how many runs of them (gaps) there are."""
     if slots.size < 2:
         return 0, 0
-    jumps = np.diff(np.unique(slots)) - np.uint64(1)
+    used = np.sort(slots)  # np.unique would import numpy.ma (20 ms of ``logscan frames``)
+    used = used[np.concatenate(([True], used[1:] != used[:-1]))]
+    jumps = np.diff(used) - np.uint64(1)
     return int(jumps.sum()), int((jumps > 0).sum())
 
 

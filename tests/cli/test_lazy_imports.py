@@ -26,6 +26,10 @@ HEAVY = ("torch", "transformers", "pandas", "pyarrow", "logscan.scan", "rerun", 
 CAM = "/cam/left/compressed"
 #: Stands in the probe's module set for "the command froze the heap before exiting".
 FROZE = "<gc frozen>"
+#: Stands in the probe's module set for "the process had one OS thread left at exit".
+ONE_THREAD = "<one os thread>"
+#: On Linux with more than one core, OpenBLAS starts threads of its own when it loads.
+SEES_THREADS = os.path.isdir("/proc/self/task") and (os.cpu_count() or 1) > 1
 #: A command plugin installed in this environment (the sample generator, with --dev).
 PLUGIN = "logscan_samplegen.cli"
 
@@ -34,21 +38,36 @@ import atexit, json, runpy, sys
 import gc
 atexit.register(lambda: print("MODULES " + json.dumps(sorted(sys.modules)), file=sys.stderr))
 atexit.register(lambda: print(f"FROZEN {gc.get_freeze_count()}", file=sys.stderr))
+atexit.register(lambda: print(f"THREADS {_threads()}", file=sys.stderr))
+def _threads():
+    import os
+    try:
+        return len(os.listdir("/proc/self/task"))  # native threads too (OpenBLAS's)
+    except OSError:
+        return -1
 sys.argv = ["logscan", *json.loads(sys.argv[1])]
 runpy.run_module("logscan.cli", run_name="__main__", alter_sys=True)
 """
 
 
-def _run(args: list[str], cwd: Path) -> tuple[int, str, set[str]]:
-    """Exit code, stdout then stderr, and the imported modules of ``logscan ARGS`` in a
-    fresh process."""
+def _env() -> dict[str, str]:
+    """This environment with the checkout first on the path and no thread setting that
+    OpenBLAS reads (the suite's workers set them)."""
     env = dict(
         os.environ, PYTHONPATH=os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])
     )
+    for var in ("OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS", "OMP_NUM_THREADS"):
+        env.pop(var, None)
+    return env
+
+
+def _run(args: list[str], cwd: Path) -> tuple[int, str, set[str]]:
+    """Exit code, stdout then stderr, and the imported modules of ``logscan ARGS`` in a
+    fresh process."""
     proc = subprocess.run(
         [sys.executable, "-c", _PROBE, json.dumps(args)],
         cwd=cwd,
-        env=env,
+        env=_env(),
         capture_output=True,
         text=True,
         timeout=120,
@@ -60,6 +79,9 @@ def _run(args: list[str], cwd: Path) -> tuple[int, str, set[str]]:
     names = set(json.loads(mods[-1][len("MODULES ") :]))
     if int(frozen[-1].split()[1]):
         names.add(FROZE)
+    threads = [ln for ln in proc.stderr.splitlines() if ln.startswith("THREADS ")]
+    if threads and int(threads[-1].split()[1]) == 1:
+        names.add(ONE_THREAD)
     return proc.returncode, out, names
 
 
@@ -111,6 +133,8 @@ def test_info_imports_no_heavy_module(small_mcap: Path, tmp_path: Path) -> None:
     assert "cv2" not in mods and "logscan.logs.images" not in mods  # no frame is decoded
     assert PLUGIN not in mods  # a core command looks for no plugin
     assert FROZE in mods  # nothing left to finalise: the exit skips its last collection
+    if SEES_THREADS:
+        assert ONE_THREAD in mods  # no OpenBLAS thread: info does no linear algebra
 
 
 def test_help_imports_no_command_module(tmp_path: Path) -> None:
@@ -131,10 +155,22 @@ def test_frames_export_cache_stay_light(small_mcap: Path, tmp_path: Path) -> Non
     written = len(list((tmp_path / "f").rglob("*.jpg")))
     assert written >= 4 and f"wrote {written} images" in out  # 2 Hz over 1.8 s
     assert _heavy(mods) == [] and FROZE in mods and PLUGIN not in mods
+    if SEES_THREADS:  # numpy's and OpenCV's OpenBLAS started no thread to spin
+        assert ONE_THREAD in mods
     for args in (["export", "--help"], ["cache", "stats", "--cache", str(tmp_path / "c.sqlite")]):
         code, out, mods = _run(args, tmp_path)
         assert code == 0, (args, out)
         assert _heavy(mods) == [], args
+
+
+@pytest.mark.skipif(not SEES_THREADS, reason="needs /proc and more than one core")
+def test_the_probe_sees_openblas_threads() -> None:
+    """Without the setting, loading numpy and OpenCV leaves threads beside the main one."""
+    code = "import os, cv2, numpy; print(len(os.listdir('/proc/self/task')))"
+    proc = subprocess.run(
+        [sys.executable, "-c", code], env=_env(), capture_output=True, text=True, check=True
+    )
+    assert int(proc.stdout) > 1
 
 
 def test_scan_does_load_the_scan_package(tmp_path: Path) -> None:
