@@ -34,7 +34,6 @@ from logscan.logs.mcap_records import (
     MSG,
     OP_MESSAGE,
     REC,
-    U64,
     Inflater,
     decoder_for,
     typestore_decoder,
@@ -126,21 +125,25 @@ class McapLog(McapIndexer, ReaderBase):
             raise ValueError(f"file ends at {pos + len(data)}, record needs {pos + n}")
         return data
 
-    def _chunk_data(self, chunk_no: int, end: int | None = None) -> bytearray | memoryview:
-        """A chunk's records, decompressed at least up to byte ``end`` (all if ``None``)."""
-        start, comp, clen, usize = self._chunks[chunk_no]
-        mm = self._mm_()
-        if comp == "":
-            return memoryview(mm)[start : start + clen]
+    def _inflater(self, chunk_no: int) -> Inflater:
+        """The (cached) lazy decompressor of a compressed chunk."""
         inflater = self._cache.get(chunk_no)
         if inflater is None:
+            start, comp, clen, usize = self._chunks[chunk_no]
             inflater = Inflater(comp, start, clen, usize, self._pread)
             self._cache[chunk_no] = inflater
             while len(self._cache) > CHUNK_CACHE:
                 self._cache.popitem(last=False)
         else:
             self._cache.move_to_end(chunk_no)
-        return inflater.upto(usize if end is None else end)
+        return inflater
+
+    def _chunk_data(self, chunk_no: int) -> bytes | memoryview:
+        """All of a chunk's records (decompressed)."""
+        start, comp, clen, usize = self._chunks[chunk_no]
+        if comp == "":
+            return memoryview(self._mm_())[start : start + clen]
+        return self._inflater(chunk_no).bytes_at(0, usize)
 
     def _read_message(self, cid: int, chunk_no: int, offset: int) -> RawMessage:
         try:
@@ -150,40 +153,34 @@ class McapLog(McapIndexer, ReaderBase):
             raise LogReadError(f"{str(self.path)!r}: unreadable message {where}: {err}") from err
 
     def _read_message_at(self, cid: int, chunk_no: int, offset: int) -> RawMessage:
-        """Read one message record: ``pread`` where it lies as-is in the file, else inflate.
+        """Read one message record: ``pread`` where it lies as-is in the file, else inflate
+        its chunk as far as the record's end.
 
         The record's length is checked against its chunk (or the file) before the read.
         """
+        get: Callable[[int, int], bytes]
         if chunk_no == NO_CHUNK or self._chunks[chunk_no][1] == "":
             if chunk_no == NO_CHUNK:
                 base, limit = 0, self._size
             else:
                 base, limit = self._chunks[chunk_no][0], self._chunks[chunk_no][2]
-            if offset + _HEAD > limit:
-                raise ValueError(f"no message record at offset {offset}")
-            pos = base + offset
-            head = self._pread(pos, _HEAD)
-            op, length = REC.unpack_from(head, 0)
-            if op != OP_MESSAGE or length < MSG.size or offset + 9 + length > limit:
-                raise ValueError(f"no message record at offset {offset} (length {length})")
-            _, _, log_time, publish_time = MSG.unpack_from(head, 9)
-            data = self._pread(pos + _HEAD, length - MSG.size)
+
+            def get(a: int, b: int) -> bytes:
+                return self._pread(base + a, b - a)
         else:
-            usize = self._chunks[chunk_no][3]
-            if offset + _HEAD > usize:
-                raise ValueError(f"no message record at offset {offset}")
-            buf = self._chunk_data(chunk_no, offset + 9)
-            if len(buf) < offset + 9:
-                raise ValueError(f"chunk ends before offset {offset}")
-            (length,) = U64.unpack_from(buf, offset + 1)
-            if length < MSG.size or offset + 9 + length > usize:
-                raise ValueError(f"no message record at offset {offset} (length {length})")
-            buf = self._chunk_data(chunk_no, offset + 9 + length)
-            op, length = REC.unpack_from(buf, offset)
-            if op != OP_MESSAGE or offset + 9 + length > len(buf):
-                raise ValueError(f"no message record at offset {offset}")
-            _, _, log_time, publish_time = MSG.unpack_from(buf, offset + 9)
-            data = bytes(memoryview(buf)[offset + _HEAD : offset + 9 + length])
+            limit, get = self._chunks[chunk_no][3], self._inflater(chunk_no).bytes_at
+        if offset + _HEAD > limit:
+            raise ValueError(f"no message record at offset {offset}")
+        head = get(offset, offset + _HEAD)
+        if len(head) < _HEAD:
+            raise ValueError(f"chunk ends before the message record at offset {offset}")
+        op, length = REC.unpack_from(head, 0)
+        if op != OP_MESSAGE or length < MSG.size or offset + 9 + length > limit:
+            raise ValueError(f"no message record at offset {offset} (length {length})")
+        _, _, log_time, publish_time = MSG.unpack_from(head, 9)
+        data = get(offset + _HEAD, offset + 9 + length)
+        if len(data) < length - MSG.size:
+            raise ValueError(f"chunk ends inside the message record at offset {offset}")
         ch = self._channels[cid]
         schema = self._schemas.get(ch.schema_id)
         return RawMessage(

@@ -6,6 +6,7 @@ factories for ROS 2 CDR, ROS 1 and protobuf; JSON into namespaces).
 
 from __future__ import annotations
 
+import bisect
 import contextlib
 import functools
 import importlib
@@ -50,7 +51,11 @@ class Inflater:
     """Decompresses one chunk lazily, only as far as the messages asked for so far.
 
     A sampled message sits on average half-way into its chunk, so stopping at
-    its end saves about half of the decompression a whole-chunk read costs.
+    its end saves about half of the decompression a whole-chunk read costs. The
+    output is kept as the decompressor's pieces, never grown into one buffer: each
+    fresh page of a growing buffer is a page fault (0.3 s of faults for 137 MB here,
+    against 0.03 s for the decompression itself), while pieces of one size reuse the
+    memory the previous chunk's pieces were freed from.
     """
 
     def __init__(
@@ -73,17 +78,19 @@ class Inflater:
         self._read = read
         self._pos, self._end = start, start + length
         self.size = size
-        self.buf = bytearray()
+        self._pieces: list[bytes] = []
+        self._starts: list[int] = []  # offset of each piece in the decompressed chunk
+        self.have = 0  # decompressed bytes so far
 
-    def upto(self, end: int) -> bytearray:
-        """The decompressed bytes, at least the first ``end`` of them (or all there are).
+    def upto(self, end: int) -> int:
+        """Decompress at least the first ``end`` bytes (or all there are); how many there are.
 
         Input is fed in small pieces so that only the compressed bytes needed are
         touched (the decompressors would otherwise copy the whole chunk in).
         """
         end = min(end, self.size)
         dec = self._dec
-        while len(self.buf) < end and not getattr(dec, "eof", False):
+        while self.have < end and not getattr(dec, "eof", False):
             piece = b""
             if dec.needs_input:
                 if self._pos >= self._end:
@@ -91,13 +98,30 @@ class Inflater:
                 piece = self._read(self._pos, min(_FEED, self._end - self._pos))
                 self._pos += len(piece)
             try:
-                out = dec.decompress(piece, max_length=end - len(self.buf))
+                out = dec.decompress(piece, max_length=end - self.have)
             except Exception as err:  # zstd/lz4 raise their own error types on bad data
                 raise ValueError(f"corrupt {self.compression} chunk: {err}") from err
             if not out and not piece:
                 break
-            self.buf += out
-        return self.buf
+            if out:
+                self._pieces.append(out)
+                self._starts.append(self.have)
+                self.have += len(out)
+        return self.have
+
+    def bytes_at(self, start: int, stop: int) -> bytes:
+        """Decompressed bytes ``[start, stop)`` (fewer where the chunk ends before ``stop``)."""
+        stop = min(stop, self.upto(stop))
+        if start >= stop:
+            return b""
+        k = bisect.bisect_right(self._starts, start) - 1
+        parts = []
+        while start < stop:
+            piece, at = self._pieces[k], self._starts[k]
+            parts.append(piece[start - at : stop - at])
+            start = at + len(piece)
+            k += 1
+        return parts[0] if len(parts) == 1 else b"".join(parts)
 
 
 def parse_record(cls: Any, body: bytes | memoryview) -> Any:
