@@ -1,4 +1,5 @@
-"""ROS 1 ``.bag``, ROS 2 bag folders and bare ``.db3`` files, read with rosbags' AnyReader.
+"""ROS 1 ``.bag``, ROS 2 bag folders and bare ``.db3`` files, read with rosbags' AnyReader
+(ROS 2) or its ROS 1 reader (:mod:`logscan.logs.bag1`, which imports no ROS 2 storage).
 
 Sampling wants message times first and payloads only for the chosen messages.
 ROS 1 bags carry a time index per connection (chunk position and offset), so
@@ -12,50 +13,40 @@ store (ROS 2 Humble plus ``vision_msgs``) for bags that stored none.
 
 from __future__ import annotations
 
-import io
 import sqlite3
 import struct
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-import apsw  # rosbags' sqlite3 storage reads through apsw
 import numpy as np
-from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.interfaces import Connection
 from rosbags.rosbag1 import ReaderError as Bag1ReaderError
-from rosbags.rosbag1.reader import Header as Bag1Header
 from rosbags.rosbag1.reader import Reader as Bag1Reader
-from rosbags.rosbag1.reader import RecordType, decompressors
-from rosbags.rosbag2 import ReaderError as Bag2ReaderError
-from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
 from rosbags.serde import SerdeError
 from rosbags.typesys import TypesysError
 
 from logscan.errors import DecodeError, LogReadError
-from logscan.logs.bag_mcap import count_warnings, read_metadata
+from logscan.logs.bag1 import DefinitionMismatch, Ros1Reader
 from logscan.logs.base import (
     RawMessage,
     ReaderBase,
     normalize_msgtype,
     one_line,
-    read_at,
     ros1_msgtype,
     topic_role,
-    u32_at,
 )
 from logscan.logs.typestore import ros2_typestore
 from logscan.records import LogInfo, TopicInfo
 
-#: What rosbags, sqlite3, the bz2/lz4 decompressors and numpy raise on damaged bags.
-FOREIGN_ERRORS: tuple[type[BaseException], ...] = (
-    AnyReaderError,
+#: What rosbags' ROS 1 reader and type system, sqlite3, the bz2/lz4 decompressors and
+#: numpy raise on damaged bags (:func:`foreign_errors` adds rosbags' ROS 2 ones).
+_ERRORS: tuple[type[BaseException], ...] = (
     Bag1ReaderError,
-    Bag2ReaderError,
+    DefinitionMismatch,
     TypesysError,
     SerdeError,
     sqlite3.Error,
-    apsw.Error,
     OSError,  # bz2 raises OSError on bad data
     RuntimeError,  # lz4 raises RuntimeError on bad data
     EOFError,
@@ -70,6 +61,25 @@ FOREIGN_ERRORS: tuple[type[BaseException], ...] = (
     TypeError,
     AssertionError,
 )
+_errors = _ERRORS
+
+
+def foreign_errors() -> tuple[type[BaseException], ...]:
+    """What reading a bag can raise: :data:`_ERRORS`, and AnyReader's, rosbag2's and
+    apsw's errors once a ROS 2 bag was opened (only its readers raise them)."""
+    return _errors
+
+
+def _ros2_reader(paths: Sequence[Path]) -> Any:
+    """rosbags' AnyReader for a ROS 2 bag, with logscan's type store for bags up to
+    Humble, which store no definitions; its errors join :func:`foreign_errors`."""
+    global _errors
+    import apsw  # rosbags' sqlite3 storage reads through apsw
+    from rosbags.highlevel import AnyReader, AnyReaderError
+    from rosbags.rosbag2 import ReaderError
+
+    _errors = (*_ERRORS, AnyReaderError, ReaderError, apsw.Error)
+    return AnyReader(paths, default_typestore=ros2_typestore())
 
 
 class RosbagLog(ReaderBase):
@@ -91,13 +101,12 @@ class RosbagLog(ReaderBase):
                 )
         else:
             self.format = "ros1-bag" if self.is_ros1 else "ros2-db3"
-        self._reader: AnyReader | None = None
+        self._reader: Any = None  # Ros1Reader, or rosbags' AnyReader for ROS 2
         self._info: LogInfo | None = None
         self._msgdefs: dict[str, bytes] = {}
         self.indexed = False
         self._dbs: list[sqlite3.Connection] = []
         self._topic_rows: dict[str, tuple[np.ndarray, list[Any]]] = {}
-        self._chunk: tuple[Any, io.BytesIO | None] = (None, None)
 
     def open(self) -> None:
         """Open the bag (reads its header, connections and index)."""
@@ -106,20 +115,17 @@ class RosbagLog(ReaderBase):
         if self.path.is_file() and self.path.stat().st_size == 0:
             raise LogReadError(f"{str(self.path)!r}: empty file (0 bytes)")
         # A ROS 1 bag carries every connection's definition (rosbags reads each as .msg
-        # text), so AnyReader never falls back to a default store there: building the
-        # Noetic one would cost 0.19 s (215 types) for nothing. ROS 2 bags up to Humble
-        # store no definitions and need it.
-        store = None if self.is_ros1 else ros2_typestore()
+        # text): no default store (the Noetic one would cost 0.19 s, 215 types).
         paths = self._parts or [self.path]
         try:
-            reader = AnyReader(paths, default_typestore=store)
+            reader = Ros1Reader(paths) if self.is_ros1 else _ros2_reader(paths)
             reader.open()
         except MemoryError as err:
             raise LogReadError(
                 f"{str(self.path)!r}: not a readable {self.format}: "
                 "a record length beyond any plausible size"
             ) from err
-        except FOREIGN_ERRORS as err:
+        except foreign_errors() as err:
             raise LogReadError(
                 f"{str(self.path)!r}: not a readable {self.format}: {one_line(err)}"
             ) from err
@@ -136,11 +142,13 @@ class RosbagLog(ReaderBase):
             self._close_dbs()  # the one-pass path still reads it
             self.indexed = False
 
-    def _setup_index(self, reader: AnyReader) -> None:
+    def _setup_index(self, reader: Any) -> None:
         subs = list(reader.readers)
         if self.is_ros1:
             self.indexed = all(isinstance(r, Bag1Reader) and r.bio is not None for r in subs)
             return
+        from rosbags.rosbag2.storage_sqlite3 import Sqlite3Reader
+
         storages: list[Any] = []
         for r in subs:
             inner = getattr(r, "storage", None)
@@ -162,12 +170,11 @@ class RosbagLog(ReaderBase):
     def close(self) -> None:
         self._close_dbs()
         self._topic_rows = {}
-        self._chunk = (None, None)
         if self._reader is not None:
             reader, self._reader = self._reader, None
             reader.close()
 
-    def _r(self) -> AnyReader:
+    def _r(self) -> Any:
         if self._reader is None:
             raise LogReadError(f"{str(self.path)!r}: reader is not open")
         return self._reader
@@ -179,7 +186,7 @@ class RosbagLog(ReaderBase):
         if self._info is None:
             try:
                 self._info = self._make_info()
-            except FOREIGN_ERRORS as err:
+            except foreign_errors() as err:
                 raise LogReadError(
                     f"{str(self.path)!r}: unreadable {self.format} index: {one_line(err)}"
                 ) from err
@@ -227,6 +234,8 @@ class RosbagLog(ReaderBase):
             topics.append(TopicInfo(name, msgtype, count, lo, hi, topic_role(name, msgtype), enc))
         warnings = list(self._warnings)
         if self.path.is_dir() and not self._parts:
+            from logscan.logs.bag_mcap import count_warnings, read_metadata
+
             try:
                 warnings += count_warnings(self.path, read_metadata(self.path), topics)
             except LogReadError as err:
@@ -252,7 +261,7 @@ class RosbagLog(ReaderBase):
             raise LogReadError(
                 f"{str(self.path)!r}: read failed: implausible record length"
             ) from err
-        except FOREIGN_ERRORS as err:
+        except foreign_errors() as err:
             raise LogReadError(f"{str(self.path)!r}: read failed: {one_line(err)}") from err
 
     def _connections(self, topics: Iterable[str] | None) -> list[Connection]:
@@ -269,7 +278,7 @@ class RosbagLog(ReaderBase):
         if data is None:
             try:
                 text, _ = self._r().typestore.generate_msgdef(conn.msgtype, ros_version=2)
-            except FOREIGN_ERRORS:  # a type the store cannot describe: no definition to carry
+            except foreign_errors():  # a type the store cannot describe: no definition to carry
                 text = ""
             data = self._msgdefs[conn.msgtype] = text.encode()
         return conn.msgtype, "ros2msg", data
@@ -348,7 +357,7 @@ class RosbagLog(ReaderBase):
         if self.indexed:
             try:
                 return self._index_rows(topic)[0].copy()
-            except FOREIGN_ERRORS as err:
+            except foreign_errors() as err:
                 raise LogReadError(
                     f"{str(self.path)!r}: unreadable index: {one_line(err)}"
                 ) from err
@@ -373,13 +382,13 @@ class RosbagLog(ReaderBase):
             return
         try:
             times, where = self._index_rows(topic)
-        except FOREIGN_ERRORS as err:
+        except foreign_errors() as err:
             raise LogReadError(f"{str(self.path)!r}: unreadable index: {one_line(err)}") from err
         for i in wanted:
             try:
                 if self.is_ros1:
                     owner, conn, entry = where[i]
-                    data = self._read_ros1(owner, entry)
+                    data = self._r().read_indexed(owner, entry)
                 else:
                     k, conn, rid = where[i]
                     row = (
@@ -391,45 +400,12 @@ class RosbagLog(ReaderBase):
                         raise ValueError(f"message row {rid} is missing or not a BLOB")
                     data = bytes(row[0])
                 msg: RawMessage | LogReadError = self._raw(conn, int(times[i]), data)
-            except FOREIGN_ERRORS as err:
+            except foreign_errors() as err:
                 msg = LogReadError(
                     f"{str(self.path)!r}: {topic} @ {int(times[i])}: unreadable message: "
                     f"{one_line(err)}"
                 )
             yield i, msg
-
-    def _read_ros1(self, owner: Any, entry: Any) -> bytes:
-        """One message record at its index offset; a compressed chunk is inflated once.
-
-        Every length read from the bag is checked against the chunk before reading.
-        """
-        chunk = owner.chunks[entry.chunk_pos]
-        if chunk.decompressor is decompressors["none"]:
-            bio: Any = owner.bio
-            base, limit = chunk.datapos, chunk.datasize
-        else:
-            key = (id(owner), entry.chunk_pos)
-            if self._chunk[0] != key or self._chunk[1] is None:
-                self._chunk = (key, None)
-                raw = read_at(owner.bio, chunk.datapos, chunk.datasize, self._file_size(owner))
-                self._chunk = (key, io.BytesIO(chunk.decompressor(raw)))
-            bio = self._chunk[1]
-            base, limit = 0, len(bio.getbuffer())
-        pos = entry.offset
-        while True:
-            hlen = u32_at(bio, base + pos, base + limit)
-            header = Bag1Header.read(io.BytesIO(read_at(bio, base + pos, 4 + hlen, base + limit)))
-            pos += 4 + hlen
-            dlen = u32_at(bio, base + pos, base + limit)
-            if header.get_uint8("op") != RecordType.CONNECTION:
-                break
-            pos += 4 + dlen
-        if header.get_uint8("op") != RecordType.MSGDATA:
-            raise ValueError(f"no message record at chunk {entry.chunk_pos} offset {entry.offset}")
-        return read_at(bio, base + pos + 4, dlen, base + limit)
-
-    def _file_size(self, owner: Any) -> int:
-        return Path(owner.path).stat().st_size
 
     def _fetch_by_pass(self, topic: str, wanted: list[int]) -> Iterator[tuple[int, RawMessage]]:
         conns = self._connections([topic])
@@ -444,4 +420,4 @@ class RosbagLog(ReaderBase):
                     return
 
 
-__all__ = ["FOREIGN_ERRORS", "RosbagLog"]
+__all__ = ["RosbagLog", "foreign_errors"]

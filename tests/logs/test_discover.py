@@ -124,6 +124,7 @@ def test_logs_package_all_matches_its_exports() -> None:
     helpers = ("annotations", "lazy_getattr", "TYPE_CHECKING")  # of the lazy loader
     public = {n for n in vars(pkg) if not n.startswith("_") and n not in helpers}
     submodules = {
+        "bag1",
         "bag_mcap",
         "base",
         "bag_reader",
