@@ -14,7 +14,7 @@ from typer.testing import CliRunner
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "logs"))
 
-from logfiles import CAM, times_at, write_db3, write_mcap_cdr, write_mcap_ros2, write_ros1_bag
+from logfiles import CAM, T0, times_at, write_db3, write_mcap_cdr, write_mcap_ros2, write_ros1_bag
 from mcap.writer import CompressionType
 from ros2bags import write_rosbag2_mcap
 
@@ -169,3 +169,32 @@ def test_info_sqlite_message_with_text_payload_is_not_a_crash(tmp_path: Path) ->
     assert res.exit_code == 1 and "Traceback" not in res.output
     errors = [ln for ln in res.stderr.splitlines() if ln.startswith("error:")]
     assert errors and all("text.db3" in ln for ln in errors), res.stderr
+
+
+def test_info_prints_a_camera_named_with_markup_and_emoji_codes_as_it_is(tmp_path: Path) -> None:
+    """Both tables (topics, and perception per camera) show the name from the log."""
+    import base64
+
+    import cv2
+    import numpy as np
+    from mcap.writer import Writer as McapWriter
+
+    topic = "/cam/[bold]x[/bold]/:smile:/[/i]"
+    ok, jpeg = cv2.imencode(".jpg", np.zeros((8, 8, 3), np.uint8))
+    assert ok
+    body = json.dumps({"format": "jpeg", "data": base64.b64encode(jpeg.tobytes()).decode()})
+    path = tmp_path / "odd.mcap"
+    with open(path, "wb") as fh:
+        w = McapWriter(fh, compression=CompressionType.NONE)
+        w.start(profile="", library="logscan-tests")
+        cid = w.register_channel(
+            topic, "json", w.register_schema("foxglove.CompressedImage", "jsonschema", b"{}")
+        )
+        for i in range(4):
+            w.add_message(cid, T0 + i * 250_000_000, body.encode(), T0 + i * 250_000_000)
+        w.finish()
+    res = runner.invoke(app, ["info", str(path)])
+    assert res.exit_code == 0, res.output
+    lines = [ln for ln in res.stdout.splitlines() if ln.startswith(topic)]
+    assert len(lines) == 2, res.stdout  # the topic table's row and the camera's row
+    assert "😄" not in res.stdout and "\\[" not in res.stdout
