@@ -323,8 +323,20 @@ def stamp_to_ns(stamp: Any) -> int | None:
     return ns if ns > 0 else None
 
 
+def plain(value: Any) -> Any:
+    """JSON decoded into namespaces (JSON channels) back into dicts and lists."""
+    if isinstance(value, Mapping):
+        return {str(k): plain(v) for k, v in value.items()}
+    if isinstance(value, SimpleNamespace):
+        return {k: plain(v) for k, v in vars(value).items()}
+    if isinstance(value, (list, tuple)):
+        return [plain(v) for v in value]
+    return value
+
+
 def json_payload(message: Message) -> Any | None:
-    """The parsed JSON of a ``std_msgs/String`` (``.data`` holds the text) or a JSON message."""
+    """The parsed JSON of a ``std_msgs/String`` (``.data`` holds the text) or a JSON message,
+    as plain dicts and lists (text is parsed into them; a decoded message is converted)."""
     data = message.data
     text = field_of(data, "data")
     if isinstance(text, (bytes, bytearray)):
@@ -334,10 +346,8 @@ def json_payload(message: Message) -> Any | None:
             return json.loads(text)
         except json.JSONDecodeError:
             return text
-    if isinstance(data, Mapping):
-        return dict(data)
-    if isinstance(data, SimpleNamespace):
-        return vars(data)
+    if isinstance(data, (Mapping, SimpleNamespace)):
+        return plain(data)
     return None
 
 
@@ -373,6 +383,7 @@ __all__ = [
     "json_payload",
     "load_context",
     "model_links",
+    "plain",
     "stamp_to_ns",
     "to_namespace",
 ]

@@ -10,10 +10,9 @@ import re
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from types import SimpleNamespace
 from typing import Any
 
-from logscan.describe.base import as_sequence, clean_text, field_of
+from logscan.describe.base import as_sequence, clean_text, field_of, plain
 from logscan.errors import DescribeError
 from logscan.records import Box
 
@@ -141,17 +140,6 @@ def to_box(value: Any, fmt: str = "") -> Box | None:
     if fmt == "cxcywh":
         return (a - c / 2, b - d / 2, a + c / 2, b + d / 2)
     return (a, b, c, d)
-
-
-def plain(value: Any) -> Any:
-    """JSON decoded into namespaces (JSON channels) back into dicts and lists."""
-    if isinstance(value, Mapping):
-        return {str(k): plain(v) for k, v in value.items()}
-    if isinstance(value, SimpleNamespace):
-        return {k: plain(v) for k, v in vars(value).items()}
-    if isinstance(value, (list, tuple)):
-        return [plain(v) for v in value]
-    return value
 
 
 _SCORE_PAREN = re.compile(r"^(?P<rest>.*?)\s*\(\s*(?P<score>\d*\.?\d+)\s*(?P<pct>%?)\s*\)$")

@@ -38,7 +38,6 @@ from logscan.describe.fields import (
     JsonMap,
     assign_boxes,
     load_labels,
-    plain,
     split_annotation_text,
     to_box,
     to_float,
@@ -68,6 +67,10 @@ class Annotation:
     error: str | None = None
 
 
+#: A class label that is a number (a class id to look up in the label map).
+_INTEGER = re.compile(r"-?\d+")
+
+
 class Semantics:
     """Reads perception messages into :class:`Annotation` values with one label map."""
 
@@ -83,7 +86,7 @@ class Semantics:
         if isinstance(value, (int, float)) and float(value).is_integer():
             value = str(int(value))
         text = clean_text(value)
-        if re.fullmatch(r"-?\d+", text):
+        if _INTEGER.fullmatch(text):
             key = str(int(text))
             name = self.labels.get(key)
             if name:
@@ -202,7 +205,7 @@ class Semantics:
 
     # -- JSON --------------------------------------------------------------------------
     def json(self, message: Message) -> Annotation:
-        payload = plain(json_payload(message))
+        payload = json_payload(message)
         jm = self.json_map
         if isinstance(payload, list):
             payload = {"objects": payload}
