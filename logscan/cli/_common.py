@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import sys
 import warnings
 from collections.abc import Callable, Iterator
@@ -23,14 +24,32 @@ console = Console(emoji=False)
 err_console = Console(stderr=True, emoji=False)
 
 
+#: C0 and C1 control characters and DEL. A name or a cause from a log printed as it is
+#: would reach the terminal as an escape sequence (colours, the window title, the
+#: clipboard); rich passes ESC through.
+_CONTROL = re.compile(r"[\x00-\x1f\x7f-\x9f]")
+
+
+def printable(text: str) -> str:
+    """``text`` with each control character shown as its escape (``\\x1b``), never sent."""
+    return _CONTROL.sub(lambda m: f"\\x{ord(m.group()):02x}", text)
+
+
+def literal(text: str) -> str:
+    """Untrusted text (a topic, a path, a server's words) for a rich table cell or a line
+    with markup: control characters shown as escapes, markup characters literal."""
+    return escape(printable(text))
+
+
 def _line(message: str) -> str:
     """Untrusted text (topic names, causes) as one line of literal text for rich."""
-    return escape(" ".join(message.split()))
+    return literal(" ".join(message.split()))
 
 
 def say(text: str) -> None:
-    """Print ``text`` on stdout as it is: no markup, emoji or highlighting (paths, topics)."""
-    console.print(text, markup=False, highlight=False, soft_wrap=True)
+    """Print ``text`` on stdout as it is: no markup, emoji or highlighting (paths, topics),
+    control characters shown as escapes."""
+    console.print(printable(text), markup=False, highlight=False, soft_wrap=True)
 
 
 def error(message: str) -> None:

@@ -19,10 +19,9 @@ import time
 from collections.abc import Callable
 from typing import IO, Any
 
-from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-from logscan.cli._common import err_console
+from logscan.cli._common import err_console, literal, printable
 from logscan.scan.run import Progress as PipelineProgress
 
 _BAR = 20
@@ -157,7 +156,7 @@ class LineProgress(PipelineProgress):
         now = self.clock()
         self._last_line = now
         try:
-            self.stream.write(f"[{now - self.t0:5.0f}s] {text}\n")
+            self.stream.write(f"[{now - self.t0:5.0f}s] {printable(text)}\n")
             self.stream.flush()
         except (OSError, ValueError):  # a closed pipe must not fail the scan
             pass
@@ -174,14 +173,14 @@ class RichStageProgress(PipelineProgress):
 
     def log_started(self, name: str, frames_expected: int) -> None:
         self.name = name
-        self.task = self.p.add_task(escape(name), total=frames_expected)
+        self.task = self.p.add_task(literal(name), total=frames_expected)
 
     def stage(self, name: str, total: int | None = None) -> None:
         if self.task is None:
             return
         # a new bar length per stage (None: indeterminate, e.g. fitting the detectors)
         self.p.update(
-            self.task, description=escape(f"{self.name} · {name}"), total=total, completed=0
+            self.task, description=literal(f"{self.name} · {name}"), total=total, completed=0
         )
 
     def frames_done(self, n: int) -> None:
@@ -195,7 +194,7 @@ class RichStageProgress(PipelineProgress):
                 self.task,
                 total=task.completed or 1,
                 completed=task.completed or 1,
-                description=escape(name) + (" [red]failed" if error else ""),
+                description=literal(name) + (" [red]failed" if error else ""),
             )
         if error:
             self.failed_line(name, error)
@@ -207,7 +206,7 @@ class RichStageProgress(PipelineProgress):
 
 def _print_error(name: str, error: str) -> None:
     err_console.print(
-        f"[red]error:[/red] {escape(name)}: {escape(error)}", highlight=False, soft_wrap=True
+        f"[red]error:[/red] {literal(name)}: {literal(error)}", highlight=False, soft_wrap=True
     )
 
 

@@ -7,11 +7,10 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.markup import escape
 from rich.table import Table
 
 from logscan.cache import Cache
-from logscan.cli._common import console, one_line_errors
+from logscan.cli._common import console, literal, one_line_errors
 
 DEFAULT_CACHE = Path(".logscan-cache") / "cache.sqlite"
 
@@ -60,7 +59,7 @@ def stats_command(
         table.add_row(r.namespace, str(r.entries), str(r.bytes))
     table.add_row("total", str(sum(r.entries for r in rows)), str(sum(r.bytes for r in rows)))
     console.print(
-        f"[bold]{escape(str(cache))}[/bold]  {_disk_bytes(cache)} bytes on disk", highlight=False
+        f"[bold]{literal(str(cache))}[/bold]  {_disk_bytes(cache)} bytes on disk", highlight=False
     )
     console.print(table)
 

@@ -12,7 +12,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from logscan.cli._common import console, error, one_line_errors, warn
+from logscan.cli._common import console, error, literal, one_line_errors, printable, warn
 from logscan.logs.export import InfoResult, read_infos
 from logscan.records import LogInfo, as_plain
 
@@ -32,11 +32,11 @@ def _info_json(info: LogInfo) -> dict[str, Any]:
 
 def _print_table(info: LogInfo) -> None:
     span = f"{info.duration_s:.1f} s" if info.start_ns is not None else "empty"
-    console.print(f"[bold]{escape(info.path)}[/bold]  {info.format}  {span}", highlight=False)
+    console.print(f"[bold]{literal(info.path)}[/bold]  {info.format}  {span}", highlight=False)
     rows = [
         (
-            t.name,
-            t.msgtype,
+            printable(t.name),  # names from the log: escapes shown, not sent
+            printable(t.msgtype),
             str(t.count),
             f"{t.rate_hz:.2f}" if t.rate_hz is not None else "-",
             t.role,
@@ -50,7 +50,7 @@ def _print_table(info: LogInfo) -> None:
             col, justify="right" if k in (2, 3) else "left", min_width=widest, no_wrap=True
         )
     for row in rows:
-        table.add_row(*(escape(cell) for cell in row))  # names from the log are literal text
+        table.add_row(*(escape(cell) for cell in row))  # markup characters literal
     wide = Console(width=max(console.width, table_width(rows)), highlight=False, emoji=False)
     wide.print(table)  # never cut topic or type names
     console.print()
@@ -103,8 +103,8 @@ def _print_perception(plan: dict[str, Any], rate_hz: float) -> None:
         cov = c["coverage"]
         rows.append(
             (
-                c["camera"],
-                c["perception_topic"] or "-",
+                printable(c["camera"]),
+                printable(c["perception_topic"] or "-"),
                 c["association"],
                 c["match_by"],
                 "-" if c["lag_ms"] is None else f"{c['lag_ms']:.0f}",
@@ -119,7 +119,7 @@ def _print_perception(plan: dict[str, Any], rate_hz: float) -> None:
         widest = max([len(col), *(len(r[k]) for r in rows)])
         table.add_column(col, justify="right" if k >= 4 else "left", min_width=widest, no_wrap=True)
     for row in rows:
-        table.add_row(*(escape(cell) for cell in row))  # topic names from the log
+        table.add_row(*(escape(cell) for cell in row))  # topic names: markup literal
     console.print(f"perception per camera ({rate_hz:g} Hz frames):", highlight=False)
     Console(width=max(console.width, table_width(rows)), highlight=False, emoji=False).print(table)
     for line in plan["vision_info"]:

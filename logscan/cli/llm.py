@@ -8,10 +8,9 @@ from pathlib import Path
 from typing import Annotated
 
 import typer
-from rich.markup import escape
 from rich.table import Table
 
-from logscan.cli._common import console, fail, one_line_errors, warn
+from logscan.cli._common import console, fail, literal, one_line_errors, warn
 from logscan.config import load_config
 
 llm_app = typer.Typer(
@@ -77,10 +76,10 @@ def check_command(
                     m.mode,
                     "yes" if m.accepted else "no",
                     "yes" if m.readable else "no",
-                    escape(m.label or "-"),
+                    literal(m.label or "-"),
                     "-" if m.logprobs is None else ("yes" if m.logprobs else "no"),
                     "-" if m.latency_s is None else f"{m.latency_s:.2f}",
-                    escape(m.error[:160] or "-"),
+                    literal(m.error[:160] or "-"),
                 )
             console.print(t)
             console.print(

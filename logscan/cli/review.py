@@ -7,10 +7,9 @@ from pathlib import Path
 from typing import Annotated, Any
 
 import typer
-from rich.markup import escape
 from rich.table import Table
 
-from logscan.cli._common import console, fail, one_line_errors, say, warn
+from logscan.cli._common import console, fail, literal, one_line_errors, say, warn
 
 
 def _row_json(r: dict[str, Any]) -> dict[str, Any]:
@@ -35,8 +34,8 @@ def _table(rows: list[dict[str, Any]], title: str) -> Table:
         peak = "–" if r["peak"] is None or r["peak"] != r["peak"] else f"{float(r['peak']):.2f}"
         state = r["state"] + (f" ({r['review'].note})" if r["review"] and r["review"].note else "")
         table.add_row(
-            str(r["id"]), r["key"], escape(state), escape(f"{r['log']} · {r['topic']}"), time, peak,
-            escape(r["reasons"][0] if r["reasons"] else "–"),
+            str(r["id"]), r["key"], literal(state), literal(f"{r['log']} · {r['topic']}"), time, peak,
+            literal(r["reasons"][0] if r["reasons"] else "–"),
         )  # fmt: skip
     return table
 
@@ -123,11 +122,11 @@ def review_command(
             )
             where = f"interval {iv['id']} ({iv['key']}, {iv['log']} {iv['topic']})"
             if review is None:
-                console.print(escape(f"{where}: open"), highlight=False, soft_wrap=True)
+                console.print(literal(f"{where}: open"), highlight=False, soft_wrap=True)
             else:
                 text = f"{where}: {review.verdict} by {review.by} at {review.at}"
                 console.print(
-                    escape(text + (f": {review.note}" if review.note else "")),
+                    literal(text + (f": {review.note}" if review.note else "")),
                     highlight=False,
                     soft_wrap=True,
                 )

@@ -7,10 +7,9 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
 import typer
-from rich.markup import escape
 
 from logscan.cli._accepted import AcceptedRuns
-from logscan.cli._common import console, err_console, fail, note, one_line_errors, warn
+from logscan.cli._common import console, err_console, fail, literal, note, one_line_errors, warn
 
 if TYPE_CHECKING:
     from rich.table import Table
@@ -168,7 +167,7 @@ def scan_command(
             "wall_s",
         ):
             t.add_row(key.replace("_", " "), str(s.get(key, "")))
-        t.add_row("judged by", escape(", ".join(run.meta.get("models", []))) or "-")
+        t.add_row("judged by", literal(", ".join(run.meta.get("models", []))) or "-")
         console.print(t)
         cov = coverage_table(run.meta.get("logs", {}))
         if cov is not None:
@@ -204,9 +203,9 @@ def coverage_table(logs: dict[str, Any]) -> Table | None:
             cov = c.get("coverage")
             lag = c.get("lag_ms")
             t.add_row(
-                escape(name),
-                escape(cam),
-                escape(c.get("perception_topic") or "-"),
+                literal(name),
+                literal(cam),
+                literal(c.get("perception_topic") or "-"),
                 str(c.get("described", 0)),
                 str(c.get("empty", 0)),
                 str(c.get("unmatched", 0)),

@@ -171,7 +171,9 @@ def test_info_sqlite_message_with_text_payload_is_not_a_crash(tmp_path: Path) ->
     assert errors and all("text.db3" in ln for ln in errors), res.stderr
 
 
-def test_info_prints_a_camera_named_with_markup_and_emoji_codes_as_it_is(tmp_path: Path) -> None:
+def test_info_prints_a_camera_named_with_markup_emoji_codes_and_escapes_as_it_is(
+    tmp_path: Path,
+) -> None:
     """Both tables (topics, and perception per camera) show the name from the log."""
     import base64
 
@@ -179,7 +181,7 @@ def test_info_prints_a_camera_named_with_markup_and_emoji_codes_as_it_is(tmp_pat
     import numpy as np
     from mcap.writer import Writer as McapWriter
 
-    topic = "/cam/[bold]x[/bold]/:smile:/[/i]"
+    topic = "/cam/[bold]x[/bold]/:smile:/[/i]\x1b[2J"  # and an ESC: shown, never sent
     ok, jpeg = cv2.imencode(".jpg", np.zeros((8, 8, 3), np.uint8))
     assert ok
     body = json.dumps({"format": "jpeg", "data": base64.b64encode(jpeg.tobytes()).decode()})
@@ -195,6 +197,7 @@ def test_info_prints_a_camera_named_with_markup_and_emoji_codes_as_it_is(tmp_pat
         w.finish()
     res = runner.invoke(app, ["info", str(path)])
     assert res.exit_code == 0, res.output
-    lines = [ln for ln in res.stdout.splitlines() if ln.startswith(topic)]
+    shown = topic.replace("\x1b", "\\x1b")
+    lines = [ln for ln in res.stdout.splitlines() if ln.startswith(shown)]
     assert len(lines) == 2, res.stdout  # the topic table's row and the camera's row
-    assert "😄" not in res.stdout and "\\[" not in res.stdout
+    assert "😄" not in res.stdout and "\\[" not in res.stdout and "\x1b" not in res.stdout

@@ -24,3 +24,15 @@ def test_emoji_codes_and_markup_print_as_they_are(capsys: pytest.CaptureFixture[
     out, err = capsys.readouterr()
     assert out == "/cam/:smile:/[bold]x[/bold] [/i]\n"
     assert err == "warning: topic /a:thumbs_up: unread\n"
+
+
+def test_control_characters_print_as_escapes_never_as_themselves(
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    """An ESC in a topic name would reach the terminal as a sequence (rich passes it)."""
+    _common.say("/cam\x1b]0;owned\x07/image\x9b2J")
+    _common.warn("topic /a\x1b[31m\x00: unread")
+    out, err = capsys.readouterr()
+    assert out == "/cam\\x1b]0;owned\\x07/image\\x9b2J\n"
+    assert err == "warning: topic /a\\x1b[31m\\x00: unread\n"
+    assert _common.literal("[bold]\x1b") == "\\[bold]\\x1b"
