@@ -10,7 +10,7 @@ import typer
 from rich.table import Table
 
 from logscan.cache import Cache
-from logscan.cli._common import console, literal, one_line_errors
+from logscan.cli._common import console, literal, one_line_errors, say
 
 DEFAULT_CACHE = Path(".logscan-cache") / "cache.sqlite"
 
@@ -50,7 +50,7 @@ def stats_command(
         typer.echo(json.dumps(doc, indent=2))
         return
     if not cache.exists():
-        console.print(f"no cache at {str(cache)!r}", highlight=False)
+        say(f"no cache at {str(cache)!r}")
         return
     table = Table(show_edge=False, pad_edge=False, box=None)
     for col in ("namespace", "entries", "bytes"):
@@ -73,12 +73,12 @@ def clear_command(
 ) -> None:
     """Delete every entry (of one namespace with --namespace)."""
     if not cache.exists():
-        console.print(f"no cache at {str(cache)!r}: nothing to clear", highlight=False)
+        say(f"no cache at {str(cache)!r}: nothing to clear")
         return
     with one_line_errors(), Cache(cache) as store:
         n = store.clear(namespace)
     what = f"namespace {namespace!r}" if namespace else "all namespaces"
-    console.print(f"cleared {n} entries ({what}) from {str(cache)!r}", highlight=False)
+    say(f"cleared {n} entries ({what}) from {str(cache)!r}")
 
 
 def register(app: typer.Typer) -> None:

@@ -86,7 +86,7 @@ def eval_command(
     for line in summary_lines(result):
         console.print(line, highlight=False)
     for path in written:
-        console.print(f"wrote {path}", highlight=False)
+        say(f"wrote {path}")
 
 
 def register(app: typer.Typer) -> None:

@@ -12,7 +12,7 @@ from rich.console import Console
 from rich.markup import escape
 from rich.table import Table
 
-from logscan.cli._common import console, error, literal, one_line_errors, printable, warn
+from logscan.cli._common import console, error, literal, one_line_errors, printable, say, warn
 from logscan.logs.export import InfoResult, read_infos
 from logscan.records import LogInfo, as_plain
 
@@ -123,7 +123,7 @@ def _print_perception(plan: dict[str, Any], rate_hz: float) -> None:
     console.print(f"perception per camera ({rate_hz:g} Hz frames):", highlight=False)
     Console(width=max(console.width, table_width(rows)), highlight=False, emoji=False).print(table)
     for line in plan["vision_info"]:
-        console.print(f"perception pipeline: {line}", highlight=False, soft_wrap=True)
+        say(f"perception pipeline: {line}")  # names from the log's VisionInfo
     for c in plan["cameras"]:
         for w in c["warnings"]:
             warn(w)

@@ -10,7 +10,7 @@ from typing import Annotated
 import typer
 from rich.table import Table
 
-from logscan.cli._common import console, fail, literal, one_line_errors, warn
+from logscan.cli._common import console, fail, literal, one_line_errors, say, warn
 from logscan.config import load_config
 
 llm_app = typer.Typer(
@@ -54,10 +54,10 @@ def check_command(
     if as_json:
         typer.echo(json.dumps(report.as_dict(), indent=2))
     else:
-        console.print(f"endpoint  {report.base_url}", highlight=False)
-        console.print(f"models    {', '.join(report.models) or '(none listed)'}", highlight=False)
+        say(f"endpoint  {report.base_url}")
+        say(f"models    {', '.join(report.models) or '(none listed)'}")  # the server's names
         if report.model:
-            console.print(f"model     {report.model}", highlight=False)
+            say(f"model     {report.model}")
         console.print(f"api key   {'sent' if report.key_sent else 'none sent'}", highlight=False)
         if report.modes:
             t = Table(show_edge=False, box=None)
@@ -90,7 +90,7 @@ def check_command(
             p = "" if report.scoring_p is None else f", P(anomaly) = {report.scoring_p:.3f}"
             console.print(f"label     scored from logprobs: {report.scoring}{p}", highlight=False)
             for note in report.scoring_notes:
-                console.print(f"          {note}", highlight=False, markup=False)
+                say(f"          {note}")
         for note in report.notes:
             warn(note)
         if report.ok:

@@ -68,7 +68,7 @@ def _record(run: Path, log: str) -> None:
             return
         ivs = load_intervals(run).to_dict("records")
         path = write_review_recording(run / rel, log, ivs, load_reviews(run))
-        console.print(f"recording: {path}", highlight=False)
+        say(f"recording: {path}")
     except LogscanError as err:
         warn(f"the verdict is stored, but the recording's review state was not updated ({err})")
 
@@ -146,7 +146,7 @@ def review_command(
             highlight=False,
         )
     else:
-        console.print(f"no {what} in {run}", highlight=False)
+        say(f"no {what} in {run}")
     if old:
         warn(
             f"{len(old)} verdict(s) in {run / 'reviews.json'} name intervals this run no longer has"

@@ -9,7 +9,16 @@ from typing import TYPE_CHECKING, Annotated, Any
 import typer
 
 from logscan.cli._accepted import AcceptedRuns
-from logscan.cli._common import console, err_console, fail, literal, note, one_line_errors, warn
+from logscan.cli._common import (
+    console,
+    err_console,
+    fail,
+    literal,
+    note,
+    one_line_errors,
+    say,
+    warn,
+)
 
 if TYPE_CHECKING:
     from rich.table import Table
@@ -174,7 +183,7 @@ def scan_command(
             console.print(cov)
         if run.meta.get("llm_note"):
             console.print(run.meta["llm_note"], highlight=False)
-        console.print(f"report: {run.dir / 'index.html'}")
+        say(f"report: {run.dir / 'index.html'}")
     if s.get("llm_breaker") and not cfg.llm.keep_going:  # with --keep-going: a warning above
         raise fail(
             f"LLM endpoint failed, scan stopped: {s['llm_breaker']} "

@@ -104,3 +104,18 @@ def test_keep_going_finishes_with_the_other_detectors(tree, monkeypatch) -> None
     assert any("LLM not run on the remaining frames" in w for w in s["warnings"])
     frames_per_log = json.loads((tree.parent / "run" / "run.json").read_text())["logs"]
     assert set(frames_per_log) == set(LOGS)
+
+
+def test_llm_check_prints_the_servers_model_names_as_they_are() -> None:
+    """Model names come from the server: markup stays literal, control characters show."""
+    import dataclasses
+
+    from fakeserver import FLAVOURS
+
+    odd = "evil[/i]\x1b]0;title\x07"
+    flavour = dataclasses.replace(FLAVOURS["llamacpp"], models=("smollm2", odd))
+    with FakeLLMServer(flavour=flavour) as server:
+        result = runner.invoke(app, ["llm", "check", server.base_url, "--model", "smollm2"])
+    assert result.exit_code == 0, result.output
+    assert "models    smollm2, evil[/i]\\x1b]0;title\\x07" in result.stdout
+    assert "\x1b" not in result.stdout and "\x07" not in result.stdout
