@@ -1,7 +1,8 @@
 """Low-level MCAP pieces for :mod:`logscan.logs.mcap_reader`: record layout, lazy
 chunk decompression and the per-schema payload decoders (ROS 2 CDR with a ``ros2msg``
-schema through rosbags' generated deserialisers, the rest through mcap's decoder
-factories for ROS 2 CDR, ROS 1 and protobuf; JSON into namespaces).
+schema through rosbags' generated deserialisers, the upstream ``CompressedImage`` through
+:mod:`logscan.logs.cdr_image`, the rest through mcap's decoder factories for ROS 2 CDR,
+ROS 1 and protobuf; JSON into namespaces).
 """
 
 from __future__ import annotations
@@ -197,6 +198,10 @@ def _make_decoder(
 ) -> Callable[[bytes], Any]:
     factory: Any = None
     if enc == "cdr" and schema is not None and schema.encoding == "ros2msg":
+        from logscan.logs import cdr_image  # the camera message, without rosbags
+
+        if cdr_image.is_standard(schema.name, bytes(schema.data)):
+            return cdr_image.decode
         fast = ros2msg_decoder(schema)
         if fast is not None:
             return fast

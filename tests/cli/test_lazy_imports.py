@@ -157,6 +157,7 @@ def test_frames_export_cache_stay_light(small_mcap: Path, tmp_path: Path) -> Non
     assert _heavy(mods) == [] and FROZE in mods and PLUGIN not in mods
     if SEES_THREADS:  # numpy's and OpenCV's OpenBLAS started no thread to spin
         assert ONE_THREAD in mods
+    assert not [m for m in mods if m.startswith("rosbags")]  # CompressedImage: cdr_image
     for args in (["export", "--help"], ["cache", "stats", "--cache", str(tmp_path / "c.sqlite")]):
         code, out, mods = _run(args, tmp_path)
         assert code == 0, (args, out)

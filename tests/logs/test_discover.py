@@ -128,6 +128,7 @@ def test_logs_package_all_matches_its_exports() -> None:
         "bag_mcap",
         "base",
         "bag_reader",
+        "cdr_image",
         "clip",
         "discover",
         "export",
