@@ -17,7 +17,7 @@ from collections.abc import Collection, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
-from rosbags.interfaces import Connection, MessageDefinitionFormat, TopicInfo
+from rosbags.interfaces import Connection, MessageDefinition, MessageDefinitionFormat, TopicInfo
 from rosbags.rosbag1 import Reader
 from rosbags.rosbag1.reader import Header, RecordType, decompressors
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
@@ -71,7 +71,8 @@ class Ros1Reader:
 
     @property
     def topics(self) -> dict[str, TopicInfo]:
-        """Per topic name: its message type (None where connections disagree) and count."""
+        """Per topic name: its message type and definition (None and none where the bags
+        disagree), count and connections."""
         out: dict[str, TopicInfo] = {}
         for reader in self.readers:
             for name, info in reader.topics.items():
@@ -81,7 +82,9 @@ class Ros1Reader:
                     continue
                 out[name] = TopicInfo(
                     seen.msgtype if seen.msgtype == info.msgtype else None,
-                    seen.msgdef if seen.msgdef == info.msgdef else info.msgdef,
+                    seen.msgdef
+                    if seen.msgdef == info.msgdef
+                    else MessageDefinition(MessageDefinitionFormat.NONE, ""),
                     seen.msgcount + info.msgcount,
                     [*seen.connections, *info.connections],
                 )
