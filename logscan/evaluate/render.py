@@ -11,6 +11,7 @@ from collections.abc import Mapping, Sequence
 from typing import Any
 
 from rich import box
+from rich.markup import escape
 from rich.table import Table
 
 from logscan._templates import render
@@ -114,7 +115,9 @@ def driving_rich_table(result: EvalResult) -> Table | None:
     )
     table.add_column("", no_wrap=True)
     for c in cols:
-        table.add_column(_SHORT.get(c.key, c.key.replace("_", " ")), justify="right", min_width=4)
+        table.add_column(
+            escape(_SHORT.get(c.key, c.key.replace("_", " "))), justify="right", min_width=4
+        )
     for name, values in _count_rows(dict(dt.truth), cols):
         table.add_row(_TERSE.get(name, name), *values)
     table.add_section()
@@ -123,12 +126,12 @@ def driving_rich_table(result: EvalResult) -> Table | None:
         unobs = _unobserved_cells(cells, cols)
         for i, rate in enumerate(_RATES):
             table.add_row(
-                f"{d} {rate.upper()}",
+                escape(f"{d} {rate.upper()}"),
                 *(fmt_rate(getattr(cells[c.key], rate)) for c in cols),
                 end_section=i == len(_RATES) - 1 and unobs is None,
             )
         if unobs is not None:
-            table.add_row(f"{d} unobs iv/steps", *unobs, end_section=True)
+            table.add_row(escape(f"{d} unobs iv/steps"), *unobs, end_section=True)
     return table
 
 
@@ -141,11 +144,13 @@ def manipulation_rich_tables(result: EvalResult) -> list[Table]:
     rates.add_column("variant")
     rates.add_column("episodes", justify="right")
     for d in result.detectors:
-        rates.add_column(d, justify="right")
+        rates.add_column(escape(d), justify="right")
     for v in mt.variants:
         n = mt.detectors[result.detectors[0]][v].episodes if result.detectors else 0
         rates.add_row(
-            column_label(v), str(n), *(fmt_rate(mt.detectors[d][v].rate) for d in result.detectors)
+            escape(column_label(v)),
+            str(n),
+            *(fmt_rate(mt.detectors[d][v].rate) for d in result.detectors),
         )
     outcomes = [
         o
@@ -165,8 +170,8 @@ def manipulation_rich_tables(result: EvalResult) -> list[Table]:
                 block = mt.detectors[d][v].confusion.get(o, {"detected": 0, "missed": 0})
                 cells += [str(block["detected"]), str(block["missed"])]
             conf.add_row(
-                column_label(v) if i == 0 else "",
-                d,
+                escape(column_label(v)) if i == 0 else "",
+                escape(d),
                 *cells,
                 end_section=i == len(result.detectors) - 1,
             )
@@ -188,7 +193,7 @@ def curves_rich_table(result: EvalResult) -> Table | None:
     for c in result.curves:
         thr = "N/A" if c.threshold is None else f"{c.threshold:.3g}"
         table.add_row(
-            c.detector, _DOMAIN.get(c.domain, c.domain), str(c.positives), str(c.negatives),
+            escape(c.detector), _DOMAIN.get(c.domain, c.domain), str(c.positives), str(c.negatives),
             fmt_rate(c.auroc), fmt_rate(c.auprc), thr, fmt_rate(c.op_fpr), fmt_rate(c.op_tpr),
         )  # fmt: skip
     return table

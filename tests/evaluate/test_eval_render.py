@@ -153,3 +153,13 @@ def test_rich_tables_render_paper_layout() -> None:
     for needle in ("anomalies", "nominal obs", "TPR", "FPR", "N/A", "Table 5",
                    "Table 6", "failure", "detected", "AUROC", "Semantic distractor"):  # fmt: skip
         assert needle in text, needle
+
+
+def test_rich_tables_print_names_with_markup_characters_as_they_are() -> None:
+    """A detector (a plugin's) named with brackets: shown, not taken as rich markup."""
+    name = "sc[night]od[/i]"
+    console = Console(width=260, record=True)
+    for table in rich_tables(_result(name)):
+        console.print(table)  # a stray closing tag raised MarkupError
+    text = console.export_text()
+    assert f"{name} TPR" in text and text.count(name) >= 4  # tables 1/3, 5, 6 and AUROC
