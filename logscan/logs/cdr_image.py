@@ -19,9 +19,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from logscan.logs.mcap_records import msg_sections
+
 NAMES = frozenset({"sensor_msgs/msg/CompressedImage", "sensor_msgs/CompressedImage"})
 
-_SEPARATOR = "\n" + "=" * 80 + "\n"
 _FIELDS = {
     "": (("std_msgs/Header", "header"), ("string", "format"), ("uint8[]", "data")),
     "std_msgs/Header": (("builtin_interfaces/Time", "stamp"), ("string", "frame_id")),
@@ -73,16 +74,12 @@ def is_standard(name: str, schema: bytes) -> bool:
     if name not in NAMES:
         return False
     try:
-        own, *deps = schema.decode("utf-8").split(_SEPARATOR)
+        sections = msg_sections(schema.decode("utf-8"))
     except UnicodeDecodeError:
         return False
-    sections = {"": _fields(own)}
-    for dep in deps:
-        head, _, body = dep.partition("\n")
-        if not head.startswith("MSG: "):
-            return False
-        sections[_type(head[5:].strip())] = _fields(body)
-    return sections == _FIELDS
+    if sections is None:
+        return False
+    return {_type(typ): _fields(body) for typ, body in sections} == _FIELDS
 
 
 def _align(pos: int) -> int:

@@ -161,6 +161,19 @@ def typestore_decoder(msgtype: str) -> Callable[[bytes], Any] | None:
 _MSG_SEPARATOR = "\n" + "=" * 80 + "\n"
 
 
+def msg_sections(text: str) -> list[tuple[str, str]] | None:
+    """A ``ros2msg`` schema's definitions as ``(type, text)``: its own first (type ``""``),
+    then each ``MSG: pkg/Type`` section; None where a section has no ``MSG:`` line."""
+    own, *deps = text.split(_MSG_SEPARATOR)
+    out = [("", own)]
+    for section in deps:
+        head, _, body = section.partition("\n")
+        if not head.startswith("MSG: "):
+            return None
+        out.append((head[5:].strip(), body))
+    return out
+
+
 def ros2msg_decoder(schema: Schema) -> Callable[[bytes], Any] | None:
     """A CDR decoder built by rosbags from a ``ros2msg`` schema (its own definition, then
     ``MSG: pkg/Type`` sections), or None where rosbags cannot read the schema.
@@ -174,13 +187,12 @@ def ros2msg_decoder(schema: Schema) -> Callable[[bytes], Any] | None:
 
     name = schema.name if "/msg/" in schema.name else schema.name.replace("/", "/msg/", 1)
     try:
-        own, *deps = schema.data.decode("utf-8").split(_MSG_SEPARATOR)
-        types = dict(get_types_from_msg(own, name))
-        for section in deps:
-            head, _, body = section.partition("\n")
-            if not head.startswith("MSG: "):
-                return None
-            types.update(get_types_from_msg(body, head[5:].strip()))
+        sections = msg_sections(schema.data.decode("utf-8"))
+        if sections is None:
+            return None
+        types: dict[str, Any] = {}
+        for typ, body in sections:
+            types.update(get_types_from_msg(body, typ or name))
         store = get_typestore(Stores.EMPTY)
         store.register(types)
         store.get_msgdef(name)  # every nested type resolved now, not at the first message
