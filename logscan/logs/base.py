@@ -164,6 +164,23 @@ def decode_json(data: bytes) -> Any:
 U64_MAX = (1 << 64) - 1
 
 
+#: The line between the definitions of a ``ros2msg`` schema (the first is the schema's own).
+_MSG_SEPARATOR = "\n" + "=" * 80 + "\n"
+
+
+def msg_sections(text: str) -> list[tuple[str, str]] | None:
+    """A ``ros2msg`` schema's definitions as ``(type, text)``: its own first (type ``""``),
+    then each ``MSG: pkg/Type`` section; None where a section has no ``MSG:`` line."""
+    own, *deps = text.split(_MSG_SEPARATOR)
+    out = [("", own)]
+    for section in deps:
+        head, _, body = section.partition("\n")
+        if not head.startswith("MSG: "):
+            return None
+        out.append((head[5:].strip(), body))
+    return out
+
+
 def clamp_u64(t: int) -> int:
     """``t`` clamped into the unsigned 64-bit range of MCAP times."""
     return min(max(int(t), 0), U64_MAX)
@@ -249,6 +266,7 @@ __all__ = [
     "clamp_u64",
     "decode_json",
     "in_window",
+    "msg_sections",
     "normalize_msgtype",
     "one_line",
     "read_at",

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from logscan.logs.mcap_records import msg_sections
+from logscan.logs.base import msg_sections
 
 NAMES = frozenset({"sensor_msgs/msg/CompressedImage", "sensor_msgs/CompressedImage"})
 

@@ -21,7 +21,7 @@ from mcap.data_stream import ReadDataStream
 from mcap.records import Channel, Schema
 
 from logscan.errors import DecodeError
-from logscan.logs.base import decode_json
+from logscan.logs.base import decode_json, msg_sections
 
 MAGIC = b"\x89MCAP0\r\n"
 OP_HEADER, OP_FOOTER, OP_SCHEMA, OP_CHANNEL, OP_MESSAGE, OP_CHUNK = 1, 2, 3, 4, 5, 6
@@ -155,23 +155,6 @@ def typestore_decoder(msgtype: str) -> Callable[[bytes], Any] | None:
         return store.deserialize_cdr(data, name)
 
     return decode
-
-
-#: The line between the definitions of a ``ros2msg`` schema (the first is the schema's own).
-_MSG_SEPARATOR = "\n" + "=" * 80 + "\n"
-
-
-def msg_sections(text: str) -> list[tuple[str, str]] | None:
-    """A ``ros2msg`` schema's definitions as ``(type, text)``: its own first (type ``""``),
-    then each ``MSG: pkg/Type`` section; None where a section has no ``MSG:`` line."""
-    own, *deps = text.split(_MSG_SEPARATOR)
-    out = [("", own)]
-    for section in deps:
-        head, _, body = section.partition("\n")
-        if not head.startswith("MSG: "):
-            return None
-        out.append((head[5:].strip(), body))
-    return out
 
 
 def ros2msg_decoder(schema: Schema) -> Callable[[bytes], Any] | None:
