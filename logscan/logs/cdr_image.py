@@ -82,6 +82,11 @@ def is_standard(name: str, schema: bytes) -> bool:
     return {_type(typ): _fields(body) for typ, body in sections} == _FIELDS
 
 
+#: Per encapsulation (byte 1: 0 big-endian, 1 little-endian): a length field, and the stamp.
+_U32 = (struct.Struct(">I"), struct.Struct("<I"))
+_STAMP = (struct.Struct(">iI"), struct.Struct("<iI"))
+
+
 def _align(pos: int) -> int:
     """``pos`` (in the message) moved to the next multiple of 4 from the body's start."""
     return pos + (-(pos - 4) % 4)
@@ -104,9 +109,8 @@ def decode(data: bytes) -> CompressedImage:
     bytes that are not one."""
     if len(data) < 4 or data[:2] not in (b"\x00\x00", b"\x00\x01"):
         raise ValueError("invalid or unsupported CDR encapsulation")
-    order = "<" if data[1] else ">"
-    u32 = struct.Struct(order + "I")
-    sec, nanosec = struct.unpack_from(order + "iI", data, 4)
+    u32 = _U32[data[1]]
+    sec, nanosec = _STAMP[data[1]].unpack_from(data, 4)
     frame_id, pos = _string(data, 12, u32)
     fmt, pos = _string(data, pos, u32)
     pos = _align(pos)
