@@ -37,6 +37,10 @@ OBSERVED_STATES: frozenset[str] = frozenset({"described", "empty"})
 Box = tuple[float, float, float, float]
 
 
+#: The shortest span a topic's rate is measured over (1 ms): below it, no rate is shown.
+MIN_RATE_SPAN_NS = 1_000_000
+
+
 @dataclass(frozen=True, slots=True)
 class TopicInfo:
     """One topic (channel) of a log, as discovery reports it."""
@@ -51,11 +55,12 @@ class TopicInfo:
 
     @property
     def rate_hz(self) -> float | None:
-        """Mean message rate over the topic's span, or ``None`` for fewer than two messages."""
+        """Mean message rate over the topic's span; ``None`` for fewer than two messages or a
+        span under :data:`MIN_RATE_SPAN_NS` (800 messages in 2 us are no 400 MHz topic)."""
         if self.count < 2 or self.start_ns is None or self.end_ns is None:
             return None
         span = self.end_ns - self.start_ns
-        return (self.count - 1) * 1e9 / span if span > 0 else None
+        return (self.count - 1) * 1e9 / span if span >= MIN_RATE_SPAN_NS else None
 
 
 @dataclass(frozen=True, slots=True)
@@ -68,6 +73,9 @@ class LogInfo:
     end_ns: int | None
     topics: tuple[TopicInfo, ...]
     warnings: tuple[str, ...] = ()
+    #: What makes the log unusable although its index reads (no channel has a message
+    #: encoding logscan decodes): ``info`` lists it and exits 1, a scan fails it.
+    errors: tuple[str, ...] = ()
 
     @property
     def duration_s(self) -> float:

@@ -22,6 +22,7 @@ if os.environ.get("PYTEST_XDIST_WORKER"):  # set before torch/numpy start their 
 
 sys.path.insert(0, str(Path(__file__).parent))
 sys.path.insert(0, str(Path(__file__).parent / "llm"))
+sys.path.insert(0, str(Path(__file__).parent / "logs"))  # the log writers (logfiles, ros2bags)
 
 from fakeserver import llm_server
 

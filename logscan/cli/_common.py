@@ -10,18 +10,41 @@ from contextlib import contextmanager
 from typing import Any, TypeVar
 
 import typer
-from rich.console import Console
+from rich.console import Console, ConsoleDimensions
 from rich.markup import escape
 
 from logscan.config_compat import ConfigDeprecationWarning
-from logscan.errors import LogscanError
+from logscan.errors import ConfigError, LogscanError
 
 T = TypeVar("T")
 
+#: The width of output that does not go to a terminal (a pipe, a file, CI's log): wide
+#: enough that rich never cuts a path or a table cell (tables keep their natural width).
+PIPE_WIDTH = 100_000
+
+
+class _Console(Console):
+    """A rich console that cuts nothing when its output is not a terminal.
+
+    rich assumes 80 columns (or ``$COLUMNS``) for a pipe and ellipsises table cells and
+    wraps lines to fit: a path in ``logscan scan | tee scan.txt`` came out as ``drive…``.
+    """
+
+    @property
+    def size(self) -> ConsoleDimensions:
+        if self.is_terminal:
+            return Console.size.fget(self)  # type: ignore[attr-defined]
+        return ConsoleDimensions(PIPE_WIDTH, Console.size.fget(self).height)  # type: ignore[attr-defined]
+
+    @size.setter
+    def size(self, new_size: tuple[int, int]) -> None:
+        Console.size.fset(self, new_size)  # type: ignore[attr-defined]
+
+
 #: ``emoji=False``: rich would turn ``:smile:`` in a topic name or an LLM's reason into
 #: an emoji; untrusted text is printed as it is (markup is escaped by each caller).
-console = Console(emoji=False)
-err_console = Console(stderr=True, emoji=False)
+console = _Console(emoji=False)
+err_console = _Console(stderr=True, emoji=False)
 
 
 #: C0 and C1 control characters and DEL. A name or a cause from a log printed as it is
@@ -81,7 +104,8 @@ def note(message: str) -> None:
 
 @contextmanager
 def one_line_errors() -> Iterator[None]:
-    """Turn a :class:`LogscanError` into one printed line and exit code 1.
+    """Turn a :class:`LogscanError` into one printed line and exit code 1 (2 for a
+    :class:`ConfigError`: a usage or configuration error, as typer's own usage errors).
 
     A :class:`ConfigDeprecationWarning` (a config key that moved) is printed as one
     warning line, the other warnings as Python shows them.
@@ -97,6 +121,8 @@ def one_line_errors() -> Iterator[None]:
     warnings.showwarning = show
     try:
         yield
+    except ConfigError as err:
+        raise fail(str(err), code=2) from None
     except LogscanError as err:
         raise fail(str(err)) from None
     finally:

@@ -53,7 +53,9 @@ class LineProgress(PipelineProgress):
         self.t0 = clock()
         self._lock = threading.RLock()
         self._log: str | None = None
-        self._logs_seen = 0
+        #: Each log's number in this scan (``log 37/454``), given when it is first reported.
+        self._numbers: dict[str, int] = {}
+        self._logs_total: int | None = None
         self._stage = ""
         self._done = 0
         self._total: int | None = None
@@ -68,15 +70,21 @@ class LineProgress(PipelineProgress):
             self._thread.start()
 
     # -- the pipeline's hooks -------------------------------------------------------------
+    def logs_planned(self, total: int, reused: int) -> None:
+        with self._lock:
+            self._logs_total = int(total)
+            kept = f", {reused} unchanged since the last scan (kept)" if reused else ""
+            self._line(f"{total} log{'s' if total != 1 else ''} to scan{kept}")
+
     def log_started(self, name: str, frames_expected: int) -> None:
         with self._lock:
             self._log = name
-            self._logs_seen += 1
+            self._number(name)
             self._log_t0 = self.clock()
             self._expected = int(frames_expected)
             self._set_stage("reading", None)  # the log's perception/task topics
             self._line(
-                f"log {self._logs_seen}: {name}: started, ~{frames_expected} frames at the sampling rate"
+                f"{self._label(name)}: started, ~{frames_expected} frames at the sampling rate"
             )
 
     def stage(self, name: str, total: int | None = None) -> None:
@@ -98,10 +106,27 @@ class LineProgress(PipelineProgress):
     def log_finished(self, name: str, error: str | None) -> None:
         with self._lock:
             self._close_stage()
-            took = self.clock() - self._log_t0
+            started = self._log == name
+            took = self.clock() - self._log_t0 if started else 0.0
             verdict = f"FAILED: {error}" if error else "done"
-            self._line(f"log {self._logs_seen}: {name}: {verdict} ({took:.0f} s)")
+            self._line(f"{self._label(name)}: {verdict} ({took:.0f} s)")
             self._log, self._stage, self._total, self._done = None, "", None, 0
+
+    def log_skipped(self, name: str, reason: str) -> None:
+        with self._lock:
+            self._close_stage()
+            self._line(f"{self._label(name)}: skipped: {reason}")
+            self._log, self._stage, self._total, self._done = None, "", None, 0
+
+    def _number(self, name: str) -> int:
+        if name not in self._numbers:
+            self._numbers[name] = len(self._numbers) + 1
+        return self._numbers[name]
+
+    def _label(self, name: str) -> str:
+        """``log 37/454: <name>`` (every log counts: scanned, skipped and failed alike)."""
+        total = f"/{self._logs_total}" if self._logs_total is not None else ""
+        return f"log {self._number(name)}{total}: {name}"
 
     # -- lines ------------------------------------------------------------------------------
     def tick(self) -> None:
@@ -141,7 +166,7 @@ class LineProgress(PipelineProgress):
             self._line(f"{self._where()}{self._stage} done ({took:.0f} s)")
 
     def _where(self) -> str:
-        return f"log {self._logs_seen}: {self._log}: " if self._log else ""
+        return f"{self._label(self._log)}: " if self._log else ""
 
     def _status(self, still: bool = False) -> str:
         if not self._stage:
@@ -198,6 +223,17 @@ class RichStageProgress(PipelineProgress):
             )
         if error:
             self.failed_line(name, error)
+        self.task = None
+
+    def log_skipped(self, name: str, reason: str) -> None:
+        if self.p.disable:  # --json: lines only for errors; the summary counts the skips
+            self.task = None
+            return
+        self.p.console.print(
+            f"[dim]skipped:[/dim] {literal(name)}: {literal(reason)}",
+            highlight=False,
+            soft_wrap=True,
+        )
         self.task = None
 
     def close(self) -> None:

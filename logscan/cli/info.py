@@ -98,6 +98,10 @@ def _print_perception(plan: dict[str, Any], rate_hz: float) -> None:
     if "error" in plan:
         warn(f"perception plan: {plan['error']}")
         return
+    if not plan["cameras"]:  # one line, not an empty table
+        say("no camera topic: a scan skips this log (nothing to sample)")
+        console.print()
+        return
     rows = []
     for c in plan["cameras"]:
         cov = c["coverage"]
@@ -158,6 +162,8 @@ def info_command(
         elif r.info is not None:
             for w in r.info.warnings:
                 warn(w)
+            for e in r.info.errors:  # listed below all the same: what it holds, unreadable
+                error(e)
     if as_json:
         doc = {
             "logs": [
@@ -178,7 +184,7 @@ def info_command(
                     _print_perception(plans[str(r.path)], cfg.rate_hz)
         if not results:
             warn(f"{str(path)!r}: no logs found (.mcap, .bag, .db3, ROS 2 bag folders)")
-    if any(r.error is not None for r in results):
+    if any(r.error is not None or (r.info is not None and r.info.errors) for r in results):
         raise typer.Exit(1)
 
 

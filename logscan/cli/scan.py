@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from enum import Enum
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any
 
@@ -22,6 +23,13 @@ from logscan.cli._common import (
 
 if TYPE_CHECKING:
     from rich.table import Table
+
+
+class FailOn(str, Enum):
+    """``--fail-on``: what, besides a usage error, makes ``logscan scan`` exit 1."""
+
+    failed = "failed"
+    skipped = "skipped"
 
 
 def scan_command(
@@ -95,10 +103,27 @@ def scan_command(
             help="When the LLM endpoint fails for good, finish with the other detectors (exit 0).",
         ),
     ] = False,
+    fail_on: Annotated[
+        FailOn,
+        typer.Option(
+            "--fail-on",
+            case_sensitive=False,
+            help="What sets exit code 1: failed logs (default), or skipped ones too.",
+        ),
+    ] = FailOn.failed,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
     accepted: AcceptedRuns = None,
 ) -> None:
-    """Scan a log directory: sample, describe, detect, fuse, and write results, recordings and a report."""
+    """Scan a log directory: sample, describe, detect, fuse, and write results, recordings and a report.
+
+    Each log ends scanned, skipped (no camera topic, an empty log, no selected camera:
+    not a failure) or failed (unreadable, corrupt, an unsupported encoding); the report
+    lists every log it did not scan, with the reason.
+
+    Exit codes: 0 when every readable log was scanned or skipped for a stated reason;
+    1 when a log failed (with --strict: also a camera under 90 % perception coverage;
+    with --fail-on skipped: also a skipped log); 2 for a usage or configuration error.
+    """
     from rich.table import Table
 
     from logscan.cli._progress import make_progress, rich_bars
@@ -152,6 +177,8 @@ def scan_command(
         t = Table(title=f"logscan scan {path}", show_header=False)
         for key in (
             "logs",
+            "logs_scanned",
+            "logs_skipped",
             "logs_failed",
             "logs_reused",
             "logs_rescanned",
@@ -176,10 +203,15 @@ def scan_command(
             "wall_s",
         ):
             t.add_row(key.replace("_", " "), str(s.get(key, "")))
+            if key == "logs_skipped":
+                for reason, n in (s.get("logs_skipped_by_reason") or {}).items():
+                    t.add_row(f"  {literal(reason)}", str(n))
         t.add_row("judged by", literal(", ".join(run.meta.get("models", []))) or "-")
         console.print(t)
         cov = coverage_table(run.meta.get("logs", {}))
-        if cov is not None:
+        if isinstance(cov, str):
+            say(cov)
+        elif cov is not None:
             console.print(cov)
         if run.meta.get("llm_note"):
             console.print(run.meta["llm_note"], highlight=False)
@@ -193,10 +225,13 @@ def scan_command(
         raise fail(s["errors"][-1] if s.get("errors") else f"{path}: no log found")
     if s.get("logs_failed"):
         raise typer.Exit(1)
+    if fail_on is FailOn.skipped and s.get("logs_skipped"):
+        raise fail(f"{s['logs_skipped']} log(s) skipped (--fail-on skipped)")
 
 
-def coverage_table(logs: dict[str, Any]) -> Table | None:
-    """Per log and camera: description states and coverage (fully covered cameras summed up)."""
+def coverage_table(logs: dict[str, Any]) -> Table | str | None:
+    """Per log and camera: description states and coverage (fully covered cameras summed up;
+    a line instead of an empty table when every camera is)."""
     from rich.table import Table
 
     t = Table(title="perception coverage (2 Hz frames)")
@@ -222,8 +257,12 @@ def coverage_table(logs: dict[str, Any]) -> Table | None:
                 "-" if cov is None else f"{100 * cov:.0f} %",
                 "-" if lag is None else f"{lag:.0f} ms",
             )
-    if not t.row_count and not full:
-        return None
+    if not t.row_count:
+        return (
+            f"perception coverage: every sampled frame of {full} camera(s) observed"
+            if full
+            else None
+        )
     if full:
         t.caption = f"+ {full} camera(s) not listed: every sampled frame observed"
     return t

@@ -177,6 +177,10 @@ class McapBag(ReaderBase):
 
     def _make_info(self, meta: BagMetadata | None, warnings: list[str]) -> LogInfo:
         merged: dict[str, list[Any]] = {}
+        part_errors = [e for log in self._logs for e in log.info.errors]
+        errors = part_errors if all(log.info.errors for log in self._logs) else []
+        if not errors:  # some part is readable: the others' errors are warnings of the bag
+            warnings += part_errors
         for log in self._logs:
             warnings += list(log.info.warnings)
             for t in log.info.topics:
@@ -201,6 +205,7 @@ class McapBag(ReaderBase):
             end_ns=max(ends) if ends else None,
             topics=topics,
             warnings=tuple(warnings),
+            errors=tuple(errors),
         )
 
     # -- reading ------------------------------------------------------------

@@ -78,6 +78,10 @@ def _rows_array(rows: list[tuple[int, int, int]]) -> np.ndarray:
     return np.array(rows, dtype=np.uint64).reshape(-1, 3)
 
 
+#: What reading a schema record or inflating a chunk in the data section can raise.
+_SCHEMA_SEARCH_ERRORS: tuple[type[BaseException], ...] = (*PARSE_ERRORS, _DamagedChunk)
+
+
 class McapIndexer:
     """The index-building half of :class:`~logscan.logs.mcap_reader.McapLog`.
 
@@ -175,6 +179,60 @@ class McapIndexer:
         for ci in sorted(chunk_indexes, key=lambda c: c.chunk_start_offset):
             self._add_chunk_from_index(ci, per_channel)
         self._finish_index(per_channel)
+        self._schemas_from_data(summary_start)
+
+    def _schemas_from_data(self, data_end: int) -> None:
+        """Read the schemas a summary names but does not hold from the data section.
+
+        A writer may repeat channels in the summary but not schemas (the MCAP conformance
+        suite's ``-rch`` files without ``-rsh``): without this, a channel's type read as its
+        message encoding. Top-level records are walked by their lengths; a chunk is
+        inflated only while a schema is still missing.
+        """
+        missing = {ch.schema_id for ch in self._channels.values() if ch.schema_id}
+        missing -= set(self._schemas)
+        if not missing:
+            return
+        starts = {layout[0]: k for k, layout in enumerate(self._chunks)}
+        pos = 8
+        while pos < data_end and missing:
+            try:
+                op, b0, b1 = self._record_at(pos, data_end)
+            except EOFError:
+                break
+            try:
+                if op == OP_SCHEMA:
+                    self._keep_schema(parse_record(Schema, self._mm_()[b0:b1]), missing)
+                elif op == OP_CHUNK:
+                    chunk_no = starts.get(self._chunk_layout(b0, b1)[0])
+                    if chunk_no is not None:
+                        self._schemas_in(memoryview(self._chunk_data(chunk_no)), missing)
+            except _SCHEMA_SEARCH_ERRORS:
+                pass  # a damaged record hides its schemas; the channel keeps its encoding as type
+            if op in (OP_DATA_END, OP_FOOTER):
+                break
+            pos = b1
+        if missing:
+            self._warnings.append(
+                f"{str(self.path)!r}: schema id(s) {sorted(missing)} named by channels are in "
+                "neither the summary nor the data section"
+            )
+
+    def _keep_schema(self, schema: Schema, missing: set[int]) -> None:
+        if schema.id in missing:
+            self._schemas[schema.id] = schema
+            missing.discard(schema.id)
+
+    def _schemas_in(self, buf: memoryview, missing: set[int]) -> None:
+        pos, end = 0, len(buf)
+        while pos + 9 <= end and missing:
+            op, length = REC.unpack_from(buf, pos)
+            b1 = pos + 9 + length
+            if b1 > end:
+                return
+            if op == OP_SCHEMA:
+                self._keep_schema(parse_record(Schema, buf[pos + 9 : b1]), missing)
+            pos = b1
 
     def _chunk_layout(self, b0: int, b1: int) -> tuple[int, str, int, int]:
         """``(records start, compression, records length, uncompressed size)`` of a chunk body."""

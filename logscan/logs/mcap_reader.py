@@ -45,6 +45,10 @@ _READ_ERRORS: tuple[type[BaseException], ...] = (*PARSE_ERRORS, OSError)
 
 _HEAD = 9 + MSG.size  # opcode, length, channel id, sequence, log and publish time
 
+#: The message encodings logscan decodes (MCAP's well-known ``flatbuffer``, ``cbor`` and
+#: ``msgpack`` are not among them).
+MESSAGE_ENCODINGS = ("cdr", "ros1", "protobuf", "json")
+
 
 class McapLog(McapIndexer, ReaderBase):
     """A lazy, indexed reader of one ``.mcap`` file (any profile).
@@ -313,7 +317,37 @@ class McapLog(McapIndexer, ReaderBase):
                 return name
         return "mcap-json" if "json" in encs else "mcap"
 
+    def _check_encodings(self) -> None:
+        """One warning per channel whose message encoding logscan cannot decode; an error of the
+        log (``LogInfo.errors``) when no channel with messages has one it can (rosbag2's
+        ``wrong_rmw_test`` declares ``wrong_format``). The topics are still listed."""
+        unknown: dict[str, list[str]] = {}
+        readable = 0
+        for cid, ch in sorted(self._channels.items()):
+            if ch.message_encoding in MESSAGE_ENCODINGS:
+                readable += len(self._index[cid]) > 0
+            else:
+                unknown.setdefault(ch.message_encoding, []).append(ch.topic)
+        if not unknown:
+            return
+        known = ", ".join(MESSAGE_ENCODINGS)
+        if not readable:
+            encs = ", ".join(repr(e) for e in unknown)
+            self._errors.append(
+                f"{str(self.path)!r}: unsupported message encoding {encs} on every channel "
+                f"(logscan decodes {known}): no message can be read"
+            )
+            return
+        for enc, topics in unknown.items():
+            for topic in topics:
+                self._warnings.append(
+                    f"{str(self.path)!r}: topic {topic!r} has message encoding {enc!r}, which "
+                    f"logscan cannot decode (it reads {known}): its messages are unread"
+                )
+
     def _make_info(self) -> LogInfo:
+        self._errors: list[str] = []
+        self._check_encodings()
         topics: dict[str, list[Any]] = {}
         for cid, ch in sorted(self._channels.items()):
             rows = self._index[cid]
@@ -336,7 +370,8 @@ class McapLog(McapIndexer, ReaderBase):
             end_ns=max(ends) if ends else None,
             topics=infos,
             warnings=tuple(self._warnings),
+            errors=tuple(self._errors),
         )
 
 
-__all__ = ["McapLog"]
+__all__ = ["MESSAGE_ENCODINGS", "McapLog"]

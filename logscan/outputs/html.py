@@ -160,17 +160,22 @@ def _index(
         "summary",
         *RUN_ACTIVITY,
     }
+    skip.add("not_scanned")
     details = [(k, v) for k, v in meta.items() if k not in skip]
+    unscanned = not_scanned_groups(meta.get("not_scanned") or [])
     note = notices(meta)
     if review_error:
         note = [("warnings", [review_error]), *note]
     title = str(meta.get("title") or f"logscan report · {Path(run_dir).name}")
     sub = f"{tpl.plural(len(logs), 'log')} · {tpl.plural(len(intervals), 'interval')}"
+    outcome_counts = log_outcome_counts(meta, len(logs))
     return _page(
         "index.html.j2",
         root="",
         title=title,
         sub=sub,
+        outcome_counts=outcome_counts,
+        not_scanned=unscanned,
         created=meta.get("created") or "",
         counts=_counts(frames, q, logs),
         n_warnings=sum(len(lines) for kind, lines in note if kind == "warnings"),
@@ -189,6 +194,44 @@ def _index(
         stale=stale(with_keys(intervals), reviews) if reviews else [],
         extra=[{"title": t, "html": h} for t, h in extra_sections],
     )
+
+
+def log_outcome_counts(meta: Mapping[str, Any], n_scanned: int) -> list[dict[str, Any]]:
+    """The index's first line of counts: logs found, scanned, skipped, failed."""
+    summary = meta.get("summary") or {}
+    found = int(summary.get("logs", n_scanned) or 0)
+    scanned = int(summary.get("logs_scanned", n_scanned) or 0)
+    skipped = int(summary.get("logs_skipped", 0) or 0)
+    failed = int(summary.get("logs_failed", 0) or 0)
+    return [
+        {"state": "found", "n": found, "href": "#logs"},
+        {"state": "scanned", "n": scanned, "href": "#logs"},
+        {"state": "skipped", "n": skipped, "href": "#not-scanned" if skipped else ""},
+        {"state": "failed", "n": failed, "href": "#not-scanned" if failed else ""},
+    ]
+
+
+def not_scanned_groups(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
+    """``run.json["not_scanned"]`` grouped by reason, failed logs first, then the skip reasons."""
+    groups: dict[str, list[Mapping[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault(str(r.get("group") or r.get("state") or "?"), []).append(r)
+    order = sorted(groups, key=lambda g: (g != "failed", g))
+    return [
+        {
+            "group": g,
+            "state": "failed" if g == "failed" else "skipped",
+            "rows": [
+                {
+                    "log": str(r.get("log", "")),
+                    "path": str(r.get("path", "")),
+                    "reason": str(r.get("reason", "")),
+                }
+                for r in groups[g]
+            ],
+        }
+        for g in order
+    ]
 
 
 # -- per log -----------------------------------------------------------------

@@ -23,6 +23,7 @@ from logscan.config import ScanConfig, load_config
 from logscan.errors import ConfigError
 from logscan.scan.context import ScanContext
 from logscan.scan.executors import EXECUTORS, Executor, ExecutorReport, ScanJob, get_executor
+from logscan.scan.outcomes import not_scanned
 from logscan.scan.records import LogOutcome, LogResult, LogStats, ScoredFrame
 from logscan.scan.run import (
     NullProgress,
@@ -138,15 +139,14 @@ class _Scan:
             first_interval_id=plan.next_interval_id(),
             on_log_done=lambda o: self._store(parts, outputs, o),
         )
+        ctx.progress.logs_planned(len(plan.scan_paths), len(plan.reused) + len(plan.skipped))
         # nothing to scan: no executor starts (a Ray cluster, an LLM endpoint's probe)
         report = self.executor.run(job) if plan.scan_paths else ExecutorReport([])
         parts.remove(plan.removed)
         fresh = {o.name: o for o in report.outcomes}
-        outcomes = [
-            plan.reused[n].outcome() if n in plan.reused else fresh[n]
-            for n in names
-            if n in plan.reused or n in fresh
-        ]
+        kept: dict[str, LogOutcome] = {n: st.outcome() for n, st in plan.reused.items()}
+        kept.update(plan.skipped)
+        outcomes = [kept[n] if n in kept else fresh[n] for n in names if n in kept or n in fresh]
         errors = list(report.errors)
         if not paths:  # never a silent success: nothing was scanned
             errors.append(f"{str(self.root)!r}: no log found to scan ({_formats()})")
@@ -165,12 +165,15 @@ class _Scan:
         done = [o.result for o in outcomes if o.result is not None]
         digests = [(res.name, parts.digest(res.name)) for res in done]
         stored = [(n, d) for n, d in digests if d is not None]
-        meta = self.meta(report, summary, done, outputs)
+        unscanned = not_scanned(outcomes, dict(zip(names, paths, strict=True)))
+        meta = self.meta(report, summary, done, outputs, unscanned)
         key = None
-        if paths and len(stored) == len(done) == len(paths):
+        skipped = [o for o in outcomes if o.state == "skipped"]
+        if paths and len(stored) == len(done) and len(done) + len(skipped) == len(paths):
             key = uptodate.run_key(self.run_dir, parts.key, stored, meta)
-        pages = report_pages(names) if ctx.settings.report else []
-        unchanged = len(plan.reused) == len(paths)
+        scanned_names = [res.name for res in done]
+        pages = report_pages(scanned_names) if ctx.settings.report else []
+        unchanged = len(plan.reused) + len(plan.skipped) == len(paths)
         if key is not None and unchanged and uptodate.is_current(self.run_dir, key, pages):
             meta["incremental"]["outputs_kept"] = True  # (not a key input: scan activity)
             uptodate.restamp(self.run_dir, key, pages, meta)
@@ -247,6 +250,8 @@ class _Scan:
         """Keep a finished log as a per-log part of the run (what a rescan reuses)."""
         res = outcome.result
         if res is None:
+            if outcome.state == "skipped":  # an unchanged skipped log is not opened again
+                parts.save(outcome, detectors={}, models=(), recording=None)
             return
         recording = outputs.recordings.recordings.get(outcome.name) if outputs.recordings else None
         parts.save(
@@ -262,6 +267,7 @@ class _Scan:
         summary: ScanSummary,
         done: list[LogResult],
         outputs: _Outputs,
+        unscanned: list[dict[str, Any]],
     ) -> dict[str, Any]:
         ctx, s = self.ctx, self.ctx.settings
         detectors: dict[str, Any] = {}
@@ -297,6 +303,7 @@ class _Scan:
             summary=summary,
             executor=report.meta,
             incremental=self.plan.counters(),
+            unscanned=unscanned,
         )
 
 

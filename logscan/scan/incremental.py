@@ -41,7 +41,14 @@ from logscan import __version__
 from logscan._io import atomic_write_text, sha256_file
 from logscan.outputs._names import slug
 from logscan.outputs.page_keys import WORK_COUNTERS
-from logscan.scan.records import LogOutcome, LogResult, LogStats, stats_from_json, stats_to_json
+from logscan.scan.records import (
+    LogOutcome,
+    LogResult,
+    LogSkipped,
+    LogStats,
+    stats_from_json,
+    stats_to_json,
+)
 from logscan.versions import detector_versions
 
 if TYPE_CHECKING:
@@ -178,6 +185,8 @@ class Plan:
     """Which logs a scan reuses, which it scans, and which left the run."""
 
     reused: dict[str, StoredLog] = field(default_factory=dict)
+    #: Unchanged logs skipped by the last scan for a stated reason (not opened again).
+    skipped: dict[str, LogOutcome] = field(default_factory=dict)
     scan_paths: list[Path] = field(default_factory=list)
     scan_names: list[str] = field(default_factory=list)
     removed: list[str] = field(default_factory=list)
@@ -208,6 +217,7 @@ class Plan:
     def counters(self) -> dict[str, Any]:
         return {
             "logs_reused": len(self.reused),
+            "logs_skipped_unchanged": len(self.skipped),
             "logs_rescanned": len(self.scan_names),
             "logs_removed": len(self.removed),
             "removed": list(self.removed),
@@ -262,6 +272,8 @@ class PartStore:
             if stored is None:
                 out.scan_paths.append(path)
                 out.scan_names.append(name)
+            elif isinstance(stored, LogOutcome):
+                out.skipped[name] = stored
             else:
                 out.reused[name] = stored
         out.removed = sorted(set(self._stored_names()) - set(names))
@@ -278,7 +290,7 @@ class PartStore:
                 shutil.rmtree(meta.parent, ignore_errors=True)  # a broken part is no part
         return names
 
-    def _load(self, name: str, fingerprint: str, notes: list[str]) -> StoredLog | None:
+    def _load(self, name: str, fingerprint: str, notes: list[str]) -> StoredLog | LogOutcome | None:
         from logscan.outputs.interval_records import intervals_from_json
 
         d = self.part_dir(name)
@@ -294,6 +306,12 @@ class PartStore:
             return None
         if doc.get("fingerprint") != fingerprint or doc.get("settings") != self.key:
             return None
+        if "skipped" in doc:  # an unchanged log the last scan skipped: skipped again, unopened
+            try:
+                skip = LogSkipped(str(doc["skipped"]["kind"]), str(doc["skipped"]["reason"]))
+            except (KeyError, TypeError, ValueError):
+                return None
+            return LogOutcome.skipped(name, skip)
         rec = doc.get("recording")
         if self.recordings and (not rec or not (self.run_dir / rec).is_file()):
             return None  # the recording is gone (or recordings were off): scan again
@@ -350,7 +368,20 @@ class PartStore:
 
         res = outcome.result
         name = outcome.name
-        if res is None or name not in self._fingerprints or not self._fingerprints[name]:
+        if name not in self._fingerprints or not self._fingerprints[name]:
+            return False
+        if outcome.state == "skipped":
+            self.remove([name])  # what it had when it was scanned (a part, pages) goes
+            doc_skip = {
+                "format": PART_FORMAT,
+                "name": name,
+                "fingerprint": self._fingerprints[name],
+                "settings": self.key,
+                "skipped": {"kind": outcome.skip_kind, "reason": outcome.skip_reason},
+            }
+            atomic_write_text(self.part_dir(name) / "part.json", json.dumps(doc_skip, indent=1))
+            return True
+        if res is None:
             return False
         st = res.stats
         if st.llm_failed or st.llm_skipped_by_breaker or st.llm_breaker:

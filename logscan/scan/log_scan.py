@@ -22,13 +22,14 @@ from logscan.coverage import (
     coverage_warnings,
     images_only_note,
 )
-from logscan.errors import LogscanError
+from logscan.errors import LogReadError, LogscanError
 from logscan.intervals import flag_reasons
 from logscan.models import profile_of
 from logscan.records import FrameResult, LogInfo, PerceptionLink, Reason, TopicInfo, Verdict
 from logscan.scan._batching import TRIM, batched
 from logscan.scan.context import ScanContext
-from logscan.scan.records import LogOutcome, LogResult, LogStats, ScoredFrame
+from logscan.scan.outcomes import skip_of
+from logscan.scan.records import LogOutcome, LogResult, LogSkipped, LogStats, ScoredFrame
 from logscan.scan.stages import (
     DescribeStage,
     DetectItem,
@@ -100,13 +101,17 @@ class _LogScan:
         from logscan.logs import open_log
 
         ctx, s, name, tally = self.ctx, self.ctx.settings, self.name, self.tally
+        if self.path.is_file() and self.path.stat().st_size == 0:
+            raise LogSkipped("empty log", "empty log: the file has 0 bytes")
         with open_log(self.path) as lg:
             info: LogInfo = lg.info
+            if info.errors:  # readable index, nothing decodable (an unsupported encoding)
+                raise LogReadError(info.errors[0])
             tally.warnings.extend(f"{name}: {w}" for w in info.warnings)
             profile = profile_of(info) if s.profile == "auto" else s.profile
             cameras = _cameras(ctx, info)
             if not cameras:
-                raise LogscanError(f"{str(self.path)!r}: no camera topic to scan")
+                raise skip_of(info, ctx.settings.cameras)
             expected = sum(
                 max(1, int((t.end_ns - t.start_ns) / 1e9 * s.rate_hz) + 1)
                 for t in cameras
@@ -401,6 +406,9 @@ def scan_one(
     job = _LogScan(ctx, path, name, sinks, window)
     try:
         result = job.run(first_interval_id)
+    except LogSkipped as skip:  # nothing to scan: a stated reason, not a failure
+        ctx.progress.log_skipped(name, skip.reason)
+        return LogOutcome.skipped(name, skip, job.tally.stats())
     except LogscanError as err:
         ctx.progress.log_finished(name, str(err))
         return LogOutcome(name, None, str(err), job.tally.stats())

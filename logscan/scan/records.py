@@ -12,8 +12,9 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields
-from typing import Any
+from typing import Any, Literal
 
+from logscan.errors import LogscanError
 from logscan.records import FrameResult, Interval, Reason, SceneDescription
 
 
@@ -115,15 +116,48 @@ class LogResult:
         return dataclasses.replace(self, results=results, intervals=intervals)
 
 
+LogState = Literal["scanned", "skipped", "failed"]
+
+#: Why a log is skipped (a group of the report's "What logscan did not scan" section).
+SKIP_KINDS = ("empty log", "no camera topic", "no selected camera")
+
+
+class LogSkipped(LogscanError):
+    """Raised by a log's scan when the log holds nothing to scan; ``kind`` is in :data:`SKIP_KINDS`.
+
+    A :class:`LogscanError` for callers of ``scan_log`` that catch only the root;
+    ``scan_one`` catches it first and ends the log as skipped, not failed.
+    """
+
+    def __init__(self, kind: str, reason: str) -> None:
+        if kind not in SKIP_KINDS:
+            raise ValueError(f"unknown skip kind {kind!r}")
+        super().__init__(reason)
+        self.kind, self.reason = kind, reason
+
+
 @dataclass(frozen=True)
 class LogOutcome:
-    """A log the scan went through: its result, or the one-line error it failed with."""
+    """How the scan ended a log: its result, the reason it was skipped, or the one-line error it failed with."""
 
     name: str
     result: LogResult | None
     error: str | None = None
     #: What the log did; for a failed log, what it did before it failed.
     stats: LogStats = field(default_factory=LogStats)
+    #: A skipped log: the kind (:data:`SKIP_KINDS`) and its one-line reason.
+    skip_kind: str | None = None
+    skip_reason: str | None = None
+
+    @property
+    def state(self) -> LogState:
+        if self.result is not None:
+            return "scanned"
+        return "skipped" if self.skip_kind is not None else "failed"
+
+    @classmethod
+    def skipped(cls, name: str, skip: LogSkipped, stats: LogStats | None = None) -> LogOutcome:
+        return cls(name, None, None, stats or LogStats(), skip.kind, skip.reason)
 
 
 def stats_to_json(stats: LogStats) -> dict[str, Any]:
@@ -145,4 +179,14 @@ def stats_from_json(d: Mapping[str, Any]) -> LogStats:
     return LogStats(**kw)
 
 
-__all__ = ["LogOutcome", "LogResult", "LogStats", "ScoredFrame", "stats_from_json", "stats_to_json"]
+__all__ = [
+    "SKIP_KINDS",
+    "LogOutcome",
+    "LogResult",
+    "LogSkipped",
+    "LogState",
+    "LogStats",
+    "ScoredFrame",
+    "stats_from_json",
+    "stats_to_json",
+]

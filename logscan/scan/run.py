@@ -37,6 +37,14 @@ class Progress(Protocol):
     def log_finished(self, name: str, error: str | None) -> None:
         return None
 
+    def log_skipped(self, name: str, reason: str) -> None:
+        """A log ended without a scan for a stated reason (no camera, empty): not a failure."""
+        return None
+
+    def logs_planned(self, total: int, reused: int) -> None:
+        """Before the first log: how many logs the scan goes through, and how many it reuses."""
+        return None
+
 
 class NullProgress(Progress):
     """Reports nothing."""
@@ -74,8 +82,13 @@ def default_out(root: Path) -> Path:
 class ScanSummary:
     """The run's totals (``run.json["summary"]``, ``logscan scan --json``)."""
 
+    #: Every log found; each ends scanned, skipped (a stated reason, not a failure) or failed.
     logs: int = 0
+    logs_scanned: int = 0
+    logs_skipped: int = 0
     logs_failed: int = 0
+    #: Skipped logs per reason (``no camera topic``, ``empty log``, ``no selected camera``).
+    logs_skipped_by_reason: dict[str, int] = field(default_factory=dict)
     frames: int = 0
     frames_flagged: int = 0
     intervals: int = 0
@@ -126,7 +139,14 @@ class ScanSummary:
         for k, v in counters.items():
             if k in own:
                 setattr(s, k, v)
-        s.logs_failed = sum(o.result is None for o in outcomes)
+        s.logs_scanned = sum(o.state == "scanned" for o in outcomes)
+        s.logs_skipped = sum(o.state == "skipped" for o in outcomes)
+        s.logs_failed = sum(o.state == "failed" for o in outcomes)
+        by_reason: dict[str, int] = {}
+        for o in outcomes:
+            if o.skip_kind is not None:
+                by_reason[o.skip_kind] = by_reason.get(o.skip_kind, 0) + 1
+        s.logs_skipped_by_reason = dict(sorted(by_reason.items()))
         s.llm_breaker = total.llm_breaker
         s.errors = [f"{o.name}: {o.error}" for o in outcomes if o.error] + list(errors)
         s.warnings = _unique([*total.warnings, *warnings])
@@ -241,6 +261,7 @@ def run_meta(
     summary: ScanSummary,
     executor: Mapping[str, Any] | None = None,
     incremental: Mapping[str, Any] | None = None,
+    unscanned: Sequence[Mapping[str, Any]] = (),
 ) -> dict[str, Any]:
     """``run.json``: what was scanned, how, with which models, and the summary."""
     meta: dict[str, Any] = {
@@ -256,6 +277,7 @@ def run_meta(
         "models": list(models),
         "rrd": dict(recordings),
         "logs": dict(logs),
+        "not_scanned": [dict(r) for r in unscanned],
         "summary": summary.as_dict(),
     }
     if executor is not None:

@@ -123,12 +123,12 @@ def test_eval_command_errors_in_one_line(tmp_path: Path) -> None:
     run = _run_dir(tmp_path, sidecar=False)
     (run / "run.json").write_text(json.dumps({"root": str(tmp_path / "gone")}))
     res = runner.invoke(app, ["eval", str(run)])
-    assert res.exit_code == 1
+    assert res.exit_code == 2  # a usage error: the command needs --groundtruth
     assert "scanned root is gone" in res.output and len(res.output.strip().splitlines()) == 1
     empty = tmp_path / "empty"
     empty.mkdir()
     res = runner.invoke(app, ["eval", str(empty)])
-    assert res.exit_code == 1 and "no results.parquet" in res.output
+    assert res.exit_code == 2 and "no results.parquet" in res.output  # not a run directory
 
 
 def _write_gt_mcap(path: Path, in_view: list[bool]) -> None:

@@ -14,7 +14,16 @@ from typer.testing import CliRunner
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "logs"))
 
-from logfiles import CAM, T0, times_at, write_db3, write_mcap_cdr, write_mcap_ros2, write_ros1_bag
+from logfiles import (
+    CAM,
+    T0,
+    times_at,
+    write_db3,
+    write_example_mcap,
+    write_mcap_cdr,
+    write_mcap_ros2,
+    write_ros1_bag,
+)
 from mcap.writer import CompressionType
 from ros2bags import write_rosbag2_mcap
 
@@ -201,3 +210,54 @@ def test_info_prints_a_camera_named_with_markup_emoji_codes_and_escapes_as_it_is
     lines = [ln for ln in res.stdout.splitlines() if ln.startswith(shown)]
     assert len(lines) == 2, res.stdout  # the topic table's row and the camera's row
     assert "😄" not in res.stdout and "\\[" not in res.stdout and "\x1b" not in res.stdout
+
+
+def test_info_json_names_the_schema_a_summary_leaves_out_and_errors_on_an_unknown_encoding(
+    tmp_path: Path,
+) -> None:
+    write_example_mcap(tmp_path / "json.mcap")
+    write_example_mcap(tmp_path / "wrong.mcap", encoding="wrong_format")
+    res = runner.invoke(app, ["info", str(tmp_path), "--json"])
+    assert res.exit_code == 1  # the unknown encoding is an error ...
+    doc = json.loads(res.stdout[res.stdout.index("{") :])
+    logs = {Path(d["path"]).name: d for d in doc["logs"]}  # ... and both logs are listed
+    for name in ("json.mcap", "wrong.mcap"):
+        topics = {t["name"]: (t["msgtype"], t["count"]) for t in logs[name]["topics"]}
+        assert topics == {"/a": ("Example", 10), "/b": ("Example", 10), "/c": ("Other", 5)}
+    assert logs["json.mcap"]["errors"] == []
+    assert "'wrong_format'" in logs["wrong.mcap"]["errors"][0]
+    assert "error:" in res.stderr and "wrong_format" in res.stderr
+
+
+def test_info_says_in_one_line_that_a_log_has_no_camera(tmp_path: Path) -> None:
+    write_example_mcap(tmp_path / "x.mcap")
+    res = runner.invoke(app, ["info", str(tmp_path / "x.mcap")])
+    assert res.exit_code == 0, res.output
+    assert "no camera topic: a scan skips this log" in res.stdout
+    assert "perception per camera" not in res.stdout
+
+
+@pytest.mark.parametrize("columns", [40, 200])
+def test_piped_info_and_scan_cut_no_path(tmp_path: Path, columns: int) -> None:
+    """Output that goes to a pipe keeps every path whole, whatever ``$COLUMNS`` says."""
+    import os
+    import subprocess
+
+    deep = tmp_path / ("fleet_" + "x" * 60) / "2026-12-24" / ("vehicle_" + "y" * 40)
+    deep.mkdir(parents=True)
+    log = write_mcap_ros2(deep / "drive_with_a_long_name_0001.mcap", times_at(5, 2))
+    env = {**os.environ, "COLUMNS": str(columns)}
+    env.pop("FORCE_COLOR", None)
+    run = tmp_path / ("run_" + "z" * 70)
+    for cmd in (["info", str(deep)],
+                ["scan", str(deep), "--out", str(run), "--cache", str(tmp_path / "c.sqlite")]):  # fmt: skip
+        done = subprocess.run([sys.executable, "-m", "logscan.cli", *cmd], capture_output=True,
+                              text=True, env=env, timeout=300)  # fmt: skip
+        assert done.returncode == 0, done.stderr[-2000:]
+        assert "…" not in done.stdout and "..." not in done.stdout
+        if cmd[0] == "info":
+            assert str(log) in done.stdout
+            assert CAM in done.stdout
+        else:
+            assert str(run / "index.html") in done.stdout
+            assert "drive_with_a_long_name_0001.mcap" in done.stdout  # the coverage table's log

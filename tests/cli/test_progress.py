@@ -119,7 +119,8 @@ def test_scan_with_stderr_in_a_pipe_prints_progress_lines(tmp_path: Path) -> Non
     done = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=300)
     assert done.returncode == 0, done.stderr[-2000:]
     err = done.stderr
-    assert "log 1: anomalous_stop_sign_01.mcap: started" in err
+    assert "1 log to scan" in err
+    assert "log 1/1: anomalous_stop_sign_01.mcap: started" in err
     assert re.search(r"anomalous_stop_sign_01\.mcap: frames \[#+\] (\d+)/\1 100%", err)
     assert "anomalous_stop_sign_01.mcap: done" in err
     assert "\x1b[" not in err  # no terminal escapes in a log file

@@ -299,3 +299,24 @@ EXPECTED_FORMAT = {
     "ros2-bag-mcap": "ros2-bag",
     "ros2-db3": "ros2-db3",
 }
+
+
+def write_example_mcap(
+    path: Path, encoding: str = "json", n: int = 10, span_ns: int = 90_000_000, **opts: Any
+) -> Path:
+    """Two channels of schema ``Example`` and one of ``Other``; channels repeated in the
+    summary, schemas not (``repeat_schemas=False``)."""
+    with open(path, "wb") as fh:
+        w = McapWriter(fh, repeat_channels=True, repeat_schemas=False, chunk_size=256, **opts)
+        w.start(profile="", library="conformance-like")
+        example = w.register_schema("Example", "jsonschema", b"{}")
+        other = w.register_schema("Other", "jsonschema", b"{}")
+        chans = [w.register_channel(t, encoding, s) for t, s in
+                 (("/a", example), ("/b", example), ("/c", other))]  # fmt: skip
+        for i in range(n):
+            t = T0 + i * span_ns // max(n - 1, 1)
+            for k, cid in enumerate(chans):
+                if k < 2 or i % 2 == 0:
+                    w.add_message(cid, log_time=t, data=b'{"x": 1}', publish_time=t)
+        w.finish()
+    return path

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 import pytest
-from logfiles import CAM, T0, TASK, jpeg, times_at, write_mcap_cdr
+from logfiles import CAM, T0, TASK, jpeg, times_at, write_example_mcap, write_mcap_cdr
 from mcap.reader import make_reader
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, IndexType
@@ -408,3 +408,64 @@ def test_ros2msg_decoder_refuses_a_schema_it_cannot_resolve_and_mcap_ros2_is_use
     payload += b"\x00" * (-len(payload) % 4) + struct.pack("<i", 7)
     got = decode(payload)
     assert (got.n.x, got.n.s, got.k) == (1.5, "ab", 7)
+
+
+# -- summaries that repeat channels but not schemas (the conformance suite's `-rch` files) ------
+SUMMARY_VARIANTS: dict[str, dict[str, Any]] = {
+    "chunked-chunk-indexed": {"index_types": IndexType.ALL},
+    "chunked-zstd": {"compression": CompressionType.ZSTD},
+    "chunked-no-message-index": {"index_types": IndexType.CHUNK},
+    "unchunked": {"use_chunking": False},
+}
+
+
+@pytest.mark.parametrize("variant", sorted(SUMMARY_VARIANTS))
+def test_schema_names_come_from_the_data_section_when_the_summary_lacks_them(
+    tmp_path: Path, variant: str
+) -> None:
+    path = write_example_mcap(tmp_path / "x.mcap", **SUMMARY_VARIANTS[variant])
+    with McapLog(path) as lg:
+        info = lg.info
+        types = {t.name: (t.msgtype, t.count) for t in info.topics}
+        assert types == {"/a": ("Example", 10), "/b": ("Example", 10), "/c": ("Other", 5)}
+        assert not info.errors and not [w for w in info.warnings if "schema" in w]
+        assert lg.decode(next(lg.raw_messages(["/c"]))).x == 1
+
+
+def test_an_unknown_message_encoding_is_an_error_naming_it_and_the_topics_stay_listed(
+    tmp_path: Path,
+) -> None:
+    path = write_example_mcap(tmp_path / "x.mcap", encoding="wrong_format")
+    with McapLog(path) as lg:
+        assert [t.msgtype for t in lg.info.topics] == ["Example", "Example", "Other"]
+        assert len(lg.info.errors) == 1
+        assert "unsupported message encoding 'wrong_format'" in lg.info.errors[0]
+
+
+def test_one_unknown_encoding_beside_readable_channels_is_a_warning_per_channel(
+    tmp_path: Path,
+) -> None:
+    path = tmp_path / "mixed.mcap"
+    with open(path, "wb") as fh:
+        w = McapWriter(fh)
+        w.start(profile="", library="test")
+        s = w.register_schema("Example", "jsonschema", b"{}")
+        good = w.register_channel("/good", "json", s)
+        bad = w.register_channel("/bad", "cbor2", s)
+        for i in range(3):
+            w.add_message(good, log_time=T0 + i, data=b"{}", publish_time=T0 + i)
+            w.add_message(bad, log_time=T0 + i, data=b"\xa0", publish_time=T0 + i)
+        w.finish()
+    with McapLog(path) as lg:
+        assert lg.info.errors == ()
+        bad_lines = [w for w in lg.info.warnings if "'/bad'" in w]
+        assert len(bad_lines) == 1 and "'cbor2'" in bad_lines[0]
+
+
+def test_no_rate_for_a_span_too_short_to_measure(tmp_path: Path) -> None:
+    path = write_example_mcap(tmp_path / "x.mcap", n=800, span_ns=2_000)  # 800 messages in 2 us
+    with McapLog(path) as lg:
+        assert all(t.rate_hz is None for t in lg.info.topics)
+    path = write_example_mcap(tmp_path / "y.mcap", n=10, span_ns=90_000_000)
+    with McapLog(path) as lg:
+        assert lg.info.topics[0].rate_hz == pytest.approx(100.0)

@@ -96,6 +96,7 @@ def test_cold_scan_stores_one_part_per_log(cold: tuple[Path, Path]) -> None:
     meta = _meta(run)
     assert meta["incremental"] == {
         "logs_reused": 0,
+        "logs_skipped_unchanged": 0,
         "logs_rescanned": 3,
         "logs_removed": 0,
         "removed": [],

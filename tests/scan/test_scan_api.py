@@ -305,10 +305,12 @@ def test_scan_reports_a_broken_log_in_one_line_and_goes_on(
     )
     assert result.exit_code == 1
     summary = json.loads(result.stdout[result.stdout.index("{") :])
-    assert summary["logs_failed"] == 2
-    assert summary["logs"] == len(LOGS) + 2
+    assert summary["logs_failed"] == 1  # the bag that is no bag
+    assert summary["logs_skipped"] == 1  # a 0-byte file is an empty log, not a broken one
+    assert summary["logs_skipped_by_reason"] == {"empty log": 1}
+    assert summary["logs"] == summary["logs_scanned"] + 2 == len(LOGS) + 2
     errors = summary["errors"]
-    assert any("empty.mcap" in e for e in errors) and any("notes.bag" in e for e in errors)
+    assert any("notes.bag" in e for e in errors) and not any("empty.mcap" in e for e in errors)
     assert all("\n" not in e for e in errors)
 
 
