@@ -330,9 +330,14 @@ def test_the_config_logscan_llm_check_suggests_loads_as_is(tmp_path: Path) -> No
     )
 
 
-def test_the_readme_configuration_example_loads_without_a_warning(tmp_path: Path) -> None:
-    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
-    section = readme.split("### Configuration", 1)[1]
+@pytest.mark.parametrize(
+    ("doc", "heading"), [("README.md", "### Configuration"), ("docs/configuration.md", "# Configuration")]
+)
+def test_the_documented_configuration_examples_load_without_a_warning(
+    tmp_path: Path, doc: str, heading: str
+) -> None:
+    text = (Path(__file__).resolve().parents[1] / doc).read_text(encoding="utf-8")
+    section = text.split(heading, 1)[1]
     block = section.split("```toml\n", 1)[1].split("```", 1)[0]
     with warnings.catch_warnings():
         warnings.simplefilter("error")
