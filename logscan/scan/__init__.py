@@ -38,11 +38,10 @@ from logscan.scan.run import (
 from logscan.scan.stages import threshold_of
 
 if TYPE_CHECKING:
-    import pandas as pd
-
     from logscan.outputs.sinks import OutputSink, RecordingSink, ThumbnailSink
-    from logscan.scan.incremental import PartStore, Plan
+    from logscan.scan.incremental import Plan
     from logscan.scan.log_scan import scan_log, scan_one
+    from logscan.scan.store import RunStore
 
 
 def _config(config: ScanConfig | Path | str | Mapping[str, Any] | None) -> ScanConfig:
@@ -112,41 +111,62 @@ class _Scan:
         self.ctx, self.root, self.run_dir, self.executor = ctx, root, run_dir, executor
 
     def run(self) -> Run:
-        from logscan.logs import find_logs
-        from logscan.outputs._names import report_pages
-        from logscan.scan import uptodate
-        from logscan.scan.incremental import PartStore, settings_key
+        """plan -> execute -> commit: which logs need scanning, scan them, keep or write the outputs."""
+        from logscan.scan.incremental import settings_key
+        from logscan.scan.store import RunStore
 
         ctx, start = self.ctx, time.perf_counter()
-        nominal = ctx.models.nominal_dir(self.root)
-        paths = [p for p in find_logs(self.root) if not inside(p, nominal)]
-        names = [log_id(p, self.root) for p in paths]
+        paths, names, nominal = self._find()
         self.run_dir.mkdir(parents=True, exist_ok=True)
         outputs = _outputs(ctx, self.run_dir)
-        parts = PartStore(
+        store = RunStore(
             self.run_dir,
             settings_key(ctx, nominal),
             thumbs=outputs.thumbs,
             recordings=outputs.recordings is not None,
+            report=ctx.settings.report,
         )
-        self.plan = plan = parts.plan(paths, names)  # unchanged logs are not opened
+        self.plan = plan = store.plan(paths, names)  # unchanged logs are not opened
+        report = self._execute(plan, store, outputs)
+        outcomes = store.outcomes(plan, report.outcomes, names)
+        summary = self._summary(outcomes, report, paths, outputs, time.perf_counter() - start)
+        ctx.progress.stage("outputs")
+        done = [o.result for o in outcomes if o.result is not None]
+        unscanned = not_scanned(outcomes, dict(zip(names, paths, strict=True)))
+        meta = self.meta(report, summary, done, outputs, unscanned)
+        return store.commit(plan, outcomes, meta, outputs.sinks, len(paths))
+
+    def _find(self) -> tuple[list[Path], list[str], Path | None]:
+        """The logs to scan (never the nominal set), their names in the run, the nominal set."""
+        from logscan.logs import find_logs
+
+        nominal = self.ctx.models.nominal_dir(self.root)
+        paths = [p for p in find_logs(self.root) if not inside(p, nominal)]
+        return paths, [log_id(p, self.root) for p in paths], nominal
+
+    def _execute(self, plan: Plan, store: RunStore, outputs: _Outputs) -> ExecutorReport:
+        """Scan the logs the plan names on the executor; each is stored as it finishes."""
         job = ScanJob(
-            ctx,
+            self.ctx,
             self.root,
             plan.scan_paths,
             plan.scan_names,
             outputs.sinks,
             first_interval_id=plan.next_interval_id(),
-            on_log_done=lambda o: self._store(parts, outputs, o),
+            on_log_done=lambda o: self._store(store, outputs, o),
         )
-        ctx.progress.logs_planned(len(plan.scan_paths), len(plan.reused) + len(plan.skipped))
+        self.ctx.progress.logs_planned(len(plan.scan_paths), len(plan.reused) + len(plan.skipped))
         # nothing to scan: no executor starts (a Ray cluster, an LLM endpoint's probe)
-        report = self.executor.run(job) if plan.scan_paths else ExecutorReport([])
-        parts.remove(plan.removed)
-        fresh = {o.name: o for o in report.outcomes}
-        kept: dict[str, LogOutcome] = {n: st.outcome() for n, st in plan.reused.items()}
-        kept.update(plan.skipped)
-        outcomes = [kept[n] if n in kept else fresh[n] for n in names if n in kept or n in fresh]
+        return self.executor.run(job) if plan.scan_paths else ExecutorReport([])
+
+    def _summary(
+        self,
+        outcomes: list[LogOutcome],
+        report: ExecutorReport,
+        paths: list[Path],
+        outputs: _Outputs,
+        wall_s: float,
+    ) -> ScanSummary:
         errors = list(report.errors)
         if not paths:  # never a silent success: nothing was scanned
             errors.append(f"{str(self.root)!r}: no log found to scan ({_formats()})")
@@ -155,79 +175,16 @@ class _Scan:
             logs=len(paths),
             errors=errors,
             warnings=report.warnings,
-            notes=[*ctx.models.notes, *plan.notes],
-            wall_s=time.perf_counter() - start,
+            notes=[
+                *self.ctx.models.notes,
+                *self.plan.notes,
+            ],
+            wall_s=wall_s,
         )
-        summary.logs_reused = len(plan.reused)
-        summary.logs_rescanned = len(fresh)
-        summary.logs_removed = len(plan.removed)
-        ctx.progress.stage("outputs")
-        done = [o.result for o in outcomes if o.result is not None]
-        digests = [(res.name, parts.digest(res.name)) for res in done]
-        stored = [(n, d) for n, d in digests if d is not None]
-        unscanned = not_scanned(outcomes, dict(zip(names, paths, strict=True)))
-        meta = self.meta(report, summary, done, outputs, unscanned)
-        key = None
-        skipped = [o for o in outcomes if o.state == "skipped"]
-        if paths and len(stored) == len(done) and len(done) + len(skipped) == len(paths):
-            key = uptodate.run_key(self.run_dir, parts.key, stored, meta)
-        scanned_names = [res.name for res in done]
-        pages = report_pages(scanned_names) if ctx.settings.report else []
-        unchanged = len(plan.reused) + len(plan.skipped) == len(paths)
-        if key is not None and unchanged and uptodate.is_current(self.run_dir, key, pages):
-            meta["incremental"]["outputs_kept"] = True  # (not a key input: scan activity)
-            uptodate.restamp(self.run_dir, key, pages, meta)
-            return Run(self.run_dir, meta=meta)  # the tables are read if asked for
-        meta["incremental"]["outputs_kept"] = False
-        uptodate.invalidate(self.run_dir)
-        frames_df, intervals_df = self._tables(parts, plan, outputs, done, stored)
-        for sink in outputs.sinks:
-            sink.on_run_done(self.run_dir, frames_df, intervals_df, meta)
-        if key:
-            uptodate.commit(self.run_dir, key, pages)
-        frames_df.attrs.clear()  # written with the table; pandas would copy it into every column
-        return Run(self.run_dir, frames_df, intervals_df, meta)
-
-    def _tables(
-        self,
-        parts: PartStore,
-        plan: Plan,
-        outputs: _Outputs,
-        done: list[LogResult],
-        stored: list[tuple[str, str]],
-    ) -> tuple[pd.DataFrame, pd.DataFrame]:
-        """The run's results and intervals tables, joined from the logs' parts."""
-        from logscan.outputs.part_tables import (
-            PARTS_ATTR,
-            concat_results,
-            log_table,
-            reusable_run_table,
-        )
-        from logscan.outputs.tables import intervals_frame
-
-        frames_df = None
-        if len(stored) == len(done) and all(res.name in plan.reused for res in done):
-            frames_df = reusable_run_table(self.run_dir, stored)  # nothing changed
-        if frames_df is None:
-            tables = []  # per log, in the tree's order: a reused log's stored rows as they are
-            for res in done:
-                if res.name in plan.reused:
-                    tables.append(plan.reused[res.name].table())
-                    continue
-                table = parts.take_table(res.name)  # as its part was written, if it was
-                if table is None:
-                    table = log_table(res.results, outputs.thumbs)
-                if "thumb" not in table.columns:
-                    table["thumb"] = [""] * len(table)
-                tables.append(table)
-            frames_df = concat_results(tables)
-            if not len(frames_df) and "thumb" in frames_df.columns:
-                frames_df = frames_df.drop(columns=["thumb"])
-        frames_df.attrs.clear()
-        if len(stored) == len(done):  # the next scan takes this table as it is, if no part changes
-            frames_df.attrs[PARTS_ATTR] = [list(p) for p in stored]
-        intervals_df = intervals_frame([iv for res in done for iv in res.intervals])
-        return frames_df, intervals_df
+        summary.logs_reused = len(self.plan.reused)
+        summary.logs_rescanned = len(report.outcomes)
+        summary.logs_removed = len(self.plan.removed)
+        return summary
 
     def _detectors(self, profile: str) -> dict[str, Any]:
         """``run.json["detectors"]`` entries of ``profile``'s loaded bundle."""
@@ -246,19 +203,15 @@ class _Scan:
                 }
         return out
 
-    def _store(self, parts: Any, outputs: _Outputs, outcome: LogOutcome) -> None:
+    def _store(self, store: RunStore, outputs: _Outputs, outcome: LogOutcome) -> None:
         """Keep a finished log as a per-log part of the run (what a rescan reuses)."""
         res = outcome.result
-        if res is None:
-            if outcome.state == "skipped":  # an unchanged skipped log is not opened again
-                parts.save(outcome, detectors={}, models=(), recording=None)
-            return
         recording = outputs.recordings.recordings.get(outcome.name) if outputs.recordings else None
-        parts.save(
+        store.save(
             outcome,
-            detectors={res.profile: self._detectors(res.profile)},
-            models=self.ctx.models.describe_models(),
-            recording=recording,
+            detectors={res.profile: self._detectors(res.profile)} if res is not None else {},
+            models=self.ctx.models.describe_models() if res is not None else (),
+            recording=recording if res is not None else None,
         )
 
     def meta(
