@@ -52,7 +52,9 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
     ("stages", frozenset({"describe", "detectors", "llm"})),
     (
         "scan parts",
-        frozenset({"config", "config_detect", "coverage", "intervals", "fuse", "models", "review"}),
+        frozenset(
+            {"config", "config_detect", "coverage", "intervals", "fuse", "models", "review", "causes"}
+        ),
     ),
     ("outputs", frozenset({"outputs", "evaluate"})),
     ("scan", frozenset({"scan", "pipeline", "distributed", "clips", "reporting"})),

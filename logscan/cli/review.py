@@ -93,6 +93,26 @@ def review_command(
     note: Annotated[
         str | None, typer.Option("--note", help="Why (stored with the verdict).")
     ] = None,
+    accept_cause: Annotated[
+        str | None,
+        typer.Option(
+            "--accept-cause",
+            metavar="C",
+            help="Every interval of cause C (its number or c-… id) is benign after all.",
+        ),
+    ] = None,
+    confirm_cause: Annotated[
+        str | None,
+        typer.Option(
+            "--confirm-cause", metavar="C", help="Every interval of cause C is a real anomaly."
+        ),
+    ] = None,
+    causes: Annotated[
+        bool,
+        typer.Option(
+            "--causes", help="List the run's causes (intervals grouped by what flagged them)."
+        ),
+    ] = False,
     all_: Annotated[
         bool, typer.Option("--all", help="List every interval with its state, not only open ones.")
     ] = False,
@@ -107,11 +127,18 @@ def review_command(
     from logscan.review import load_intervals, load_reviews, set_verdict, stale
 
     actions = [(v, ref) for v, ref in (("accepted", accept), ("confirmed", confirm), ("open", reopen)) if ref is not None]  # fmt: skip
-    if len(actions) > 1:
-        raise fail("give one of --accept, --confirm, --reopen")
-    if note is not None and (not actions or actions[0][0] == "open"):
-        raise fail("--note goes with --accept or --confirm")
+    on_cause = [(v, ref) for v, ref in (("accepted", accept_cause), ("confirmed", confirm_cause)) if ref is not None]  # fmt: skip
+    if len(actions) + len(on_cause) > 1:
+        raise fail("give one of --accept, --confirm, --reopen, --accept-cause, --confirm-cause")
+    if note is not None and not on_cause and (not actions or actions[0][0] == "open"):
+        raise fail("--note goes with --accept, --confirm, --accept-cause or --confirm-cause")
     with one_line_errors():
+        if on_cause:
+            _cause_verdict(run, *on_cause[0], note or "", as_json)
+            return
+        if causes:
+            _list_causes(run, as_json)
+            return
         if actions:
             verdict, ref = actions[0]
             iv, review = set_verdict(
@@ -151,6 +178,65 @@ def review_command(
         warn(
             f"{len(old)} verdict(s) in {run / 'reviews.json'} name intervals this run no longer has"
         )
+
+
+def _cause_verdict(run: Path, verdict: str, ref: str, note: str, as_json: bool) -> None:
+    from logscan.causes import set_cause_verdict
+
+    cause, reviews = set_cause_verdict(run, ref, verdict, note=note)  # type: ignore[arg-type]
+    if as_json:
+        typer.echo(json.dumps({"cause": cause.as_json(), "verdict": verdict, "intervals": list(cause.intervals)}, indent=2, ensure_ascii=False))  # fmt: skip
+    else:
+        what = f"“{cause.phrase}”" if cause.phrase else f"{cause.detector} (images)"
+        by = next((r for r in reviews if r is not None), None)
+        who = f" by {by.by} at {by.at}" if by is not None else ""
+        say(f"cause {cause.number} ({cause.id}, {what}): {verdict} on {cause.size} interval(s) in {len(cause.logs)} log(s){who}")  # fmt: skip
+    _rerender(run)
+    for log in cause.logs:
+        _record(run, log)
+
+
+def _list_causes(run: Path, as_json: bool) -> None:
+    from logscan.causes import load_causes
+    from logscan.review import load_reviews
+    from logscan.scan.run import Run
+
+    causes = load_causes(Run.load(run).meta)
+    reviews = load_reviews(run)
+    rows = []
+    for c in causes:
+        states = [reviews[k].verdict if k in reviews else "open" for k in c.intervals]
+        rows.append({**c.as_json(), "states": {s: states.count(s) for s in ("open", "accepted", "confirmed")}})  # fmt: skip
+    if as_json:
+        typer.echo(json.dumps(rows, indent=2, ensure_ascii=False))
+        return
+    if not rows:
+        say(f"no causes in {run} (no flagged interval, or a run scanned before causes: rescan)")
+        return
+    table = Table(
+        title=f"{len(rows)} causes, most intervals first", title_justify="left", pad_edge=False
+    )
+    for name in (
+        "C",
+        "id",
+        "intervals",
+        "logs",
+        "open",
+        "detector",
+        "flagged phrase",
+        "nearest nominal",
+    ):
+        table.add_column(name, overflow="fold")
+    for r in rows:
+        table.add_row(
+            str(r["number"]), r["id"], str(len(r["intervals"])), str(len(r["logs"])),
+            str(r["states"]["open"]), literal(r["detector"]), literal(r["phrase"] or "(images)"),
+            literal(r["nearest"] or "–"),
+        )  # fmt: skip
+    console.print(table)
+    say(
+        f"one verdict for a cause: logscan review {run} --accept-cause C | --confirm-cause C [--note TEXT]"
+    )
 
 
 def register(app: typer.Typer) -> None:

@@ -113,6 +113,14 @@ def scan_command(
     ] = FailOn.failed,
     as_json: Annotated[bool, typer.Option("--json", help="Print the summary as JSON.")] = False,
     accepted: AcceptedRuns = None,
+    ignore_verdicts: Annotated[
+        bool,
+        typer.Option(
+            "--ignore-verdicts",
+            help="Do not fit on the intervals accepted in the run directory (by default "
+            "its accepted verdicts are nominal data).",
+        ),
+    ] = False,
 ) -> None:
     """Scan a log directory: sample, describe, detect, fuse, and write results, recordings and a report.
 
@@ -159,7 +167,9 @@ def scan_command(
         with rich_bars(disable=as_json or not err_console.is_terminal) as bars:
             progress = make_progress(bars, quiet=as_json)
             try:
-                run = scan(path, cfg, out=run_dir, progress=progress)
+                # --accepted RUN names the runs to learn from; else the run's own verdicts
+                teach = not ignore_verdicts and not accepted
+                run = scan(path, cfg, out=run_dir, progress=progress, verdicts=teach)
             finally:
                 progress.close()
     s = run.summary

@@ -89,19 +89,30 @@ def scan(
     progress: Progress | None = None,
     cache: Cache | None = None,
     executor: Executor | None = None,
+    verdicts: bool = True,
 ) -> Run:
     """Scan ``path`` (a log directory or one log) and return the :class:`Run`.
 
     ``config`` is a :class:`ScanConfig`, a path to ``logscan.toml``, or a mapping of
     dotted overrides (``{"llm.backend": "none", "scan.rate_hz": 2.0}``). ``executor``
-    overrides ``scan.executor`` (e.g. a ``RayExecutor`` with its options).
+    overrides ``scan.executor`` (e.g. a ``RayExecutor`` with its options). Where the run
+    directory holds accepted verdicts, the detectors are fitted on the nominal logs plus
+    those intervals (:mod:`logscan.scan.verdicts`); ``verdicts=False`` ignores them.
     """
+    import logging
+
     root = Path(path)
     if not root.exists():
         raise ConfigError(f"{str(root)!r}: no such file or directory")
     cfg = _config(config)
     run_dir = Path(out) if out else default_out(root)
+    taught: list[str] = []
+    if verdicts:
+        from logscan.scan.verdicts import with_verdicts
+
+        cfg, taught = with_verdicts(cfg, root, run_dir, warn=logging.getLogger("logscan").warning)
     ctx = ScanContext.from_config(cfg, cache=cache, progress=progress)
+    ctx.models.notes.extend(taught)
     runner = executor if executor is not None else get_executor(ctx.settings.executor)
     return _Scan(ctx, root, run_dir, runner).run()
 
@@ -134,7 +145,28 @@ class _Scan:
         done = [o.result for o in outcomes if o.result is not None]
         unscanned = not_scanned(outcomes, dict(zip(names, paths, strict=True)))
         meta = self.meta(report, summary, done, outputs, unscanned)
+        meta["causes"] = self._causes(done)
         return store.commit(plan, outcomes, meta, outputs.sinks, len(paths))
+
+    def _causes(self, done: list[LogResult]) -> dict[str, Any]:
+        """``run.json["causes"]``: the run's flagged intervals grouped by what flagged them
+        (the last scan's grouping where its intervals are unchanged: no encoder is loaded)."""
+        import json
+
+        from logscan.causes import causes_for
+
+        try:
+            previous = json.loads((self.run_dir / "run.json").read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            previous = {}
+        old = previous.get("causes") if isinstance(previous, dict) else None
+
+        def encoder() -> Any:
+            from logscan.detectors.text import shared_encoder
+
+            return shared_encoder().encode
+
+        return causes_for([iv for res in done for iv in res.intervals], old, encoder)
 
     def _find(self) -> tuple[list[Path], list[str], Path | None]:
         """The logs to scan (never the nominal set), their names in the run, the nominal set."""
