@@ -131,7 +131,7 @@ def review_command(
     if len(actions) + len(on_cause) > 1:
         raise fail("give one of --accept, --confirm, --reopen, --accept-cause, --confirm-cause")
     if note is not None and not on_cause and (not actions or actions[0][0] == "open"):
-        raise fail("--note goes with --accept, --confirm, --accept-cause or --confirm-cause")
+        raise fail("--note goes with --accept or --confirm (or --accept-cause, --confirm-cause)")
     with one_line_errors():
         if on_cause:
             _cause_verdict(run, *on_cause[0], note or "", as_json)
