@@ -380,7 +380,91 @@ def _log_inputs(
         "notices": notices(meta, log),
         "coverage": coverage_rows(meta, [log]),
         "reviews": reviewed,
+        "fused": _fused_of(meta, log, dets),
     }
+
+
+def _fused_of(meta: Mapping[str, Any], log: str, dets: Sequence[str]) -> list[str]:
+    """The detectors whose flags decide a frame of ``log`` (its profile's fused set)."""
+    profile = str(((meta.get("logs") or {}).get(log) or {}).get("profile") or "")
+    fused = (meta.get("fused") or {}).get(profile)
+    return [d for d in dets if d in fused] if fused else list(dets)
+
+
+#: A log's filmstrip shows at most this many frames per camera (one every N seconds beyond).
+FILMSTRIP_MAX = 120
+#: The "closest calls" list: the most anomalous frames that stayed under every threshold.
+CLOSEST_CALLS = 8
+
+
+def _frame_state(flag: Any) -> str:
+    if flag is None or (isinstance(flag, float) and flag != flag) or pd.isna(flag):
+        return "unobserved"
+    return "flagged" if bool(flag) else "normal"
+
+
+def filmstrip(
+    sel: pd.DataFrame, start: int | None, limit: int = FILMSTRIP_MAX
+) -> list[dict[str, Any]]:
+    """Per camera, the log's sampled frames in time order (every k-th one past ``limit``:
+    flagged and unobserved frames are kept first), marked flagged, unobserved or normal."""
+    out = []
+    for topic in sorted(set(sel["topic"].astype(str))) if len(sel) else []:
+        tsel = sel[sel["topic"] == topic].sort_values("t_ns")
+        rows = tsel.to_dict("records")
+        step = max(1, -(-len(rows) // limit))
+        picked = [r for k, r in enumerate(rows) if k % step == 0]
+        if step > 1:  # a long log: the flagged frames between the picks stay visible
+            flagged = [r for k, r in enumerate(rows) if k % step and _frame_state(r.get("flag_fused")) == "flagged"]  # fmt: skip
+            picked = sorted([*picked, *flagged[: limit // 4]], key=lambda r: int(r["t_ns"]))
+        frames = [
+            {
+                "t_s": rel_s(r["t_ns"], start),
+                "state": _frame_state(r.get("flag_fused")),
+                "thumb": "../" + str(r["thumb"]) if r.get("thumb") else None,
+                "interval": None if pd.isna(r.get("interval_id")) else int(r["interval_id"]),
+            }
+            for r in picked
+        ]
+        states = {st: sum(1 for r in rows if _frame_state(r.get("flag_fused")) == st)
+                  for st in ("flagged", "unobserved", "normal")}  # fmt: skip
+        out.append({"topic": topic, "frames": frames, "every_s": step / 2.0 if step > 1 else None,
+                    "n": len(rows), "states": states})  # fmt: skip
+    return out
+
+
+def closest_calls(
+    sel: pd.DataFrame, dets: Sequence[str], start: int | None, k: int = CLOSEST_CALLS
+) -> list[dict[str, Any]]:
+    """The frames that came nearest a threshold without being flagged: the highest
+    score / threshold under 1 of any of ``dets`` (the fused detectors, whose flags decide),
+    per frame, strongest first."""
+    rows = []
+    for r in sel.to_dict("records") if len(sel) else []:
+        if _frame_state(r.get("flag_fused")) == "flagged":
+            continue
+        best: tuple[float, str] | None = None
+        for d in dets:
+            sc, th = r.get(f"score_{d}"), r.get(f"threshold_{d}")
+            if sc is None or th is None or pd.isna(sc) or pd.isna(th):
+                continue
+            x = ratio(float(sc), float(th))
+            if x == x and 0.0 < x < 1.0 and (best is None or x > best[0]):
+                best = (x, d)
+        if best is not None:
+            rows.append((best, r))
+    rows.sort(key=lambda t: -t[0][0])
+    return [
+        {
+            "ratio": b[0],
+            "detector": b[1],
+            "topic": str(r["topic"]),
+            "t_s": rel_s(r["t_ns"], start),
+            "thumb": "../" + str(r["thumb"]) if r.get("thumb") else None,
+            "description": str(r.get("description") or "")[:200],
+        }
+        for b, r in rows[:k]
+    ]
 
 
 def _log_page(inputs: Mapping[str, Any], reviews: Mapping[str, Review]) -> str:
@@ -409,6 +493,8 @@ def _log_page(inputs: Mapping[str, Any], reviews: Mapping[str, Review]) -> str:
         notices=inputs["notices"],
         coverage=inputs["coverage"],
         timelines=timelines,
+        filmstrips=filmstrip(sel, start),
+        closest=closest_calls(sel, inputs.get("fused") or dets, start),
         queue=[_card(r, start, dets) for r in q],
     )
 

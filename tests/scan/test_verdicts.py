@@ -108,3 +108,44 @@ def test_the_report_shows_cause_cards_with_the_command_and_review_cost(
     assert cards[0].split("its 3 intervals")[0].count("keyframe of interval") == 3
     assert "2 intervals in 2 logs" in cards[1] and "billboard" in cards[1]
     assert 'id="review-cost"' in dom and 'data-profile="driving"' in dom
+
+
+@needs_chromium
+def test_a_log_page_has_a_filmstrip_with_flagged_and_unobserved_frames_marked_and_closest_calls(
+    scanned: tuple[Path, Path, dict], tmp_path: Path
+) -> None:
+    import pandas as pd
+
+    _, run, _ = scanned
+    frames = pd.read_parquet(run / "results.parquet")
+    sel = frames[frames["log"] == "c/truck.mcap"]
+    page = next((run / "logs").glob("c_truck_mcap-*.html"))
+    dom, _ = chromium(page.as_uri(), tmp_path, "--dump-dom")
+    strip = dom[dom.index('id="filmstrip"') : dom.index('id="closest"')]
+    assert strip.count('<figure class="film') == len(sel)  # a short log: every 2 Hz frame
+    assert strip.count('data-state="flagged"') == int((sel["flag_fused"] == True).sum())  # noqa: E712
+    assert strip.count('data-state="unobserved"') == int(sel["flag_fused"].isna().sum())
+    assert 'data-broken-images="0"' in dom
+    closest = dom[dom.index('id="closest"') :]
+    unflagged = sel[(sel["flag_fused"] == False) & (sel["score_embedding"] > 0)]  # noqa: E712
+    if len(unflagged):
+        assert "<table class=\"closest\">" in closest and "embedding" in closest
+    else:
+        assert "No unflagged frame scored above 0" in closest
+
+
+def test_filmstrip_of_a_long_log_keeps_every_flagged_frame_within_its_budget() -> None:
+    import pandas as pd
+
+    from logscan.outputs.html import filmstrip
+
+    n = 2 * 3600  # an hour at 2 Hz
+    flags = [None if i % 97 == 0 else (i % 500 == 7) for i in range(n)]
+    sel = pd.DataFrame({"topic": "/cam", "t_ns": [i * 500_000_000 for i in range(n)],
+                        "flag_fused": pd.array(flags, dtype="boolean"),
+                        "thumb": [f"t/{i}.jpg" for i in range(n)], "interval_id": None})  # fmt: skip
+    [fs] = filmstrip(sel, 0, limit=120)
+    assert fs["n"] == n and fs["every_s"] == 30.0
+    assert sum(f["state"] == "flagged" for f in fs["frames"]) == sum(f is True for f in flags)
+    assert len(fs["frames"]) <= 120 + 30
+    assert [f["t_s"] for f in fs["frames"]] == sorted(f["t_s"] for f in fs["frames"])
