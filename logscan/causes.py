@@ -271,6 +271,47 @@ def set_cause_verdict(
     return cause, reviews
 
 
+def review_cost(
+    logs: Mapping[str, Mapping[str, Any]],
+    causes: Sequence[Cause],
+    intervals: Sequence[tuple[str, str, str]],
+) -> list[dict[str, Any]]:
+    """Per profile: hours of log scanned, flagged intervals and distinct causes per hour,
+    before verdicts and after them (accepted intervals no longer count).
+
+    ``logs`` is ``run.json["logs"]`` (each with ``profile`` and ``duration_s``);
+    ``intervals`` are ``(key, log, review state)`` of the run's flagged intervals.
+    """
+    cause_of = {k: c.id for c in causes for k in c.intervals}
+    out = []
+    for profile in sorted({str(m.get("profile") or "?") for m in logs.values()}):
+        names = {n for n, m in logs.items() if str(m.get("profile") or "?") == profile}
+        hours = sum(float(logs[n].get("duration_s") or 0.0) for n in names) / 3600.0
+        rows = [r for r in intervals if r[1] in names]
+        after = [r for r in rows if r[2] != "accepted"]
+
+        def n_causes(rs: Sequence[tuple[str, str, str]]) -> int:
+            return len({cause_of.get(r[0], r[0]) for r in rs})
+
+        def per_hour(n: int, hours: float = hours) -> float | None:
+            return n / hours if hours > 0 else None
+
+        out.append(
+            {
+                "profile": profile,
+                "logs": len(names),
+                "hours": hours,
+                "intervals": len(rows),
+                "causes": n_causes(rows),
+                "intervals_h": per_hour(len(rows)),
+                "causes_h": per_hour(n_causes(rows)),
+                "after_intervals_h": per_hour(len(after)),
+                "after_causes_h": per_hour(n_causes(after)),
+            }
+        )
+    return out
+
+
 __all__ = [
     "CAUSES_VERSION",
     "MAX_DISTANCE",
@@ -282,5 +323,6 @@ __all__ = [
     "group_causes",
     "inputs_digest",
     "load_causes",
+    "review_cost",
     "set_cause_verdict",
 ]

@@ -182,7 +182,11 @@ def scan_command(
             "no log, setting or verdict changed since this run's last scan: its tables and report are kept as they are"
         )
     if as_json:
-        typer.echo(json.dumps({"run": str(run.dir), **s}, indent=2))
+        extra = {k: run.meta[k] for k in ("review_cost",) if k in run.meta}
+        causes = (run.meta.get("causes") or {}).get("causes")
+        if causes is not None:
+            extra["causes"] = len(causes)
+        typer.echo(json.dumps({"run": str(run.dir), **s, **extra}, indent=2))
     else:
         t = Table(title=f"logscan scan {path}", show_header=False)
         for key in (

@@ -26,7 +26,7 @@ from markupsafe import escape
 
 from logscan import _templates as tpl
 from logscan._io import atomic_write_text
-from logscan.causes import Cause, load_causes
+from logscan.causes import Cause, load_causes, review_cost
 from logscan.errors import OutputError
 from logscan.outputs._names import REPORT_SCRIPT
 from logscan.outputs.coverage_html import coverage_rows, flagged_count, notices, unobserved_count
@@ -161,7 +161,7 @@ def _index(
         "summary",
         *RUN_ACTIVITY,
     }
-    skip.update({"not_scanned", "causes"})
+    skip.update({"not_scanned", "causes", "review_cost"})
     details = [(k, v) for k, v in meta.items() if k not in skip]
     unscanned = not_scanned_groups(meta.get("not_scanned") or [])
     note = notices(meta)
@@ -178,7 +178,11 @@ def _index(
         outcome_counts=outcome_counts,
         not_scanned=unscanned,
         causes=cause_cards(load_causes(meta), q),
-        review_cost=review_cost(meta, load_causes(meta), q),
+        review_cost=review_cost(
+            meta.get("logs") or {},
+            load_causes(meta),
+            [(str(r["key"]), str(r["log"]), str(r["state"])) for r in q],
+        ),
         created=meta.get("created") or "",
         counts=_counts(frames, q, logs),
         n_warnings=sum(len(lines) for kind, lines in note if kind == "warnings"),
@@ -224,42 +228,6 @@ def cause_cards(causes: Sequence[Cause], q: Sequence[Mapping[str, Any]]) -> list
             }
         )
     return cards
-
-
-def review_cost(
-    meta: Mapping[str, Any], causes: Sequence[Cause], q: Sequence[Mapping[str, Any]]
-) -> list[dict[str, Any]]:
-    """Per profile: hours of log scanned, flagged intervals and distinct causes per hour,
-    before verdicts and after them (accepted intervals no longer count)."""
-    logs = meta.get("logs") or {}
-    cause_of = {k: c.id for c in causes for k in c.intervals}
-    out = []
-    for profile in sorted({str(m.get("profile") or "?") for m in logs.values()}):
-        names = {n for n, m in logs.items() if str(m.get("profile") or "?") == profile}
-        hours = sum(float(logs[n].get("duration_s") or 0.0) for n in names) / 3600.0
-        rows = [r for r in q if r["log"] in names]
-        after = [r for r in rows if r["state"] != "accepted"]
-
-        def per_hour(n: int, hours: float = hours) -> float | None:
-            return n / hours if hours > 0 else None
-
-        def n_causes(rs: Sequence[Mapping[str, Any]]) -> int:
-            return len({cause_of.get(str(r["key"]), str(r["key"])) for r in rs})
-
-        out.append(
-            {
-                "profile": profile,
-                "logs": len(names),
-                "hours": hours,
-                "intervals": len(rows),
-                "causes": n_causes(rows),
-                "intervals_h": per_hour(len(rows)),
-                "causes_h": per_hour(n_causes(rows)),
-                "after_intervals_h": per_hour(len(after)),
-                "after_causes_h": per_hour(n_causes(after)),
-            }
-        )
-    return out
 
 
 def log_outcome_counts(meta: Mapping[str, Any], n_scanned: int) -> list[dict[str, Any]]:

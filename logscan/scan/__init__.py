@@ -146,7 +146,25 @@ class _Scan:
         unscanned = not_scanned(outcomes, dict(zip(names, paths, strict=True)))
         meta = self.meta(report, summary, done, outputs, unscanned)
         meta["causes"] = self._causes(done)
+        meta["review_cost"] = self._review_cost(done, meta)
         return store.commit(plan, outcomes, meta, outputs.sinks, len(paths))
+
+    def _review_cost(self, done: list[LogResult], meta: dict[str, Any]) -> list[dict[str, Any]]:
+        """``run.json["review_cost"]``: intervals and causes per hour of log, per profile,
+        before and after the run's verdicts."""
+        from logscan.causes import load_causes, review_cost
+        from logscan.review import ReviewError, load_reviews
+
+        try:
+            reviews = load_reviews(self.run_dir)
+        except ReviewError:
+            reviews = {}  # the scan says so where it reads them (the report)
+        rows = [
+            (iv.key, iv.log, reviews[iv.key].verdict if iv.key in reviews else "open")
+            for res in done
+            for iv in res.intervals
+        ]
+        return review_cost(meta.get("logs") or {}, load_causes(meta), rows)
 
     def _causes(self, done: list[LogResult]) -> dict[str, Any]:
         """``run.json["causes"]``: the run's flagged intervals grouped by what flagged them

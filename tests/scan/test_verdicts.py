@@ -64,6 +64,11 @@ def test_one_verdict_per_cause_teaches_the_rescan_and_ignore_verdicts_undoes_it(
     run = tmp_path / "run"
     shutil.copytree(first_run, run)
     causes = _causes(run)
+    [cost] = first["review_cost"]  # one profile: driving
+    assert cost["profile"] == "driving" and first["causes"] == len(causes)
+    assert (cost["intervals"], cost["causes"]) == (first["intervals"], len(causes))
+    assert cost["intervals_h"] == pytest.approx(cost["intervals"] / cost["hours"])
+    assert cost["after_intervals_h"] == cost["intervals_h"]  # no verdict yet
     # fitted on 3 short drives, the parked car of every log is novel: one false cause
     parked = next(c for c in causes if "car parked" in (c["phrase"] or ""))
     assert parked["logs"] == sorted(LOGS) and len(parked["intervals"]) == 3  # across logs
