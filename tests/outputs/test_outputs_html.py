@@ -94,10 +94,14 @@ def test_report_log_page_has_timeline_thumbnails_and_commands(report: Report) ->
     assert page.count("polyline") == 3
     shaded = [a for t, a in page.tags if t == "rect" and a.get("fill") == "#ffb74d"]
     assert len(shaded) == len(a.intervals)
-    imgs = [attrs.get("src") or "" for t, attrs in page.tags if t == "img"]
+    imgs = [attrs for t, attrs in page.tags if t == "img"]
     n_frames = sum(i.n_frames for i in a.intervals)
-    assert len(imgs) == n_frames
-    for src in imgs:
+    alts = [str(i.get("alt") or "") for i in imgs]
+    assert sum(x.startswith("frame at ") for x in alts) == n_frames  # the intervals' frames
+    film = [x for x in alts if x.split(" frame at ")[0] in ("normal", "flagged", "unobserved")]
+    assert len(film) == len(a.frames)  # the filmstrip: every sampled frame of a short log
+    assert sum(x.startswith("flagged frame") for x in film) == sum(r.fused_flag is True for r in a.results)  # fmt: skip
+    for src in (str(i.get("src") or "") for i in imgs):
         assert src.startswith("../thumbs/")
         assert (report.run_dir / "logs" / src).resolve().is_file()
     text = page.all_text
