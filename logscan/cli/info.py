@@ -56,6 +56,26 @@ def _print_table(info: LogInfo) -> None:
     console.print()
 
 
+def _print_video(streams: Sequence[Any]) -> None:
+    """Per video camera: codec, resolution, frame rate and keyframe interval (GOP)."""
+    if not streams:
+        return
+    rows = []
+    for v in streams:
+        size = f"{v.width}x{v.height}" if v.width else "-"
+        rate = f"{v.rate_hz:.2f}" if v.rate_hz else "-"
+        gop = f"{v.gop_frames:g} frames / {v.gop_s:.2f} s" if v.gop_frames else "-"
+        keys = f"{v.keyframes} in {v.packets_read} packets" if v.packets_read else "-"
+        rows.append((printable(v.topic), v.codec, size, rate, gop, keys))
+    table = Table(show_edge=False, pad_edge=False, box=None)
+    for col in ("video camera", "codec", "size", "fps", "GOP", "keyframes"):
+        table.add_column(col, no_wrap=True)
+    for row in rows:
+        table.add_row(*(escape(cell) for cell in row))
+    Console(width=max(console.width, table_width(rows)), highlight=False, emoji=False).print(table)
+    console.print()
+
+
 def table_width(rows: Sequence[Sequence[str]]) -> int:
     """Characters a topic table needs so that no name is cut."""
     if not rows:
@@ -167,7 +187,11 @@ def info_command(
     if as_json:
         doc = {
             "logs": [
-                {**_info_json(r.info), "perception_plan": plans.get(str(r.path))}
+                {
+                    **_info_json(r.info),
+                    "video": [v.as_dict() for v in r.video],
+                    "perception_plan": plans.get(str(r.path)),
+                }
                 for r in results
                 if r.info is not None
             ],
@@ -180,6 +204,7 @@ def info_command(
         for r in results:
             if r.info is not None:
                 _print_table(r.info)
+                _print_video(r.video)
                 if str(r.path) in plans:
                     _print_perception(plans[str(r.path)], cfg.rate_hz)
         if not results:

@@ -24,7 +24,9 @@ from logscan.records import LogInfo, Message, TopicRole
 if TYPE_CHECKING:
     from typing_extensions import Self
 
-#: Message types logscan can turn into an image, in ROS 2 spelling for ROS types.
+#: Message types logscan can turn into an image, in ROS 2 spelling for ROS types: images,
+#: and video packets (decoded by :mod:`logscan.logs.video`; a CompressedImage whose
+#: ``format`` names a video codec is video too).
 CAMERA_TYPES = frozenset(
     {
         "sensor_msgs/msg/Image",
@@ -33,6 +35,9 @@ CAMERA_TYPES = frozenset(
         "foxglove.RawImage",
         "foxglove_msgs/msg/CompressedImage",
         "foxglove_msgs/msg/RawImage",
+        "foxglove.CompressedVideo",
+        "foxglove_msgs/msg/CompressedVideo",
+        "ffmpeg_image_transport_msgs/msg/FFMPEGPacket",
     }
 )
 

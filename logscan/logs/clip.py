@@ -1,5 +1,8 @@
 """Cut a time window of any log into a standalone MCAP with every topic.
 
+A video camera's part of the clip starts at the keyframe at or before the window's
+start, so that the clip decodes on its own (its other topics start at the window).
+
 Schemas and encodings are carried over from the source (ROS 1 bags as the
 ``ros1`` profile with ``ros1msg`` schemas from the bag's definitions, ROS 2
 storages as ``cdr`` with ``ros2msg`` schemas from the type store), so Foxglove,
@@ -14,6 +17,7 @@ from mcap.writer import CompressionType, Writer
 
 from logscan._io import atomic_path
 from logscan.errors import LogReadError
+from logscan.logs.base import LogReader
 from logscan.logs.discover import open_log
 
 #: MCAP profile of the clip by source format; protobuf and JSON have none.
@@ -39,7 +43,11 @@ def write_clip(src_path: Path | str, dst_path: Path | str, start_ns: int, end_ns
         writer.start(profile=profile, library="logscan")
         schemas: dict[tuple[str, str, bytes], int] = {}
         channels: dict[tuple[str, str, int], int] = {}
-        for raw in log.raw_messages(None, start_ns, end_ns):
+        starts = _video_starts(log, start_ns, end_ns)
+        first = min([start_ns, *starts.values()])
+        for raw in log.raw_messages(None, first, end_ns):
+            if raw.log_time_ns < starts.get(raw.topic, start_ns):
+                continue
             skey = (raw.schema_name, raw.schema_encoding, raw.schema_data)
             sid = schemas.get(skey)
             if sid is None:
@@ -53,6 +61,28 @@ def write_clip(src_path: Path | str, dst_path: Path | str, start_ns: int, end_ns
             count += 1
         writer.finish()
     return count
+
+
+def _video_starts(log: LogReader, start_ns: int, end_ns: int) -> dict[str, int]:
+    """Per video camera with a message in the window, the log time of the keyframe at or
+    before the window's first message of that camera."""
+    import numpy as np
+
+    from logscan.logs.video import video_topic
+
+    out: dict[str, int] = {}
+    for cam in log.info.topics_with_role("camera"):
+        video = video_topic(log, cam.name)
+        if video is None:
+            continue
+        times = log.message_times(cam.name)
+        j = int(np.searchsorted(times, max(start_ns, 0), side="left"))
+        if j >= times.size or int(times[j]) > end_ns:
+            continue
+        k = video.keyframe_before(j)
+        if k is not None:
+            out[cam.name] = int(times[k])
+    return out
 
 
 __all__ = ["write_clip"]

@@ -19,11 +19,13 @@ from typing import TYPE_CHECKING
 
 from logscan._io import atomic_write_text, background_writes
 from logscan.errors import LogReadError, LogscanError
+from logscan.logs.base import LogReader
 from logscan.logs.discover import find_logs, open_log
 from logscan.records import LogInfo
 
 if TYPE_CHECKING:  # the sampler (and the image decoder, cv2) load only for ``logscan frames``
     from logscan.logs.sampling import SampleStats, TimeSource
+    from logscan.logs.video_stream import StreamInfo
 
 
 @dataclass(frozen=True, slots=True)
@@ -33,6 +35,8 @@ class InfoResult:
     path: Path
     info: LogInfo | None
     error: str | None = None
+    #: Per video camera: codec, size, rate and GOP (none for image cameras).
+    video: tuple[StreamInfo, ...] = ()
 
 
 def read_infos(root: Path | str) -> list[InfoResult]:
@@ -41,7 +45,7 @@ def read_infos(root: Path | str) -> list[InfoResult]:
     for path in find_logs(root):
         try:
             with open_log(path) as log:
-                out.append(InfoResult(path, log.info))
+                out.append(InfoResult(path, log.info, video=_streams(log)))
         except LogscanError as err:
             out.append(InfoResult(path, None, str(err)))
         except Exception as err:  # a reader bug must not end the batch either
@@ -49,6 +53,16 @@ def read_infos(root: Path | str) -> list[InfoResult]:
                 InfoResult(path, None, f"{str(path)!r}: unexpected {type(err).__name__}: {err}")
             )
     return out
+
+
+def _streams(log: LogReader) -> tuple[StreamInfo, ...]:
+    from logscan.logs.video_codecs import MAYBE_VIDEO_TYPES, VIDEO_TYPES
+    from logscan.logs.video_stream import stream_info
+
+    kinds = VIDEO_TYPES | MAYBE_VIDEO_TYPES
+    cams = [t.name for t in log.info.topics_with_role("camera") if t.msgtype in kinds]
+    found = (stream_info(log, c) for c in cams)
+    return tuple(s for s in found if s is not None)
 
 
 @dataclass(slots=True)
@@ -150,6 +164,7 @@ def export_frames(
             except LogReadError as err:
                 result.errors.append(str(err))
                 continue
+            result.warnings.extend(stats.notes)
             if stats.sampled == 0:
                 result.errors.append(
                     f"{str(log_path)!r}: camera {topic!r} has no good frame "

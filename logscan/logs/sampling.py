@@ -10,7 +10,7 @@ from __future__ import annotations
 import hashlib
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Any, Literal, TypeVar
+from typing import TYPE_CHECKING, Any, Literal, TypeVar
 
 import numpy as np
 
@@ -20,6 +20,9 @@ from logscan.logs.base import LogReader, RawMessage
 from logscan.logs.grid import as_times, gap_counts, period_ns, select_sample_indices, slots
 from logscan.logs.images import DecodedImage, decode_image, image_file_bytes
 from logscan.records import EncodedFrame, Frame
+
+if TYPE_CHECKING:
+    from logscan.logs.video import VideoSample
 
 TimeSource = Literal["log", "header"]
 T = TypeVar("T")
@@ -37,10 +40,20 @@ class SampleStats:
     empty_slots: int = 0
     gaps: int = 0
     corrupt: list[tuple[int, str]] = field(default_factory=list)
+    #: Lines about the stream that are not damage (a video's resolution changing mid-stream).
+    notes: list[str] = field(default_factory=list)
+    #: Video cameras: packets read and decoded for the chosen frames (0 for image cameras).
+    packets_read: int = 0
+    packets_decoded: int = 0
 
     @property
     def skipped(self) -> int:
         return len(self.corrupt)
+
+
+def _counted(stats: SampleStats, record: T) -> T:
+    stats.sampled += 1
+    return record
 
 
 def _stamp_ns(msg: Any) -> int | None:
@@ -119,6 +132,39 @@ def _encoded_record(
     )
 
 
+def _video_frame(log: LogReader, v: VideoSample) -> Frame:
+    return Frame(
+        log=str(log.path),
+        topic=v.raw.topic,
+        t_ns=v.raw.log_time_ns,
+        image=v.image,
+        digest=v.digest,
+        stamp_ns=_stamp_ns(v.msg),
+        encoded=None,
+        encoded_format=v.codec,
+    )
+
+
+def _video_encoded(log: LogReader, v: VideoSample) -> EncodedFrame:
+    """A decoded video frame as the bytes of a JPEG file (quality 95)."""
+    import cv2
+
+    ok, buf = cv2.imencode(
+        ".jpg", cv2.cvtColor(v.image, cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, 95]
+    )
+    if not ok:  # pragma: no cover - OpenCV encodes any uint8 RGB image
+        raise DecodeError(f"{str(log.path)!r}: {v.raw.topic} @ {v.raw.log_time_ns}: no JPEG")
+    return EncodedFrame(
+        log=str(log.path),
+        topic=v.raw.topic,
+        t_ns=v.raw.log_time_ns,
+        data=buf.tobytes(),
+        format="jpeg",
+        digest=v.digest,
+        stamp_ns=_stamp_ns(v.msg),
+    )
+
+
 def _in_turn(items: Iterator[Any], fn: Callable[[Any], Any]) -> Iterator[Any]:
     """``fn`` of each item on this thread. Full decodes stay here: OpenCV already spreads
     their colour conversion over the cores, and a helper thread cost 10-15 % more CPU
@@ -173,7 +219,9 @@ def sample_frames(
     lies in ``[lo, hi)``, on the grid of the whole topic, so windows that partition the
     log yield exactly the one pass's frames, none twice (indexed logs only).
     """
-    return _sample(log, topic, rate_hz, time_source, stats, window, _frame, _in_turn)
+    return _sample(
+        log, topic, rate_hz, time_source, stats, window, (_frame, _video_frame), _in_turn
+    )
 
 
 def sample_encoded(
@@ -192,7 +240,9 @@ def sample_encoded(
     (:func:`~logscan._threads.ahead`): libjpeg's time then overlaps the read and
     decompression, 0.55 against 0.70 s for 241 frames of a 120 s MCAP here.
     """
-    return _sample(log, topic, rate_hz, time_source, stats, window, _encoded, ahead)
+    return _sample(
+        log, topic, rate_hz, time_source, stats, window, (_encoded, _video_encoded), ahead
+    )
 
 
 def _sample(
@@ -202,15 +252,25 @@ def _sample(
     time_source: TimeSource,
     stats: SampleStats | None,
     window: tuple[int, int] | None,
-    build: Callable[[LogReader, RawMessage, SampleStats], T | None],
+    builders: tuple[
+        Callable[[LogReader, RawMessage, SampleStats], T | None],
+        Callable[[LogReader, VideoSample], T],
+    ],
     run: Callable[[Iterator[Any], Callable[[Any], Any]], Iterator[Any]],
 ) -> Iterator[T]:
+    """The sampling pass behind both public functions: ``builders`` make a record of an
+    image message and of a decoded video frame; a video camera (the topic's message type
+    or its ``format`` says so) is decoded by :class:`~logscan.logs.video.VideoTopic`."""
+    from logscan.logs.video import video_topic
+
+    build, vbuild = builders
     st = stats if stats is not None else SampleStats()
     st.topic, st.rate_hz = topic, rate_hz
     period = period_ns(rate_hz)
     if window is not None and not log.indexed:
         raise ValueError("sampling a time window needs an indexed log")
-    if time_source == "log" and not log.indexed:
+    video = video_topic(log, topic)
+    if time_source == "log" and not log.indexed and video is None:
         for frame in run(_stream_select(log, topic, period, st), lambda raw: build(log, raw, st)):
             if frame is not None:
                 yield frame
@@ -232,6 +292,23 @@ def _sample(
         st.empty_slots, st.gaps = gap_counts(slots(np.sort(times), int(times.min()), period))
     rank = {int(i): k for k, i in enumerate(chosen)}
     frames: list[T | None] = [None] * len(chosen)
+    if video is not None:
+        decoded = video.samples(sorted(rank), when, st)
+
+        def made(item: tuple[int, VideoSample | None]) -> tuple[int, T | None]:
+            return item[0], None if item[1] is None else _counted(st, vbuild(log, item[1]))
+
+        try:
+            for i, frame in run(decoded, made):
+                if time_source == "log":
+                    if frame is not None:
+                        yield frame
+                else:
+                    frames[rank[i]] = frame
+        finally:
+            st.packets_read, st.packets_decoded = video.packets_read, video.packets_decoded
+        yield from (f for f in frames if f is not None)
+        return
 
     def built(item: tuple[int, RawMessage | LogReadError]) -> tuple[int, T | None]:
         i, raw = item

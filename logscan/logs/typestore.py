@@ -31,24 +31,39 @@ VISION_MSGS: dict[str, str] = {
 }
 
 
-def _register_extra(store: Typestore) -> Typestore:
+#: Video camera messages (upstream foxglove_msgs and ffmpeg_image_transport_msgs layouts);
+#: ``{time}`` is ``builtin_interfaces/Time`` in ROS 2 and ``time`` in ROS 1.
+VIDEO_MSGS: dict[str, str] = {
+    "foxglove_msgs/msg/CompressedVideo": (
+        "{time} timestamp\nstring frame_id\nuint8[] data\nstring format\n"
+    ),
+    "ffmpeg_image_transport_msgs/msg/FFMPEGPacket": (
+        "std_msgs/Header header\nint32 width\nint32 height\nstring encoding\nuint64 pts\n"
+        "uint8 flags\nbool is_bigendian\nuint8[] data\n"
+    ),
+}
+
+
+def _register_extra(store: Typestore, time: str = "builtin_interfaces/Time") -> Typestore:
     types = {}
     for name, text in VISION_MSGS.items():
         types.update(get_types_from_msg(text, name))
+    for name, text in VIDEO_MSGS.items():
+        types.update(get_types_from_msg(text.format(time=time), name))
     store.register(types)
     return store
 
 
 @cache
 def ros2_typestore() -> Typestore:
-    """ROS 2 Humble types plus ``vision_msgs``."""
+    """ROS 2 Humble types plus ``vision_msgs`` and the video camera messages."""
     return _register_extra(get_typestore(Stores.ROS2_HUMBLE))
 
 
 @cache
 def ros1_typestore() -> Typestore:
-    """ROS 1 Noetic types plus ``vision_msgs`` (in the ROS 2 field layout)."""
-    return _register_extra(get_typestore(Stores.ROS1_NOETIC))
+    """ROS 1 Noetic types plus ``vision_msgs`` (in the ROS 2 field layout) and video."""
+    return _register_extra(get_typestore(Stores.ROS1_NOETIC), time="time")
 
 
-__all__ = ["VISION_MSGS", "ros1_typestore", "ros2_typestore"]
+__all__ = ["VIDEO_MSGS", "VISION_MSGS", "ros1_typestore", "ros2_typestore"]

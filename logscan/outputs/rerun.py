@@ -10,7 +10,10 @@ reader never sees half a recording. No global rerun state is used.
 Entity layout (``<t>`` is the topic as one path segment, ``<d>`` a detector)::
 
     log                           static TextDocument: which log this is
-    camera/<t>/image              EncodedImage per sampled frame
+    camera/<t>/image              EncodedImage per sampled frame (image cameras; a video
+                                  camera whose codec rerun cannot carry)
+    camera/<t>/video              VideoStream: a video camera's own packets at full rate, with
+                                  its codec (no re-encoding; :meth:`RecordingWriter.add_video`)
     camera/<t>/boxes              Boxes2D with the description's labels
     text/<t>/description          TextDocument: the scene description
     text/<t>/llm                  TextDocument: the LLM verdict and reasoning (at add_frame
@@ -40,9 +43,10 @@ from __future__ import annotations
 
 import contextlib
 import math
-from collections.abc import Sequence
+from collections.abc import Iterable, Sequence
 from pathlib import Path
 from types import TracebackType
+from typing import Any
 
 import numpy as np
 import rerun as rr
@@ -68,8 +72,16 @@ _BAD = (230, 50, 50)
 _GREY = (150, 150, 150)
 #: The box a reason names: distinct from the description's boxes (green/red).
 _REASON = (255, 0, 255)
+#: logscan's video codec -> rerun's ``VideoCodec`` member (rerun 0.41: AV1, H264, H265, VP8, VP9).
+_VIDEO_CODECS = {"h264": "H264", "h265": "H265", "av1": "AV1", "vp9": "VP9"}
 _PALETTE = [(31, 119, 180), (255, 127, 14), (44, 160, 44), (148, 103, 189), (140, 86, 75),
             (227, 119, 194), (23, 190, 207), (188, 189, 34)]  # fmt: skip
+
+
+def video_codec(codec: str | None) -> rr.VideoCodec | None:
+    """rerun's codec for a video camera's codec, or None where rerun cannot carry it."""
+    name = _VIDEO_CODECS.get(codec or "")
+    return getattr(rr.VideoCodec, name, None) if name else None
 
 
 def _ts(t_ns: int) -> np.datetime64:
@@ -129,6 +141,8 @@ class RecordingWriter:
         self._topics: dict[str, None] = {}
         self._sizes: dict[str, tuple[int, int]] = {}
         self._judged: set[tuple[str, int]] = set()
+        #: Video cameras whose packets the recording carries (topic -> codec).
+        self.videos: dict[str, str] = {}
         self._stack: contextlib.ExitStack | None = None
         self._rec: rr.RecordingStream | None = None
         self._finished = False
@@ -180,12 +194,15 @@ class RecordingWriter:
         self._sizes[frame.topic] = (frame.width, frame.height)
         base = camera_entity(frame.topic)
         t = topic_entity(frame.topic)
-        if frame.encoded is not None and frame.encoded_format in ("jpeg", "png"):
-            blob, media = frame.encoded, f"image/{frame.encoded_format}"
-        else:
-            blob, media = encode_jpeg(frame.image, quality=90), "image/jpeg"
         rec.set_time(TIMELINE, timestamp=_ts(frame.t_ns))
-        rec.log(f"{base}/image", rr.EncodedImage(contents=blob, media_type=media))
+        if frame.encoded is None and video_codec(frame.encoded_format) is not None:
+            self.videos[frame.topic] = str(frame.encoded_format)  # add_video logs the picture
+        else:
+            if frame.encoded is not None and frame.encoded_format in ("jpeg", "png"):
+                blob, media = frame.encoded, f"image/{frame.encoded_format}"
+            else:
+                blob, media = encode_jpeg(frame.image, quality=90), "image/jpeg"
+            rec.log(f"{base}/image", rr.EncodedImage(contents=blob, media_type=media))
         boxed = [o for o in (description.objects if description else ()) if o.box is not None]
         flagged = {o.object for o in verdict.objects if o.anomaly} if verdict else set()
         if description is not None and not description.observed:
@@ -207,6 +224,26 @@ class RecordingWriter:
             rec.log(f"text/{t}/llm", rr.TextDocument(_verdict_text(verdict)))
             self._judged.add((frame.topic, frame.t_ns))
         self.n_frames += 1
+
+    def add_video(self, topic: str, blocks: Iterable[Any]) -> int:
+        """Log a video camera's packets (blocks with ``times``, ``packets``, ``keyframes``)
+        as a ``VideoStream`` of its codec at ``camera/<t>/video``; the number logged."""
+        rec = self._stream()
+        codec = video_codec(self.videos.get(topic))
+        if codec is None:
+            raise OutputError(f"{str(self.path)!r}: no video stream of {topic!r} to carry")
+        entity = f"{camera_entity(topic)}/video"
+        rec.log(entity, rr.VideoStream(codec=codec), static=True)
+        n = 0
+        for blk in blocks:
+            stamps = np.asarray(blk.times, dtype=np.int64).astype("datetime64[ns]")
+            rec.send_columns(
+                entity,
+                indexes=[rr.TimeColumn(TIMELINE, timestamp=stamps)],
+                columns=rr.VideoStream.columns(sample=blk.packets, is_keyframe=blk.keyframes),
+            )
+            n += len(blk.packets)
+        return n
 
     @staticmethod
     def _log_boxes(rec: rr.RecordingStream, base: str, boxed: list, flagged: set) -> None:
@@ -405,4 +442,5 @@ __all__ = [
     "RecordingWriter",
     "camera_entity",
     "default_blueprint",
+    "video_codec",
 ]

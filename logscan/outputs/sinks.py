@@ -142,6 +142,10 @@ class RecordingSink(OutputSink):
         self._open: dict[str, RecordingWriter] = {}
         self._done: dict[str, str] = {}
         self._adopted: set[str] = set()
+        self._sources: dict[str, str] = {}  # log -> the file its video cameras are read from
+        #: One line per video camera the recordings could not carry as video (run notes).
+        self.notes: list[str] = []
+        self._noted: set[str] = set()
 
     @property
     def recordings(self) -> Mapping[str, str]:
@@ -170,7 +174,31 @@ class RecordingSink(OutputSink):
         return self._open[log]
 
     def on_frame(self, log: str, frame: Frame, description: SceneDescription) -> None:
-        self._writer(log).add_frame(dataclasses.replace(frame, log=log), description, None)
+        writer = self._writer(log)
+        video = frame.encoded is None and frame.encoded_format is not None
+        if video and frame.topic not in writer.videos:
+            self._sources[log] = frame.log
+        writer.add_frame(dataclasses.replace(frame, log=log), description, None)
+        if video and frame.topic not in writer.videos and log not in self._noted:
+            self._noted.add(log)
+            self.notes.append(
+                f"{log}: camera {frame.topic}: rerun cannot carry {frame.encoded_format} video; "
+                "the recording holds the sampled frames"
+            )
+
+    def _add_videos(self, log: str, writer: RecordingWriter) -> None:
+        """Each video camera's own packets into the recording (read again from the log)."""
+        from logscan.errors import LogscanError
+        from logscan.logs.video_stream import stream_packets
+
+        for topic in list(writer.videos):
+            try:
+                writer.add_video(topic, stream_packets(self._sources.get(log, log), topic))
+            except LogscanError as err:
+                self.notes.append(
+                    f"{log}: camera {topic}: video not in the recording ({err}); its sampled "
+                    "frames are in the report"
+                )
 
     def on_log_done(
         self, log: str, results: Sequence[FrameResult] | None, intervals: Sequence[Interval]
@@ -184,6 +212,7 @@ class RecordingSink(OutputSink):
             return
         writer = self._writer(log)
         del self._open[log]
+        self._add_videos(log, writer)
         writer.finish(results, intervals)
         self._done[log] = recording_relpath(log)
 

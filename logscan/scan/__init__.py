@@ -228,6 +228,7 @@ class _Scan:
             notes=[
                 *self.ctx.models.notes,
                 *self.plan.notes,
+                *(outputs.recordings.notes if outputs.recordings else ()),
             ],
             wall_s=wall_s,
         )

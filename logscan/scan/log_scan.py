@@ -217,6 +217,7 @@ class _LogScan:
             if TRIM is not None:
                 TRIM()
         tally.add("corrupt_frames", len(stats.corrupt))
+        tally.notes.extend(stats.notes)  # a video camera's resolution change
         line = corrupt_warning(self.name, camera, stats.corrupt)
         if line:
             tally.warnings.append(line)

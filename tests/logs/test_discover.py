@@ -124,6 +124,7 @@ def test_logs_package_all_matches_its_exports() -> None:
     helpers = ("annotations", "lazy_getattr", "TYPE_CHECKING")  # of the lazy loader
     public = {n for n in vars(pkg) if not n.startswith("_") and n not in helpers}
     submodules = {
+        "annexb",
         "bag1",
         "bag_mcap",
         "base",
@@ -141,6 +142,9 @@ def test_logs_package_all_matches_its_exports() -> None:
         "sampling",
         "split",
         "typestore",
+        "video",
+        "video_codecs",
+        "video_stream",
     }
     assert public - submodules <= set(pkg.__all__)  # names load on first use (lazy)
 

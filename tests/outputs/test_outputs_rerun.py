@@ -230,3 +230,74 @@ def test_recording_marks_unobserved_frames_grey(scan: Scan, tmp_path: Path) -> N
                         v[0] for v in batch.column(batch.schema.names.index(name)).to_pylist()
                     ]
     assert sum("UNOBSERVED" in x for x in texts) == len(unseen), texts
+
+
+def test_a_video_camera_is_carried_as_its_own_h264_stream(tmp_path: Path) -> None:
+    """A video camera's recording holds its logged packets as a VideoStream (codec H.264,
+    every packet at full rate, keyframes marked, no re-encoding) and no 2 Hz stills."""
+    from videofiles import VCAM, encode, write_video_log
+
+    from logscan.logs import open_log, sample_frames
+    from logscan.outputs.sinks import RecordingSink
+
+    stream = encode(60, gop=15)
+    times = [1_700_000_000_000_000_000 + round(k * 1e9 / 30) for k in range(60)]
+    log = write_video_log("fox-ros2-mcap", tmp_path, stream, times)
+    sink = RecordingSink(tmp_path / "run")
+    with open_log(log) as lg:
+        frames = list(sample_frames(lg, VCAM, 2.0))
+    for f in frames:
+        sink.on_frame("drive/v.mcap", f, _described())
+    sink.on_log_done("drive/v.mcap", [], [])
+    assert sink.notes == []
+    path = tmp_path / "run" / sink.recordings["drive/v.mcap"]
+    entity = "/camera/camera_front_video/video"
+    samples, keys, stamps, codecs = [], [], [], []
+    for chunk in rr.chunk.RrdReader(path).stream():
+        if chunk.entity_path != entity:
+            continue
+        batch = chunk.to_record_batch()
+        cols = batch.schema.names
+        if "VideoStream:codec" in cols:
+            codecs += batch.column(cols.index("VideoStream:codec")).to_pylist()
+        if "VideoStream:sample" in cols:
+            samples += [bytes(c[0]) for c in batch.column(cols.index("VideoStream:sample")).to_pylist()]  # fmt: skip
+            keys += [c[0] for c in batch.column(cols.index("VideoStream:is_keyframe")).to_pylist()]
+            stamps += [t.value for t in batch.column(cols.index("ros_time")).to_pylist()]
+    assert samples == [p for p, _ in stream]  # the logged bytes, every one of them
+    assert keys == [k for _, k in stream] and stamps == times
+    assert [c[0] for c in codecs] == [rr.VideoCodec.H264.value]
+    rows = _rows(path)
+    assert rows["/camera/camera_front_video/image"] == 0  # the video carries the picture
+    assert rows["/camera/camera_front_video/boxes"] == len(frames)
+
+
+def _described():  # type: ignore[no-untyped-def]
+    from logscan.records import SceneDescription, SceneObject
+
+    return SceneDescription((SceneObject("car", box=(1.0, 1.0, 9.0, 9.0)),), "annotations", state="described")  # fmt: skip
+
+
+def test_a_codec_rerun_cannot_carry_falls_back_to_the_sampled_frames(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from videofiles import VCAM, encode, write_video_log
+
+    import logscan.outputs.rerun as rerun_mod
+    from logscan.logs import open_log, sample_frames
+    from logscan.outputs.sinks import RecordingSink
+
+    monkeypatch.setattr(rerun_mod, "_VIDEO_CODECS", {})  # as if rerun had no H.264
+    stream = encode(30, gop=15)
+    times = [1_700_000_000_000_000_000 + round(k * 1e9 / 30) for k in range(30)]
+    log = write_video_log("fox-ros2-mcap", tmp_path, stream, times)
+    with open_log(log) as lg:
+        frames = list(sample_frames(lg, VCAM, 2.0))
+    sink = RecordingSink(tmp_path / "run")
+    for f in frames:
+        sink.on_frame("v.mcap", f, _described())
+    sink.on_log_done("v.mcap", [], [])
+    assert len(sink.notes) == 1 and "rerun cannot carry h264" in sink.notes[0]
+    rows = _rows(tmp_path / "run" / sink.recordings["v.mcap"])
+    assert rows["/camera/camera_front_video/image"] == len(frames)
+    assert rows["/camera/camera_front_video/video"] == 0

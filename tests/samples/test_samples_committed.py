@@ -25,13 +25,15 @@ def _expected_topics(spec: LogSpec) -> dict[str, int]:
     n = int(spec.duration_s * spec.rate_hz)
     if spec.domain == "manipulation":
         return {
-            "/camera/top/image/compressed": n,
+            "/camera/top/video" if spec.camera == "h264" else "/camera/top/image/compressed": n,
             "/scene/objects": n,
             "/groundtruth/anomaly": n,
             "/episode/outcome": 1,
             "/task": int(spec.duration_s),
         }
-    cam = "/camera/front/image_raw" if spec.camera == "raw" else "/camera/front/image/compressed"
+    cam = {"raw": "/camera/front/image_raw", "h264": "/camera/front/video"}.get(
+        spec.camera, "/camera/front/image/compressed"
+    )
     kind = "detections" if spec.perception == "detections" else "objects"
     out = {
         cam: n,
@@ -65,6 +67,7 @@ def test_sample_logs_cover_every_format_and_camera_type() -> None:
     fmts = {s.fmt for s in SAMPLE_SET}
     assert {"mcap", "db3", "foxglove"} <= fmts and fmts & {"bag", "bag-lz4"}
     assert any(s.camera == "raw" for s in DRIVES)
+    assert any(s.camera == "h264" for s in DRIVES) and any(s.camera == "h264" for s in MANIPS)
     assert {s.perception for s in DRIVES} == {"detections", "json"}
     per_class = {
         c: sum(1 for s in DRIVES if s.scenario == c and not s.is_nominal_set)

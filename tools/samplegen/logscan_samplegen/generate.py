@@ -25,12 +25,16 @@ from logscan_samplegen.render_drive import render_frame
 from logscan_samplegen.render_manip import ManipEpisode, render_manip
 from logscan_samplegen.results import LogResult, SampleSet
 from logscan_samplegen.scenarios import SAMPLE_SET, LogSpec
+from logscan_samplegen.video import as_video
 from logscan_samplegen.writers import Rec, SampleWriteError, write_log
 
 JPEG_QUALITY = 72
 CAMERA_FRONT = "/camera/front/image/compressed"
 CAMERA_FRONT_RAW = "/camera/front/image_raw"
 CAMERA_TOP = "/camera/top/image/compressed"
+#: The cameras of the logs whose camera is H.264 video (``LogSpec.camera == "h264"``).
+CAMERA_FRONT_VIDEO = "/camera/front/video"
+CAMERA_TOP_VIDEO = "/camera/top/video"
 ANNOTATIONS = "/perception/annotations"
 #: Perception messages are logged this long after the frame they describe.
 PERCEPTION_LATENCY_NS = 30_000_000
@@ -94,7 +98,8 @@ def generate_drive(spec: LogSpec) -> tuple[list[Rec], dict[str, Any], np.ndarray
     noise_rng = np.random.default_rng(spec.seed + 1)
     stamps = _frame_stamps(spec, np.random.default_rng(spec.seed + 2))
     raw = spec.camera == "raw"
-    cam_topic = CAMERA_FRONT_RAW if raw else CAMERA_FRONT
+    video = spec.camera == "h264"
+    cam_topic = CAMERA_FRONT_RAW if raw else CAMERA_FRONT_VIDEO if video else CAMERA_FRONT
     per_topic = (
         "/perception/detections" if spec.perception == "detections" else "/perception/objects"
     )
@@ -125,9 +130,9 @@ def generate_drive(spec: LogSpec) -> tuple[list[Rec], dict[str, Any], np.ndarray
         recs.append(
             Rec(
                 cam_topic,
-                "raw" if raw else "jpeg",
+                "raw" if raw else "h264" if video else "jpeg",
                 stamp,
-                img if raw else _jpeg(img),
+                img if raw or video else _jpeg(img),
                 stamp,
                 "camera_front",
             )
@@ -218,7 +223,10 @@ def generate_manip(spec: LogSpec) -> tuple[list[Rec], dict[str, Any], np.ndarray
         img, items = render_manip(ep, t)
         if i == len(stamps) // 4:
             preview = img
-        recs.append(Rec(CAMERA_TOP, "jpeg", stamp, _jpeg(img), stamp, "camera_top"))
+        if spec.camera == "h264":
+            recs.append(Rec(CAMERA_TOP_VIDEO, "h264", stamp, img, stamp, "camera_top"))
+        else:
+            recs.append(Rec(CAMERA_TOP, "jpeg", stamp, _jpeg(img), stamp, "camera_top"))
         objects = [
             {
                 "label": it.label,
@@ -268,8 +276,9 @@ def generate_log(spec: LogSpec, root: Path) -> LogResult:
     fn: Callable[[LogSpec], tuple[list[Rec], dict[str, Any], np.ndarray, int]]
     fn = generate_drive if spec.domain == "driving" else generate_manip
     recs, entry, preview, n_in = fn(spec)
+    recs = as_video(recs, spec.rate_hz)  # an H.264 camera's frames become its packets
     files = write_log(root / spec.relpath, spec.fmt, recs)
-    n_frames = sum(1 for r in recs if r.kind in ("jpeg", "raw"))
+    n_frames = sum(1 for r in recs if r.kind in ("jpeg", "raw", "h264"))
     return LogResult(spec, files, entry, preview, n_frames, n_in)
 
 

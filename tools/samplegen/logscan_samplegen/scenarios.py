@@ -204,7 +204,7 @@ class LogSpec:
     ``variant`` refines the scenario (``billboard``/``poster`` for anomalous
     stop signs, the strange object's name, the distractor's name).
     ``perception`` picks ``detections`` (vision_msgs) or ``json`` (String)
-    topics; ``camera`` picks ``jpeg`` or ``raw``.
+    topics; ``camera`` picks ``jpeg``, ``raw`` or ``h264`` (foxglove CompressedVideo).
     """
 
     name: str  # path relative to sample_logs without extension, e.g. "drive/strange_object_01"
@@ -215,7 +215,7 @@ class LogSpec:
     index: int
     variant: str = ""
     perception: Literal["detections", "json"] = "detections"
-    camera: Literal["jpeg", "raw"] = "jpeg"
+    camera: Literal["jpeg", "raw", "h264"] = "jpeg"
     duration_s: float = 24.0
     rate_hz: float = 10.0
     block_color: str = ""
@@ -493,10 +493,45 @@ def _far_from(rgb: tuple[int, int, int], *names: str) -> bool:
     return all(sum(abs(a - b) for a, b in zip(rgb, COLORS[n], strict=True)) > 150 for n in names)
 
 
+def _video_specs(start_index: int) -> list[LogSpec]:
+    """A drive and an episode whose camera is H.264 video (issue 32), after every other log
+    (their indexes, seeds and the manipulation draws stay as they were)."""
+    drive = LogSpec(
+        "drive/h264_anomalous_stop_sign_01",
+        "driving",
+        "anomalous_stop_sign",
+        "mcap",
+        seed=1000 + start_index * 17,
+        index=start_index,
+        variant="billboard",
+        perception="detections",
+        camera="h264",
+        duration_s=24.0,
+    )
+    episode = LogSpec(
+        "manip/h264_semantic_distractor_01",
+        "manipulation",
+        "semantic_distractor",
+        "mcap",
+        seed=5000 + (start_index + 1) * 13,
+        index=start_index + 1,
+        variant="red cup",
+        perception="json",
+        camera="h264",
+        duration_s=11.0,
+        rate_hz=5.0,
+        block_color="blue",
+        bowl_color="red",
+        success=False,
+    )
+    return [drive, episode]
+
+
 def build_sample_set() -> list[LogSpec]:
     """The full, deterministic list of sample logs."""
     drives = _drive_specs()
-    return drives + _manip_specs(len(drives))
+    logs = drives + _manip_specs(len(drives))
+    return logs + _video_specs(len(logs))
 
 
 SAMPLE_SET: tuple[LogSpec, ...] = tuple(build_sample_set())

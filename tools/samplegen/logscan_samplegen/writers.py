@@ -31,12 +31,13 @@ from logscan.logs.typestore import ros1_typestore, ros2_typestore
 from logscan_samplegen.perception import Detected
 from logscan_samplegen.rosio import LIBRARY, RosMsg, write_bag1, write_bag2, write_ros_mcap
 
-RecKind = Literal["jpeg", "raw", "detections", "json", "text", "float32"]
+RecKind = Literal["jpeg", "raw", "h264", "detections", "json", "text", "float32"]
 
 #: ROS message type written for each record kind.
 ROS_TYPES: dict[str, str] = {
     "jpeg": "sensor_msgs/msg/CompressedImage",
     "raw": "sensor_msgs/msg/Image",
+    "h264": "foxglove_msgs/msg/CompressedVideo",
     "detections": "vision_msgs/msg/Detection2DArray",
     "json": "std_msgs/msg/String",
     "text": "std_msgs/msg/String",
@@ -130,6 +131,14 @@ def ros_message(store: Typestore, rec: Rec, seq: int) -> Any:
             is_bigendian=0,
             step=w * 3,
             data=np.ascontiguousarray(img).reshape(-1),
+        )
+    if rec.kind == "h264":  # one H.264 packet (logscan_samplegen.video)
+        sec, nsec = divmod(rec.stamp_ns, 1_000_000_000)
+        return T["foxglove_msgs/msg/CompressedVideo"](
+            timestamp=T["builtin_interfaces/msg/Time"](sec=sec, nanosec=nsec),
+            frame_id=rec.frame_id,
+            data=np.frombuffer(rec.value, dtype=np.uint8),
+            format="h264",
         )
     if rec.kind == "detections":
         return _detections(store, _header(store, rec.stamp_ns, rec.frame_id, seq), rec.value)
