@@ -331,7 +331,8 @@ def test_the_config_logscan_llm_check_suggests_loads_as_is(tmp_path: Path) -> No
 
 
 @pytest.mark.parametrize(
-    ("doc", "heading"), [("README.md", "### Configuration"), ("docs/configuration.md", "# Configuration")]
+    ("doc", "heading"),
+    [("README.md", "### Configuration"), ("docs/configuration.md", "# Configuration")],
 )
 def test_the_documented_configuration_examples_load_without_a_warning(
     tmp_path: Path, doc: str, heading: str

@@ -53,7 +53,16 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
     (
         "scan parts",
         frozenset(
-            {"config", "config_detect", "coverage", "intervals", "fuse", "models", "review", "causes"}
+            {
+                "config",
+                "config_detect",
+                "coverage",
+                "intervals",
+                "fuse",
+                "models",
+                "review",
+                "causes",
+            }
         ),
     ),
     ("outputs", frozenset({"outputs", "evaluate"})),

@@ -84,7 +84,9 @@ def test_one_verdict_per_cause_teaches_the_rescan_and_ignore_verdicts_undoes_it(
     assert {r["note"] for r in reviews.values()} == {"parked cars are ordinary"}
 
     taught = _scan(tree, run)  # no flag: the run's verdicts are nominal data
-    assert any("3 accepted interval(s) from 1 cause(s) are nominal data" in n for n in taught["notes"])
+    assert any(
+        "3 accepted interval(s) from 1 cause(s) are nominal data" in n for n in taught["notes"]
+    )
     after = _causes(run)
     assert not [c for c in after if "car parked" in (c["phrase"] or "")]
     flagged = {log for c in after for log in c["logs"]}
@@ -134,7 +136,7 @@ def test_a_log_page_has_a_filmstrip_with_flagged_and_unobserved_frames_marked_an
     closest = dom[dom.index('id="closest"') :]
     unflagged = sel[(sel["flag_fused"] == False) & (sel["score_embedding"] > 0)]  # noqa: E712
     if len(unflagged):
-        assert "<table class=\"closest\">" in closest and "embedding" in closest
+        assert '<table class="closest">' in closest and "embedding" in closest
     else:
         assert "No unflagged frame scored above 0" in closest
 
