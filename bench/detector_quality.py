@@ -144,17 +144,14 @@ def fused_flags(
 ) -> np.ndarray:
     """The fused flag of every step, as a scan fuses it (unobserved steps count as not flagged)."""
     from logscan.config import ScanConfig
-    from logscan.scan.stages import FusionPolicy
+    from logscan.scan.stages import fuse_scored
 
     cfg = ScanConfig()
     fused = [d for d in cfg.fused_for(domain) if d in bundle.detectors]
-    fc = cfg.fusion
-    policy = FusionPolicy(
-        mode=fc.mode, k=fc.k, weights=fc.weights, weighted_threshold=fc.weighted_threshold
-    )
     rows = [{n: float(v[i]) for n, v in s.items()} for i in range(len(x.t_ns))]
     no_source = [d.state == "no_source" for d in x.descriptions]
-    _, flags = policy.apply(
+    _, flags = fuse_scored(
+        cfg.fusion,
         rows,
         no_source,
         [None] * len(rows),

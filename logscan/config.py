@@ -16,12 +16,16 @@ from pathlib import Path
 from typing import Any, Literal
 
 from logscan.config_compat import ConfigDeprecationWarning, migrate, warn_moved
-from logscan.config_detect import DetectConfig, detect_from_mapping, validate_detect
 from logscan.describe.registry import DESCRIBERS
-from logscan.errors import ConfigError
+from logscan.errors import ConfigError, DetectorError
 from logscan.llm.registry import BACKENDS, NO_BACKEND, backend_class, uses_llm
 from logscan.registry import Registry, check_required, option_names, parse_options
-from logscan.sections import DescribeConfig, LLMConfig  # plugged sections: bottom layer
+from logscan.sections import (  # plugged sections: bottom layer
+    CALIBRATION_GROUPS,
+    DescribeConfig,
+    DetectConfig,
+    LLMConfig,
+)
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -34,6 +38,9 @@ PROFILES: tuple[Profile, ...] = ("driving", "manipulation")
 
 @dataclass(frozen=True)
 class FusionConfig:
+    """``[fusion]``: how the fused detectors' flags become one flag per frame (the scan
+    fuses with it as it is: :func:`logscan.scan.stages.fuse_scored`)."""
+
     mode: Literal["any", "k_of_n", "weighted"] = "any"
     k: int = 2
     weights: Mapping[str, float] = field(default_factory=dict)
@@ -175,6 +182,28 @@ def _build_plugged(
         for name, table in tables.items()
     }
     return replace(cfg, plugins=plugins)
+
+
+def detect_from_mapping(data: Any, where: str) -> DetectConfig:
+    """The ``[detect]`` table: scalar settings plus one sub-table per detector."""
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{where}: must be a table, got {data!r}")
+    scalars = {f.name for f in fields(DetectConfig)} - {"detectors"}
+    kwargs: dict[str, Any] = {}
+    tables: dict[str, dict[str, Any]] = {}
+    for key, value in data.items():
+        if key in scalars:
+            kwargs[key] = value
+        elif isinstance(value, Mapping):
+            tables[str(key)] = {
+                str(k): tuple(v) if isinstance(v, list) else v for k, v in value.items()
+            }
+        else:
+            raise ConfigError(
+                f"{where}: unknown setting {key!r} (known: {', '.join(sorted(scalars))}, "
+                "or a [detect.<detector>] table)"
+            )
+    return DetectConfig(**kwargs, detectors=tables)
 
 
 def _takes(backend: str, key: str) -> bool:
@@ -354,6 +383,39 @@ def validate(cfg: ScanConfig, where: str = "config") -> None:
     if cfg.nominal and cfg.models:
         raise ConfigError(f"{where}: give either nominal or models, not both")
     validate_detect(cfg.detect, where)
+
+
+def validate_detect(d: DetectConfig, where: str = "config") -> None:
+    """The ``[detect]`` section: 0 < quantile < 1, the calibration share, and each
+    ``[detect.<name>]`` table against the detector registry (names, options, values:
+    the detector is built from it, importing only that detector's module)."""
+    q = d.quantile
+    if isinstance(q, bool) or not isinstance(q, (int, float)) or not 0.0 < q < 1.0:
+        raise ConfigError(f"{where}: detect.quantile must be a number with 0 < q < 1, got {q!r}")
+    if d.calibration_groups not in CALIBRATION_GROUPS:
+        raise ConfigError(
+            f"{where}: detect.calibration_groups must be one of "
+            f"{', '.join(CALIBRATION_GROUPS)}, got {d.calibration_groups!r}"
+        )
+    f = d.calibration_fraction
+    if isinstance(f, bool) or not isinstance(f, (int, float)) or not 0.0 < f <= 0.5:
+        raise ConfigError(
+            f"{where}: detect.calibration_fraction must be a number in (0, 0.5], got {f!r}"
+        )
+    if not d.detectors:
+        return
+    from logscan.detectors.registry import DETECTORS  # (not loaded by a config without tables)
+
+    for name in d.detectors:
+        if name not in DETECTORS:
+            raise ConfigError(
+                f"{where}: [detect.{name}]: unknown detector {name!r} "
+                f"(known: {', '.join(sorted(DETECTORS))})"
+            )
+        try:
+            DETECTORS[name].from_config(d)
+        except DetectorError as err:
+            raise ConfigError(f"{where}: [detect.{name}]: {err}") from err
 
 
 __all__ = [

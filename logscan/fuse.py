@@ -22,7 +22,7 @@ from typing import Literal
 import numpy as np
 
 from logscan.errors import ConfigError
-from logscan.records import DetectorScore, FrameResult, Verdict
+from logscan.records import DetectorScore, FrameResult, Verdict, threshold_ratio
 
 #: The name under which the LLM monitor's verdict appears among the detectors.
 LLM_DETECTOR = "llm"
@@ -234,24 +234,13 @@ def fuse_frames(
 
 
 def ratio(score: float, threshold: float) -> float:
-    """How far ``score`` is past ``threshold``: ``score / threshold`` (1.0 at the threshold).
-
-    Thresholds <= 0 (e.g. negative log-likelihoods) make a quotient meaningless
-    (it would invert the order of scores); there the margin
-    ``1 + score - threshold`` is used, which is also 1.0 at the threshold and
-    grows with the score.
-    """
-    if threshold > 0:
-        return float(score) / float(threshold)
-    return 1.0 + float(score) - float(threshold)
+    """How far ``score`` is past ``threshold`` (:func:`~logscan.records.threshold_ratio`)."""
+    return threshold_ratio(float(score), float(threshold))
 
 
 def ratios(scores: np.ndarray, threshold: float) -> np.ndarray:
     """:func:`ratio` over an array of scores (NaN stays NaN)."""
-    s = np.asarray(scores, dtype=np.float64)
-    if threshold > 0:
-        return s / float(threshold)
-    return 1.0 + s - float(threshold)
+    return threshold_ratio(np.asarray(scores, dtype=np.float64), float(threshold))
 
 
 def llm_score(verdict: Verdict) -> DetectorScore:

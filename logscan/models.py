@@ -22,7 +22,7 @@ from logscan import __version__
 from logscan.cache import Cache
 from logscan.config import DetectConfig, ScanConfig
 from logscan.errors import DetectorError, LogscanError
-from logscan.records import LogInfo, SceneDescription
+from logscan.records import Frame, LogInfo, SceneDescription
 from logscan.versions import detector_versions
 
 if TYPE_CHECKING:  # numpy is imported by what handles images, not to plan a scan
@@ -54,6 +54,44 @@ def prepare_image(image: np.ndarray) -> np.ndarray:
 
 #: Fewer observed nominal descriptions than this and the text detectors are not fitted.
 MIN_NOMINAL_DESCRIPTIONS = 4
+
+
+@dataclass
+class NominalSamples:
+    """Nominal frames gathered camera by camera: every image, the *observed* descriptions,
+    the calibration group of each, and a digest of what was taken.
+
+    A frame the describer could not see (``unmatched`` / ``no_source``) adds its image
+    but no description: the text detectors must not learn "nothing there" as the
+    nominal scene. Used for a nominal folder (:func:`collect_nominal`) and for the
+    intervals reviewers accepted (:func:`logscan.review.accepted_nominal`) alike.
+    """
+
+    #: The running digest (a ``hashlib`` object): frame digests, and of each observed
+    #: description its digest.
+    digest: Any
+    #: Whether each frame's description state is digested too (a nominal folder's
+    #: fingerprint has it, the accepted intervals' has not: both stay as they were).
+    digest_states: bool = True
+    images: list[np.ndarray] = field(default_factory=list)
+    descriptions: list[SceneDescription] = field(default_factory=list)
+    groups: list[str] = field(default_factory=list)
+    description_groups: list[str] = field(default_factory=list)
+
+    def add(
+        self, frames: Sequence[Frame], descriptions: Sequence[SceneDescription], group: str
+    ) -> None:
+        """Frames of one camera with their descriptions, all in calibration group ``group``."""
+        for f, desc in zip(frames, descriptions, strict=True):
+            self.images.append(prepare_image(f.image))
+            self.groups.append(group)
+            self.digest.update(f.digest.encode())
+            if self.digest_states:
+                self.digest.update(desc.state.encode())
+            if desc.observed:
+                self.descriptions.append(desc)
+                self.description_groups.append(group)
+                self.digest.update(desc.digest().encode())
 
 
 @dataclass
@@ -92,13 +130,10 @@ def collect_nominal(cfg: ScanConfig, nominal_dir: Path, profile: str) -> Nominal
     d = cfg.describe
     d_cfg = cfg.detect
     describer = describer_from_config(cfg.describe)
-    images: list[np.ndarray] = []
-    descriptions: list[SceneDescription] = []
-    groups: list[str] = []
-    desc_groups: list[str] = []
+    h = hashlib.sha256()
+    samples = NominalSamples(h)
     used: list[str] = []
     corrupt = 0
-    h = hashlib.sha256()
     for path in find_logs(nominal_dir):
         try:
             with open_log(path) as lg:
@@ -131,16 +166,7 @@ def collect_nominal(cfg: ScanConfig, nominal_dir: Path, profile: str) -> Nominal
                     if not frames:
                         continue
                     descs = describer.describe(frames, context)
-                    group = _group(path, cam.name, d_cfg.calibration_groups)
-                    for f, desc in zip(frames, descs, strict=True):
-                        images.append(prepare_image(f.image))
-                        groups.append(group)
-                        h.update(f.digest.encode())
-                        h.update(desc.state.encode())
-                        if desc.observed:
-                            descriptions.append(desc)
-                            desc_groups.append(group)
-                            h.update(desc.digest().encode())
+                    samples.add(frames, descs, _group(path, cam.name, d_cfg.calibration_groups))
         except LogscanError as err:
             log.warning("nominal log %s skipped: %s", path, err)
             continue
@@ -156,7 +182,14 @@ def collect_nominal(cfg: ScanConfig, nominal_dir: Path, profile: str) -> Nominal
     if cfg.detect != DetectConfig():  # default settings keep the fingerprints of before [detect]
         h.update(repr(cfg.detect.__dict__).encode())
     return NominalData(
-        profile, images, descriptions, groups, used, h.hexdigest(), desc_groups, corrupt
+        profile,
+        samples.images,
+        samples.descriptions,
+        samples.groups,
+        used,
+        h.hexdigest(),
+        samples.description_groups,
+        corrupt,
     )
 
 
@@ -350,6 +383,7 @@ __all__ = [
     "MIN_NOMINAL_DESCRIPTIONS",
     "ModelStore",
     "NominalData",
+    "NominalSamples",
     "collect_nominal",
     "fit_models",
     "fitted_names",

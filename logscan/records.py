@@ -13,7 +13,7 @@ import hashlib
 import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Literal
+from typing import TYPE_CHECKING, Any, Literal, TypeVar
 
 if TYPE_CHECKING:
     import numpy as np
@@ -344,6 +344,22 @@ class Reason:
 
 #: The long side of a reason's stored heat map grid (cells).
 HEATMAP_CELLS = 32
+
+ScoreT = TypeVar("ScoreT", float, "np.ndarray")
+
+
+def threshold_ratio(score: ScoreT, threshold: float) -> ScoreT:
+    """How far ``score`` is past ``threshold``: ``score / threshold`` (1.0 at the threshold).
+
+    The one rule for it: weighted fusion's soft votes, an interval's peak, the report
+    and a detector's reason all read a score this way. Thresholds <= 0 (e.g. negative
+    log-likelihoods) make a quotient meaningless (it would invert the order of
+    scores); there the margin ``1 + score - threshold`` is used, which is also 1.0 at
+    the threshold and grows with the score. Elementwise on an array of scores.
+    """
+    if threshold > 0:
+        return score / threshold
+    return 1.0 + score - threshold
 
 
 def coarse_heatmap(values: np.ndarray, cells: int = HEATMAP_CELLS) -> np.ndarray:

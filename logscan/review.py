@@ -282,14 +282,10 @@ def accepted_nominal(
     from logscan.describe import context_for, describer_from_config
     from logscan.errors import LogscanError as _LogscanError
     from logscan.logs import open_log, sample_frames
-    from logscan.models import prepare_image
+    from logscan.models import NominalSamples
 
     describer = describer_from_config(cfg.describe)
-    images: list[Any] = []
-    descs: list[Any] = []
-    groups: list[str] = []
-    desc_groups: list[str] = []
-    h = hashlib.sha256(b"logscan-accepted-v1\n")
+    samples = NominalSamples(hashlib.sha256(b"logscan-accepted-v1\n"), digest_states=False)
     for run in runs:
         run_dir = Path(run)
         meta = _run_meta(run_dir)
@@ -317,17 +313,16 @@ def accepted_nominal(
                                 f"{path}: no frame of {topic} in its accepted interval(s): skipped"
                             )
                             continue
-                        for f, d in zip(frames, describer.describe(frames, context), strict=True):
-                            images.append(prepare_image(f.image))
-                            groups.append(group)
-                            h.update(f.digest.encode())
-                            if d.observed:
-                                descs.append(d)
-                                desc_groups.append(group)
-                                h.update(d.digest().encode())
+                        samples.add(frames, describer.describe(frames, context), group)
             except _LogscanError as err:
                 warn(f"accepted intervals of {log} ({run_dir}) not used: {err}")
-    return images, descs, groups, desc_groups, h.hexdigest()
+    return (
+        samples.images,
+        samples.descriptions,
+        samples.groups,
+        samples.description_groups,
+        samples.digest.hexdigest(),
+    )
 
 
 def fit_with_accepted(

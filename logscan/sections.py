@@ -1,15 +1,16 @@
-"""The plugged config sections, ``[describe]`` and ``[llm]``: what a plugin's ``from_config`` gets.
+"""The plugged config sections, ``[describe]``, ``[llm]`` and ``[detect]``: what a plugin's
+``from_config`` gets.
 
-A describer or an LLM backend builds itself from its section
+A describer, an LLM backend or a detector builds itself from its section
 (``cls.from_config(section)``, reading ``section.plugin_options(cls.name)``), so
 the sections live here, at the bottom layer, where every stage may import them;
 :mod:`logscan.config` (which reads TOML, validates and re-exports these) stays
 above the stages.
 
 Each section finds the options type of a plugin in its stage's registry
-(``DESCRIBERS``, ``BACKENDS``). The registry is named, not imported, and loaded
-on first use the way a registry loads its own lazy entries (``"module:attr"``):
-the bottom layer imports no stage.
+(``DESCRIBERS``, ``BACKENDS``, ``DETECTORS``). The registry is named, not imported,
+and loaded on first use the way a registry loads its own lazy entries
+(``"module:attr"``): the bottom layer imports no stage.
 """
 
 from __future__ import annotations
@@ -24,6 +25,8 @@ from logscan.registry import Registry, parse_options
 
 #: ``[llm] backend`` value that runs no LLM (the default; ``logscan.llm.registry`` re-exports it).
 NO_BACKEND = "none"
+#: The values of ``[detect] calibration_groups``.
+CALIBRATION_GROUPS = ("log", "camera", "none")
 
 
 def _registry(path: str) -> Registry[Any]:
@@ -100,4 +103,42 @@ class LLMConfig(FlatLLMReaders):
         return _plugin_options("llm", self.REGISTRY, self.plugins, name or self.backend)
 
 
-__all__ = ["NO_BACKEND", "DescribeConfig", "LLMConfig"]
+@dataclass(frozen=True)
+class DetectConfig:
+    """``[detect]``: how detectors are calibrated, and one option table per detector.
+
+    ``[detect.mahalanobis]``, ``[detect.embedding]`` (any registered detector's
+    name) hold that detector's keyword options, kept as written (``detectors``) and
+    read through the detector's ``Options`` type (:meth:`plugin_options`).
+    """
+
+    #: Where the detector registry lives (``"module:attr"``, loaded on first use).
+    REGISTRY: ClassVar[str] = "logscan.detectors.registry:DETECTORS"
+
+    #: A detector's threshold is this quantile of its scores on held-out nominal data,
+    #: so about ``1 - quantile`` of unseen nominal frames are flagged.
+    quantile: float = 0.95
+    #: Share of the nominal data (whole logs where there are several) held out to calibrate.
+    calibration_fraction: float = 0.25
+    #: What is held out whole for calibration, so the threshold is measured on data the
+    #: detector has not seen: ``log`` (each nominal log), ``camera`` (each camera of each
+    #: log: a fleet whose cameras differ more than its drives) or ``none`` (contiguous
+    #: blocks of frames, for a nominal set of one long log).
+    calibration_groups: str = "log"
+    #: ``[detect.<name>]`` tables as written: keyword options of that detector (e.g.
+    #: ``[detect.mahalanobis] n_components = 16``); they may set ``quantile`` too.
+    detectors: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+
+    def plugin_options(self, name: str, **defaults: Any) -> Any:
+        """Detector ``name``'s options: its table over ``defaults`` (e.g. the scan's seed)
+        and this section's quantile and calibration share; DetectorError for a bad key."""
+        cls = _registry(self.REGISTRY)[name]
+        base = {
+            "quantile": self.quantile,
+            "calibration_fraction": self.calibration_fraction,
+            **defaults,
+        }
+        return cls.options(self.detectors.get(name, {}), **base)
+
+
+__all__ = ["CALIBRATION_GROUPS", "NO_BACKEND", "DescribeConfig", "DetectConfig", "LLMConfig"]

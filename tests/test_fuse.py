@@ -55,3 +55,22 @@ def test_llm_rule_is_shared_by_intervals_and_tables() -> None:
     own = FrameResult("l", "/c", 1, "d", None, scores=(DetectorScore("llm", 0.1, 0.5, False),),
                       verdict=v)  # fmt: skip
     assert effective_scores(own) == own.scores  # a logged llm score wins
+
+
+def test_one_ratio_rule_for_fusion_intervals_the_report_and_reasons() -> None:
+    from logscan.detectors.base import ratio_text
+    from logscan.fuse import ratio, ratios
+    from logscan.outputs.report_data import ratio as report_ratio
+    from logscan.records import threshold_ratio
+
+    assert report_ratio is threshold_ratio
+    for thr in (0.5, -2.0, 0.0):
+        arr = ratios(np.array([0.25, 1.0, np.nan]), thr)
+        assert (
+            [ratio(s, thr) for s in (0.25, 1.0)]
+            == arr[:2].tolist()
+            == [threshold_ratio(s, thr) for s in (0.25, 1.0)]
+        )
+        assert np.isnan(arr[2])
+    assert ratio(0.25, 0.5) == 0.5 and ratio(-1.0, -2.0) == 2.0
+    assert "= 0.50x the threshold" in ratio_text(0.25, 0.5)

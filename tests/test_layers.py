@@ -52,18 +52,7 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
     ("stages", frozenset({"describe", "detectors", "llm"})),
     (
         "scan parts",
-        frozenset(
-            {
-                "config",
-                "config_detect",
-                "coverage",
-                "intervals",
-                "fuse",
-                "models",
-                "review",
-                "causes",
-            }
-        ),
+        frozenset({"config", "coverage", "intervals", "fuse", "models", "review", "causes"}),
     ),
     ("outputs", frozenset({"outputs", "evaluate"})),
     ("scan", frozenset({"scan", "pipeline", "distributed", "clips", "reporting"})),
@@ -246,8 +235,6 @@ def test_no_import_circle_between_modules() -> None:
         if a.target in known and a.target != a.source and not _arrow_is_root_name(a):
             if (unit(a.source), unit(a.target)) in KNOWN:
                 continue
-            if a.typing_only and unit(a.source) == unit(a.target):
-                continue  # a helper module typed with its owner class: never executed
             edges[a.source].add(a.target)
     found = cycles(edges)
     assert not found, f"import circles: {found}"

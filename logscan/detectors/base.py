@@ -19,10 +19,12 @@ and optionally ``model.pt`` (a torch ``state_dict`` loaded with
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import io
 import json
 from collections.abc import Mapping, Sequence
+from dataclasses import fields
 from pathlib import Path
 from typing import Any, ClassVar, Literal, Protocol, TypeVar, runtime_checkable
 
@@ -30,7 +32,8 @@ import numpy as np
 
 from logscan._io import atomic_path, atomic_write_bytes, atomic_write_text
 from logscan.errors import DetectorError
-from logscan.records import Reason
+from logscan.records import Reason, threshold_ratio
+from logscan.sections import DetectConfig
 
 #: Bump when the on-disk layout of a saved detector changes (format 1 files written
 #: before the offset rename, with a "threshold" key, still load).
@@ -60,7 +63,12 @@ class Detector(Protocol):
     needs_backbone: ClassVar[bool]
     profiles: ClassVar[tuple[str, ...]]
     refit_after_calibration: ClassVar[bool]
+    #: The ``[detect.<name>]`` table's type (one frozen dataclass per detector).
+    Options: ClassVar[type]
     offset_: float
+
+    @classmethod
+    def from_config(cls, section: DetectConfig, **defaults: Any) -> Detector: ...
 
     def fit(self, X: Any, *, groups: Sequence[str] | None = None) -> Detector: ...
 
@@ -126,6 +134,21 @@ def check_fraction(value: Any, what: str) -> float:
     return check_number(value, what, ("(", 0, 0.5, "]"))
 
 
+def _options_type(cls: type) -> type:
+    """A frozen dataclass of the keyword options ``cls.__init__`` takes, with its defaults."""
+    params = inspect.signature(cls).parameters.values()
+    spec = [
+        (p.name, Any, dataclasses.field(default=p.default))
+        if p.default is not inspect.Parameter.empty
+        else (p.name, Any)
+        for p in params
+        if p.kind not in (inspect.Parameter.VAR_POSITIONAL, inspect.Parameter.VAR_KEYWORD)
+    ]
+    options = dataclasses.make_dataclass(f"{cls.__name__}Options", spec, frozen=True)
+    options.__module__ = cls.__module__
+    return options
+
+
 class BaseDetector:
     """Config, held-out calibration, decision, reasons and (de)serialisation.
 
@@ -157,9 +180,15 @@ class BaseDetector:
     calibration_summary_: dict[str, Any] | None = None
     calibration_fraction: float
 
+    #: The ``[detect.<name>]`` table's type: a frozen dataclass of the keyword options
+    #: ``__init__`` takes, with its defaults (made per subclass from the signature, so the
+    #: options are declared once).
+    Options: ClassVar[type]
+
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
         cls.kind = "text" if cls.input_kind == "descriptions" else "image"
+        cls.Options = _options_type(cls)
 
     def _init_calibration(self, quantile: float, calibration_fraction: float) -> None:
         self.quantile = check_quantile(quantile, f"detector {self.name!r}: quantile")
@@ -178,25 +207,32 @@ class BaseDetector:
         return {k: getattr(self, k) for k in self.config_keys()}
 
     @classmethod
-    def from_config(cls: type[D], section: Mapping[str, Any], **defaults: Any) -> D:
-        """Build from a config table (``[detect.<name>]``); ``defaults`` (seed, quantile, ...)
-        fill the keys the table does not set and the detector takes. Unknown keys or bad
-        values raise DetectorError naming the detector and the known keys."""
+    def options(cls, table: Mapping[str, Any], **defaults: Any) -> Any:
+        """A ``[detect.<name>]`` table as this detector's :attr:`Options`; ``defaults`` (seed,
+        quantile, ...) fill the keys the table does not set and the detector takes. An
+        unknown key raises DetectorError naming the detector and the known keys."""
         keys = cls.config_keys()
-        unknown = sorted(set(section) - set(keys))
+        unknown = sorted(set(table) - set(keys))
         if unknown:
             raise DetectorError(
                 f"detector {cls.name!r}: unknown option(s) {', '.join(map(repr, unknown))} "
                 f"(known: {', '.join(keys)})"
             )
         kwargs = {k: v for k, v in defaults.items() if k in keys and v is not None}
-        kwargs.update(section)
+        kwargs.update(table)
+        return cls.Options(**kwargs)
+
+    @classmethod
+    def from_config(cls: type[D], section: DetectConfig, **defaults: Any) -> D:
+        """Build from the ``[detect]`` section (this detector's table, see
+        :meth:`DetectConfig.plugin_options`); bad values raise DetectorError."""
+        opts = section.plugin_options(cls.name, **defaults)
+        kwargs = {f.name: getattr(opts, f.name) for f in fields(opts)}
         try:
             return cls(**kwargs)
         except TypeError as err:
-            raise DetectorError(
-                f"detector {cls.name!r}: bad config {dict(section)!r}: {err}"
-            ) from err
+            table = dict(section.detectors.get(cls.name, {}))
+            raise DetectorError(f"detector {cls.name!r}: bad config {table!r}: {err}") from err
 
     # -- the estimator ------------------------------------------------------
     def _check_input(self, X: Any) -> Any:
@@ -391,7 +427,9 @@ def ratio_text(score: float, offset: float) -> str:
     if not np.isfinite(score):
         return f"score {score} (not finite), threshold {offset:.4g}"
     if offset > 0:
-        return f"score {score:.4g} = {score / offset:.2f}x the threshold {offset:.4g}"
+        return (
+            f"score {score:.4g} = {threshold_ratio(score, offset):.2f}x the threshold {offset:.4g}"
+        )
     return f"score {score:.4g}, {score - offset:+.4g} from the threshold {offset:.4g}"
 
 

@@ -41,6 +41,7 @@ from logscan.detectors.features import BackboneFeatures, FeatureDetector
 from logscan.detectors.registry import get_detector
 from logscan.errors import DetectorError
 from logscan.records import Reason, SceneDescription
+from logscan.sections import DetectConfig
 
 BUNDLE_FORMAT_VERSION = 1
 #: Per-detector manifest keys that describe the detector (the rest is fit info).
@@ -79,10 +80,6 @@ def nominal_fingerprint(
     for g in (groups, image_groups):
         h.update(json.dumps(None if g is None else list(map(str, g))).encode())
     return h.hexdigest()
-
-
-def _make(name: str, seed: int, config: Mapping[str, Any], **defaults: Any) -> BaseDetector:
-    return get_detector(name).from_config(config, seed=seed, **defaults)
 
 
 class DetectorBundle:
@@ -273,17 +270,10 @@ def fit_bundle(
     detector without ``images``, or a text detector without ``descriptions``,
     raises DetectorError.
     """
-    config = config or {}
-    dets = {
-        name: _make(
-            name,
-            seed,
-            config.get(name, {}),
-            quantile=quantile,
-            calibration_fraction=calibration_fraction,
-        )
-        for name in names
-    }
+    section = DetectConfig(
+        quantile=quantile, calibration_fraction=calibration_fraction, detectors=config or {}
+    )
+    dets = {name: get_detector(name).from_config(section, seed=seed) for name in names}
     feats: dict[tuple[Any, ...], BackboneFeatures] = {}
     info: dict[str, dict[str, Any]] = {}
     for name, det in dets.items():

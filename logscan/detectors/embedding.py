@@ -27,6 +27,13 @@ from the task text:
   compared with the colours it does resemble, not only with the few the nominal
   tasks happened to name. A distractor that looks like what the robot must grasp is anomalous; an
   unfamiliar but unrelated one is not, and nominal frames score exactly 0.
+
+:meth:`EmbeddingDetector.explain` says why, in a reviewer's words: for novelty, each
+object phrase far from every nominal phrase, its kNN distance, the nearest nominal
+phrase and the threshold (``"elephant: walking on the road" — 0.43 from nearest
+nominal "pedestrian: on the sidewalk", threshold 0.05``); for a target, the
+unfamiliar object that looks like the task's target, and by how much more than like
+the same noun in another colour (nominal or basic).
 """
 
 from __future__ import annotations
@@ -45,7 +52,6 @@ from logscan.detectors.base import (
     check_number,
     take,
 )
-from logscan.detectors.embedding_reasons import explain_novelty, explain_target
 from logscan.detectors.embedding_relevance import (
     BASIC_COLOUR_TERMS,
     DRIVING_REACTIVE,
@@ -69,6 +75,13 @@ from logscan.detectors.text import (
 )
 from logscan.errors import DetectorError
 from logscan.records import Reason, SceneDescription, SceneObject
+
+#: At most this many object reasons per description (the most distant first).
+MAX_REASONS = 5
+
+
+def _num(x: float) -> str:
+    return f"{x:.3g}"
 
 
 class EmbeddingDetector(BaseDetector):
@@ -346,8 +359,8 @@ class EmbeddingDetector(BaseDetector):
         out: list[list[Reason]] = []
         for i in idx:
             d = descs[i]
-            explain_one = explain_target if self._uses_targets(d) else explain_novelty
-            reasons = explain_one(self, d)
+            explain_one = self._explain_target if self._uses_targets(d) else self._explain_novelty
+            reasons = explain_one(d)
             if not reasons:
                 score = float(self._score([d])[0])
                 what = "no objects" if not d.objects else "nothing unlike the nominal scenes"
@@ -360,6 +373,111 @@ class EmbeddingDetector(BaseDetector):
                     )
                 ]
             out.append(reasons)
+        return out
+
+    def _explain_novelty(self, desc: SceneDescription) -> list[Reason]:
+        """Object reasons (level ``object``/``both``) and a scene reason (``scene``/``both``)."""
+        off = self.offset_
+        out: list[Reason] = []
+        if self.level in ("object", "both") and desc.objects:
+            texts = [object_text(o) for o in desc.objects]
+            raw = self.object_novelty(texts, background=True)
+            weight = self.relevance(desc.objects)
+            dist = raw * weight
+            nominal_dist = self.object_novelty(texts)
+            near = self.nearest(texts, self.object_bank_, self.object_texts_)
+            bg_near = self.nearest(texts, self.background_bank_, self.background_texts_)
+            order = [int(j) for j in np.argsort(-dist, kind="stable")]
+            # In object mode the score is the largest distance: every object above the
+            # threshold would flag the frame alone. Otherwise name the largest contributor.
+            over = [j for j in order if dist[j] > off] or order[:1]
+            for j in over[:MAX_REASONS]:
+                if raw[j] < nominal_dist[j] and bg_near[j] is not None:
+                    text = (
+                        f'"{texts[j]}" — {_num(raw[j])} from the ordinary "{bg_near[j]}" '
+                        f'(background vocabulary; nearest nominal "{near[j]}")'
+                    )
+                elif near[j] is None:
+                    text = f'"{texts[j]}": no nominal object phrases to compare with'
+                else:
+                    text = f'"{texts[j]}" — {_num(raw[j])} from nearest nominal "{near[j]}"'
+                if weight[j] < 0.995:  # a weight that prints as 1 is not worth a word
+                    text += f", weighed {_num(weight[j])} off the ego lane (score {_num(dist[j])})"
+                text += f", threshold {_num(off)}"
+                out.append(
+                    Reason(
+                        self.name,
+                        text,
+                        float(dist[j]),
+                        off,
+                        phrase=texts[j],
+                        nearest=near[j],
+                        box=desc.objects[j].box,
+                    )
+                )
+        if self.level in ("scene", "both"):
+            scene = scene_text(desc)
+            emb = self.encoder().encode([scene])
+            dist_s = float(knn_distance(emb, self.scene_bank_, self.k_scene)[0])
+            near_s = self.nearest([scene], self.scene_bank_, self.scene_texts_)[0]
+            part = " (added to the object distance)" if self.level == "both" else ""
+            out.append(
+                Reason(
+                    self.name,
+                    f'scene "{scene}" — {_num(dist_s)} from nearest nominal scene "{near_s}"{part}, '
+                    f"threshold {_num(off)}",
+                    dist_s,
+                    off,
+                    phrase=scene,
+                    nearest=near_s,
+                )
+            )
+        return out
+
+    def _explain_target(self, desc: SceneDescription) -> list[Reason]:
+        """The unfamiliar objects that resemble a task target more than its other colours do."""
+        off = self.offset_
+        targets = task_targets(desc.context)
+        if not targets or not desc.objects:
+            return []
+        objs = [o for o in desc.objects if not any(names_target(o.label, t) for t in targets)]
+        texts = [object_text(o) for o in objs]
+        nov = self.object_novelty(texts) if texts else np.zeros(0)
+        novel = [j for j in range(len(texts)) if nov[j] > self.novelty_gate]
+        if not novel:
+            return [
+                Reason(
+                    self.name,
+                    f"no object unlike the nominal ones (novelty above {_num(self.novelty_gate)}) "
+                    f"besides the task's {', '.join(targets)}: score 0, threshold {_num(off)}",
+                    0.0,
+                    off,
+                )
+            ]
+        emb = self.encoder().encode([texts[j] for j in novel]).astype(np.float64)
+        near = self.nearest([texts[j] for j in novel], self.object_bank_, self.object_texts_)
+        contrast = np.stack([self._contrast(emb, t) for t in targets])  # (targets, novel objects)
+        best = np.round(np.clip(contrast.max(axis=0), 0.0, None), DISTANCE_DECIMALS)
+        which = contrast.argmax(axis=0)
+        order = [int(j) for j in np.argsort(-best, kind="stable")]
+        over = [j for j in order if best[j] > off] or order[:1]
+        out = []
+        for j in over[:MAX_REASONS]:
+            target, text = targets[int(which[j])], texts[novel[j]]
+            out.append(
+                Reason(
+                    self.name,
+                    f'"{text}" resembles the task target "{target}" by {_num(float(best[j]))} more '
+                    f"than the same noun in other colours (nearest nominal "
+                    f'"{near[j]}", novelty {_num(float(nov[novel[j]]))}), threshold {_num(off)}',
+                    float(best[j]),
+                    off,
+                    phrase=text,
+                    nearest=near[j],
+                    target=target,
+                    box=objs[novel[j]].box,
+                )
+            )
         return out
 
     def nearest(
@@ -429,6 +547,7 @@ def _as_descriptions(batch: Any, who: str) -> list[SceneDescription]:
 __all__ = [
     "BASIC_COLOUR_TERMS",
     "DISTANCE_DECIMALS",
+    "MAX_REASONS",
     "TARGET_KEYS",
     "THRESHOLD_FLOOR",
     "EmbeddingDetector",

@@ -1,34 +1,42 @@
-"""Detectors by name: the plain registry the bundle, the config and the CLI look names up in.
+"""Detectors by name: the lazy registry the bundle, the config and the CLI look names up in.
 
-Each entry is a :class:`~logscan.detectors.base.BaseDetector` subclass that builds
-itself from its config table (``from_config(section, seed=..., quantile=...)``) and
-declares its capabilities as class variables: ``input_kind`` (``images``,
-``features``, ``descriptions``), ``kind`` (``image``/``text``), ``needs_backbone``,
-``profiles`` and ``refit_after_calibration``. Adding a detector is one class and
-one line here; ``tests/detectors/test_registry.py`` runs the same contract over
-every entry.
+Entries are lazy (``"module:Class"``): naming a detector in a config imports
+nothing until its table is checked or a scan builds it. Each entry is a
+:class:`~logscan.detectors.base.BaseDetector` subclass that builds itself from
+the ``[detect]`` section (``from_config(section, seed=...)``, reading its
+``[detect.<name>]`` table as its ``Options``) and declares its capabilities as
+class variables: ``input_kind`` (``images``, ``features``, ``descriptions``),
+``kind`` (``image``/``text``), ``needs_backbone``, ``profiles`` and
+``refit_after_calibration``. Adding a detector is one class and one line here;
+``tests/detectors/test_detector_registry.py`` runs the same contract over every entry.
 """
 
 from __future__ import annotations
 
-from logscan.detectors.autoencoder import AutoencoderDetector
-from logscan.detectors.base import BaseDetector
-from logscan.detectors.embedding import EmbeddingDetector
-from logscan.detectors.mahalanobis import MahalanobisDetector
-from logscan.detectors.scod import ScodDetector
-from logscan.errors import DetectorError
+from typing import TYPE_CHECKING
 
-DETECTORS: dict[str, type[BaseDetector]] = {
-    cls.name: cls
-    for cls in (MahalanobisDetector, AutoencoderDetector, ScodDetector, EmbeddingDetector)
-}
+from logscan.errors import DetectorError
+from logscan.registry import Registry, UnknownPlugin
+
+if TYPE_CHECKING:
+    from logscan.detectors.base import BaseDetector
+
+DETECTORS: Registry[type[BaseDetector]] = Registry(
+    "detector",
+    {
+        "mahalanobis": "logscan.detectors.mahalanobis:MahalanobisDetector",
+        "autoencoder": "logscan.detectors.autoencoder:AutoencoderDetector",
+        "scod": "logscan.detectors.scod:ScodDetector",
+        "embedding": "logscan.detectors.embedding:EmbeddingDetector",
+    },
+)
 
 
 def get_detector(name: str) -> type[BaseDetector]:
     """The detector class registered as ``name``; DetectorError naming the choices if none."""
     try:
         return DETECTORS[name]
-    except KeyError:
+    except UnknownPlugin:
         raise DetectorError(
             f"unknown detector {name!r}; known: {', '.join(sorted(DETECTORS))}"
         ) from None

@@ -55,7 +55,7 @@ from logscan.distributed.worker import (
 )
 from logscan.errors import ConfigError
 from logscan.outputs.sinks import RecordingSink, ThumbnailSink
-from logscan.scan.context import ScanContext, shared_endpoint
+from logscan.scan.context import ScanContext, ScanSettings, shared_endpoint
 from logscan.scan.executors import ExecutorReport, ScanJob, breaker_lines, complete_log
 from logscan.scan.log_scan import profile_of_log, replay_log, scan_one
 from logscan.scan.records import LogOutcome, LogStats
@@ -191,10 +191,16 @@ class RayExecutor:
     """Compute the logs on a Ray cluster, assemble the run here."""
 
     name: ClassVar[str] = "ray"
+    Options: ClassVar[type[RayOptions]] = RayOptions
 
     def __init__(self, options: RayOptions | None = None) -> None:
         self.ray = _import_ray()  # fail before the scan starts, naming the extra
         self.options = options
+
+    @classmethod
+    def from_config(cls, settings: ScanSettings) -> RayExecutor:
+        """Ray with the cluster ``scan.ray_address`` names (the other options are API-only)."""
+        return cls(RayOptions(address=settings.ray_address))
 
     def run(self, job: ScanJob) -> ExecutorReport:
         opts = self.options or RayOptions(address=job.ctx.settings.ray_address)

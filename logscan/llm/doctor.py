@@ -119,15 +119,17 @@ class CheckReport:
 
 async def _models(backend: OpenAIBackend, client: httpx.AsyncClient) -> list[str]:
     """Model ids from ``GET /models``; raises :class:`LLMError` for what stops the check."""
-    url = backend.url("models")
+    url = backend.transport.url("models")
     try:
-        resp = await client.get(url, headers=backend.headers())
+        resp = await client.get(url, headers=backend.transport.headers())
     except httpx.ConnectError as err:
         raise LLMError(f"{url!r}: cannot connect: {err or type(err).__name__}") from err
     except httpx.HTTPError as err:
         raise LLMError(f"{url!r}: {type(err).__name__}: {err}") from err
     if resp.status_code in (401, 403):
-        raise LLMError(f"{url!r}: {backend.auth_cause(resp.status_code, resp.text[:200])}")
+        raise LLMError(
+            f"{url!r}: {backend.transport.auth_cause(resp.status_code, resp.text[:200])}"
+        )
     if resp.status_code >= 400:
         return []
     try:
@@ -193,7 +195,9 @@ async def _try_n(backend: OpenAIBackend, client: httpx.AsyncClient) -> bool | No
     }
     try:
         resp = await client.post(
-            backend.url("chat/completions"), json=body, headers=backend.headers()
+            backend.transport.url("chat/completions"),
+            json=body,
+            headers=backend.transport.headers(),
         )
     except httpx.HTTPError:
         return None

@@ -14,17 +14,10 @@ import ipaddress
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 from urllib.parse import urlsplit
 
-import httpx
-
-from logscan.llm.base import LLMResponse
 from logscan.llm.capabilities import refused_field
-from logscan.llm.parse import stream_probability
-
-if TYPE_CHECKING:
-    from logscan.llm.openai_compat import OpenAIBackend
 
 
 @dataclass
@@ -120,70 +113,6 @@ def classify_error(
     raise Fatal("bad_request", f"HTTP {status}: {snippet!r}")
 
 
-async def send(
-    backend: OpenAIBackend, client: httpx.AsyncClient, url: str, body: Mapping[str, Any]
-) -> httpx.Response:
-    """POST ``body``; a transport failure or an error status becomes a fault, else the response.
-
-    Raises :class:`Retryable` (timeout, refused connection, broken connection, retryable
-    status), :class:`Refused` or :class:`Fatal` as :func:`classify_error` reads the status.
-    """
-    try:
-        resp = await client.post(url, json=dict(body), headers=backend.headers())
-    except httpx.TimeoutException as err:
-        raise Retryable(
-            "timeout", f"timed out after {backend.timeout_s:g} s ({type(err).__name__})"
-        ) from err
-    except httpx.ConnectError as err:
-        raise Retryable("connect", f"cannot connect: {err or type(err).__name__}") from err
-    except httpx.TransportError as err:
-        raise Retryable("connection", f"connection failed: {type(err).__name__}: {err}") from err
-    if resp.status_code >= 400:
-        classify_error(
-            resp.status_code,
-            backend.redact(resp.text),
-            dict(body),
-            resp.headers.get("retry-after"),
-            model=backend.model,
-            url=url,
-            auth_cause=backend.auth_cause,
-        )
-    return resp
-
-
-async def post_chat(
-    backend: OpenAIBackend, client: httpx.AsyncClient, url: str, body: dict[str, Any]
-) -> tuple[list[LLMResponse], bool]:
-    """POST one chat body: its choices as responses (several with ``n``), and whether logprobs came.
-
-    Raises :class:`Refused`, :class:`Fatal` or :class:`Retryable` for what went wrong.
-    """
-    resp = await send(backend, client, url, body)
-    try:
-        data = resp.json()
-        choices = sorted(data["choices"], key=lambda c: int(c.get("index") or 0))
-        texts = [c["message"]["content"] or "" for c in choices]
-        if not texts:
-            raise IndexError("no choices")
-    except (ValueError, KeyError, IndexError, TypeError, AttributeError) as err:
-        raise Retryable("malformed", f"malformed response body ({type(err).__name__})") from err
-    usage = {k: int(v) for k, v in (data.get("usage") or {}).items() if isinstance(v, int)}
-    out, had_logprobs = [], False
-    for choice, text in zip(choices, texts, strict=True):
-        p, had = stream_probability(choice)
-        had_logprobs = had_logprobs or had
-        out.append(
-            LLMResponse(
-                text=text,
-                p_anomaly=p,
-                model=str(data.get("model") or backend.model),
-                structured="response_format" in body,
-                usage=usage,
-            )
-        )
-    return out, had_logprobs
-
-
 __all__ = [
     "RETRY_STATUS",
     "Fatal",
@@ -193,7 +122,5 @@ __all__ = [
     "classify_error",
     "clip",
     "is_local_url",
-    "post_chat",
     "retry_after_s",
-    "send",
 ]

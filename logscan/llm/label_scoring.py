@@ -30,20 +30,15 @@ begins a message ``k l m``, without the space).
 
 from __future__ import annotations
 
-import asyncio
 import math
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any
 
-import httpx
-
-from logscan.llm.http_faults import Fatal, Refused, Retryable, send
+from logscan.llm.http_faults import Fatal, Refused, Retryable
 from logscan.llm.local import chat_prompt
-
-if TYPE_CHECKING:
-    from logscan.llm.openai_compat import OpenAIBackend
+from logscan.llm.transport import HTTPTransport
 
 #: Scoring methods, probed in this order.
 METHODS = ("chat_continue", "chat", "completions")
@@ -173,14 +168,14 @@ def first_token_top(data: Mapping[str, Any], method: str) -> list[tuple[str, flo
 
 
 def score_body(
-    backend: OpenAIBackend,
+    model: str,
     method: str,
     messages: Sequence[Mapping[str, str]],
     prefill: str,
     k: int = TOP_K,
 ) -> tuple[str, dict[str, Any]]:
     """``(path, body)`` of a one-token request that continues ``prefill``."""
-    base: dict[str, Any] = {"model": backend.model, "max_tokens": 1, "temperature": 0.0}
+    base: dict[str, Any] = {"model": model, "max_tokens": 1, "temperature": 0.0}
     if method == "completions":
         prompt = chat_prompt(messages, "<|im_start|>", prefill)
         return "completions", {**base, "prompt": prompt, "logprobs": k}
@@ -195,50 +190,18 @@ def score_body(
     return "chat/completions", body
 
 
-async def post_json(
-    backend: OpenAIBackend, path: str, body: Mapping[str, Any]
-) -> tuple[dict[str, Any], int, int]:
-    """POST with the backend's client, headers, fault reading and retries: ``(json, attempts, retries)``.
-
-    Raises :class:`Refused` or :class:`Fatal` (never retried) and the last
-    :class:`Retryable` once the retries are spent.
-    """
-    client, sem = backend._session()
-    url = backend.url(path)
-    attempts = retries = 0
-    while True:
-        try:
-            async with sem:
-                attempts += 1
-                backend.stats.attempts += 1
-                resp = await send(backend, client, url, body)
-            try:
-                data = resp.json()
-            except ValueError as err:
-                raise Retryable("malformed", "malformed response body") from err
-            if not isinstance(data, dict):
-                raise Retryable("malformed", "response body is not a JSON object")
-            return data, attempts, retries
-        except Retryable as err:
-            if retries >= backend.max_retries:
-                raise
-            delay = backend.retry_delay(retries, err.wait_s)
-            retries += 1
-            backend.stats.retries += 1
-            await asyncio.sleep(delay)
-
-
 async def score_label(
-    backend: OpenAIBackend,
+    transport: HTTPTransport,
+    model: str,
     method: str,
     messages: Sequence[Mapping[str, str]],
     prefill: str,
     labels: tuple[str, str],
 ) -> LabelScore:
     """Ask for the token after ``prefill`` and read the label probability from it."""
-    path, body = score_body(backend, method, messages, prefill)
+    path, body = score_body(model, method, messages, prefill)
     try:
-        data, attempts, retries = await post_json(backend, path, body)
+        data, attempts, retries = await transport.post_json(path, body)
     except (Refused, Fatal, Retryable) as err:
         return LabelScore(None, method, error=f"label scoring request failed: {err.cause}")
     top = first_token_top(data, method)
@@ -270,27 +233,27 @@ def _continues(token: str) -> bool:
     )
 
 
-async def _uses_chatml(backend: OpenAIBackend) -> bool:
+async def _uses_chatml(transport: HTTPTransport, model: str) -> bool:
     """Whether the server's tokenizer has ``<|im_start|>`` as one token (llama-cpp-python, llama.cpp)."""
-    client, _ = backend._session()
-    root = re.sub(r"/v\d+$", "", backend.base_url)
+    root = re.sub(r"/v\d+$", "", transport.base_url)
     for url, payload, key in (
-        (f"{root}/extras/tokenize", {"input": "<|im_start|>", "model": backend.model}, "tokens"),
+        (f"{root}/extras/tokenize", {"input": "<|im_start|>", "model": model}, "tokens"),
         (f"{root}/tokenize", {"content": "<|im_start|>", "parse_special": True}, "tokens"),
     ):
+        resp = await transport.post_quietly(url, payload)
+        if resp is None:
+            continue
         try:
-            resp = await client.post(url, json=payload, headers=backend.headers())
-            backend.stats.attempts += 1
             if resp.status_code == 200:
                 tokens = resp.json().get(key)
                 if isinstance(tokens, list):
                     return len(tokens) == 1
-        except (httpx.HTTPError, ValueError, AttributeError):
+        except (ValueError, AttributeError):
             continue
     return False
 
 
-async def probe_scoring(backend: OpenAIBackend) -> tuple[str, list[str]]:
+async def probe_scoring(transport: HTTPTransport, model: str) -> tuple[str, list[str]]:
     """The first method whose prefill the server continues (``none`` if none does), and notes."""
     notes: list[str] = []
     labels = (PROBE_NEXT, "zz")
@@ -301,10 +264,10 @@ async def probe_scoring(backend: OpenAIBackend) -> tuple[str, list[str]]:
                 "chat: skipped (the server ignored the continue keys and started a new turn)"
             )
             continue
-        if method == "completions" and not await _uses_chatml(backend):
+        if method == "completions" and not await _uses_chatml(transport, model):
             notes.append("completions: the server's template is not known to be ChatML")
             continue
-        s = await score_label(backend, method, PROBE_MESSAGES, PROBE_PREFILL, labels)
+        s = await score_label(transport, model, method, PROBE_MESSAGES, PROBE_PREFILL, labels)
         top = max(s.top, key=lambda t: t[1])[0] if s.top else ""
         if _continues(top):
             return method, notes

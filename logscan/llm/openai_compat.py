@@ -17,10 +17,7 @@ nowhere else; without it no ``Authorization`` header is sent.
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import logging
-import os
-import random
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
@@ -30,7 +27,7 @@ import httpx
 
 from logscan.errors import ConfigError
 from logscan.llm.base import BreakerOpen, FormatRefused, LLMRequest, LLMResponse, RequestFailed
-from logscan.llm.breaker import FATAL_KINDS, CircuitBreaker
+from logscan.llm.breaker import FATAL_KINDS
 from logscan.llm.capabilities import MODES, Capabilities
 from logscan.llm.http_faults import (
     RETRY_STATUS,
@@ -39,12 +36,13 @@ from logscan.llm.http_faults import (
     Refused,
     Retryable,
     is_local_url,
-    post_chat,
     retry_after_s,
 )
 from logscan.llm.label_scoring import METHODS as SCORING_METHODS
 from logscan.llm.label_scoring import LabelScore, probe_scoring, score_label
 from logscan.llm.options import OpenAIOptions
+from logscan.llm.parse import stream_probability
+from logscan.llm.transport import HTTPTransport
 
 if TYPE_CHECKING:
     from logscan.sections import LLMConfig
@@ -106,13 +104,21 @@ class OpenAIBackend:
             raise ConfigError(
                 f"openai backend: api_key_env must be an environment variable NAME, got {api_key_env!r}"
             )
-        self.base_url = base_url.rstrip("/")
-        self.endpoint = self.base_url
+        #: session, headers, send, retry and breaker, shared by chat and label scoring
+        self.transport = HTTPTransport(
+            base_url,
+            api_key_env,
+            timeout_s=timeout_s,
+            max_retries=max_retries,
+            concurrency=concurrency,
+            backoff_s=backoff_s,
+            backoff_max_s=backoff_max_s,
+            retry_after_max_s=retry_after_max_s,
+            breaker_threshold=breaker_threshold,
+        )
+        self.base_url = self.endpoint = self.transport.base_url
         self.model = model
-        self.api_key_env = api_key_env or None
-        self.timeout_s = float(timeout_s)
-        self.max_retries = max(0, int(max_retries))
-        self.concurrency = max(1, int(concurrency))
+        self.api_key_env = self.transport.api_key_env
         self.structured = _normalise_structured(structured)
         self.logprobs_setting = logprobs
         if scoring not in ("auto", "none", *SCORING_METHODS):
@@ -121,11 +127,9 @@ class OpenAIBackend:
             )
         #: how the label is scored from logprobs: "auto" probes (label_scoring), else forced
         self.scoring = scoring
-        self.backoff_s = backoff_s
-        self.backoff_max_s = backoff_max_s
-        self.retry_after_max_s = retry_after_max_s
-        self.stats = HTTPStats()
-        self.breaker = CircuitBreaker(self.endpoint, breaker_threshold)
+        #: the transport's counters and breaker (the monitor and the scan summary read them)
+        self.stats: HTTPStats = self.transport.stats
+        self.breaker = self.transport.breaker
         forced = self.structured != "auto"
         self._caps = Capabilities(
             mode=self.structured if forced else "json_schema",  # type: ignore[arg-type]
@@ -135,7 +139,7 @@ class OpenAIBackend:
         )
         self._known = forced and logprobs is not None
         self.warnings: list[str] = []
-        if not is_local_url(self.base_url) and not self._key():
+        if not is_local_url(self.base_url) and not self.transport.has_key():
             msg = (
                 f"LLM endpoint {self.base_url!r} is not a loopback or private address and no API key "
                 + (
@@ -147,9 +151,6 @@ class OpenAIBackend:
             )
             self.warnings.append(msg)  # surfaced once, by the scan summary (or the caller)
             log.info("%s", msg)
-        self._client: httpx.AsyncClient | None = None
-        self._loop: asyncio.AbstractEventLoop | None = None
-        self._sem: asyncio.Semaphore | None = None
 
     @classmethod
     def from_config(cls, section: LLMConfig, **extra: Any) -> OpenAIBackend:
@@ -170,11 +171,6 @@ class OpenAIBackend:
 
     def __repr__(self) -> str:
         return f"OpenAIBackend(base_url={self.base_url!r}, model={self.model!r}, api_key_env={self.api_key_env!r})"
-
-    def __getstate__(self) -> dict[str, Any]:
-        state = dict(self.__dict__)
-        state.update(_client=None, _loop=None, _sem=None)
-        return state
 
     @property
     def fingerprint(self) -> Mapping[str, Any]:
@@ -210,7 +206,7 @@ class OpenAIBackend:
                 "label scoring: the server returns no logprobs", scoring="none"
             )
         else:
-            method, notes = await probe_scoring(self)
+            method, notes = await probe_scoring(self.transport, self.model)
             for note in notes:
                 caps = caps.with_note(f"label scoring probe: {note}")
             self._caps = replace(caps, scoring=method)
@@ -224,7 +220,7 @@ class OpenAIBackend:
         method = self._caps.scoring or "none"
         if method == "none":
             return LabelScore(None, method, error="label scoring is not available here")
-        return await score_label(self, method, messages, prefill, labels)
+        return await score_label(self.transport, self.model, method, messages, prefill, labels)
 
     def asks_logprobs(self, request: LLMRequest | None = None) -> bool:
         if request is not None and request.logprobs:
@@ -233,55 +229,18 @@ class OpenAIBackend:
             return self.logprobs_setting
         return self._caps.logprobs is not False
 
-    # -- connection ---------------------------------------------------------
-    def _session(self) -> tuple[httpx.AsyncClient, asyncio.Semaphore]:
-        loop = asyncio.get_running_loop()
-        if self._client is None or self._loop is not loop or self._sem is None:
-            limits = httpx.Limits(
-                max_connections=self.concurrency, max_keepalive_connections=self.concurrency
-            )
-            self._client = httpx.AsyncClient(timeout=httpx.Timeout(self.timeout_s), limits=limits)
-            self._sem = asyncio.Semaphore(self.concurrency)
-            self._loop = loop
-        return self._client, self._sem
-
+    # -- connection (the transport's) ----------------------------------------
     async def aclose(self) -> None:
         """Close the pooled client of the running loop (a new one opens on the next request)."""
-        client, self._client, self._loop, self._sem = self._client, None, None, None
-        if client is not None:
-            with contextlib.suppress(RuntimeError):  # a client of a closed loop
-                await client.aclose()
+        await self.transport.aclose()
 
     def redact(self, text: str) -> str:
         """``text`` with the API key (a server may echo it) replaced by ``***``."""
-        key = self._key()
-        return text.replace(key, "***") if key else text
-
-    def _key(self) -> str:
-        return os.environ.get(self.api_key_env, "") if self.api_key_env else ""
+        return self.transport.redact(text)
 
     def has_key(self) -> bool:
         """Whether the key variable is set (the key itself is never returned)."""
-        return bool(self._key())
-
-    def retry_delay(self, retry: int, wait_s: float | None) -> float:
-        """Seconds before retry ``retry + 1``: jittered exponential backoff, raised to a
-        server's ``Retry-After`` (``wait_s``) up to ``retry_after_max_s``."""
-        delay = min(self.backoff_max_s, self.backoff_s * 2**retry) * random.uniform(0.5, 1.0)
-        if wait_s is not None:
-            delay = min(max(delay, wait_s), self.retry_after_max_s)
-        return delay
-
-    def headers(self) -> dict[str, str]:
-        """Request headers; ``Authorization`` only when the key variable is set."""
-        headers = {"Content-Type": "application/json"}
-        key = self._key()
-        if key:
-            headers["Authorization"] = f"Bearer {key}"
-        return headers
-
-    def url(self, path: str) -> str:
-        return f"{self.base_url}/{path.lstrip('/')}"
+        return self.transport.has_key()
 
     def body(self, req: LLMRequest, mode: str, logprobs: bool) -> dict[str, Any]:
         """The JSON body of one chat request in ``mode``."""
@@ -305,16 +264,6 @@ class OpenAIBackend:
             body["top_logprobs"] = 5
         return body
 
-    def auth_cause(self, status: int, snippet: str) -> str:
-        if not self._key():
-            where = (
-                f"environment variable {self.api_key_env!r} is not set"
-                if self.api_key_env
-                else "no llm.api_key_env is configured"
-            )
-            return f"HTTP {status}: the server wants an API key and none was sent ({where}): {snippet!r}"
-        return f"HTTP {status}: the API key in {self.api_key_env!r} was refused: {snippet!r}"
-
     # -- requests -----------------------------------------------------------
     async def complete(self, request: LLMRequest) -> LLMResponse:
         """POST one chat completion (see :meth:`complete_n`)."""
@@ -333,8 +282,9 @@ class OpenAIBackend:
         refused (or was given up meanwhile); a request without ``mode`` is resent
         in the next mode with the same messages.
         """
-        client, sem = self._session()
-        url = self.url("chat/completions")
+        transport = self.transport
+        client, sem = transport.session()
+        url = transport.url("chat/completions")
         last, last_kind = "", "error"
         attempts = retry = 0
         while True:
@@ -358,7 +308,7 @@ class OpenAIBackend:
                         continue
                     self.stats.attempts += 1
                     attempts += 1
-                    resps, had_logprobs = await post_chat(self, client, url, body)
+                    resps, had_logprobs = await self._post_chat(client, url, body)
             except Refused as err:
                 if err.field == "n":
                     self._caps = self._caps.with_note(f"n refused: {err.cause}", n=False)
@@ -394,11 +344,11 @@ class OpenAIBackend:
                 last, last_kind = err.cause, err.kind
                 if err.kind == "connect":  # nothing listens: deterministic, counted per attempt
                     self.breaker.failure("connect", err.cause)
-                if retry >= self.max_retries or self.breaker.is_open:
+                if retry >= transport.max_retries or self.breaker.is_open:
                     if err.kind != "connect":
                         self.breaker.failure(err.kind, f"{err.cause} (after {attempts} attempts)")
                     break
-                delay = self.retry_delay(retry, err.wait_s)
+                delay = transport.retry_delay(retry, err.wait_s)
                 retry += 1
                 self.stats.retries += 1
                 await asyncio.sleep(delay)
@@ -412,6 +362,38 @@ class OpenAIBackend:
         raise RequestFailed(
             f"{url!r}: {last}{suffix}", kind=last_kind, attempts=attempts, retries=retry
         )
+
+    async def _post_chat(
+        self, client: httpx.AsyncClient, url: str, body: dict[str, Any]
+    ) -> tuple[list[LLMResponse], bool]:
+        """POST one chat body: its choices as responses (several with ``n``), and whether logprobs came.
+
+        Raises :class:`Refused`, :class:`Fatal` or :class:`Retryable` for what went wrong.
+        """
+        resp = await self.transport.send(client, url, body)
+        try:
+            data = resp.json()
+            choices = sorted(data["choices"], key=lambda c: int(c.get("index") or 0))
+            texts = [c["message"]["content"] or "" for c in choices]
+            if not texts:
+                raise IndexError("no choices")
+        except (ValueError, KeyError, IndexError, TypeError, AttributeError) as err:
+            raise Retryable("malformed", f"malformed response body ({type(err).__name__})") from err
+        usage = {k: int(v) for k, v in (data.get("usage") or {}).items() if isinstance(v, int)}
+        out, had_logprobs = [], False
+        for choice, text in zip(choices, texts, strict=True):
+            p, had = stream_probability(choice)
+            had_logprobs = had_logprobs or had
+            out.append(
+                LLMResponse(
+                    text=text,
+                    p_anomaly=p,
+                    model=str(data.get("model") or self.model),
+                    structured="response_format" in body,
+                    usage=usage,
+                )
+            )
+        return out, had_logprobs
 
     def _learn(self, body: Mapping[str, Any], had_logprobs: bool, choices: int = 1) -> None:
         caps = self._caps

@@ -1,4 +1,4 @@
-"""Building the message index of an MCAP file, from its summary or by one scan.
+"""The message index of an MCAP file, built from its summary or by one scan.
 
 Nothing read from the file is trusted: every length, count and offset is
 checked against the bounds of the record, chunk or file it claims to lie in
@@ -14,7 +14,6 @@ import mmap
 import struct
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from mcap.exceptions import McapError
@@ -81,35 +80,82 @@ def _rows_array(rows: list[tuple[int, int, int]]) -> np.ndarray:
 #: What reading a schema record or inflating a chunk in the data section can raise.
 _SCHEMA_SEARCH_ERRORS: tuple[type[BaseException], ...] = (*PARSE_ERRORS, _DamagedChunk)
 
+#: Where a chunk's records lie: ``(records start, compression, records length, uncompressed size)``.
+ChunkLayout = tuple[int, str, int, int]
+#: All of a chunk's records (decompressed), given its number and layout.
+ChunkData = Callable[[int, ChunkLayout], "bytes | memoryview"]
 
-class McapIndexer:
-    """The index-building half of :class:`~logscan.logs.mcap_reader.McapLog`.
 
-    Fills ``_schemas``, ``_channels``, ``_chunks`` (records start, compression,
-    compressed length, uncompressed size) and ``_index`` (per channel, rows of
-    ``(log_time, chunk, offset)`` as ``uint64`` sorted by time).
+class McapIndex:
+    """What one MCAP file holds and where: its profile, schemas, channels, chunks and messages.
+
+    ``chunks`` are :data:`ChunkLayout` tuples; ``rows`` holds, per channel, the
+    ``(log_time, chunk, offset)`` of each message as ``uint64`` rows sorted by time
+    (:data:`NO_CHUNK` for a message outside any chunk). ``from_summary``: built from
+    the summary and message indexes (False: by one linear scan). ``warnings``: what
+    building it found (a fallback to the scan, a truncation, damaged chunks).
+    Built by :meth:`read` from the mapped file; read-only afterwards.
     """
 
-    path: Path
-    _size: int
-    _mm: mmap.mmap | None
-    _warnings: list[str]
-    _schemas: dict[int, Schema]
-    _channels: dict[int, Channel]
-    _chunks: list[tuple[int, str, int, int]]
-    _index: dict[int, np.ndarray]
-    _chunk_data: Callable[..., Any]
+    def __init__(self, path: Path, mm: mmap.mmap, chunk_data: ChunkData) -> None:
+        self.path = path
+        self.size = len(mm)
+        self.profile = ""
+        self.from_summary = False
+        self.schemas: dict[int, Schema] = {}
+        self.channels: dict[int, Channel] = {}
+        self.chunks: list[ChunkLayout] = []
+        self.rows: dict[int, np.ndarray] = {}
+        self.statistics: Statistics | None = None
+        self.warnings: list[str] = []
+        self._mm = mm
+        self._chunk_data_of: ChunkData | None = chunk_data
 
-    def _mm_(self) -> mmap.mmap:
-        if self._mm is None:
-            raise LogReadError(f"{str(self.path)!r}: reader is not open")
-        return self._mm
+    @classmethod
+    def read(cls, path: Path, mm: mmap.mmap, chunk_data: ChunkData) -> McapIndex:
+        """Read the header and index the messages of the mapped file ``mm``.
+
+        ``chunk_data`` inflates a chunk (the reader's cache keeps what it inflates for
+        the fetches that follow). Raises :class:`LogReadError` for a file that is no MCAP.
+        """
+        index = cls(path, mm, chunk_data)
+        try:
+            index.profile = index._read_header()
+            index.from_summary = index._build_index()
+        finally:
+            index._chunk_data_of = None  # the reader's: no cycle between it and its index
+        return index
+
+    # -- asking it ------------------------------------------------------------
+    def channel_ids(self, topic: str) -> list[int]:
+        """The ids of the channels of ``topic`` (LogReadError when there is none)."""
+        ids = [cid for cid, ch in self.channels.items() if ch.topic == topic]
+        if not ids:
+            raise LogReadError(f"{str(self.path)!r}: no topic {topic!r}")
+        return ids
+
+    def topic_rows(self, topic: str) -> tuple[np.ndarray, np.ndarray]:
+        """Rows ``(log_time, chunk, offset)`` of a topic in time order and their channel ids."""
+        ids = self.channel_ids(topic)
+        if len(ids) == 1:
+            rows = self.rows[ids[0]]
+            return rows, np.full(len(rows), ids[0], dtype=np.int64)
+        rows = np.concatenate([self.rows[c] for c in ids])
+        cids = np.concatenate([np.full(len(self.rows[c]), c) for c in ids])
+        order = np.argsort(rows[:, 0], kind="stable")
+        return rows[order], cids[order]
+
+    # -- building it ----------------------------------------------------------
+    def _chunk_data(self, chunk_no: int) -> bytes | memoryview:
+        if self._chunk_data_of is None:
+            raise LogReadError(f"{str(self.path)!r}: the index is built already")
+        return self._chunk_data_of(chunk_no, self.chunks[chunk_no])
 
     def _record_at(self, pos: int, limit: int) -> tuple[int, int, int]:
         """Return ``(opcode, body_start, body_end)`` of the record at ``pos`` or raise EOFError."""
         if pos < 0 or pos + 9 > limit:
             raise EOFError(f"record at byte {pos} runs past byte {limit}")
-        op, length = REC.unpack_from(self._mm_(), pos)
+        op, length = REC.unpack_from(self._mm, pos)
         end = pos + 9 + length
         if end > limit:
             raise EOFError(f"record at byte {pos} claims {length} bytes, past byte {limit}")
@@ -117,15 +163,15 @@ class McapIndexer:
 
     def _read_header(self) -> str:
         try:
-            op, b0, b1 = self._record_at(8, self._size)
+            op, b0, b1 = self._record_at(8, self.size)
         except EOFError:
             raise LogReadError(f"{str(self.path)!r}: truncated MCAP (no header record)") from None
         if op != OP_HEADER:
             raise LogReadError(f"{str(self.path)!r}: MCAP does not start with a header record")
         if b0 + 4 > b1:
             raise LogReadError(f"{str(self.path)!r}: MCAP header record too short")
-        (n,) = struct.unpack_from("<I", self._mm_(), b0)
-        return bytes(self._mm_()[b0 + 4 : min(b0 + 4 + n, b1)]).decode("utf-8", "replace")
+        (n,) = struct.unpack_from("<I", self._mm, b0)
+        return bytes(self._mm[b0 + 4 : min(b0 + 4 + n, b1)]).decode("utf-8", "replace")
 
     def _build_index(self) -> bool:
         """Index from the summary if it is sound, else by one scan; True for the summary."""
@@ -136,17 +182,17 @@ class McapIndexer:
             reason = str(why)
         except Exception as err:  # a damaged summary may fail in any way; the scan still reads it
             reason = f"unreadable index ({type(err).__name__}: {err})"
-        self._chunks, self._channels, self._schemas = [], {}, {}
+        self.chunks, self.channels, self.schemas = [], {}, {}
         self._linear_scan()
-        if reason and not self._warnings:  # a truncation warning already says why
-            self._warnings.append(f"{str(self.path)!r}: {reason}; read by linear scan")
+        if reason and not self.warnings:  # a truncation warning already says why
+            self.warnings.append(f"{str(self.path)!r}: {reason}; read by linear scan")
         return False
 
     def _index_from_summary(self) -> None:
-        mm = self._mm_()
-        if self._size < 8 + FOOTER_LEN + 8 or mm[-8:] != MAGIC:
+        mm = self._mm
+        if self.size < 8 + FOOTER_LEN + 8 or mm[-8:] != MAGIC:
             raise _IndexUnusable("no footer (truncated or still being written)")
-        fpos = self._size - 8 - FOOTER_LEN
+        fpos = self.size - 8 - FOOTER_LEN
         op, length = REC.unpack_from(mm, fpos)
         if op != OP_FOOTER or length != 20:
             raise _IndexUnusable("bad footer record")
@@ -162,14 +208,14 @@ class McapIndexer:
                 op, b0, b1 = self._record_at(pos, fpos)
                 if op == OP_SCHEMA:
                     s = parse_record(Schema, mm[b0:b1])
-                    self._schemas[s.id] = s
+                    self.schemas[s.id] = s
                 elif op == OP_CHANNEL:
                     c = parse_record(Channel, mm[b0:b1])
-                    self._channels[c.id] = c
+                    self.channels[c.id] = c
                 elif op == OP_CHUNK_INDEX:
                     chunk_indexes.append(parse_record(ChunkIndex, mm[b0:b1]))
                 elif op == OP_STATISTICS:
-                    self._stats = parse_record(Statistics, mm[b0:b1])
+                    self.statistics = parse_record(Statistics, mm[b0:b1])
                 pos = b1
         except PARSE_ERRORS as err:
             raise _IndexUnusable(f"unreadable summary ({type(err).__name__})") from None
@@ -189,11 +235,11 @@ class McapIndexer:
         message encoding. Top-level records are walked by their lengths; a chunk is
         inflated only while a schema is still missing.
         """
-        missing = {ch.schema_id for ch in self._channels.values() if ch.schema_id}
-        missing -= set(self._schemas)
+        missing = {ch.schema_id for ch in self.channels.values() if ch.schema_id}
+        missing -= set(self.schemas)
         if not missing:
             return
-        starts = {layout[0]: k for k, layout in enumerate(self._chunks)}
+        starts = {layout[0]: k for k, layout in enumerate(self.chunks)}
         pos = 8
         while pos < data_end and missing:
             try:
@@ -202,7 +248,7 @@ class McapIndexer:
                 break
             try:
                 if op == OP_SCHEMA:
-                    self._keep_schema(parse_record(Schema, self._mm_()[b0:b1]), missing)
+                    self._keep_schema(parse_record(Schema, self._mm[b0:b1]), missing)
                 elif op == OP_CHUNK:
                     chunk_no = starts.get(self._chunk_layout(b0, b1)[0])
                     if chunk_no is not None:
@@ -213,14 +259,14 @@ class McapIndexer:
                 break
             pos = b1
         if missing:
-            self._warnings.append(
+            self.warnings.append(
                 f"{str(self.path)!r}: schema id(s) {sorted(missing)} named by channels are in "
                 "neither the summary nor the data section"
             )
 
     def _keep_schema(self, schema: Schema, missing: set[int]) -> None:
         if schema.id in missing:
-            self._schemas[schema.id] = schema
+            self.schemas[schema.id] = schema
             missing.discard(schema.id)
 
     def _schemas_in(self, buf: memoryview, missing: set[int]) -> None:
@@ -236,7 +282,7 @@ class McapIndexer:
 
     def _chunk_layout(self, b0: int, b1: int) -> tuple[int, str, int, int]:
         """``(records start, compression, records length, uncompressed size)`` of a chunk body."""
-        mm = self._mm_()
+        mm = self._mm
         if b0 + 32 > b1:
             raise _DamagedChunk("chunk record too short")
         (usize,) = U64.unpack_from(mm, b0 + 16)
@@ -259,13 +305,13 @@ class McapIndexer:
     def _add_chunk_from_index(
         self, ci: ChunkIndex, per_channel: dict[int, list[np.ndarray]]
     ) -> None:
-        mm = self._mm_()
-        if ci.chunk_start_offset + ci.chunk_length > self._size:
+        mm = self._mm
+        if ci.chunk_start_offset + ci.chunk_length > self.size:
             raise _IndexUnusable(f"chunk at {ci.chunk_start_offset} outside the file")
         if not ci.message_index_offsets and ci.uncompressed_size > 0:
             raise _IndexUnusable("")  # valid but unindexed: scan quietly
         try:
-            op, b0, b1 = self._record_at(ci.chunk_start_offset, self._size)
+            op, b0, b1 = self._record_at(ci.chunk_start_offset, self.size)
         except EOFError as err:
             raise _IndexUnusable(str(err)) from None
         if op != OP_CHUNK:
@@ -275,13 +321,13 @@ class McapIndexer:
         except _DamagedChunk as err:
             raise _IndexUnusable(f"chunk at {ci.chunk_start_offset}: {err}") from None
         usize = layout[3]
-        chunk_no = len(self._chunks)
-        self._chunks.append(layout)
+        chunk_no = len(self.chunks)
+        self.chunks.append(layout)
         for cid, offset in ci.message_index_offsets.items():
-            if cid not in self._channels:
+            if cid not in self.channels:
                 raise _IndexUnusable("")  # channels not repeated in the summary: scan quietly
             try:
-                op, m0, m1 = self._record_at(offset, self._size)
+                op, m0, m1 = self._record_at(offset, self.size)
             except EOFError as err:
                 raise _IndexUnusable(str(err)) from None
             if op != OP_MESSAGE_INDEX or m0 + 6 > m1:
@@ -300,12 +346,12 @@ class McapIndexer:
 
     def _finish_index(self, per_channel: dict[int, list[np.ndarray]]) -> None:
         """Sort each channel's ``(log_time, chunk, offset)`` rows by time, keeping file order on ties."""
-        self._index = {}
-        for cid in self._channels:
+        self.rows = {}
+        for cid in self.channels:
             blocks = per_channel.get(cid)
             arr = np.concatenate(blocks) if blocks else np.empty((0, 3), dtype=np.uint64)
             order = np.lexsort((arr[:, 2], arr[:, 1], arr[:, 0]))
-            self._index[cid] = arr[order]
+            self.rows[cid] = arr[order]
 
     def _linear_scan(self) -> None:
         """Walk every record once, noting where each message is; recover what is readable."""
@@ -313,9 +359,9 @@ class McapIndexer:
         bad_chunks: list[str] = []
         pos = 8
         stop: str | None = None
-        while pos < self._size:
+        while pos < self.size:
             try:
-                op, b0, b1 = self._record_at(pos, self._size)
+                op, b0, b1 = self._record_at(pos, self.size)
             except EOFError:
                 stop = "truncated"
                 break
@@ -326,7 +372,7 @@ class McapIndexer:
                     bad_chunks.append(f"byte {pos}: {err}")
             elif op in (OP_SCHEMA, OP_CHANNEL, OP_MESSAGE):
                 try:
-                    self._scan_records(memoryview(self._mm_()), pos, b1, NO_CHUNK, rows)
+                    self._scan_records(memoryview(self._mm), pos, b1, NO_CHUNK, rows)
                 except PARSE_ERRORS as err:
                     stop = f"corrupt ({type(err).__name__}: {err})"
                     break
@@ -335,12 +381,12 @@ class McapIndexer:
             pos = b1
         count = sum(len(v) for v in rows.values())
         if stop is not None:
-            self._warnings.append(
-                f"{str(self.path)!r}: {stop} at byte {pos} of {self._size}; "
+            self.warnings.append(
+                f"{str(self.path)!r}: {stop} at byte {pos} of {self.size}; "
                 f"recovered {count} messages"
             )
         if bad_chunks:
-            self._warnings.append(
+            self.warnings.append(
                 f"{str(self.path)!r}: skipped {len(bad_chunks)} damaged chunk(s) "
                 f"(first at {bad_chunks[0]})"
             )
@@ -349,8 +395,8 @@ class McapIndexer:
     def _scan_chunk(self, b0: int, b1: int, rows: dict[int, list[tuple[int, int, int]]]) -> None:
         """Index one chunk's messages; nothing of a chunk that fails is kept."""
         layout = self._chunk_layout(b0, b1)
-        chunk_no = len(self._chunks)
-        self._chunks.append(layout)
+        chunk_no = len(self.chunks)
+        self.chunks.append(layout)
         data = self._chunk_data(chunk_no)
         if len(data) != layout[3]:
             raise _DamagedChunk(f"inflates to {len(data)} bytes, not {layout[3]}")
@@ -376,17 +422,17 @@ class McapIndexer:
                 raise EOFError(f"record at {pos} claims {length} bytes, past {end}")
             if op == OP_SCHEMA:
                 s = parse_record(Schema, buf[b0:b1])
-                self._schemas[s.id] = s
+                self.schemas[s.id] = s
             elif op == OP_CHANNEL:
                 c = parse_record(Channel, buf[b0:b1])
-                self._channels[c.id] = c
+                self.channels[c.id] = c
             elif op == OP_MESSAGE:
                 if length < MSG.size:
                     raise ValueError(f"message record at {pos} too short ({length} bytes)")
                 cid, _, log_time, _ = MSG.unpack_from(buf, b0)
-                if cid in self._channels:
+                if cid in self.channels:
                     rows.setdefault(cid, []).append((log_time, chunk_no, pos))
             pos = b1
 
 
-__all__ = ["COMPRESSIONS", "NO_CHUNK", "PARSE_ERRORS", "McapIndexer"]
+__all__ = ["COMPRESSIONS", "NO_CHUNK", "PARSE_ERRORS", "ChunkData", "ChunkLayout", "McapIndex"]

@@ -20,14 +20,14 @@ import os
 from collections import OrderedDict
 from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
-from mcap.records import Channel, Schema
+from mcap.records import Channel
 
 from logscan.errors import DecodeError, LogReadError
 from logscan.logs.base import RawMessage, ReaderBase, clamp_u64, normalize_msgtype, topic_role
-from logscan.logs.mcap_index import NO_CHUNK, PARSE_ERRORS, McapIndexer
+from logscan.logs.mcap_index import NO_CHUNK, PARSE_ERRORS, ChunkLayout, McapIndex
 from logscan.logs.mcap_records import (
     CHUNK_CACHE,
     MAGIC,
@@ -43,6 +43,8 @@ from logscan.records import LogInfo, TopicInfo
 #: What reading one message can raise (a tuple constant: mypy types it, not a starred tuple in the except).
 _READ_ERRORS: tuple[type[BaseException], ...] = (*PARSE_ERRORS, OSError)
 
+T = TypeVar("T")
+
 _HEAD = 9 + MSG.size  # opcode, length, channel id, sequence, log and publish time
 
 #: The message encodings logscan decodes (MCAP's well-known ``flatbuffer``, ``cbor`` and
@@ -50,10 +52,11 @@ _HEAD = 9 + MSG.size  # opcode, length, channel id, sequence, log and publish ti
 MESSAGE_ENCODINGS = ("cdr", "ros1", "protobuf", "json")
 
 
-class McapLog(McapIndexer, ReaderBase):
+class McapLog(ReaderBase):
     """A lazy, indexed reader of one ``.mcap`` file (any profile).
 
-    ``type_hints`` (topic -> ROS type, e.g. from a bag's ``metadata.yaml``) name
+    ``open`` maps the file and builds its :class:`~logscan.logs.mcap_index.McapIndex`,
+    which the reader asks where each message is. ``type_hints`` (topic -> ROS type, e.g. from a bag's ``metadata.yaml``) name
     the type of channels whose schema is missing or empty; such ``cdr`` channels
     are decoded with logscan's ROS 2 type store.
     """
@@ -68,6 +71,7 @@ class McapLog(McapIndexer, ReaderBase):
         self._fh: io.BufferedReader | None = None
         self._info: LogInfo | None = None
         self._hints = dict(type_hints or {})
+        self._index: McapIndex | None = None
         self.indexed = False
 
     # -- lifecycle ----------------------------------------------------------
@@ -88,15 +92,11 @@ class McapLog(McapIndexer, ReaderBase):
         if self._mm[:8] != MAGIC:
             self.close()
             raise LogReadError(f"{str(self.path)!r}: not an MCAP file (bad magic bytes)")
-        self._warnings: list[str] = []
-        self._schemas: dict[int, Schema] = {}
-        self._channels: dict[int, Channel] = {}
-        self._chunks: list[tuple[int, str, int, int]] = []  # records start, compression, len, usize
         self._cache: OrderedDict[int, Inflater] = OrderedDict()
         self._decoders: dict[int, Callable[[bytes], Any]] = {}
         try:
-            self._profile = self._read_header()
-            self.indexed = self._build_index()
+            self._index = McapIndex.read(self.path, self._mm, self._chunk_data)
+            self.indexed = self._index.from_summary
             self._info = self._make_info()
         except BaseException:
             self.close()
@@ -113,9 +113,17 @@ class McapLog(McapIndexer, ReaderBase):
 
     @property
     def info(self) -> LogInfo:
-        if self._info is None:
+        return self._opened(self._info)
+
+    @property
+    def index(self) -> McapIndex:
+        """The file's message index (what is where), built by :meth:`open`."""
+        return self._opened(self._index)
+
+    def _opened(self, built: T | None) -> T:
+        if built is None:
             raise LogReadError(f"{str(self.path)!r}: reader is not open")
-        return self._info
+        return built
 
     # -- fetching -----------------------------------------------------------
     def _pread(self, pos: int, n: int) -> bytes:
@@ -129,11 +137,11 @@ class McapLog(McapIndexer, ReaderBase):
             raise ValueError(f"file ends at {pos + len(data)}, record needs {pos + n}")
         return data
 
-    def _inflater(self, chunk_no: int) -> Inflater:
+    def _inflater(self, chunk_no: int, layout: ChunkLayout) -> Inflater:
         """The (cached) lazy decompressor of a compressed chunk."""
         inflater = self._cache.get(chunk_no)
         if inflater is None:
-            start, comp, clen, usize = self._chunks[chunk_no]
+            start, comp, clen, usize = layout
             inflater = Inflater(comp, start, clen, usize, self._pread)
             self._cache[chunk_no] = inflater
             while len(self._cache) > CHUNK_CACHE:
@@ -142,12 +150,14 @@ class McapLog(McapIndexer, ReaderBase):
             self._cache.move_to_end(chunk_no)
         return inflater
 
-    def _chunk_data(self, chunk_no: int) -> bytes | memoryview:
-        """All of a chunk's records (decompressed)."""
-        start, comp, clen, usize = self._chunks[chunk_no]
+    def _chunk_data(self, chunk_no: int, layout: ChunkLayout) -> bytes | memoryview:
+        """All of a chunk's records (decompressed); what is inflated stays in the cache."""
+        start, comp, clen, usize = layout
         if comp == "":
-            return memoryview(self._mm_())[start : start + clen]
-        return self._inflater(chunk_no).bytes_at(0, usize)
+            if self._mm is None:
+                raise LogReadError(f"{str(self.path)!r}: reader is not open")
+            return memoryview(self._mm)[start : start + clen]
+        return self._inflater(chunk_no, layout).bytes_at(0, usize)
 
     def _read_message(self, cid: int, chunk_no: int, offset: int) -> RawMessage:
         try:
@@ -162,17 +172,16 @@ class McapLog(McapIndexer, ReaderBase):
 
         The record's length is checked against its chunk (or the file) before the read.
         """
+        index = self.index
         get: Callable[[int, int], bytes]
-        if chunk_no == NO_CHUNK or self._chunks[chunk_no][1] == "":
-            if chunk_no == NO_CHUNK:
-                base, limit = 0, self._size
-            else:
-                base, limit = self._chunks[chunk_no][0], self._chunks[chunk_no][2]
+        layout = None if chunk_no == NO_CHUNK else index.chunks[chunk_no]
+        if layout is None or layout[1] == "":
+            base, limit = (0, self._size) if layout is None else (layout[0], layout[2])
 
             def get(a: int, b: int) -> bytes:
                 return self._pread(base + a, b - a)
         else:
-            limit, get = self._chunks[chunk_no][3], self._inflater(chunk_no).bytes_at
+            limit, get = layout[3], self._inflater(chunk_no, layout).bytes_at
         if offset + _HEAD > limit:
             raise ValueError(f"no message record at offset {offset}")
         head = get(offset, offset + _HEAD)
@@ -185,8 +194,8 @@ class McapLog(McapIndexer, ReaderBase):
         data = get(offset + _HEAD, offset + 9 + length)
         if len(data) < length - MSG.size:
             raise ValueError(f"chunk ends inside the message record at offset {offset}")
-        ch = self._channels[cid]
-        schema = self._schemas.get(ch.schema_id)
+        ch = index.channels[cid]
+        schema = index.schemas.get(ch.schema_id)
         return RawMessage(
             topic=ch.topic,
             msgtype=self._msgtype(ch),
@@ -200,32 +209,15 @@ class McapLog(McapIndexer, ReaderBase):
         )
 
     def _msgtype(self, ch: Channel) -> str:
-        schema = self._schemas.get(ch.schema_id)
+        schema = self.index.schemas.get(ch.schema_id)
         if schema is None or not schema.name:
             hint = self._hints.get(ch.topic)
             return normalize_msgtype(hint) if hint else ch.message_encoding or "unknown"
         return normalize_msgtype(schema.name) if schema.encoding.startswith("ros") else schema.name
 
-    def _channel_ids(self, topic: str) -> list[int]:
-        ids = [cid for cid, ch in self._channels.items() if ch.topic == topic]
-        if not ids:
-            raise LogReadError(f"{str(self.path)!r}: no topic {topic!r}")
-        return ids
-
-    def _rows(self, topic: str) -> tuple[np.ndarray, np.ndarray]:
-        """Rows ``(log_time, chunk, offset)`` of a topic in time order and their channel ids."""
-        ids = self._channel_ids(topic)
-        if len(ids) == 1:
-            rows = self._index[ids[0]]
-            return rows, np.full(len(rows), ids[0], dtype=np.int64)
-        rows = np.concatenate([self._index[c] for c in ids])
-        cids = np.concatenate([np.full(len(self._index[c]), c) for c in ids])
-        order = np.argsort(rows[:, 0], kind="stable")
-        return rows[order], cids[order]
-
     def message_times(self, topic: str) -> np.ndarray:
         """Log times (ns, ``uint64``) of a topic's messages in time order, from the index."""
-        return self._rows(topic)[0][:, 0].copy()
+        return self.index.topic_rows(topic)[0][:, 0].copy()
 
     def fetch(
         self, topic: str, indices: Sequence[int]
@@ -235,7 +227,7 @@ class McapLog(McapIndexer, ReaderBase):
         A message that cannot be read (damaged chunk or record) is yielded as its
         :class:`LogReadError` so that the caller counts it and goes on.
         """
-        rows, cids = self._rows(topic)
+        rows, cids = self.index.topic_rows(topic)
         for i in indices:
             _, chunk_no, offset = rows[i]
             try:
@@ -251,11 +243,12 @@ class McapLog(McapIndexer, ReaderBase):
     ) -> Iterator[RawMessage]:
         """Undecoded messages of ``topics`` (all if ``None``) in ``[start_ns, end_ns]``, time order."""
         wanted = set(topics) if topics is not None else None
+        index = self.index
         blocks, cid_blocks = [], []
-        for cid, ch in self._channels.items():
+        for cid, ch in index.channels.items():
             if wanted is not None and ch.topic not in wanted:
                 continue
-            rows = self._index[cid]
+            rows = index.rows[cid]
             keep = np.ones(len(rows), dtype=bool)
             if start_ns is not None:
                 keep &= rows[:, 0] >= clamp_u64(start_ns)
@@ -278,7 +271,7 @@ class McapLog(McapIndexer, ReaderBase):
         cid = self._channel_for(raw)
         dec = self._decoders.get(cid)
         if dec is None:
-            dec = self._decoder_for(self._channels[cid])
+            dec = self._decoder_for(self.index.channels[cid])
             self._decoders[cid] = dec
         try:
             return dec(raw.data)
@@ -288,13 +281,13 @@ class McapLog(McapIndexer, ReaderBase):
             ) from err
 
     def _channel_for(self, raw: RawMessage) -> int:
-        for cid, ch in self._channels.items():
+        for cid, ch in self.index.channels.items():
             if ch.topic == raw.topic and ch.message_encoding == raw.message_encoding:
                 return cid
         raise DecodeError(f"{str(self.path)!r}: no channel for topic {raw.topic!r}")
 
     def _decoder_for(self, ch: Channel) -> Callable[[bytes], Any]:
-        schema = self._schemas.get(ch.schema_id)
+        schema = self.index.schemas.get(ch.schema_id)
         if ch.message_encoding == "cdr" and (schema is None or not schema.data):
             name = schema.name if schema is not None and schema.name else self._hints.get(ch.topic)
             dec = typestore_decoder(name) if name else None
@@ -304,10 +297,10 @@ class McapLog(McapIndexer, ReaderBase):
 
     # -- info ---------------------------------------------------------------
     def _format(self) -> str:
-        prof = self._profile
+        prof = self.index.profile
         if prof in ("ros1", "ros2"):
             return f"mcap-{prof}"
-        encs = [ch.message_encoding for ch in self._channels.values()]
+        encs = [ch.message_encoding for ch in self.index.channels.values()]
         for enc, name in (
             ("protobuf", "mcap-protobuf"),
             ("cdr", "mcap-ros2"),
@@ -321,11 +314,12 @@ class McapLog(McapIndexer, ReaderBase):
         """One warning per channel whose message encoding logscan cannot decode; an error of the
         log (``LogInfo.errors``) when no channel with messages has one it can (rosbag2's
         ``wrong_rmw_test`` declares ``wrong_format``). The topics are still listed."""
+        index = self.index
         unknown: dict[str, list[str]] = {}
         readable = 0
-        for cid, ch in sorted(self._channels.items()):
+        for cid, ch in sorted(index.channels.items()):
             if ch.message_encoding in MESSAGE_ENCODINGS:
-                readable += len(self._index[cid]) > 0
+                readable += len(index.rows[cid]) > 0
             else:
                 unknown.setdefault(ch.message_encoding, []).append(ch.topic)
         if not unknown:
@@ -346,11 +340,13 @@ class McapLog(McapIndexer, ReaderBase):
                 )
 
     def _make_info(self) -> LogInfo:
+        index = self.index
+        self._warnings: list[str] = list(index.warnings)
         self._errors: list[str] = []
         self._check_encodings()
         topics: dict[str, list[Any]] = {}
-        for cid, ch in sorted(self._channels.items()):
-            rows = self._index[cid]
+        for cid, ch in sorted(index.channels.items()):
+            rows = index.rows[cid]
             t = topics.setdefault(ch.topic, [self._msgtype(ch), 0, None, None, ch.message_encoding])
             t[1] += len(rows)
             if len(rows):

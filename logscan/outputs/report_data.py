@@ -16,6 +16,7 @@ import pandas as pd
 
 from logscan.outputs._names import log_page_relpath
 from logscan.outputs.interval_records import is_na
+from logscan.records import threshold_ratio as ratio
 from logscan.review import Review, interval_key
 
 LLM = "llm"
@@ -42,13 +43,6 @@ def reason_text(item: Any) -> str:
                 return str(item[k])
         return json.dumps(item, default=str, ensure_ascii=False)
     return " ".join(str(item).split())
-
-
-def ratio(score: float, threshold: float) -> float:
-    """How far past its threshold a score is (the rule the intervals' peak uses)."""
-    if threshold > 0:
-        return score / threshold
-    return 1.0 + score - threshold
 
 
 def log_start(frames: pd.DataFrame, log: str) -> int | None:

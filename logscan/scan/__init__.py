@@ -22,7 +22,14 @@ from logscan.cache import Cache
 from logscan.config import ScanConfig, load_config
 from logscan.errors import ConfigError
 from logscan.scan.context import ScanContext
-from logscan.scan.executors import EXECUTORS, Executor, ExecutorReport, ScanJob, get_executor
+from logscan.scan.executors import (
+    EXECUTORS,
+    Executor,
+    ExecutorReport,
+    ScanJob,
+    executor_from_config,
+    get_executor,
+)
 from logscan.scan.outcomes import not_scanned
 from logscan.scan.records import LogOutcome, LogResult, LogStats, ScoredFrame
 from logscan.scan.run import (
@@ -113,7 +120,7 @@ def scan(
         cfg, taught = with_verdicts(cfg, root, run_dir, warn=logging.getLogger("logscan").warning)
     ctx = ScanContext.from_config(cfg, cache=cache, progress=progress)
     ctx.models.notes.extend(taught)
-    runner = executor if executor is not None else get_executor(ctx.settings.executor)
+    runner = executor if executor is not None else executor_from_config(ctx.settings)
     return _Scan(ctx, root, run_dir, runner).run()
 
 

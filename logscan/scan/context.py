@@ -2,7 +2,7 @@
 
 :meth:`ScanContext.from_config` is the only reader of ``ScanConfig`` in the
 scan: it turns the config into typed settings (:class:`ScanSettings`,
-:class:`~logscan.scan.stages.FusionPolicy`, :class:`~logscan.scan.stages.Cascade`)
+:class:`~logscan.config.FusionConfig`, :class:`~logscan.scan.stages.Cascade`)
 and builds the stage objects — describer, LLM backend (wrapped in a shared
 rate limiter where one is given) and monitors, detector bundles — lazily, so a
 scan of zero logs loads no model. ``scan_log`` and the executors read the
@@ -18,11 +18,11 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Literal
 
 from logscan.cache import Cache
-from logscan.config import ScanConfig
+from logscan.config import FusionConfig, ScanConfig
 from logscan.errors import ConfigError
 from logscan.models import ModelStore
 from logscan.scan.run import NullProgress, Progress
-from logscan.scan.stages import Cascade, FusionPolicy, describe_fingerprint
+from logscan.scan.stages import Cascade, describe_fingerprint
 
 if TYPE_CHECKING:
     from logscan.describe.base import Describer
@@ -132,7 +132,7 @@ class ScanContext:
 
     config: ScanConfig
     settings: ScanSettings
-    fusion: FusionPolicy
+    fusion: FusionConfig
     cascade: Cascade | None
     cache: Cache
     models: ModelStore
@@ -155,16 +155,10 @@ class ScanContext:
         """Build the context; ``bundles`` are fitted detector bundles by profile (Ray workers)."""
         cache = cache if cache is not None else Cache(Path(cfg.cache))
         cascade = Cascade(margin=cfg.llm.cascade_margin) if cfg.cascade else None
-        fusion = FusionPolicy(
-            mode=cfg.fusion.mode,
-            k=cfg.fusion.k,
-            weights=dict(cfg.fusion.weights),
-            weighted_threshold=cfg.fusion.weighted_threshold,
-        )
         return cls(
             config=cfg,
             settings=_settings(cfg),
-            fusion=fusion,
+            fusion=cfg.fusion,
             cascade=cascade,
             cache=cache,
             models=ModelStore(cfg, cache, preloaded=bundles),

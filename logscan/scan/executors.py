@@ -5,21 +5,22 @@ returns an :class:`ExecutorReport`: one :class:`~logscan.scan.records.LogOutcome
 per log it went through, in log order, with every sink told about each log
 (``on_log_done``) in that order. ``local`` scans the logs one after another in
 this process; ``ray`` (``logscan[ray]``) computes them on a Ray cluster and
-streams the per-frame outputs here. Entries are named ``module:attribute`` and
-imported on first use, so the local path never imports Ray or
-:mod:`logscan.distributed`.
+streams the per-frame outputs here. ``EXECUTORS`` is a lazy
+:class:`~logscan.registry.Registry` like the describers', backends' and detectors':
+entries are named ``module:attribute`` and imported on first use, so the local
+path never imports Ray or :mod:`logscan.distributed`. An executor declares its
+``Options`` type and builds itself from the scan's settings (``from_config``).
 """
 
 from __future__ import annotations
 
-import importlib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
-from logscan.errors import ConfigError
-from logscan.scan.context import ScanContext
+from logscan.registry import Registry
+from logscan.scan.context import ScanContext, ScanSettings
 from logscan.scan.records import LogOutcome
 
 if TYPE_CHECKING:
@@ -55,9 +56,13 @@ class ExecutorReport:
 
 
 class Executor(Protocol):
-    """Runs a :class:`ScanJob`."""
+    """Runs a :class:`ScanJob`; built by ``from_config`` from the scan's settings."""
 
     name: ClassVar[str]
+    Options: ClassVar[type]
+
+    @classmethod
+    def from_config(cls, settings: ScanSettings) -> Executor: ...
 
     def run(self, job: ScanJob) -> ExecutorReport: ...
 
@@ -93,10 +98,23 @@ def complete_log(job: ScanJob, outcome: LogOutcome) -> None:
         job.on_log_done(outcome)
 
 
+@dataclass(frozen=True)
+class LocalOptions:
+    """The local executor has no options (the scan's settings say all it needs)."""
+
+
 class LocalExecutor:
     """The logs one after another in this process (stops when the LLM endpoint fails for good)."""
 
     name: ClassVar[str] = "local"
+    Options: ClassVar[type[LocalOptions]] = LocalOptions
+
+    def __init__(self, options: LocalOptions | None = None) -> None:
+        self.options = options or LocalOptions()
+
+    @classmethod
+    def from_config(cls, settings: ScanSettings) -> LocalExecutor:
+        return cls(LocalOptions())
 
     def run(self, job: ScanJob) -> ExecutorReport:
         from logscan.scan import log_scan  # (numpy and the stages: loaded only to scan)
@@ -122,22 +140,32 @@ class LocalExecutor:
         return ExecutorReport(outcomes, errors, warnings, None, mode)
 
 
-#: Executor name -> ``module:class`` (imported on first use).
-EXECUTORS: dict[str, str] = {
-    "local": "logscan.scan.executors:LocalExecutor",
-    "ray": "logscan.distributed.executor:RayExecutor",
-}
+#: Executor name -> class (``module:class`` entries, imported on first use).
+EXECUTORS: Registry[type[Executor]] = Registry(
+    "executor",
+    {
+        "local": "logscan.scan.executors:LocalExecutor",
+        "ray": "logscan.distributed.executor:RayExecutor",
+    },
+    options={
+        "local": "logscan.scan.executors:LocalOptions",
+        "ray": "logscan.distributed.executor:RayOptions",
+    },
+)
 
 
 def get_executor(name: str, **options: Any) -> Executor:
-    """The executor registered as ``name``, built with ``options``."""
-    try:
-        module, attr = EXECUTORS[name].split(":")
-    except KeyError:
-        raise ConfigError(f"unknown executor {name!r}; choose one of {sorted(EXECUTORS)}") from None
-    cls = getattr(importlib.import_module(module), attr)
-    executor: Executor = cls(**options)
+    """The executor registered as ``name``, built with ``options`` (its constructor's keywords).
+
+    An unknown name is a :class:`~logscan.errors.ConfigError` naming the registered ones.
+    """
+    executor: Executor = EXECUTORS[name](**options)
     return executor
+
+
+def executor_from_config(settings: ScanSettings) -> Executor:
+    """The executor ``scan.executor`` names, built by its class from the scan's settings."""
+    return EXECUTORS[settings.executor].from_config(settings)
 
 
 __all__ = [
@@ -145,9 +173,11 @@ __all__ = [
     "Executor",
     "ExecutorReport",
     "LocalExecutor",
+    "LocalOptions",
     "ScanJob",
     "breaker_lines",
     "complete_log",
+    "executor_from_config",
     "finish_log",
     "get_executor",
 ]

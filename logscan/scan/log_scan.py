@@ -36,6 +36,7 @@ from logscan.scan.stages import (
     DetectStage,
     JudgeStage,
     cached_map,
+    fuse_scored,
 )
 
 if TYPE_CHECKING:
@@ -358,7 +359,8 @@ class _LogScan:
         fused_names = s.fused[profile]
         base = [d for d in fused_names if d in det_names or d == "llm"]
         dets = {d: bundle.detectors[d] for d in det_names} if bundle is not None else {}
-        per_frame, flags = self.ctx.fusion.apply(
+        per_frame, flags = fuse_scored(
+            self.ctx.fusion,
             [row.scores for row in rows],
             [row.description.state == "no_source" for row in rows],
             verdicts,

@@ -12,7 +12,7 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, Protocol
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 from logscan import __version__
 from logscan.errors import LogscanError
@@ -80,7 +80,39 @@ def default_out(root: Path) -> Path:
 
 @dataclass
 class ScanSummary:
-    """The run's totals (``run.json["summary"]``, ``logscan scan --json``)."""
+    """The run's totals (``run.json["summary"]``, ``logscan scan --json``).
+
+    What the run says of its logs (found, scanned, skipped, failed; reused), the
+    logs' :class:`~logscan.scan.records.LogStats` summed (``totals``: every counter is
+    declared there, once) and the run-level lines. :meth:`as_dict` lays them out.
+    """
+
+    #: The counters of ``totals`` (and its breaker line) in the order ``run.json["summary"]``
+    #: has always listed them, between the log counts and ``logs_reused``.
+    TOTALS: ClassVar[tuple[str, ...]] = (
+        "frames",
+        "frames_flagged",
+        "intervals",
+        "detector_computations",
+        "detector_cache_hits",
+        "describe_computations",
+        "llm_requests",
+        "llm_retried",
+        "llm_failed",
+        "llm_skipped_by_breaker",
+        "llm_cache_hits",
+        "llm_skipped_by_cascade",
+        "llm_skipped_unobserved",
+        "llm_undetermined",
+        "llm_breaker",
+        "corrupt_frames",
+        "frames_described",
+        "frames_empty",
+        "frames_unmatched",
+        "frames_no_source",
+        "frames_unobserved",
+        "logs_images_only",
+    )
 
     #: Every log found; each ends scanned, skipped (a stated reason, not a failure) or failed.
     logs: int = 0
@@ -89,28 +121,8 @@ class ScanSummary:
     logs_failed: int = 0
     #: Skipped logs per reason (``no camera topic``, ``empty log``, ``no selected camera``).
     logs_skipped_by_reason: dict[str, int] = field(default_factory=dict)
-    frames: int = 0
-    frames_flagged: int = 0
-    intervals: int = 0
-    detector_computations: int = 0
-    detector_cache_hits: int = 0
-    describe_computations: int = 0
-    llm_requests: int = 0
-    llm_retried: int = 0
-    llm_failed: int = 0
-    llm_skipped_by_breaker: int = 0
-    llm_cache_hits: int = 0
-    llm_skipped_by_cascade: int = 0
-    llm_skipped_unobserved: int = 0
-    llm_undetermined: int = 0
-    llm_breaker: str = ""
-    corrupt_frames: int = 0
-    frames_described: int = 0
-    frames_empty: int = 0
-    frames_unmatched: int = 0
-    frames_no_source: int = 0
-    frames_unobserved: int = 0
-    logs_images_only: int = 0
+    #: What scanning the logs did, summed over them.
+    totals: LogStats = field(default_factory=LogStats)
     #: Incremental scanning: logs reused from the run's parts, scanned now, and gone.
     logs_reused: int = 0
     logs_rescanned: int = 0
@@ -133,29 +145,38 @@ class ScanSummary:
     ) -> ScanSummary:
         """Sum the outcomes' stats; ``errors``/``warnings``/``notes`` are run-level lines."""
         total = sum((o.stats for o in outcomes), LogStats())
-        counters = total.counters()
-        own = {f.name for f in fields(cls)}
-        s = cls(logs=logs)
-        for k, v in counters.items():
-            if k in own:
-                setattr(s, k, v)
-        s.logs_scanned = sum(o.state == "scanned" for o in outcomes)
-        s.logs_skipped = sum(o.state == "skipped" for o in outcomes)
-        s.logs_failed = sum(o.state == "failed" for o in outcomes)
         by_reason: dict[str, int] = {}
         for o in outcomes:
             if o.skip_kind is not None:
                 by_reason[o.skip_kind] = by_reason.get(o.skip_kind, 0) + 1
-        s.logs_skipped_by_reason = dict(sorted(by_reason.items()))
-        s.llm_breaker = total.llm_breaker
-        s.errors = [f"{o.name}: {o.error}" for o in outcomes if o.error] + list(errors)
-        s.warnings = _unique([*total.warnings, *warnings])
-        s.notes = [*total.notes, *notes]
-        s.wall_s = round(wall_s, 3)
-        return s
+        return cls(
+            logs=logs,
+            logs_scanned=sum(o.state == "scanned" for o in outcomes),
+            logs_skipped=sum(o.state == "skipped" for o in outcomes),
+            logs_failed=sum(o.state == "failed" for o in outcomes),
+            logs_skipped_by_reason=dict(sorted(by_reason.items())),
+            totals=total,
+            errors=[f"{o.name}: {o.error}" for o in outcomes if o.error] + list(errors),
+            warnings=_unique([*total.warnings, *warnings]),
+            notes=[*total.notes, *notes],
+            wall_s=round(wall_s, 3),
+        )
+
+    @property
+    def llm_breaker(self) -> str:
+        """``<endpoint>: <cause>`` once the LLM endpoint's circuit breaker opened, else ``""``."""
+        return self.totals.llm_breaker
 
     def as_dict(self) -> dict[str, Any]:
-        return dict(self.__dict__)
+        """``run.json["summary"]``: the log counts, the totals' counters, the run-level lines."""
+        totals: dict[str, Any] = {**self.totals.counters(), "llm_breaker": self.llm_breaker}
+        out: dict[str, Any] = {}
+        for f in fields(self):
+            if f.name == "totals":
+                out.update((k, totals[k]) for k in self.TOTALS)
+            else:
+                out[f.name] = getattr(self, f.name)
+        return out
 
 
 def _unique(lines: Sequence[str]) -> list[str]:

@@ -16,7 +16,7 @@ import dataclasses
 import json
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal, Protocol, TypeVar, runtime_checkable
 
 from logscan.cache import Cache, make_key
@@ -24,6 +24,7 @@ from logscan.codec import description_from_json, description_to_json
 from logscan.records import DetectorScore, Frame, Reason, SceneDescription, Verdict
 
 if TYPE_CHECKING:
+    from logscan.config import FusionConfig
     from logscan.describe.base import DescribeContext, Describer
     from logscan.detectors import DetectorBundle
     from logscan.detectors.base import BaseDetector
@@ -368,41 +369,33 @@ class Cascade:
         return False
 
 
-@dataclass(frozen=True)
-class FusionPolicy:
-    """``[fusion]``: how the fused detectors' flags become one flag per frame."""
+def fuse_scored(
+    fusion: FusionConfig,
+    scores: Sequence[Mapping[str, float]],
+    no_source: Sequence[bool],
+    verdicts: Sequence[Verdict | None],
+    detectors: Mapping[str, BaseDetector],
+    *,
+    fused: Sequence[str],
+    known: Sequence[str],
+) -> tuple[list[tuple[DetectorScore, ...]], list[bool | None]]:
+    """Per frame, its detector scores and fused flag (``None``: no fused detector observed it),
+    fused the way ``[fusion]`` says."""
+    from logscan.fuse import fuse_frames  # numpy: not loaded by a rescan that reuses every log
 
-    mode: Literal["any", "k_of_n", "weighted"] = "any"
-    k: int = 2
-    weights: Mapping[str, float] = field(default_factory=dict)
-    weighted_threshold: float = 0.5
-
-    def apply(
-        self,
-        scores: Sequence[Mapping[str, float]],
-        no_source: Sequence[bool],
-        verdicts: Sequence[Verdict | None],
-        detectors: Mapping[str, BaseDetector],
-        *,
-        fused: Sequence[str],
-        known: Sequence[str],
-    ) -> tuple[list[tuple[DetectorScore, ...]], list[bool | None]]:
-        """Per frame, its detector scores and fused flag (``None``: no fused detector observed it)."""
-        from logscan.fuse import fuse_frames  # numpy: not loaded by a rescan that reuses every log
-
-        return fuse_frames(
-            scores,
-            no_source,
-            verdicts,
-            {d: threshold_of(det) for d, det in detectors.items()},
-            fused=fused,
-            image_detectors=[d for d, det in detectors.items() if det.kind == "image"],
-            known=known,
-            mode=self.mode,
-            k=self.k,
-            weights=dict(self.weights) or None,
-            weighted_threshold=self.weighted_threshold,
-        )
+    return fuse_frames(
+        scores,
+        no_source,
+        verdicts,
+        {d: threshold_of(det) for d, det in detectors.items()},
+        fused=fused,
+        image_detectors=[d for d, det in detectors.items() if det.kind == "image"],
+        known=known,
+        mode=fusion.mode,
+        k=fusion.k,
+        weights=dict(fusion.weights) or None,
+        weighted_threshold=fusion.weighted_threshold,
+    )
 
 
 __all__ = [
@@ -412,12 +405,12 @@ __all__ = [
     "DescribeStage",
     "DetectItem",
     "DetectStage",
-    "FusionPolicy",
     "JudgeStage",
     "MapCount",
     "Scored",
     "Stage",
     "cached_map",
     "describe_fingerprint",
+    "fuse_scored",
     "threshold_of",
 ]

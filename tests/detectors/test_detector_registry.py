@@ -6,6 +6,7 @@ input its class declares (``input_kind``): frames, backbone features or descript
 
 from __future__ import annotations
 
+import dataclasses
 import pickle
 from pathlib import Path
 from typing import Any
@@ -19,6 +20,7 @@ from logscan.detectors import DETECTORS, Detector, get_detector
 from logscan.detectors.base import BaseDetector, calibration_split, take
 from logscan.errors import DetectorError
 from logscan.records import Reason, SceneDescription, SceneObject
+from logscan.sections import DetectConfig
 
 #: Small settings so that the contract runs in seconds; an entry not listed runs on defaults.
 SMALL: dict[str, dict[str, Any]] = {
@@ -57,8 +59,12 @@ def _data(input_kind: str, odd: bool = False, n: int = N) -> Any:
     return _descriptions(n, 41 if odd else 40, odd)
 
 
+def _section(name: str, table: dict[str, Any], **scalars: Any) -> DetectConfig:
+    return DetectConfig(detectors={name: table}, **scalars)
+
+
 def _build(name: str) -> BaseDetector:
-    return DETECTORS[name].from_config(SMALL.get(name, {}), seed=0, quantile=Q)
+    return DETECTORS[name].from_config(_section(name, SMALL.get(name, {}), quantile=Q), seed=0)
 
 
 @pytest.fixture(scope="module")
@@ -86,12 +92,16 @@ def test_entry_declares_its_capabilities(name: str) -> None:
 def test_entry_from_config_checks_its_table(name: str) -> None:
     det = _build(name)
     assert det.quantile == Q and det.calibration_fraction == 0.25
-    again = DETECTORS[name].from_config(det.get_config())
+    again = DETECTORS[name].from_config(_section(name, det.get_config()))
     assert again.get_config() == det.get_config()
     with pytest.raises(DetectorError, match=rf"detector '{name}': unknown option\(s\) 'nope'"):
-        DETECTORS[name].from_config({"nope": 1})
+        DETECTORS[name].from_config(_section(name, {"nope": 1}))
     with pytest.raises(DetectorError, match="quantile must be a number with 0 < q < 1"):
-        DETECTORS[name].from_config({"quantile": 1.0})
+        DETECTORS[name].from_config(_section(name, {"quantile": 1.0}))
+    # the section's quantile where the table sets none; the seed given where the table sets none
+    assert DETECTORS[name].from_config(_section(name, {}, quantile=0.7)).quantile == 0.7
+    opts = DETECTORS[name].Options()
+    assert dataclasses.asdict(opts).keys() == set(det.get_config())
 
 
 @pytest.mark.parametrize("name", NAMES)

@@ -195,7 +195,7 @@ def test_a_new_turn_that_goes_on_with_the_alphabet_is_not_taken_for_a_continuati
         model = server.flavour.models[0]
         backend = OpenAIBackend(base_url=server.base_url, model=model, logprobs=True)
         try:
-            return await probe_scoring(backend)
+            return await probe_scoring(backend.transport, backend.model)
         finally:
             await backend.aclose()
 

@@ -256,3 +256,32 @@ def test_models_endpoint_is_served(llm_server) -> None:
 
     data = httpx.get(f"{llm_server.base_url}/models").json()
     assert data["data"][0]["id"] == "fake-llm"
+
+
+def test_chat_and_label_scoring_share_one_transport(monkeypatch: pytest.MonkeyPatch) -> None:
+    # one pooled client, one set of counters, one breaker for the endpoint, whoever asks
+    monkeypatch.setenv("LOGSCAN_TRANSPORT_KEY", "sk-transport-1")
+    with FakeLLMServer(flavour="vllm") as server:
+        b = OpenAIBackend(
+            base_url=server.base_url,
+            model=server.flavour.models[0],
+            api_key_env="LOGSCAN_TRANSPORT_KEY",
+            logprobs=True,
+        )
+
+        async def chat_then_score() -> tuple[object, object, object]:
+            try:
+                await b.complete(REQ)
+                client = b.transport.session()[0]
+                method = await b.ensure_scoring()
+                score = await b.score(REQ.messages, "Overall: ", ("Anomaly", "Normal"))
+                return client, b.transport.session()[0], (method, score)
+            finally:
+                await b.aclose()
+
+        before, after, (method, score) = asyncio.run(chat_then_score())
+        assert before is after and method == "chat_continue" and score.error == ""
+        sent = server.chat_requests
+        assert len(sent) >= 3 and b.stats is b.transport.stats
+        assert b.stats.attempts == len(sent) and b.breaker is b.transport.breaker
+        assert all(r.headers.get("authorization") == "Bearer sk-transport-1" for r in sent)

@@ -117,10 +117,11 @@ def test_mcap_fetch_decompresses_each_needed_chunk_once(
         tmp_path / "z.mcap", times_at(30, 4), compression=CompressionType.ZSTD, chunk_size=3000
     )
     with McapLog(path) as log:
-        n_chunks = len(log._chunks)
+        index = log.index
+        n_chunks = len(index.chunks)
         wanted = {
-            int(log._index[cid][i, 1])
-            for cid, ch in log._channels.items()
+            int(index.rows[cid][i, 1])
+            for cid, ch in index.channels.items()
             if ch.topic == CAM
             for i in [*range(0, 120, 15), 119]
         }
@@ -469,3 +470,29 @@ def test_no_rate_for_a_span_too_short_to_measure(tmp_path: Path) -> None:
     path = write_example_mcap(tmp_path / "y.mcap", n=10, span_ns=90_000_000)
     with McapLog(path) as lg:
         assert lg.info.topics[0].rate_hz == pytest.approx(100.0)
+
+
+@pytest.mark.parametrize("variant", sorted(VARIANTS))
+def test_mcap_log_holds_its_index_and_asks_it(variant: str, tmp_path: Path) -> None:
+    import mmap
+
+    from logscan.logs.mcap_index import McapIndex
+
+    path = write_mcap_cdr(tmp_path / f"{variant}.mcap", times_at(30, 2), **VARIANTS[variant])
+    with McapLog(path) as log:
+        index = log.index
+        assert index.from_summary == log.indexed and index.size == path.stat().st_size
+        assert index._chunk_data_of is None  # built: no reference back to the reader
+        rows, cids = index.topic_rows(CAM)
+        cam_ids = {c for c, ch in index.channels.items() if ch.topic == CAM}
+        assert list(log.message_times(CAM)) == list(rows[:, 0]) and set(cids) == cam_ids
+        with open(path, "rb") as fh, mmap.mmap(fh.fileno(), 0, access=mmap.ACCESS_READ) as mm:
+            again = McapIndex.read(path, mm, log._chunk_data)  # a value: built again, equal
+            assert (again.from_summary, again.profile) == (index.from_summary, index.profile)
+            assert again.chunks == index.chunks and again.warnings == index.warnings
+            assert {c: r.tolist() for c, r in again.rows.items()} == {
+                c: r.tolist() for c, r in index.rows.items()
+            }
+            del again
+        with pytest.raises(LogReadError, match="no topic '/nope'"):
+            index.topic_rows("/nope")

@@ -214,3 +214,17 @@ def test_scan_writes_the_same_tables_with_either_executor(
 def test_unknown_executor_is_a_config_error() -> None:
     with pytest.raises(ConfigError, match="unknown executor 'dask'"):
         get_executor("dask")
+
+
+@pytest.mark.parametrize("name", sorted(EXECUTORS))
+def test_entry_declares_its_options_and_builds_from_the_settings(name: str, tmp_path: Path) -> None:
+    from logscan.cache import Cache
+    from logscan.scan.executors import executor_from_config
+
+    cls = EXECUTORS[name]
+    assert cls.name == name and dataclasses.is_dataclass(cls.Options)
+    assert EXECUTORS.options_type(name) is cls.Options
+    cfg = load_config(None, {"executor": name})
+    settings = ScanContext.from_config(cfg, cache=Cache(tmp_path / "c.sqlite")).settings
+    built = executor_from_config(settings)
+    assert type(built) is cls

@@ -116,3 +116,38 @@ def test_log_result_shifts_interval_ids() -> None:
 def test_stats_reject_foreign_addition() -> None:
     with pytest.raises(TypeError):
         LogStats() + 1  # type: ignore[operator]
+
+
+def test_scan_summary_lays_out_every_summed_counter_once_in_its_published_order() -> None:
+    from logscan.scan.records import LogOutcome
+    from logscan.scan.run import ScanSummary
+
+    assert sorted(ScanSummary.TOTALS) == sorted([*LogStats.counter_names(), "llm_breaker"])
+    a = LogOutcome("a", None, "boom", LogStats(frames=3, llm_requests=2, warnings=("w",)))
+    b = LogOutcome("b", None, None, LogStats(frames=4, llm_breaker="h: down"), "empty log", "e")
+    s = ScanSummary.of([a, b], logs=2, warnings=["w", "run"], notes=["n"], wall_s=1.23456)
+    d = s.as_dict()
+    head = ["logs", "logs_scanned", "logs_skipped", "logs_failed", "logs_skipped_by_reason"]
+    assert list(d)[:5] == head
+    assert list(d)[5 : 5 + len(ScanSummary.TOTALS)] == list(ScanSummary.TOTALS)
+    assert list(d)[5 + len(ScanSummary.TOTALS) :] == [
+        "logs_reused",
+        "logs_rescanned",
+        "logs_removed",
+        "errors",
+        "warnings",
+        "notes",
+        "wall_s",
+    ]
+    assert (d["frames"], d["llm_requests"], d["llm_breaker"], s.llm_breaker) == (
+        7,
+        2,
+        "h: down",
+        "h: down",
+    )
+    assert (d["logs_failed"], d["logs_skipped"], d["logs_skipped_by_reason"]) == (
+        1,
+        1,
+        {"empty log": 1},
+    )
+    assert d["errors"] == ["a: boom"] and d["warnings"] == ["w", "run"] and d["wall_s"] == 1.235
