@@ -124,7 +124,7 @@ def _group(path: Path, camera: str, by: str) -> str:
 def collect_nominal(cfg: ScanConfig, nominal_dir: Path, profile: str) -> NominalData:
     """Sample and describe every log of ``profile`` under ``nominal_dir``."""
     from logscan.describe import context_for, describer_from_config
-    from logscan.logs import find_logs, open_log, sample_frames
+    from logscan.logs import SamplingPolicy, find_logs, open_log
     from logscan.logs.sampling import SampleStats
 
     d = cfg.describe
@@ -145,15 +145,7 @@ def collect_nominal(cfg: ScanConfig, nominal_dir: Path, profile: str) -> Nominal
                     if cfg.cameras and cam.name not in cfg.cameras:
                         continue
                     stats = SampleStats()
-                    frames = list(
-                        sample_frames(
-                            lg,
-                            cam.name,
-                            rate_hz=cfg.rate_hz,
-                            time_source=cfg.time_source,
-                            stats=stats,
-                        )
-                    )
+                    frames = list(SamplingPolicy.of(cfg).frames(lg, cam.name, stats=stats))
                     if stats.corrupt:
                         corrupt += len(stats.corrupt)
                         log.warning(

@@ -281,7 +281,7 @@ def accepted_nominal(
     """
     from logscan.describe import context_for, describer_from_config
     from logscan.errors import LogscanError as _LogscanError
-    from logscan.logs import open_log, sample_frames
+    from logscan.logs import SamplingPolicy, open_log
     from logscan.models import NominalSamples
 
     describer = describer_from_config(cfg.describe)
@@ -303,9 +303,7 @@ def accepted_nominal(
                         spans = [(r.start_ns, r.end_ns) for r in revs if r.topic == topic]
                         frames = [
                             f
-                            for f in sample_frames(
-                                lg, topic, rate_hz=cfg.rate_hz, time_source=cfg.time_source
-                            )
+                            for f in SamplingPolicy.of(cfg).frames(lg, topic)
                             if any(a <= f.t_ns <= b for a, b in spans)
                         ]
                         if not frames:

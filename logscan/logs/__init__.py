@@ -19,6 +19,7 @@ if TYPE_CHECKING:
     from logscan.logs.formats import FORMATS
     from logscan.logs.grid import select_sample_indices
     from logscan.logs.images import DecodedImage, decode_image
+    from logscan.logs.policy import SamplingPolicy
     from logscan.logs.sampling import SampleStats, sample_encoded, sample_frames
 
 _LAZY = {
@@ -27,6 +28,7 @@ _LAZY = {
     "LogReader": "logscan.logs.base",
     "RawMessage": "logscan.logs.base",
     "SampleStats": "logscan.logs.sampling",
+    "SamplingPolicy": "logscan.logs.policy",
     "decode_image": "logscan.logs.images",
     "find_logs": "logscan.logs.discover",
     "open_log": "logscan.logs.discover",
@@ -47,6 +49,7 @@ __all__ = [
     "LogReader",
     "RawMessage",
     "SampleStats",
+    "SamplingPolicy",
     "decode_image",
     "find_logs",
     "open_log",

@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Literal
 from logscan.cache import Cache
 from logscan.config import FusionConfig, ScanConfig
 from logscan.errors import ConfigError
+from logscan.logs.policy import SamplingPolicy
 from logscan.models import ModelStore
 from logscan.scan.run import NullProgress, Progress
 from logscan.scan.stages import Cascade, describe_fingerprint
@@ -133,6 +134,8 @@ class ScanContext:
     config: ScanConfig
     settings: ScanSettings
     fusion: FusionConfig
+    #: How every camera is sampled (rate and clock), built once from the settings.
+    sampling: SamplingPolicy
     cascade: Cascade | None
     cache: Cache
     models: ModelStore
@@ -159,6 +162,7 @@ class ScanContext:
             config=cfg,
             settings=_settings(cfg),
             fusion=cfg.fusion,
+            sampling=SamplingPolicy.of(cfg),
             cascade=cascade,
             cache=cache,
             models=ModelStore(cfg, cache, preloaded=bundles),

@@ -188,7 +188,6 @@ class _LogScan:
         rows: list[ScoredFrame],
     ) -> int:
         from logscan.describe.base import history_ns
-        from logscan.logs import sample_frames
         from logscan.logs.sampling import SampleStats
 
         ctx, s, tally = self.ctx, self.ctx.settings, self.tally
@@ -196,12 +195,9 @@ class _LogScan:
         if self.window is not None and (back := history_ns(ctx.describer)):
             lo = self.window[0]  # a window task: the describer sees what one pass showed it
             span = (max(0, lo - back), lo)
-            prior = sample_frames(lg, camera, s.rate_hz, s.time_source, window=span)
+            prior = ctx.sampling.frames(lg, camera, window=span)
             cached_map(describe, list(prior), ctx.cache)
-        stream = sample_frames(
-            lg, camera, rate_hz=s.rate_hz, time_source=s.time_source, stats=stats,
-            window=self.window,
-        )  # fmt: skip
+        stream = ctx.sampling.frames(lg, camera, stats=stats, window=self.window)
         for batch in batched(stream, s.batch_size):
             descs, count = cached_map(describe, batch, ctx.cache)
             tally.add("describe_computations", count.computed)
@@ -430,14 +426,14 @@ def replay_log(ctx: ScanContext, path: Path, name: str, sinks: Sequence[OutputSi
     per-frame outputs (recordings, thumbnails) here; descriptions come from the cache.
     """
     from logscan.describe import context_for
-    from logscan.logs import open_log, sample_frames
+    from logscan.logs import open_log
 
     s = ctx.settings
     with open_log(path) as lg:
         context = context_for(lg, ctx.describer, lg.info)
         describe = DescribeStage(ctx.describer, context)
         for cam in _cameras(ctx, lg.info):
-            stream = sample_frames(lg, cam.name, rate_hz=s.rate_hz, time_source=s.time_source)
+            stream = ctx.sampling.frames(lg, cam.name)
             for batch in batched(stream, s.batch_size):
                 descs, _ = cached_map(describe, batch, ctx.cache)
                 for frame, desc in zip(batch, descs, strict=True):
