@@ -79,7 +79,7 @@ def instrument(timer: StageTimer) -> None:
     from logscan.logs.bag_mcap import McapBag
     from logscan.logs.bag_reader import RosbagLog
     from logscan.logs.mcap_reader import McapLog
-    from logscan.scan import stages
+    from logscan.pipeline import stages
 
     timer.patch(logs, "open_log", "open/read (open, index, info)")
     timer.patch(discover, "open_log", "open/read (open, index, info)")
@@ -105,7 +105,7 @@ def profile_scan(root: Path, out: Path, cache: Path, overrides: dict[str, Any]) 
     """One instrumented cold scan of ``root``; prints the stage table and frames/s."""
     timer = StageTimer()
     t0 = time.perf_counter()
-    from logscan.scan import scan
+    from logscan.pipeline import scan
 
     imports = time.perf_counter() - t0
     instrument(timer)
@@ -114,7 +114,7 @@ def profile_scan(root: Path, out: Path, cache: Path, overrides: dict[str, Any]) 
     wall = time.perf_counter() - t1
     frames = int(run.summary.get("frames", 0))
     print(f"# stage profile: in-process cold scan of {root} ({frames} frames)")
-    print(f"  {'import logscan.scan':42s} {imports:7.1f} s")
+    print(f"  {'import logscan.pipeline':42s} {imports:7.1f} s")
     for stage, s in sorted(timer.seconds.items(), key=lambda kv: -kv[1]):
         print(f"  {stage:42s} {s:7.1f} s  {100 * s / wall:5.1f} %  ({timer.calls[stage]} calls)")
     rest = wall - sum(timer.seconds.values())

@@ -4,9 +4,9 @@ Each command runs as a fresh process (``python -m logscan.cli ...``), ``--repeat
 times, interleaved with two baselines measured in the same run:
 
 * ``python -c pass``: the interpreter floor (site, the editable install finder);
-* ``python -c "import pandas, logscan.scan.log_scan, logscan.outputs.html"``: the scan
+* ``python -c "import pandas, logscan.pipeline.log_scan, logscan.outputs.html"``: the scan
   stack (pandas, pyarrow, numpy, the stages, the report), what every command paid before
-  the CLI imported its command modules lazily (``import logscan.scan`` itself is light
+  the CLI imported its command modules lazily (``import logscan.pipeline`` itself is light
   now: it loads what scans a log on first use).
 
 It prints the median wall time of each, the ratio to both baselines, the targets
@@ -37,7 +37,7 @@ HEAVY = (
     "transformers",
     "pandas",
     "pyarrow",
-    "logscan.scan",
+    "logscan.pipeline",
     "logscan.detectors",
     "rerun",
     "onnxruntime",
@@ -48,7 +48,7 @@ HEAVY = (
     "rosbags",
 )
 TARGETS = {"--help": 0.35, "info": 0.6}
-EAGER = "import pandas, logscan.scan.log_scan, logscan.outputs.html"
+EAGER = "import pandas, logscan.pipeline.log_scan, logscan.outputs.html"
 
 #: Runs the CLI in-process like ``python -m logscan.cli`` and prints, at exit, the heavy
 #: modules that were imported (a separate run from the timed ones).

@@ -44,7 +44,7 @@ if mode == "ray":
                       window_s=float(sys.argv[7]))
     run = run_ray(cfg, root, out, options=opts)
 else:
-    from logscan.scan import scan
+    from logscan.pipeline import scan
     run = scan(root, cfg, out=out)
 print("RESULT " + json.dumps({"scan_s": time.perf_counter() - t, "summary": run.summary,
       "driver_cpu_s": time.process_time() - c, "executor": run.meta.get("executor")}, default=str))

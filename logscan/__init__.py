@@ -19,11 +19,11 @@ __version__ = "0.1.0"
 
 if TYPE_CHECKING:
     from logscan.config import ScanConfig, load_config
-    from logscan.scan import Run, scan
+    from logscan.pipeline import Run, scan
 
 _LAZY = {
-    "scan": ("logscan.scan", "scan"),
-    "Run": ("logscan.scan", "Run"),
+    "scan": ("logscan.pipeline", "scan"),
+    "Run": ("logscan.pipeline", "Run"),
     "ScanConfig": ("logscan.config", "ScanConfig"),
     "load_config": ("logscan.config", "load_config"),
 }

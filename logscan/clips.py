@@ -7,7 +7,7 @@ from pathlib import Path
 
 from logscan.errors import ConfigError, LogscanError
 from logscan.outputs._names import slug
-from logscan.scan.run import Run
+from logscan.pipeline.run import Run
 
 _UNITS = {
     "ns": 1,

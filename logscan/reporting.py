@@ -9,7 +9,7 @@ from typing import Any
 
 import pandas as pd
 
-from logscan.scan.run import Run
+from logscan.pipeline.run import Run
 
 log = logging.getLogger("logscan")
 

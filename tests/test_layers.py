@@ -55,7 +55,7 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
         frozenset({"config", "coverage", "intervals", "fuse", "models", "review", "causes"}),
     ),
     ("outputs", frozenset({"outputs", "evaluate"})),
-    ("scan", frozenset({"scan", "pipeline", "distributed", "clips", "reporting"})),
+    ("scan", frozenset({"pipeline", "distributed", "clips", "reporting"})),
     ("entry", frozenset({"cli", "__main__", "__init__"})),
 )
 

@@ -22,7 +22,7 @@ from typing import IO, Any
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
 from logscan.cli._common import err_console, literal, printable
-from logscan.scan.run import Progress as PipelineProgress
+from logscan.pipeline.run import Progress as PipelineProgress
 
 _BAR = 20
 

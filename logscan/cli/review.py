@@ -59,8 +59,8 @@ def _record(run: Path, log: str) -> None:
     """Rewrite the log's review sidecar recording, when the run has a recording of it."""
     from logscan.errors import LogscanError
     from logscan.outputs.rerun_review import write_review_recording
+    from logscan.pipeline.run import Run
     from logscan.review import load_intervals, load_reviews
-    from logscan.scan.run import Run
 
     try:
         rel = Run.load(run).meta.get("rrd", {}).get(log)
@@ -198,8 +198,8 @@ def _cause_verdict(run: Path, verdict: str, ref: str, note: str, as_json: bool) 
 
 def _list_causes(run: Path, as_json: bool) -> None:
     from logscan.causes import load_causes
+    from logscan.pipeline.run import Run
     from logscan.review import load_reviews
-    from logscan.scan.run import Run
 
     causes = load_causes(Run.load(run).meta)
     reviews = load_reviews(run)

@@ -136,7 +136,7 @@ def scan_command(
 
     from logscan.cli._progress import make_progress, rich_bars
     from logscan.config import llm_overrides, load_config
-    from logscan.scan import default_out, scan
+    from logscan.pipeline import default_out, scan
 
     overrides: dict[str, Any] = {
         "scan.nominal": str(nominal) if nominal else None,

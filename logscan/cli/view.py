@@ -56,7 +56,7 @@ def resolve(target: Path, interval: int | None) -> tuple[Path, tuple[int, int] |
         if interval is not None:
             raise LogscanError("--interval needs a run directory, not a single .rrd")
         return target, None
-    from logscan.scan.run import Run
+    from logscan.pipeline.run import Run
 
     run = Run.load(target)
     if interval is None:

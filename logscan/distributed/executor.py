@@ -1,11 +1,11 @@
 """``logscan scan --executor ray``: compute on a Ray cluster, assemble on the driver.
 
-The ``ray`` entry of :data:`~logscan.scan.executors.EXECUTORS`. Phase 1
+The ``ray`` entry of :data:`~logscan.pipeline.executors.EXECUTORS`. Phase 1
 (compute) fans out one Ray task per log (or feeds a pool of compute actors). A
-task runs the same :func:`~logscan.scan.log_scan.scan_one` as a local scan,
+task runs the same :func:`~logscan.pipeline.log_scan.scan_one` as a local scan,
 with no sinks, over an :class:`~logscan.distributed.overlay.OverlayCache`
 (reads fall through to the run's cache, writes stay in the task), and returns
-the log's outcome — results, intervals and :class:`~logscan.scan.records.LogStats`,
+the log's outcome — results, intervals and :class:`~logscan.pipeline.records.LogStats`,
 every LLM counter included — with its new cache entries. The driver merges each
 shard into the run's cache as it arrives (a killed driver resumes from it).
 
@@ -55,11 +55,11 @@ from logscan.distributed.worker import (
 )
 from logscan.errors import ConfigError
 from logscan.outputs.sinks import RecordingSink, ThumbnailSink
-from logscan.scan.context import ScanContext, ScanSettings, shared_endpoint
-from logscan.scan.executors import ExecutorReport, ScanJob, breaker_lines, complete_log
-from logscan.scan.log_scan import profile_of_log, replay_log, scan_one
-from logscan.scan.records import LogOutcome, LogStats
-from logscan.scan.run import Progress, Run
+from logscan.pipeline.context import ScanContext, ScanSettings, shared_endpoint
+from logscan.pipeline.executors import ExecutorReport, ScanJob, breaker_lines, complete_log
+from logscan.pipeline.log_scan import profile_of_log, replay_log, scan_one
+from logscan.pipeline.records import LogOutcome, LogStats
+from logscan.pipeline.run import Progress, Run
 
 log = logging.getLogger("logscan")
 
@@ -222,7 +222,7 @@ def run_ray(
     options: RayOptions | None = None,
 ) -> Run:
     """``logscan.scan(root, cfg, out=out)`` on Ray: the same outputs as the local executor."""
-    from logscan.scan import scan
+    from logscan.pipeline import scan
 
     return scan(root, cfg, out=out, progress=progress, cache=cache, executor=RayExecutor(options))
 

@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 from logscan.errors import LogscanError
-from logscan.scan.records import LogStats
+from logscan.pipeline.records import LogStats
 
 #: The shortest window (1 s): shorter ones would be mostly task overhead.
 MIN_WINDOW_NS = 1_000_000_000

@@ -1,8 +1,8 @@
 """The compute side of ``--executor ray``: what one Ray task (or actor call) does for one log.
 
-:func:`compute_log` builds a :class:`~logscan.scan.context.ScanContext` over an
+:func:`compute_log` builds a :class:`~logscan.pipeline.context.ScanContext` over an
 :class:`~logscan.distributed.overlay.OverlayCache`, runs the same
-:func:`~logscan.scan.log_scan.scan_one` as a local scan with no sinks, and
+:func:`~logscan.pipeline.log_scan.scan_one` as a local scan with no sinks, and
 returns the log's outcome (results, intervals, :class:`LogStats`) with the
 overlay's new entries (its shard). Detector
 bundles arrive as tars of their saved folders and are loaded once per process.
@@ -35,11 +35,11 @@ from logscan.distributed.overlay import (
     SqliteReader,
 )
 from logscan.outputs.sinks import OutputSink, RecordingSink, ThumbnailSink
-from logscan.scan.context import ScanContext
-from logscan.scan.executors import finish_log
-from logscan.scan.log_scan import scan_one
-from logscan.scan.records import LogOutcome
-from logscan.scan.run import Progress
+from logscan.pipeline.context import ScanContext
+from logscan.pipeline.executors import finish_log
+from logscan.pipeline.log_scan import scan_one
+from logscan.pipeline.records import LogOutcome
+from logscan.pipeline.run import Progress
 
 CacheAccess = Literal["auto", "file", "actor"]
 

@@ -150,7 +150,7 @@ def read_keyed(path: Path, key: str) -> str | None:
 #: ``run.json`` top-level keys about the scan's own run, not its results.
 RUN_ACTIVITY = frozenset({"created", "incremental"})
 #: ``run.json["summary"]`` counters of the work a scan did: a log reused from its part did
-#: none of it in this scan (:func:`logscan.scan.incremental.reused_stats` zeroes them).
+#: none of it in this scan (:func:`logscan.pipeline.incremental.reused_stats` zeroes them).
 WORK_COUNTERS = (
     "describe_computations",
     "detector_computations",

@@ -22,7 +22,15 @@ from typer.testing import CliRunner
 from logscan.cli import COMMANDS, SUMMARIES, app, load_command
 
 ROOT = Path(__file__).resolve().parents[2]
-HEAVY = ("torch", "transformers", "pandas", "pyarrow", "logscan.scan", "rerun", "logscan.detectors")
+HEAVY = (
+    "torch",
+    "transformers",
+    "pandas",
+    "pyarrow",
+    "logscan.pipeline",
+    "rerun",
+    "logscan.detectors",
+)
 CAM = "/cam/left/compressed"
 #: Stands in the probe's module set for "the command froze the heap before exiting".
 FROZE = "<gc frozen>"

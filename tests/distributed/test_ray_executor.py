@@ -38,8 +38,8 @@ from logscan.distributed import (
     windows,
 )
 from logscan.errors import CacheError, ConfigError
+from logscan.pipeline import Progress, Run, scan
 from logscan.records import interval_key
-from logscan.scan import Progress, Run, scan
 
 LOGS = [
     "drive/anomalous_stop_sign_01",
@@ -175,7 +175,7 @@ def test_limited_backend_caps_requests_to_real_server() -> None:
 
 def test_local_path_does_not_import_ray() -> None:
     code = (
-        "import sys, logscan.scan, logscan.cli, logscan.distributed; "
+        "import sys, logscan.pipeline, logscan.cli, logscan.distributed; "
         "from logscan.config import load_config; load_config(None, {'scan.executor': 'ray'}); "
         "assert 'ray' not in sys.modules, 'ray imported'"
     )

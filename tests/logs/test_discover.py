@@ -139,6 +139,7 @@ def test_logs_package_all_matches_its_exports() -> None:
         "mcap_index",
         "mcap_reader",
         "mcap_records",
+        "policy",
         "sampling",
         "split",
         "typestore",

@@ -25,6 +25,7 @@ from logscan.outputs.tables import (
     results_frame,
     results_from_frame,
 )
+from logscan.pipeline.stages import DetectItem, DetectStage, cached_map, threshold_of
 from logscan.records import (
     DetectorScore,
     Frame,
@@ -35,7 +36,6 @@ from logscan.records import (
     SceneObject,
     Verdict,
 )
-from logscan.scan.stages import DetectItem, DetectStage, cached_map, threshold_of
 
 H, W = 64, 80
 NOMINAL_PHRASES = ["car parked", "truck ahead", "pedestrian on the sidewalk", "stop sign"]

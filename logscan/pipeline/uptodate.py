@@ -26,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from logscan._io import atomic_write_text
-from logscan.scan.incremental import PARTS_DIR
+from logscan.pipeline.incremental import PARTS_DIR
 
 KEY_FILE = "run-key"
 #: The run's tables (``run.json`` is written by every scan; ``report_pages`` name the report's).

@@ -42,8 +42,8 @@ def with_verdicts(
 ) -> tuple[ScanConfig, list[str]]:
     """``cfg`` with its detectors fitted on the nominal logs plus ``run_dir``'s accepted
     intervals, and the notes that say so; ``cfg`` itself where the run holds none."""
+    from logscan.pipeline.incremental import log_fingerprint
     from logscan.review import accepted_reviews, fit_with_accepted
-    from logscan.scan.incremental import log_fingerprint
 
     run_dir = Path(run_dir)
     accepted = accepted_reviews(run_dir) if (run_dir / "reviews.json").is_file() else []

@@ -1,7 +1,7 @@
 """Executors: where a scan's logs are computed. A registry, one contract.
 
 An executor takes a :class:`ScanJob` (the context, the logs, the sinks) and
-returns an :class:`ExecutorReport`: one :class:`~logscan.scan.records.LogOutcome`
+returns an :class:`ExecutorReport`: one :class:`~logscan.pipeline.records.LogOutcome`
 per log it went through, in log order, with every sink told about each log
 (``on_log_done``) in that order. ``local`` scans the logs one after another in
 this process; ``ray`` (``logscan[ray]``) computes them on a Ray cluster and
@@ -19,9 +19,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
+from logscan.pipeline.context import ScanContext, ScanSettings
+from logscan.pipeline.records import LogOutcome
 from logscan.registry import Registry
-from logscan.scan.context import ScanContext, ScanSettings
-from logscan.scan.records import LogOutcome
 
 if TYPE_CHECKING:
     from logscan.outputs.sinks import OutputSink
@@ -117,7 +117,7 @@ class LocalExecutor:
         return cls(LocalOptions())
 
     def run(self, job: ScanJob) -> ExecutorReport:
-        from logscan.scan import log_scan  # (numpy and the stages: loaded only to scan)
+        from logscan.pipeline import log_scan  # (numpy and the stages: loaded only to scan)
 
         ctx = job.ctx
         outcomes: list[LogOutcome] = []
@@ -144,11 +144,11 @@ class LocalExecutor:
 EXECUTORS: Registry[type[Executor]] = Registry(
     "executor",
     {
-        "local": "logscan.scan.executors:LocalExecutor",
+        "local": "logscan.pipeline.executors:LocalExecutor",
         "ray": "logscan.distributed.executor:RayExecutor",
     },
     options={
-        "local": "logscan.scan.executors:LocalOptions",
+        "local": "logscan.pipeline.executors:LocalOptions",
         "ray": "logscan.distributed.executor:RayOptions",
     },
 )

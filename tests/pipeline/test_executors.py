@@ -22,10 +22,10 @@ from fakeserver import FakeLLMServer
 from logscan.config import ScanConfig, load_config
 from logscan.errors import ConfigError
 from logscan.logs import find_logs
+from logscan.pipeline import EXECUTORS, Run, ScanContext, ScanJob, get_executor, log_id, scan
+from logscan.pipeline.executors import ExecutorReport
+from logscan.pipeline.run import inside
 from logscan.records import Frame, FrameResult, Interval, SceneDescription
-from logscan.scan import EXECUTORS, Run, ScanContext, ScanJob, get_executor, log_id, scan
-from logscan.scan.executors import ExecutorReport
-from logscan.scan.run import inside
 
 pytestmark = pytest.mark.slow
 
@@ -219,7 +219,7 @@ def test_unknown_executor_is_a_config_error() -> None:
 @pytest.mark.parametrize("name", sorted(EXECUTORS))
 def test_entry_declares_its_options_and_builds_from_the_settings(name: str, tmp_path: Path) -> None:
     from logscan.cache import Cache
-    from logscan.scan.executors import executor_from_config
+    from logscan.pipeline.executors import executor_from_config
 
     cls = EXECUTORS[name]
     assert cls.name == name and dataclasses.is_dataclass(cls.Options)

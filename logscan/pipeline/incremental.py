@@ -41,7 +41,7 @@ from logscan import __version__
 from logscan._io import atomic_write_text, sha256_file
 from logscan.outputs._names import slug
 from logscan.outputs.page_keys import WORK_COUNTERS
-from logscan.scan.records import (
+from logscan.pipeline.records import (
     LogOutcome,
     LogResult,
     LogSkipped,
@@ -55,7 +55,7 @@ if TYPE_CHECKING:
     import pandas as pd
 
     from logscan.outputs.sinks import ThumbnailSink
-    from logscan.scan.context import ScanContext
+    from logscan.pipeline.context import ScanContext
 
 log = logging.getLogger("logscan")
 

@@ -10,9 +10,9 @@ import numpy as np
 import pytest
 
 from logscan.cache import Cache
+from logscan.pipeline.records import LogResult, LogStats
+from logscan.pipeline.stages import Cascade, cached_map
 from logscan.records import FrameResult, Interval
-from logscan.scan.records import LogResult, LogStats
-from logscan.scan.stages import Cascade, cached_map
 
 
 @dataclass
@@ -119,8 +119,8 @@ def test_stats_reject_foreign_addition() -> None:
 
 
 def test_scan_summary_lays_out_every_summed_counter_once_in_its_published_order() -> None:
-    from logscan.scan.records import LogOutcome
-    from logscan.scan.run import ScanSummary
+    from logscan.pipeline.records import LogOutcome
+    from logscan.pipeline.run import ScanSummary
 
     assert sorted(ScanSummary.TOTALS) == sorted([*LogStats.counter_names(), "llm_breaker"])
     a = LogOutcome("a", None, "boom", LogStats(frames=3, llm_requests=2, warnings=("w",)))

@@ -1,10 +1,10 @@
 """``scan_log``: one log through sample -> describe -> detect -> judge -> fuse -> intervals.
 
 Pure of output concerns: frames stream to the given sinks (``on_frame``) and
-the log's :class:`~logscan.scan.records.LogResult` comes back; which outputs
+the log's :class:`~logscan.pipeline.records.LogResult` comes back; which outputs
 exist, and when a log is done, is the executor's business. Frames are streamed
 in batches so memory does not grow with log length; every stage goes through
-:func:`~logscan.scan.stages.cached_map`.
+:func:`~logscan.pipeline.stages.cached_map`.
 """
 
 from __future__ import annotations
@@ -25,12 +25,11 @@ from logscan.coverage import (
 from logscan.errors import LogReadError, LogscanError
 from logscan.intervals import flag_reasons
 from logscan.models import profile_of
-from logscan.records import FrameResult, LogInfo, PerceptionLink, Reason, TopicInfo, Verdict
-from logscan.scan._batching import TRIM, batched
-from logscan.scan.context import ScanContext
-from logscan.scan.outcomes import skip_of
-from logscan.scan.records import LogOutcome, LogResult, LogSkipped, LogStats, ScoredFrame
-from logscan.scan.stages import (
+from logscan.pipeline._batching import TRIM, batched
+from logscan.pipeline.context import ScanContext
+from logscan.pipeline.outcomes import skip_of
+from logscan.pipeline.records import LogOutcome, LogResult, LogSkipped, LogStats, ScoredFrame
+from logscan.pipeline.stages import (
     DescribeStage,
     DetectItem,
     DetectStage,
@@ -38,6 +37,7 @@ from logscan.scan.stages import (
     cached_map,
     fuse_scored,
 )
+from logscan.records import FrameResult, LogInfo, PerceptionLink, Reason, TopicInfo, Verdict
 
 if TYPE_CHECKING:
     import numpy as np

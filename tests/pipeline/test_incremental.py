@@ -13,20 +13,20 @@ import pandas as pd
 import pytest
 
 import logscan.logs
-import logscan.scan.log_scan as log_scan
+import logscan.pipeline.log_scan as log_scan
 from logscan.config import load_config
 from logscan.outputs.report_data import log_page_relpath
 from logscan.outputs.sinks import recording_relpath
-from logscan.scan import scan
-from logscan.scan.context import ScanContext
-from logscan.scan.incremental import (
+from logscan.pipeline import scan
+from logscan.pipeline.context import ScanContext
+from logscan.pipeline.incremental import (
     EDGE_BYTES,
     PARTS_DIR,
     PartStore,
     log_fingerprint,
     settings_key,
 )
-from logscan.scan.records import LogOutcome, LogResult, LogStats
+from logscan.pipeline.records import LogOutcome, LogResult, LogStats
 
 SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs" / "manip"
 LOGS = ("baseline_03.mcap", "neutral_distractor_03.mcap", "neutral_distractor_09.bag")
@@ -138,7 +138,7 @@ def test_unchanged_tree_takes_the_run_table_touched_log_joins_the_parts(
     work: tuple[Path, Path], monkeypatch: pytest.MonkeyPatch
 ) -> None:
     from logscan.outputs.part_tables import PARTS_ATTR
-    from logscan.scan.incremental import StoredLog
+    from logscan.pipeline.incremental import StoredLog
 
     tree, run = work
     read: list[str] = []
@@ -354,8 +354,8 @@ def test_a_log_whose_llm_failed_is_not_stored(tmp_path: Path) -> None:
 
 
 def test_new_interval_ids_start_after_the_reused_ones() -> None:
+    from logscan.pipeline.incremental import Plan, StoredLog
     from logscan.records import Interval
-    from logscan.scan.incremental import Plan, StoredLog
 
     def stored(name: str, ids: list[int]) -> StoredLog:
         ivs = tuple(Interval(i, name, "/cam", 0, 1, 1, ("d",), 0, 1.0) for i in ids)

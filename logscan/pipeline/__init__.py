@@ -1,7 +1,9 @@
-"""``logscan scan``: discover -> (executor: per log scan_log) -> sinks -> ``Run``.
+"""The scan pipeline: discover -> plan -> (executor: per log scan_log) -> sinks -> ``Run``.
 
-:func:`scan` is the one function the CLI and the Python API both call. It
-builds the :class:`~logscan.scan.context.ScanContext` from the config, finds
+:func:`scan` is the one function the CLI and the Python API both call (``logscan.scan``
+is this function; the package is named apart from it, so nothing has to make a module
+callable). It
+builds the :class:`~logscan.pipeline.context.ScanContext` from the config, finds
 the logs (never the nominal set), picks the executor from ``EXECUTORS``, hands
 it the output sinks, sums the logs' stats into the summary and lets the sinks
 write the run. See docs/architecture.md, "Scan: stages, sinks, executors".
@@ -9,9 +11,7 @@ write the run. See docs/architecture.md, "Scan: stages, sinks, executors".
 
 from __future__ import annotations
 
-import sys
 import time
-import types
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -21,8 +21,8 @@ from logscan._lazy import lazy_getattr
 from logscan.cache import Cache
 from logscan.config import ScanConfig, load_config
 from logscan.errors import ConfigError
-from logscan.scan.context import ScanContext
-from logscan.scan.executors import (
+from logscan.pipeline.context import ScanContext
+from logscan.pipeline.executors import (
     EXECUTORS,
     Executor,
     ExecutorReport,
@@ -30,9 +30,9 @@ from logscan.scan.executors import (
     executor_from_config,
     get_executor,
 )
-from logscan.scan.outcomes import not_scanned
-from logscan.scan.records import LogOutcome, LogResult, LogStats, ScoredFrame
-from logscan.scan.run import (
+from logscan.pipeline.outcomes import not_scanned
+from logscan.pipeline.records import LogOutcome, LogResult, LogStats, ScoredFrame
+from logscan.pipeline.run import (
     NullProgress,
     Progress,
     Run,
@@ -42,13 +42,13 @@ from logscan.scan.run import (
     log_id,
     run_meta,
 )
-from logscan.scan.stages import threshold_of
+from logscan.pipeline.stages import threshold_of
 
 if TYPE_CHECKING:
     from logscan.outputs.sinks import OutputSink, RecordingSink, ThumbnailSink
-    from logscan.scan.incremental import Plan
-    from logscan.scan.log_scan import scan_log, scan_one
-    from logscan.scan.store import RunStore
+    from logscan.pipeline.incremental import Plan
+    from logscan.pipeline.log_scan import scan_log, scan_one
+    from logscan.pipeline.store import RunStore
 
 
 def _config(config: ScanConfig | Path | str | Mapping[str, Any] | None) -> ScanConfig:
@@ -104,7 +104,7 @@ def scan(
     dotted overrides (``{"llm.backend": "none", "scan.rate_hz": 2.0}``). ``executor``
     overrides ``scan.executor`` (e.g. a ``RayExecutor`` with its options). Where the run
     directory holds accepted verdicts, the detectors are fitted on the nominal logs plus
-    those intervals (:mod:`logscan.scan.verdicts`); ``verdicts=False`` ignores them.
+    those intervals (:mod:`logscan.pipeline.verdicts`); ``verdicts=False`` ignores them.
     """
     import logging
 
@@ -115,7 +115,7 @@ def scan(
     run_dir = Path(out) if out else default_out(root)
     taught: list[str] = []
     if verdicts:
-        from logscan.scan.verdicts import with_verdicts
+        from logscan.pipeline.verdicts import with_verdicts
 
         cfg, taught = with_verdicts(cfg, root, run_dir, warn=logging.getLogger("logscan").warning)
     ctx = ScanContext.from_config(cfg, cache=cache, progress=progress)
@@ -130,8 +130,8 @@ class _Scan:
 
     def run(self) -> Run:
         """plan -> execute -> commit: which logs need scanning, scan them, keep or write the outputs."""
-        from logscan.scan.incremental import settings_key
-        from logscan.scan.store import RunStore
+        from logscan.pipeline.incremental import settings_key
+        from logscan.pipeline.store import RunStore
 
         ctx, start = self.ctx, time.perf_counter()
         paths, names, nominal = self._find()
@@ -344,24 +344,5 @@ __all__ = [
 __getattr__ = lazy_getattr(
     __name__,
     globals(),
-    {"scan_log": "logscan.scan.log_scan", "scan_one": "logscan.scan.log_scan"},
+    {"scan_log": "logscan.pipeline.log_scan", "scan_one": "logscan.pipeline.log_scan"},
 )
-
-
-class _ScanModule(types.ModuleType):
-    """``logscan.scan`` is this package *and* the API function: ``logscan.scan(path, ...)``.
-
-    Importing the subpackage binds ``logscan.scan`` to the module (Python's import
-    system does that), so the module itself is made callable, forwarding to :func:`scan`.
-    """
-
-    def __call__(
-        self,
-        path: Path | str,
-        config: ScanConfig | Path | str | Mapping[str, Any] | None = None,
-        **kwargs: Any,
-    ) -> Run:
-        return scan(path, config, **kwargs)
-
-
-sys.modules[__name__].__class__ = _ScanModule

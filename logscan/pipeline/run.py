@@ -1,7 +1,7 @@
 """A scan's run: ``Run`` (the tables it wrote), ``ScanSummary``, the ``Progress`` protocol, ``run.json``.
 
 ``Run.load`` is the one reader of a run directory; ``ScanSummary.of`` sums the
-logs' :class:`~logscan.scan.records.LogStats` into the run's totals; ``run_meta``
+logs' :class:`~logscan.pipeline.records.LogStats` into the run's totals; ``run_meta``
 assembles ``run.json``.
 """
 
@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 
 from logscan import __version__
 from logscan.errors import LogscanError
-from logscan.scan.records import LogOutcome, LogStats
+from logscan.pipeline.records import LogOutcome, LogStats
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -83,7 +83,7 @@ class ScanSummary:
     """The run's totals (``run.json["summary"]``, ``logscan scan --json``).
 
     What the run says of its logs (found, scanned, skipped, failed; reused), the
-    logs' :class:`~logscan.scan.records.LogStats` summed (``totals``: every counter is
+    logs' :class:`~logscan.pipeline.records.LogStats` summed (``totals``: every counter is
     declared there, once) and the run-level lines. :meth:`as_dict` lays them out.
     """
 

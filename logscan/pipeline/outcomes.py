@@ -12,8 +12,8 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
+from logscan.pipeline.records import LogOutcome, LogSkipped
 from logscan.records import LogInfo, TopicInfo
-from logscan.scan.records import LogOutcome, LogSkipped
 
 
 def _topic_list(topics: Sequence[TopicInfo], limit: int = 4) -> str:

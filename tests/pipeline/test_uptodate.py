@@ -1,4 +1,4 @@
-"""A rescan of an unchanged tree keeps the run's tables and report (``logscan.scan.uptodate``)."""
+"""A rescan of an unchanged tree keeps the run's tables and report (``logscan.pipeline.uptodate``)."""
 
 from __future__ import annotations
 
@@ -20,12 +20,12 @@ from logscan.config import load_config
 from logscan.outputs._names import report_pages
 from logscan.outputs.page_keys import RUN_ACTIVITY, SUMMARY_ACTIVITY, stamp_created, steady_meta
 from logscan.outputs.part_tables import PARTS_ATTR
+from logscan.pipeline import scan
+from logscan.pipeline.incremental import PARTS_DIR, reused_stats
+from logscan.pipeline.records import LogStats
+from logscan.pipeline.run import Run
+from logscan.pipeline.uptodate import KEY_FILE, TABLES
 from logscan.review import REVIEWS_FILE
-from logscan.scan import scan
-from logscan.scan.incremental import PARTS_DIR, reused_stats
-from logscan.scan.records import LogStats
-from logscan.scan.run import Run
-from logscan.scan.uptodate import KEY_FILE, TABLES
 
 SAMPLES = Path(__file__).resolve().parents[2] / "sample_logs" / "manip"
 LOGS = ("baseline_03.mcap", "neutral_distractor_09.bag")
@@ -96,7 +96,7 @@ def test_a_kept_run_loads_neither_pandas_nor_numpy(work: tuple[Path, Path]) -> N
     tree, run = work
     code = (
         "import sys, json\n"
-        "from logscan.scan import scan\n"
+        "from logscan.pipeline import scan\n"
         f"r = scan({str(tree)!r}, {{'llm.backend': 'none', 'scan.rate_hz': 1.0, "
         f"'scan.cache': {str(run.parent / 'cache.sqlite')!r}}}, out={str(run)!r})\n"
         "print(json.dumps([r.summary['logs_reused'], 'pandas' in sys.modules, "

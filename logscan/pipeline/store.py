@@ -4,11 +4,11 @@ Work is already done at three levels, each keyed by content:
 
 * **stage results** (a frame's description, a detector's score, an LLM answer) live in
   the content-keyed :class:`~logscan.cache.Cache`, which every stage reaches through
-  :func:`~logscan.scan.stages.cached_map`;
+  :func:`~logscan.pipeline.stages.cached_map`;
 * **logs**: a log whose content fingerprint and the scan settings are unchanged is not
-  opened again; its stored part (:mod:`~logscan.scan.incremental`) is its outcome;
+  opened again; its stored part (:mod:`~logscan.pipeline.incremental`) is its outcome;
 * **outputs**: when every log was reused or skipped and the run's inputs are unchanged,
-  the tables and report are kept as they are (:mod:`~logscan.scan.uptodate`).
+  the tables and report are kept as they are (:mod:`~logscan.pipeline.uptodate`).
 
 :class:`RunStore` is the one face of the last two: :meth:`RunStore.plan` says which logs
 need scanning, :meth:`RunStore.save` keeps each log as it finishes (so a crashed scan
@@ -23,10 +23,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from logscan.scan import uptodate
-from logscan.scan.incremental import PartStore, Plan
-from logscan.scan.records import LogOutcome, LogResult
-from logscan.scan.run import Run
+from logscan.pipeline import uptodate
+from logscan.pipeline.incremental import PartStore, Plan
+from logscan.pipeline.records import LogOutcome, LogResult
+from logscan.pipeline.run import Run
 
 if TYPE_CHECKING:
     import pandas as pd
