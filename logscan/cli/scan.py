@@ -189,34 +189,10 @@ def scan_command(
         typer.echo(json.dumps({"run": str(run.dir), **s, **extra}, indent=2))
     else:
         t = Table(title=f"logscan scan {path}", show_header=False)
-        for key in (
-            "logs",
-            "logs_scanned",
-            "logs_skipped",
-            "logs_failed",
-            "logs_reused",
-            "logs_rescanned",
-            "logs_removed",
-            "frames",
-            "frames_flagged",
-            "frames_unobserved",
-            "frames_unmatched",
-            "frames_no_source",
-            "intervals",
-            "detector_computations",
-            "detector_cache_hits",
-            "llm_requests",
-            "llm_retried",
-            "llm_failed",
-            "llm_skipped_by_breaker",
-            "llm_cache_hits",
-            "llm_skipped_by_cascade",
-            "llm_skipped_unobserved",
-            "llm_undetermined",
-            "corrupt_frames",
-            "wall_s",
-        ):
-            t.add_row(key.replace("_", " "), str(s.get(key, "")))
+        for key, value in s.items():  # every count of run.json's summary, in its order
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                continue
+            t.add_row(key.replace("_", " "), str(value))
             if key == "logs_skipped":
                 for reason, n in (s.get("logs_skipped_by_reason") or {}).items():
                     t.add_row(f"  {literal(reason)}", str(n))
