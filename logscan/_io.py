@@ -177,8 +177,8 @@ class BackgroundWriter:
     Each file is written to a temporary name beside its target; every 32 files (and on
     :meth:`flush`) the thread fsyncs them one after another and renames each over its
     target, so a reader, or the disk after a crash, sees the old file or the whole new
-    one, as with :func:`atomic_write_bytes`, at a third of its cost a file (0.13 against
-    0.36 s for 241 frames of 80 kB on this machine's disk). The file system's time
+    one, as with :func:`atomic_write_bytes`, at a fraction of its cost a file (the fsyncs
+    run back to back instead of between the caller's writes). The file system's time
     overlaps the caller's work, files land in call order, and at most 16 writes wait
     (the caller then blocks on the oldest), so memory stays bounded. :meth:`flush`
     returns when every write so far has landed; the first write that failed is raised

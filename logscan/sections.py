@@ -86,7 +86,7 @@ class LLMConfig(FlatLLMReaders):
     ensemble: int = 0
     #: Ask the LLM only where a fast detector flags or the description is novel.
     #: ``None`` (the default) means: on for an embedded backend (``local``, ``llamacpp``),
-    #: whose ~0.1-0.3 s per description would dominate a scan, off for a server.
+    #: whose time per description would dominate a scan, off for a server.
     cascade: bool | None = None
     #: A frame counts as novel for the cascade when a text detector's score exceeds
     #: ``cascade_margin`` x its threshold.

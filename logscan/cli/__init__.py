@@ -74,15 +74,16 @@ SUMMARIES = {
 }
 
 #: Commands whose outputs are all written and closed by logscan itself when they return:
-#: their process ends without a last garbage collection of the objects still alive, 0.1 s
-#: of a 1 s ``logscan frames`` here (``gc.freeze``; objects are still freed as their
-#: modules are torn down, only reference cycles are left to the operating system).
+#: their process ends without a last garbage collection of the objects still alive, which
+#: for a short command is a sizeable share of its time (``gc.freeze``; objects are still
+#: freed as their modules are torn down, only reference cycles are left to the operating
+#: system).
 QUICK_EXIT = frozenset({"info", "frames"})
 
 #: Commands that do no linear algebra. numpy's and OpenCV's OpenBLAS each start a thread
 #: per further core when they load, and those threads spin for a while waiting for work
-#: that never comes: 0.09 s of CPU per 0.3 s on 2 cores here, taken from the command's
-#: own reading and JPEG checking. For these commands they start none
+#: that never comes, on the cores the command's own reading and JPEG checking need. For
+#: these commands they start none
 #: (``OPENBLAS_NUM_THREADS=1`` unless the user set it; it must be set before numpy loads).
 NO_BLAS_THREADS = frozenset({"info", "frames"})
 
@@ -181,7 +182,7 @@ def build_app(plugins: Iterable[EntryPoint]) -> typer.Typer:
     target = typer.Typer(
         name="logscan",
         cls=LazyGroup,
-        rich_markup_mode=None,  # plain help: typer's rich help costs 0.2 s of imports per call
+        rich_markup_mode=None,  # plain help: typer's rich help imports rich's markdown on every call
         help="Find semantic anomalies in recorded robot logs (MCAP, ROS 1 .bag, ROS 2 bags).",
         no_args_is_help=True,
         add_completion=False,
@@ -197,7 +198,7 @@ def build_app(plugins: Iterable[EntryPoint]) -> typer.Typer:
 
 def installed_plugins() -> list[EntryPoint]:
     """The installed ``logscan.commands`` entry points (reads every installed package's
-    metadata: about 0.05 s, plus each plugin's own imports when it registers)."""
+    metadata, plus each plugin's own imports when it registers)."""
     from importlib.metadata import entry_points
 
     return list(entry_points(group=COMMAND_GROUP))

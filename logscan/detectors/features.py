@@ -98,11 +98,9 @@ class BackboneFeatures:
         return BackboneFeatures(self.pooled[idx], None if self.logits is None else self.logits[idx])
 
 
-#: Frames per backbone pass. 8 keeps a batch's activations in cache on CPU: measured
-#: (``bench/scan.py --backbone``, 48 frames 640x480, 2 torch threads, AMD EPYC) 2.5x the
-#: frames/s of batch 32, the default before, with identical features (batch 4: the same
-#: speed; 16: 1.4x; 64: 0.8x; channels-last on top: 1.09x more, but features move by 7e-6).
-#: With one torch thread, batches of 8 and 32 differ by up to 2e-5 in the features.
+#: Frames per backbone pass. 8 keeps a batch's activations in the CPU's cache, where larger
+#: batches spill out of it (``bench/scan.py --backbone`` compares batch sizes). Features do
+#: not depend on the batch beyond float rounding (up to 2e-5 between batches of 8 and 32).
 BATCH_SIZE = 8
 
 

@@ -46,7 +46,7 @@ def onnx_available() -> bool:
     """Whether ONNX Runtime imports and the ``onnx`` package (torch's exporter needs it)
     is installed. Checked once per process; an installed but broken ONNX Runtime (a
     missing shared library) says so in one line and counts as absent, so ``auto`` runs on
-    torch. ``onnx`` itself is not imported (0.8 s here): only an export needs it."""
+    torch. ``onnx`` itself is not imported (a heavy import): only an export needs it."""
     if not _AVAILABLE:
         from importlib.util import find_spec
 

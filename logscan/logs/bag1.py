@@ -1,8 +1,8 @@
 """ROS 1 bags through rosbags' ROS 1 reader alone, without its ``AnyReader``.
 
 ``rosbags.highlevel`` imports rosbags' ROS 2 storages whatever it opens (ruamel.yaml,
-``importlib.metadata``, apsw): 0.07 s of a 0.6 s ``logscan frames`` of a ROS 1 bag
-here. :class:`Ros1Reader` is the part of ``AnyReader`` that
+``importlib.metadata``, apsw), which a ROS 1 bag never needs and a short command pays
+for on every run. :class:`Ros1Reader` is the part of ``AnyReader`` that
 :class:`~logscan.logs.bag_reader.RosbagLog` uses, for ROS 1 bags: the same
 connections, topics, time-ordered messages and deserialisation, with the type store
 built from the definition every ROS 1 connection carries and each definition checked

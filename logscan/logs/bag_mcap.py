@@ -46,7 +46,7 @@ def _int(v: Any) -> int | None:
 
 def read_metadata(folder: Path) -> BagMetadata:
     """Parse ``folder/metadata.yaml``; raise :class:`LogReadError` with one line if unusable."""
-    import yaml  # PyYAML (with libyaml): ~100x faster than rosbags' pure-Python ruamel here
+    import yaml  # PyYAML with libyaml: C, where rosbags' ruamel.yaml is pure Python
 
     loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
     path = folder / "metadata.yaml"

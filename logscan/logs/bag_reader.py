@@ -115,7 +115,7 @@ class RosbagLog(ReaderBase):
         if self.path.is_file() and self.path.stat().st_size == 0:
             raise LogReadError(f"{str(self.path)!r}: empty file (0 bytes)")
         # A ROS 1 bag carries every connection's definition (rosbags reads each as .msg
-        # text): no default store (the Noetic one would cost 0.19 s, 215 types).
+        # text): no default store (building the Noetic one means parsing all its types).
         paths = self._parts or [self.path]
         try:
             reader = Ros1Reader(paths) if self.is_ros1 else _ros2_reader(paths)

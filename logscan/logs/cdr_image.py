@@ -1,9 +1,8 @@
 """``sensor_msgs/msg/CompressedImage`` in ROS 2 CDR, read without rosbags.
 
 The camera message of nearly every ROS 2 recording. Building rosbags' deserialiser
-for it (importing its type system, parsing the schema, generating code) took
-40-75 ms of a 0.6 s ``logscan frames`` of a 120 s MCAP here, once per process, for a
-layout of five fields. :func:`is_standard` accepts a channel's ``ros2msg`` schema
+for it (importing its type system, parsing the schema, generating code) is a large
+share of a short ``logscan frames``, once per process, for a layout of five fields. :func:`is_standard` accepts a channel's ``ros2msg`` schema
 only when it declares exactly the upstream fields (``std_msgs/Header header``,
 ``string format``, ``uint8[] data``, with the upstream ``Header`` and ``Time``
 sections); any other schema is left to rosbags. :func:`decode` checks the bytes as

@@ -91,7 +91,7 @@ def gap_counts(slots: np.ndarray) -> tuple[int, int]:
     """Empty grid slots between used ones, and how many runs of them (gaps) there are."""
     if slots.size < 2:
         return 0, 0
-    used = np.sort(slots)  # np.unique would import numpy.ma (20 ms of ``logscan frames``)
+    used = np.sort(slots)  # not np.unique: it imports numpy.ma, a cost for a short command
     used = used[np.concatenate(([True], used[1:] != used[:-1]))]
     jumps = np.diff(used) - np.uint64(1)
     return int(jumps.sum()), int((jumps > 0).sum())

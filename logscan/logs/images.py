@@ -166,9 +166,9 @@ def check_compressed(blob: bytes, fmt: str = "") -> tuple[bytes, str]:
     The same verdict as :func:`decode_compressed` at a third of its cost for JPEG:
     libjpeg decodes at 1/8 scale in grey, which still reads every entropy-coded block
     (where damage shows) but skips the inverse DCT at full size, the chroma upsampling
-    and the colour conversion (0.84 against 2.67 ms a 640x480 frame here; on 3000
-    randomly damaged frames, flipped bits, truncations, inserted, zeroed and repeated
-    bytes, both said "corrupt" for the same 2117: ``tests/logs/test_images.py``).
+    and the colour conversion (on randomly damaged frames, flipped bits, truncations,
+    inserted, zeroed and repeated bytes, both give the same verdicts:
+    ``tests/logs/test_images.py``).
     A PNG is decoded in full: zlib has no cheaper pass.
     """
     _, kind, off = _checked_decode(blob, fmt, reduced=True)

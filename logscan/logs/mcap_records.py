@@ -34,8 +34,8 @@ CHUNK_CACHE = 2
 _FEED = 1 << 18  # compressed bytes handed to a decompressor at a time
 
 
-#: Decoders by (encoding, schema): building one parses the schema (~15 ms for a ROS 2
-#: image type), so they are shared by every log with the same schema in this process.
+#: Decoders by (encoding, schema): building one parses the schema, which costs more than
+#: decoding a message, so they are shared by every log with the same schema in this process.
 _DECODERS: dict[tuple[str, str, str, bytes], Callable[[bytes], Any]] = {}
 
 
@@ -54,9 +54,9 @@ class Inflater:
     A sampled message sits on average half-way into its chunk, so stopping at
     its end saves about half of the decompression a whole-chunk read costs. The
     output is kept as the decompressor's pieces, never grown into one buffer: each
-    fresh page of a growing buffer is a page fault (0.3 s of faults for 137 MB here,
-    against 0.03 s for the decompression itself), while pieces of one size reuse the
-    memory the previous chunk's pieces were freed from.
+    fresh page of a growing buffer is a page fault, which costs more than decompressing
+    into it, while pieces of one size reuse the memory the previous chunk's pieces were
+    freed from.
     """
 
     def __init__(
@@ -161,9 +161,8 @@ def ros2msg_decoder(schema: Schema) -> Callable[[bytes], Any] | None:
     """A CDR decoder built by rosbags from a ``ros2msg`` schema (its own definition, then
     ``MSG: pkg/Type`` sections), or None where rosbags cannot read the schema.
 
-    rosbags generates a deserialiser per type: 0.09 ms a ``vision_msgs/Detection2DArray``
-    of the sample drives against 0.26 ms with ``mcap_ros2``'s interpreter (the sample
-    tree decodes 13458 messages a cold scan). The messages carry the same fields and
+    rosbags generates a deserialiser per type, which decodes a detection array several
+    times faster than ``mcap_ros2``'s interpreter. The messages carry the same fields and
     values; arrays of numbers come as numpy arrays (``tests/logs/test_mcap_reader.py``).
     """
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore

@@ -238,7 +238,7 @@ def sample_encoded(
     :func:`~logscan.logs.images.image_file_bytes`); what ``logscan frames`` writes. The
     check runs on a helper thread while the next chosen messages are read
     (:func:`~logscan._threads.ahead`): libjpeg's time then overlaps the read and
-    decompression, 0.55 against 0.70 s for 241 frames of a 120 s MCAP here.
+    decompression.
     """
     return _sample(
         log, topic, rate_hz, time_source, stats, window, (_encoded, _video_encoded), ahead

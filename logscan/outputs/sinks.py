@@ -65,8 +65,8 @@ class ThumbnailSink(OutputSink):
     in magenta, labelled with the detector and the object, over the heat map a reason
     carries (the autoencoder's reconstruction error).
 
-    The files are written on a background thread while the scan goes on (1.5 ms a file
-    on this machine's disk, against 0.3 ms to encode it); every one of a log's files has
+    The files are written on a background thread while the scan goes on (writing a file
+    durably takes longer than encoding it); every one of a log's files has
     landed, and the thread has stopped, before the log is done. A write that failed is
     raised from a later frame's ``on_frame`` (that log fails) or from ``on_log_done``
     (the scan stops, one line).

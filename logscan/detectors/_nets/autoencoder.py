@@ -57,10 +57,9 @@ def train_autoencoder(
     torch.manual_seed(seed)
     perm = torch.randperm(n, generator=gen)
     n_val = max(1, round(val_fraction * n))
-    # Trained channels-last: oneDNN's transposed-convolution backward is faster so (8 epochs
-    # on 228 random 64x64 frames: 5.1-8.2 s -> 3.7-4.2 s; the manipulation fit of a cold
-    # sample scan: 19.8/25.9 s -> 18.6/20.1 s). The trained model goes back to the default
-    # layout, in which it is scored and saved as before.
+    # Trained channels-last: oneDNN's transposed-convolution backward is faster in that
+    # layout on CPU. The trained model goes back to the default layout, in which it is
+    # scored and saved as before.
     cl = torch.channels_last
     x = x.contiguous(memory_format=cl)
     val, train = x[perm[:n_val]], x[perm[n_val:]]
