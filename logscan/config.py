@@ -22,6 +22,7 @@ from logscan.llm.registry import BACKENDS, NO_BACKEND, backend_class, uses_llm
 from logscan.registry import Registry, check_required, option_names, parse_options
 from logscan.sections import (  # plugged sections: bottom layer
     CALIBRATION_GROUPS,
+    EXECUTORS,
     DescribeConfig,
     DetectConfig,
     LLMConfig,
@@ -91,7 +92,7 @@ class ScanConfig:
     recordings: bool = True
     report: bool = True
     #: Where per-log compute runs: "local" (this process) or "ray" (a Ray cluster).
-    executor: Literal["local", "ray"] = "local"
+    executor: str = "local"
     #: Ray cluster for ``executor = "ray"``: "" starts a local one, "auto", or "ray://host:10001".
     ray_address: str = ""
     #: A camera with perception observed on fewer than this share of its sampled
@@ -371,8 +372,7 @@ def validate(cfg: ScanConfig, where: str = "config") -> None:
         )
     if cfg.batch_size < 1:
         raise ConfigError(f"{where}: batch_size must be >= 1, got {cfg.batch_size!r}")
-    if cfg.executor not in ("local", "ray"):
-        raise ConfigError(f"{where}: executor must be 'local' or 'ray', got {cfg.executor!r}")
+    EXECUTORS.check(cfg.executor, "scan.executor", where)
     addr = cfg.ray_address
     if addr and addr != "auto" and not addr.startswith("ray://") and ":" not in addr:
         raise ConfigError(

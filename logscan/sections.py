@@ -141,4 +141,26 @@ class DetectConfig:
         return cls.options(self.detectors.get(name, {}), **base)
 
 
-__all__ = ["CALIBRATION_GROUPS", "NO_BACKEND", "DescribeConfig", "DetectConfig", "LLMConfig"]
+#: Executor name -> class (``module:class`` entries, imported on first use). Declared here,
+#: at the bottom, so that the config checks ``scan.executor`` against the registry without
+#: importing an executor; ``logscan.pipeline.executors`` re-exports it.
+EXECUTORS: Registry[Any] = Registry(
+    "executor",
+    {
+        "local": "logscan.pipeline.executors:LocalExecutor",
+        "ray": "logscan.distributed.executor:RayExecutor",
+    },
+    options={
+        "local": "logscan.pipeline.executors:LocalOptions",
+        "ray": "logscan.distributed.executor:RayOptions",
+    },
+)
+
+__all__ = [
+    "CALIBRATION_GROUPS",
+    "EXECUTORS",
+    "NO_BACKEND",
+    "DescribeConfig",
+    "DetectConfig",
+    "LLMConfig",
+]

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 from logscan.pipeline.context import ScanContext, ScanSettings
 from logscan.pipeline.records import LogOutcome
 from logscan.registry import Registry
+from logscan.sections import EXECUTORS as _EXECUTORS
 
 if TYPE_CHECKING:
     from logscan.outputs.sinks import OutputSink
@@ -140,18 +141,9 @@ class LocalExecutor:
         return ExecutorReport(outcomes, errors, warnings, None, mode)
 
 
-#: Executor name -> class (``module:class`` entries, imported on first use).
-EXECUTORS: Registry[type[Executor]] = Registry(
-    "executor",
-    {
-        "local": "logscan.pipeline.executors:LocalExecutor",
-        "ray": "logscan.distributed.executor:RayExecutor",
-    },
-    options={
-        "local": "logscan.pipeline.executors:LocalOptions",
-        "ray": "logscan.distributed.executor:RayOptions",
-    },
-)
+#: Executor name -> class: the registry is declared in :mod:`logscan.sections` (the config
+#: checks names against it without importing an executor).
+EXECUTORS: Registry[type[Executor]] = _EXECUTORS
 
 
 def get_executor(name: str, **options: Any) -> Executor:

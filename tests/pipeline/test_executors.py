@@ -228,3 +228,11 @@ def test_entry_declares_its_options_and_builds_from_the_settings(name: str, tmp_
     settings = ScanContext.from_config(cfg, cache=Cache(tmp_path / "c.sqlite")).settings
     built = executor_from_config(settings)
     assert type(built) is cls
+
+
+def test_the_config_checks_the_executor_against_the_registry() -> None:
+    from logscan.config import load_config
+
+    with pytest.raises(ConfigError, match=r"scan.executor = 'dask' is not a known executor \(valid: 'local', 'ray'\)"):  # fmt: skip
+        load_config(None, {"scan.executor": "dask"})
+    assert load_config(None, {"scan.executor": "ray"}).executor == "ray"
