@@ -171,6 +171,7 @@ class AnnotationsDescriber:
             self.topic,
             self.tolerance_ns,
             self.labels_path,
+            tuple(sorted(self.semantics.labels.items())),  # what the file said, not only where
             tuple(sorted(self.semantics.json_map.paths.items())),
             self.semantics.json_map.box_format,
             self.match,

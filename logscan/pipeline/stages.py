@@ -19,6 +19,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Literal, Protocol, TypeVar, runtime_checkable
 
+from logscan import __version__
 from logscan.cache import Cache, make_key
 from logscan.codec import description_from_json, description_to_json
 from logscan.records import DetectorScore, Frame, Reason, SceneDescription, Verdict
@@ -149,7 +150,8 @@ def describe_fingerprint(describer: Describer) -> str | None:
 
 
 class DescribeStage:
-    """Frames -> scene descriptions; cached by frame digest where the describer is costly.
+    """Frames -> scene descriptions, cached: by frame digest where the describer is costly
+    (a model), by the log's content, camera and time where it reads the log's perception.
 
     A describer that relates each frame to the ones before it over another describer's
     output (``relations``: a ``source`` and a ``relate(frames, descriptions, context)``)
@@ -171,15 +173,43 @@ class DescribeStage:
         self.describer = describer
         self.context = context
         self._fingerprint = describe_fingerprint(describer)
+        #: A describer that reads only the log's messages (no pixels, no model call) is
+        #: cached by the log's content: a rescan after a verdict (new detectors, same
+        #: log) describes no frame again.
+        self._logged: str | None = None if describer.needs_images else str(describer.fingerprint)
+        self._logs: dict[str, str] = {}
 
     @property
     def fingerprint(self) -> str:
         return self._fingerprint or self.describer.name
 
     def keys(self, item: Frame) -> tuple[str, ...] | None:
-        if self._fingerprint is None:  # cheap (logged detections): recomputed every scan
+        if self._fingerprint is not None:  # costly: the frame's content is the key
+            return (make_key(NS_DESCRIBE, self._fingerprint, item.digest),)
+        if self._logged is None:
             return None
-        return (make_key(NS_DESCRIBE, self._fingerprint, item.digest),)
+        # from the log's own perception: what was logged around the frame decides, so the
+        # log's content fingerprint, the camera and the frame's time are the key
+        return (
+            make_key(
+                NS_DESCRIBE, "logged", __version__, self._logged, self._log_key(item.log),
+                item.topic, item.t_ns, item.digest,
+            ),
+        )  # fmt: skip
+
+    def _log_key(self, log: str) -> str:
+        key = self._logs.get(log)
+        if key is None:
+            from pathlib import Path
+
+            from logscan.pipeline.incremental import log_fingerprint
+
+            try:
+                key = log_fingerprint(Path(log))
+            except OSError:
+                key = f"unreadable:{log}"  # never equal to a content fingerprint
+            self._logs[log] = key
+        return key
 
     def compute(self, items: Sequence[Frame]) -> list[SceneDescription]:
         return list(self.describer.describe(items, self.context))

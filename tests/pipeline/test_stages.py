@@ -151,3 +151,40 @@ def test_scan_summary_lays_out_every_summed_counter_once_in_its_published_order(
         {"empty log": 1},
     )
     assert d["errors"] == ["a: boom"] and d["warnings"] == ["w", "run"] and d["wall_s"] == 1.235
+
+
+def test_descriptions_from_logged_perception_are_cached_by_the_logs_content(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """A rescan with other detectors describes no frame again; a changed log describes anew."""
+    import shutil
+
+    from coverage_logs import CAMERA, write_ros2_drive
+
+    from logscan.describe import context_for, describer_from_config
+    from logscan.logs import SamplingPolicy, open_log
+    from logscan.pipeline.stages import DescribeStage
+    from logscan.sections import DescribeConfig
+
+    bag = write_ros2_drive(tmp_path / "bag", seconds=4.0, perception_until_s=4.0)
+    cache = Cache(tmp_path / "c.sqlite")
+    describer = describer_from_config(DescribeConfig())
+    assert not describer.needs_images
+
+    def describe(path):  # type: ignore[no-untyped-def]
+        with open_log(path) as lg:
+            stage = DescribeStage(describer, context_for(lg, describer, lg.info))
+            frames = list(SamplingPolicy().frames(lg, CAMERA))
+            return cached_map(stage, frames, cache)
+
+    first, n1 = describe(bag)
+    again, n2 = describe(bag)
+    assert n1.computed == len(first) > 0 and n2.computed == 0
+    assert [d.objects for d in again] == [d.objects for d in first]
+    other = tmp_path / "other"  # the same frames, perception that stops after 1 s
+    write_ros2_drive(other, seconds=4.0, perception_until_s=1.0)
+    changed, n3 = describe(other)
+    assert n3.computed == len(changed)  # another log: nothing taken from the first
+    shutil.rmtree(bag)
+    write_ros2_drive(bag, seconds=4.0, perception_until_s=1.0)  # the same path, new content
+    rewritten, n4 = describe(bag)
+    assert n4.computed == len(rewritten)
+    assert [d.state for d in rewritten] == [d.state for d in changed] != [d.state for d in first]

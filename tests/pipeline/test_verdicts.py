@@ -29,7 +29,7 @@ NOMINAL = ("drive_stop_sign_01.mcap", "drive_traffic_light_01.mcap", "drive_stop
 def _scan(tree: Path, run: Path, *flags: str) -> dict:
     res = CliRunner().invoke(
         app,
-        ["scan", str(tree), "--out", str(run), "--cache", str(run.parent / "c.sqlite"),
+        ["scan", str(tree), "--out", str(run), "--cache", str(tree.parent / "c.sqlite"),
          "--detectors", "embedding", "--json", *flags],
     )  # fmt: skip
     assert res.exit_code == 0, res.output
@@ -84,6 +84,8 @@ def test_one_verdict_per_cause_teaches_the_rescan_and_ignore_verdicts_undoes_it(
     assert {r["note"] for r in reviews.values()} == {"parked cars are ordinary"}
 
     taught = _scan(tree, run)  # no flag: the run's verdicts are nominal data
+    assert taught["describe_computations"] == 0  # the frames' descriptions come from the cache
+    assert taught["logs_rescanned"] == len(LOGS) and taught["detector_computations"] > 0
     assert any(
         "3 accepted interval(s) from 1 cause(s) are nominal data" in n for n in taught["notes"]
     )
