@@ -13,9 +13,11 @@ at most ``max_distance``, by default the distance between two wordings of one th
 ``detect.embedding.threshold_floor`` = 0.085) form one cause, by complete linkage: every
 pair in a cause is that close, so a chain of small steps never joins two different
 things. "stop sign on a van" and "stop sign on the pole by the road" share words, not a
-cause (distance 0.36). An interval no text detector explained (only image detectors
-flagged it) is a cause of its own: logscan does not yet group intervals by their
-backbone features.
+cause (distance 0.36). Intervals no text detector explained (only image detectors
+flagged them) are grouped, per dominant detector, by the backbone features of their
+peak frames: two are one cause when their peaks are as close as a peak is to the frame
+beside it in its own interval (the median of that drift over the intervals grouped),
+again by complete linkage. An interval whose frames could not be read stays single.
 
 Causes are computed by the scan from its intervals and kept in ``run.json["causes"]``;
 a rescan whose intervals and phrases are unchanged reuses them without loading the
@@ -163,20 +165,52 @@ def _clusters(phrases: Sequence[str], embed: Callable[[list[str]], Any], max_d: 
     return [of[p] for p in phrases]
 
 
+#: An image-only interval's peak frame: its backbone feature vector, and its cosine
+#: distance to the frame beside it in the interval (``None``: a one-frame interval).
+ImageFeature = tuple[Any, float | None]
+
+
+def _image_clusters(keys: Sequence[str], features: Mapping[str, ImageFeature]) -> list[int]:
+    """A cluster label per interval key: complete linkage on the cosine distance of the
+    peak frames' features, cut at the median drift between adjacent frames."""
+    import numpy as np
+
+    drifts = [float(x) for k in keys if (x := features[k][1]) is not None]
+    if len(keys) < 2 or not drifts:
+        return list(range(len(keys)))
+    v = np.stack([np.asarray(features[k][0], dtype=np.float64).ravel() for k in keys])
+    v /= np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-12)
+    d = np.clip(1.0 - v @ v.T, 0.0, 2.0)
+    np.fill_diagonal(d, 0.0)
+    from scipy.cluster.hierarchy import fcluster, linkage
+    from scipy.spatial.distance import squareform
+
+    z = linkage(squareform(d, checks=False), method="complete")
+    return [int(x) for x in fcluster(z, t=float(np.median(drifts)), criterion="distance")]
+
+
 def group_causes(
     inputs: Sequence[CauseInput],
     embed: Callable[[list[str]], Any],
     max_distance: float = MAX_DISTANCE,
+    image_features: Mapping[str, ImageFeature] | None = None,
 ) -> list[Cause]:
-    """Group flagged intervals into causes, the largest first (see the module doc)."""
+    """Group flagged intervals into causes, the largest first (see the module doc);
+    ``image_features`` (by interval key) are the peak frames of image-only intervals."""
     worded = [i for i in inputs if i.phrase]
-    groups: dict[tuple[str, int], list[CauseInput]] = {}
+    groups: dict[tuple[str, str, int], list[CauseInput]] = {}
     if worded:
         labels = _clusters([str(i.phrase) for i in worded], embed, max_distance)
         for i, label in zip(worded, labels, strict=True):
-            groups.setdefault(("text", label), []).append(i)
-    for k, i in enumerate(x for x in inputs if not x.phrase):
-        groups[("image", k)] = [i]
+            groups.setdefault(("text", "", label), []).append(i)
+    feats = image_features or {}
+    unworded = [x for x in inputs if not x.phrase]
+    for k, i in enumerate(x for x in unworded if x.key not in feats):
+        groups[("single", i.key, k)] = [i]  # no frame to compare: single
+    for det in sorted({x.detector for x in unworded if x.key in feats}):
+        members = [x for x in unworded if x.key in feats and x.detector == det]
+        for i, label in zip(members, _image_clusters([m.key for m in members], feats), strict=True):
+            groups.setdefault(("image", det, label), []).append(i)
     causes = [_cause(members, embed) for members in groups.values()]
     causes.sort(key=lambda c: (-c.size, -c.peak_ratio, c.id))
     return [replace(c, number=n) for n, c in enumerate(causes, start=1)]
@@ -216,15 +250,23 @@ def causes_for(
     previous: Mapping[str, Any] | None,
     embed: Callable[[], Callable[[list[str]], Any]],
     max_distance: float = MAX_DISTANCE,
+    image_features: Callable[[Sequence[Interval]], Mapping[str, ImageFeature]] | None = None,
 ) -> dict[str, Any]:
     """``run.json["causes"]`` for a run's intervals: the previous run's causes when their
-    inputs are unchanged (no encoder is loaded), else grouped now (``embed()`` gives the
-    phrase encoder)."""
+    inputs are unchanged (no encoder is loaded, no frame read), else grouped now
+    (``embed()`` gives the phrase encoder; ``image_features(intervals)`` the peak frames'
+    features of the image-only intervals)."""
     inputs = [cause_input(iv) for iv in intervals]
     digest = inputs_digest(inputs, max_distance)
     if previous and previous.get("inputs") == digest and isinstance(previous.get("causes"), list):
         return dict(previous)
-    causes = group_causes(inputs, embed(), max_distance) if inputs else []
+    unworded = {i.key for i in inputs if not i.phrase}
+    feats: Mapping[str, ImageFeature] = {}
+    if image_features is not None and len(unworded) > 1:
+        feats = image_features([iv for iv in intervals if iv.key in unworded])
+    needs_text = any(i.phrase for i in inputs)
+    text = embed() if needs_text else (lambda texts: [])
+    causes = group_causes(inputs, text, max_distance, feats) if inputs else []
     return {
         "version": CAUSES_VERSION,
         "inputs": digest,
@@ -317,6 +359,7 @@ __all__ = [
     "MAX_DISTANCE",
     "Cause",
     "CauseInput",
+    "ImageFeature",
     "cause_input",
     "causes_for",
     "find_cause",

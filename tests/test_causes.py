@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from itertools import count
 
+import numpy as np
 import pytest
 
 from logscan.causes import (
@@ -89,3 +90,21 @@ def test_an_interval_without_reasons_is_a_cause_of_its_own() -> None:
     assert inp == CauseInput(iv.key, 0, "x.mcap", "/cam", T0, T0 + 1, T0, 1.5, "mahalanobis", None, None)  # fmt: skip
     [cause] = group_causes([inp], embed=lambda texts: pytest.fail("no phrase to embed"))
     assert cause.size == 1 and cause.phrase is None
+
+
+def test_image_only_intervals_group_by_their_peak_frames_features() -> None:
+    rng = np.random.default_rng(0)
+    scene_a, scene_b = rng.normal(size=64), rng.normal(size=64)
+    ivs = [_iv(f"log_{k}.mcap", None, 10 * k, detector="scod") for k in range(5)]
+    ivs.append(_iv("log_x.mcap", None, 70, detector="mahalanobis"))
+    near = [scene_a + 0.02 * rng.normal(size=64) for _ in range(3)] + [scene_b, scene_b + 0.02 * rng.normal(size=64)]  # fmt: skip
+    feats = {iv.key: (f, 0.01) for iv, f in zip(ivs, near, strict=False)}
+    feats[ivs[5].key] = (scene_a, 0.01)  # another detector: never merged with scod's
+    causes = group_causes([cause_input(iv) for iv in ivs], embed=lambda t: pytest.fail("no phrase"),
+                          image_features=feats)  # fmt: skip
+    assert sorted(c.size for c in causes) == [1, 2, 3]
+    big = max(causes, key=lambda c: c.size)
+    assert big.detector == "scod" and set(big.intervals) == {iv.key for iv in ivs[:3]}
+    assert big.phrase is None and len(big.logs) == 3
+    alone = group_causes([cause_input(iv) for iv in ivs], embed=lambda t: [], image_features={})
+    assert [c.size for c in alone] == [1] * 6  # no frames to compare: every one single

@@ -12,7 +12,7 @@ write the run. See docs/architecture.md, "Scan: stages, sinks, executors".
 from __future__ import annotations
 
 import time
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -124,6 +124,46 @@ def scan(
     return _Scan(ctx, root, run_dir, runner).run()
 
 
+def peak_features(
+    ctx: ScanContext, paths: Mapping[str, Path], intervals: Sequence[Any]
+) -> dict[str, tuple[Any, float | None]]:
+    """The backbone features of each interval's peak frame, and the cosine distance from it
+    to the frame beside it in the interval (what :mod:`logscan.causes` groups image-only
+    intervals by). A log or frame that cannot be read leaves its interval out (single)."""
+    import numpy as np
+
+    from logscan.detectors.features import shared_extractor
+    from logscan.errors import LogscanError
+    from logscan.logs import open_log
+
+    out: dict[str, tuple[Any, float | None]] = {}
+    by_log: dict[str, list[Any]] = {}
+    for iv in intervals:
+        by_log.setdefault(iv.log, []).append(iv)
+    extractor = None
+    for log, ivs in by_log.items():
+        if log not in paths:
+            continue
+        try:
+            with open_log(paths[log]) as lg:
+                for iv in ivs:
+                    window = (int(iv.start_ns), int(iv.end_ns) + 1)
+                    frames = [f for f in ctx.sampling.frames(lg, iv.topic) if window[0] <= f.t_ns < window[1]]  # fmt: skip
+                    if not frames:
+                        continue
+                    k = min(range(len(frames)), key=lambda j: abs(frames[j].t_ns - iv.peak_t_ns))
+                    pair = [frames[k]] + ([frames[k + 1] if k + 1 < len(frames) else frames[k - 1]]
+                                          if len(frames) > 1 else [])  # fmt: skip
+                    extractor = extractor or shared_extractor()
+                    f = extractor.extract([p.image for p in pair]).pooled.astype(np.float64)
+                    f /= np.maximum(np.linalg.norm(f, axis=1, keepdims=True), 1e-12)
+                    drift = float(1.0 - f[0] @ f[1]) if len(f) > 1 else None
+                    out[iv.key] = (f[0], drift)
+        except (LogscanError, ValueError):
+            continue
+    return out
+
+
 class _Scan:
     def __init__(self, ctx: ScanContext, root: Path, run_dir: Path, executor: Executor) -> None:
         self.ctx, self.root, self.run_dir, self.executor = ctx, root, run_dir, executor
@@ -191,7 +231,11 @@ class _Scan:
 
             return shared_encoder().encode
 
-        return causes_for([iv for res in done for iv in res.intervals], old, encoder)
+        ivs = [iv for res in done for iv in res.intervals]
+        paths = dict(zip(self.plan_names, self.plan_paths, strict=True))
+        return causes_for(
+            ivs, old, encoder, image_features=lambda todo: peak_features(self.ctx, paths, todo)
+        )
 
     def _find(self) -> tuple[list[Path], list[str], Path | None]:
         """The logs to scan (never the nominal set), their names in the run, the nominal set."""
@@ -199,7 +243,9 @@ class _Scan:
 
         nominal = self.ctx.models.nominal_dir(self.root)
         paths = [p for p in find_logs(self.root) if not inside(p, nominal)]
-        return paths, [log_id(p, self.root) for p in paths], nominal
+        names = [log_id(p, self.root) for p in paths]
+        self.plan_paths, self.plan_names = paths, names
+        return paths, names, nominal
 
     def _execute(self, plan: Plan, store: RunStore, outputs: _Outputs) -> ExecutorReport:
         """Scan the logs the plan names on the executor; each is stored as it finishes."""

@@ -41,6 +41,7 @@ from logscan import __version__
 from logscan._io import atomic_write_text, sha256_file
 from logscan.outputs._names import slug
 from logscan.outputs.page_keys import WORK_COUNTERS
+from logscan.pipeline.fingerprint import EDGE_BYTES, files_of, log_fingerprint
 from logscan.pipeline.records import (
     LogOutcome,
     LogResult,
@@ -62,8 +63,6 @@ log = logging.getLogger("logscan")
 PARTS_DIR = "parts"
 #: Bumped when a part's layout changes (older parts are then rescanned).
 PART_FORMAT = 3
-#: Bytes hashed at each end of each file of a log.
-EDGE_BYTES = 64 * 1024
 #: Config keys that change where or how fast a scan runs, never its results.
 VOLATILE_KEYS = frozenset(
     {
@@ -75,33 +74,6 @@ VOLATILE_KEYS = frozenset(
         "llm.capabilities_ttl_s",
     }
 )
-
-
-def _files_of(path: Path) -> list[Path]:
-    if path.is_file():
-        return [path]
-    return sorted(p for p in path.rglob("*") if p.is_file())
-
-
-def log_fingerprint(path: Path) -> str:
-    """A cheap content fingerprint of a log file or ROS 2 bag folder (no full read).
-
-    Per file: its name within the log, size, mtime in ns, and the first and last
-    :data:`EDGE_BYTES` (an MCAP's footer and summary, a ROS 1 bag's header and
-    index, a ROS 2 bag's ``metadata.yaml`` whole).
-    """
-    path = Path(path)
-    h = hashlib.sha256()
-    for f in _files_of(path):
-        st = f.stat()
-        rel = f.name if f == path else f.relative_to(path).as_posix()
-        h.update(f"{rel}\0{st.st_size}\0{st.st_mtime_ns}\0".encode())
-        with open(f, "rb") as fh:
-            h.update(fh.read(EDGE_BYTES))
-            if st.st_size > EDGE_BYTES:
-                fh.seek(max(EDGE_BYTES, st.st_size - EDGE_BYTES))
-                h.update(fh.read(EDGE_BYTES))
-    return h.hexdigest()
 
 
 def _flatten(d: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -123,7 +95,7 @@ def models_fingerprint(ctx: ScanContext, nominal: Path | None) -> str:
     models = ctx.config.models
     if models:
         root = Path(models)
-        for f in _files_of(root) if root.exists() else []:
+        for f in files_of(root) if root.exists() else []:
             st = f.stat()
             h.update(f"{f.relative_to(root).as_posix()}\0{st.st_size}\0{st.st_mtime_ns}\0".encode())
         return "models:" + h.hexdigest()

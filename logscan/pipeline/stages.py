@@ -202,7 +202,7 @@ class DescribeStage:
         if key is None:
             from pathlib import Path
 
-            from logscan.pipeline.incremental import log_fingerprint
+            from logscan.pipeline.fingerprint import log_fingerprint
 
             try:
                 key = log_fingerprint(Path(log))
