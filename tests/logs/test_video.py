@@ -293,3 +293,34 @@ def test_vp9_and_av1_frames_equal_a_whole_stream_decode(
         frames = list(sample_frames(lg, VCAM, 2.0, stats=st))
     assert st.corrupt == [] and [f.t_ns for f in frames] == [times[i] for i in sel]
     assert all(np.array_equal(f.image, ref[i]) for f, i in zip(frames, sel, strict=True))
+
+
+def test_a_stream_with_b_frames_decodes_as_the_reference(tmp_path: Path) -> None:
+    """x264's defaults (as ffmpeg_image_transport may leave them) reorder frames: a packet's
+    frame still comes back for the packet's time, equal to a whole-stream decode."""
+    from fractions import Fraction
+
+    import av
+    from logfiles import times_at
+    from videofiles import pattern
+
+    cc = av.CodecContext.create("libx264", "w")
+    cc.width, cc.height, cc.pix_fmt = 64, 48, "yuv420p"
+    cc.time_base, cc.framerate, cc.gop_size, cc.max_b_frames = Fraction(1, 30), 30, 30, 2
+    cc.options = {"preset": "veryfast", "x264-params": "keyint=30:min-keyint=30:scenecut=0:bframes=2:threads=1"}  # fmt: skip
+    packets: list[tuple[bytes, bool]] = []
+    for i in range(90):
+        frame = av.VideoFrame.from_ndarray(pattern(i, 64, 48), format="rgb24").reformat(format="yuv420p")  # fmt: skip
+        frame.pts = i
+        packets.extend((bytes(p), bool(p.is_keyframe)) for p in cc.encode(frame))
+    packets.extend((bytes(p), bool(p.is_keyframe)) for p in cc.encode(None))
+    times = times_at(30, 3)[: len(packets)]
+    log = write_video_log("fox-protobuf", tmp_path, packets, times)
+    ref = reference([p for p, _ in packets])
+    stats = SampleStats()
+    with open_log(log) as lg:
+        frames = list(sample_frames(lg, VCAM, 2.0, stats=stats))
+    pos = {t: i for i, t in enumerate(times)}
+    assert len(frames) == len(select_sample_indices(np.asarray(times), 2.0)) and not stats.corrupt
+    for f in frames:
+        assert np.array_equal(f.image, ref[pos[f.t_ns]])
