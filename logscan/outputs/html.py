@@ -26,7 +26,7 @@ from markupsafe import escape
 
 from logscan import _templates as tpl
 from logscan._io import atomic_write_text
-from logscan.causes import Cause, load_causes, review_cost
+from logscan.causes import load_causes, review_cost
 from logscan.errors import OutputError
 from logscan.outputs._names import REPORT_SCRIPT
 from logscan.outputs.coverage_html import coverage_rows, flagged_count, notices, unobserved_count
@@ -48,9 +48,16 @@ from logscan.outputs.report_data import (
     nominal_distributions,
     peak_row,
     queue,
-    ratio,
     rel_s,
     without_nominal,
+)
+from logscan.outputs.review_views import (
+    cause_cards,
+    closest_calls,
+    detector_scores,
+    filmstrip,
+    log_outcome_counts,
+    not_scanned_groups,
 )
 from logscan.outputs.tables import detector_names
 from logscan.outputs.timeline import timeline_svg
@@ -203,71 +210,6 @@ def _index(
     )
 
 
-#: Keyframes shown on a cause's card.
-CAUSE_KEYFRAMES = 4
-
-
-def cause_cards(causes: Sequence[Cause], q: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
-    """The review queue's cause cards: every cause of two or more intervals, with its
-    intervals (queue rows), review states, logs and its strongest keyframes."""
-    by_key = {str(r["key"]): r for r in q}
-    cards = []
-    for c in causes:
-        rows = [by_key[k] for k in c.intervals if k in by_key]
-        if len(rows) < 2:
-            continue  # an interval of no larger cause stays single in the queue
-        states = {st: sum(1 for r in rows if r["state"] == st) for st in STATES}
-        strongest = sorted(rows, key=lambda r: -float(r["peak"] or 0.0))
-        cards.append(
-            {
-                "cause": c,
-                "rows": sorted(rows, key=lambda r: (r["log"], r["start_ns"])),
-                "states": states,
-                "keyframes": [r for r in strongest if r["thumb"]][:CAUSE_KEYFRAMES],
-                "flagged_s": sum(float(r["duration_s"]) for r in rows),
-            }
-        )
-    return cards
-
-
-def log_outcome_counts(meta: Mapping[str, Any], n_scanned: int) -> list[dict[str, Any]]:
-    """The index's first line of counts: logs found, scanned, skipped, failed."""
-    summary = meta.get("summary") or {}
-    found = int(summary.get("logs", n_scanned) or 0)
-    scanned = int(summary.get("logs_scanned", n_scanned) or 0)
-    skipped = int(summary.get("logs_skipped", 0) or 0)
-    failed = int(summary.get("logs_failed", 0) or 0)
-    return [
-        {"state": "found", "n": found, "href": "#logs"},
-        {"state": "scanned", "n": scanned, "href": "#logs"},
-        {"state": "skipped", "n": skipped, "href": "#not-scanned" if skipped else ""},
-        {"state": "failed", "n": failed, "href": "#not-scanned" if failed else ""},
-    ]
-
-
-def not_scanned_groups(rows: Sequence[Mapping[str, Any]]) -> list[dict[str, Any]]:
-    """``run.json["not_scanned"]`` grouped by reason, failed logs first, then the skip reasons."""
-    groups: dict[str, list[Mapping[str, Any]]] = {}
-    for r in rows:
-        groups.setdefault(str(r.get("group") or r.get("state") or "?"), []).append(r)
-    order = sorted(groups, key=lambda g: (g != "failed", g))
-    return [
-        {
-            "group": g,
-            "state": "failed" if g == "failed" else "skipped",
-            "rows": [
-                {
-                    "log": str(r.get("log", "")),
-                    "path": str(r.get("path", "")),
-                    "reason": str(r.get("reason", "")),
-                }
-                for r in groups[g]
-            ],
-        }
-        for g in order
-    ]
-
-
 # -- per log -----------------------------------------------------------------
 def _pick(rows: list[dict[str, Any]], peak_t: int) -> list[dict[str, Any]]:
     if len(rows) <= MAX_THUMBS:
@@ -276,22 +218,6 @@ def _pick(rows: list[dict[str, Any]], peak_t: int) -> list[dict[str, Any]]:
     idx = {round(i * step) for i in range(MAX_THUMBS)}
     idx |= {i for i, r in enumerate(rows) if int(r["t_ns"]) == peak_t}
     return [rows[i] for i in sorted(idx)]
-
-
-def _peak_scores(peak: Mapping[str, Any], detectors: Sequence[str]) -> list[dict[str, Any]]:
-    out = []
-    for d in detectors:
-        s, t = peak.get(f"score_{d}"), peak.get(f"threshold_{d}")
-        if s is None or pd.isna(s):
-            continue
-        f = peak.get(f"flag_{d}")
-        thr = None if t is None or pd.isna(t) else float(t)
-        out.append({
-            "detector": d, "score": s, "threshold": t,
-            "ratio": float("nan") if thr is None else ratio(float(s), thr),
-            "flag": "–" if f is None or pd.isna(f) else ("flagged" if bool(f) else "normal"),
-        })  # fmt: skip
-    return out
 
 
 def _card(q: dict[str, Any], start: int | None, detectors: Sequence[str]) -> dict[str, Any]:
@@ -320,7 +246,7 @@ def _card(q: dict[str, Any], start: int | None, detectors: Sequence[str]) -> dic
             }
             for o in reasoning
         ],
-        "peak_scores": _peak_scores(peak, detectors),
+        "peak_scores": detector_scores(peak, detectors),
         "reason_note": _REASON_NOTE.get(q["reason_source"], ""),
     }
 
@@ -357,82 +283,6 @@ def _fused_of(meta: Mapping[str, Any], log: str, dets: Sequence[str]) -> list[st
     profile = str(((meta.get("logs") or {}).get(log) or {}).get("profile") or "")
     fused = (meta.get("fused") or {}).get(profile)
     return [d for d in dets if d in fused] if fused else list(dets)
-
-
-#: A log's filmstrip shows at most this many frames per camera (one every N seconds beyond).
-FILMSTRIP_MAX = 120
-#: The "closest calls" list: the most anomalous frames that stayed under every threshold.
-CLOSEST_CALLS = 8
-
-
-def _frame_state(flag: Any) -> str:
-    if flag is None or (isinstance(flag, float) and flag != flag) or pd.isna(flag):
-        return "unobserved"
-    return "flagged" if bool(flag) else "normal"
-
-
-def filmstrip(
-    sel: pd.DataFrame, start: int | None, limit: int = FILMSTRIP_MAX
-) -> list[dict[str, Any]]:
-    """Per camera, the log's sampled frames in time order (every k-th one past ``limit``:
-    flagged and unobserved frames are kept first), marked flagged, unobserved or normal."""
-    out = []
-    for topic in sorted(set(sel["topic"].astype(str))) if len(sel) else []:
-        tsel = sel[sel["topic"] == topic].sort_values("t_ns")
-        rows = tsel.to_dict("records")
-        step = max(1, -(-len(rows) // limit))
-        picked = [r for k, r in enumerate(rows) if k % step == 0]
-        if step > 1:  # a long log: the flagged frames between the picks stay visible
-            flagged = [r for k, r in enumerate(rows) if k % step and _frame_state(r.get("flag_fused")) == "flagged"]  # fmt: skip
-            picked = sorted([*picked, *flagged[: limit // 4]], key=lambda r: int(r["t_ns"]))
-        frames = [
-            {
-                "t_s": rel_s(r["t_ns"], start),
-                "state": _frame_state(r.get("flag_fused")),
-                "thumb": "../" + str(r["thumb"]) if r.get("thumb") else None,
-                "interval": None if pd.isna(r.get("interval_id")) else int(r["interval_id"]),
-            }
-            for r in picked
-        ]
-        states = {st: sum(1 for r in rows if _frame_state(r.get("flag_fused")) == st)
-                  for st in ("flagged", "unobserved", "normal")}  # fmt: skip
-        out.append({"topic": topic, "frames": frames, "every_s": step / 2.0 if step > 1 else None,
-                    "n": len(rows), "states": states})  # fmt: skip
-    return out
-
-
-def closest_calls(
-    sel: pd.DataFrame, dets: Sequence[str], start: int | None, k: int = CLOSEST_CALLS
-) -> list[dict[str, Any]]:
-    """The frames that came nearest a threshold without being flagged: the highest
-    score / threshold under 1 of any of ``dets`` (the fused detectors, whose flags decide),
-    per frame, strongest first."""
-    rows = []
-    for r in sel.to_dict("records") if len(sel) else []:
-        if _frame_state(r.get("flag_fused")) == "flagged":
-            continue
-        best: tuple[float, str] | None = None
-        for d in dets:
-            sc, th = r.get(f"score_{d}"), r.get(f"threshold_{d}")
-            if sc is None or th is None or pd.isna(sc) or pd.isna(th):
-                continue
-            x = ratio(float(sc), float(th))
-            if x == x and 0.0 < x < 1.0 and (best is None or x > best[0]):
-                best = (x, d)
-        if best is not None:
-            rows.append((best, r))
-    rows.sort(key=lambda t: -t[0][0])
-    return [
-        {
-            "ratio": b[0],
-            "detector": b[1],
-            "topic": str(r["topic"]),
-            "t_s": rel_s(r["t_ns"], start),
-            "thumb": "../" + str(r["thumb"]) if r.get("thumb") else None,
-            "description": str(r.get("description") or "")[:200],
-        }
-        for b, r in rows[:k]
-    ]
 
 
 def _log_page(inputs: Mapping[str, Any], reviews: Mapping[str, Review]) -> str:

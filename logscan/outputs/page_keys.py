@@ -39,6 +39,7 @@ _TAIL = 128
 RENDERERS = (
     "logscan.outputs.html",
     "logscan.outputs.report_data",
+    "logscan.outputs.review_views",
     "logscan.outputs.timeline",
     "logscan.outputs.coverage_html",
     "logscan.outputs.page_keys",
