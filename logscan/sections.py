@@ -152,7 +152,7 @@ EXECUTORS: Registry[Any] = Registry(
     },
     options={
         "local": "logscan.pipeline.executors:LocalOptions",
-        "ray": "logscan.distributed.executor:RayOptions",
+        "ray": "logscan.distributed.cluster:RayOptions",
     },
 )
 

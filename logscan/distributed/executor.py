@@ -33,158 +33,33 @@ import functools
 import logging
 import time
 from collections import deque
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, ClassVar, Literal
+from typing import Any, ClassVar
 
 from logscan.cache import Cache
 from logscan.config import ScanConfig
 from logscan.distributed import windows
+from logscan.distributed.cluster import ActorPool, RayOptions, TaskDispatch, ensure_ray, import_ray
 from logscan.distributed.limiter import ActorLimiter, LeaseLimiter
 from logscan.distributed.overlay import merge_shards
+from logscan.distributed.replay import profile_of_log, replay_log
 from logscan.distributed.worker import (
-    CacheAccess,
     CacheServer,
-    ComputeActor,
     TaskResult,
     TaskSpec,
-    compute_log,
     node_id,
     pack_bundle,
 )
-from logscan.errors import ConfigError
 from logscan.outputs.sinks import RecordingSink, ThumbnailSink
 from logscan.pipeline.context import ScanContext, ScanSettings, shared_endpoint
 from logscan.pipeline.executors import ExecutorReport, ScanJob, breaker_lines, complete_log
-from logscan.pipeline.log_scan import profile_of_log, replay_log, scan_one
+from logscan.pipeline.log_scan import scan_one
 from logscan.pipeline.records import LogOutcome, LogStats
 from logscan.pipeline.run import Progress, Run
 
 log = logging.getLogger("logscan")
-
-
-@dataclass(frozen=True)
-class RayOptions:
-    """How the scan uses Ray (the CLI sets ``address``; the rest is API-only)."""
-
-    #: ``""`` starts a local cluster (or reuses ``ray.init`` done by the caller);
-    #: ``"auto"`` joins the cluster of this node; ``"ray://host:10001"`` a remote one.
-    address: str = ""
-    #: CPUs a local cluster started here gets (``None`` = all).
-    local_num_cpus: int | None = None
-    num_cpus_per_task: float = 1.0
-    #: GPUs (fractions allowed) each compute task reserves: image detectors, OWL-ViT.
-    num_gpus_per_task: float = 0.0
-    resources: Mapping[str, float] = field(default_factory=dict)
-    #: Ray re-runs a task whose worker died this many times (restarts an actor as often).
-    max_retries: int = 3
-    #: ``0``: one Ray task per log. ``N > 0``: a pool of N long-lived compute actors, each
-    #: holding the resources above (e.g. one GPU) and its loaded models for the whole scan.
-    actors: int = 0
-    #: How workers read the run's cache: the file (same machine), the cache-server
-    #: actor (any machine), or ``auto`` (file on the driver's node, actor elsewhere).
-    cache_access: CacheAccess = "auto"
-    #: Global LLM request rate for the endpoint (``None`` = only the concurrency limit).
-    llm_requests_per_s: float | None = None
-    #: torch intra-op threads in each task (``None``: Ray's default, ``num_cpus_per_task``).
-    #: Neural scores are bit-identical to a local scan only at the local thread count.
-    threads_per_task: int | None = None
-    #: A picklable Progress the workers report to (tests use it to inject faults).
-    worker_progress: Progress | None = None
-    #: Who writes a log's thumbnails and recording: ``workers`` (each task, into the run
-    #: directory: it must be on a file system every node sees, like the logs), ``driver``
-    #: (replays each log's frames after the compute phase), or ``auto``: the workers on a
-    #: one-node cluster of this machine, else (several nodes, ``ray://``) the driver.
-    outputs: Literal["auto", "workers", "driver"] = "auto"
-    #: Logs longer than two windows of this many seconds of log time get one window task
-    #: per window first (``distributed/windows.py``); ``0`` never splits.
-    window_s: float = 300.0
-
-
-# --------------------------------------------------------------------------- driver side
-def _import_ray() -> Any:
-    try:
-        import ray
-    except ImportError as err:
-        raise ConfigError(
-            "executor 'ray' needs Ray: pip install 'logscan[ray]' (ray is not installed)"
-        ) from err
-    return ray
-
-
-def _ensure_ray(ray: Any, opts: RayOptions) -> bool:
-    """Connect to (or start) a cluster; True when this call started it (and must stop it)."""
-    if ray.is_initialized():
-        return False
-    try:
-        if opts.address:
-            ray.init(address=opts.address, include_dashboard=False)
-        else:
-            ray.init(num_cpus=opts.local_num_cpus, include_dashboard=False)
-    except (ConnectionError, RuntimeError, ValueError) as err:
-        where = opts.address or "a local cluster"
-        raise ConfigError(f"ray address {where!r}: cannot connect: {err}") from err
-    return True
-
-
-class _Dispatch:
-    """One Ray task per log, all submitted at once; Ray schedules them on free resources."""
-
-    def __init__(self, ray: Any, opts: RayOptions) -> None:
-        self.remote = ray.remote(compute_log).options(
-            num_cpus=opts.num_cpus_per_task,
-            num_gpus=opts.num_gpus_per_task,
-            resources=dict(opts.resources) or None,
-            max_retries=opts.max_retries,
-            retry_exceptions=False,
-        )
-
-    def ready(self) -> bool:
-        return True
-
-    def submit(self, spec: TaskSpec, bundles_ref: Any) -> Any:
-        return self.remote.remote(spec, bundles_ref)
-
-    def done(self, ref: Any) -> None:
-        """``ref`` finished (its result has not been fetched yet)."""
-
-    def close(self) -> None:
-        """Release what the dispatcher holds."""
-
-
-class _ActorPool(_Dispatch):
-    """N compute actors with resource requests; each takes the next log when it is free."""
-
-    def __init__(self, ray: Any, opts: RayOptions) -> None:
-        self.ray = ray
-        cls = ray.remote(ComputeActor).options(
-            num_cpus=opts.num_cpus_per_task,
-            num_gpus=opts.num_gpus_per_task,
-            resources=dict(opts.resources) or None,
-            max_restarts=opts.max_retries,
-            max_task_retries=opts.max_retries,
-        )
-        self.actors = [cls.remote() for _ in range(opts.actors)]
-        self.free = list(self.actors)
-        self.busy: dict[Any, Any] = {}
-
-    def ready(self) -> bool:
-        return bool(self.free)
-
-    def submit(self, spec: TaskSpec, bundles_ref: Any) -> Any:
-        actor = self.free.pop()
-        ref = actor.compute.remote(spec, bundles_ref)
-        self.busy[ref] = actor
-        return ref
-
-    def done(self, ref: Any) -> None:
-        self.free.append(self.busy.pop(ref))
-
-    def close(self) -> None:
-        for actor in self.actors:
-            self.ray.kill(actor)
-        self.actors, self.free = [], []
 
 
 class RayExecutor:
@@ -194,7 +69,7 @@ class RayExecutor:
     Options: ClassVar[type[RayOptions]] = RayOptions
 
     def __init__(self, options: RayOptions | None = None) -> None:
-        self.ray = _import_ray()  # fail before the scan starts, naming the extra
+        self.ray = import_ray()  # fail before the scan starts, naming the extra
         self.options = options
 
     @classmethod
@@ -204,7 +79,7 @@ class RayExecutor:
 
     def run(self, job: ScanJob) -> ExecutorReport:
         opts = self.options or RayOptions(address=job.ctx.settings.ray_address)
-        started = _ensure_ray(self.ray, opts)
+        started = ensure_ray(self.ray, opts)
         try:
             return _RayScan(self.ray, job, opts).run()
         finally:
@@ -302,7 +177,9 @@ class _RayScan:
             )
             # a log computed here (its task failed) goes through the same global limit
             self.ctx = dataclasses.replace(ctx, limiter=ActorLimiter(limiter))
-        dispatch: _Dispatch = _ActorPool(ray, opts) if opts.actors > 0 else _Dispatch(ray, opts)
+        dispatch: TaskDispatch = (
+            ActorPool(ray, opts) if opts.actors > 0 else TaskDispatch(ray, opts)
+        )
         pending: dict[Any, str] = {}
         planned = windows.plan(job.paths, job.names, opts.window_s, ctx.settings.time_source)
         try:
@@ -415,7 +292,11 @@ class _RayScan:
         )
 
     def _fan_out(
-        self, dispatch: _Dispatch, bundles_ref: Any, pending: dict[Any, str], specs: list[TaskSpec]
+        self,
+        dispatch: TaskDispatch,
+        bundles_ref: Any,
+        pending: dict[Any, str],
+        specs: list[TaskSpec],
     ) -> _Phase1:
         """Submit the tasks; merge each shard into the run's cache as it arrives."""
         ray = self.ray

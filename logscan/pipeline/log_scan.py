@@ -74,7 +74,8 @@ class _Tally:
         )
 
 
-def _cameras(ctx: ScanContext, info: LogInfo) -> list[TopicInfo]:
+def cameras_of(ctx: ScanContext, info: LogInfo) -> list[TopicInfo]:
+    """The camera topics of a log the scan samples (``scan.cameras``, else every camera)."""
     wanted = ctx.settings.cameras
     return [t for t in info.topics_with_role("camera") if not wanted or t.name in wanted]
 
@@ -110,7 +111,7 @@ class _LogScan:
                 raise LogReadError(info.errors[0])
             tally.warnings.extend(f"{name}: {w}" for w in info.warnings)
             profile = profile_of(info) if s.profile == "auto" else s.profile
-            cameras = _cameras(ctx, info)
+            cameras = cameras_of(ctx, info)
             if not cameras:
                 raise skip_of(info, ctx.settings.cameras)
             expected = sum(
@@ -419,39 +420,4 @@ def scan_one(
     return LogOutcome(name, result, None, result.stats)
 
 
-def replay_log(ctx: ScanContext, path: Path, name: str, sinks: Sequence[OutputSink]) -> None:
-    """Stream a log's sampled frames and descriptions to ``sinks`` again (no detector, no LLM).
-
-    For an executor that computed the results elsewhere (Ray) and writes the
-    per-frame outputs (recordings, thumbnails) here; descriptions come from the cache.
-    """
-    from logscan.describe import context_for
-    from logscan.logs import open_log
-
-    s = ctx.settings
-    with open_log(path) as lg:
-        context = context_for(lg, ctx.describer, lg.info)
-        describe = DescribeStage(ctx.describer, context)
-        for cam in _cameras(ctx, lg.info):
-            stream = ctx.sampling.frames(lg, cam.name)
-            for batch in batched(stream, s.batch_size):
-                descs, _ = cached_map(describe, batch, ctx.cache)
-                for frame, desc in zip(batch, descs, strict=True):
-                    for sink in sinks:
-                        sink.on_frame(name, frame, desc)
-
-
-def profile_of_log(ctx: ScanContext, path: Path) -> str | None:
-    """The profile a log is scanned with; ``None`` for a log that cannot be opened."""
-    if ctx.settings.profile != "auto":
-        return ctx.settings.profile
-    from logscan.logs import open_log
-
-    try:
-        with open_log(path) as lg:
-            return profile_of(lg.info)
-    except LogscanError:
-        return None  # the scan reports the broken log
-
-
-__all__ = ["profile_of_log", "replay_log", "scan_log", "scan_one"]
+__all__ = ["cameras_of", "scan_log", "scan_one"]
