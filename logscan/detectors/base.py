@@ -19,7 +19,6 @@ and optionally ``model.pt`` (a torch ``state_dict`` loaded with
 
 from __future__ import annotations
 
-import dataclasses
 import inspect
 import io
 import json
@@ -31,6 +30,7 @@ from typing import Any, ClassVar, Literal, Protocol, TypeVar, runtime_checkable
 import numpy as np
 
 from logscan._io import atomic_path, atomic_write_bytes, atomic_write_text
+from logscan.detectors.options import check_fraction, check_quantile, options_type
 from logscan.errors import DetectorError
 from logscan.records import Reason, threshold_ratio
 from logscan.sections import DetectConfig
@@ -103,52 +103,6 @@ def calibration_split(n: int, fraction: float, groups: Sequence[str] | None) -> 
     return np.concatenate([blk for i, blk in enumerate(blocks) if i % step == step - 1])
 
 
-def check_quantile(value: Any, what: str) -> float:
-    """``value`` as a float strictly between 0 and 1, else DetectorError naming ``what``."""
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 < value < 1.0:
-        raise DetectorError(f"{what} must be a number with 0 < q < 1, got {value!r}")
-    return float(value)
-
-
-def check_number(
-    value: Any, what: str, interval: tuple[str, float, float, str] | None = None
-) -> float:
-    """``value`` as a float, in ``interval`` where given (``("(", 0, 0.5, "]")``: brackets
-    as written), else DetectorError naming ``what`` and the interval."""
-    ok = not isinstance(value, bool) and isinstance(value, (int, float))
-    where = ""
-    if interval is not None:
-        left, lo, hi, right = interval
-        where = f" in {left}{lo:g}, {hi:g}{right}"
-        if ok:
-            ok = (lo < value if left == "(" else lo <= value) and (
-                value < hi if right == ")" else value <= hi
-            )
-    if not ok:
-        raise DetectorError(f"{what} must be a number{where}, got {value!r}")
-    return float(value)
-
-
-def check_fraction(value: Any, what: str) -> float:
-    """A calibration share in (0, 0.5] (a larger one would leave less to fit on than to test)."""
-    return check_number(value, what, ("(", 0, 0.5, "]"))
-
-
-def _options_type(cls: type) -> type:
-    """A frozen dataclass of the keyword options ``cls.__init__`` takes, with its defaults."""
-    params = inspect.signature(cls).parameters.values()
-    spec = [
-        (p.name, Any, dataclasses.field(default=p.default))
-        if p.default is not inspect.Parameter.empty
-        else (p.name, Any)
-        for p in params
-        if p.kind not in (inspect.Parameter.VAR_POSITIONAL, inspect.Parameter.VAR_KEYWORD)
-    ]
-    options = dataclasses.make_dataclass(f"{cls.__name__}Options", spec, frozen=True)
-    options.__module__ = cls.__module__
-    return options
-
-
 class BaseDetector:
     """Config, held-out calibration, decision, reasons and (de)serialisation.
 
@@ -188,7 +142,7 @@ class BaseDetector:
     def __init_subclass__(cls, **kwargs: Any) -> None:
         super().__init_subclass__(**kwargs)
         cls.kind = "text" if cls.input_kind == "descriptions" else "image"
-        cls.Options = _options_type(cls)
+        cls.Options = options_type(cls)
 
     def _init_calibration(self, quantile: float, calibration_fraction: float) -> None:
         self.quantile = check_quantile(quantile, f"detector {self.name!r}: quantile")
@@ -477,9 +431,6 @@ __all__ = [
     "InputKind",
     "as_images",
     "calibration_split",
-    "check_fraction",
-    "check_number",
-    "check_quantile",
     "ratio_text",
     "take",
 ]

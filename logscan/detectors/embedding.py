@@ -49,7 +49,6 @@ from logscan.detectors.base import (
     BaseDetector,
     InputKind,
     calibration_split,
-    check_number,
     take,
 )
 from logscan.detectors.embedding_relevance import (
@@ -60,6 +59,7 @@ from logscan.detectors.embedding_relevance import (
     relevance,
 )
 from logscan.detectors.onnx_runtime import resolve_runtime
+from logscan.detectors.options import check_number
 from logscan.detectors.text import (
     DISTANCE_DECIMALS,
     TARGET_KEYS,
