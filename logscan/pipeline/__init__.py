@@ -146,9 +146,17 @@ def peak_features(
             continue
         try:
             with open_log(paths[log]) as lg:
+                # an index reads an interval's frames alone; else one pass per camera serves all
+                by_window = lg.indexed and ctx.sampling.time_source == "log"
+                passes: dict[str, list[Any]] = {}
                 for iv in ivs:
                     window = (int(iv.start_ns), int(iv.end_ns) + 1)
-                    frames = [f for f in ctx.sampling.frames(lg, iv.topic) if window[0] <= f.t_ns < window[1]]  # fmt: skip
+                    if by_window:
+                        frames = list(ctx.sampling.frames(lg, iv.topic, window=window))
+                    else:
+                        if iv.topic not in passes:
+                            passes[iv.topic] = list(ctx.sampling.frames(lg, iv.topic))
+                        frames = [f for f in passes[iv.topic] if window[0] <= f.t_ns < window[1]]
                     if not frames:
                         continue
                     k = min(range(len(frames)), key=lambda j: abs(frames[j].t_ns - iv.peak_t_ns))
