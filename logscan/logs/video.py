@@ -137,10 +137,9 @@ class VideoTopic:
         for s in (int(i) for i in positions):
             run = self._read_back(prev, s)
             prev = s
-            k = next((j for j, (_, p) in enumerate(run) if p.key), None)
-            if k is not None:  # the latest keyframe at or before s lies after prev
-                last = max(j for j, (_, p) in enumerate(run) if p.key)
-                self._start(run[last:])
+            keys = [j for j, (_, p) in enumerate(run) if p.key]
+            if keys:  # the latest keyframe at or before s lies after prev
+                self._start(run[keys[-1] :])
             elif self._key_pos >= 0:
                 self._gop.extend(run)
             else:
