@@ -73,9 +73,8 @@ class RunStore:
         models: Sequence[str],
         recording: str | None,
     ) -> None:
-        """Keep a finished log (a scanned or a skipped one; a failed log is asked again)."""
-        if outcome.result is None and outcome.state != "skipped":
-            return
+        """Keep a finished log (a scanned or a skipped one; a failed log is asked again:
+        :meth:`PartStore.save` stores no part for it)."""
         self.parts.save(outcome, detectors=detectors, models=models, recording=recording)
 
     def outcomes(
