@@ -198,9 +198,10 @@ class _Scan:
         summary = self._summary(outcomes, report, paths, outputs, time.perf_counter() - start)
         ctx.progress.stage("outputs")
         done = [o.result for o in outcomes if o.result is not None]
-        unscanned = not_scanned(outcomes, dict(zip(names, paths, strict=True)))
+        path_of = dict(zip(names, paths, strict=True))
+        unscanned = not_scanned(outcomes, path_of)
         meta = self.meta(report, summary, done, outputs, unscanned)
-        meta["causes"] = self._causes(done)
+        meta["causes"] = self._causes(done, path_of)
         meta["review_cost"] = self._review_cost(done, meta)
         return store.commit(plan, outcomes, meta, outputs.sinks, len(paths))
 
@@ -221,7 +222,7 @@ class _Scan:
         ]
         return review_cost(meta.get("logs") or {}, load_causes(meta), rows)
 
-    def _causes(self, done: list[LogResult]) -> dict[str, Any]:
+    def _causes(self, done: list[LogResult], path_of: Mapping[str, Path]) -> dict[str, Any]:
         """``run.json["causes"]``: the run's flagged intervals grouped by what flagged them
         (the last scan's grouping where its intervals are unchanged: no encoder is loaded)."""
         import json
@@ -240,9 +241,8 @@ class _Scan:
             return shared_encoder().encode
 
         ivs = [iv for res in done for iv in res.intervals]
-        paths = dict(zip(self.plan_names, self.plan_paths, strict=True))
         return causes_for(
-            ivs, old, encoder, image_features=lambda todo: peak_features(self.ctx, paths, todo)
+            ivs, old, encoder, image_features=lambda todo: peak_features(self.ctx, path_of, todo)
         )
 
     def _find(self) -> tuple[list[Path], list[str], Path | None]:
@@ -251,9 +251,7 @@ class _Scan:
 
         nominal = self.ctx.models.nominal_dir(self.root)
         paths = [p for p in find_logs(self.root) if not inside(p, nominal)]
-        names = [log_id(p, self.root) for p in paths]
-        self.plan_paths, self.plan_names = paths, names
-        return paths, names, nominal
+        return paths, [log_id(p, self.root) for p in paths], nominal
 
     def _execute(self, plan: Plan, store: RunStore, outputs: _Outputs) -> ExecutorReport:
         """Scan the logs the plan names on the executor; each is stored as it finishes."""
