@@ -22,7 +22,8 @@ from typing import Literal
 import numpy as np
 
 from logscan.errors import ConfigError
-from logscan.records import DetectorScore, FrameResult, Verdict, threshold_ratio
+from logscan.records import DetectorScore, FrameResult, Verdict
+from logscan.scores import threshold_ratio
 
 #: The name under which the LLM monitor's verdict appears among the detectors.
 LLM_DETECTOR = "llm"

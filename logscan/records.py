@@ -13,7 +13,7 @@ import hashlib
 import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any, Literal, TypeVar
+from typing import TYPE_CHECKING, Any, Literal
 
 if TYPE_CHECKING:
     import numpy as np
@@ -286,7 +286,7 @@ class Reason:
     (its threshold). Optional: the offending object's ``phrase``, the ``nearest`` nominal
     phrase, the task ``target`` it resembles, its ``box``, and a ``heatmap`` for an overlay:
     a coarse uint8 ``(h, w)`` grid over the whole frame (e.g. the reconstruction error),
-    255 where the frame's value is largest (:func:`coarse_heatmap`); it is stored (base64
+    255 where the frame's value is largest (:func:`logscan.detectors.autoencoder.coarse_heatmap`); it is stored (base64
     in :meth:`to_json`) but left out of comparisons.
     """
 
@@ -340,45 +340,6 @@ class Reason:
             else (float(box[0]), float(box[1]), float(box[2]), float(box[3])),
             heatmap=_heatmap_from_json(data.get("heatmap")),
         )
-
-
-#: The long side of a reason's stored heat map grid (cells).
-HEATMAP_CELLS = 32
-
-ScoreT = TypeVar("ScoreT", float, "np.ndarray")
-
-
-def threshold_ratio(score: ScoreT, threshold: float) -> ScoreT:
-    """How far ``score`` is past ``threshold``: ``score / threshold`` (1.0 at the threshold).
-
-    The one rule for it: weighted fusion's soft votes, an interval's peak, the report
-    and a detector's reason all read a score this way. Thresholds <= 0 (e.g. negative
-    log-likelihoods) make a quotient meaningless (it would invert the order of
-    scores); there the margin ``1 + score - threshold`` is used, which is also 1.0 at
-    the threshold and grows with the score. Elementwise on an array of scores.
-    """
-    if threshold > 0:
-        return score / threshold
-    return 1.0 + score - threshold
-
-
-def coarse_heatmap(values: np.ndarray, cells: int = HEATMAP_CELLS) -> np.ndarray:
-    """``values`` (float ``(H, W)``, larger is worse) averaged into a grid of at most ``cells``
-    on the long side (aspect kept), the largest cell 255 (all zero without a positive value)."""
-    import numpy as np
-
-    v = np.nan_to_num(np.asarray(values, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
-    h, w = v.shape
-    k = min(1.0, cells / max(h, w))
-    gw, gh = max(1, round(w * k)), max(1, round(h * k))
-    ys = np.linspace(0, h, gh + 1).astype(int)
-    xs = np.linspace(0, w, gw + 1).astype(int)
-    sums = np.add.reduceat(np.add.reduceat(v, ys[:-1], axis=0), xs[:-1], axis=1)
-    grid = sums / (np.diff(ys)[:, None] * np.diff(xs)[None, :])
-    top = float(grid.max(initial=0.0))
-    if top <= 0.0:
-        return np.zeros((gh, gw), np.uint8)
-    return np.clip(np.rint(grid / top * 255.0), 0, 255).astype(np.uint8)
 
 
 def _heatmap_from_json(data: Any) -> np.ndarray | None:

@@ -61,7 +61,7 @@ def test_one_ratio_rule_for_fusion_intervals_the_report_and_reasons() -> None:
     from logscan.detectors.base import ratio_text
     from logscan.fuse import ratio, ratios
     from logscan.outputs.report_data import ratio as report_ratio
-    from logscan.records import threshold_ratio
+    from logscan.scores import threshold_ratio
 
     assert report_ratio is threshold_ratio
     for thr in (0.5, -2.0, 0.0):

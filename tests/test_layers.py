@@ -36,6 +36,7 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
             {
                 "errors",
                 "records",
+                "scores",
                 "_io",
                 "_lazy",
                 "_threads",

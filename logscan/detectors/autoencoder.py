@@ -39,10 +39,31 @@ from logscan.detectors.base import (
     ratio_text,
 )
 from logscan.errors import DetectorError
-from logscan.records import Reason, coarse_heatmap
+from logscan.records import Reason
 
 #: The heat map is split into GRID x GRID cells; a reason names the cell of largest error.
 GRID = 4
+
+
+#: The long side of a reason's stored heat map grid (cells).
+HEATMAP_CELLS = 32
+
+
+def coarse_heatmap(values: np.ndarray, cells: int = HEATMAP_CELLS) -> np.ndarray:
+    """``values`` (float ``(H, W)``, larger is worse) averaged into a grid of at most ``cells``
+    on the long side (aspect kept), the largest cell 255 (all zero without a positive value)."""
+    v = np.nan_to_num(np.asarray(values, dtype=np.float64), nan=0.0, posinf=0.0, neginf=0.0)
+    h, w = v.shape
+    k = min(1.0, cells / max(h, w))
+    gw, gh = max(1, round(w * k)), max(1, round(h * k))
+    ys = np.linspace(0, h, gh + 1).astype(int)
+    xs = np.linspace(0, w, gw + 1).astype(int)
+    sums = np.add.reduceat(np.add.reduceat(v, ys[:-1], axis=0), xs[:-1], axis=1)
+    grid = sums / (np.diff(ys)[:, None] * np.diff(xs)[None, :])
+    top = float(grid.max(initial=0.0))
+    if top <= 0.0:
+        return np.zeros((gh, gw), np.uint8)
+    return np.clip(np.rint(grid / top * 255.0), 0, 255).astype(np.uint8)
 
 
 class AutoencoderDetector(BaseDetector):
@@ -124,7 +145,7 @@ class AutoencoderDetector(BaseDetector):
 
     def explain(self, X: Any, indices: Sequence[int] | None = None) -> list[list[Reason]]:
         """Score in multiples of the threshold, the cell of largest error, and the error's
-        heat map (a coarse grid, :func:`~logscan.records.coarse_heatmap`) for an overlay."""
+        heat map (a coarse grid, :func:`coarse_heatmap`) for an overlay."""
         self._check_fitted()
         images = self._check_input(X)
         idx = range(len(images)) if indices is None else [int(i) for i in indices]

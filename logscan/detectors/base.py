@@ -32,7 +32,8 @@ import numpy as np
 from logscan._io import atomic_path, atomic_write_bytes, atomic_write_text
 from logscan.detectors.options import check_fraction, check_quantile, options_type
 from logscan.errors import DetectorError
-from logscan.records import Reason, threshold_ratio
+from logscan.records import Reason
+from logscan.scores import threshold_ratio
 from logscan.sections import DetectConfig
 
 #: Bump when the on-disk layout of a saved detector changes (format 1 files written

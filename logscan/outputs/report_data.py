@@ -16,8 +16,8 @@ import pandas as pd
 
 from logscan.outputs._names import log_page_relpath
 from logscan.outputs.interval_records import is_na
-from logscan.records import threshold_ratio as ratio
 from logscan.review import Review, interval_key
+from logscan.scores import threshold_ratio as ratio
 
 LLM = "llm"
 

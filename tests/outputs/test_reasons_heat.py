@@ -11,11 +11,12 @@ import numpy as np
 import pytest
 import rerun as rr
 
+from logscan.detectors.autoencoder import coarse_heatmap
 from logscan.outputs.rerun import RecordingWriter
 from logscan.outputs.sinks import ThumbnailSink
 from logscan.outputs.tables import reasons_from_json, reasons_json
 from logscan.outputs.thumbs import HEAT_ALPHA, heat_layer
-from logscan.records import DetectorScore, Frame, FrameResult, Reason, coarse_heatmap
+from logscan.records import DetectorScore, Frame, FrameResult, Reason
 
 LOG, TOPIC = "manip/a.mcap", "/cam"
 W, H = 640, 480
