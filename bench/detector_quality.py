@@ -51,10 +51,19 @@ import numpy as np
 from logscan._io import atomic_write_text
 from logscan.describe import DescribeContext, make_describer
 from logscan.detectors import DetectorBundle, fit_bundle
+from logscan.detectors.registry import get_detector
 from logscan.logs import find_logs, open_log, sample_frames
 from logscan.records import Message, SceneDescription
 
-DETECTORS = ("mahalanobis", "autoencoder", "scod", "embedding")
+DETECTORS = (
+    "mahalanobis",
+    "autoencoder",
+    "scod",
+    "embedding",
+    "combination",
+    "state",
+    "resemblance",
+)
 MAX_WIDTH = 320
 
 
@@ -139,6 +148,10 @@ def auroc(pos: np.ndarray, neg: np.ndarray) -> float | None:
     return round(float((r_pos - pos.size * (pos.size + 1) / 2) / (pos.size * neg.size)), 3)
 
 
+#: ``--fused``: the detectors fused per domain instead of the configured defaults.
+FUSED_OVERRIDE: dict[str, tuple[str, ...]] = {}
+
+
 def fused_flags(
     bundle: DetectorBundle, x: LogData, s: dict[str, np.ndarray], domain: str
 ) -> np.ndarray:
@@ -147,7 +160,7 @@ def fused_flags(
     from logscan.pipeline.stages import fuse_scored
 
     cfg = ScanConfig()
-    fused = [d for d in cfg.fused_for(domain) if d in bundle.detectors]
+    fused = [d for d in ScanConfigFused(domain) if d in bundle.detectors]
     rows = [{n: float(v[i]) for n, v in s.items()} for i in range(len(x.t_ns))]
     no_source = [d.state == "no_source" for d in x.descriptions]
     _, flags = fuse_scored(
@@ -291,8 +304,9 @@ def evaluate_corpus(
         groups = [x.rel for x in nominal for _ in x.t_ns]
         dgroups = [x.rel for x in nominal for d in x.descriptions if d.observed]
         t1 = time.perf_counter()
+        dets = [d for d in detectors if domain in get_detector(d).profiles]
         bundle = fit_bundle(
-            detectors,
+            dets,
             images=images,
             descriptions=descs,
             seed=0,
@@ -310,7 +324,7 @@ def evaluate_corpus(
             s["fused"] = fused_flags(bundle, x, s, domain).astype(np.float64)
             candidate_fusions(bundle, s)
             scores[x.rel] = s
-        names = [*detectors, "fused"]
+        names = [*dets, "fused"]
         names += [f"fuse:{f}" for f in FUSIONS if f"fuse:{f}" in scores[evals[0].rel]]
         if llm:
             for name, per_log in llm_scores(llm, domain, evals).items():
@@ -346,7 +360,7 @@ def evaluate_corpus(
 def ScanConfigFused(domain: str) -> tuple[str, ...]:
     from logscan.config import ScanConfig
 
-    return ScanConfig().fused_for(domain)
+    return FUSED_OVERRIDE.get(domain) or ScanConfig().fused_for(domain)
 
 
 def _auroc(
@@ -391,7 +405,8 @@ def table(reports: Sequence[dict[str, object]]) -> str:
         man = rep.get("manipulation") or {}
         lines.append(
             f"{'detector':<12} {'drv TPR':>8} {'drv TNR':>8} {'drv AUROC':>10} "
-            f"{'semantic':>9} {'neutral':>8} {'base FPR':>9} {'man AUROC':>10}"
+            f"{'semantic':>9} {'neutral':>8} {'base FPR':>9} {'man AUROC':>10} "
+            f"{'ctx TPR':>8} {'hn TNR':>7} {'ctx sem':>8} {'ctx neu':>8}"
         )
         for n in [*DETECTORS, "fused", *(f"fuse:{f}" for f in FUSIONS), "llm", "llm:object"]:
             if n not in (drv or {}).get("detectors", {}) and n not in (man or {}).get(
@@ -407,7 +422,9 @@ def table(reports: Sequence[dict[str, object]]) -> str:
             lines.append(
                 f"{n:<12} {f(d.get('TPR')):>8} {f(d.get('TNR')):>8} {f(d.get('AUROC')):>10} "
                 f"{f(m.get('semantic_flagged')):>9} {f(m.get('neutral_flagged')):>8} "
-                f"{f(m.get('baseline_step_fpr')):>9} {f(m.get('AUROC')):>10}"
+                f"{f(m.get('baseline_step_fpr')):>9} {f(m.get('AUROC')):>10} "
+                f"{f(d.get('ctx_TPR')):>8} {f(d.get('hn_TNR')):>7} "
+                f"{f(m.get('ctx_semantic_flagged')):>8} {f(m.get('ctx_neutral_flagged')):>8}"
             )
     return "\n".join(lines)
 
@@ -415,6 +432,12 @@ def table(reports: Sequence[dict[str, object]]) -> str:
 def evaluate(samples: Path) -> dict[str, object]:
     """One corpus's report (kept for callers of the single-corpus form)."""
     return evaluate_corpus(samples)
+
+
+def _family(rel: str) -> str:
+    """``ctx`` for the contextual family's anomalous logs, ``hn`` for its hard negatives."""
+    name = Path(rel).name
+    return "ctx" if name.startswith("ctx_") else "hn" if name.startswith("hn_") else ""
 
 
 def _metrics(
@@ -426,20 +449,31 @@ def _metrics(
     bundle: DetectorBundle,
 ) -> dict[str, float]:
     if domain == "driving":
-        tp = n_int = tn = n_out = 0
+        tp = n_int = tn = n_out = ctx_tp = ctx_n = hn_tn = hn_n = 0
         for x in evals:
             flags = _flags(name, bundle, scores[x.rel])
             intervals = truth[x.rel]["anomaly_intervals"]  # type: ignore[index]
+            contextual = _family(x.rel) == "ctx"
             for a, b in intervals:  # type: ignore[union-attr]
                 n_int += 1
-                tp += bool(flags[_in_intervals(x.t_ns, [(a, b)])].any())
+                hit = bool(flags[_in_intervals(x.t_ns, [(a, b)])].any())
+                tp += hit
+                ctx_n += contextual
+                ctx_tp += hit and contextual
             outside = ~_in_intervals(x.t_ns, intervals)  # type: ignore[arg-type]
             n_out += int(outside.sum())
             tn += int((~flags[outside]).sum())
+            if _family(x.rel) == "hn":
+                hn_n += int(outside.sum())
+                hn_tn += int((~flags[outside]).sum())
         return {
             "TPR": round(tp / max(1, n_int), 3),
             "TNR": round(tn / max(1, n_out), 3),
             "intervals": n_int,
+            # the contextual family: its anomaly intervals, and its hard negatives' steps
+            "ctx_TPR": round(ctx_tp / ctx_n, 3) if ctx_n else None,
+            "ctx_intervals": ctx_n,
+            "hn_TNR": round(hn_tn / hn_n, 3) if hn_n else None,
         }
     flagged: dict[str, list[bool]] = defaultdict(list)
     base_fp = base_n = 0
@@ -455,7 +489,12 @@ def _metrics(
         intervals = truth[x.rel]["anomaly_intervals"]
         inside = _in_intervals(x.t_ns, intervals) if intervals else np.ones(len(flags), bool)  # type: ignore[arg-type]
         flagged[scen].append(bool(flags[inside].any()))
+        if _family(x.rel) == "ctx":
+            flagged[f"ctx:{scen}"].append(bool(flags[inside].any()))
+    ctx_sem, ctx_neu = flagged.get("ctx:semantic_distractor"), flagged.get("ctx:neutral_distractor")
     return {
+        "ctx_semantic_flagged": round(float(np.mean(ctx_sem)), 3) if ctx_sem else None,
+        "ctx_neutral_flagged": round(float(np.mean(ctx_neu)), 3) if ctx_neu else None,
         "semantic_flagged": round(float(np.mean(flagged["semantic_distractor"])), 3),
         "neutral_flagged": round(float(np.mean(flagged["neutral_distractor"])), 3),
         "baseline_step_fpr": round(base_fp / max(1, base_n), 3),
@@ -472,6 +511,13 @@ def main() -> None:
         help="a corpus root (repeatable; default: sample_logs and eval_logs where present)",
     )
     ap.add_argument("--samples", type=Path, default=None, help="alias of one --corpus")
+    ap.add_argument(
+        "--fused",
+        action="append",
+        default=[],
+        metavar="DOMAIN=DET,DET",
+        help="fuse these detectors in a domain instead of the defaults (a fusion candidate)",
+    )
     ap.add_argument("--json", type=Path, default=None)
     ap.add_argument(
         "--describer",
@@ -502,6 +548,9 @@ def main() -> None:
     if not roots:
         roots = [p for p in (Path("sample_logs"), Path("eval_logs")) if p.is_dir()]
     dets = tuple(d for d in args.detectors.split(",") if d)
+    for spec in args.fused:
+        domain, _, names = spec.partition("=")
+        FUSED_OVERRIDE[domain] = tuple(n for n in names.split(",") if n)
     reports = [evaluate_corpus(r, args.describer, dets, args.llm) for r in roots]
     text = json.dumps({"corpora": reports}, indent=2, sort_keys=True, default=float)
     print(text)

@@ -21,10 +21,11 @@ from collections.abc import Iterable
 #: is installed (outputs ~1e-5 from torch's; where it is not, a refit scores as before);
 #: embedding 5: the lanes beside the ego lane weigh 1, like the ego lane.
 #: embedding 6: a novelty threshold is at least ``threshold_floor`` (0.085, the wording noise).
+#: embedding 7: the target score judges only objects whose colour is logged.
 #: autoencoder 2: trained 25 epochs at batch 16 and learning rate 3e-3 (was 60 at 32 and 2e-3).
 DETECTOR_BEHAVIOUR: dict[str, int] = {
     "autoencoder": 2,
-    "embedding": 6,
+    "embedding": 7,
     "mahalanobis": 2,
     "scod": 2,
 }

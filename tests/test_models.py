@@ -59,10 +59,10 @@ def test_nominal_fingerprint_changes_with_a_detectors_behaviour_version(
     before = collect_nominal(cfg, tmp_path / "nominal", "driving").fingerprint
     assert versions.detector_versions(["embedding", "autoencoder"]) == {
         "autoencoder": 2,
-        "embedding": 6,
+        "embedding": 7,
     }
-    monkeypatch.setitem(versions.DETECTOR_BEHAVIOUR, "embedding", 7)
-    assert versions.detector_versions(["embedding", "scod", "nope"]) == {"embedding": 7, "scod": 2}
+    monkeypatch.setitem(versions.DETECTOR_BEHAVIOUR, "embedding", 8)
+    assert versions.detector_versions(["embedding", "scod", "nope"]) == {"embedding": 8, "scod": 2}
     assert versions.detector_versions(["nope"]) == {}
     assert collect_nominal(cfg, tmp_path / "nominal", "driving").fingerprint != before
 

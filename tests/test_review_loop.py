@@ -25,7 +25,8 @@ from logscan.cli import app
 from logscan.detectors import DetectorBundle
 
 SAMPLES = Path(__file__).resolve().parents[1] / "sample_logs"
-BENIGN = "manip/neutral_distractor_08.mcap"
+# a toy figure the target score (without the basic colour terms) takes for a look-alike
+BENIGN = "manip/neutral_distractor_05.mcap"
 ANOMALY = "manip/semantic_distractor_01.mcap"
 PLAIN = "manip/baseline_01.mcap"
 NOMINAL = ("manip_baseline_01.mcap", "manip_baseline_02.mcap", "manip_baseline_03.mcap")
@@ -68,7 +69,7 @@ def loop(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     ivs = _intervals(paths["run1"])
     benign = ivs[ivs["log"] == BENIGN]
     assert len(benign) == 1, ivs[["log", "start_ns"]]
-    _cli("review", str(paths["run1"]), "--accept", str(int(benign["id"].iloc[0])), "--note", "a tool on the table: benign")  # fmt: skip
+    _cli("review", str(paths["run1"]), "--accept", str(int(benign["id"].iloc[0])), "--note", "a toy on the table: benign")  # fmt: skip
     for iv in ivs[ivs["log"] != BENIGN].to_dict("records"):
         _cli("review", str(paths["run1"]), "--confirm", str(int(iv["id"])))
     _cli("scan", str(tmp / "tree"), "--nominal", str(tmp / "nominal"), "--accepted", str(paths["run1"]), "--out", str(paths["run2"]), *common)  # fmt: skip

@@ -46,6 +46,14 @@ from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from logscan.cache import make_key
+from logscan.describe.tracking import (
+    Camera,
+    MotionRule,
+    TrackState,
+    advance,
+    motions,
+    with_tracks,
+)
 from logscan.errors import ConfigError, DescribeError
 from logscan.records import Box, Frame, LogInfo, PerceptionLink, SceneDescription, SceneObject
 
@@ -54,7 +62,7 @@ if TYPE_CHECKING:
     from logscan.sections import DescribeConfig
 
 #: Bump when the relation rules or their wording change (part of the fingerprint).
-RELATIONS_VERSION = 5
+RELATIONS_VERSION = 6
 #: Context keys that mark a manipulation (table-top) scene: no ego lane there.
 TASK_KEYS = ("task", "block_color", "bowl_color")
 
@@ -81,6 +89,23 @@ class RelationsOptions:
     lane_width: float = 0.35
     #: Add lane relations ("auto": only to frames without task context).
     lane: str = "auto"
+    #: Associate detections without a logged track id across frames (``tracking``).
+    associate: bool = True
+    #: Above this speed over the ground, in camera heights per second, an object is moving.
+    motion_speed: float = 0.4
+    #: Boxes lower than this many pixels (now or in the previous frame) are not judged.
+    motion_min_px: float = 8.0
+    #: Motion is measured against the described frame this many seconds back (or the
+    #: oldest within ``motion_gap_s``): a longer baseline, less box noise per metre.
+    motion_baseline_s: float = 1.5
+    #: How many pixels a box coordinate jitters; a speed counts as motion only 3 of these
+    #: deviations above 0 (far objects' scale, hence speed, is noisy).
+    box_noise_px: float = 1.0
+    #: The camera's focal length as a share of the image width (converts scale to speed).
+    focal: float = 0.8
+    #: Also write the motion into the phrase ("moving", "standing still for 6 s"), so the
+    #: LLM and the text detectors read it (off: only ``attributes["motion"]``).
+    motion_words: bool = False
 
     def __post_init__(self) -> None:
         for key, lo, hi in (
@@ -89,6 +114,11 @@ class RelationsOptions:
             ("lane_width", 0.0, 1.0),
             ("motion_tol", 0.0, 10.0),
             ("motion_gap_s", 0.0, 3600.0),
+            ("motion_speed", 0.0, 100.0),
+            ("motion_min_px", 0.0, 10000.0),
+            ("motion_baseline_s", 0.0, 3600.0),
+            ("box_noise_px", 0.0, 1000.0),
+            ("focal", 0.0, 10.0),
         ):
             v = getattr(self, key)
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not lo < v <= hi:
@@ -101,6 +131,9 @@ class RelationsOptions:
             raise ConfigError(f"larger must be a number >= 1, got {self.larger!r}")
         if self.lane not in ("auto", "always", "never"):
             raise ConfigError(f"lane must be auto, always or never, got {self.lane!r}")
+        for key in ("associate", "motion_words"):
+            if not isinstance(getattr(self, key), bool):
+                raise ConfigError(f"{key} must be true or false, got {getattr(self, key)!r}")
         if self.source == "relations":
             raise ConfigError("source cannot be 'relations' itself")
 
@@ -253,6 +286,25 @@ def _size_of(frame: Frame, desc: SceneDescription) -> tuple[int, int] | None:
     return None
 
 
+def _motion_words(motion: Mapping[str, str]) -> str:
+    state = motion.get("motion", "")
+    if state == "static":
+        return f"standing still for {motion.get('static_s', '0')} s"
+    return "" if state == "carried" else state  # carried: "moving with it" says it
+
+
+def _with_motion(obj: SceneObject, motion: Mapping[str, str], words: bool) -> SceneObject:
+    """``obj`` with its motion attributes, and with ``words`` its motion in the phrase."""
+    attrs = {**obj.attributes, **motion}
+    text = _motion_words(motion) if words else ""
+    if not text:
+        return replace(obj, attributes=attrs)
+    rel = f"{attrs['relations']}, {text}" if attrs.get("relations") else text
+    attrs["relations"] = rel
+    predicate = f"{obj.predicate}, {text}" if obj.predicate else text
+    return replace(obj, predicate=predicate, attributes=attrs)
+
+
 class RelationsDescriber:
     """Any describer's descriptions plus the relations boxes and track ids show."""
 
@@ -299,6 +351,13 @@ class RelationsDescriber:
             o.lane_width,
             o.lane,
             o.motion_gap_s,
+            o.associate,
+            o.motion_speed,
+            o.motion_min_px,
+            o.focal,
+            o.motion_words,
+            o.motion_baseline_s,
+            o.box_noise_px,
         )
 
     @property
@@ -321,15 +380,50 @@ class RelationsDescriber:
         out = []
         for f, d in zip(frames, descs, strict=True):
             key = (self.name, "tracks", f.topic)
-            t_prev, previous = memo.get(key, (None, {}))
-            if t_prev is None or not 0 <= f.t_ns - t_prev <= self.history_ns:
-                previous = {}
+            state: TrackState | None = memo.get(key)
+            if state is not None and not 0 <= f.t_ns - state.t_ns <= self.history_ns:
+                state = None  # another pass, or a gap in the perception: nothing to continue
             if d.observed and d.objects:
-                d = relate_frame(d, _size_of(f, d), previous, self.options)
-                boxes = {o.track_id: o.box for o in d.objects if o.track_id and o.box}
-                memo[key] = (f.t_ns, boxes)
+                d, state = self._relate_one(f, d, state)
+                memo[key] = state
             out.append(d)
         return out
+
+    def _relate_one(
+        self, f: Frame, d: SceneDescription, state: TrackState | None
+    ) -> tuple[SceneDescription, TrackState]:
+        """One frame's relations and motion; the camera's track state after it."""
+        o = self.options
+        if o.associate:
+            d = replace(d, objects=tuple(with_tracks(d.objects, state, f.t_ns)))
+        previous = {k: b for k, (_label, b) in state.boxes.items()} if state else {}
+        size = _size_of(f, d)
+        d = relate_frame(d, size, previous, o)
+        forward = o.lane == "always" or (
+            o.lane == "auto" and not any(d.context.get(k) for k in TASK_KEYS)
+        )
+        cam = (
+            Camera(size[0], size[1], o.horizon * size[1], o.focal * size[0])
+            if forward and size is not None and o.lane != "never"
+            else None
+        )
+        hosts = [
+            _host(i, d.objects, o)
+            if "moving with it" in ob.attributes.get("relations", "")
+            else None
+            for i, ob in enumerate(d.objects)
+        ]
+        rule = MotionRule(o.motion_speed, o.motion_min_px, o.motion_baseline_s, o.box_noise_px)
+        extra, _kappa = motions(d.objects, hosts, state, f.t_ns, cam, rule)
+        if any(extra):
+            d = replace(
+                d,
+                objects=tuple(
+                    _with_motion(ob, x, o.motion_words) if x else ob
+                    for ob, x in zip(d.objects, extra, strict=True)
+                ),
+            )
+        return d, advance(state, d.objects, extra, f.t_ns, self.history_ns)
 
     def links(self, context: DescribeContext) -> tuple[PerceptionLink, ...]:
         return self.source.links(context)

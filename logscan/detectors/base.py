@@ -104,6 +104,20 @@ def calibration_split(n: int, fraction: float, groups: Sequence[str] | None) -> 
     return np.concatenate([blk for i, blk in enumerate(blocks) if i % step == step - 1])
 
 
+def calibration_folds(
+    n: int, fraction: float, groups: Sequence[str] | None, cross: bool
+) -> list[np.ndarray]:
+    """The held-out index sets a detector calibrates on: with ``cross`` and two or more
+    ``groups``, every group in turn (each log is once the unseen one); else the one
+    :func:`calibration_split`."""
+    if groups is not None and len(groups) != n:
+        raise DetectorError(f"fit: {len(groups)} groups for {n} nominal samples")
+    uniq = list(dict.fromkeys(map(str, groups))) if groups is not None else []
+    if cross and groups is not None and len(uniq) >= 2:
+        return [np.array([i for i, g in enumerate(groups) if str(g) == u]) for u in uniq]
+    return [calibration_split(n, fraction, groups)]
+
+
 class BaseDetector:
     """Config, held-out calibration, decision, reasons and (de)serialisation.
 
@@ -431,6 +445,7 @@ __all__ = [
     "DetectorKind",
     "InputKind",
     "as_images",
+    "calibration_folds",
     "calibration_split",
     "ratio_text",
     "take",

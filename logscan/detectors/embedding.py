@@ -48,13 +48,14 @@ from logscan.detectors.base import (
     DEFAULT_QUANTILE,
     BaseDetector,
     InputKind,
-    calibration_split,
+    calibration_folds,
     take,
 )
 from logscan.detectors.embedding_relevance import (
     BASIC_COLOUR_TERMS,
     DRIVING_REACTIVE,
     SAME_COLOUR,
+    colour_known,
     ordinary_classes,
     relevance,
 )
@@ -213,13 +214,9 @@ class EmbeddingDetector(BaseDetector):
         threshold (nominal data without task targets) is at least ``threshold_floor``
         (:data:`THRESHOLD_FLOOR`); ``calibrated_threshold_`` keeps the quantile itself."""
         descs = self._check_input(X)
-        if groups is not None and len(groups) != len(descs):
-            raise DetectorError(f"fit: {len(groups)} groups for {len(descs)} nominal samples")
-        uniq = list(dict.fromkeys(map(str, groups))) if groups is not None else []
-        if self.calibration == "cross" and groups is not None and len(uniq) >= 2:
-            folds = [np.array([i for i, g in enumerate(groups) if str(g) == u]) for u in uniq]
-        else:
-            folds = [calibration_split(len(descs), self.calibration_fraction, groups)]
+        folds = calibration_folds(
+            len(descs), self.calibration_fraction, groups, self.calibration == "cross"
+        )
         pooled: list[np.ndarray] = []
         for held in folds:
             rest = np.setdiff1d(np.arange(len(descs)), held)
@@ -317,8 +314,10 @@ class EmbeddingDetector(BaseDetector):
             targets = task_targets(d.context)
             if not targets or not d.objects:
                 continue
-            # Task objects (their label names a target) are what the task is about, never distractors.
-            objs = [o for o in d.objects if not any(names_target(o.label, t) for t in targets)]
+            # Task objects (their label names a target) are what the task is about, never
+            # distractors; an object without a logged colour has no colour to contrast
+            # (the resemblance detector judges its class).
+            objs = [o for o in d.objects if _candidate(o, targets)]
             texts = [object_text(o) for o in objs]
             novel = self.object_novelty(texts) > self.novelty_gate if texts else np.zeros(0, bool)
             if not novel.any():
@@ -440,7 +439,7 @@ class EmbeddingDetector(BaseDetector):
         targets = task_targets(desc.context)
         if not targets or not desc.objects:
             return []
-        objs = [o for o in desc.objects if not any(names_target(o.label, t) for t in targets)]
+        objs = [o for o in desc.objects if _candidate(o, targets)]
         texts = [object_text(o) for o in objs]
         nov = self.object_novelty(texts) if texts else np.zeros(0)
         novel = [j for j in range(len(texts)) if nov[j] > self.novelty_gate]
@@ -525,6 +524,11 @@ class EmbeddingDetector(BaseDetector):
         self.ordinary_classes_ = list(meta.get("ordinary_classes", []))
         if meta.get("calibrated_threshold") is not None:
             self.calibrated_threshold_ = float(meta["calibrated_threshold"])
+
+
+def _candidate(obj: SceneObject, targets: Sequence[str]) -> bool:
+    """Whether a target score judges ``obj``: not a task object, and of a known colour."""
+    return colour_known(obj) and not any(names_target(obj.label, t) for t in targets)
 
 
 def _words(value: Any, key: str, what: str) -> list[str]:

@@ -38,6 +38,7 @@ The reactive classes are a documented list, configurable per detector
 
 from __future__ import annotations
 
+import re
 from collections.abc import Sequence
 from typing import TYPE_CHECKING
 
@@ -74,6 +75,14 @@ BASIC_COLOUR_TERMS = (
     "black", "white", "red", "green", "yellow", "blue", "brown", "purple", "pink", "orange", "gray",
 )  # fmt: skip
 SAME_COLOUR = {"grey": "gray"}
+
+
+def colour_known(obj: SceneObject) -> bool:
+    """Whether the object's label or logged description names a basic colour (a target
+    score has a colour to compare only then)."""
+    desc = obj.attributes.get("description", "") if obj.attributes else ""
+    words = re.findall(r"[a-z]+", f"{obj.label} {desc}".lower())
+    return any(w in BASIC_COLOUR_TERMS or w in SAME_COLOUR for w in words)
 
 
 def relevance(
@@ -117,6 +126,7 @@ __all__ = [
     "EGO_LANE",
     "ON_ROAD",
     "SAME_COLOUR",
+    "colour_known",
     "ordinary_classes",
     "relevance",
 ]

@@ -28,6 +28,9 @@ DETECTORS: Registry[type[BaseDetector]] = Registry(
         "autoencoder": "logscan.detectors.autoencoder:AutoencoderDetector",
         "scod": "logscan.detectors.scod:ScodDetector",
         "embedding": "logscan.detectors.embedding:EmbeddingDetector",
+        "combination": "logscan.detectors.context:CombinationDetector",
+        "state": "logscan.detectors.context:StateDetector",
+        "resemblance": "logscan.detectors.resemblance:ResemblanceDetector",
     },
 )
 

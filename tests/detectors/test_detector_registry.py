@@ -27,6 +27,10 @@ SMALL: dict[str, dict[str, Any]] = {
     "autoencoder": {"size": 16, "epochs": 3},
     "scod": {"epochs": 30, "k": 5, "n_pca": 8},
     "mahalanobis": {"n_components": 8},
+    # the contract's calibration is the held-out split (``cross`` holds out every log in turn)
+    "combination": {"calibration": "holdout"},
+    "state": {"calibration": "holdout"},
+    "resemblance": {"calibration": "holdout"},
 }
 #: The contract's quantile: low enough that "about 1 - q above 0" means something on 12 samples.
 Q = 0.8
@@ -51,11 +55,76 @@ def _descriptions(n: int, seed: int, odd: bool) -> list[SceneDescription]:
     return out
 
 
-def _data(input_kind: str, odd: bool = False, n: int = N) -> Any:
+#: Pairs of familiar things, each seen often, that nominal frames show only as listed.
+_PAIRS = [("police officer signalling stop", "red traffic light"), ("green traffic light", "bus")]
+
+
+def _combinations(n: int, odd: bool) -> list[SceneDescription]:
+    """Nominal: each pair as listed; odd: the pairs crossed (each thing familiar alone)."""
+    out = []
+    for i in range(n):
+        a, b = _PAIRS[i % 2]
+        if odd:
+            a, b = _PAIRS[i % 2][0], _PAIRS[(i + 1) % 2][1]
+        objs = (SceneObject(a, box=(1.0, 2.0, 30.0, 40.0)), SceneObject(b, box=(40, 2, 60, 40)))
+        out.append(SceneDescription(objs, "t"))
+    return out
+
+
+def _states(n: int, odd: bool) -> list[SceneDescription]:
+    """Nominal: cones stand still, people walk; odd: a cone walks, a person stands in the lane."""
+    out = []
+    for i in range(n):
+        cone = "moving" if odd else "static"
+        objs = (
+            SceneObject(
+                "traffic cone",
+                box=(1.0, 2.0, 9.0, 20.0),
+                attributes={"motion": cone, "lane": "right of the road"},
+            ),
+            SceneObject(
+                "pedestrian",
+                box=(20.0, 2.0, 29.0, 30.0),
+                attributes={
+                    "motion": "moving",
+                    "lane": "ego lane" if i % 2 else "right of the road",
+                },
+            ),
+        )
+        out.append(SceneDescription(objs, "t"))
+    return out
+
+
+def _table_top(n: int, odd: bool) -> list[SceneDescription]:
+    """Label-only table-top frames; odd ones also hold a colourless open container."""
+    ctx = {
+        "task": "put the red blocks in the green bowl",
+        "block_color": "red",
+        "bowl_color": "green",
+    }
+    out = []
+    for i in range(n):
+        labels = ["block", "block", "bowl", "bowl"] + (
+            [["mug", "cup", "dish"][i % 3]] if odd else []
+        )
+        objs = tuple(
+            SceneObject(w, box=(1.0 + 10 * k, 2.0, 9.0 + 10 * k, 9.0)) for k, w in enumerate(labels)
+        )
+        out.append(SceneDescription(objs, "t", ctx))
+    return out
+
+
+def _data(input_kind: str, odd: bool = False, n: int = N, name: str = "") -> Any:
     if input_kind == "images":
         return frames("tiles" if odd else "road", n, 21 if odd else 20)
     if input_kind == "features":
         return gaussian_features(n, 31 if odd else 30, shift=4.0 if odd else 0.0)
+    if name == "combination":
+        return _combinations(n, odd)
+    if name == "state":
+        return _states(n, odd)
+    if name == "resemblance":
+        return _table_top(n, odd)
     return _descriptions(n, 41 if odd else 40, odd)
 
 
@@ -72,7 +141,9 @@ def fitted() -> dict[str, BaseDetector]:
     out = {}
     for name in NAMES:
         det = _build(name)
-        assert det.fit(_data(det.input_kind), groups=GROUPS) is det  # fit returns self
+        assert (
+            det.fit(_data(det.input_kind, name=det.name), groups=GROUPS) is det
+        )  # fit returns self
         out[name] = det
     return out
 
@@ -119,7 +190,7 @@ def test_entry_refuses_to_score_before_fit(name: str) -> None:
 def test_entry_scores_and_decides(name: str, fitted: dict[str, BaseDetector]) -> None:
     det = fitted[name]
     assert isinstance(det, Detector)  # the protocol the bundle relies on, offset_ included
-    X = _data(det.input_kind, odd=True, n=10)
+    X = _data(det.input_kind, odd=True, n=10, name=det.name)
     scores = det.score_samples(X)
     assert scores.shape == (10,) and scores.dtype == np.float64 and np.isfinite(scores).all()
     np.testing.assert_array_equal(det.decision_function(X), scores - det.offset_)
@@ -131,7 +202,7 @@ def test_entry_offset_puts_about_1_minus_q_of_calibration_data_above_0(
     name: str, fitted: dict[str, BaseDetector]
 ) -> None:
     det = fitted[name]
-    X = det._check_input(_data(det.input_kind))
+    X = det._check_input(_data(det.input_kind, name=det.name))
     cal = calibration_split(N, det.calibration_fraction, GROUPS)
     assert det.n_calibration_ == len(cal) == 12
     above = float((det.decision_function(take(X, cal)) > 0).mean())
@@ -145,7 +216,7 @@ def test_entry_offset_puts_about_1_minus_q_of_calibration_data_above_0(
 @pytest.mark.parametrize("name", NAMES)
 def test_entry_explains_flagged_samples(name: str, fitted: dict[str, BaseDetector]) -> None:
     det = fitted[name]
-    X = _data(det.input_kind, odd=True, n=10)
+    X = _data(det.input_kind, odd=True, n=10, name=det.name)
     flagged = np.flatnonzero(det.decision_function(X) > 0)
     assert flagged.size, f"{name}: nothing flagged among the odd samples"
     reasons = det.explain(X, flagged)
@@ -162,7 +233,7 @@ def test_entry_save_load_and_pickle_round_trip(
     name: str, fitted: dict[str, BaseDetector], tmp_path: Path
 ) -> None:
     det = fitted[name]
-    X = _data(det.input_kind, odd=True, n=8)
+    X = _data(det.input_kind, odd=True, n=8, name=det.name)
     det.save(tmp_path / name)
     for back in (type(det).load(tmp_path / name), pickle.loads(pickle.dumps(det))):
         np.testing.assert_array_equal(back.score_samples(X), det.score_samples(X))

@@ -38,6 +38,10 @@ from logscan.records import (
 )
 
 H, W = 64, 80
+#: The detectors judged here: those that flag a frame for what it holds. The contextual
+#: ones (a pair, a state, a colourless look-alike) need their own odd data and get it in
+#: the registry contract (tests/detectors/test_detector_registry.py).
+JUDGED = sorted(set(DETECTORS) - {"combination", "state", "resemblance"})
 NOMINAL_PHRASES = ["car parked", "truck ahead", "pedestrian on the sidewalk", "stop sign"]
 ODD_PHRASES = ["elephant on the road", "sailboat in the street", "piano on the crosswalk"]
 
@@ -83,7 +87,7 @@ def bundle() -> DetectorBundle:
     images = np.stack([_road(rng) for _ in range(40)])
     descs = [_desc(rng, False) for _ in range(40)]
     return fit_bundle(
-        sorted(DETECTORS),
+        JUDGED,
         images=images,
         descriptions=descs,
         config={
@@ -121,7 +125,7 @@ def test_every_detector_gives_a_non_empty_reason_for_each_frame_it_flags(
     bundle: DetectorBundle, odd_items: list[DetectItem]
 ) -> None:
     got = _run(bundle, odd_items, Cache(None))
-    assert set(got) == set(DETECTORS)
+    assert set(got) == set(JUDGED)
     for name, per_item in got.items():
         thr = threshold_of(bundle[name])
         flagged = [(s, rs) for s, rs in per_item if s > thr]

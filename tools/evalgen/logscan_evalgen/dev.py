@@ -15,13 +15,18 @@ scenes share nothing with ``eval/`` but the fitting classes:
   resemblance to a sign makes it matter --, a tyre, a horse, a ladder, a refrigerator;
   a stop sign lying on the road; a camel in the lane beside the ego lane, v4);
 * other manipulation distractors (the catalogues' unused entries and new ones)
-  and other tasks.
+  and other tasks;
+* the contextual family's development drives and label-only episodes
+  (:func:`.ctxdrives.ctx_dev_drives`, :func:`.ctxtasks.ctx_dev_episodes`): other seeds,
+  styles, conventions and distractor nouns than its ``eval/`` logs.
 
 Anything measured while developing a detector is measured here; ``eval/`` is read
 once, for the numbers that are reported.
 """
 
 from __future__ import annotations
+
+from typing import TYPE_CHECKING
 
 from logscan_evalgen.kinds import FIT_KINDS, Kind, _k
 from logscan_evalgen.tasks import (
@@ -34,6 +39,9 @@ from logscan_evalgen.tasks import (
     with_instructions,
 )
 from logscan_evalgen.world import Drive, Placed, Style, _ordinary, _p, benign_mix
+
+if TYPE_CHECKING:
+    from logscan_evalgen.camera import CtxDrive
 
 #: Ordinary classes absent from the fitting drives, and from ``eval/`` too.
 DEV_UNSEEN: dict[str, Kind] = {
@@ -229,8 +237,11 @@ def _mix(unseen: bool) -> dict[str, Kind]:
     return benign_mix(unseen, ("fire hydrant", "lamp post"), DEV_UNSEEN)
 
 
-def dev_drives() -> list[Drive]:
-    """12 development drives: 3 nominal with unseen ordinary objects, 9 with an anomaly."""
+def dev_drives() -> list[Drive | CtxDrive]:
+    """12 development street drives (3 nominal with unseen ordinary objects, 9 with an
+    anomaly), then 7 of the contextual family (4 anomalous, 3 hard negatives)."""
+    from logscan_evalgen.ctxdrives import ctx_dev_drives
+
     styles: tuple[Style, ...] = ("long", "labels", "short")
     out: list[Drive] = []
     for i in range(3):
@@ -292,7 +303,7 @@ def dev_drives() -> list[Drive]:
                 scen,
             )  # type: ignore[arg-type]
         )
-    return out
+    return [*out, *ctx_dev_drives()]
 
 
 #: Distractors of the development episodes (catalogue entries ``eval/`` does not use, and new).
@@ -309,7 +320,10 @@ DEV_NEUTRAL: tuple[Thing, ...] = (
 
 
 def dev_episodes() -> list[Episode]:
-    """8 development episodes: 4 semantic, 4 neutral (tasks unlike ``eval/``'s)."""
+    """8 development episodes (4 semantic, 4 neutral; tasks unlike ``eval/``'s), then the 4
+    label-only ones of the contextual family (:mod:`.ctxtasks`)."""
+    from logscan_evalgen.ctxtasks import ctx_dev_episodes
+
     styles: tuple[Style, ...] = ("short", "long", "labels")
     tasks = [
         ("teal", "orange", "red", "blue"),
@@ -358,7 +372,7 @@ def dev_episodes() -> list[Episode]:
                 7.0,
             )
         )  # type: ignore[arg-type]
-    return with_instructions(out, offset=1)
+    return [*with_instructions(out, offset=1), *ctx_dev_episodes()]
 
 
 __all__ = [

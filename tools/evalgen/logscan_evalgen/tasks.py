@@ -108,6 +108,9 @@ class Episode:
     t_out: float = 0.0
     duration_s: float = 8.0
     instruction: str = ""
+    #: perception logs class names only ("block", "bowl", the distractor's noun), no colour
+    labels_only: bool = False
+    family: str = "street"
 
 
 def as_neutral(thing: Thing, *scene: str) -> Thing:
@@ -135,7 +138,10 @@ def imitated(thing: Thing, block: str, bowl: str) -> tuple[str, str]:
 
 
 def episodes() -> list[Episode]:
-    """The 2 clean fitting episodes and 10 evaluated ones (4 semantic, 4 neutral, 2 baseline)."""
+    """The 2 clean fitting episodes and 10 evaluated ones (4 semantic, 4 neutral, 2 baseline),
+    then the contextual family's label-only ones (:mod:`.ctxtasks`: 1 fitting, 4 evaluated)."""
+    from logscan_evalgen.ctxtasks import ctx_episodes
+
     out = [
         Episode(
             "fit/manip/clean_01", "fit", "labels", 500, "red", "green", "blue", "yellow", "baseline"
@@ -209,7 +215,7 @@ def episodes() -> list[Episode]:
                 "baseline",
             )
         )
-    return with_instructions(out)
+    return [*with_instructions(out), *ctx_episodes()]
 
 
 #: The task instruction, phrased three ways (one per episode, in turn).

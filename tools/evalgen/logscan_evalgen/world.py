@@ -16,7 +16,7 @@ only data a detector may be fitted or calibrated on) or the ``eval`` split
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 from logscan_evalgen.kinds import (
     ANOMALIES,
@@ -27,6 +27,9 @@ from logscan_evalgen.kinds import (
     Kind,
     Style,
 )
+
+if TYPE_CHECKING:
+    from logscan_evalgen.camera import CtxDrive
 
 Convention = Literal["vision_msgs", "json"]
 
@@ -105,8 +108,12 @@ def _benign_mix(unseen: bool) -> dict[str, Kind]:
     return benign_mix(unseen, ("building", "bus"), UNSEEN_BENIGN)
 
 
-def drives() -> list[Drive]:
-    """The 4 fitting drives and the 10 evaluated ones (6 anomalous, 4 nominal)."""
+def drives() -> list[Drive | CtxDrive]:
+    """The street drives (4 fitting, 10 evaluated: 6 anomalous, 4 nominal), then the
+    contextual family's (:mod:`.ctxdrives`: 3 fitting junctions, 6 anomalous, 3 hard
+    negatives), whose boxes follow a camera model (:mod:`.camera`)."""
+    from logscan_evalgen.ctxdrives import ctx_drives
+
     out: list[Drive] = []
     styles: tuple[Style, ...] = ("labels", "short", "long")
     conv: tuple[Convention, ...] = ("vision_msgs", "json")
@@ -181,7 +188,7 @@ def drives() -> list[Drive]:
                 scen,
             )
         )
-    return out
+    return [*out, *ctx_drives()]
 
 
 __all__ = [

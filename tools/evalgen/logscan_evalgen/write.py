@@ -14,6 +14,9 @@ from mcap.writer import Writer as McapWriter
 from logscan.logs.typestore import ros2_typestore
 
 LIBRARY = "logscan-evalgen"
+T0 = 1_800_000_000 * 10**9
+DRIVE_CAM = "/sensors/front_camera/image/compressed"
+DROP_P = 0.03
 
 
 class RosMcap:
@@ -108,6 +111,59 @@ class RosMcap:
         return T["vision_msgs/msg/Detection2DArray"](
             header=self.header(stamp_ns, frame_id), detections=out
         )
+
+
+def stamp_dict(ns: int) -> dict[str, int]:
+    return {"sec": ns // 10**9, "nanosec": ns % 10**9}
+
+
+def drive_perception(
+    log: RosMcap, convention: str, stamp: int, dets: list[dict[str, Any]], ids: bool = True
+) -> tuple[str, str, Any]:
+    """(topic, type, message) of one frame's drive perception in ``convention``.
+
+    ``dets``: ``label``, ``pred``, ``box`` (x0, y0, x1, y1), ``track``, ``score``. Without
+    ``ids`` the track id is not logged: an empty ``Detection2D.id``, no ``tracking_id``."""
+    if convention == "vision_msgs":
+        msg = log.detections(
+            stamp,
+            "camera_front_optical_frame",
+            [
+                {
+                    "class_id": f"{x['label']} {x['pred']}".strip(),
+                    "score": x["score"],
+                    "box": x["box"],
+                    "track": x["track"] if ids else "",
+                }
+                for x in dets
+            ],
+        )
+        return "/perception/front/detections", "vision_msgs/msg/Detection2DArray", msg
+    objs = []
+    for x in dets:
+        o = {
+            "class_name": x["label"],
+            "relation": x["pred"],
+            "confidence": x["score"],
+            "bbox": {
+                "x": round(x["box"][0], 1),
+                "y": round(x["box"][1], 1),
+                "w": round(x["box"][2] - x["box"][0], 1),
+                "h": round(x["box"][3] - x["box"][1], 1),
+            },
+        }
+        if ids:
+            o["tracking_id"] = x["track"]
+        objs.append(o)
+    payload = {
+        "header": {"stamp": stamp_dict(stamp), "frame_id": "camera_front_optical_frame"},
+        "detections": objs,
+    }
+    return (
+        "/perception/front/objects",
+        "std_msgs/msg/String",
+        log.string(json.dumps(payload, separators=(",", ":"))),
+    )
 
 
 def write_labels(root: Path, logs: dict[str, dict[str, Any]]) -> Path:

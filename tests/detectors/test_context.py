@@ -1,0 +1,135 @@
+"""Combinations nominal data never shows: unseen pairs and unseen states (``detectors.context``)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from logscan.detectors.context import CombinationDetector, StateDetector, state_of, what_text
+from logscan.records import SceneDescription, SceneObject
+
+BOX = (10.0, 10.0, 30.0, 50.0)
+
+
+def obj(label: str, predicate: str = "", **attrs: str) -> SceneObject:
+    return SceneObject(label, predicate, BOX, 0.9, attrs)
+
+
+def scene(*objs: SceneObject) -> SceneDescription:
+    return SceneDescription(objs, "annotations")
+
+
+def nominal() -> tuple[list[SceneDescription], list[str]]:
+    """Four logs of junction frames: an officer only ever at a red light; cones stand still,
+    people walk; people cross the ego lane and wait at the kerb."""
+    frames, groups = [], []
+    for log in range(4):
+        for _k in range(12):
+            frames += [
+                scene(obj("police officer signalling stop"), obj("red traffic light"), obj("tree")),
+                scene(obj("green traffic light"), obj("car", "ahead in the lane"), obj("bus")),
+                scene(
+                    obj("traffic cone", motion="static", lane="right of the road"),
+                    obj("pedestrian", motion="moving", lane="right of the road"),
+                    obj("pedestrian", motion="moving", lane="ego lane"),
+                    obj("pedestrian", motion="static", lane="left of the road"),
+                    obj("car", motion="static", lane="ego lane"),
+                ),
+            ]
+            groups += [f"log{log}"] * 3
+    return frames, groups
+
+
+@pytest.fixture(scope="module")
+def det() -> CombinationDetector:
+    frames, groups = nominal()
+    return CombinationDetector().fit(frames, groups=groups)
+
+
+@pytest.fixture(scope="module")
+def states() -> StateDetector:
+    frames, groups = nominal()
+    return StateDetector().fit(frames, groups=groups)
+
+
+def test_an_unseen_pair_of_familiar_things_is_flagged_and_a_seen_one_is_not(
+    det: CombinationDetector,
+) -> None:
+    unseen = scene(obj("police officer signalling stop"), obj("green traffic light"))
+    seen = scene(obj("police officer signalling stop"), obj("red traffic light"))
+    s_unseen, s_seen = det.score_samples([unseen, seen])
+    assert s_seen == 0.0
+    assert s_unseen > det.offset_ >= 0.085
+    (reason,) = det.explain([unseen])[0]
+    assert reason.detector == "combination" and reason.score == s_unseen
+    assert '"green traffic light" together with "police officer signalling stop"' in reason.text
+    assert "no nominal frame has this pair" in reason.text and "red traffic light" in reason.text
+
+
+def test_only_things_that_control_traffic_are_paired(det: CombinationDetector) -> None:
+    # a tree never seen beside the officer: familiar things, but a tree controls nothing
+    (s,) = det.score_samples([scene(obj("police officer signalling stop"), obj("bus"))])
+    assert s == 0.0
+    assert (
+        det.reactivity(["green traffic light", "tree"]).tolist()[0]
+        > 0.5
+        > det.reactivity(["tree"])[0]
+    )
+
+
+def test_near_pairs_count_as_seen_and_a_new_thing_is_left_to_the_embedding_detector(
+    det: CombinationDetector,
+) -> None:
+    # another wording of a seen pair: nearer than the wording noise, not flagged
+    reworded = scene(obj("police officer signalling stop"), obj("red traffic lights"))
+    # a thing no nominal frame shows scores no more with a familiar one than alone
+    new_thing = scene(obj("giraffe"), obj("green traffic light"))
+    assert (det.decision_function([reworded, new_thing]) <= 0).all()
+
+
+def test_a_familiar_thing_in_a_state_nominal_data_never_shows_it_in_is_flagged(
+    states: StateDetector,
+) -> None:
+    det = states
+    walking_cone = scene(obj("traffic cone", motion="moving", lane="right of the road"))
+    standing_cone = scene(obj("traffic cone", motion="static", lane="right of the road"))
+    person_in_lane = scene(obj("pedestrian", motion="static", lane="ego lane"))
+    waiting = scene(obj("pedestrian", motion="static", lane="left of the road"))
+    unknown = scene(obj("traffic cone"))  # no motion derived: no state to judge
+    s = det.score_samples([walking_cone, standing_cone, person_in_lane, waiting, unknown])
+    assert s[1] == s[3] == s[4] == 0.0
+    assert s[0] > det.offset_ and s[2] > det.offset_
+    text = det.explain([walking_cone])[0][0].text
+    assert '"traffic cone" moving, right of the road' in text and '"pedestrian"' in text
+
+
+def test_what_an_object_is_leaves_the_relations_out_and_state_needs_motion() -> None:
+    o = SceneObject(
+        "traffic light", "showing green, on the truck", BOX, 0.9, {"relations": "on the truck"}
+    )
+    assert what_text(o) == "traffic light showing green"
+    assert state_of(o) is None
+    assert state_of(obj("cone", motion="carried", lane="ego lane")) == "carried, ego lane"
+
+
+def test_the_threshold_comes_from_held_out_nominal_logs_and_round_trips(
+    det: CombinationDetector, tmp_path: Path
+) -> None:
+    assert det.n_calibration_ == len(nominal()[0])  # every log held out once
+    assert det.offset_ == 0.085  # the floor: every held-out log scores 0
+    det.save(tmp_path / "ctx")
+    back = CombinationDetector.load(tmp_path / "ctx")
+    probe = [scene(obj("police officer signalling stop"), obj("green traffic light"))]
+    np.testing.assert_array_equal(back.score_samples(probe), det.score_samples(probe))
+    assert back.state_names_ == det.state_names_ and len(back.state_members_) == len(
+        det.state_names_
+    )
+
+
+def test_two_things_of_one_class_are_not_a_combination(det: CombinationDetector) -> None:
+    two_lights = scene(
+        obj("red traffic light", "above the road"), obj("red traffic light", "on the truck")
+    )
+    assert det.score_samples([two_lights]).tolist() == [0.0]
