@@ -95,6 +95,11 @@ class LLMConfig(FlatLLMReaders):
     keep_going: bool = False
     #: How long learned server capabilities are remembered in the cache (seconds).
     capabilities_ttl_s: float = 900.0
+    #: What the LLM may spend: a request count (``200``) or a time (``"20m"``); the most
+    #: uncertain frames are asked first, the rest keep no verdict. Empty: no limit.
+    budget: str | int = ""
+    #: The longest answer asked for (tokens).
+    max_tokens: int = 1024
     #: Per backend, its validated ``[llm.<name>]`` table (an ``Options`` instance).
     plugins: Mapping[str, Any] = field(default_factory=dict)
 

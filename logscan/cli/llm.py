@@ -86,6 +86,19 @@ def check_command(
                 f"n > 1     {'-' if report.n is None else ('yes' if report.n else 'no')}",
                 highlight=False,
             )
+        if report.slots is not None or report.capacity is not None:
+            cap = (
+                f"{report.slots} slot(s)"
+                if report.slots is not None
+                else f"measured {report.capacity} at once"
+            )
+            console.print(f"capacity  {cap}", highlight=False)
+            ttft = "-" if report.ttft_s is None else f"{report.ttft_s:.2f} s"
+            tps = "-" if report.tokens_per_s is None else f"{report.tokens_per_s:.1f}"
+            console.print(
+                f"first token {ttft}, {tps} tokens/s (one streamed answer)", highlight=False
+            )
+            console.print(f"concurrency {report.concurrency}", highlight=False)
         if report.scoring is not None:
             p = "" if report.scoring_p is None else f", P(anomaly) = {report.scoring_p:.3f}"
             console.print(f"label     scored from logprobs: {report.scoring}{p}", highlight=False)

@@ -60,6 +60,14 @@ def scan_command(
     llm_model: Annotated[
         str | None, typer.Option(help="Model name for the OpenAI-compatible backend.")
     ] = None,
+    llm_budget: Annotated[
+        str | None,
+        typer.Option(
+            "--llm-budget",
+            help="What the LLM may spend: N requests (200) or a time (20m, 90s, 1h30m); "
+            "the most uncertain frames are asked first, the rest keep no verdict.",
+        ),
+    ] = None,
     profile: Annotated[str | None, typer.Option(help="driving, manipulation or auto.")] = None,
     rate: Annotated[float | None, typer.Option(help="Sampling rate in Hz (default 2).")] = None,
     cascade: Annotated[
@@ -153,6 +161,7 @@ def scan_command(
         "scan.strict": True if strict else None,
         "describe.annotations.labels": str(labels) if labels else None,
         "llm.keep_going": True if keep_going else None,
+        "llm.budget": llm_budget,
         **llm_overrides(llm, llm_model),
     }
     with one_line_errors():

@@ -33,7 +33,7 @@ class MonitorStats:
     where neither label was among the top tokens (then the answer is parsed, or
     the verdict is undetermined); ``probe_requests``: requests of the
     label-scoring probe; ``n_requests``: requests that asked for several
-    samples at once (``n``).
+    samples at once (``n``); ``not_asked_budget``: descriptions the budget left unasked.
     """
 
     descriptions: int = 0
@@ -50,6 +50,8 @@ class MonitorStats:
     label_outside_top_k: int = 0
     probe_requests: int = 0
     n_requests: int = 0
+    #: descriptions not sent because the LLM budget was spent
+    not_asked_budget: int = 0
 
 
 @dataclass(frozen=True, slots=True)

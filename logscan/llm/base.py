@@ -145,6 +145,8 @@ class NegotiatingBackend(LLMBackend, Protocol):
     logprobs_setting: bool | None
     breaker: CircuitBreaker
     warnings: list[str]
+    #: every request sent, with its tokens and times (``logscan.llm.streaming.RequestRecord``)
+    records: list[Any]
 
     @property
     def capabilities(self) -> Capabilities: ...
@@ -153,6 +155,14 @@ class NegotiatingBackend(LLMBackend, Protocol):
     def capabilities_known(self) -> bool: ...
 
     def adopt(self, caps: Capabilities) -> None: ...
+
+    def slot(self) -> Any:
+        """An async context manager: a lease of the endpoint's concurrency."""
+        ...
+
+    def concurrency(self) -> dict[str, Any]:
+        """The concurrency used and how it was found."""
+        ...
 
     def asks_logprobs(self, request: LLMRequest | None = None) -> bool:
         """Whether the next request asks for logprobs (part of an answer's cache key)."""

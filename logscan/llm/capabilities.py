@@ -38,6 +38,7 @@ REFUSAL_STATUS = frozenset({400, 404, 415, 422, 500, 501})
 
 _FORMAT_WORDS = re.compile(r"response_format|json_schema|json_object|structured output", re.I)
 _LOGPROB_WORDS = re.compile(r"logprobs", re.I)
+_STREAM_WORDS = re.compile(r"\bstream(_options)?\b", re.I)
 _N_WORDS = re.compile(r"""["'`]n["'`]|\bn must\b|\bparameter n\b|\bn > ?1\b|\bn=\d""", re.I)
 
 
@@ -118,7 +119,8 @@ class Capabilities:
 
 
 def refused_field(status: int, text: str, sent: Mapping[str, Any]) -> str | None:
-    """The request field a refusal names: ``response_format``, ``logprobs``, ``n`` or ``None``.
+    """The request field a refusal names: ``response_format``, ``logprobs``, ``n``, ``stream``
+    or ``None``.
 
     Only fields that were ``sent`` count, and only when the body names them: a
     bare 500 is a server fault (retried), not a refusal.
@@ -131,6 +133,8 @@ def refused_field(status: int, text: str, sent: Mapping[str, Any]) -> str | None
         return "logprobs"
     if "n" in sent and _N_WORDS.search(text):
         return "n"
+    if "stream" in sent and _STREAM_WORDS.search(text):
+        return "stream"
     return None
 
 

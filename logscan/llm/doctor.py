@@ -9,6 +9,12 @@ logprobs come back it probes how the overall label can be scored from them
 (:mod:`~logscan.llm.label_scoring`) and scores the scene once. The check fails
 with the reason when no mode gives a readable verdict and the label cannot be
 scored either.
+
+It also measures what the scan's concurrency rests on: the server's slots
+(llama.cpp's ``/props`` or ``/slots``), or else its measured capacity (two
+streamed requests at once: whether the second's first token waits for the
+first answer), the time to first token and the tokens per second of one
+streamed answer, and the concurrency logscan will use.
 """
 
 from __future__ import annotations
@@ -69,6 +75,14 @@ class CheckReport:
     ok: bool = False
     reason: str = ""
     notes: list[str] = field(default_factory=list)
+    #: llama.cpp's slots (``None``: the server does not say), the measured capacity
+    #: (1, or 2 when two answers streamed at once without waiting), one streamed answer's
+    #: time to first token and tokens per second, and the concurrency logscan will use
+    slots: int | None = None
+    capacity: int | None = None
+    ttft_s: float | None = None
+    tokens_per_s: float | None = None
+    concurrency: str = ""
 
     @property
     def best(self) -> ModeResult | None:
@@ -113,6 +127,11 @@ class CheckReport:
             "best_mode": best.mode if best else None,
             "latency_s": best.latency_s if best else None,
             "notes": self.notes,
+            "slots": self.slots,
+            "capacity": self.capacity,
+            "ttft_s": self.ttft_s,
+            "tokens_per_s": self.tokens_per_s,
+            "concurrency": self.concurrency,
             "config": self.config_toml(),
         }
 
@@ -292,6 +311,8 @@ async def check_endpoint(
         report.n = await _try_n(probe, client)
     if any(m.logprobs for m in report.modes):
         await _try_scoring(report, api_key_env, timeout_s, templates)
+    if report.best is not None or any(m.accepted for m in report.modes):
+        await _try_capacity(report, api_key_env, timeout_s, max_tokens, templates)
     best = report.best
     if best is None and report.scoring_p is None:
         report.reason = "no response format gave a readable verdict: " + "; ".join(
@@ -304,6 +325,63 @@ async def check_endpoint(
     else:
         report.ok = True
     return report
+
+
+async def _try_capacity(
+    report: CheckReport,
+    api_key_env: str | None,
+    timeout_s: float,
+    tokens: int,
+    templates: PromptTemplates | None,
+    concurrency: int = 8,
+) -> None:
+    """Slots or measured capacity, time to first token, tokens/s, the concurrency to use."""
+    import asyncio
+
+    mode = next((m.mode for m in report.modes if m.accepted), "text")
+    backend = OpenAIBackend(
+        base_url=report.base_url,
+        model=report.model,
+        api_key_env=api_key_env,
+        timeout_s=timeout_s,
+        max_retries=0,
+        structured=mode,
+        logprobs=False,
+        adaptive=False,
+        concurrency=2,
+    )
+    monitor = Monitor(backend, profile="driving", max_tokens=tokens, templates=templates)
+    request = monitor.request_for(CHECK_SCENE, list(range(len(CHECK_SCENE.objects))), mode)
+    try:
+        report.slots = await backend.transport.probe_slots()
+        try:
+            await backend.complete(request)
+            one = backend.records[-1]
+            two = await asyncio.gather(backend.complete(request), backend.complete(request))
+        except (RequestFailed, BreakerOpen) as err:
+            report.notes.append(f"capacity not measured: {err}")
+            return
+        pair = backend.records[-2:]
+        if one.ttft_s is not None:
+            report.ttft_s = round(one.ttft_s, 3)
+        gen = one.total_s - (one.ttft_s or 0.0)
+        if one.completion_tokens and gen > 0:
+            report.tokens_per_s = round(one.completion_tokens / gen, 1)
+        firsts = sorted(r.ttft_s if r.ttft_s is not None else r.total_s for r in pair)
+        alone = one.ttft_s if one.ttft_s is not None else one.total_s
+        queued = firsts[1] > 2.0 * alone + max(0.05, 0.25 * one.total_s)
+        cut = any(r.outcome == "interrupted" for r in pair) or len(two) < 2
+        report.capacity = 1 if queued or cut else 2
+    finally:
+        await backend.aclose()
+    if report.slots is not None:
+        report.concurrency = f"{min(report.slots, concurrency)} (the server's slots; at most [llm] concurrency = {concurrency})"
+    elif report.capacity == 1:
+        report.concurrency = "1 (adaptive: the server answers one request at a time)"
+    else:
+        report.concurrency = (
+            f"adaptive: from 1 up to [llm] concurrency = {concurrency} while answers come as fast"
+        )
 
 
 __all__ = ["CHECK_SCENE", "CheckReport", "ModeResult", "check_endpoint"]

@@ -24,15 +24,24 @@ logprobs; the written label wins where there is one, P(anomaly) is the score.
 Samples of one prompt (an ensemble at temperature > 0 whose orders coincide)
 go in one request with ``n`` where the server honours it. Counters and
 :meth:`Monitor.capabilities` say what was used.
+
+A server backend's requests for one description (the answer, its retries and
+its label scoring) go under one lease of the endpoint's concurrency
+(``backend.slot()``), granted in the order the descriptions were given: a
+caller that orders them (most uncertain first) is asked in that order. With a
+:class:`~logscan.llm.budget.BudgetMeter` (:attr:`Monitor.budget`) a
+description is sent only while the budget lasts; the rest end
+``undetermined`` with ``error`` starting :data:`NOT_ASKED_BUDGET`.
 """
 
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import hashlib
 import json
 import random
-from collections.abc import Sequence
+from collections.abc import AsyncIterator, Sequence
 from typing import Any
 
 from logscan.cache import Cache, make_key
@@ -47,6 +56,7 @@ from logscan.llm.base import (
     NegotiatingBackend,
     RequestFailed,
 )
+from logscan.llm.budget import BudgetMeter
 from logscan.llm.capabilities import DEFAULT_TTL_S, MODES, Capabilities, recall, remember
 from logscan.llm.label_scoring import LABEL_THRESHOLD, LabelScore, prefill_for
 from logscan.llm.parse import ParsedAnswer, parse_answer
@@ -57,10 +67,13 @@ from logscan.llm.prompts import (
     load_templates,
     render_messages,
 )
+from logscan.llm.streaming import REQUEST_TAG
 from logscan.records import SceneDescription, Verdict
 
 #: Cache namespace of LLM answers.
 NS_LLM = "llm"
+#: How the error of a description the budget left unasked begins.
+NOT_ASKED_BUDGET = "not asked: the LLM budget"
 _RERENDER = object()  # the mode changed under a request: render it again
 
 
@@ -111,6 +124,8 @@ class Monitor:
         self.seed = int(seed)
         self.capabilities_ttl_s = float(capabilities_ttl_s)
         self.stats = MonitorStats()
+        #: When set, descriptions are sent only while it lasts (see the module docstring).
+        self.budget: BudgetMeter | None = None
         self._gate: asyncio.Lock | None = None
         self._probe: asyncio.Lock | None = None
         self._caps_loaded = False
@@ -164,9 +179,14 @@ class Monitor:
         out = caps.summary()
         out["label_scored"] = self.stats.label_scored
         out["label_outside_top_k"] = self.stats.label_outside_top_k
+        out["concurrency"] = self.backend.concurrency()  # type: ignore[attr-defined]
         if not self.backend.capabilities_known:  # type: ignore[attr-defined]
             out["learned_from"] = "not learned (no request answered)"
         return out
+
+    def records(self) -> list[Any]:
+        """Every request the backend sent (``RequestRecord``); empty for an embedded backend."""
+        return list(self.backend.records) if self.negotiating else []  # type: ignore[attr-defined]
 
     def mode(self) -> str:
         """The structured-output mode prompts are rendered for now."""
@@ -336,10 +356,12 @@ class Monitor:
         if b.capabilities.scoring is None and self._probe is not None:
             async with self._probe:  # probed once; the other answers wait for the outcome
                 if b.capabilities.scoring is None:
-                    before = b.stats.attempts
+                    before, start, tag = b.stats.attempts, len(b.records), REQUEST_TAG.get()
                     await b.ensure_scoring()
-                    self.stats.probe_requests += b.stats.attempts - before
-                    self.stats.requests += b.stats.attempts - before
+                    # other descriptions' requests sent meanwhile are theirs, not the probe's
+                    others = sum(r.tag != tag for r in b.records[start:])
+                    self.stats.probe_requests += b.stats.attempts - before - others
+                    self.stats.requests += b.stats.attempts - before - others
         if b.capabilities.scoring in (None, "none"):
             return None
         prefill, labels = prefill_for(text, request.score_prefix, request.labels)
@@ -365,12 +387,49 @@ class Monitor:
             else:
                 got[s] = hit
         if todo:
-            async with sem:
-                while todo:  # several samples in one request (n) where the server honours it
-                    answers = await self._ask(description, order, todo)
-                    got.update(zip(todo, answers, strict=False))
-                    todo = todo[len(answers) :]
+            tag = f"{description.digest()}/{hashlib.sha256(repr(list(order)).encode()).hexdigest()[:8]}"
+            async with self._lease(sem):
+                if self.budget is not None and not self.budget.take():
+                    self.stats.not_asked_budget += 1
+                    miss = Answer(
+                        None,
+                        "",
+                        None,
+                        False,
+                        f"{NOT_ASKED_BUDGET} ({self.budget.budget}) was spent",
+                    )
+                    got.update((s, miss) for s in todo)
+                    return [got[s] for s in samples]
+                b: Any = self.backend
+                start = len(b.records) if self.negotiating else 0
+                token = REQUEST_TAG.set(tag)
+                before = self.stats.requests
+                try:
+                    while todo:  # several samples in one request (n) where the server honours it
+                        answers = await self._ask(description, order, todo)
+                        got.update(zip(todo, answers, strict=False))
+                        todo = todo[len(answers) :]
+                finally:
+                    REQUEST_TAG.reset(token)
+                    if self.budget is not None:
+                        sent = (
+                            sum(r.tag == tag for r in b.records[start:])
+                            if self.negotiating
+                            else self.stats.requests - before
+                        )
+                        self.budget.done(sent)
         return [got[s] for s in samples]
+
+    @contextlib.asynccontextmanager
+    async def _lease(self, sem: asyncio.Semaphore) -> AsyncIterator[None]:
+        """The endpoint's lease for one description (a server backend), else the monitor's own
+        semaphore (an embedded backend)."""
+        if self.negotiating:
+            async with self.backend.slot():  # type: ignore[attr-defined]
+                yield
+        else:
+            async with sem:
+                yield
 
     async def _ask(
         self, description: SceneDescription, order: Sequence[int], samples: Sequence[int]

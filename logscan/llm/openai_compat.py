@@ -23,8 +23,6 @@ from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from typing import TYPE_CHECKING, Any, ClassVar
 
-import httpx
-
 from logscan.errors import ConfigError
 from logscan.llm.base import BreakerOpen, FormatRefused, LLMRequest, LLMResponse, RequestFailed
 from logscan.llm.breaker import FATAL_KINDS
@@ -93,6 +91,8 @@ class OpenAIBackend:
         retry_after_max_s: float = 120.0,
         breaker_threshold: int = 3,
         scoring: str = "auto",
+        adaptive: bool = True,
+        stream: bool = True,
     ) -> None:
         if not model:
             raise ConfigError("openai backend needs option 'model' (the served model name)")
@@ -115,7 +115,10 @@ class OpenAIBackend:
             backoff_max_s=backoff_max_s,
             retry_after_max_s=retry_after_max_s,
             breaker_threshold=breaker_threshold,
+            adaptive=adaptive,
         )
+        #: stream answers (``stream: true``) until the server refuses it
+        self.stream = bool(stream)
         self.base_url = self.endpoint = self.transport.base_url
         self.model = model
         self.api_key_env = self.transport.api_key_env
@@ -130,6 +133,8 @@ class OpenAIBackend:
         #: the transport's counters and breaker (the monitor and the scan summary read them)
         self.stats: HTTPStats = self.transport.stats
         self.breaker = self.transport.breaker
+        #: every request sent, with its tokens and times (the transport's)
+        self.records = self.transport.records
         forced = self.structured != "auto"
         self._caps = Capabilities(
             mode=self.structured if forced else "json_schema",  # type: ignore[arg-type]
@@ -166,6 +171,8 @@ class OpenAIBackend:
             structured=opts.structured,
             logprobs=opts.logprobs,
             breaker_threshold=opts.breaker_threshold,
+            adaptive=opts.adaptive,
+            stream=opts.stream,
             **extra,
         )
 
@@ -230,6 +237,15 @@ class OpenAIBackend:
         return self._caps.logprobs is not False
 
     # -- connection (the transport's) ----------------------------------------
+    def slot(self) -> Any:
+        """A lease of the endpoint's concurrency for several requests in a row (the monitor
+        holds one per description: its answer, retries and label scoring)."""
+        return self.transport.slot()
+
+    def concurrency(self) -> dict[str, Any]:
+        """The concurrency used and how it was found (``AdaptiveLimit.summary``)."""
+        return self.transport.limit.summary()
+
     async def aclose(self) -> None:
         """Close the pooled client of the running loop (a new one opens on the next request)."""
         await self.transport.aclose()
@@ -283,7 +299,6 @@ class OpenAIBackend:
         in the next mode with the same messages.
         """
         transport = self.transport
-        client, sem = transport.session()
         url = transport.url("chat/completions")
         last, last_kind = "", "error"
         attempts = retry = 0
@@ -302,14 +317,23 @@ class OpenAIBackend:
             body = self.body(request, mode, self.asks_logprobs(request))
             if n > 1 and self._caps.n is not False:
                 body["n"] = n
+            stream = self.stream and "n" not in body
+            if stream:
+                body["stream"] = True
+                body["stream_options"] = {"include_usage": True}
             try:
-                async with sem:
+                async with transport.slot():
                     if self.breaker.is_open:
                         continue
-                    self.stats.attempts += 1
                     attempts += 1
-                    resps, had_logprobs = await self._post_chat(client, url, body)
+                    resps, had_logprobs = await self._post_chat(url, body, stream)
             except Refused as err:
+                if err.field == "stream":
+                    self.stream = False
+                    log.info(
+                        "%s: streaming refused (%s); answers come whole", self.endpoint, err.cause
+                    )
+                    continue
                 if err.field == "n":
                     self._caps = self._caps.with_note(f"n refused: {err.cause}", n=False)
                     continue
@@ -364,15 +388,14 @@ class OpenAIBackend:
         )
 
     async def _post_chat(
-        self, client: httpx.AsyncClient, url: str, body: dict[str, Any]
+        self, url: str, body: dict[str, Any], stream: bool = False
     ) -> tuple[list[LLMResponse], bool]:
         """POST one chat body: its choices as responses (several with ``n``), and whether logprobs came.
 
         Raises :class:`Refused`, :class:`Fatal` or :class:`Retryable` for what went wrong.
         """
-        resp = await self.transport.send(client, url, body)
+        data = await self.transport.request(url, body, stream=stream)
         try:
-            data = resp.json()
             choices = sorted(data["choices"], key=lambda c: int(c.get("index") or 0))
             texts = [c["message"]["content"] or "" for c in choices]
             if not texts:

@@ -38,6 +38,12 @@ class OpenAIOptions:
     logprobs: bool | None = None
     #: Stop asking the endpoint after this many consecutive failures of one kind.
     breaker_threshold: int = 3
+    #: Learn how many requests the server serves at once (llama.cpp's slots), else adapt
+    #: it (start at 1, grow while answers come as fast, back off on timeouts, 429, 503),
+    #: at most ``[llm] concurrency``; false: always ``[llm] concurrency``.
+    adaptive: bool = True
+    #: Stream answers (``stream: true``): time to first token apart from generation.
+    stream: bool = True
 
     def __post_init__(self) -> None:
         if self.base_url and not self.base_url.startswith(("http://", "https://")):
@@ -56,6 +62,9 @@ class OpenAIOptions:
             )
         if self.logprobs not in (None, True, False):
             raise ConfigError(f"logprobs must be true or false, got {self.logprobs!r}")
+        for name in ("adaptive", "stream"):
+            if not isinstance(getattr(self, name), bool):
+                raise ConfigError(f"{name} must be true or false, got {getattr(self, name)!r}")
         if not isinstance(self.breaker_threshold, int) or self.breaker_threshold < 1:
             raise ConfigError(
                 f"breaker_threshold must be an integer >= 1, got {self.breaker_threshold!r}"

@@ -160,6 +160,13 @@ WORK_COUNTERS = (
     "llm_retried",
     "llm_failed",
     "llm_cache_hits",
+    "llm_prompt_tokens",
+    "llm_completion_tokens",
+    "llm_cached_prompt_tokens",
+    "llm_request_ms",
+    "llm_ttft_ms",
+    "llm_server_ms",
+    "llm_abandoned",
 )
 #: The summary's work counters, incremental counters and time: not shown in the report,
 #: not part of its keys.

@@ -48,6 +48,17 @@ class LogStats:
     #: Frames the LLM was not asked about because no perception described them.
     llm_skipped_unobserved: int = 0
     llm_undetermined: int = 0
+    #: Frames the LLM was not asked about because its budget was spent (they keep no verdict).
+    llm_not_asked_budget: int = 0
+    #: What the LLM requests cost: tokens, and times in ms (send to last byte, to the
+    #: first token, the server's own where it reports it); requests given up on.
+    llm_prompt_tokens: int = 0
+    llm_completion_tokens: int = 0
+    llm_cached_prompt_tokens: int = 0
+    llm_request_ms: int = 0
+    llm_ttft_ms: int = 0
+    llm_server_ms: int = 0
+    llm_abandoned: int = 0
     corrupt_frames: int = 0
     frames: int = 0
     frames_flagged: int = 0

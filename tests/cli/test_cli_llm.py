@@ -119,3 +119,25 @@ def test_llm_check_prints_the_servers_model_names_as_they_are() -> None:
     assert result.exit_code == 0, result.output
     assert "models    smollm2, evil[/i]\\x1b]0;title\\x07" in result.stdout
     assert "\x1b" not in result.stdout and "\x07" not in result.stdout
+
+
+def test_llm_budget_finishes_without_the_llm_and_a_rescan_asks_only_the_rest(
+    tree, monkeypatch
+) -> None:
+    monkeypatch.delenv(KEY_ENV, raising=False)
+    with FakeLLMServer(flavour="llamacpp", anomaly_words=("on a billboard",), slots=1) as server:
+        result, s = scan(tree, server, "smollm2", "--llm-budget", "6")
+        first = [str(r.body["messages"]) for r in server.answer_requests]
+        assert result.exit_code == 0, result.output
+        budget = json.loads((tree.parent / "run" / "run.json").read_text())["llm"]["budget"]
+        # 6 requests: the json_schema refusal, then five answers; every other frame has no verdict
+        assert s["llm_requests"] == 6 and budget["requests_spent"] == 6
+        assert s["llm_not_asked_budget"] == budget["frames_not_asked"] > 0
+        assert budget["frames_asked"] + budget["frames_not_asked"] == s["frames"]
+        assert s["llm_undetermined"] == 0 and len(budget["not_asked"]) == budget["frames_not_asked"]
+        server.reset()
+        result, s2 = scan(tree, server, "smollm2", "--llm-budget", "12")
+        again = [str(r.body["messages"]) for r in server.answer_requests]
+    assert result.exit_code == 0, result.output
+    assert s2["llm_cache_hits"] >= 5 and not set(first) & set(again)  # only the rest was asked
+    assert s2["llm_not_asked_budget"] < s["llm_not_asked_budget"]

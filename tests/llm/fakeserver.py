@@ -16,6 +16,14 @@ OpenAI endpoint: json_object only, logprobs ignored, tagged model names),
 json_schema refused with HTTP 500 and a validation body), ``plain`` (no
 response_format, logprobs refused with 422). The default accepts everything.
 
+``stream: true`` is answered with server-sent events, the answer's tokens spread
+over the latency (the first after ``ttft_s``). ``slots=N`` makes it work on at
+most N chat requests at once (the rest wait in its queue, sent nothing, like
+llama.cpp); ``props`` serves llama.cpp's ``GET /props`` (``total_slots``) and
+``/slots``; ``interrupt`` ends a streamed answer early when another request
+waits (llama-cpp-python). ``busy_s`` is the time a slot was working, and a
+request whose client hung up before the server finished is ``abandoned``.
+
 Use the pytest fixture ``llm_server`` (from ``tests/conftest.py``) or::
 
     with FakeLLMServer(latency_s=0.2) as server:
@@ -179,6 +187,8 @@ class Recorded:
     t_end: float = 0.0
     status: int = 200
     handler_id: int = 0
+    #: the client hung up before the server had finished with it
+    abandoned: bool = False
 
 
 @dataclass
@@ -302,6 +312,10 @@ class FakeLLMServer:
         responder: Callable[[dict[str, Any]], str] | None = None,
         p_anomaly: tuple[float, float] = (0.9, 0.2),
         flavour: str | Flavour = "openai",
+        slots: int | None = None,
+        props: bool = False,
+        ttft_s: float | None = None,
+        interrupt: bool = False,
     ) -> None:
         self.flavour = FLAVOURS[flavour] if isinstance(flavour, str) else flavour
         self.latency_s = latency_s
@@ -316,6 +330,13 @@ class FakeLLMServer:
         self._lock = threading.Lock()
         self._inflight = 0
         self.max_inflight = 0
+        self.slots, self.props, self.ttft_s, self.interrupt = slots, props, ttft_s, interrupt
+        self._slots = threading.Semaphore(slots) if slots else None
+        self.waiting = 0
+        #: chat requests open at once (queued or worked on), at most
+        self.max_open = 0
+        self._open = 0
+        self.busy_s = 0.0
         self._httpd: ThreadingHTTPServer | None = None
         self._thread: threading.Thread | None = None
 
@@ -336,6 +357,12 @@ class FakeLLMServer:
                         return
                     data = [{"id": m, "object": "model"} for m in server.flavour.models]
                     self._send(200, {"object": "list", "data": data})
+                elif server.props and self.path.rstrip("/") == "/props":
+                    self._send(200, {"total_slots": server.slots or 1, "model_path": "fake.gguf"})
+                elif server.props and self.path.rstrip("/") == "/slots":
+                    self._send(
+                        200, [{"id": i, "is_processing": False} for i in range(server.slots or 1)]
+                    )
                 else:
                     self._send(404, {"error": {"message": "not found"}})
 
@@ -368,15 +395,28 @@ class FakeLLMServer:
                 if server._refuse(self, body):
                     return
                 with server._lock:
+                    server._open += 1
+                    server.max_open = max(server.max_open, server._open)
+                    server.waiting += 1
+                if server._slots is not None:
+                    server._slots.acquire()  # queued: nothing is sent until a slot is free
+                with server._lock:
+                    server.waiting -= 1
                     server._inflight += 1
                     server.max_inflight = max(server.max_inflight, server._inflight)
+                t_busy = time.perf_counter()
                 try:
                     server._serve_chat(self, body)
                 except (BrokenPipeError, ConnectionResetError):
-                    self.close_connection = True  # the client gave up (timeout): expected
+                    self.close_connection = True  # the client gave up (timeout)
+                    rec.abandoned = True
                 finally:
+                    if server._slots is not None:
+                        server._slots.release()
                     with server._lock:
                         server._inflight -= 1
+                        server._open -= 1
+                        server.busy_s += time.perf_counter() - t_busy
                     rec.t_end = time.perf_counter()
 
             def _send(
@@ -439,7 +479,8 @@ class FakeLLMServer:
         with self._lock:
             self.requests.clear()
             self._script.clear()
-            self.max_inflight = 0
+            self.max_inflight = self.max_open = 0
+            self.busy_s = 0.0
 
     @property
     def answer_requests(self) -> list[Recorded]:
@@ -580,11 +621,62 @@ class FakeLLMServer:
             ],
         }
 
+    def _stream(self, h: Any, body: dict[str, Any], text: str, p: float, latency: float) -> None:
+        """Answer ``text`` as server-sent events, one chunk per token, spread over ``latency``."""
+        pieces = re.findall(r"\s*[\w'-]+|\s*[^\w\s]|\s+", text) or [text]
+        lps = (
+            token_logprobs(text, p)
+            if body.get("logprobs") and self.flavour.logprobs == "yes"
+            else None
+        )
+        ttft = self.ttft_s if self.ttft_s is not None else 0.1 * latency
+        step = max(0.0, latency - ttft) / len(pieces)
+        h.send_response(200)
+        h.send_header("Content-Type", "text/event-stream")
+        h.send_header("Connection", "close")
+        h.end_headers()
+        h.close_connection = True
+        model = body.get("model", MODEL)
+
+        def emit(obj: Any) -> None:
+            h.wfile.write(
+                b"data: " + (obj if isinstance(obj, bytes) else json.dumps(obj).encode()) + b"\n\n"
+            )
+            h.wfile.flush()
+
+        time.sleep(ttft)
+        for i, piece in enumerate(pieces):
+            if self.interrupt and i > 0 and self.waiting > 0:  # llama-cpp-python: cut short
+                emit(b"[DONE]")
+                return
+            choice: dict[str, Any] = {
+                "index": 0,
+                "delta": {"content": piece},
+                "finish_reason": None,
+            }
+            if lps is not None:
+                choice["logprobs"] = {"content": [lps[i]]}
+            emit({"object": "chat.completion.chunk", "model": model, "choices": [choice]})
+            time.sleep(step)
+        emit({"object": "chat.completion.chunk", "model": model,
+              "choices": [{"index": 0, "delta": {}, "finish_reason": "stop"}]})  # fmt: skip
+        if (body.get("stream_options") or {}).get("include_usage"):
+            usage = {
+                "prompt_tokens": 100,
+                "completion_tokens": len(pieces),
+                "total_tokens": 100 + len(pieces),
+            }
+            emit({"object": "chat.completion.chunk", "model": model, "choices": [], "usage": usage})
+        emit(b"[DONE]")
+
     def _serve_chat(self, h: Any, body: dict[str, Any]) -> None:
         prefilled = (body.get("messages") or [{}])[-1].get("role") == "assistant"
         with self._lock:  # scripted behaviours are for answers, not label-scoring requests
             b = self._script.popleft() if self._script and not prefilled else Behaviour()
-        time.sleep(self.latency_s if b.delay_s is None else b.delay_s)
+        latency = self.latency_s if b.delay_s is None else b.delay_s
+        streamed = bool(body.get("stream")) and not prefilled and b.kind in ("ok", "text", "hang")
+        if not streamed:
+            time.sleep(latency)
         if b.kind == "hang":
             time.sleep(self.hang_s)
         if b.kind in ("429", "500", "status"):
@@ -625,6 +717,9 @@ class FakeLLMServer:
         text, p = self.answer(body)
         if b.kind == "text" and b.content is not None:
             text = b.content
+        if streamed:
+            self._stream(h, body, text, p, latency)
+            return
         choice: dict[str, Any] = {
             "index": 0,
             "message": {"role": "assistant", "content": text},

@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import socket
 
+import pytest
 from fakeserver import FLAVOURS, FakeLLMServer
 
 from logscan.llm.doctor import check_endpoint
@@ -86,3 +87,20 @@ def test_label_scoring_is_probed_and_reported_and_serves_when_answers_are_unread
     assert report.ok and report.as_dict()["label_scoring"] == "completions"
     assert 'structured = "json_object"' in report.config_toml()  # accepted, with logprobs
     assert any("chat_continue: the prefill was not continued" in n for n in report.scoring_notes)
+
+
+@pytest.mark.parametrize(
+    ("kw", "slots", "capacity"),
+    [({"slots": 1, "props": True}, 1, 1), ({"slots": 1}, None, 1), ({}, None, 2)],
+    ids=["llama.cpp-slots", "one-at-a-time", "keeps-up"],
+)
+def test_doctor_reports_slots_or_measured_capacity_ttft_and_tokens_per_s(
+    kw: dict[str, object], slots: int | None, capacity: int
+) -> None:
+    with FakeLLMServer(latency_s=0.6, ttft_s=0.05, **kw) as server:  # type: ignore[arg-type]
+        report = check(server)
+    assert report.ok and report.slots == slots and report.capacity == capacity
+    assert report.ttft_s is not None and report.ttft_s < 0.6
+    assert report.tokens_per_s is not None and report.tokens_per_s > 0
+    assert report.concurrency.startswith("1 (" if capacity == 1 else "adaptive: from 1")
+    assert report.as_dict()["capacity"] == capacity

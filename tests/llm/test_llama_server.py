@@ -175,3 +175,20 @@ def test_doctor_reports_formats_logprobs_label_scoring_and_the_config(server_url
     assert report.ok, report.reason  # the label scores even where no answer reads
     if report.best is not None:
         assert f'structured = "{report.best.mode}"' in report.config_toml()
+
+
+def test_answers_stream_no_slots_are_claimed_and_one_request_at_a_time(server_url: str) -> None:
+    # llama-cpp-python has no /props or /slots: the limit adapts from 1; its answers stream
+    m = _monitor(server_url)
+    scenes = [SCENE, SceneDescription((SceneObject("car", "on the road"),), "annotations")]
+    verdicts = m.judge(scenes)
+    assert all(v.label in ("normal", "anomaly") for v in verdicts), [v.error for v in verdicts]
+    conc = m.capabilities()["concurrency"]
+    assert conc["slots"] is None and conc["source"] == "adaptive"
+    chats = [r for r in m.records() if r.path.endswith("chat/completions") and r.outcome == "ok"]
+    # the answers stream; a label-scoring request asks for one token's logprobs, unstreamed
+    answers = [r for r in chats if r.completion_tokens != 1]
+    assert answers and all(r.streamed and r.ttft_s is not None for r in answers)
+    chats = answers
+    assert all(r.ttft_s <= r.total_s and r.completion_tokens for r in chats)
+    assert not any(r.abandoned for r in m.records())

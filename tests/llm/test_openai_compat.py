@@ -33,7 +33,7 @@ async def _many(b: OpenAIBackend, n: int) -> list[str]:
 
 def test_concurrency_bounds_wall_time_to_latency_times_n_over_c(llm_server) -> None:
     llm_server.latency_s = 0.2
-    b = backend(llm_server, concurrency=4, logprobs=False)
+    b = backend(llm_server, concurrency=4, logprobs=False, adaptive=False)  # fixed: always 4
     t0 = time.perf_counter()
     texts = asyncio.run(_many(b, 16))
     wall = time.perf_counter() - t0
@@ -272,10 +272,10 @@ def test_chat_and_label_scoring_share_one_transport(monkeypatch: pytest.MonkeyPa
         async def chat_then_score() -> tuple[object, object, object]:
             try:
                 await b.complete(REQ)
-                client = b.transport.session()[0]
+                client = b.transport.client()
                 method = await b.ensure_scoring()
                 score = await b.score(REQ.messages, "Overall: ", ("Anomaly", "Normal"))
-                return client, b.transport.session()[0], (method, score)
+                return client, b.transport.client(), (method, score)
             finally:
                 await b.aclose()
 

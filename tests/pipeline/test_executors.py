@@ -177,9 +177,13 @@ def test_executors_agree(reports: dict[str, tuple[ExecutorReport, Spy, ScanJob]]
         _same_verdicts(a.result.results, b.result.results)
         # counters come back from the workers, LLM ones included
         sa, sb = a.result.stats.counters(), b.result.stats.counters()
-        paired = {k for pair in PAIRS for k in pair}
-        assert {k: v for k, v in sa.items() if k not in paired} == {
-            k: v for k, v in sb.items() if k not in paired
+        # times (request, first token, server) are measured, not counted, and tokens follow
+        # the requests made, which depend on which worker asks a shared description first
+        skip = {k for pair in PAIRS for k in pair} | {
+            k for k in sa if k.endswith(("_ms", "_tokens"))
+        }
+        assert {k: v for k, v in sa.items() if k not in skip} == {
+            k: v for k, v in sb.items() if k not in skip
         }
         for done, hit in PAIRS:
             assert sa[done] + sa[hit] == sb[done] + sb[hit], (a.name, done)
