@@ -9,6 +9,7 @@ intervals for review in rerun and in an HTML report.
 >>> import logscan
 >>> run = logscan.scan("sample_logs/", config={"llm.backend": "none"})  # doctest: +SKIP
 >>> run.intervals[["log", "start_ns", "end_ns", "detectors"]]            # doctest: +SKIP
+>>> logscan.find(["reports/"], "stop sign on a billboard", top=5)        # doctest: +SKIP
 """
 
 from __future__ import annotations
@@ -20,9 +21,11 @@ __version__ = "0.1.0"
 if TYPE_CHECKING:
     from logscan.config import ScanConfig, load_config
     from logscan.pipeline import Run, scan
+    from logscan.search.hits import find
 
 _LAZY = {
     "scan": ("logscan.pipeline", "scan"),
+    "find": ("logscan.search.hits", "find"),
     "Run": ("logscan.pipeline", "Run"),
     "ScanConfig": ("logscan.config", "ScanConfig"),
     "load_config": ("logscan.config", "load_config"),
@@ -39,4 +42,4 @@ def __getattr__(name: str) -> Any:
     raise AttributeError(f"module 'logscan' has no attribute {name!r}")
 
 
-__all__ = ["Run", "ScanConfig", "__version__", "load_config", "scan"]
+__all__ = ["Run", "ScanConfig", "__version__", "find", "load_config", "scan"]

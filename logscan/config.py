@@ -64,12 +64,16 @@ class ProfileConfig:
 
 DEFAULT_PROFILES: Mapping[str, ProfileConfig] = {
     # Driving: the paper's image baselines beside the text detectors.
+    # Driving: the paper's image baselines beside the text detectors. ``state`` runs and is
+    # reported but not fused: on the development corpus it cost TNR (docs/results.md).
     "driving": ProfileConfig(
-        detectors=("embedding", "mahalanobis", "scod"), fused=("embedding", "llm")
+        detectors=("embedding", "combination", "state", "mahalanobis", "scod"),
+        fused=("embedding", "combination", "llm"),
     ),
     # Manipulation: the paper's autoencoder baseline beside the text detectors.
     "manipulation": ProfileConfig(
-        detectors=("embedding", "autoencoder"), fused=("embedding", "llm")
+        detectors=("embedding", "resemblance", "autoencoder"),
+        fused=("embedding", "resemblance", "llm"),
     ),
 }
 
@@ -91,6 +95,8 @@ class ScanConfig:
     thumbnails: bool = True
     recordings: bool = True
     report: bool = True
+    #: The frame index (``RUN/index/``) that ``logscan find`` searches.
+    index: bool = True
     #: Where per-log compute runs: "local" (this process) or "ray" (a Ray cluster).
     executor: str = "local"
     #: Ray cluster for ``executor = "ray"``: "" starts a local one, "auto", or "ray://host:10001".
@@ -362,6 +368,12 @@ def validate(cfg: ScanConfig, where: str = "config") -> None:
         raise ConfigError(
             f"{where}: llm.concurrency must be an integer >= 1, got {llm.concurrency!r}"
         )
+    from logscan.llm.budget import Budget
+
+    try:
+        Budget.parse(llm.budget)
+    except ConfigError as err:
+        raise ConfigError(f"{where}: {err}") from err
     if llm.capabilities_ttl_s < 0:
         raise ConfigError(
             f"{where}: llm.capabilities_ttl_s must be >= 0, got {llm.capabilities_ttl_s!r}"

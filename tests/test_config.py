@@ -34,8 +34,17 @@ def test_load_config_defaults_are_the_papers_protocol() -> None:
     assert cfg.profile == "auto"
     # no LLM by default: the embedded model adds nothing on the samples (README)
     assert cfg.llm.backend == "none"
-    assert cfg.detectors_for("driving") == ("embedding", "mahalanobis", "scod")
-    assert cfg.detectors_for("manipulation") == ("embedding", "autoencoder")
+    assert cfg.detectors_for("driving") == (
+        "embedding",
+        "combination",
+        "state",
+        "mahalanobis",
+        "scod",
+    )
+    assert cfg.detectors_for("manipulation") == ("embedding", "resemblance", "autoencoder")
+    # the contextual detectors fused where they helped the development corpus
+    assert cfg.fused_for("driving") == ("embedding", "combination", "llm")
+    assert cfg.fused_for("manipulation") == ("embedding", "resemblance", "llm")
 
 
 def test_load_config_reads_plugin_tables_and_applies_overrides(tmp_path: Path) -> None:
@@ -80,7 +89,7 @@ fused = ["embedding"]
     assert cfg.detectors_for("driving") == ("embedding",)
     assert cfg.fusion.mode == "k_of_n"
     assert cfg.fused_for("driving") == ("embedding",)
-    assert cfg.fused_for("manipulation") == ("embedding", "llm")
+    assert cfg.fused_for("manipulation") == ("embedding", "resemblance", "llm")
     # nested dotted overrides reach a plugin table
     cfg = load_config(path, {"llm.openai.model": "other", "llm.local.mode": "generate"})
     assert cfg.llm.plugin_options().model == "other"

@@ -55,7 +55,7 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
         "scan parts",
         frozenset({"config", "coverage", "intervals", "fuse", "models", "review", "causes"}),
     ),
-    ("outputs", frozenset({"outputs", "evaluate"})),
+    ("outputs", frozenset({"outputs", "evaluate", "search"})),
     ("scan", frozenset({"pipeline", "distributed", "clips", "reporting"})),
     ("entry", frozenset({"cli", "__main__", "__init__"})),
 )

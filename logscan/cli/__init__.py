@@ -44,6 +44,7 @@ COMMANDS = (
     "report",
     "review",
     "export",
+    "find",
     "eval",
     "fit",
     "cache",
@@ -66,6 +67,7 @@ SUMMARIES = {
     "review": "List the open intervals of RUN, or record a verdict on one (stored in "
     "RUN/reviews.json).",
     "export": "Export a run's tables, or extract the event clips of its intervals.",
+    "find": "Find the moments of RUN... like a text, or like an interval or moment (--like).",
     "eval": "TPR/FNR/TNR/FPR (paper Tables 1/3), manipulation Tables 5/6, AUROC/AUPRC per "
     "detector.",
     "fit": "Fit the detectors on nominal logs (one bundle per profile found).",

@@ -11,10 +11,14 @@ from logscan.cli._common import one_line_errors, say
 
 
 def export_command(
-    run: Annotated[Path, typer.Argument(exists=True, file_okay=False, help="A run directory.")],
+    run: Annotated[
+        Path,
+        typer.Argument(exists=True, file_okay=False, help="A run directory (or a find result)."),
+    ],
     fmt: Annotated[str | None, typer.Option("--format", "-f", help="csv, json or parquet.")] = None,
     clips: Annotated[
-        bool, typer.Option("--clips", help="Write an MCAP clip of every flagged interval.")
+        bool,
+        typer.Option("--clips", help="Write an MCAP clip of every flagged interval (or find hit)."),
     ] = False,
     pad: Annotated[
         str, typer.Option(help="Padding around each interval, e.g. 10s, 500ms.")
@@ -36,8 +40,13 @@ def export_command(
             written += export_tables(run, fmt, out)  # type: ignore[arg-type]
         if clips:
             from logscan.clips import export_clips, parse_duration
+            from logscan.search.result import export_clips as export_hits
+            from logscan.search.result import is_result
 
-            written += export_clips(run, pad_ns=parse_duration(pad), out=out)
+            if is_result(run):  # a `logscan find` result: each hit cut from its source log
+                written += export_hits(run, pad_ns=parse_duration(pad), dest=out)
+            else:
+                written += export_clips(run, pad_ns=parse_duration(pad), out=out)
     for path in written:
         say(str(path))
 

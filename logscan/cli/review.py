@@ -61,7 +61,10 @@ def _record(run: Path, log: str) -> None:
     from logscan.outputs.rerun_review import write_review_recording
     from logscan.pipeline.run import Run
     from logscan.review import load_intervals, load_reviews
+    from logscan.search.result import is_result
 
+    if is_result(run):  # a find result's recordings are its source runs': not rewritten here
+        return
     try:
         rel = Run.load(run).meta.get("rrd", {}).get(log)
         if not rel:
@@ -116,6 +119,21 @@ def review_command(
     all_: Annotated[
         bool, typer.Option("--all", help="List every interval with its state, not only open ones.")
     ] = False,
+    find_similar: Annotated[
+        bool,
+        typer.Option(
+            "--find-similar",
+            help="With --confirm: list every moment like the confirmed interval (logscan find).",
+        ),
+    ] = False,
+    find_in: Annotated[
+        list[Path] | None,
+        typer.Option(
+            "--find-in",
+            metavar="RUNS",
+            help="With --find-similar: search these runs (or folders of runs) too.",
+        ),
+    ] = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the list as JSON.")] = False,
 ) -> None:
     """List the open intervals of RUN, or record a verdict on one (stored in RUN/reviews.json).
@@ -130,6 +148,8 @@ def review_command(
     on_cause = [(v, ref) for v, ref in (("accepted", accept_cause), ("confirmed", confirm_cause)) if ref is not None]  # fmt: skip
     if len(actions) + len(on_cause) > 1:
         raise fail("give one of --accept, --confirm, --reopen, --accept-cause, --confirm-cause")
+    if find_similar and (not actions or actions[0][0] != "confirmed"):
+        raise fail("--find-similar goes with --confirm N")
     if note is not None and not on_cause and (not actions or actions[0][0] == "open"):
         raise fail("--note goes with --accept or --confirm (or --accept-cause, --confirm-cause)")
     with one_line_errors():
@@ -159,6 +179,8 @@ def review_command(
                 )
             _rerender(run)
             _record(run, str(iv["log"]))
+            if find_similar:
+                _find_similar(run, int(iv["id"]), find_in or [], as_json)
             return
         rows = review_queue(run, include_all=all_)
         old = stale(load_intervals(run), load_reviews(run))
@@ -178,6 +200,14 @@ def review_command(
         warn(
             f"{len(old)} verdict(s) in {run / 'reviews.json'} name intervals this run no longer has"
         )
+
+
+def _find_similar(run: Path, interval: int, more: list[Path], as_json: bool) -> None:
+    """The moments like a confirmed interval, in its run and ``more`` (``logscan find --like``)."""
+    from logscan.cli.find import run_find
+
+    run_find([run, *more], None, like=f"{run}:{interval}", by=None, weight=0.5, where=[], top=10,
+             include_self=False, out=None, page=True, as_json=as_json)  # fmt: skip
 
 
 def _cause_verdict(run: Path, verdict: str, ref: str, note: str, as_json: bool) -> None:

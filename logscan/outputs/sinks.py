@@ -24,6 +24,7 @@ from logscan.outputs._names import slug
 from logscan.records import Frame, FrameResult, Interval, SceneDescription
 
 if TYPE_CHECKING:  # rerun is imported only when recordings are written
+    import numpy as np
     import pandas as pd
 
     from logscan.outputs.rerun import RecordingWriter
@@ -54,6 +55,22 @@ class OutputSink(Protocol):
         self, run_dir: Path, frames: pd.DataFrame, intervals: pd.DataFrame, meta: Mapping[str, Any]
     ) -> None:
         """The run is assembled: the results and intervals tables and ``run.json``'s content."""
+        return None
+
+
+class FeatureSink(OutputSink):
+    """A sink that also keeps the sampled frames' backbone features (the frame index).
+
+    The scan hands each batch's pooled features over before the batch's frames
+    (:meth:`on_features`): the ones the image detectors computed for their scores where
+    they share the default backbone, else cached or computed once. A frame whose features
+    never came (frames replayed by a Ray driver) reaches :meth:`on_frame` without them.
+    """
+
+    def on_features(
+        self, log: str, frames: Sequence[Frame], features: Sequence[np.ndarray]
+    ) -> None:
+        """The pooled backbone features of ``frames`` of ``log``, one vector per frame."""
         return None
 
 
@@ -254,6 +271,7 @@ class ReportSink(OutputSink):
 
 __all__ = [
     "RECORDINGS_DIR",
+    "FeatureSink",
     "OutputSink",
     "RecordingSink",
     "ReportSink",

@@ -49,6 +49,7 @@ if TYPE_CHECKING:
     from logscan.pipeline.incremental import Plan
     from logscan.pipeline.log_scan import scan_log, scan_one
     from logscan.pipeline.store import RunStore
+    from logscan.search.sink import IndexSink
 
 
 def _config(config: ScanConfig | Path | str | Mapping[str, Any] | None) -> ScanConfig:
@@ -66,6 +67,7 @@ class _Outputs:
     sinks: list[OutputSink]
     thumbs: ThumbnailSink | None
     recordings: RecordingSink | None
+    index: IndexSink | None = None
 
 
 def _outputs(ctx: ScanContext, run_dir: Path) -> _Outputs:
@@ -78,7 +80,13 @@ def _outputs(ctx: ScanContext, run_dir: Path) -> _Outputs:
     sinks.append(TablesSink())
     if s.report:
         sinks.append(ReportSink())
-    return _Outputs(sinks, thumbs, recordings)
+    index = None
+    if s.index:
+        from logscan.search.sink import IndexSink
+
+        index = IndexSink(run_dir, thumbs)
+        sinks.append(index)
+    return _Outputs(sinks, thumbs, recordings, index)
 
 
 def _formats() -> str:
@@ -191,6 +199,7 @@ class _Scan:
             thumbs=outputs.thumbs,
             recordings=outputs.recordings is not None,
             report=ctx.settings.report,
+            indexed=outputs.index.indexed() if outputs.index is not None else None,
         )
         self.plan = plan = store.plan(paths, names)  # unchanged logs are not opened
         report = self._execute(plan, store, outputs)
@@ -265,6 +274,10 @@ class _Scan:
             on_log_done=lambda o: self._store(store, outputs, o),
         )
         self.ctx.progress.logs_planned(len(plan.scan_paths), len(plan.reused) + len(plan.skipped))
+        if self.ctx.settings.llm_budget is not None and plan.scan_paths:
+            from logscan.pipeline.llm_plan import plan_llm  # most uncertain frames first
+
+            self.ctx.llm_plan = plan_llm(self.ctx, plan.scan_paths, plan.scan_names)
         # nothing to scan: no executor starts (a Ray cluster, an LLM endpoint's probe)
         return self.executor.run(job) if plan.scan_paths else ExecutorReport([])
 
@@ -288,6 +301,7 @@ class _Scan:
                 *self.ctx.models.notes,
                 *self.plan.notes,
                 *(outputs.recordings.notes if outputs.recordings else ()),
+                *(outputs.index.notes if outputs.index else ()),
             ],
             wall_s=wall_s,
         )
@@ -323,6 +337,8 @@ class _Scan:
             models=self.ctx.models.describe_models() if res is not None else (),
             recording=recording if res is not None else None,
         )
+        if outputs.index is not None and res is not None:
+            outputs.index.stored(outcome.name, res.profile, store.parts.digest(outcome.name))
 
     def meta(
         self,
@@ -349,7 +365,11 @@ class _Scan:
             "cascade": ctx.cascade is not None,
             **({"mode": dict(mode)} if mode else {}),
             **({"breaker": summary.llm_breaker} if summary.llm_breaker else {}),
+            **({"budget": ctx.llm_plan.summary()} if ctx.llm_plan is not None else {}),
         }
+        records = next((m.records() for m in ctx.monitors().values()), [])
+        if records:  # every request sent: what for, how it ended, its tokens and times
+            llm["requests"] = [r.to_json() for r in records[:20000]]
         recordings = dict(outputs.recordings.recordings) if outputs.recordings else {}
         recordings.update(self.plan.recordings())
         models = list(dict.fromkeys([*ctx.models.describe_models(), *self.plan.models()]))

@@ -15,7 +15,7 @@ import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from logscan.cache import Cache
 from logscan.config import FusionConfig, ScanConfig
@@ -29,6 +29,7 @@ if TYPE_CHECKING:
     from logscan.describe.base import Describer
     from logscan.detectors import DetectorBundle
     from logscan.llm import LLMBackend, Monitor
+    from logscan.llm.budget import Budget
     from logscan.llm.limited import Limiter
 
 
@@ -54,12 +55,15 @@ class ScanSettings:
     #: ``none``, ``embedded`` or ``remote`` (from the backend's declared capabilities).
     llm_kind: str
     llm_concurrency: int
+    #: ``llm.budget``: requests or time the LLM may spend, most uncertain frames first.
+    llm_budget: Budget | None
     #: Finish without the LLM when its endpoint fails for good (else the scan stops).
     keep_going: bool
     #: Which outputs the scan writes besides the tables.
     thumbnails: bool
     recordings: bool
     report: bool
+    index: bool
     #: ``EXECUTORS`` entry, and the Ray cluster for ``ray``.
     executor: str
     ray_address: str
@@ -81,13 +85,21 @@ def _settings(cfg: ScanConfig) -> ScanSettings:
         llm_backend=cfg.llm.backend,
         llm_kind=llm_kind(cfg),
         llm_concurrency=cfg.llm.concurrency,
+        llm_budget=_budget(cfg),
         keep_going=cfg.llm.keep_going,
         thumbnails=cfg.thumbnails,
         recordings=cfg.recordings,
         report=cfg.report,
+        index=cfg.index,
         executor=cfg.executor,
         ray_address=cfg.ray_address,
     )
+
+
+def _budget(cfg: ScanConfig) -> Budget | None:
+    from logscan.llm.budget import Budget
+
+    return Budget.parse(cfg.llm.budget)
 
 
 def _make_describer(cfg: ScanConfig) -> Describer:
@@ -141,6 +153,8 @@ class ScanContext:
     models: ModelStore
     progress: Progress = field(default_factory=NullProgress)
     limiter: Limiter | None = None
+    #: With ``llm.budget``: the verdicts asked ahead of the logs (``pipeline/llm_plan.py``).
+    llm_plan: Any = None
     _describer: Describer | None = None
     _backend: LLMBackend | None = None
     _monitors: dict[str, Monitor] = field(default_factory=dict)
@@ -211,6 +225,7 @@ class ScanContext:
                 temperature=llm.temperature,
                 concurrency=llm.concurrency,
                 capabilities_ttl_s=llm.capabilities_ttl_s,
+                max_tokens=llm.max_tokens,
             )
         return self._monitors[profile]
 

@@ -68,6 +68,7 @@ VOLATILE_KEYS = frozenset(
     {
         "executor",
         "ray_address",
+        "index",
         "cache",
         "llm.concurrency",
         "llm.keep_going",
@@ -212,11 +213,14 @@ class PartStore:
         *,
         thumbs: ThumbnailSink | None = None,
         recordings: bool = False,
+        indexed: Mapping[str, str] | None = None,
     ) -> None:
         self.run_dir = Path(run_dir)
         self.key = key
         self.thumbs = thumbs
         self.recordings = recordings
+        #: Log -> part digest the run's frame index holds rows of (``None``: no index kept).
+        self.indexed = indexed
         self._fingerprints: dict[str, str] = {}
         self._paths: dict[str, Path] = {}
         self._digests: dict[str, str] = {}
@@ -297,6 +301,9 @@ class PartStore:
             notes.append(
                 f"{name}: stored part unreadable (its results table changed on disk): rescanned"
             )
+            return None
+        if self.indexed is not None and self.indexed.get(name) != digest:
+            notes.append(f"{name}: not in the run's frame index: read again to add it")
             return None
         thumbs = doc.get("thumbs")
         if self.thumbs is not None and (

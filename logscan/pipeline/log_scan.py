@@ -24,6 +24,7 @@ from logscan.coverage import (
 )
 from logscan.errors import LogReadError, LogscanError
 from logscan.intervals import flag_reasons
+from logscan.llm.streaming import totals
 from logscan.models import profile_of
 from logscan.pipeline._batching import TRIM, batched
 from logscan.pipeline.context import ScanContext
@@ -33,9 +34,11 @@ from logscan.pipeline.stages import (
     DescribeStage,
     DetectItem,
     DetectStage,
+    FeatureStage,
     JudgeStage,
     cached_map,
     fuse_scored,
+    threshold_of,
 )
 from logscan.records import FrameResult, LogInfo, PerceptionLink, Reason, TopicInfo, Verdict
 
@@ -93,6 +96,8 @@ class _LogScan:
     ) -> None:
         self.ctx, self.path, self.name, self.sinks = ctx, Path(path), name, tuple(sinks)
         self.tally = _Tally()
+        #: The backbone features the last batch's image detectors computed (by backbone key).
+        self._computed: dict[tuple[object, ...], dict[str, object]] = {}
         #: Only the frames of this time window (``sample_frames``): a Ray window task.
         self.window = window
 
@@ -204,6 +209,7 @@ class _LogScan:
             tally.add("describe_computations", count.computed)
             items = [DetectItem(f, d) for f, d in zip(batch, descs, strict=True)]
             scores, why = self._detect(bundle, det_names, items)
+            self._features(batch)
             for i, (frame, desc) in enumerate(zip(batch, descs, strict=True)):
                 fs = {d: float(scores[d][i]) for d in scores}
                 rs = {d: why[d][i] for d in why if why[d][i]}
@@ -242,6 +248,7 @@ class _LogScan:
             rows = [i for i, it in enumerate(items) if kind == "image" or it.description.observed]
             stage = DetectStage(bundle, kind, dnames)
             scored, count = cached_map(stage, [items[i] for i in rows], self.ctx.cache)
+            self._computed = stage.computed
             self.tally.add("detector_computations", count.computed)
             self.tally.add("detector_cache_hits", count.hits)
             for j, n in enumerate(dnames):
@@ -253,6 +260,23 @@ class _LogScan:
                     reasons[i] = v[j][1]
                 why[n] = reasons
         return out, why
+
+    def _features(self, batch: Sequence[Any]) -> None:
+        """Hand the batch's backbone features to the sinks that keep them: those the image
+        detectors just computed with the same backbone, else cached, else computed here."""
+        from logscan.outputs.sinks import FeatureSink
+
+        takers = [s for s in self.sinks if isinstance(s, FeatureSink)]
+        computed, self._computed = self._computed, {}
+        if not takers:
+            return
+        from logscan.detectors.features import shared_extractor
+
+        stage = FeatureStage(shared_extractor())
+        stage.known = dict(computed.get(stage.backbone_key, {}))
+        pooled, _ = cached_map(stage, list(batch), self.ctx.cache)
+        for sink in takers:
+            sink.on_features(self.name, batch, pooled)
 
     # -- coverage ---------------------------------------------------------------------------
     def _links(self, context: Any) -> dict[str, PerceptionLink]:
@@ -306,12 +330,9 @@ class _LogScan:
         An unobserved frame is never sent: the LLM would judge an empty text as a
         normal scene. It keeps no verdict and counts in ``llm_skipped_unobserved``.
         """
-        ctx, tally = self.ctx, self.tally
-        monitor = ctx.monitor(profile)
-        if monitor is None or not rows:
+        ctx, tally, plan = self.ctx, self.tally, self.ctx.llm_plan
+        if not ctx.judges or not rows:
             return [None] * len(rows)
-        before = dataclasses.asdict(monitor.stats)
-        warned = len(monitor.warnings)
         ask = [i for i, row in enumerate(rows) if row.description.observed]
         tally.add("llm_skipped_unobserved", len(rows) - len(ask))
         if ctx.cascade is not None and bundle is not None:
@@ -319,6 +340,27 @@ class _LogScan:
             tally.add("llm_skipped_by_cascade", len(ask) - len(worth))
             ask = worth
         verdicts: list[Verdict | None] = [None] * len(rows)
+        if plan is not None:  # llm.budget: ranked over every log, asked ahead (llm_plan.py)
+            if plan.collecting:
+                dets = bundle.detectors if bundle is not None else {}
+                plan.collect(profile, rows, ask, {d: threshold_of(x) for d, x in dets.items()})
+                return verdicts
+            planned, counts = plan.verdicts_for(self.name, profile, rows, ask)
+            for i, pv in zip(ask, planned, strict=True):
+                verdicts[i] = pv
+                if pv is not None and pv.model:
+                    tally.llm_models.add(f"{pv.backend}:{pv.model}")
+            for k, n in counts.items():
+                tally.add(k, n)
+            monitor = ctx.monitor(profile)
+            tally.llm_breaker = (monitor.tripped or "") if monitor is not None else ""
+            return verdicts
+        monitor = ctx.monitor(profile)
+        if monitor is None:
+            return verdicts
+        before = dataclasses.asdict(monitor.stats)
+        warned = len(monitor.warnings)
+        sent = len(monitor.records())
         ctx.progress.stage("llm", len(ask))
         stage = JudgeStage(monitor)
         answered: list[Verdict] = []
@@ -333,6 +375,8 @@ class _LogScan:
         after = dataclasses.asdict(monitor.stats)
         for k in _LLM_COUNTERS:
             tally.add(f"llm_{k}", int(after[k]) - int(before[k]))
+        for k, n in totals(monitor.records()[sent:]).items():
+            tally.add(k, n)
         tally.warnings.extend(monitor.warnings[warned:])
         tally.llm_breaker = monitor.tripped or ""
         return verdicts

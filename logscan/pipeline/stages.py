@@ -25,10 +25,13 @@ from logscan.codec import description_from_json, description_to_json
 from logscan.records import DetectorScore, Frame, Reason, SceneDescription, Verdict
 
 if TYPE_CHECKING:
+    import numpy as np
+
     from logscan.config import FusionConfig
     from logscan.describe.base import DescribeContext, Describer
     from logscan.detectors import DetectorBundle
     from logscan.detectors.base import BaseDetector
+    from logscan.detectors.features import FeatureExtractor
     from logscan.llm import Monitor
 
 In = TypeVar("In", contravariant=True)
@@ -37,6 +40,7 @@ Out = TypeVar("Out")
 #: Namespaces of the shared cache.
 NS_DESCRIBE = "describe"
 NS_DETECT = "detect"
+NS_FEATURES = "features"
 
 
 def threshold_of(det: BaseDetector) -> float:
@@ -259,6 +263,8 @@ class DetectStage:
         self.bundle = bundle
         self.kind = kind
         self.names = tuple(names)
+        #: Backbone features computed for the scores: backbone key -> frame digest -> pooled.
+        self.computed: dict[tuple[object, ...], dict[str, object]] = {}
 
     @property
     def fingerprint(self) -> str:
@@ -289,6 +295,10 @@ class DetectStage:
 
             batch: list = [prepare_image(it.frame.image) for it in items]
             fresh = self.bundle.score_images(batch, names=list(self.names), features=features)
+            for key, feats in features.items():  # for a FeatureStage of the same backbone
+                self.computed.setdefault(key, {}).update(
+                    zip((it.frame.digest for it in items), feats.pooled, strict=True)
+                )
         else:
             batch = [it.description for it in items]
             fresh = {n: self.bundle.score(n, batch) for n in self.names}
@@ -339,6 +349,67 @@ def _in_frame(reason: Reason, frame: Frame, scored: object) -> Reason:
         k = frame.width / width
         box = (box[0] * k, box[1] * k, box[2] * k, box[3] * k)
     return reason if box == reason.box else dataclasses.replace(reason, box=box)
+
+
+# --------------------------------------------------------------------------- features
+class FeatureStage:
+    """Frames -> the backbone's pooled features, for the sinks that keep them (the frame
+    index), cached by frame digest under the extractor's identity.
+
+    ``known`` holds the features the image detectors computed for this batch with the same
+    backbone (:attr:`DetectStage.computed`): those are taken as they are, so a frame goes
+    through the backbone once per scan, and not at all when its features are cached.
+    Stored as float16 (the index keeps them so).
+    """
+
+    namespace = NS_FEATURES
+    VALUE_FORMAT = "pooled-f16-v1"
+
+    def __init__(
+        self, extractor: FeatureExtractor, known: Mapping[str, object] | None = None
+    ) -> None:
+        self.extractor = extractor
+        self.known = dict(known or {})
+        self._fingerprint = json.dumps(extractor.identity(), sort_keys=True)
+
+    @property
+    def backbone_key(self) -> tuple[object, ...]:
+        """The key :meth:`FeatureDetector.backbone_key` gives a detector of this backbone."""
+        x = self.extractor
+        return (x.weights_path, x.image_size, x.normalisation, x.runtime)
+
+    @property
+    def fingerprint(self) -> str:
+        return self._fingerprint
+
+    def keys(self, item: Frame) -> tuple[str, ...]:
+        return (make_key(NS_FEATURES, self._fingerprint, self.VALUE_FORMAT, item.digest),)
+
+    def compute(self, items: Sequence[Frame]) -> list[np.ndarray]:
+        import numpy as np
+
+        from logscan.models import prepare_image
+
+        out: list[np.ndarray | None] = [
+            None if (k := self.known.get(it.digest)) is None else np.asarray(k, dtype=np.float32)
+            for it in items
+        ]
+        todo = [i for i, o in enumerate(out) if o is None]
+        if todo:
+            pooled = self.extractor.extract([prepare_image(items[i].image) for i in todo]).pooled
+            for i, row in zip(todo, pooled, strict=True):
+                out[i] = np.asarray(row, dtype=np.float32)
+        return [o for o in out if o is not None]
+
+    def encode(self, out: np.ndarray) -> tuple[bytes, ...]:
+        import numpy as np
+
+        return (np.asarray(out, dtype=np.float16).tobytes(),)
+
+    def decode(self, values: Sequence[bytes]) -> np.ndarray:
+        import numpy as np
+
+        return np.frombuffer(values[0], dtype=np.float16).astype(np.float32)
 
 
 # --------------------------------------------------------------------------- judge
@@ -431,10 +502,12 @@ def fuse_scored(
 __all__ = [
     "NS_DESCRIBE",
     "NS_DETECT",
+    "NS_FEATURES",
     "Cascade",
     "DescribeStage",
     "DetectItem",
     "DetectStage",
+    "FeatureStage",
     "JudgeStage",
     "MapCount",
     "Scored",

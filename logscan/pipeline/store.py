@@ -53,11 +53,14 @@ class RunStore:
         thumbs: ThumbnailSink | None,
         recordings: bool,
         report: bool,
+        indexed: Mapping[str, str] | None = None,
     ) -> None:
         self.run_dir = Path(run_dir)
         self.thumbs = thumbs
         self.report = report
-        self.parts = PartStore(self.run_dir, settings_key, thumbs=thumbs, recordings=recordings)
+        self.parts = PartStore(
+            self.run_dir, settings_key, thumbs=thumbs, recordings=recordings, indexed=indexed
+        )
 
     # -- plan ---------------------------------------------------------------------------
     def plan(self, paths: Sequence[Path], names: Sequence[str]) -> Plan:
