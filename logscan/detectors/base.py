@@ -240,6 +240,28 @@ class BaseDetector:
             self._fit(X)
         return self
 
+    def _fit_held_out(self, X: Any, groups: Sequence[str] | None, cross: bool) -> None:
+        """Calibrate on held-out nominal data, then refit on all of ``X`` (validated): with
+        ``cross``, every group (log) is scored once against a model fitted on the others and
+        the scores are pooled; else the one :func:`calibration_split`. Sets
+        ``calibrated_threshold_`` (the ``quantile`` of those scores), ``n_calibration_`` and
+        ``calibration_scores_``; the caller sets ``offset_`` from it (a floor, a mode)."""
+        folds = calibration_folds(_count(X), self.calibration_fraction, groups, cross)
+        pooled = []
+        for held in folds:
+            self._fit(take(X, np.setdiff1d(np.arange(_count(X)), held)))
+            self.fitted_ = True
+            pooled.append(np.asarray(self._score(take(X, held)), dtype=np.float64))
+        scores = np.concatenate(pooled)
+        scores = scores[np.isfinite(scores)]
+        if scores.size == 0:
+            raise DetectorError(f"detector {self.name!r}: no finite nominal scores to calibrate on")
+        self.calibrated_threshold_ = float(np.quantile(scores, self.quantile))
+        self.n_calibration_ = int(scores.size)
+        #: The held-out nominal scores the threshold was taken from (the report's distribution).
+        self.calibration_scores_ = np.sort(scores)
+        self._fit(X)
+
     def score_samples(self, X: Any) -> np.ndarray:
         """Raw float64 scores, one per sample, higher = more anomalous."""
         self._check_fitted()
@@ -320,6 +342,7 @@ class BaseDetector:
         self._check_fitted()
         root = Path(path)
         root.mkdir(parents=True, exist_ok=True)
+        extra = dict(self._extra_meta())
         meta = {
             "format_version": DETECTOR_FORMAT_VERSION,
             "name": self.name,
@@ -328,10 +351,17 @@ class BaseDetector:
             "offset": self.offset_,
             "n_calibration": getattr(self, "n_calibration_", None),
             "calibration": self.calibration_summary(),
-            "extra": self._extra_meta(),
+            "extra": extra,
         }
+        arrays = dict(self._state_arrays())
+        # what every held-out calibration leaves (the report's distribution, the quantile
+        # before a floor): kept for every detector that has it
+        if getattr(self, "calibration_scores_", None) is not None:
+            arrays.setdefault("calibration_scores", self.calibration_scores_)
+        if getattr(self, "calibrated_threshold_", None) is not None:
+            extra.setdefault("calibrated_threshold", self.calibrated_threshold_)
         buf = io.BytesIO()
-        np.savez(buf, **self._state_arrays())  # type: ignore[arg-type]
+        np.savez(buf, **arrays)  # type: ignore[arg-type]
         atomic_write_bytes(root / "state.npz", buf.getvalue())
         torch_state = self._torch_state()
         if torch_state is not None:
@@ -372,14 +402,20 @@ class BaseDetector:
             raise DetectorError(f"{str(root)!r}: detector was saved without an offset")
         try:
             with np.load(root / "state.npz", allow_pickle=False) as npz:
-                det._set_state_arrays({k: npz[k] for k in npz.files})
+                arrays = {k: npz[k] for k in npz.files}
+            det._set_state_arrays(arrays)
+            if "calibration_scores" in arrays and arrays["calibration_scores"].size:
+                det.calibration_scores_ = arrays["calibration_scores"]
             if (root / "model.pt").exists():
                 import torch
 
                 det._set_torch_state(
                     torch.load(root / "model.pt", map_location="cpu", weights_only=True)
                 )
-            det._set_extra_meta(meta.get("extra") or {})
+            extra = meta.get("extra") or {}
+            det._set_extra_meta(extra)
+            if extra.get("calibrated_threshold") is not None:
+                det.calibrated_threshold_ = float(extra["calibrated_threshold"])
         except (OSError, ValueError, KeyError, RuntimeError) as err:
             raise DetectorError(f"{str(root)!r}: cannot load detector state: {err}") from err
         det.offset_ = float(offset)

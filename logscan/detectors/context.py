@@ -39,8 +39,6 @@ from logscan.detectors.base import (
     DEFAULT_QUANTILE,
     BaseDetector,
     InputKind,
-    calibration_folds,
-    take,
 )
 from logscan.detectors.embedding import _as_descriptions, _words
 from logscan.detectors.embedding_relevance import DRIVING_REACTIVE
@@ -168,20 +166,7 @@ class CombinationDetector(BaseDetector):
     def fit(self, X: Any, *, groups: Sequence[str] | None = None) -> CombinationDetector:
         """Calibrate on held-out nominal logs (each in turn with ``calibration="cross"``),
         then refit on all of ``X``; the threshold is at least ``threshold_floor``."""
-        descs = self._check_input(X)
-        folds = calibration_folds(
-            len(descs), self.calibration_fraction, groups, self.calibration == "cross"
-        )
-        pooled = []
-        for held in folds:
-            self._fit(take(descs, np.setdiff1d(np.arange(len(descs)), held)))
-            self.fitted_ = True
-            pooled.append(np.asarray(self._score(take(descs, held)), dtype=np.float64))
-        scores = np.concatenate(pooled)
-        self.calibrated_threshold_ = float(np.quantile(scores, self.quantile))
-        self.n_calibration_ = int(scores.size)
-        self.calibration_scores_ = np.sort(scores)
-        self._fit(descs)
+        self._fit_held_out(self._check_input(X), groups, self.calibration == "cross")
         self.offset_ = max(self.calibrated_threshold_, self.threshold_floor)
         return self
 
@@ -358,7 +343,6 @@ class CombinationDetector(BaseDetector):
         arrays = {
             "what_bank": self.what_bank_,
             "pairs": self.pairs_,
-            "calibration_scores": getattr(self, "calibration_scores_", np.zeros(0)),
         }
         for k, members in enumerate(self.state_members_):
             arrays[f"state_{k}"] = members
@@ -369,21 +353,13 @@ class CombinationDetector(BaseDetector):
         self.pairs_ = arrays["pairs"].reshape(-1, 2)
         n_states = sum(1 for k in arrays if k.startswith("state_"))
         self.state_members_ = [arrays[f"state_{k}"] for k in range(n_states)]
-        if arrays["calibration_scores"].size:
-            self.calibration_scores_ = arrays["calibration_scores"]
 
     def _extra_meta(self) -> dict[str, Any]:
-        return {
-            "whats": self.what_texts_,
-            "states": self.state_names_,
-            "calibrated_threshold": getattr(self, "calibrated_threshold_", None),
-        }
+        return {"whats": self.what_texts_, "states": self.state_names_}
 
     def _set_extra_meta(self, meta: Mapping[str, Any]) -> None:
         self.what_texts_ = list(meta["whats"])
         self.state_names_ = list(meta["states"])
-        if meta.get("calibrated_threshold") is not None:
-            self.calibrated_threshold_ = float(meta["calibrated_threshold"])
 
 
 class StateDetector(CombinationDetector):

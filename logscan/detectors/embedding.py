@@ -48,8 +48,6 @@ from logscan.detectors.base import (
     DEFAULT_QUANTILE,
     BaseDetector,
     InputKind,
-    calibration_folds,
-    take,
 )
 from logscan.detectors.embedding_relevance import (
     BASIC_COLOUR_TERMS,
@@ -214,24 +212,7 @@ class EmbeddingDetector(BaseDetector):
         threshold (nominal data without task targets) is at least ``threshold_floor``
         (:data:`THRESHOLD_FLOOR`); ``calibrated_threshold_`` keeps the quantile itself."""
         descs = self._check_input(X)
-        folds = calibration_folds(
-            len(descs), self.calibration_fraction, groups, self.calibration == "cross"
-        )
-        pooled: list[np.ndarray] = []
-        for held in folds:
-            rest = np.setdiff1d(np.arange(len(descs)), held)
-            self._fit(take(descs, rest))
-            self.fitted_ = True
-            pooled.append(np.asarray(self._score(take(descs, held)), dtype=np.float64))
-        scores = np.concatenate(pooled)
-        scores = scores[np.isfinite(scores)]
-        if scores.size == 0:
-            raise DetectorError(f"detector {self.name!r}: no finite nominal scores to calibrate on")
-        self.calibrated_threshold_ = float(np.quantile(scores, self.quantile))
-        self.n_calibration_ = int(scores.size)
-        #: The held-out nominal scores the threshold was taken from (the report's distribution).
-        self.calibration_scores_ = np.sort(scores)
-        self._fit(descs)
+        self._fit_held_out(descs, groups, self.calibration == "cross")
         novelty = self.mode == "novelty" or (self.mode == "auto" and not self.target_texts_)
         floor = self.threshold_floor if novelty else 0.0
         self.offset_ = max(self.calibrated_threshold_, floor)

@@ -37,8 +37,6 @@ from logscan.detectors.base import (
     DEFAULT_QUANTILE,
     BaseDetector,
     InputKind,
-    calibration_folds,
-    take,
 )
 from logscan.detectors.embedding import _as_descriptions
 from logscan.detectors.embedding_relevance import BASIC_COLOUR_TERMS, SAME_COLOUR, colour_known
@@ -124,20 +122,7 @@ class ResemblanceDetector(BaseDetector):
 
     def fit(self, X: Any, *, groups: Sequence[str] | None = None) -> ResemblanceDetector:
         """Calibrate on held-out nominal logs, refit on all; threshold >= ``threshold_floor``."""
-        descs = self._check_input(X)
-        folds = calibration_folds(
-            len(descs), self.calibration_fraction, groups, self.calibration == "cross"
-        )
-        pooled = []
-        for held in folds:
-            self._fit(take(descs, np.setdiff1d(np.arange(len(descs)), held)))
-            self.fitted_ = True
-            pooled.append(np.asarray(self._score(take(descs, held)), dtype=np.float64))
-        scores = np.concatenate(pooled)
-        self.calibrated_threshold_ = float(np.quantile(scores, self.quantile))
-        self.n_calibration_ = int(scores.size)
-        self.calibration_scores_ = np.sort(scores)
-        self._fit(descs)
+        self._fit_held_out(self._check_input(X), groups, self.calibration == "cross")
         self.offset_ = max(self.calibrated_threshold_, self.threshold_floor)
         return self
 
@@ -242,25 +227,12 @@ class ResemblanceDetector(BaseDetector):
             result.append(reasons)
         return result
 
-    def _state_arrays(self) -> dict[str, np.ndarray]:
-        return {"calibration_scores": getattr(self, "calibration_scores_", np.zeros(0))}
-
-    def _set_state_arrays(self, arrays: Mapping[str, np.ndarray]) -> None:
-        if arrays["calibration_scores"].size:
-            self.calibration_scores_ = arrays["calibration_scores"]
-
     def _extra_meta(self) -> dict[str, Any]:
-        return {
-            "classes": self.classes_,
-            "labels": self.labels_,
-            "calibrated_threshold": getattr(self, "calibrated_threshold_", None),
-        }
+        return {"classes": self.classes_, "labels": self.labels_}
 
     def _set_extra_meta(self, meta: Mapping[str, Any]) -> None:
         self.classes_ = list(meta["classes"])
         self.labels_ = list(meta["labels"])
-        if meta.get("calibrated_threshold") is not None:
-            self.calibrated_threshold_ = float(meta["calibrated_threshold"])
 
 
 __all__ = ["ResemblanceDetector", "class_of", "colour_known", "names_class"]

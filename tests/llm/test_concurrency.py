@@ -63,7 +63,9 @@ def test_one_slot_3s_server_no_undetermined_no_duplicates_at_a_timeout_below_the
 
 
 def test_adaptive_limit_grows_on_a_server_that_keeps_up() -> None:
-    with FakeLLMServer(latency_s=0.3, ttft_s=0.05) as server:
+    # first tokens well above a busy test machine's scheduling jitter (a late first token
+    # with several in flight reads as queueing, and caps the limit below it)
+    with FakeLLMServer(latency_s=0.8, ttft_s=0.4) as server:
         many = [SceneDescription((SceneObject(f"car {i}", "on the road"),), "t") for i in range(24)]
         m = _monitor(server, concurrency=4)
         m.judge(many)
