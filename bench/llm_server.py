@@ -88,22 +88,39 @@ def server_busy_s(log: Path, since: int) -> tuple[float, int, int]:
 
 
 def uncertain_first(run_dir: Path) -> tuple[bool, int, int]:
-    """Whether every frame asked is at least as uncertain as every frame not asked."""
+    """Whether every description asked is at least as uncertain as every one not asked.
+
+    The budget ranks *descriptions* (frames that share one share its answer), each by its
+    most uncertain frame (``logscan.pipeline.llm_plan``), so that is what is compared: a
+    frame of an asked description may itself be less uncertain than a frame not asked.
+    Each frame's scores are read against its own row's thresholds."""
     import pandas as pd
 
     from logscan.llm.budget import uncertainty
 
     meta = json.loads((run_dir / "run.json").read_text())
-    thr = {d: next(iter(v.values()))["threshold"] for d, v in meta["detectors"].items()}
     frames = pd.read_parquet(run_dir / "results.parquet")
     asked = {(a["log"], a["topic"], a["t_ns"]) for a in meta["llm"]["budget"]["asked"]}
-    cols = [c for c in frames.columns if c.startswith("score_") and c[6:] in thr]
-    ranks_in, ranks_out = [], []
-    for row in frames.itertuples(index=False):
-        r = row._asdict()
-        rank = uncertainty({c[6:]: float(r[c]) for c in cols}, thr)
-        key = (r["log"], r["topic"], int(r["t_ns"]))
-        (ranks_in if key in asked else ranks_out).append(rank)
+    # the fast detectors' scores, as the plan ranked them (not the LLM's own, added after)
+    names = [c[6:] for c in frames.columns if c.startswith("score_") and c != "score_llm"]
+    best: dict[str, tuple[int, float]] = {}
+    is_asked: dict[str, bool] = {}
+    for row in frames.to_dict("records"):
+        if row["description_state"] not in ("described", "empty"):
+            continue  # an unobserved frame is never a candidate: nothing to ask about
+        scores = {n: float(row[f"score_{n}"]) for n in names if row.get(f"score_{n}") is not None}
+        thr = {
+            n: float(row[f"threshold_{n}"])
+            for n in names
+            if row.get(f"threshold_{n}") is not None and not pd.isna(row[f"threshold_{n}"])
+        }
+        rank = uncertainty(scores, thr)
+        key = str(row["description"])
+        best[key] = min(best.get(key, rank), rank)
+        frame = (row["log"], row["topic"], int(row["t_ns"]))
+        is_asked[key] = is_asked.get(key, False) or frame in asked
+    ranks_in = [r for k, r in best.items() if is_asked[k]]
+    ranks_out = [r for k, r in best.items() if not is_asked[k]]
     ok = not ranks_in or not ranks_out or max(ranks_in) <= min(ranks_out)
     return ok, len(ranks_in), len(ranks_out)
 
