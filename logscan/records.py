@@ -210,6 +210,17 @@ class SceneDescription:
             h.update(f"{k}={self.context[k]}\n".encode())
         return h.hexdigest()
 
+    def detector_digest(self) -> str:
+        """:meth:`digest` plus what text detectors read beside the text: each object's
+        ``motion`` (the state detector's input; the LLM reads only the text, so its
+        answers stay keyed by :meth:`digest`)."""
+        motions = [o.attributes.get("motion", "") if o.attributes else "" for o in self.objects]
+        if not any(motions):
+            return self.digest()
+        h = hashlib.sha256(self.digest().encode())
+        h.update(("motion:" + "|".join(motions)).encode())
+        return h.hexdigest()
+
 
 @dataclass(frozen=True, slots=True)
 class PerceptionLink:

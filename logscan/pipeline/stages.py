@@ -271,7 +271,7 @@ class DetectStage:
         return str(self.bundle.fingerprint)
 
     def content(self, item: DetectItem) -> str:
-        return item.frame.digest if self.kind == "image" else item.description.digest()
+        return item.frame.digest if self.kind == "image" else item.description.detector_digest()
 
     def keys(self, item: DetectItem) -> tuple[str, ...]:
         c = self.content(item)

@@ -133,3 +133,21 @@ def test_two_things_of_one_class_are_not_a_combination(det: CombinationDetector)
         obj("red traffic light", "above the road"), obj("red traffic light", "on the truck")
     )
     assert det.score_samples([two_lights]).tolist() == [0.0]
+
+
+def test_the_detect_cache_key_holds_the_motion_the_state_detector_reads() -> None:
+    from logscan.pipeline.stages import DetectItem, DetectStage
+
+    standing = scene(obj("traffic cone", motion="static", lane="right of the road"))
+    walking = scene(obj("traffic cone", motion="moving", lane="right of the road"))
+    plain = scene(obj("traffic cone"))
+    # the LLM sees the same text: one answer; a text detector reads the motion: two scores
+    assert standing.digest() == walking.digest() == plain.digest()
+    assert (
+        len({standing.detector_digest(), walking.detector_digest(), plain.detector_digest()}) == 3
+    )
+    assert plain.detector_digest() == plain.digest()  # no motion: the key of before
+    stage = DetectStage.__new__(DetectStage)
+    stage.kind = "text"
+    item = lambda d: DetectItem(None, d)  # type: ignore[arg-type]  # noqa: E731
+    assert stage.content(item(standing)) != stage.content(item(walking))
