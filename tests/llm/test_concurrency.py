@@ -65,7 +65,7 @@ def test_one_slot_3s_server_no_undetermined_no_duplicates_at_a_timeout_below_the
 def test_adaptive_limit_grows_on_a_server_that_keeps_up() -> None:
     # first tokens well above a busy test machine's scheduling jitter (a late first token
     # with several in flight reads as queueing, and caps the limit below it)
-    with FakeLLMServer(latency_s=0.8, ttft_s=0.4) as server:
+    with FakeLLMServer(latency_s=1.6, ttft_s=1.0) as server:
         many = [SceneDescription((SceneObject(f"car {i}", "on the road"),), "t") for i in range(24)]
         m = _monitor(server, concurrency=4)
         m.judge(many)
