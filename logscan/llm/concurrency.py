@@ -33,6 +33,8 @@ from collections import deque
 QUEUED_FACTOR = 2.0
 QUEUED_SHARE = 0.25
 QUEUED_S = 0.05
+#: Late first tokens in a row (several in flight) that mean the server queues.
+QUEUED_IN_A_ROW = 2
 #: Fault kinds that say the server is overloaded (halve the limit).
 OVERLOAD_KINDS = frozenset({"timeout", "http_429", "http_503"})
 
@@ -61,6 +63,8 @@ class AdaptiveLimit:
         self._solo_total: deque[float] = deque(maxlen=16)
         self._good = 0
         self._cooldown = 0
+        #: Late first tokens in a row with several in flight (one is jitter, two are a queue).
+        self._late = 0
 
     # -- leases ---------------------------------------------------------------
     async def acquire(self, front: bool = False) -> int:
@@ -173,7 +177,9 @@ class AdaptiveLimit:
             and in_flight > 1
             and latency_s > QUEUED_FACTOR * base + slack
         ):
-            if self.adaptive:  # the server queued it: it works on fewer at once
+            self._late += 1
+            # one late first token can be the client's own machine; two in a row, the server
+            if self.adaptive and self._late >= QUEUED_IN_A_ROW:  # queues: fewer at once
                 self.ceiling = max(1, min(self.ceiling, in_flight - 1))
                 self._set(
                     min(self.limit, in_flight - 1),
@@ -181,6 +187,7 @@ class AdaptiveLimit:
                     f"({base:.2f} s alone): the server queues",
                 )
             return
+        self._late = 0
         if in_flight >= self.limit:
             self._good += 1
         if self._cooldown > 0:

@@ -99,7 +99,9 @@ def test_limit_unit_rules() -> None:
     lim.success(0.1, 2, 1.0)
     lim.success(0.1, 2, 1.0)
     assert lim.limit == 3
-    lim.success(1.5, 3, 2.0)  # late first token with 3 in flight: queued -> 2, and the ceiling
+    lim.success(1.5, 3, 2.0)  # one late first token with 3 in flight: jitter, no change
+    assert lim.limit == 3
+    lim.success(1.5, 3, 2.0)  # a second in a row: the server queues -> 2, and the ceiling
     assert lim.limit == 2 and lim.ceiling == 2
     for _ in range(10):
         lim.success(0.1, 2, 1.0)
