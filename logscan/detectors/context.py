@@ -37,19 +37,14 @@ import numpy as np
 from logscan.detectors.base import (
     DEFAULT_CALIBRATION_FRACTION,
     DEFAULT_QUANTILE,
-    BaseDetector,
-    InputKind,
 )
-from logscan.detectors.embedding import _as_descriptions, _words
 from logscan.detectors.embedding_relevance import DRIVING_REACTIVE
-from logscan.detectors.onnx_runtime import resolve_runtime
 from logscan.detectors.options import check_number
 from logscan.detectors.text import (
     DISTANCE_DECIMALS,
     THRESHOLD_FLOOR,
-    TextEncoder,
-    shared_encoder,
 )
+from logscan.detectors.text_detector import TextDetector
 from logscan.errors import DetectorError
 from logscan.records import Reason, SceneDescription, SceneObject
 
@@ -82,17 +77,15 @@ def state_of(obj: SceneObject) -> str | None:
     return f"{motion}, {lane}" if lane else str(motion)
 
 
-class CombinationDetector(BaseDetector):
+class CombinationDetector(TextDetector):
     """Pairs of familiar traffic controls never seen together (``combination``), or familiar
     things in a state never seen for them (``state``: :class:`StateDetector`)."""
 
     name: ClassVar[str] = "combination"
-    input_kind: ClassVar[InputKind] = "descriptions"
     #: A table top's combinations are its task (which colours meet is what the task says);
     #: its contextual risk, a look-alike of a target, is the embedding and resemblance
     #: detectors' work.
     profiles: ClassVar[tuple[str, ...]] = ("driving",)
-    refit_after_calibration: ClassVar[bool] = True
 
     def __init__(
         self,
@@ -125,19 +118,12 @@ class CombinationDetector(BaseDetector):
         self.reactive_gate = check_number(
             reactive_gate, f"{self.name}: reactive_gate", ("[", 0, 1, "]")
         )
-        self.reactive = _words(reactive, "reactive", "class names")
+        self.reactive = self._names(reactive, "reactive", "class names")
         self.calibration = calibration
         self.threshold_floor = check_number(
             threshold_floor, f"{self.name}: threshold_floor", ("[", 0, 1, ")")
         )
-        self.model_path = model_path
-        self.runtime = resolve_runtime("torch" if model_path and runtime == "auto" else runtime)
-
-    def encoder(self) -> TextEncoder:
-        return shared_encoder(self.model_path, self.runtime)
-
-    def _check_input(self, X: Any) -> list[SceneDescription]:
-        return _as_descriptions(X, self.name)
+        self._init_text(model_path, runtime)
 
     # -- fitting --------------------------------------------------------------
     def _fit(self, descs: list[SceneDescription]) -> None:

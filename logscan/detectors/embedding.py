@@ -46,8 +46,6 @@ import numpy as np
 from logscan.detectors.base import (
     DEFAULT_CALIBRATION_FRACTION,
     DEFAULT_QUANTILE,
-    BaseDetector,
-    InputKind,
 )
 from logscan.detectors.embedding_relevance import (
     BASIC_COLOUR_TERMS,
@@ -57,7 +55,6 @@ from logscan.detectors.embedding_relevance import (
     ordinary_classes,
     relevance,
 )
-from logscan.detectors.onnx_runtime import resolve_runtime
 from logscan.detectors.options import check_number
 from logscan.detectors.text import (
     DISTANCE_DECIMALS,
@@ -72,6 +69,7 @@ from logscan.detectors.text import (
     shared_encoder,
     task_targets,
 )
+from logscan.detectors.text_detector import TextDetector
 from logscan.errors import DetectorError
 from logscan.records import Reason, SceneDescription, SceneObject
 
@@ -83,12 +81,10 @@ def _num(x: float) -> str:
     return f"{x:.3g}"
 
 
-class EmbeddingDetector(BaseDetector):
+class EmbeddingDetector(TextDetector):
     """kNN novelty of object phrases (and task-target resemblance) in MiniLM space."""
 
     name: ClassVar[str] = "embedding"
-    input_kind: ClassVar[InputKind] = "descriptions"
-    refit_after_calibration: ClassVar[bool] = True  # a larger bank only lowers distances
     saved_before: ClassVar[Mapping[str, Any]] = {
         "off_lane_weight": 1.0,
         "colour_terms": [],
@@ -134,7 +130,7 @@ class EmbeddingDetector(BaseDetector):
         self.background_margin = check_number(background_margin, "embedding: background_margin")
         self.calibration = calibration
         self.colour_terms = [
-            c.lower() for c in _words(colour_terms, "colour_terms", "colour words")
+            c.lower() for c in self._names(colour_terms, "colour_terms", "colour words")
         ]
         self.off_lane_weight = check_number(
             off_lane_weight, "embedding: off_lane_weight", ("[", 0, 1, "]")
@@ -142,18 +138,8 @@ class EmbeddingDetector(BaseDetector):
         self.threshold_floor = check_number(
             threshold_floor, "embedding: threshold_floor", ("[", 0, 1, ")")
         )
-        self.reactive = _words(reactive, "reactive", "class names")
-        self.model_path = model_path
-        #: The text encoder's runtime, resolved here ("auto" is never kept; see
-        #: ``TextEncoder``). ``auto`` runs a user's own model (``model_path``) on torch: its
-        #: export is only known to work for the shipped BERT-style MiniLM.
-        self.runtime = resolve_runtime("torch" if model_path and runtime == "auto" else runtime)
-
-    def encoder(self) -> TextEncoder:
-        return shared_encoder(self.model_path, self.runtime)
-
-    def _check_input(self, X: Any) -> list[SceneDescription]:
-        return _as_descriptions(X, self.name)
+        self.reactive = self._names(reactive, "reactive", "class names")
+        self._init_text(model_path, runtime)
 
     def _fit(self, descs: list[SceneDescription]) -> None:
         """Remember the distinct nominal object phrases, scene texts and task targets."""
@@ -510,23 +496,6 @@ class EmbeddingDetector(BaseDetector):
 def _candidate(obj: SceneObject, targets: Sequence[str]) -> bool:
     """Whether a target score judges ``obj``: not a task object, and of a known colour."""
     return colour_known(obj) and not any(names_target(obj.label, t) for t in targets)
-
-
-def _words(value: Any, key: str, what: str) -> list[str]:
-    """``value`` as a list of non-empty, stripped strings, else DetectorError naming ``key``."""
-    if isinstance(value, str) or not all(isinstance(c, str) and c.strip() for c in value):
-        raise DetectorError(f"embedding: {key} must be a list of {what}, got {value!r}")
-    return [c.strip() for c in value]
-
-
-def _as_descriptions(batch: Any, who: str) -> list[SceneDescription]:
-    descs = list(batch)
-    for d in descs:
-        if not isinstance(d, SceneDescription):
-            raise DetectorError(
-                f"detector {who!r}: expected SceneDescription, got {type(d).__name__}"
-            )
-    return descs
 
 
 __all__ = [

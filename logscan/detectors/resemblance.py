@@ -35,21 +35,16 @@ import numpy as np
 from logscan.detectors.base import (
     DEFAULT_CALIBRATION_FRACTION,
     DEFAULT_QUANTILE,
-    BaseDetector,
-    InputKind,
 )
-from logscan.detectors.embedding import _as_descriptions
 from logscan.detectors.embedding_relevance import BASIC_COLOUR_TERMS, SAME_COLOUR, colour_known
-from logscan.detectors.onnx_runtime import resolve_runtime
 from logscan.detectors.options import check_number
 from logscan.detectors.text import (
     DISTANCE_DECIMALS,
     TARGET_KEYS,
     THRESHOLD_FLOOR,
-    TextEncoder,
-    shared_encoder,
     task_targets,
 )
+from logscan.detectors.text_detector import TextDetector
 from logscan.errors import DetectorError
 from logscan.records import Reason, SceneDescription
 
@@ -74,13 +69,11 @@ def _phrase(cls: str) -> str:
     return f"a {cls}"
 
 
-class ResemblanceDetector(BaseDetector):
+class ResemblanceDetector(TextDetector):
     """How much an unfamiliar, colourless object's class resembles a task target's class."""
 
     name: ClassVar[str] = "resemblance"
-    input_kind: ClassVar[InputKind] = "descriptions"
     profiles: ClassVar[tuple[str, ...]] = ("manipulation",)
-    refit_after_calibration: ClassVar[bool] = True
 
     def __init__(
         self,
@@ -105,14 +98,7 @@ class ResemblanceDetector(BaseDetector):
                 f"resemblance: calibration {calibration!r} is not 'holdout' or 'cross'"
             )
         self.calibration = calibration
-        self.model_path = model_path
-        self.runtime = resolve_runtime("torch" if model_path and runtime == "auto" else runtime)
-
-    def encoder(self) -> TextEncoder:
-        return shared_encoder(self.model_path, self.runtime)
-
-    def _check_input(self, X: Any) -> list[SceneDescription]:
-        return _as_descriptions(X, self.name)
+        self._init_text(model_path, runtime)
 
     def _fit(self, descs: list[SceneDescription]) -> None:
         if not descs:
