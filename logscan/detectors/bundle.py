@@ -35,8 +35,8 @@ from logscan.detectors.base import (
     BaseDetector,
     DetectorKind,
     InputKind,
-    calibration_split,
 )
+from logscan.detectors.calibration import calibration_split
 from logscan.detectors.features import BackboneFeatures, FeatureDetector
 from logscan.detectors.registry import get_detector
 from logscan.errors import DetectorError
