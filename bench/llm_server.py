@@ -20,7 +20,7 @@ logscan's record, and the server's "Disconnected" lines), and the concurrency
 logscan settled on. The ratio is measured in this run; the machine is whatever
 runs it (a shared 2-core box is slow, not wrong).
 
-Usage: python bench/llm_server.py [--logs A.mcap,B.mcap] [--max-tokens 160] [--out F]
+Usage: python bench/llm_server.py [--logs A.mcap,B.mcap] [--max-tokens 1024] [--out F]
 """
 
 from __future__ import annotations
@@ -85,6 +85,29 @@ def server_busy_s(log: Path, since: int) -> tuple[float, int, int]:
     text = log.read_bytes()[since:].decode("utf-8", "replace")
     busy = sum(float(m) for m in re.findall(r"total time =\s*([\d.]+) ms", text)) / 1000
     return busy, len(re.findall(r"prefix-match hit", text)), len(re.findall(r"Disconnected", text))
+
+
+def _kinds(reqs: list[dict[str, Any]]) -> dict[str, int]:
+    out: dict[str, int] = {}
+    for r in reqs:
+        kind = "probe" if not r.get("tag") else r["path"].strip("/").replace("/", " ")
+        key = f"{kind}: {r.get('outcome', 'ok')}"
+        out[key] = out.get(key, 0) + 1
+    return dict(sorted(out.items()))
+
+
+def on_wire_s(reqs: list[dict[str, Any]]) -> float:
+    """Seconds in which at least one request was on the wire (the union of send..last byte)."""
+    spans = sorted(
+        (float(r.get("sent_s") or 0.0), float(r.get("sent_s") or 0.0) + float(r["total_s"]))
+        for r in reqs
+    )
+    total, end = 0.0, -math.inf
+    for a, b in spans:
+        if b > end:
+            total += b - max(a, end)
+            end = b
+    return total
 
 
 def uncertain_first(run_dir: Path) -> tuple[bool, int, int]:
@@ -158,12 +181,18 @@ def part(
         "undetermined_frames": s["llm_undetermined"],
         "requests": s["llm_requests"],
         "chat_requests": sum(r["path"].endswith("chat/completions") for r in reqs),
+        # what each request was: an answer (tagged with its description), or a one-time probe
+        "requests_by_kind": _kinds(reqs),
         "requests_per_determined_verdict": round(
             s["llm_requests"] / max(1, len(determined) - s["llm_undetermined"]), 3
         ),
         "llm_stage_wall_s": b["seconds_spent"],
         "server_busy_s": round(busy, 1),
         "busy_over_stage_wall": round(busy / b["seconds_spent"], 3) if b["seconds_spent"] else None,
+        # where the rest went: a request on the wire but the server not computing, or none sent
+        "on_wire_over_stage_wall": (
+            round(on_wire_s(reqs) / b["seconds_spent"], 3) if b["seconds_spent"] else None
+        ),
         "abandoned_requests": s["llm_abandoned"],
         "server_disconnects": disconnects,
         "prefix_cache_hits": hits,
@@ -172,6 +201,8 @@ def part(
         "completion_tokens": s["llm_completion_tokens"],
         "ttft_mean_s": round(s["llm_ttft_ms"] / 1000 / max(1, len(reqs)), 3),
         "concurrency": meta["llm"]["mode"].get("concurrency"),
+        "response_format": meta["llm"]["mode"].get("response_format"),
+        "label_scoring": meta["llm"]["mode"].get("label_scoring"),
         "scan_wall_s": round(wall, 1),
     }
     if name != "full":
@@ -185,7 +216,9 @@ def main() -> None:
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
     ap.add_argument("--logs", default=",".join(LOGS), help="sample_logs/drive logs to scan")
-    ap.add_argument("--max-tokens", type=int, default=160)
+    ap.add_argument(
+        "--max-tokens", type=int, default=1024, help="llm.max_tokens (logscan's default: 1024)"
+    )
     ap.add_argument("--out", type=Path, default=None, help="also write the results as JSON")
     args = ap.parse_args()
     work = Path(tempfile.mkdtemp(prefix="logscan-bench-llm-"))

@@ -20,7 +20,8 @@ class LLMRequest:
 
     ``json_schema``: ask for structured output where the backend can;
     ``mode``: the structured-output mode the messages were rendered for
-    (``json_schema``, ``json_object``, ``text``; empty: decided by the backend);
+    (``json_schema``, ``json_object_schema``, ``json_object``, ``text``; empty: decided by
+    the backend);
     ``score_prefix`` / ``labels``: the overall-label line and its (anomaly, normal)
     words, for backends that score the label token directly.
     """

@@ -1,12 +1,14 @@
 """What an OpenAI-compatible server can do, learned per endpoint and model.
 
 Servers differ in what they accept: vLLM and hosted APIs take ``response_format``
-``json_schema``; llama.cpp's servers and Ollama take ``json_object`` (or refuse
-``json_schema`` with a 400, 422 or even 500 whose body names the field); some
-take neither. Some return token ``logprobs``, some ignore the flag, some refuse
-it. :class:`Capabilities` records the best structured-output mode that works
-(``json_schema`` -> ``json_object`` with the schema in the prompt -> the paper's
-free text), whether logprobs come back and whether ``n`` > 1 is honoured;
+``json_schema``; llama.cpp's servers take ``json_object`` with a ``schema``, which
+they compile into a grammar (llama-cpp-python refuses ``json_schema`` with a 500
+whose body names the field); Ollama takes ``json_object``; some take neither. Some
+return token ``logprobs``, some ignore the flag, some refuse it.
+:class:`Capabilities` records the best structured-output mode that works
+(``json_schema`` -> ``json_object_schema`` -> ``json_object`` with the schema in
+the prompt -> the paper's free text), whether logprobs come back and whether
+``n`` > 1 is honoured;
 :func:`refused_field` reads a refusal, whatever its status code.
 Capabilities are remembered in the cache under :data:`NS_CAPS`, keyed by
 base URL and model, for a short TTL.
@@ -21,8 +23,11 @@ from dataclasses import asdict, dataclass, replace
 from typing import Any, Literal
 
 #: Structured-output modes, best first.
-Mode = Literal["json_schema", "json_object", "text"]
-MODES: tuple[Mode, ...] = ("json_schema", "json_object", "text")
+Mode = Literal["json_schema", "json_object_schema", "json_object", "text"]
+#: ``json_object_schema``: ``{"type": "json_object", "schema": ...}``, the form with which
+#: llama.cpp's C++ server and llama-cpp-python constrain the answer to the schema by
+#: grammar, so that even a small model's answer parses and writes its label.
+MODES: tuple[Mode, ...] = ("json_schema", "json_object_schema", "json_object", "text")
 
 #: How the overall label can be scored from logprobs (see logscan.llm.label_scoring).
 SCORING_METHODS = ("chat_continue", "chat", "completions", "none")
@@ -63,10 +68,17 @@ class Capabilities:
     notes: tuple[str, ...] = ()
 
     def downgraded(self, why: str) -> Capabilities | None:
-        """The next mode down after ``mode`` was refused, ``None`` below free text."""
+        """The next mode down after ``mode`` was refused, ``None`` below free text.
+
+        ``json_object_schema`` refused for anything but its ``schema`` key (the type, or
+        ``response_format`` itself) goes straight to free text: plain ``json_object`` is
+        the same request without that key, and would be refused alike.
+        """
         i = MODES.index(self.mode)
         if i + 1 >= len(MODES):
             return None
+        if self.mode == "json_object_schema" and "schema" not in why.lower():
+            i = MODES.index("json_object")
         note = f"{self.mode} refused: {why}"
         return replace(
             self,

@@ -1,8 +1,9 @@
 """``logscan llm check``: can this OpenAI-compatible endpoint serve the monitor, and how?
 
 Lists the served models, then asks the monitor's own prompt (one small driving
-scene) once per structured-output mode -- ``json_schema``, ``json_object`` (schema
-in the prompt), the paper's free text -- with logprobs, and once with ``n = 2``.
+scene) once per structured-output mode -- ``json_schema``, ``json_object_schema``
+(llama.cpp's grammar from the schema), ``json_object`` (schema in the prompt), the
+paper's free text -- with logprobs, and once with ``n = 2``.
 It reports what each mode did (refused, answered, answer readable), whether
 logprobs and ``n`` work, the latency, and the ``[llm]`` config to use. Where
 logprobs come back it probes how the overall label can be scored from them

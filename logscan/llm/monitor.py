@@ -64,6 +64,7 @@ from logscan.llm.prompts import (
     PROFILES,
     VERDICT_SCHEMA,
     PromptTemplates,
+    bounded_schema,
     load_templates,
     render_messages,
 )
@@ -238,18 +239,21 @@ class Monitor:
         """The backend request of one description in one object order, rendered for ``mode``."""
         mode = mode or self.mode()
         structured = mode != "text"
+        schema = VERDICT_SCHEMA
+        if mode == "json_object_schema":  # a grammar: bounded, so that the answer ends in time
+            schema = bounded_schema(len(description.objects), self.max_tokens)
         return LLMRequest(
             messages=render_messages(
                 self.templates,
                 description,
                 order=order,
                 structured=structured,
-                schema=VERDICT_SCHEMA if mode == "json_object" else None,
+                schema=VERDICT_SCHEMA if mode.startswith("json_object") else None,
             ),
             temperature=self.temperature,
             max_tokens=self.max_tokens,
             seed=self.seed,
-            json_schema=VERDICT_SCHEMA if structured else None,
+            json_schema=schema if structured else None,
             score_prefix=self.templates.score_prefix,
             labels=(self.templates.anomaly_label, self.templates.normal_label),
             mode=mode if self.negotiating else "",
@@ -266,6 +270,10 @@ class Monitor:
             "logprobs": bool(logprobs),
             "sample": sample,
         }
+        if request.mode == "json_object_schema":  # the grammar's bounds shape the answer too
+            sampling["schema"] = hashlib.sha256(
+                json.dumps(request.json_schema, sort_keys=True).encode()
+            ).hexdigest()[:16]
         return make_key(
             NS_LLM,
             self.backend.name,

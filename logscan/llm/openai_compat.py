@@ -273,6 +273,8 @@ class OpenAIBackend:
                 "type": "json_schema",
                 "json_schema": {"name": "verdict", "schema": dict(req.json_schema), "strict": True},
             }
+        elif req.json_schema is not None and mode == "json_object_schema":
+            body["response_format"] = {"type": "json_object", "schema": dict(req.json_schema)}
         elif req.json_schema is not None and mode == "json_object":
             body["response_format"] = {"type": "json_object"}
         if logprobs:

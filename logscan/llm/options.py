@@ -14,7 +14,7 @@ from typing import ClassVar
 from logscan.errors import ConfigError
 
 #: Structured-output settings of a server backend.
-STRUCTURED_MODES = ("auto", "json_schema", "json_object", "text")
+STRUCTURED_MODES = ("auto", "json_schema", "json_object_schema", "json_object", "text")
 
 
 @dataclass(frozen=True)
@@ -32,7 +32,8 @@ class OpenAIOptions:
     api_key_env: str = "OPENAI_API_KEY"
     timeout_s: float = 60.0
     max_retries: int = 4
-    #: ``auto`` (learn what the server accepts) or one of json_schema, json_object, text.
+    #: ``auto`` (learn what the server accepts) or one of json_schema, json_object_schema,
+    #: json_object, text.
     structured: str = "auto"
     #: Token logprobs for the score: unset = use them where the server returns them.
     logprobs: bool | None = None

@@ -114,7 +114,8 @@ class RequestRecord:
     probes); ``outcome``: ``ok`` or the fault kind (``timeout``, ``http_429``,
     ``interrupted``, ...); ``in_flight``: requests to the endpoint at the time it
     was sent, itself included; ``ttft_s``: time to first token (streamed
-    answers); ``total_s``: send to last byte; ``server_ms``: the server's own
+    answers); ``sent_s``: when it was sent, in seconds after the endpoint's first
+    request; ``total_s``: send to last byte; ``server_ms``: the server's own
     prompt + generation time where it reports one (llama.cpp's ``timings``);
     ``cached_tokens``: prompt tokens the server took from its prefix cache.
     ``abandoned``: logscan stopped waiting while the server might still work on it.
@@ -127,6 +128,7 @@ class RequestRecord:
     in_flight: int = 1
     streamed: bool = False
     ttft_s: float | None = None
+    sent_s: float = 0.0
     total_s: float = 0.0
     prompt_tokens: int | None = None
     completion_tokens: int | None = None
@@ -152,7 +154,7 @@ class RequestRecord:
 
     def to_json(self) -> dict[str, Any]:
         d = asdict(self)
-        for k in ("ttft_s", "total_s"):
+        for k in ("ttft_s", "sent_s", "total_s"):
             if d[k] is not None:
                 d[k] = round(float(d[k]), 3)
         return d

@@ -82,6 +82,7 @@ class HTTPTransport:
         self.limit = AdaptiveLimit(self.concurrency, adaptive=adaptive)
         #: Every request sent (answers, retries, refusals, label scoring), in order.
         self.records: list[RequestRecord] = []
+        self._epoch: float | None = None  # perf_counter of the first request (records' sent_s)
         #: When any request to the endpoint last received a byte (monotonic).
         self.progress_at = 0.0
         self.poll_s = max(0.02, min(0.25, self.timeout_s / 8))
@@ -278,6 +279,8 @@ class HTTPTransport:
         self.stats.attempts += 1
         watch = _Watch()
         t0 = time.perf_counter()
+        self._epoch = t0 if self._epoch is None else self._epoch
+        rec.sent_s = t0 - self._epoch
         try:
             if stream:
                 data = await self._watched(

@@ -33,9 +33,14 @@ def test_faults_that_name_no_field_or_a_field_not_sent_are_not_refusals() -> Non
 def test_the_mode_ladder_ends_at_free_text_and_keeps_its_reasons() -> None:
     caps = Capabilities()
     down = caps.downgraded("HTTP 500: json_schema")
-    assert down is not None and down.mode == "json_object" and down.source == "refusal"
-    text = down.downgraded("HTTP 400")
-    assert text is not None and text.mode == "text" and len(text.notes) == 2
+    assert down is not None and down.mode == "json_object_schema" and down.source == "refusal"
+    bare = down.downgraded("HTTP 400: unrecognized request argument 'schema'")
+    assert bare is not None and bare.mode == "json_object"
+    # refused for anything but the schema key: plain json_object would be refused alike
+    skip = down.downgraded("HTTP 422: response_format: extra fields not permitted")
+    assert skip is not None and skip.mode == "text"
+    text = bare.downgraded("HTTP 400")
+    assert text is not None and text.mode == "text" and len(text.notes) == 3
     assert text.downgraded("again") is None
 
 

@@ -9,22 +9,31 @@ import pytest
 from fakeserver import FLAVOURS, FakeLLMServer
 
 from logscan.llm.doctor import check_endpoint
+from logscan.llm.prompts import VERDICT_SCHEMA
 
 
 def check(server: FakeLLMServer, model: str = "", **kw: object):
     return asyncio.run(check_endpoint(server.base_url, model, timeout_s=10, **kw))  # type: ignore[arg-type]
 
 
-def test_llama_cpp_like_server_json_object_with_logprobs() -> None:
+def test_llama_cpp_like_server_json_object_schema_with_logprobs() -> None:
     with FakeLLMServer(flavour="llamacpp") as server:
         report = check(server)  # the only served model is picked
+        sent = [(r.body or {}).get("response_format") for r in server.requests if r.body]
     assert report.ok and report.model == "smollm2" and report.models == ["smollm2"]
     modes = {m.mode: m for m in report.modes}
     assert not modes["json_schema"].accepted and "HTTP 500" in modes["json_schema"].error
-    assert modes["json_object"].readable and modes["json_object"].logprobs
-    assert modes["json_object"].label == "anomaly" and modes["text"].readable
-    assert report.best is not None and report.best.mode == "json_object"
-    assert 'structured = "json_object"' in report.config_toml()
+    # llama.cpp's form: json_object with the schema, which its servers compile to a grammar,
+    # bounded so that the answer ends within max_tokens: one entry per scene object
+    grammars = [f["schema"] for f in sent if f and "schema" in f]
+    assert grammars and all(g["required"] == VERDICT_SCHEMA["required"] for g in grammars)
+    objects = grammars[0]["properties"]["objects"]
+    assert objects["minItems"] == objects["maxItems"] >= 1
+    assert modes["json_object_schema"].readable and modes["json_object_schema"].logprobs
+    assert modes["json_object_schema"].label == "anomaly" and modes["json_object"].readable
+    assert modes["text"].readable
+    assert report.best is not None and report.best.mode == "json_object_schema"
+    assert 'structured = "json_object_schema"' in report.config_toml()
     assert "logprobs = true" in report.config_toml() and report.n is False
 
 
@@ -85,7 +94,7 @@ def test_label_scoring_is_probed_and_reported_and_serves_when_answers_are_unread
         report = check(server)
     assert report.best is None and report.scoring == "completions"
     assert report.ok and report.as_dict()["label_scoring"] == "completions"
-    assert 'structured = "json_object"' in report.config_toml()  # accepted, with logprobs
+    assert 'structured = "json_object_schema"' in report.config_toml()  # accepted, logprobs
     assert any("chat_continue: the prefill was not continued" in n for n in report.scoring_notes)
 
 

@@ -28,9 +28,9 @@ MANY = [SceneDescription((SceneObject(f"car {i}", "on the road"),), "x") for i i
 EXPECTED = {  # flavour -> (mode learned, logprobs returned)
     "openai": ("json_schema", True),
     "vllm": ("json_schema", True),
-    "ollama": ("json_object", False),
+    "ollama": ("json_object_schema", False),  # takes the schema key (and may not enforce it)
     "hosted": ("json_schema", True),
-    "llamacpp": ("json_object", True),
+    "llamacpp": ("json_object_schema", True),
     "plain": ("text", False),
 }
 KEY_ENV = "LOGSCAN_FLAVOUR_KEY"

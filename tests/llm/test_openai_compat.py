@@ -88,7 +88,10 @@ def test_schema_refused_falls_back_through_json_object_to_free_text() -> None:
         req = LLMRequest(messages=REQ.messages, json_schema={"type": "object"})
         resp = asyncio.run(b.complete(req))
         kinds = [(r.body.get("response_format") or {}).get("type") for r in server.chat_requests]
+    # json_schema, then json_object with its schema; refused for response_format itself,
+    # not for the schema key, so plain json_object is skipped
     assert kinds == ["json_schema", "json_object", None]
+    assert "schema" in server.chat_requests[1].body["response_format"]
     assert resp.structured is False and "Overall Scenario Classification" in resp.text
     assert b.capabilities.mode == "text" and resp.attempts == 3 and b.stats.retries == 0
     assert "json_schema refused: HTTP 422" in b.capabilities.notes[0]
@@ -100,8 +103,10 @@ def test_llama_cpp_500_naming_the_field_is_a_refusal_not_a_retry() -> None:
         req = LLMRequest(messages=REQ.messages, json_schema={"type": "object"})
         resp = asyncio.run(b.complete(req))
         assert [r.status for r in server.chat_requests] == [500, 200]
-        assert server.chat_requests[1].body["response_format"] == {"type": "json_object"}
-    assert b.capabilities.mode == "json_object" and b.stats.retries == 0
+        # llama.cpp's servers take the schema with json_object and compile it into a grammar
+        sent = server.chat_requests[1].body["response_format"]
+        assert sent == {"type": "json_object", "schema": {"type": "object"}}
+    assert b.capabilities.mode == "json_object_schema" and b.stats.retries == 0
     assert resp.p_anomaly == pytest.approx(0.9) and b.capabilities.logprobs is True
 
 
@@ -119,7 +124,7 @@ def test_a_rendered_request_learns_the_refusal_and_asks_to_be_rendered_again() -
         req = LLMRequest(messages=REQ.messages, json_schema={"type": "object"}, mode="json_schema")
         with pytest.raises(FormatRefused) as info:
             asyncio.run(b.complete(req))
-        assert info.value.mode == "json_object" and info.value.attempts == 1
+        assert info.value.mode == "json_object_schema" and info.value.attempts == 1
         # a request rendered for the old mode is not sent again
         with pytest.raises(FormatRefused):
             asyncio.run(b.complete(req))

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from logscan.errors import ConfigError
-from logscan.llm.prompts import load_templates, render_messages, sanitize
+from logscan.llm.prompts import VERDICT_SCHEMA, load_templates, render_messages, sanitize
 from logscan.records import SceneDescription, SceneObject
 
 
@@ -85,3 +85,27 @@ def test_overrides_change_digest_and_unknown_fields_fail(tmp_path) -> None:
         load_templates("flying")
     with pytest.raises(ConfigError, match="cannot read prompt templates"):
         load_templates("driving", path=tmp_path / "missing.toml")
+
+
+def test_the_grammar_schema_asks_one_entry_per_object_and_fits_max_tokens() -> None:
+    from logscan.llm.prompts import MAX_ANSWERED_OBJECTS, REASONING_CHARS, bounded_schema
+
+    few, many = bounded_schema(3, 1024), bounded_schema(40, 1024)
+    objects = few["properties"]["objects"]
+    assert objects["minItems"] == objects["maxItems"] == 3
+    assert many["properties"]["objects"]["maxItems"] == MAX_ANSWERED_OBJECTS
+    reasoning = [
+        s["properties"]["objects"]["items"]["properties"]["reasoning"]["maxLength"]
+        for s in (few, many, bounded_schema(3, 64))
+    ]
+    # a share of the token budget per object: fewer objects or more tokens, longer reasons
+    assert reasoning[0] == REASONING_CHARS[1] and reasoning[1] < reasoning[0]
+    assert reasoning[2] == REASONING_CHARS[0]
+    # ~3 characters a token plus ~45 tokens of keys and name per entry: within the budget
+    for n, max_tokens in ((1, 256), (4, 1024), (16, 1024)):
+        s = bounded_schema(n, max_tokens)
+        chars = s["properties"]["objects"]["items"]["properties"]["reasoning"]["maxLength"]
+        if chars > REASONING_CHARS[0]:
+            assert n * (chars / 3 + 45) + 30 <= max_tokens
+    # the schema everything else sends is left as it was
+    assert "maxItems" not in VERDICT_SCHEMA["properties"]["objects"]

@@ -10,6 +10,7 @@ it is flattened to one line per object, stripped of ``<``/``>`` and put between
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import json
 import re
@@ -62,6 +63,37 @@ VERDICT_SCHEMA: dict[str, Any] = {
     "required": ["objects", "overall"],
     "additionalProperties": False,
 }
+
+
+#: Bounds of :func:`bounded_schema`: objects answered at most, characters of an object's
+#: name, and the least and most characters of its reasoning.
+MAX_ANSWERED_OBJECTS = 16
+MAX_NAME_CHARS = 80
+REASONING_CHARS = (60, 400)
+
+
+def bounded_schema(n_objects: int, max_tokens: int) -> dict[str, Any]:
+    """:data:`VERDICT_SCHEMA` bounded so that a grammar-constrained answer ends in ``max_tokens``.
+
+    For servers that compile the schema into a grammar (``json_object_schema``:
+    llama.cpp): one object entry per scene object (at most
+    :data:`MAX_ANSWERED_OBJECTS`), names of at most :data:`MAX_NAME_CHARS`
+    characters, and each reasoning bounded by its share of ``max_tokens`` (about
+    3 characters a token, 45 tokens per entry for the keys and the name), within
+    :data:`REASONING_CHARS`. Unbounded, SmolLM2-135M's reasoning ran on to
+    ``max_tokens`` on 5 of 66 answers, which then needed a label-scoring request.
+    """
+    n = max(1, min(int(n_objects), MAX_ANSWERED_OBJECTS))
+    per_entry = max(0, (int(max_tokens) - 30) // n - 45)
+    lo, hi = REASONING_CHARS
+    reasoning = max(lo, min(hi, 3 * per_entry))
+    schema = copy.deepcopy(VERDICT_SCHEMA)
+    objects = schema["properties"]["objects"]
+    objects.update(minItems=n, maxItems=n)
+    props = objects["items"]["properties"]
+    props["object"]["maxLength"] = MAX_NAME_CHARS
+    props["reasoning"]["maxLength"] = reasoning
+    return schema
 
 
 @dataclass(frozen=True, slots=True)
@@ -190,9 +222,12 @@ def render_messages(
 
 
 __all__ = [
+    "MAX_ANSWERED_OBJECTS",
     "PROFILES",
+    "REASONING_CHARS",
     "VERDICT_SCHEMA",
     "PromptTemplates",
+    "bounded_schema",
     "load_templates",
     "object_line",
     "render_messages",
