@@ -66,10 +66,12 @@ VERDICT_SCHEMA: dict[str, Any] = {
 
 
 #: Bounds of :func:`bounded_schema`: objects answered at most, characters of an object's
-#: name, and the least and most characters of its reasoning.
+#: name, and the least and most characters of its reasoning. llama-cpp-python turns a
+#: ``maxLength`` of N into N nested optional rules, and llama.cpp's grammar parser stops
+#: at a nesting depth of 256 (the server then crashed, with 400): 200 is the most measured.
 MAX_ANSWERED_OBJECTS = 16
 MAX_NAME_CHARS = 80
-REASONING_CHARS = (60, 400)
+REASONING_CHARS = (60, 200)
 
 
 def bounded_schema(n_objects: int, max_tokens: int) -> dict[str, Any]:
