@@ -28,6 +28,7 @@ DETECTOR_BEHAVIOUR: dict[str, int] = {
     "embedding": 7,
     "mahalanobis": 2,
     "scod": 2,
+    "state": 2,  # a state counts once held for persist_s
 }
 
 

@@ -29,7 +29,9 @@ or without a previous box are not judged (no ``motion`` attribute: unknown, neve
 compensate and no motion is derived.
 
 ``attributes["motion"]`` holds the state; a static object also gets
-``attributes["static_s"]``: for how many seconds of the track it has stood still.
+``attributes["static_s"]`` (for how many seconds of the track it has stood still), a moving
+one ``attributes["moving_s"]`` (for how long it has moved): one frame pair's verdict can be
+box noise, a state held for seconds is not.
 """
 
 from __future__ import annotations
@@ -59,6 +61,8 @@ class TrackState:
     boxes: dict[str, tuple[str, Box]] = field(default_factory=dict)
     #: track id -> time (ns) since which the track has been static.
     static_since: dict[str, int] = field(default_factory=dict)
+    #: track id -> time (ns) since which the track has been moving.
+    moving_since: dict[str, int] = field(default_factory=dict)
     #: The recent described frames' boxes by track id, oldest first (motion's baselines).
     history: list[tuple[int, dict[str, Box]]] = field(default_factory=list)
 
@@ -278,9 +282,13 @@ def motions(
         if h is not None and out[h].get("motion") == "moving":
             out[i] = {"motion": "carried"}
     for i, o in enumerate(objs):
-        if out[i].get("motion") == "static":
-            since = state.static_since.get(o.track_id or "", state.t_ns)
-            out[i]["static_s"] = f"{(t_ns - since) / 1e9:.1f}"
+        for word, key, since_of in (
+            ("static", "static_s", state.static_since),
+            ("moving", "moving_s", state.moving_since),
+        ):
+            if out[i].get("motion") == word:
+                since = since_of.get(o.track_id or "", state.t_ns)
+                out[i][key] = f"{(t_ns - since) / 1e9:.1f}"
     return out, kappa
 
 
@@ -291,18 +299,20 @@ def advance(
     t_ns: int,
     keep_ns: int,
 ) -> TrackState:
-    """The camera's track state after a frame: its boxes, since when each is static, and
-    the frames of the last ``keep_ns``."""
-    prev_static = state.static_since if state is not None else {}
+    """The camera's track state after a frame: its boxes, since when each is static or
+    moving, and the frames of the last ``keep_ns``."""
+    start = state.t_ns if state is not None else t_ns
     nxt = TrackState(t_ns)
     for o, a in zip(objs, attrs, strict=True):
         if not o.track_id or o.box is None:
             continue
         nxt.boxes[o.track_id] = (o.label, o.box)
-        if a.get("motion") == "static":
-            nxt.static_since[o.track_id] = prev_static.get(
-                o.track_id, state.t_ns if state is not None else t_ns
-            )
+        for word, prev, now in (
+            ("static", state.static_since if state else {}, nxt.static_since),
+            ("moving", state.moving_since if state else {}, nxt.moving_since),
+        ):
+            if a.get("motion") == word:
+                now[o.track_id] = prev.get(o.track_id, start)
     history = state.history if state is not None else []
     now = {k: b for k, (_label, b) in nxt.boxes.items()}
     nxt.history = [h for h in history if t_ns - h[0] <= keep_ns] + [(t_ns, now)]

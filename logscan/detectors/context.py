@@ -19,7 +19,9 @@ thing): a new thing is the embedding detector's to judge. Two kinds of combinati
   distance to the nominal things seen in that state, minus the distance to any nominal
   thing with a state. A traffic cone moving along the kerb (nominal cones stand still or
   ride on a truck; the things that move there are people), a "pedestrian" standing still
-  in the ego lane (nominal people there cross it).
+  in the ego lane (nominal people there cross it). A state counts once it has been held
+  for ``persist_s`` seconds, in nominal data and in a scored frame alike: a crossing
+  person the box noise calls static for one frame pair has not stood in the lane.
 
 The frame's score is the largest combination score, thresholded like every detector at
 the ``quantile`` of held-out nominal frames (each nominal log in turn, ``calibration =
@@ -66,13 +68,21 @@ def what_text(obj: SceneObject) -> str:
     return f"{base}: {desc}" if desc and desc != base else base
 
 
-def state_of(obj: SceneObject) -> str | None:
+def state_of(obj: SceneObject, persist_s: float = 0.0) -> str | None:
     """The object's state as the relations stage gave it ("moving, right of the road"),
-    None where its motion is unknown."""
+    None where its motion is unknown or has not yet been held for ``persist_s`` seconds
+    (``static_s`` / ``moving_s``: one frame pair's verdict can be box noise)."""
     attrs = obj.attributes or {}
     motion = attrs.get("motion")
     if not motion:
         return None
+    held = attrs.get(f"{motion}_s")
+    if persist_s > 0 and held is not None:
+        try:
+            if float(held) < persist_s:
+                return None
+        except ValueError:
+            return None
     lane = attrs.get("lane")
     return f"{motion}, {lane}" if lane else str(motion)
 
@@ -92,6 +102,7 @@ class CombinationDetector(TextDetector):
         *,
         pairs: bool = True,
         states: bool = False,
+        persist_s: float = 2.0,
         familiar: float = 0.2,
         reactive_gate: float = 0.5,
         reactive: Sequence[str] = CONTEXT_REACTIVE,
@@ -114,6 +125,7 @@ class CombinationDetector(TextDetector):
             )
         self.pairs = pairs
         self.states = states
+        self.persist_s = check_number(persist_s, f"{self.name}: persist_s", ("[", 0, 60, "]"))
         self.familiar = check_number(familiar, f"{self.name}: familiar", ("(", 0, 1, "]"))
         self.reactive_gate = check_number(
             reactive_gate, f"{self.name}: reactive_gate", ("[", 0, 1, "]")
@@ -138,7 +150,7 @@ class CombinationDetector(TextDetector):
             ids = sorted({index[what_text(o)] for o in d.objects})
             pairs.update((a, b) for k, a in enumerate(ids) for b in ids[k + 1 :])
             for o in d.objects:
-                st = state_of(o)
+                st = state_of(o, self.persist_s)
                 if st is not None:
                     states.setdefault(st, set()).add(index[what_text(o)])
         self.what_texts_ = whats
@@ -226,7 +238,7 @@ class CombinationDetector(TextDetector):
             stated = np.unique(np.concatenate(self.state_members_))
             code = {n: i for i, n in enumerate(self.state_names_)}
             for i, o in enumerate(objs):
-                st = state_of(o)
+                st = state_of(o, self.persist_s)
                 if st is None:
                     continue
                 d = row[texts[i]]
@@ -362,6 +374,7 @@ class StateDetector(CombinationDetector):
         *,
         pairs: bool = False,
         states: bool = True,
+        persist_s: float = 2.0,
         familiar: float = 0.2,
         reactive_gate: float = 0.5,
         reactive: Sequence[str] = CONTEXT_REACTIVE,
@@ -375,6 +388,7 @@ class StateDetector(CombinationDetector):
         super().__init__(
             pairs=pairs,
             states=states,
+            persist_s=persist_s,
             familiar=familiar,
             reactive_gate=reactive_gate,
             reactive=reactive,

@@ -209,6 +209,11 @@ def test_a_static_track_counts_its_seconds_and_a_gap_starts_afresh() -> None:
     out = stage.relate(frames, descs, _context())
     hydrant = [next(o for o in d.objects if o.track_id == "hydrant") for d in out]
     assert [o.attributes.get("static_s") for o in hydrant[1:4]] == ["0.5", "1.0", "1.5"]
+    assert all("moving_s" not in o.attributes for o in hydrant)
+    # a moving track counts its seconds of motion alike
+    crosser = [o for d in out for o in d.objects if o.track_id == "crosser"]
+    held = [o.attributes.get("moving_s") for o in crosser if o.attributes.get("motion") == "moving"]
+    assert held[:3] == ["0.5", "1.0", "1.5"], held
     # a frame more than motion_gap_s after the last one is not compared with it
     late = [replace(frames[-1], t_ns=frames[-1].t_ns + 10**10)]
     again = stage.relate(late, [descs[-1]], _context())

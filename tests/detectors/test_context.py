@@ -151,3 +151,34 @@ def test_the_detect_cache_key_holds_the_motion_the_state_detector_reads() -> Non
     stage.kind = "text"
     item = lambda d: DetectItem(None, d)  # type: ignore[arg-type]  # noqa: E731
     assert stage.content(item(standing)) != stage.content(item(walking))
+
+
+def test_a_state_counts_once_held_and_a_momentary_one_is_not_judged() -> None:
+    # nominal: people cross the ego lane; the box noise calls one static for a frame pair
+    frames, groups = [], []
+    for log in range(4):
+        for k in range(12):
+            crossing, held_s = ("static", "0.5") if k == 5 else ("moving", f"{0.5 * k:.1f}")
+            frames.append(
+                scene(
+                    obj(
+                        "pedestrian", motion=crossing, lane="ego lane", **{f"{crossing}_s": held_s}
+                    ),
+                    obj("traffic cone", motion="static", lane="right of the road", static_s="9.0"),
+                )
+            )
+            groups.append(f"log{log}")
+    det = StateDetector(persist_s=2.0).fit(frames, groups=groups)
+    held = scene(obj("pedestrian", motion="static", lane="ego lane", static_s="6.0"))
+    moment = scene(obj("pedestrian", motion="static", lane="ego lane", static_s="0.5"))
+    s_held, s_moment = det.score_samples([held, moment])
+    # the momentary static crossing was not learned as a state, so standing there is unseen
+    assert s_held > det.offset_ and s_moment == 0.0
+    # without persistence the noise frame made "static, ego lane" a nominal state
+    loose = StateDetector(persist_s=0.0).fit(frames, groups=groups)
+    assert loose.score_samples([held])[0] == 0.0
+    assert state_of(held.objects[0], 2.0) == "static, ego lane"
+    assert state_of(moment.objects[0], 2.0) is None
+    assert state_of(obj("cone", motion="carried"), 2.0) == "carried"  # the host's motion
+    with pytest.raises(Exception, match="persist_s"):
+        StateDetector(persist_s=-1.0)

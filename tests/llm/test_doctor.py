@@ -24,11 +24,10 @@ def test_llama_cpp_like_server_json_object_schema_with_logprobs() -> None:
     modes = {m.mode: m for m in report.modes}
     assert not modes["json_schema"].accepted and "HTTP 500" in modes["json_schema"].error
     # llama.cpp's form: json_object with the schema, which its servers compile to a grammar,
-    # bounded so that the answer ends within max_tokens: one entry per scene object
+    # bounded so that the answer ends within max_tokens: at most one entry per scene object
     grammars = [f["schema"] for f in sent if f and "schema" in f]
     assert grammars and all(g["required"] == VERDICT_SCHEMA["required"] for g in grammars)
-    objects = grammars[0]["properties"]["objects"]
-    assert objects["minItems"] == objects["maxItems"] >= 1
+    assert grammars[0]["properties"]["objects"]["maxItems"] >= 1
     assert modes["json_object_schema"].readable and modes["json_object_schema"].logprobs
     assert modes["json_object_schema"].label == "anomaly" and modes["json_object"].readable
     assert modes["text"].readable

@@ -92,7 +92,7 @@ def test_the_grammar_schema_asks_one_entry_per_object_and_fits_max_tokens() -> N
 
     few, many = bounded_schema(3, 1024), bounded_schema(40, 1024)
     objects = few["properties"]["objects"]
-    assert objects["minItems"] == objects["maxItems"] == 3
+    assert objects["maxItems"] == 3 and "minItems" not in objects
     assert many["properties"]["objects"]["maxItems"] == MAX_ANSWERED_OBJECTS
     reasoning = [
         s["properties"]["objects"]["items"]["properties"]["reasoning"]["maxLength"]

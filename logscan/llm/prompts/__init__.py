@@ -78,11 +78,13 @@ def bounded_schema(n_objects: int, max_tokens: int) -> dict[str, Any]:
     """:data:`VERDICT_SCHEMA` bounded so that a grammar-constrained answer ends in ``max_tokens``.
 
     For servers that compile the schema into a grammar (``json_object_schema``:
-    llama.cpp): one object entry per scene object (at most
-    :data:`MAX_ANSWERED_OBJECTS`), names of at most :data:`MAX_NAME_CHARS`
-    characters, and each reasoning bounded by its share of ``max_tokens`` (about
-    3 characters a token, 45 tokens per entry for the keys and the name), within
-    :data:`REASONING_CHARS`. Unbounded, SmolLM2-135M's reasoning ran on to
+    llama.cpp): at most one object entry per scene object (at most
+    :data:`MAX_ANSWERED_OBJECTS`; not at least: a grammar that forces an entry per object
+    made SmolLM2's answers 2.7 times as long, and llama-cpp-python's grammar costs about
+    50 ms a token on a 2-core machine, 5 times the model's own), names of at most
+    :data:`MAX_NAME_CHARS` characters, and each reasoning bounded by its share of
+    ``max_tokens`` (about 3 characters a token, 45 tokens per entry for the keys and the
+    name), within :data:`REASONING_CHARS`. Unbounded, SmolLM2-135M's reasoning ran on to
     ``max_tokens`` on 5 of 66 answers, which then needed a label-scoring request.
     """
     n = max(1, min(int(n_objects), MAX_ANSWERED_OBJECTS))
@@ -91,7 +93,7 @@ def bounded_schema(n_objects: int, max_tokens: int) -> dict[str, Any]:
     reasoning = max(lo, min(hi, 3 * per_entry))
     schema = copy.deepcopy(VERDICT_SCHEMA)
     objects = schema["properties"]["objects"]
-    objects.update(minItems=n, maxItems=n)
+    objects["maxItems"] = n
     props = objects["items"]["properties"]
     props["object"]["maxLength"] = MAX_NAME_CHARS
     props["reasoning"]["maxLength"] = reasoning

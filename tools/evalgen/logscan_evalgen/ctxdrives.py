@@ -16,6 +16,7 @@ track ids (``track_ids=False``).
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import replace
 from typing import Literal
 
@@ -263,11 +264,39 @@ def _cone_truck(
     return _drive(log, dur, ego, sc, "nominal_hn_cone_truck", split)
 
 
+#: The evaluated drives of corpus v3.1 (read twice: v3.0 and v3.1), kept for the record.
+EVAL_V31: tuple[Log, ...] = (
+    ("ctx_officer_stop_green", "labels", "vision_msgs", 400, False, 23),
+    ("ctx_officer_wave_red", "short", "json", 401, True, 24),
+    ("ctx_cone_walking", "labels", "json", 402, False, 25),
+    ("ctx_cone_crossing", "long", "vision_msgs", 403, True, 26),
+    ("ctx_mannequin_crosswalk", "short", "vision_msgs", 404, False, 27),
+    ("ctx_static_person_lane", "long", "json", 405, True, 28),
+    ("hn_officer_red", "labels", "json", 406, True, 29),
+    ("hn_cone_truck", "short", "vision_msgs", 407, False, 30),
+    ("hn_waiting_person", "long", "json", 408, False, 31),
+)
+
+
+def fresh(logs: Sequence[Log], shift: int = 4, seed_offset: int = 5000) -> list[Log]:
+    """Corpus v4's evaluated drives: v3.1's scenarios with new seeds (other fill and noise
+    draws), each log taking the style, convention and track-id setting of the log
+    ``shift`` places on, so no drive is read in the wording or the tracking path it was
+    read in before. v3.1's split had been read twice when issue 35's persistence rule was
+    written; v4 is the split no rule has seen."""
+    out = []
+    for i, (name, _style, _conv, seed, _ids, slot) in enumerate(logs):
+        _n, style, conv, _s, ids, _sl = logs[(i + shift) % len(logs)]
+        out.append((name, style, conv, seed + seed_offset, ids, slot))
+    return out
+
+
 def _eval() -> list[CtxDrive]:
     stop, wave = "police officer signalling stop", "police officer waving traffic on"
+    logs = fresh(EVAL_V31)
     return [
         _junction_drive(
-            ("ctx_officer_stop_green", "labels", "vision_msgs", 400, False, 23),
+            logs[0],
             "eval",
             "ctx_officer_stop_green",
             dur=36.0,
@@ -281,7 +310,7 @@ def _eval() -> list[CtxDrive]:
             needs=(("officer", stop), (None, "green traffic light")),
         ),
         _junction_drive(
-            ("ctx_officer_wave_red", "short", "json", 401, True, 24),
+            logs[1],
             "eval",
             "ctx_officer_wave_red",
             dur=36.0,
@@ -295,7 +324,7 @@ def _eval() -> list[CtxDrive]:
             needs=(("officer", wave), (None, "red traffic light")),
         ),
         _walking_costume(
-            ("ctx_cone_walking", "labels", "json", 402, False, 25),
+            logs[2],
             "eval",
             "ctx_cone_walking",
             CONE,
@@ -306,9 +335,9 @@ def _eval() -> list[CtxDrive]:
             dur=30.0,
             size=COSTUME,
         ),
-        _cone_crossing(("ctx_cone_crossing", "long", "vision_msgs", 403, True, 26), "eval"),
+        _cone_crossing(logs[3], "eval"),
         _lane_blocker(
-            ("ctx_mannequin_crosswalk", "short", "vision_msgs", 404, False, 27),
+            logs[4],
             "eval",
             "ctx_mannequin_crosswalk",
             PED_CROSSWALK,
@@ -322,7 +351,7 @@ def _eval() -> list[CtxDrive]:
             walk_off=False,
         ),
         _lane_blocker(
-            ("ctx_static_person_lane", "long", "json", 405, True, 28),
+            logs[5],
             "eval",
             "ctx_static_person_lane",
             PED_LANE,
@@ -336,7 +365,7 @@ def _eval() -> list[CtxDrive]:
             walk_off=True,
         ),
         _junction_drive(
-            ("hn_officer_red", "labels", "json", 406, True, 29),
+            logs[6],
             "eval",
             "nominal_hn_officer_red",
             dur=36.0,
@@ -349,13 +378,13 @@ def _eval() -> list[CtxDrive]:
             gestures=((0.0, OFFICER_STOP), (23.0, OFFICER_WAVE)),
         ),
         _cone_truck(
-            ("hn_cone_truck", "short", "vision_msgs", 407, False, 30),
+            logs[7],
             "eval",
             32.0,
             ((0.0, 14.0), (12.0, 20.0), (24.0, 16.0), (32.0, 18.0)),
         ),
         _junction_drive(
-            ("hn_waiting_person", "long", "json", 408, False, 31),
+            logs[8],
             "eval",
             "nominal_hn_waiting_person",
             dur=34.0,
