@@ -68,6 +68,43 @@ def what_text(obj: SceneObject) -> str:
     return f"{base}: {desc}" if desc and desc != base else base
 
 
+#: Words after which a label stops naming the thing and starts saying where or how it is.
+_PLACE_WORDS = frozenset(
+    (
+        *("in", "on", "at", "by", "with", "near", "along", "behind", "beside", "under"),
+        *("over", "above", "across", "inside", "from", "to", "into", "onto", "through"),
+        *("around", "next", "outside", "against", "ahead", "nearby", "off"),
+    )
+)
+
+
+def head_phrase(label: str) -> str:
+    """What kind of thing a label names, its situation left out: the words before the first
+    preposition, participle (``-ing``, ``-ed``) or punctuation after the first word.
+
+    "person in the driving lane ahead" -> "person"; "police officer signalling stop" ->
+    "police officer"; "tall street tree on the grass verge" -> "tall street tree";
+    "red traffic light" stays. Stacks word their classes long or short; the state table
+    asks what a thing is, so that every wording of a person meets the others.
+    """
+    words = label.replace(",", " , ").replace(":", " : ").split()
+    out: list[str] = []
+    for i, w in enumerate(words):
+        lw = w.lower()
+        if i > 0 and (
+            lw in _PLACE_WORDS or lw in {",", ":"} or (len(lw) > 4 and lw.endswith(("ing", "ed")))
+        ):
+            break
+        out.append(w)
+    return " ".join(out) or label
+
+
+def place_of(lane: str) -> str:
+    """The relations stage's lane, coarsened to what a state means: in the ego lane or not
+    (a person standing at the kerb on the left or on the right waits alike)."""
+    return "in the ego lane" if "ego lane" in lane else "off the ego lane"
+
+
 def state_of(obj: SceneObject, persist_s: float = 0.0) -> str | None:
     """The object's state as the relations stage gave it ("moving, right of the road"),
     None where its motion is unknown or has not yet been held for ``persist_s`` seconds
@@ -84,7 +121,7 @@ def state_of(obj: SceneObject, persist_s: float = 0.0) -> str | None:
         except ValueError:
             return None
     lane = attrs.get("lane")
-    return f"{motion}, {lane}" if lane else str(motion)
+    return f"{motion}, {place_of(str(lane))}" if lane else str(motion)
 
 
 class CombinationDetector(TextDetector):
@@ -145,21 +182,29 @@ class CombinationDetector(TextDetector):
         whats = sorted({what_text(o) for d in descs for o in d.objects})
         index = {w: i for i, w in enumerate(whats)}
         pairs: set[tuple[int, int]] = set()
-        states: dict[str, set[int]] = {}
+        states: dict[str, set[str]] = {}
         for d in descs:
             ids = sorted({index[what_text(o)] for o in d.objects})
             pairs.update((a, b) for k, a in enumerate(ids) for b in ids[k + 1 :])
             for o in d.objects:
                 st = state_of(o, self.persist_s)
                 if st is not None:
-                    states.setdefault(st, set()).add(index[what_text(o)])
+                    states.setdefault(st, set()).add(head_phrase(o.label))
+        heads = sorted(set().union(*states.values())) if states else []
+        head_index = {h: i for i, h in enumerate(heads)}
         self.what_texts_ = whats
-        self.what_bank_ = self.encoder().encode(whats) if whats else np.zeros((0, 384), np.float32)
+        self.what_bank_ = self._encode(whats)
+        self.head_texts_ = heads
+        self.head_bank_ = self._encode(heads)
         self.pairs_ = np.array(sorted(pairs), dtype=np.int64).reshape(-1, 2)
         self.state_names_ = sorted(states)
         self.state_members_ = [
-            np.array(sorted(states[k]), dtype=np.int64) for k in self.state_names_
+            np.array(sorted(head_index[h] for h in states[k]), dtype=np.int64)
+            for k in self.state_names_
         ]
+
+    def _encode(self, texts: Sequence[str]) -> np.ndarray:
+        return self.encoder().encode(list(texts)) if texts else np.zeros((0, 384), np.float32)
 
     def fit(self, X: Any, *, groups: Sequence[str] | None = None) -> CombinationDetector:
         """Calibrate on held-out nominal logs (each in turn with ``calibration="cross"``),
@@ -180,12 +225,14 @@ class CombinationDetector(TextDetector):
         sims = emb @ enc.encode(self.reactive).T.astype(np.float64)
         return np.round(np.clip(sims.max(axis=1), 0.0, 1.0), DISTANCE_DECIMALS)
 
-    def _distances(self, texts: Sequence[str]) -> np.ndarray:
-        """Cosine distances of ``texts`` to every nominal thing (rows: texts)."""
-        if not texts or self.what_bank_.shape[0] == 0:
-            return np.ones((len(texts), self.what_bank_.shape[0]), dtype=np.float64)
+    def _distances(self, texts: Sequence[str], bank: np.ndarray | None = None) -> np.ndarray:
+        """Cosine distances of ``texts`` to every nominal thing (rows: texts), or to the
+        rows of ``bank``."""
+        bank = self.what_bank_ if bank is None else bank
+        if not texts or bank.shape[0] == 0:
+            return np.ones((len(texts), bank.shape[0]), dtype=np.float64)
         emb = self.encoder().encode(list(texts)).astype(np.float64)
-        dist = 1.0 - np.clip(emb @ self.what_bank_.T.astype(np.float64), -1.0, 1.0)
+        dist = 1.0 - np.clip(emb @ bank.T.astype(np.float64), -1.0, 1.0)
         return np.round(dist, DISTANCE_DECIMALS)
 
     def combinations(self, desc: SceneDescription) -> list[dict[str, Any]]:
@@ -211,8 +258,10 @@ class CombinationDetector(TextDetector):
             first, second = self.pairs_[:, 0], self.pairs_[:, 1]
             for k, ta in enumerate(controls):
                 for tb in controls[k + 1 :]:
-                    if labels[ta].strip().lower() == labels[tb].strip().lower():
-                        continue  # one class twice (cones on a truck, cones by the road)
+                    if head_phrase(labels[ta]).lower() == head_phrase(labels[tb]).lower():
+                        # one kind twice, however worded ("traffic cone ahead in the lane"
+                        # on a truck, "traffic cone by the road")
+                        continue
                     ta_, tb_ = sorted((ta, tb))
                     da, db = row[ta_], row[tb_]
                     fwd = np.maximum(da[first], db[second])
@@ -234,34 +283,38 @@ class CombinationDetector(TextDetector):
                             "nearest": (self.what_texts_[near[0]], self.what_texts_[near[1]]),
                         }
                     )
-        if self.states and self.state_names_:
-            stated = np.unique(np.concatenate(self.state_members_))
+        if self.states and self.state_names_ and self.head_bank_.shape[0]:
             code = {n: i for i, n in enumerate(self.state_names_)}
+            heads = [head_phrase(o.label) for o in objs]
+            uniq_h = list(dict.fromkeys(heads))
+            dist_h = self._distances(uniq_h, self.head_bank_)
+            row_h = {h: dist_h[i] for i, h in enumerate(uniq_h)}
             for i, o in enumerate(objs):
                 st = state_of(o, self.persist_s)
                 if st is None:
                     continue
-                d = row[texts[i]]
-                base = float(d[stated].min())
+                d = row_h[heads[i]]
+                base = float(d.min())
                 if base > self.familiar:
-                    continue
+                    continue  # no nominal thing of its kind has a state: a new thing
                 near_state: str | None = None
                 dist_state = 1.0
                 if st in code:
                     members = self.state_members_[code[st]]
                     j = int(d[members].argmin())
-                    dist_state, near_state = float(d[members][j]), self.what_texts_[int(members[j])]
+                    dist_state, near_state = float(d[members][j]), self.head_texts_[int(members[j])]
                 out.append(
                     {
                         "kind": "state",
                         "score": round(max(0.0, dist_state - base), DISTANCE_DECIMALS),
                         "objects": (i,),
-                        "texts": (texts[i],),
+                        "texts": (heads[i],),
+                        "what": texts[i],
                         "state": st,
                         "distance": dist_state,
                         "alone": base,
                         "nearest": (near_state,),
-                        "nearest_any": self.what_texts_[int(stated[int(d[stated].argmin())])],
+                        "nearest_any": self.head_texts_[int(d.argmin())],
                     }
                 )
         out.sort(key=lambda c: -float(c["score"]))
@@ -325,8 +378,9 @@ class CombinationDetector(TextDetector):
                 if near is not None
                 else "no nominal thing is ever in this state"
             )
+            what = f' ("{c["what"]}")' if c.get("what") and c["what"] != a else ""
             text = (
-                f'"{a}" {c["state"]}: {seen} (nearest nominal thing in any state: '
+                f'"{a}"{what} {c["state"]}: {seen} (nearest nominal thing in any state: '
                 f'"{c["nearest_any"]}", {c["alone"]:.3g}), score {c["score"]:.3g}, '
                 f"threshold {off:.3g}"
             )
@@ -340,6 +394,7 @@ class CombinationDetector(TextDetector):
     def _state_arrays(self) -> dict[str, np.ndarray]:
         arrays = {
             "what_bank": self.what_bank_,
+            "head_bank": self.head_bank_,
             "pairs": self.pairs_,
         }
         for k, members in enumerate(self.state_members_):
@@ -348,15 +403,17 @@ class CombinationDetector(TextDetector):
 
     def _set_state_arrays(self, arrays: Mapping[str, np.ndarray]) -> None:
         self.what_bank_ = arrays["what_bank"]
+        self.head_bank_ = arrays["head_bank"]
         self.pairs_ = arrays["pairs"].reshape(-1, 2)
         n_states = sum(1 for k in arrays if k.startswith("state_"))
         self.state_members_ = [arrays[f"state_{k}"] for k in range(n_states)]
 
     def _extra_meta(self) -> dict[str, Any]:
-        return {"whats": self.what_texts_, "states": self.state_names_}
+        return {"whats": self.what_texts_, "heads": self.head_texts_, "states": self.state_names_}
 
     def _set_extra_meta(self, meta: Mapping[str, Any]) -> None:
         self.what_texts_ = list(meta["whats"])
+        self.head_texts_ = list(meta["heads"])
         self.state_names_ = list(meta["states"])
 
 
@@ -401,4 +458,12 @@ class StateDetector(CombinationDetector):
         )
 
 
-__all__ = ["CONTEXT_REACTIVE", "CombinationDetector", "StateDetector", "state_of", "what_text"]
+__all__ = [
+    "CONTEXT_REACTIVE",
+    "CombinationDetector",
+    "StateDetector",
+    "head_phrase",
+    "place_of",
+    "state_of",
+    "what_text",
+]

@@ -7,7 +7,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from logscan.detectors.context import CombinationDetector, StateDetector, state_of, what_text
+from logscan.detectors.context import (
+    CombinationDetector,
+    StateDetector,
+    head_phrase,
+    state_of,
+    what_text,
+)
 from logscan.records import SceneDescription, SceneObject
 
 BOX = (10.0, 10.0, 30.0, 50.0)
@@ -102,7 +108,7 @@ def test_a_familiar_thing_in_a_state_nominal_data_never_shows_it_in_is_flagged(
     assert s[1] == s[3] == s[4] == 0.0
     assert s[0] > det.offset_ and s[2] > det.offset_
     text = det.explain([walking_cone])[0][0].text
-    assert '"traffic cone" moving, right of the road' in text and '"pedestrian"' in text
+    assert '"traffic cone" moving, off the ego lane' in text and '"pedestrian"' in text
 
 
 def test_what_an_object_is_leaves_the_relations_out_and_state_needs_motion() -> None:
@@ -111,7 +117,30 @@ def test_what_an_object_is_leaves_the_relations_out_and_state_needs_motion() -> 
     )
     assert what_text(o) == "traffic light showing green"
     assert state_of(o) is None
-    assert state_of(obj("cone", motion="carried", lane="ego lane")) == "carried, ego lane"
+    assert state_of(obj("cone", motion="carried", lane="ego lane")) == "carried, in the ego lane"
+    # left or right, beside the lane or off the road: a place off the ego lane
+    assert state_of(obj("cone", motion="static", lane="left lane")) == "static, off the ego lane"
+
+
+def test_a_state_is_judged_for_what_a_thing_is_in_any_wording() -> None:
+    assert head_phrase("person in the driving lane ahead") == "person"
+    assert head_phrase("police officer signalling stop") == "police officer"
+    assert head_phrase("tall street tree on the grass verge") == "tall street tree"
+    assert head_phrase("orange traffic cone standing on the road") == "orange traffic cone"
+    assert head_phrase("red traffic light") == "red traffic light"
+    assert head_phrase("building") == "building"  # the first word is always the thing
+    # nominal people cross the lane in one wording; one stands in it in another wording
+    frames = [
+        scene(obj("person on the crosswalk in front of the car", motion="moving", lane="ego lane")),
+        scene(obj("person waiting at the kerb", motion="static", lane="right of the road")),
+    ] * 12
+    det = StateDetector(persist_s=0.0).fit(frames, groups=[f"log{i % 4}" for i in range(24)])
+    standing = scene(obj("person in the driving lane ahead", motion="static", lane="ego lane"))
+    crossing = scene(obj("pedestrian crossing the road", motion="moving", lane="ego lane"))
+    s_stand, s_cross = det.score_samples([standing, crossing])
+    assert s_stand > det.offset_ and s_cross <= det.offset_
+    text = det.explain([standing])[0][0].text
+    assert text.startswith('"person" ("person in the driving lane ahead") static, in the ego lane')
 
 
 def test_the_threshold_comes_from_held_out_nominal_logs_and_round_trips(
@@ -133,6 +162,12 @@ def test_two_things_of_one_class_are_not_a_combination(det: CombinationDetector)
         obj("red traffic light", "above the road"), obj("red traffic light", "on the truck")
     )
     assert det.score_samples([two_lights]).tolist() == [0.0]
+    # one kind in two wordings: a stack that logs the situation in its class names
+    # (cones on a truck bed "ahead in the lane", cones "by the road") pairs nothing
+    cones = scene(obj("traffic cone ahead in the lane"), obj("traffic cone by the road"))
+    (reason,) = det.explain([cones])[0]
+    assert det.score_samples([cones]).tolist() == [0.0]
+    assert "no familiar combination" in reason.text
 
 
 def test_the_detect_cache_key_holds_the_motion_the_state_detector_reads() -> None:
@@ -177,7 +212,7 @@ def test_a_state_counts_once_held_and_a_momentary_one_is_not_judged() -> None:
     # without persistence the noise frame made "static, ego lane" a nominal state
     loose = StateDetector(persist_s=0.0).fit(frames, groups=groups)
     assert loose.score_samples([held])[0] == 0.0
-    assert state_of(held.objects[0], 2.0) == "static, ego lane"
+    assert state_of(held.objects[0], 2.0) == "static, in the ego lane"
     assert state_of(moment.objects[0], 2.0) is None
     assert state_of(obj("cone", motion="carried"), 2.0) == "carried"  # the host's motion
     with pytest.raises(Exception, match="persist_s"):

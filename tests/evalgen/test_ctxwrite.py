@@ -103,8 +103,10 @@ def test_the_interval_is_exactly_the_span_the_contextual_condition_is_in_view(
     assert all(d.holds(t, d.seen(t)) == (t0 <= t <= t1) for t in d.times)
     both = []
     for stamp, dets in _perception(tmp_path / rel):
-        labels = {x.get("label", x.get("class_name")) for x in dets}
-        both.append((stamp, stop in labels and green in labels))
+        # the short style's vision_msgs class ids carry the predicate ("... above the junction")
+        labels = [str(x.get("label", x.get("class_name"))) for x in dets]
+        has = [any(lab.startswith(w) for lab in labels) for w in (stop, green)]
+        both.append((stamp, all(has)))
     assert all(a - 5 * 10**6 <= s <= b for s, yes in both if yes)
     assert sum(yes for _s, yes in both) >= 0.8 * len(inside)
     # before it: the officer at a red light; after it: waving traffic on at green
