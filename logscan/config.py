@@ -63,12 +63,13 @@ class ProfileConfig:
 
 
 DEFAULT_PROFILES: Mapping[str, ProfileConfig] = {
-    # Driving: the paper's image baselines beside the text detectors.
-    # Driving: the paper's image baselines beside the text detectors. ``state`` runs and is
-    # reported but not fused: on the development corpus it cost TNR (docs/results.md).
+    # Driving: the paper's image baselines beside the text detectors. ``state`` is fused
+    # since corpus v4: with its state held for 1 s, and off the ego lane judged by motion
+    # alone, it raised the development split's TPR without lowering its TNR
+    # (docs/results.md).
     "driving": ProfileConfig(
         detectors=("embedding", "combination", "state", "mahalanobis", "scod"),
-        fused=("embedding", "combination", "llm"),
+        fused=("embedding", "combination", "state", "llm"),
     ),
     # Manipulation: the paper's autoencoder baseline beside the text detectors.
     "manipulation": ProfileConfig(

@@ -43,7 +43,7 @@ def test_load_config_defaults_are_the_papers_protocol() -> None:
     )
     assert cfg.detectors_for("manipulation") == ("embedding", "resemblance", "autoencoder")
     # the contextual detectors fused where they helped the development corpus
-    assert cfg.fused_for("driving") == ("embedding", "combination", "llm")
+    assert cfg.fused_for("driving") == ("embedding", "combination", "state", "llm")
     assert cfg.fused_for("manipulation") == ("embedding", "resemblance", "llm")
 
 

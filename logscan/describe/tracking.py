@@ -307,12 +307,12 @@ def advance(
         if not o.track_id or o.box is None:
             continue
         nxt.boxes[o.track_id] = (o.label, o.box)
-        for word, prev, now in (
+        for word, before, after in (
             ("static", state.static_since if state else {}, nxt.static_since),
             ("moving", state.moving_since if state else {}, nxt.moving_since),
         ):
             if a.get("motion") == word:
-                now[o.track_id] = prev.get(o.track_id, start)
+                after[o.track_id] = before.get(o.track_id, start)
     history = state.history if state is not None else []
     now = {k: b for k, (_label, b) in nxt.boxes.items()}
     nxt.history = [h for h in history if t_ns - h[0] <= keep_ns] + [(t_ns, now)]

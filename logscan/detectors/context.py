@@ -99,16 +99,21 @@ def head_phrase(label: str) -> str:
     return " ".join(out) or label
 
 
-def place_of(lane: str) -> str:
-    """The relations stage's lane, coarsened to what a state means: in the ego lane or not
-    (a person standing at the kerb on the left or on the right waits alike)."""
-    return "in the ego lane" if "ego lane" in lane else "off the ego lane"
+IN_LANE = "in the ego lane"
 
 
 def state_of(obj: SceneObject, persist_s: float = 0.0) -> str | None:
-    """The object's state as the relations stage gave it ("moving, right of the road"),
-    None where its motion is unknown or has not yet been held for ``persist_s`` seconds
-    (``static_s`` / ``moving_s``: one frame pair's verdict can be box noise)."""
+    """The object's state as the relations stage gave it, as the state table keys it:
+    its motion and, in the ego lane, the place ("static, in the ego lane"); off the ego
+    lane its motion alone ("moving"). None where its motion is unknown or has not yet been
+    held for ``persist_s`` seconds (``static_s`` / ``moving_s``: one frame pair's verdict
+    can be box noise).
+
+    Where the car drives, what a thing does there is the question (people cross the lane;
+    one standing in it for seconds does not); off it, whether that kind of thing moves at
+    all (a cone walking along the kerb), not on which side or how far out: a car parked at
+    the kerb is a car standing still, as cars do at a red light.
+    """
     attrs = obj.attributes or {}
     motion = attrs.get("motion")
     if not motion:
@@ -120,8 +125,18 @@ def state_of(obj: SceneObject, persist_s: float = 0.0) -> str | None:
                 return None
         except ValueError:
             return None
-    lane = attrs.get("lane")
-    return f"{motion}, {place_of(str(lane))}" if lane else str(motion)
+    lane = str(attrs.get("lane") or "")
+    return f"{motion}, {IN_LANE}" if "ego lane" in lane else str(motion)
+
+
+def fit_states(obj: SceneObject, persist_s: float = 0.0) -> tuple[str, ...]:
+    """The state-table keys a nominal object fills: :func:`state_of`'s, and, in the ego
+    lane, its motion alone too (a person crossing the lane is a person moving)."""
+    st = state_of(obj, persist_s)
+    if st is None:
+        return ()
+    motion = st.split(",", 1)[0]
+    return (st, motion) if st != motion else (st,)
 
 
 class CombinationDetector(TextDetector):
@@ -139,7 +154,7 @@ class CombinationDetector(TextDetector):
         *,
         pairs: bool = True,
         states: bool = False,
-        persist_s: float = 2.0,
+        persist_s: float = 1.0,
         familiar: float = 0.2,
         reactive_gate: float = 0.5,
         reactive: Sequence[str] = CONTEXT_REACTIVE,
@@ -187,8 +202,7 @@ class CombinationDetector(TextDetector):
             ids = sorted({index[what_text(o)] for o in d.objects})
             pairs.update((a, b) for k, a in enumerate(ids) for b in ids[k + 1 :])
             for o in d.objects:
-                st = state_of(o, self.persist_s)
-                if st is not None:
+                for st in fit_states(o, self.persist_s):
                     states.setdefault(st, set()).add(head_phrase(o.label))
         heads = sorted(set().union(*states.values())) if states else []
         head_index = {h: i for i, h in enumerate(heads)}
@@ -431,7 +445,7 @@ class StateDetector(CombinationDetector):
         *,
         pairs: bool = False,
         states: bool = True,
-        persist_s: float = 2.0,
+        persist_s: float = 1.0,
         familiar: float = 0.2,
         reactive_gate: float = 0.5,
         reactive: Sequence[str] = CONTEXT_REACTIVE,
@@ -462,8 +476,8 @@ __all__ = [
     "CONTEXT_REACTIVE",
     "CombinationDetector",
     "StateDetector",
+    "fit_states",
     "head_phrase",
-    "place_of",
     "state_of",
     "what_text",
 ]

@@ -10,6 +10,7 @@ import pytest
 from logscan.detectors.context import (
     CombinationDetector,
     StateDetector,
+    fit_states,
     head_phrase,
     state_of,
     what_text,
@@ -108,7 +109,7 @@ def test_a_familiar_thing_in_a_state_nominal_data_never_shows_it_in_is_flagged(
     assert s[1] == s[3] == s[4] == 0.0
     assert s[0] > det.offset_ and s[2] > det.offset_
     text = det.explain([walking_cone])[0][0].text
-    assert '"traffic cone" moving, off the ego lane' in text and '"pedestrian"' in text
+    assert '"traffic cone" moving: ' in text and '"pedestrian"' in text
 
 
 def test_what_an_object_is_leaves_the_relations_out_and_state_needs_motion() -> None:
@@ -118,8 +119,10 @@ def test_what_an_object_is_leaves_the_relations_out_and_state_needs_motion() -> 
     assert what_text(o) == "traffic light showing green"
     assert state_of(o) is None
     assert state_of(obj("cone", motion="carried", lane="ego lane")) == "carried, in the ego lane"
-    # left or right, beside the lane or off the road: a place off the ego lane
-    assert state_of(obj("cone", motion="static", lane="left lane")) == "static, off the ego lane"
+    # off the ego lane, left or right, near or far: the motion alone is the state
+    assert state_of(obj("cone", motion="static", lane="left lane")) == "static"
+    in_lane = obj("pedestrian", motion="moving", lane="in the ego lane")
+    assert fit_states(in_lane) == ("moving, in the ego lane", "moving")
 
 
 def test_a_state_is_judged_for_what_a_thing_is_in_any_wording() -> None:
