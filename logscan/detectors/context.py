@@ -263,9 +263,11 @@ class CombinationDetector(TextDetector):
         out: list[dict[str, Any]] = []
         if self.pairs and self.pairs_.shape[0]:
             # what a thing is decides whether it controls traffic, not where it stands
-            # ("lamp post by the road" reads like "sign by the road")
+            # ("lamp post by the road" reads like "sign by the road"), even where the
+            # stack writes the place into its class names
             labels = {what_text(o): o.label for o in objs}
-            react = dict(zip(uniq, self.reactivity([labels[t] for t in uniq]), strict=True))
+            kinds = [head_phrase(labels[t]) for t in uniq]
+            react = dict(zip(uniq, self.reactivity(kinds), strict=True))
             controls = [
                 t for t in uniq if react[t] >= self.reactive_gate and alone[t] <= self.familiar
             ]

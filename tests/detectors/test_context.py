@@ -84,6 +84,13 @@ def test_only_things_that_control_traffic_are_paired(det: CombinationDetector) -
         > 0.5
         > det.reactivity(["tree"])[0]
     )
+    # a class name that carries its place: what it is decides, not "by the road"
+    assert det.reactivity(["lamp post by the road"])[0] > 0.5 > det.reactivity(["lamp post"])[0]
+    frames, groups = nominal()
+    frames += [scene(obj("lamp post by the road"), obj("tree"))] * 8  # familiar, never paired
+    with_lamps = CombinationDetector().fit(frames, groups=[*groups, *["log0"] * 8])
+    lamp = scene(obj("police officer signalling stop"), obj("lamp post by the road"))
+    assert with_lamps.score_samples([lamp]).tolist() == [0.0]
 
 
 def test_near_pairs_count_as_seen_and_a_new_thing_is_left_to_the_embedding_detector(
