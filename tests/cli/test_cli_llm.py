@@ -27,7 +27,8 @@ def test_llm_check_prints_what_works_and_the_config() -> None:
         url = server.base_url
         result = runner.invoke(app, ["llm", "check", url])
     assert result.exit_code == 0, result.output
-    assert "json_object" in result.output and 'structured = "json_object"' in result.output
+    assert "json_object_schema" in result.output
+    assert 'structured = "json_object_schema"' in result.output
     assert f'base_url = "{url}"' in result.output and 'model = "smollm2"' in result.output
 
 
@@ -73,7 +74,7 @@ def test_scan_against_a_keyless_local_server_judges_every_frame(tree, monkeypatc
     assert s["frames"] > 0 and s["llm_undetermined"] == 0 and s["llm_failed"] == 0
     assert s["llm_requests"] == len(server.chat_requests) and s["llm_skipped_by_breaker"] == 0
     meta = json.loads((tree.parent / "run" / "run.json").read_text())
-    assert meta["llm"]["mode"]["response_format"] == "json_object"
+    assert meta["llm"]["mode"]["response_format"] == "json_object_schema"
 
 
 def test_scan_stops_with_exit_1_when_the_endpoint_refuses(tree, monkeypatch) -> None:
