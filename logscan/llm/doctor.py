@@ -357,12 +357,25 @@ async def _try_capacity(
         report.slots = await backend.transport.probe_slots()
         try:
             await backend.complete(request)
-            one = backend.records[-1]
-            two = await asyncio.gather(backend.complete(request), backend.complete(request))
         except (RequestFailed, BreakerOpen) as err:
             report.notes.append(f"capacity not measured: {err}")
             return
+        one = backend.records[-1]
+        got = await asyncio.gather(
+            backend.complete(request), backend.complete(request), return_exceptions=True
+        )
         pair = backend.records[-2:]
+        failed = [g for g in got if isinstance(g, BaseException)]
+        interrupted = any(r.outcome == "interrupted" for r in pair)
+        if failed and not interrupted:  # a fault, not what two at once tell about the server
+            report.notes.append(f"capacity not measured: {failed[0]}")
+            return
+        two = [g for g in got if not isinstance(g, BaseException)]
+        if interrupted:
+            report.notes.append(
+                "the server cut an answer short when a second request arrived "
+                "(llama-cpp-python does): one request at a time"
+            )
         if one.ttft_s is not None:
             report.ttft_s = round(one.ttft_s, 3)
         gen = one.total_s - (one.ttft_s or 0.0)

@@ -99,8 +99,13 @@ def test_label_scoring_is_probed_and_reported_and_serves_when_answers_are_unread
 
 @pytest.mark.parametrize(
     ("kw", "slots", "capacity"),
-    [({"slots": 1, "props": True}, 1, 1), ({"slots": 1}, None, 1), ({}, None, 2)],
-    ids=["llama.cpp-slots", "one-at-a-time", "keeps-up"],
+    [
+        ({"slots": 1, "props": True}, 1, 1),
+        ({"slots": 1}, None, 1),
+        ({}, None, 2),
+        ({"slots": 1, "interrupt": True}, None, 1),
+    ],
+    ids=["llama.cpp-slots", "one-at-a-time", "keeps-up", "llama-cpp-python-cuts-short"],
 )
 def test_doctor_reports_slots_or_measured_capacity_ttft_and_tokens_per_s(
     kw: dict[str, object], slots: int | None, capacity: int
@@ -112,3 +117,7 @@ def test_doctor_reports_slots_or_measured_capacity_ttft_and_tokens_per_s(
     assert report.tokens_per_s is not None and report.tokens_per_s > 0
     assert report.concurrency.startswith("1 (" if capacity == 1 else "adaptive: from 1")
     assert report.as_dict()["capacity"] == capacity
+    # a server that cuts the first answer short when a second arrives has said its capacity
+    cut = any("cut an answer short" in n for n in report.notes)
+    assert cut == bool(kw.get("interrupt"))
+    assert not any(n.startswith("capacity not measured") for n in report.notes)
