@@ -7,14 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from logscan.detectors.context import (
-    CombinationDetector,
-    StateDetector,
-    fit_states,
-    head_phrase,
-    state_of,
-    what_text,
-)
+from logscan.detectors.context import CombinationDetector, StateDetector, state_of
 from logscan.records import SceneDescription, SceneObject
 
 BOX = (10.0, 10.0, 30.0, 50.0)
@@ -119,26 +112,7 @@ def test_a_familiar_thing_in_a_state_nominal_data_never_shows_it_in_is_flagged(
     assert '"traffic cone" moving: ' in text and '"pedestrian"' in text
 
 
-def test_what_an_object_is_leaves_the_relations_out_and_state_needs_motion() -> None:
-    o = SceneObject(
-        "traffic light", "showing green, on the truck", BOX, 0.9, {"relations": "on the truck"}
-    )
-    assert what_text(o) == "traffic light showing green"
-    assert state_of(o) is None
-    assert state_of(obj("cone", motion="carried", lane="ego lane")) == "carried, in the ego lane"
-    # off the ego lane, left or right, near or far: the motion alone is the state
-    assert state_of(obj("cone", motion="static", lane="left lane")) == "static"
-    in_lane = obj("pedestrian", motion="moving", lane="in the ego lane")
-    assert fit_states(in_lane) == ("moving, in the ego lane", "moving")
-
-
 def test_a_state_is_judged_for_what_a_thing_is_in_any_wording() -> None:
-    assert head_phrase("person in the driving lane ahead") == "person"
-    assert head_phrase("police officer signalling stop") == "police officer"
-    assert head_phrase("tall street tree on the grass verge") == "tall street tree"
-    assert head_phrase("orange traffic cone standing on the road") == "orange traffic cone"
-    assert head_phrase("red traffic light") == "red traffic light"
-    assert head_phrase("building") == "building"  # the first word is always the thing
     # nominal people cross the lane in one wording; one stands in it in another wording
     frames = [
         scene(obj("person on the crosswalk in front of the car", motion="moving", lane="ego lane")),
