@@ -15,7 +15,10 @@ served) and keeps at most ``limit`` out:
   steps back when a request's first token came late (the server queued it:
   that level becomes the ceiling), halves on a timeout, a 429 or a 503, and
   caps itself below the level at which the server cut an answer short
-  (llama-cpp-python stops a streamed answer when another request arrives);
+  (llama-cpp-python stops a streamed answer when another request arrives). A
+  ceiling set by a queue is tried again after ``RECOVER_AFTER`` answers at it (a
+  server is busy for a while, or the client's own machine was), one level at a
+  time; one set by a cut-short answer stays: that server will not change;
 * ``adaptive=False`` keeps ``maximum`` (``source = "config"``).
 
 The limit outlives event loops (the monitor runs one per batch); leases do not.
@@ -35,6 +38,8 @@ QUEUED_SHARE = 0.25
 QUEUED_S = 0.05
 #: Late first tokens in a row (several in flight) that mean the server queues.
 QUEUED_IN_A_ROW = 2
+#: Answers at a queue-set ceiling after which one more request at once is tried again.
+RECOVER_AFTER = 50
 #: Fault kinds that say the server is overloaded (halve the limit).
 OVERLOAD_KINDS = frozenset({"timeout", "http_429", "http_503"})
 
@@ -65,6 +70,9 @@ class AdaptiveLimit:
         self._cooldown = 0
         #: Late first tokens in a row with several in flight (one is jitter, two are a queue).
         self._late = 0
+        #: Answers since the ceiling was last set; whether a cut-short answer set it.
+        self._at_ceiling = 0
+        self._hard = False
 
     # -- leases ---------------------------------------------------------------
     async def acquire(self, front: bool = False) -> int:
@@ -181,6 +189,7 @@ class AdaptiveLimit:
             # one late first token can be the client's own machine; two in a row, the server
             if self.adaptive and self._late >= QUEUED_IN_A_ROW:  # queues: fewer at once
                 self.ceiling = max(1, min(self.ceiling, in_flight - 1))
+                self._at_ceiling = 0
                 self._set(
                     min(self.limit, in_flight - 1),
                     f"first token after {latency_s:.2f} s with {in_flight} in flight "
@@ -190,6 +199,7 @@ class AdaptiveLimit:
         self._late = 0
         if in_flight >= self.limit:
             self._good += 1
+        self._recover()
         if self._cooldown > 0:
             self._cooldown -= 1
             return
@@ -204,6 +214,22 @@ class AdaptiveLimit:
                 "answers came as fast as one alone" if self.adaptive else "recovered",
             )
 
+    def _recover(self) -> None:
+        """Raise a ceiling a queue set by one, after ``RECOVER_AFTER`` answers at it."""
+        if not self.adaptive or self._hard or self.ceiling >= self.maximum:
+            return
+        if self.limit < self.ceiling:
+            return
+        self._at_ceiling += 1
+        if self._at_ceiling >= RECOVER_AFTER:
+            self._at_ceiling = 0
+            self.ceiling += 1
+            self.changes.append(
+                f"ceiling {self.ceiling - 1} -> {self.ceiling}: {RECOVER_AFTER} answers at it, "
+                "trying one more at once"
+            )
+            self.changes = self.changes[-20:]
+
     def overload(self, kind: str) -> None:
         """A timeout, 429 or 503: halve the limit and hold it a while."""
         if kind not in OVERLOAD_KINDS:
@@ -215,6 +241,7 @@ class AdaptiveLimit:
     def interrupted(self, in_flight: int) -> None:
         """The server cut an answer short when another request came: stay below ``in_flight``."""
         self.ceiling = max(1, in_flight - 1)
+        self._hard = True
         self.target = min(self.target, self.ceiling)
         self._set(self.ceiling, f"the server cut an answer short with {in_flight} in flight")
 
@@ -232,4 +259,11 @@ class AdaptiveLimit:
         }
 
 
-__all__ = ["OVERLOAD_KINDS", "QUEUED_FACTOR", "QUEUED_S", "QUEUED_SHARE", "AdaptiveLimit"]
+__all__ = [
+    "OVERLOAD_KINDS",
+    "QUEUED_FACTOR",
+    "QUEUED_S",
+    "QUEUED_SHARE",
+    "RECOVER_AFTER",
+    "AdaptiveLimit",
+]

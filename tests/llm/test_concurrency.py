@@ -117,6 +117,32 @@ def test_limit_unit_rules() -> None:
     assert (fixed.limit, fixed.source, fixed.slots) == (4, "slots", 4)
 
 
+def test_a_ceiling_a_queue_set_is_tried_again_one_set_by_a_cut_answer_is_not() -> None:
+    from logscan.llm.concurrency import RECOVER_AFTER
+
+    lim = AdaptiveLimit(8)
+    lim.success(0.1, 1, 1.0)  # 1 -> 2
+    lim.success(1.5, 2, 2.0)
+    lim.success(1.5, 2, 2.0)  # the server queued two in a row: ceiling 1
+    assert (lim.limit, lim.ceiling) == (1, 1)
+    for _ in range(RECOVER_AFTER - 1):
+        lim.success(0.1, 1, 1.0)
+    assert lim.ceiling == 1  # not yet
+    lim.success(0.1, 1, 1.0)  # the RECOVER_AFTER-th answer at the ceiling: try one more
+    assert lim.ceiling == 2 and "trying one more at once" in lim.changes[-2]
+    assert lim.limit == 2  # and grown to it at once
+    lim.success(1.5, 2, 2.0)
+    lim.success(1.5, 2, 2.0)  # still queues: back to 1, and the count starts again
+    assert (lim.limit, lim.ceiling) == (1, 1)
+    # a server that cuts an answer short with two in flight will not change
+    cut = AdaptiveLimit(8)
+    cut.success(0.1, 1, 1.0)
+    cut.interrupted(2)
+    for _ in range(3 * RECOVER_AFTER):
+        cut.success(0.1, 1, 1.0)
+    assert (cut.limit, cut.ceiling) == (1, 1)
+
+
 def test_leases_are_granted_in_order() -> None:
     lim = AdaptiveLimit(1, adaptive=False)
     order: list[int] = []
