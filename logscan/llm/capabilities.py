@@ -57,12 +57,15 @@ class Capabilities:
     probed. ``source`` says how it was
     learned (``default``, ``config``, ``response``, ``refusal``, ``probe``,
     ``cache``); ``notes`` keep the refusals that taught it, for the report.
+    ``ceiling``: the most requests at once, where the server cut an answer short
+    with one more in flight (llama-cpp-python), so that a later scan does not try.
     """
 
     mode: Mode = "json_schema"
     logprobs: bool | None = None
     n: bool | None = None
     scoring: str | None = None
+    ceiling: int | None = None
     source: str = "default"
     learned_at: float = 0.0
     notes: tuple[str, ...] = ()
@@ -103,11 +106,15 @@ class Capabilities:
         if mode not in MODES:
             return None
         lp, n, sc = data.get("logprobs"), data.get("n"), data.get("scoring")
+        cap = data.get("ceiling")
         return cls(
             mode=mode,
             logprobs=lp if isinstance(lp, bool) else None,
             n=n if isinstance(n, bool) else None,
             scoring=sc if sc in SCORING_METHODS else None,
+            ceiling=cap
+            if isinstance(cap, int) and not isinstance(cap, bool) and cap >= 1
+            else None,
             source=str(data.get("source", "cache")),
             learned_at=float(data.get("learned_at") or 0.0),
             notes=tuple(str(x) for x in data.get("notes") or ()),
@@ -125,6 +132,7 @@ class Capabilities:
             "logprobs": self.logprobs,
             "n": self.n,
             "label_scoring": self.scoring,
+            "concurrency_ceiling": self.ceiling,
             "learned_from": self.source,
             "notes": list(self.notes),
         }

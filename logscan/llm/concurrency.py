@@ -245,6 +245,24 @@ class AdaptiveLimit:
         self.target = min(self.target, self.ceiling)
         self._set(self.ceiling, f"the server cut an answer short with {in_flight} in flight")
 
+    @property
+    def hard_ceiling(self) -> int | None:
+        """The ceiling a cut-short answer set (the server's own limit), else ``None``."""
+        return self.ceiling if self._hard else None
+
+    def remember_ceiling(self, ceiling: int) -> None:
+        """Adopt a ceiling an earlier scan learned from a cut-short answer (adaptive only)."""
+        if not self.adaptive or ceiling < 1:
+            return
+        self.ceiling = min(self.ceiling, int(ceiling))
+        self._hard = True
+        self.target = min(self.target, self.ceiling)
+        self.changes.append(
+            f"ceiling {self.ceiling}: remembered (the server cut an answer short with "
+            f"{self.ceiling + 1} in flight)"
+        )
+        self._set(min(self.limit, self.ceiling), "remembered ceiling")
+
     def summary(self) -> dict[str, object]:
         """What run.json and ``logscan llm check`` say about the concurrency used."""
         base = self.baseline_s

@@ -186,7 +186,8 @@ class OpenAIBackend:
     # -- capabilities ---------------------------------------------------------
     @property
     def capabilities(self) -> Capabilities:
-        return self._caps
+        cap = self.transport.limit.hard_ceiling
+        return self._caps if cap is None else replace(self._caps, ceiling=cap)
 
     @property
     def capabilities_known(self) -> bool:
@@ -200,6 +201,8 @@ class OpenAIBackend:
             caps = replace(caps, logprobs=self.logprobs_setting)
         if self.scoring != "auto":
             caps = replace(caps, scoring=self.scoring)
+        if caps.ceiling is not None:
+            self.transport.limit.remember_ceiling(caps.ceiling)
         self._caps = caps
         self._known = True
 

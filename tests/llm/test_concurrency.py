@@ -169,3 +169,27 @@ def test_interrupting_server_caps_the_limit_and_the_cut_answer_is_asked_again() 
     assert all(v.label == "normal" for v in verdicts), [v.error for v in verdicts]
     assert conc["concurrency"] == 1 and conc["changes"]
     assert sum(r.outcome == "interrupted" for r in m.records()) <= 1
+
+
+def test_the_ceiling_a_cut_answer_taught_is_remembered_by_the_next_scan(tmp_path) -> None:
+    from logscan.cache import Cache
+
+    cache = Cache(tmp_path / "c.sqlite")
+    with FakeLLMServer(slots=1, latency_s=0.3, ttft_s=0.05, interrupt=True) as server:
+        first = _monitor(server)
+        first.cache = cache
+        first.judge(SCENES)
+        assert sum(r.outcome == "interrupted" for r in first.records()) == 1
+        assert first.capabilities()["concurrency_ceiling"] == 1
+        # a later scan of other scenes, against the same endpoint: it does not try two again
+        again = _monitor(server)
+        again.cache = cache
+        others = [
+            SceneDescription((SceneObject("bus", "on the road"), SceneObject(f"tree {i}")), "t")
+            for i in range(4)
+        ]
+        verdicts = again.judge(others)
+    assert all(v.label == "normal" for v in verdicts), [v.error for v in verdicts]
+    assert not any(r.outcome == "interrupted" for r in again.records())
+    conc = again.capabilities()["concurrency"]
+    assert conc["peak_in_flight"] == 1 and "remembered" in conc["changes"][0]
