@@ -85,6 +85,8 @@ what it looks like. Half of these drives log no track ids (`"track_ids": false`:
   standing still in the ego lane while the ego car waits in front of it)
 - eval/drive, hard negatives (scenario `nominal_hn_*`, no interval): `hn_officer_red`,
   `hn_cone_truck` (cones on a moving truck bed), `hn_waiting_person` (static at the kerb)
+- corpus v4: these 9 drives are v3.1's scenarios with new seeds, each in the style,
+  convention and track-id setting of the drive 4 places on (v3.1's split had been read)
 - eval/manip, label-only: `ctx_lookalike_01`/`_02` (a "mug" / "teacup" in the bowl's
   colour: semantic), `ctx_neutral_01`/`_02` ("stapler", "scissors": neutral)
 
@@ -231,7 +233,10 @@ sign lying on the road, a tyre, a horse, a ladder, a refrigerator) and other man
 Contextual family (`"family": "contextual"`; the same fit/ junctions as the evaluation
 corpus): `dev/drive/ctx_officer_stop_green`, `ctx_officer_wave_red`, `ctx_hydrant_walking`
 (a "fire hydrant" walking along the sidewalk), `ctx_mannequin_mid_block` (a "pedestrian"
-standing still in the ego lane) with one interval each; hard negatives `hn_officer_red`,
+standing still in the ego lane), and since corpus v4 `ctx_cone_walking`, `ctx_cone_crossing`
+(a "traffic cone" walking along the kerb, one crossing the road), `ctx_mannequin_crosswalk`
+and `ctx_static_person_lane` (a "pedestrian" standing on a crosswalk, one in the lane who then
+walks off), with one interval each; hard negatives `hn_officer_red`,
 `hn_cone_truck`, `hn_waiting_person` (scenario `nominal_hn_*`); label-only episodes
 `dev/manip/ctx_lookalike_01`/`_02` ("cup", "soup plate": semantic) and
 `ctx_neutral_01`/`_02` ("hole punch", "calculator"). Other seeds, styles and conventions.
