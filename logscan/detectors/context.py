@@ -174,6 +174,7 @@ class CombinationDetector(TextDetector):
         if not objs or self.what_bank_.shape[0] == 0:
             return []
         texts = [what_text(o) for o in objs]
+        heads = [head_phrase(o.label) for o in objs]  # what kind of thing each is
         uniq = list(dict.fromkeys(texts))
         dist_u = self._distances(uniq)
         row = {t: dist_u[i] for i, t in enumerate(uniq)}
@@ -183,16 +184,15 @@ class CombinationDetector(TextDetector):
             # what a thing is decides whether it controls traffic, not where it stands
             # ("lamp post by the road" reads like "sign by the road"), even where the
             # stack writes the place into its class names
-            labels = {what_text(o): o.label for o in objs}
-            kinds = [head_phrase(labels[t]) for t in uniq]
-            react = dict(zip(uniq, self.reactivity(kinds), strict=True))
+            kind = dict(zip(texts, heads, strict=True))
+            react = dict(zip(uniq, self.reactivity([kind[t] for t in uniq]), strict=True))
             controls = [
                 t for t in uniq if react[t] >= self.reactive_gate and alone[t] <= self.familiar
             ]
             first, second = self.pairs_[:, 0], self.pairs_[:, 1]
             for k, ta in enumerate(controls):
                 for tb in controls[k + 1 :]:
-                    if head_phrase(labels[ta]).lower() == head_phrase(labels[tb]).lower():
+                    if kind[ta].lower() == kind[tb].lower():
                         # one kind twice, however worded ("traffic cone ahead in the lane"
                         # on a truck, "traffic cone by the road")
                         continue
@@ -219,7 +219,6 @@ class CombinationDetector(TextDetector):
                     )
         if self.states and self.state_names_ and self.head_bank_.shape[0]:
             code = {n: i for i, n in enumerate(self.state_names_)}
-            heads = [head_phrase(o.label) for o in objs]
             uniq_h = list(dict.fromkeys(heads))
             dist_h = self._distances(uniq_h, self.head_bank_)
             row_h = {h: dist_h[i] for i, h in enumerate(uniq_h)}
