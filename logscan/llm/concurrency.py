@@ -150,11 +150,14 @@ class AdaptiveLimit:
         self.target = self.ceiling = min(self.slots, self.maximum)
         self._set(self.target, f"the server has {self.slots} slot(s)")
 
+    def _note(self, change: str) -> None:
+        """Keep ``change`` among the last 20 (run.json and ``logscan llm check`` show them)."""
+        self.changes = [*self.changes, change][-20:]
+
     def _set(self, limit: int, why: str) -> None:
         limit = max(1, min(limit, self.ceiling, self.maximum))
         if limit != self.limit:
-            self.changes.append(f"{self.limit} -> {limit}: {why}")
-            self.changes = self.changes[-20:]
+            self._note(f"{self.limit} -> {limit}: {why}")
             self.limit = limit
             self._good = 0
         self._wake()
@@ -224,11 +227,10 @@ class AdaptiveLimit:
         if self._at_ceiling >= RECOVER_AFTER:
             self._at_ceiling = 0
             self.ceiling += 1
-            self.changes.append(
+            self._note(
                 f"ceiling {self.ceiling - 1} -> {self.ceiling}: {RECOVER_AFTER} answers at it, "
                 "trying one more at once"
             )
-            self.changes = self.changes[-20:]
 
     def overload(self, kind: str) -> None:
         """A timeout, 429 or 503: halve the limit and hold it a while."""
@@ -257,7 +259,7 @@ class AdaptiveLimit:
         self.ceiling = min(self.ceiling, int(ceiling))
         self._hard = True
         self.target = min(self.target, self.ceiling)
-        self.changes.append(
+        self._note(
             f"ceiling {self.ceiling}: remembered (the server cut an answer short with "
             f"{self.ceiling + 1} in flight)"
         )
