@@ -282,13 +282,10 @@ def motions(
         if h is not None and out[h].get("motion") == "moving":
             out[i] = {"motion": "carried"}
     for i, o in enumerate(objs):
-        for word, key, since_of in (
-            ("static", "static_s", state.static_since),
-            ("moving", "moving_s", state.moving_since),
-        ):
-            if out[i].get("motion") == word:
+        for word, since_of in (("static", state.static_since), ("moving", state.moving_since)):
+            if out[i].get("motion") == word:  # static_s / moving_s: how long it has held
                 since = since_of.get(o.track_id or "", state.t_ns)
-                out[i][key] = f"{(t_ns - since) / 1e9:.1f}"
+                out[i][f"{word}_s"] = f"{(t_ns - since) / 1e9:.1f}"
     return out, kappa
 
 

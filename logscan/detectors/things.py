@@ -91,7 +91,7 @@ def fit_states(obj: SceneObject, persist_s: float = 0.0) -> tuple[str, ...]:
     st = state_of(obj, persist_s)
     if st is None:
         return ()
-    motion = st.split(",", 1)[0]
+    motion = str(obj.attributes["motion"])
     return (st, motion) if st != motion else (st,)
 
 
