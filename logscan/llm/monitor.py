@@ -41,7 +41,7 @@ import contextlib
 import hashlib
 import json
 import random
-from collections.abc import AsyncIterator, Sequence
+from collections.abc import AsyncIterator, Callable, Sequence
 from typing import Any
 
 from logscan.cache import Cache, make_key
@@ -127,6 +127,8 @@ class Monitor:
         self.stats = MonitorStats()
         #: When set, descriptions are sent only while it lasts (see the module docstring).
         self.budget: BudgetMeter | None = None
+        #: When set, called as each description's verdict is ready (a scan's progress).
+        self.on_verdict: Callable[[], None] | None = None
         self._gate: asyncio.Lock | None = None
         self._probe: asyncio.Lock | None = None
         self._caps_loaded = False
@@ -152,10 +154,15 @@ class Monitor:
         self._load_capabilities()
         inflight: dict[str, asyncio.Task[list[Answer]]] = {}
         self.stats.descriptions += len(descriptions)
+
+        async def one(d: SceneDescription) -> Verdict:
+            verdict = await self._judge_one(d, sem, inflight)
+            if self.on_verdict is not None:
+                self.on_verdict()
+            return verdict
+
         try:
-            return list(
-                await asyncio.gather(*(self._judge_one(d, sem, inflight) for d in descriptions))
-            )
+            return list(await asyncio.gather(*(one(d) for d in descriptions)))
         finally:
             self._store_capabilities()
 

@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from logscan.pipeline.records import ScoredFrame
-from logscan.pipeline.run import NullProgress
+from logscan.pipeline.run import NullProgress, verdict_progress
 from logscan.records import SceneDescription, Verdict
 
 if TYPE_CHECKING:
@@ -97,17 +97,17 @@ class LLMPlan:
             monitor.budget = meter
             ctx.progress.stage("llm", len(todo))
             try:
-                for at in range(0, len(todo), CHUNK):
-                    chunk = todo[at : at + CHUNK]
-                    got = monitor.judge([c.description for _, c in chunk])
-                    for (key, _), v in zip(chunk, got, strict=True):
-                        spent = v.label == "undetermined" and (v.error or "").startswith(
-                            NOT_ASKED_BUDGET
-                        )
-                        self.verdicts[key] = None if spent else v
-                    ctx.progress.frames_done(len(chunk))
-                    if monitor.tripped:
-                        break
+                with verdict_progress(monitor, ctx.progress):
+                    for at in range(0, len(todo), CHUNK):
+                        chunk = todo[at : at + CHUNK]
+                        got = monitor.judge([c.description for _, c in chunk])
+                        for (key, _), v in zip(chunk, got, strict=True):
+                            spent = v.label == "undetermined" and (v.error or "").startswith(
+                                NOT_ASKED_BUDGET
+                            )
+                            self.verdicts[key] = None if spent else v
+                        if monitor.tripped:
+                            break
             finally:
                 monitor.budget = None
                 meter.pause()

@@ -30,6 +30,7 @@ from logscan.pipeline._batching import TRIM, batched
 from logscan.pipeline.context import ScanContext
 from logscan.pipeline.outcomes import skip_of
 from logscan.pipeline.records import LogOutcome, LogResult, LogSkipped, LogStats, ScoredFrame
+from logscan.pipeline.run import verdict_progress
 from logscan.pipeline.stages import (
     DescribeStage,
     DetectItem,
@@ -364,10 +365,13 @@ class _LogScan:
         ctx.progress.stage("llm", len(ask))
         stage = JudgeStage(monitor)
         answered: list[Verdict] = []
-        for chunk in batched(iter(ask), max(64, 8 * ctx.settings.llm_concurrency)):
-            got, _ = cached_map(stage, [rows[i].description for i in chunk], ctx.cache)
-            answered.extend(got)
-            ctx.progress.frames_done(len(chunk))
+        with verdict_progress(monitor, ctx.progress) as judged:
+            for chunk in batched(iter(ask), max(64, 8 * ctx.settings.llm_concurrency)):
+                was = judged[0]
+                got, _ = cached_map(stage, [rows[i].description for i in chunk], ctx.cache)
+                answered.extend(got)
+                # frames answered from the cache, or sharing a description, never reach it
+                ctx.progress.frames_done(max(0, len(chunk) - (judged[0] - was)))
         for i, v in zip(ask, answered, strict=True):
             verdicts[i] = v
             if v.model:

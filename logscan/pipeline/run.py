@@ -7,9 +7,10 @@ assembles ``run.json``.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar, Protocol
@@ -48,6 +49,24 @@ class Progress(Protocol):
 
 class NullProgress(Progress):
     """Reports nothing."""
+
+
+@contextlib.contextmanager
+def verdict_progress(monitor: Any, progress: Progress) -> Iterator[list[int]]:
+    """The LLM stage's bar moves with each verdict ``monitor`` gives (its ``on_verdict``),
+    not per batch: a one-slot server answers a batch of 64 in minutes. Yields the number
+    of verdicts so far (one list item), for a caller that counts the rest itself."""
+    judged = [0]
+
+    def tick() -> None:
+        judged[0] += 1
+        progress.frames_done(1)
+
+    monitor.on_verdict = tick
+    try:
+        yield judged
+    finally:
+        monitor.on_verdict = None
 
 
 def log_id(path: Path, root: Path) -> str:
@@ -326,4 +345,5 @@ __all__ = [
     "inside",
     "log_id",
     "run_meta",
+    "verdict_progress",
 ]

@@ -256,3 +256,22 @@ def test_monitor_config_errors(llm_server) -> None:
         monitor(llm_server, ensemble=-1)
     with pytest.raises(ConfigError, match="unknown LLM backend"):
         make_backend("gpt")
+
+
+def test_each_verdict_is_reported_as_it_is_ready_not_per_batch() -> None:
+    import time
+
+    from logscan.llm import OpenAIBackend
+
+    scenes = [SceneDescription((SceneObject(f"sign {i}", "on a pole"),), "t") for i in range(3)]
+    empty = SceneDescription((), "t", state="empty")  # answered without a request, reported too
+    with FakeLLMServer(slots=1, latency_s=0.3) as server:
+        m = Monitor(OpenAIBackend(base_url=server.base_url, model="fake", logprobs=False))
+        seen: list[float] = []
+        m.on_verdict = lambda: seen.append(time.perf_counter())
+        t0 = time.perf_counter()
+        m.judge([*scenes, empty])
+        end = time.perf_counter()
+    assert len(seen) == 4
+    # one slot, 0.3 s each: the first verdict came well before the batch ended
+    assert seen[1] - t0 < end - t0 - 0.25
