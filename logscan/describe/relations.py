@@ -62,7 +62,7 @@ if TYPE_CHECKING:
     from logscan.sections import DescribeConfig
 
 #: Bump when the relation rules or their wording change (part of the fingerprint).
-RELATIONS_VERSION = 7
+RELATIONS_VERSION = 8
 #: Context keys that mark a manipulation (table-top) scene: no ego lane there.
 TASK_KEYS = ("task", "block_color", "bowl_color")
 

@@ -28,10 +28,9 @@ or without a previous box are not judged (no ``motion`` attribute: unknown, neve
 ``static`` by default). Seen from above (a table top) there is no ego motion to
 compensate and no motion is derived.
 
-``attributes["motion"]`` holds the state; a static object also gets
-``attributes["static_s"]`` (for how many seconds of the track it has stood still), a moving
-one ``attributes["moving_s"]`` (for how long it has moved): one frame pair's verdict can be
-box noise, a state held for seconds is not.
+``attributes["motion"]`` holds the state, and ``attributes["<state>_s"]`` for how many
+seconds of the track it has held it (``static_s``: stood still, ``moving_s``, ``carried_s``):
+one frame pair's verdict can be box noise, a state held for seconds is not.
 """
 
 from __future__ import annotations
@@ -59,10 +58,8 @@ class TrackState:
     t_ns: int
     #: track id -> (label, box) of the previous frame's objects.
     boxes: dict[str, tuple[str, Box]] = field(default_factory=dict)
-    #: track id -> time (ns) since which the track has been static.
-    static_since: dict[str, int] = field(default_factory=dict)
-    #: track id -> time (ns) since which the track has been moving.
-    moving_since: dict[str, int] = field(default_factory=dict)
+    #: motion word -> track id -> time (ns) since which the track has held that motion.
+    since: dict[str, dict[str, int]] = field(default_factory=dict)
     #: The recent described frames' boxes by track id, oldest first (motion's baselines).
     history: list[tuple[int, dict[str, Box]]] = field(default_factory=list)
 
@@ -282,10 +279,10 @@ def motions(
         if h is not None and out[h].get("motion") == "moving":
             out[i] = {"motion": "carried"}
     for i, o in enumerate(objs):
-        for word, since_of in (("static", state.static_since), ("moving", state.moving_since)):
-            if out[i].get("motion") == word:  # static_s / moving_s: how long it has held
-                since = since_of.get(o.track_id or "", state.t_ns)
-                out[i][f"{word}_s"] = f"{(t_ns - since) / 1e9:.1f}"
+        word = out[i].get("motion")
+        if word:  # static_s / moving_s / carried_s: how long it has held
+            since = state.since.get(word, {}).get(o.track_id or "", state.t_ns)
+            out[i][f"{word}_s"] = f"{(t_ns - since) / 1e9:.1f}"
     return out, kappa
 
 
@@ -296,20 +293,18 @@ def advance(
     t_ns: int,
     keep_ns: int,
 ) -> TrackState:
-    """The camera's track state after a frame: its boxes, since when each is static or
-    moving, and the frames of the last ``keep_ns``."""
+    """The camera's track state after a frame: its boxes, since when each has held its
+    motion, and the frames of the last ``keep_ns``."""
     start = state.t_ns if state is not None else t_ns
     nxt = TrackState(t_ns)
     for o, a in zip(objs, attrs, strict=True):
         if not o.track_id or o.box is None:
             continue
         nxt.boxes[o.track_id] = (o.label, o.box)
-        for word, before, after in (
-            ("static", state.static_since if state else {}, nxt.static_since),
-            ("moving", state.moving_since if state else {}, nxt.moving_since),
-        ):
-            if a.get("motion") == word:
-                after[o.track_id] = before.get(o.track_id, start)
+        word = a.get("motion")
+        if word:
+            before = state.since.get(word, {}) if state is not None else {}
+            nxt.since.setdefault(word, {})[o.track_id] = before.get(o.track_id, start)
     history = state.history if state is not None else []
     now = {k: b for k, (_label, b) in nxt.boxes.items()}
     nxt.history = [h for h in history if t_ns - h[0] <= keep_ns] + [(t_ns, now)]

@@ -62,8 +62,8 @@ def state_of(obj: SceneObject, persist_s: float = 0.0) -> str | None:
     """The object's state as the relations stage gave it, as the state table keys it:
     its motion and, in the ego lane, the place ("static, in the ego lane"); off the ego
     lane its motion alone ("moving"). None where its motion is unknown or has not yet been
-    held for ``persist_s`` seconds (``static_s`` / ``moving_s``: one frame pair's verdict
-    can be box noise).
+    held for ``persist_s`` seconds (``static_s``, ``moving_s``, ``carried_s``: one frame
+    pair's verdict can be box noise).
 
     Where the car drives, what a thing does there is the question (people cross the lane;
     one standing in it for seconds does not); off it, whether that kind of thing moves at

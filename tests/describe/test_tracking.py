@@ -15,6 +15,7 @@ from logscan.describe.tracking import (
     Camera,
     MotionRule,
     TrackState,
+    advance,
     associate,
     estimate_kappa,
     ground_speed,
@@ -123,6 +124,29 @@ def test_a_lead_car_at_the_ego_speed_moves_though_its_box_stands_still() -> None
     objs = _objs(b1, {"tree": "x", "lamp": "x", "car": "x"}, ids=True)
     got, _ = motions(objs, [None] * 3, state, 1_000_000_000, CAM, RULE)
     assert [g["motion"] for g in got] == ["static", "static", "moving"]
+
+
+def test_a_carried_object_counts_its_seconds_as_the_other_motions_do() -> None:
+    # a cone riding on a lead car at the ego speed: carried for as long as the car moves
+    world = World(
+        {
+            "tree": (-5.0, 26.0, 1.5, 4.0, 0.0, 0.0),
+            "lamp": (4.5, 22.0, 0.3, 4.5, 0.0, 0.0),
+            "car": (0.0, 12.0, 1.8, 1.5, 0.0, 8.0),
+            "cone": (0.0, 12.0, 0.4, 0.7, 0.0, 8.0),
+        }
+    )
+    labels = {k: k for k in world.things}
+    state, held = None, []
+    for k in range(5):
+        t_ns = k * 500_000_000
+        objs = _objs(world.boxes(k * 0.5, 8.0), labels, ids=True)
+        hosts = [2 if o.track_id == "cone" else None for o in objs]
+        got, _ = motions(objs, hosts, state, t_ns, CAM, RULE)
+        held.append((got[3].get("motion"), got[3].get("carried_s")))
+        state = advance(state, objs, got, t_ns, keep_ns=2_000_000_000)
+    # counted from the frame before, as static_s and moving_s are
+    assert held == [(None, None)] + [("carried", s) for s in ("0.5", "1.0", "1.5", "2.0")]
 
 
 def test_kappa_needs_two_ground_objects_and_speed_is_zero_for_a_static_one() -> None:

@@ -199,5 +199,8 @@ def test_a_state_counts_once_held_and_a_momentary_one_is_not_judged() -> None:
     assert state_of(held.objects[0], 2.0) == "static, in the ego lane"
     assert state_of(moment.objects[0], 2.0) is None
     assert state_of(obj("cone", motion="carried"), 2.0) == "carried"  # the host's motion
+    # a carried verdict is box noise too until held (a car beside a truck for a second)
+    assert state_of(obj("car", motion="carried", carried_s="0.5"), 2.0) is None
+    assert state_of(obj("car", motion="carried", carried_s="2.5"), 2.0) == "carried"
     with pytest.raises(Exception, match="persist_s"):
         StateDetector(persist_s=-1.0)

@@ -171,6 +171,23 @@ def test_dev_and_eval_contextual_logs_share_no_seed_and_no_distractor() -> None:
     }
 
 
+def test_each_corpus_version_reads_its_drives_in_new_settings_and_seeds() -> None:
+    """A split that has been read cannot judge rules written after reading it: a new
+    version's evaluated drive takes a new seed, and a style, convention and track-id
+    setting no earlier version read that drive in."""
+    from logscan_evalgen.ctxdrives import EVAL_V31, EVAL_VERSION, FRESH, fresh
+
+    versions = {"v3.1": list(EVAL_V31)} | {v: fresh(EVAL_V31, *a) for v, a in FRESH.items()}
+    assert list(versions)[-1] == EVAL_VERSION
+    for name, *_ in EVAL_V31:
+        rows = [next(r for r in logs if r[0] == name) for logs in versions.values()]
+        settings = [(r[1], r[2], r[4]) for r in rows]
+        assert len(set(settings)) == len(rows), (name, settings)
+        assert len({r[3] for r in rows}) == len(rows)
+    ev = [d for d in drives() if isinstance(d, CtxDrive) and d.split == "eval"]
+    assert {d.seed for d in ev} == {r[3] for r in versions[EVAL_VERSION]}
+
+
 #: sha256 of logs written before the contextual family was added (they must not change).
 OLD_LOGS = {
     "fit/drive/street_01": "a369ce0e8cc79f4487f737799c8c15c751e7bd2fabc8001a5ec04e67e19802e4",

@@ -278,12 +278,19 @@ EVAL_V31: tuple[Log, ...] = (
 )
 
 
-def fresh(logs: Sequence[Log], shift: int = 4, seed_offset: int = 5000) -> list[Log]:
-    """Corpus v4's evaluated drives: v3.1's scenarios with new seeds (other fill and noise
-    draws), each log taking the style, convention and track-id setting of the log
-    ``shift`` places on, so no drive is read in the wording or the tracking path it was
-    read in before. v3.1's split had been read twice when issue 35's persistence rule was
-    written; v4 is the split no rule has seen."""
+#: Each corpus version's evaluated drives as (shift, seed offset) for :func:`fresh`. v4 was
+#: read twice (issue 35's read 1 and read 2); v5 is the split no rule has seen.
+FRESH: dict[str, tuple[int, int]] = {"v4": (4, 5000), "v5": (2, 10000)}
+#: The version written.
+EVAL_VERSION = "v5"
+
+
+def fresh(logs: Sequence[Log], shift: int, seed_offset: int) -> list[Log]:
+    """A corpus version's evaluated drives: v3.1's scenarios with new seeds (other fill and
+    noise draws), each log taking the style, convention and track-id setting of the log
+    ``shift`` places on, so no drive is read in the wording or the tracking path an
+    earlier version read it in (v3.1: shift 0; v4: 4; v5: 2, which matches neither for
+    any of the 9 drives)."""
     out = []
     for i, (name, _style, _conv, seed, _ids, slot) in enumerate(logs):
         _n, style, conv, _s, ids, _sl = logs[(i + shift) % len(logs)]
@@ -293,7 +300,7 @@ def fresh(logs: Sequence[Log], shift: int = 4, seed_offset: int = 5000) -> list[
 
 def _eval() -> list[CtxDrive]:
     stop, wave = "police officer signalling stop", "police officer waving traffic on"
-    logs = fresh(EVAL_V31)
+    logs = fresh(EVAL_V31, *FRESH[EVAL_VERSION])
     return [
         _junction_drive(
             logs[0],
@@ -467,7 +474,9 @@ def _dev() -> list[CtxDrive]:
             crossing=[9.0, 11.0],
             waiting=1,
             gestures=((0.0, OFFICER_STOP),),
-            officer_window=(6.0, 22.0),
+            # gone before the light turns green (until corpus v4 it left at 22.0, and the
+            # step at 22.0 held the anomaly itself: an officer signalling stop, a green light)
+            officer_window=(6.0, 21.5),
         ),
         _cone_truck(
             ("hn_cone_truck", "labels", "json", 1405, False, 37),

@@ -104,7 +104,9 @@ def ctx_episodes() -> list[Episode]:
         ("orange", "teal", "red", "yellow"),
         ("white", "blue", "green", "red"),
     ]
-    return with_instructions([fit, *_eps("eval", 900, LOOKALIKE, NEUTRAL_CTX, tasks)], offset=2)
+    # seeds 900+ until corpus v4; v5 draws them afresh (10900+), as it does the drives
+    evaluated = _eps("eval", 10900, LOOKALIKE, NEUTRAL_CTX, tasks)
+    return with_instructions([fit, *evaluated], offset=2)
 
 
 def ctx_dev_episodes() -> list[Episode]:
