@@ -23,8 +23,10 @@ from collections.abc import Iterable
 #: embedding 6: a novelty threshold is at least ``threshold_floor`` (0.085, the wording noise).
 #: embedding 7: the target score judges only objects whose colour is logged.
 #: autoencoder 2: trained 25 epochs at batch 16 and learning rate 3e-3 (was 60 at 32 and 2e-3).
+#: combination 2: a thing nearer a ``passive`` class (a traffic cone) takes part in no pair.
 DETECTOR_BEHAVIOUR: dict[str, int] = {
     "autoencoder": 2,
+    "combination": 2,
     "embedding": 7,
     "mahalanobis": 2,
     "scod": 2,

@@ -9,7 +9,9 @@ thing): a new thing is the embedding detector's to judge. Two kinds of combinati
 * **pairs** of things that control traffic, in one frame: a traffic-control gesture and
   a signal state, two signs. A thing takes part when its label's MiniLM similarity to a
   ``reactive`` class (traffic lights and signs, traffic police) is at least
-  ``reactive_gate`` -- a list of classes, never of pairs. The pair's distance to the
+  ``reactive_gate``, and it is nearer that class than every ``passive`` one (road
+  furniture that assigns no right of way: MiniLM puts "traffic cone" 0.66 near "traffic
+  light") -- lists of classes, never of pairs. The pair's distance to the
   nominal pairs is the least, over the pairs of things that appeared together in a
   nominal frame, of the larger of the two things' distances, so a near pair counts as
   seen ("red traffic light" with an officer signalling stop, in other words); the score
@@ -53,6 +55,9 @@ from logscan.records import Reason, SceneDescription
 
 #: What controls traffic: the embedding detector's reactive classes and traffic police.
 CONTEXT_REACTIVE = (*DRIVING_REACTIVE, "police officer directing traffic")
+#: What reads like traffic control but tells no one when to go: a thing nearer one of
+#: these than to every reactive class takes part in no pair.
+CONTEXT_PASSIVE = ("traffic cone", "construction barrier", "bollard")
 #: At most this many combinations are named per frame (the highest first).
 MAX_REASONS = 3
 
@@ -76,6 +81,7 @@ class CombinationDetector(TextDetector):
         familiar: float = 0.2,
         reactive_gate: float = 0.5,
         reactive: Sequence[str] = CONTEXT_REACTIVE,
+        passive: Sequence[str] = CONTEXT_PASSIVE,
         calibration: str = "cross",
         threshold_floor: float = THRESHOLD_FLOOR,
         model_path: str | None = None,
@@ -101,6 +107,7 @@ class CombinationDetector(TextDetector):
             reactive_gate, f"{self.name}: reactive_gate", ("[", 0, 1, "]")
         )
         self.reactive = self._names(reactive, "reactive", "class names")
+        self.passive = self._names(passive, "passive", "class names")
         self.calibration = calibration
         self.threshold_floor = check_number(
             threshold_floor, f"{self.name}: threshold_floor", ("[", 0, 1, ")")
@@ -149,13 +156,16 @@ class CombinationDetector(TextDetector):
     def reactivity(self, texts: Sequence[str]) -> np.ndarray:
         """How much each thing controls traffic: its largest MiniLM similarity to a
         ``reactive`` class, in [0, 1] (a traffic light ~0.8, an officer signalling ~0.6,
-        a tree ~0.35)."""
+        a tree ~0.35); 0 where a ``passive`` class is at least as near (a traffic cone)."""
         if not texts or not self.reactive:
             return np.ones(len(texts), dtype=np.float64)
         enc = self.encoder()
         emb = enc.encode(list(texts)).astype(np.float64)
-        sims = emb @ enc.encode(self.reactive).T.astype(np.float64)
-        return np.round(np.clip(sims.max(axis=1), 0.0, 1.0), DISTANCE_DECIMALS)
+        react = (emb @ enc.encode(self.reactive).T.astype(np.float64)).max(axis=1)
+        if self.passive:
+            near = (emb @ enc.encode(self.passive).T.astype(np.float64)).max(axis=1)
+            react = np.where(near >= react, 0.0, react)
+        return np.round(np.clip(react, 0.0, 1.0), DISTANCE_DECIMALS)
 
     def _distances(self, texts: Sequence[str], bank: np.ndarray | None = None) -> np.ndarray:
         """Cosine distances of ``texts`` to every nominal thing (rows: texts), or to the
@@ -368,6 +378,7 @@ class StateDetector(CombinationDetector):
         familiar: float = 0.2,
         reactive_gate: float = 0.5,
         reactive: Sequence[str] = CONTEXT_REACTIVE,
+        passive: Sequence[str] = CONTEXT_PASSIVE,
         calibration: str = "cross",
         threshold_floor: float = THRESHOLD_FLOOR,
         model_path: str | None = None,
@@ -382,6 +393,7 @@ class StateDetector(CombinationDetector):
             familiar=familiar,
             reactive_gate=reactive_gate,
             reactive=reactive,
+            passive=passive,
             calibration=calibration,
             threshold_floor=threshold_floor,
             model_path=model_path,
@@ -392,6 +404,7 @@ class StateDetector(CombinationDetector):
 
 
 __all__ = [
+    "CONTEXT_PASSIVE",
     "CONTEXT_REACTIVE",
     "CombinationDetector",
     "StateDetector",

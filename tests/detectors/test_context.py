@@ -86,6 +86,23 @@ def test_only_things_that_control_traffic_are_paired(det: CombinationDetector) -
     assert with_lamps.score_samples([lamp]).tolist() == [0.0]
 
 
+def test_road_furniture_that_assigns_no_right_of_way_is_not_paired() -> None:
+    # MiniLM puts "traffic cone" 0.66 near "traffic light": above the gate, yet a cone by
+    # the road tells no one when to go, and no fitting drive shows one beside a light
+    frames, groups = nominal()
+    frames += [scene(obj("red traffic light"), obj("stop sign"))] * 8
+    det = CombinationDetector().fit(frames, groups=[*groups, *["log0"] * 8])
+    cone = scene(obj("traffic cone by the road"), obj("green traffic light"))
+    sign = scene(obj("stop sign"), obj("green traffic light"))  # a control: still a pair
+    assert det.reactivity(["traffic cone"])[0] == 0.0
+    s_cone, s_sign = det.score_samples([cone, sign])
+    assert s_cone == 0.0 and s_sign > det.offset_
+    # without the passive classes the cone takes part, and the pair is unseen
+    loose = CombinationDetector(passive=[]).fit(frames, groups=[*groups, *["log0"] * 8])
+    assert loose.reactivity(["traffic cone"])[0] > 0.5
+    assert loose.score_samples([cone])[0] > loose.offset_
+
+
 def test_near_pairs_count_as_seen_and_a_new_thing_is_left_to_the_embedding_detector(
     det: CombinationDetector,
 ) -> None:

@@ -278,22 +278,31 @@ EVAL_V31: tuple[Log, ...] = (
 )
 
 
-#: Each corpus version's evaluated drives as (shift, seed offset) for :func:`fresh`. v4 was
-#: read twice (issue 35's read 1 and read 2); v5 is the split no rule has seen.
-FRESH: dict[str, tuple[int, int]] = {"v4": (4, 5000), "v5": (2, 10000)}
+def _shifted(k: int) -> tuple[int, ...]:
+    return tuple((i + k) % len(EVAL_V31) for i in range(len(EVAL_V31)))
+
+
+#: Each corpus version's evaluated drives as (order, seed offset) for :func:`fresh`. v4
+#: (each drive in the setting of the one 4 places on) and v5 (2 on) were each read; v6
+#: takes the first order, lexicographically, in which no drive has a setting that v3.1,
+#: v4 or v5 read it in (no shift does: each repeats one).
+FRESH: dict[str, tuple[tuple[int, ...], int]] = {
+    "v4": (_shifted(4), 5000),
+    "v5": (_shifted(2), 10000),
+    "v6": ((1, 0, 3, 2, 5, 6, 4, 8, 7), 15000),
+}
 #: The version written.
-EVAL_VERSION = "v5"
+EVAL_VERSION = "v6"
 
 
-def fresh(logs: Sequence[Log], shift: int, seed_offset: int) -> list[Log]:
+def fresh(logs: Sequence[Log], order: Sequence[int], seed_offset: int) -> list[Log]:
     """A corpus version's evaluated drives: v3.1's scenarios with new seeds (other fill and
-    noise draws), each log taking the style, convention and track-id setting of the log
-    ``shift`` places on, so no drive is read in the wording or the tracking path an
-    earlier version read it in (v3.1: shift 0; v4: 4; v5: 2, which matches neither for
-    any of the 9 drives)."""
+    noise draws), the drive ``i`` taking the style, convention and track-id setting of
+    the drive ``order[i]``, so no drive is read in the wording or the tracking path an
+    earlier version read it in."""
     out = []
-    for i, (name, _style, _conv, seed, _ids, slot) in enumerate(logs):
-        _n, style, conv, _s, ids, _sl = logs[(i + shift) % len(logs)]
+    for (name, _style, _conv, seed, _ids, slot), j in zip(logs, order, strict=True):
+        _n, style, conv, _s, ids, _sl = logs[j]
         out.append((name, style, conv, seed + seed_offset, ids, slot))
     return out
 
