@@ -212,9 +212,16 @@ class SceneDescription:
 
     def detector_digest(self) -> str:
         """:meth:`digest` plus what text detectors read beside the text: each object's
-        ``motion`` (the state detector's input; the LLM reads only the text, so its
-        answers stay keyed by :meth:`digest`)."""
-        motions = [o.attributes.get("motion", "") if o.attributes else "" for o in self.objects]
+        ``motion``, for how long it has held it (``static_s``...) and its ``lane`` (the
+        state detector's input: a "pedestrian" standing in the ego lane for 0.5 s and for
+        5 s read alike). The LLM reads only the text, so its answers stay keyed by
+        :meth:`digest`."""
+        motions = []
+        for o in self.objects:
+            attrs = o.attributes or {}
+            motion = str(attrs.get("motion", ""))
+            held = attrs.get(f"{motion}_s", "") if motion else ""
+            motions.append(f"{motion}/{held}/{attrs.get('lane', '')}" if motion else "")
         if not any(motions):
             return self.digest()
         h = hashlib.sha256(self.digest().encode())

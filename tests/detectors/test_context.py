@@ -183,6 +183,12 @@ def test_the_detect_cache_key_holds_the_motion_the_state_detector_reads() -> Non
         len({standing.detector_digest(), walking.detector_digest(), plain.detector_digest()}) == 3
     )
     assert plain.detector_digest() == plain.digest()  # no motion: the key of before
+    # and for how long, and where: the state is judged once held, in the ego lane or not
+    moment = scene(obj("pedestrian", motion="static", lane="ego lane", static_s="0.5"))
+    held = scene(obj("pedestrian", motion="static", lane="ego lane", static_s="5.0"))
+    kerb = scene(obj("pedestrian", motion="static", lane="right of the road", static_s="5.0"))
+    assert moment.digest() == held.digest() == kerb.digest()
+    assert len({d.detector_digest() for d in (moment, held, kerb)}) == 3
     stage = DetectStage.__new__(DetectStage)
     stage.kind = "text"
     item = lambda d: DetectItem(None, d)  # type: ignore[arg-type]  # noqa: E731
