@@ -191,19 +191,10 @@ class BaseDetector:
         calibration split.
         """
         X = self._check_input(X)
-        n = _count(X)
-        cal = calibration_split(n, self.calibration_fraction, groups)
-        train = np.setdiff1d(np.arange(n), cal)
-        self._fit(take(X, train))
-        self.fitted_ = True
-        scores = np.asarray(self._score(take(X, cal)), dtype=np.float64).ravel()
-        scores = scores[np.isfinite(scores)]
-        if scores.size == 0:
-            raise DetectorError(f"detector {self.name!r}: no finite nominal scores to calibrate on")
+        cal = calibration_split(_count(X), self.calibration_fraction, groups)
+        scores = self._held_out_scores(X, [cal])
         self.offset_ = float(np.quantile(scores, self.quantile))
         self.n_calibration_ = int(cal.size)
-        #: The held-out nominal scores the threshold was taken from (the report's distribution).
-        self.calibration_scores_ = np.sort(scores)
         if self.refit_after_calibration:
             self._fit(X)
         return self
@@ -215,20 +206,27 @@ class BaseDetector:
         ``calibrated_threshold_`` (the ``quantile`` of those scores), ``n_calibration_`` and
         ``calibration_scores_``; the caller sets ``offset_`` from it (a floor, a mode)."""
         folds = calibration_folds(_count(X), self.calibration_fraction, groups, cross)
+        scores = self._held_out_scores(X, folds)
+        self.calibrated_threshold_ = float(np.quantile(scores, self.quantile))
+        self.n_calibration_ = int(scores.size)
+        self._fit(X)
+
+    def _held_out_scores(self, X: Any, folds: Sequence[np.ndarray]) -> np.ndarray:
+        """Each fold's finite scores under a model fitted on the rest, pooled, and kept sorted
+        as ``calibration_scores_`` (the report's distribution); the model is left fitted on
+        the last fold's rest."""
+        n = _count(X)
         pooled = []
         for held in folds:
-            self._fit(take(X, np.setdiff1d(np.arange(_count(X)), held)))
+            self._fit(take(X, np.setdiff1d(np.arange(n), held)))
             self.fitted_ = True
-            pooled.append(np.asarray(self._score(take(X, held)), dtype=np.float64))
+            pooled.append(np.asarray(self._score(take(X, held)), dtype=np.float64).ravel())
         scores = np.concatenate(pooled)
         scores = scores[np.isfinite(scores)]
         if scores.size == 0:
             raise DetectorError(f"detector {self.name!r}: no finite nominal scores to calibrate on")
-        self.calibrated_threshold_ = float(np.quantile(scores, self.quantile))
-        self.n_calibration_ = int(scores.size)
-        #: The held-out nominal scores the threshold was taken from (the report's distribution).
         self.calibration_scores_ = np.sort(scores)
-        self._fit(X)
+        return scores
 
     def score_samples(self, X: Any) -> np.ndarray:
         """Raw float64 scores, one per sample, higher = more anomalous."""

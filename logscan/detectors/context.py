@@ -132,18 +132,15 @@ class CombinationDetector(TextDetector):
         heads = sorted(set().union(*states.values())) if states else []
         head_index = {h: i for i, h in enumerate(heads)}
         self.what_texts_ = whats
-        self.what_bank_ = self._encode(whats)
+        self.what_bank_ = self.encoder().encode(whats)  # (0, 384) for none
         self.head_texts_ = heads
-        self.head_bank_ = self._encode(heads)
+        self.head_bank_ = self.encoder().encode(heads)
         self.pairs_ = np.array(sorted(pairs), dtype=np.int64).reshape(-1, 2)
         self.state_names_ = sorted(states)
         self.state_members_ = [
             np.array(sorted(head_index[h] for h in states[k]), dtype=np.int64)
             for k in self.state_names_
         ]
-
-    def _encode(self, texts: Sequence[str]) -> np.ndarray:
-        return self.encoder().encode(list(texts)) if texts else np.zeros((0, 384), np.float32)
 
     def fit(self, X: Any, *, groups: Sequence[str] | None = None) -> CombinationDetector:
         """Calibrate on held-out nominal logs (each in turn with ``calibration="cross"``),

@@ -153,7 +153,7 @@ class EmbeddingDetector(TextDetector):
         )
         enc = self.encoder()
         self.object_texts_ = objects
-        self.object_bank_ = enc.encode(objects) if objects else np.zeros((0, 384), np.float32)
+        self.object_bank_ = enc.encode(objects)  # (0, 384) for none
         self.scene_texts_ = scenes
         self.scene_bank_ = enc.encode(scenes)
         self.target_texts_ = targets
