@@ -15,14 +15,15 @@ from dataclasses import dataclass, field, fields, is_dataclass, replace
 from pathlib import Path
 from typing import Any, Literal
 
+from logscan.config_checks import validate_detect, validate_sections
 from logscan.config_compat import ConfigDeprecationWarning, migrate, warn_moved
 from logscan.describe.registry import DESCRIBERS
-from logscan.errors import ConfigError, DetectorError
-from logscan.llm.registry import BACKENDS, NO_BACKEND, backend_class, uses_llm
-from logscan.registry import Registry, check_required, option_names, parse_options
+from logscan.errors import ConfigError
+from logscan.llm.registry import BACKENDS, NO_BACKEND, backend_class
+from logscan.registry import Registry, option_names, parse_options
 from logscan.sections import (  # plugged sections: bottom layer
-    CALIBRATION_GROUPS,
     EXECUTORS,
+    PROFILES,
     DescribeConfig,
     DetectConfig,
     LLMConfig,
@@ -32,9 +33,6 @@ if sys.version_info >= (3, 11):
     import tomllib
 else:  # pragma: no cover
     import tomli as tomllib
-
-Profile = Literal["driving", "manipulation"]
-PROFILES: tuple[Profile, ...] = ("driving", "manipulation")
 
 
 @dataclass(frozen=True)
@@ -343,6 +341,8 @@ def llm_overrides(llm: str | None, llm_model: str | None) -> dict[str, Any]:
 
 
 def validate(cfg: ScanConfig, where: str = "config") -> None:
+    """Every value of ``cfg``: the scan's own here, the plugged sections' by
+    :func:`~logscan.config_checks.validate_sections`; a bad one raises ConfigError."""
     if cfg.rate_hz <= 0:
         raise ConfigError(f"{where}: rate_hz must be > 0, got {cfg.rate_hz!r}")
     if cfg.profile not in (*PROFILES, "auto"):
@@ -352,32 +352,6 @@ def validate(cfg: ScanConfig, where: str = "config") -> None:
     if cfg.time_source not in ("log", "header"):
         raise ConfigError(
             f"{where}: time_source must be 'log' or 'header', got {cfg.time_source!r}"
-        )
-    llm, d = cfg.llm, cfg.describe
-    BACKENDS.check(llm.backend, "llm.backend", where, extra=(NO_BACKEND,))
-    if uses_llm(llm):
-        check_required(
-            llm.plugin_options(), f"{where}: llm.backend = {llm.backend!r}", f"[llm.{llm.backend}]"
-        )
-    DESCRIBERS.check(d.describer, "describe.describer", where)
-    check_required(
-        d.plugin_options(),
-        f"{where}: describe.describer = {d.describer!r}",
-        f"[describe.{d.describer}]",
-    )
-    if not isinstance(llm.concurrency, int) or llm.concurrency < 1:
-        raise ConfigError(
-            f"{where}: llm.concurrency must be an integer >= 1, got {llm.concurrency!r}"
-        )
-    from logscan.llm.budget import Budget
-
-    try:
-        Budget.parse(llm.budget)
-    except ConfigError as err:
-        raise ConfigError(f"{where}: {err}") from err
-    if llm.capabilities_ttl_s < 0:
-        raise ConfigError(
-            f"{where}: llm.capabilities_ttl_s must be >= 0, got {llm.capabilities_ttl_s!r}"
         )
     if cfg.fusion.mode not in ("any", "k_of_n", "weighted"):
         raise ConfigError(
@@ -395,40 +369,7 @@ def validate(cfg: ScanConfig, where: str = "config") -> None:
         raise ConfigError(f"{where}: min_coverage must be in [0, 1], got {cfg.min_coverage!r}")
     if cfg.nominal and cfg.models:
         raise ConfigError(f"{where}: give either nominal or models, not both")
-    validate_detect(cfg.detect, where)
-
-
-def validate_detect(d: DetectConfig, where: str = "config") -> None:
-    """The ``[detect]`` section: 0 < quantile < 1, the calibration share, and each
-    ``[detect.<name>]`` table against the detector registry (names, options, values:
-    the detector is built from it, importing only that detector's module)."""
-    q = d.quantile
-    if isinstance(q, bool) or not isinstance(q, (int, float)) or not 0.0 < q < 1.0:
-        raise ConfigError(f"{where}: detect.quantile must be a number with 0 < q < 1, got {q!r}")
-    if d.calibration_groups not in CALIBRATION_GROUPS:
-        raise ConfigError(
-            f"{where}: detect.calibration_groups must be one of "
-            f"{', '.join(CALIBRATION_GROUPS)}, got {d.calibration_groups!r}"
-        )
-    f = d.calibration_fraction
-    if isinstance(f, bool) or not isinstance(f, (int, float)) or not 0.0 < f <= 0.5:
-        raise ConfigError(
-            f"{where}: detect.calibration_fraction must be a number in (0, 0.5], got {f!r}"
-        )
-    if not d.detectors:
-        return
-    from logscan.detectors.registry import DETECTORS  # (not loaded by a config without tables)
-
-    for name in d.detectors:
-        if name not in DETECTORS:
-            raise ConfigError(
-                f"{where}: [detect.{name}]: unknown detector {name!r} "
-                f"(known: {', '.join(sorted(DETECTORS))})"
-            )
-        try:
-            DETECTORS[name].from_config(d)
-        except DetectorError as err:
-            raise ConfigError(f"{where}: [detect.{name}]: {err}") from err
+    validate_sections(cfg.llm, cfg.describe, cfg.detect, where)
 
 
 __all__ = [

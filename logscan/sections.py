@@ -18,11 +18,14 @@ from __future__ import annotations
 import importlib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Literal
 
 from logscan.config_compat import FlatLLMReaders
 from logscan.registry import Registry, parse_options
 
+Profile = Literal["driving", "manipulation"]
+#: The scan profiles (``[scan] profile`` also takes ``auto``: per log, by what it carries).
+PROFILES: tuple[Profile, ...] = ("driving", "manipulation")
 #: ``[llm] backend`` value that runs no LLM (the default; ``logscan.llm.registry`` re-exports it).
 NO_BACKEND = "none"
 #: The values of ``[detect] calibration_groups``.
@@ -165,7 +168,9 @@ __all__ = [
     "CALIBRATION_GROUPS",
     "EXECUTORS",
     "NO_BACKEND",
+    "PROFILES",
     "DescribeConfig",
     "DetectConfig",
     "LLMConfig",
+    "Profile",
 ]

@@ -53,7 +53,18 @@ LAYERS: tuple[tuple[str, frozenset[str]], ...] = (
     ("stages", frozenset({"describe", "detectors", "llm"})),
     (
         "scan parts",
-        frozenset({"config", "coverage", "intervals", "fuse", "models", "review", "causes"}),
+        frozenset(
+            {
+                "config",
+                "config_checks",
+                "coverage",
+                "intervals",
+                "fuse",
+                "models",
+                "review",
+                "causes",
+            }
+        ),
     ),
     ("outputs", frozenset({"outputs", "evaluate", "search"})),
     ("scan", frozenset({"pipeline", "distributed", "clips", "reporting"})),
