@@ -39,7 +39,7 @@ the same noun in another colour (nominal or basic).
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any, ClassVar
+from typing import Any, ClassVar, NamedTuple
 
 import numpy as np
 
@@ -75,6 +75,20 @@ from logscan.records import Reason, SceneDescription, SceneObject
 
 #: At most this many object reasons per description (the most distant first).
 MAX_REASONS = 5
+
+
+class _TargetHead(NamedTuple):
+    """The target score's view of one description: its task ``targets``, the candidate
+    objects (a logged colour, not a task object) with their texts and novelty, the indices
+    of the ``novel`` ones (novelty above ``novelty_gate``) and each target's contrast for
+    those (targets x novel objects; no columns where none is novel)."""
+
+    targets: tuple[str, ...]
+    objs: list[SceneObject]
+    texts: list[str]
+    nov: np.ndarray
+    novel: list[int]
+    contrast: np.ndarray
 
 
 def _num(x: float) -> str:
@@ -274,24 +288,30 @@ class EmbeddingDetector(TextDetector):
             total += sim
         return total
 
+    def _target_head(self, desc: SceneDescription) -> _TargetHead:
+        """What the target score judges in one description (see :class:`_TargetHead`)."""
+        targets = task_targets(desc.context)
+        if not targets or not desc.objects:
+            return _TargetHead(targets, [], [], np.zeros(0), [], np.zeros((len(targets), 0)))
+        # Task objects (their label names a target) are what the task is about, never
+        # distractors; an object without a logged colour has no colour to contrast
+        # (the resemblance detector judges its class).
+        objs = [o for o in desc.objects if _candidate(o, targets)]
+        texts = [object_text(o) for o in objs]
+        nov = self.object_novelty(texts) if texts else np.zeros(0)
+        novel = [j for j in range(len(texts)) if nov[j] > self.novelty_gate]
+        if not novel:
+            return _TargetHead(targets, objs, texts, nov, novel, np.zeros((len(targets), 0)))
+        emb = self.encoder().encode([texts[j] for j in novel]).astype(np.float64)
+        contrast = np.stack([self._contrast(emb, t) for t in targets])
+        return _TargetHead(targets, objs, texts, nov, novel, contrast)
+
     def _target_scores(self, descs: Sequence[SceneDescription]) -> np.ndarray:
-        enc = self.encoder()
         out = np.zeros(len(descs), dtype=np.float64)
         for i, d in enumerate(descs):
-            targets = task_targets(d.context)
-            if not targets or not d.objects:
-                continue
-            # Task objects (their label names a target) are what the task is about, never
-            # distractors; an object without a logged colour has no colour to contrast
-            # (the resemblance detector judges its class).
-            objs = [o for o in d.objects if _candidate(o, targets)]
-            texts = [object_text(o) for o in objs]
-            novel = self.object_novelty(texts) > self.novelty_gate if texts else np.zeros(0, bool)
-            if not novel.any():
-                continue
-            emb = enc.encode([t for t, m in zip(texts, novel, strict=True) if m]).astype(np.float64)
-            best = max(float(self._contrast(emb, t).max()) for t in targets)
-            out[i] = max(0.0, best)
+            contrast = self._target_head(d).contrast
+            if contrast.size:
+                out[i] = max(0.0, float(contrast.max()))
         return out
 
     def _uses_targets(self, desc: SceneDescription) -> bool:
@@ -403,13 +423,9 @@ class EmbeddingDetector(TextDetector):
     def _explain_target(self, desc: SceneDescription) -> list[Reason]:
         """The unfamiliar objects that resemble a task target more than its other colours do."""
         off = self.offset_
-        targets = task_targets(desc.context)
+        targets, objs, texts, nov, novel, contrast = self._target_head(desc)
         if not targets or not desc.objects:
             return []
-        objs = [o for o in desc.objects if _candidate(o, targets)]
-        texts = [object_text(o) for o in objs]
-        nov = self.object_novelty(texts) if texts else np.zeros(0)
-        novel = [j for j in range(len(texts)) if nov[j] > self.novelty_gate]
         if not novel:
             return [
                 Reason(
@@ -420,9 +436,7 @@ class EmbeddingDetector(TextDetector):
                     off,
                 )
             ]
-        emb = self.encoder().encode([texts[j] for j in novel]).astype(np.float64)
         near = self.nearest([texts[j] for j in novel], self.object_bank_, self.object_texts_)
-        contrast = np.stack([self._contrast(emb, t) for t in targets])  # (targets, novel objects)
         best = np.round(np.clip(contrast.max(axis=0), 0.0, None), DISTANCE_DECIMALS)
         which = contrast.argmax(axis=0)
         order = [int(j) for j in np.argsort(-best, kind="stable")]
