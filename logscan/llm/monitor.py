@@ -44,8 +44,9 @@ import random
 from collections.abc import AsyncIterator, Callable, Sequence
 from typing import Any
 
-from logscan.cache import Cache, make_key
+from logscan.cache import Cache
 from logscan.errors import ConfigError, LLMError
+from logscan.llm.answer_cache import NS_LLM, StoredAnswer, answer_key
 from logscan.llm.answers import Answer, MonitorStats, combine, run_sync, scored_note, with_label
 from logscan.llm.base import (
     BreakerOpen,
@@ -71,8 +72,6 @@ from logscan.llm.prompts import (
 from logscan.llm.streaming import REQUEST_TAG
 from logscan.records import SceneDescription, Verdict
 
-#: Cache namespace of LLM answers.
-NS_LLM = "llm"
 #: How the error of a description the budget left unasked begins.
 NOT_ASKED_BUDGET = "not asked: the LLM budget"
 _RERENDER = object()  # the mode changed under a request: render it again
@@ -267,29 +266,8 @@ class Monitor:
         )
 
     def cache_key(self, request: LLMRequest, sample: int, logprobs: bool = False) -> str:
-        """Content address of one answer: backend, model, templates, prompt, sampling, mode."""
-        prompt = hashlib.sha256(json.dumps(list(map(dict, request.messages))).encode()).hexdigest()
-        sampling = {
-            "temperature": request.temperature,
-            "max_tokens": request.max_tokens,
-            "seed": request.seed,
-            "mode": request.mode or ("json_schema" if request.json_schema is not None else "text"),
-            "logprobs": bool(logprobs),
-            "sample": sample,
-        }
-        if request.mode == "json_object_schema":  # the grammar's bounds shape the answer too
-            sampling["schema"] = hashlib.sha256(
-                json.dumps(request.json_schema, sort_keys=True).encode()
-            ).hexdigest()[:16]
-        return make_key(
-            NS_LLM,
-            self.backend.name,
-            self.backend.model,
-            dict(self.backend.fingerprint),
-            self.templates.digest,
-            prompt,
-            sampling,
-        )
+        """Content address of one answer (:func:`~logscan.llm.answer_cache.answer_key`)."""
+        return answer_key(self.backend, self.templates.digest, request, sample, logprobs)
 
     async def _judge_one(
         self,
@@ -346,16 +324,15 @@ class Monitor:
             hit = self.cache.get_json(NS_LLM, key)
             if hit is None:
                 continue
-            text, label = str(hit.get("text", "")), hit.get("label")
+            got = StoredAnswer.from_entry(hit)
+            text, scored, p = got.text, got.scored, got.p_anomaly
             parsed = parse_answer(text, self.profile)
-            scored = str(hit.get("scored") or "")
-            p = hit.get("p_anomaly")
-            if parsed is None and scored and label in ("anomaly", "normal"):
-                parsed = self._scored_parse(text, label)
+            if parsed is None and scored and got.label in ("anomaly", "normal"):
+                parsed = self._scored_parse(text, got.label)
             if parsed is not None:
                 self.stats.cache_hits += 1
                 raw = f"{text}\n{scored_note(scored, p)}" if scored and p is not None else text
-                return Answer(parsed, raw, p, True, None, hit.get("model", ""), scored)
+                return Answer(parsed, raw, p, True, None, got.model, scored)
         return None
 
     def _scored_parse(self, text: str, label: str) -> ParsedAnswer:
@@ -513,10 +490,10 @@ class Monitor:
         if parsed is not None and self.cache is not None:
             lp = bool(self.backend.asks_logprobs()) if self.negotiating else False  # type: ignore[attr-defined]
             key = self.cache_key(request, sample, lp)
-            entry = {"text": resp.text, "p_anomaly": p, "model": resp.model}
-            if scored:
-                entry.update(scored=scored, label=parsed.label)
-            self.cache.put_json(NS_LLM, key, entry)
+            stored = StoredAnswer(
+                resp.text, p, resp.model, scored, parsed.label if scored else None
+            )
+            self.cache.put_json(NS_LLM, key, stored.entry())
         raw = f"{resp.text}\n{scored_note(scored, p)}" if scored and p is not None else resp.text
         return Answer(parsed, raw, p, False, None, resp.model, scored, note)
 
