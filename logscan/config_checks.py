@@ -7,6 +7,7 @@ file, or ``config`` for defaults and the command line) and the key.
 from __future__ import annotations
 
 from logscan.describe.registry import DESCRIBERS
+from logscan.detectors.things import DEFAULT_PERSIST_S
 from logscan.errors import ConfigError, DetectorError
 from logscan.llm.registry import BACKENDS, NO_BACKEND, uses_llm
 from logscan.registry import check_required
@@ -45,6 +46,25 @@ def validate_sections(
             f"{where}: llm.capabilities_ttl_s must be >= 0, got {llm.capabilities_ttl_s!r}"
         )
     validate_detect(detect, where)
+    _check_persistence(describe, detect, where)
+
+
+def _check_persistence(describe: DescribeConfig, detect: DetectConfig, where: str) -> None:
+    """A state must be able to be held as long as the context detectors wait for it: the
+    relations stage counts held seconds up to its ``hold_s``."""
+    hold = getattr(describe.plugin_options(), "hold_s", None)
+    if hold is None:
+        return
+    for name in ("state", "combination"):
+        table = detect.detectors.get(name, {})
+        if name == "combination" and not table.get("states"):
+            continue  # pairs only: it reads no state
+        persist = table.get("persist_s", DEFAULT_PERSIST_S)
+        if isinstance(persist, (int, float)) and not isinstance(persist, bool) and persist > hold:
+            raise ConfigError(
+                f"{where}: [detect.{name}] persist_s = {persist} is longer than "
+                f"[describe.{describe.describer}] hold_s = {hold}: no state would ever count"
+            )
 
 
 def validate_detect(d: DetectConfig, where: str = "config") -> None:

@@ -8,6 +8,7 @@ import pytest
 
 from logscan.config import ScanConfig
 from logscan.config_checks import validate_detect, validate_sections
+from logscan.describe.relations import RelationsOptions
 from logscan.errors import ConfigError
 
 
@@ -42,3 +43,18 @@ def test_a_detector_table_is_checked_by_the_detector_itself() -> None:
         validate_detect(detect, "x.toml")
     with pytest.raises(ConfigError, match=r"unknown detector 'nope'"):
         validate_detect(replace(detect, detectors={"nope": {}}), "x.toml")
+
+
+def test_a_state_must_be_holdable_as_long_as_the_detectors_wait_for_it() -> None:
+    cfg = ScanConfig()
+    short = replace(cfg.describe, plugins={"relations": RelationsOptions(hold_s=0.5)})
+    with pytest.raises(ConfigError, match=r"\[detect\.state\] persist_s = 1\.0 is longer than"):
+        validate_sections(cfg.llm, short, cfg.detect, "x.toml")
+    waits = replace(cfg.detect, detectors={"state": {"persist_s": 0.5}})
+    validate_sections(cfg.llm, short, waits, "x.toml")
+    # combination judges no state unless asked to
+    pairs = replace(waits, detectors={"state": {"persist_s": 0.5}, "combination": {}})
+    validate_sections(cfg.llm, short, pairs, "x.toml")
+    both = replace(waits, detectors={"state": {"persist_s": 0.5}, "combination": {"states": True}})
+    with pytest.raises(ConfigError, match=r"\[detect\.combination\] persist_s"):
+        validate_sections(cfg.llm, short, both, "x.toml")

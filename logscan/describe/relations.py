@@ -14,8 +14,9 @@ light") still yields "traffic light on the truck, moving with it":
   same amount as the other's since the previous described frame (within
   ``motion_tol`` of the carrier's width), while the carrier moved at all, is
   ``moving with it``; a previous frame more than ``motion_gap_s`` earlier is not
-  compared with (motion across a gap in the perception says nothing), so a
-  description depends on at most that much of the log before it (``history_ns``:
+  compared with (motion across a gap in the perception says nothing); how long a
+  motion has been held (``static_s``...) counts up to ``hold_s``, so a description
+  depends on at most ``motion_gap_s + hold_s`` of the log before it (``history_ns``:
   a Ray window task describes that span first, and windows equal one pass);
 * **position relative to the ego lane** (frames without task context: a forward
   camera) -- an object whose bottom edge lies above the ``horizon`` line is
@@ -62,7 +63,7 @@ if TYPE_CHECKING:
     from logscan.sections import DescribeConfig
 
 #: Bump when the relation rules or their wording change (part of the fingerprint).
-RELATIONS_VERSION = 8
+RELATIONS_VERSION = 9
 #: Context keys that mark a manipulation (table-top) scene: no ego lane there.
 TASK_KEYS = ("task", "block_color", "bowl_color")
 
@@ -83,6 +84,9 @@ class RelationsOptions:
     motion_tol: float = 0.15
     #: The previous described frame counts for motion only this many seconds back.
     motion_gap_s: float = 2.0
+    #: How long a motion has been held (``static_s``, ``moving_s``, ``carried_s``) counts up
+    #: to this many seconds: at least the ``state`` detector's ``persist_s``.
+    hold_s: float = 10.0
     #: The horizon line, as a fraction of the image height from the top.
     horizon: float = 0.4
     #: The ego lane's width at the bottom row, as a fraction of the image width.
@@ -114,6 +118,7 @@ class RelationsOptions:
             ("lane_width", 0.0, 1.0),
             ("motion_tol", 0.0, 10.0),
             ("motion_gap_s", 0.0, 3600.0),
+            ("hold_s", 0.0, 3600.0),
             ("motion_speed", 0.0, 100.0),
             ("motion_min_px", 0.0, 10000.0),
             ("motion_baseline_s", 0.0, 3600.0),
@@ -358,11 +363,17 @@ class RelationsDescriber:
             o.motion_words,
             o.motion_baseline_s,
             o.box_noise_px,
+            o.hold_s,
         )
 
     @property
     def history_ns(self) -> int:
-        """How far back in the log a frame's description looks (the motion rule's gap)."""
+        """How far back in the log a frame's description looks: the motion rule's gap, and
+        the seconds a held motion counts."""
+        return round((self.options.motion_gap_s + self.options.hold_s) * 1e9)
+
+    @property
+    def _gap_ns(self) -> int:
         return round(self.options.motion_gap_s * 1e9)
 
     def describe(self, frames: Sequence[Frame], context: DescribeContext) -> list[SceneDescription]:
@@ -381,7 +392,7 @@ class RelationsDescriber:
         for f, d in zip(frames, descs, strict=True):
             key = (self.name, "tracks", f.topic)
             state: TrackState | None = memo.get(key)
-            if state is not None and not 0 <= f.t_ns - state.t_ns <= self.history_ns:
+            if state is not None and not 0 <= f.t_ns - state.t_ns <= self._gap_ns:
                 state = None  # another pass, or a gap in the perception: nothing to continue
             if d.observed and d.objects:
                 d, state = self._relate_one(f, d, state)
@@ -413,7 +424,9 @@ class RelationsDescriber:
             else None
             for i, ob in enumerate(d.objects)
         ]
-        rule = MotionRule(o.motion_speed, o.motion_min_px, o.motion_baseline_s, o.box_noise_px)
+        rule = MotionRule(
+            o.motion_speed, o.motion_min_px, o.motion_baseline_s, o.box_noise_px, hold_s=o.hold_s
+        )
         extra, _kappa = motions(d.objects, hosts, state, f.t_ns, cam, rule)
         if any(extra):
             d = replace(
@@ -423,7 +436,7 @@ class RelationsDescriber:
                     for ob, x in zip(d.objects, extra, strict=True)
                 ),
             )
-        return d, advance(state, d.objects, extra, f.t_ns, self.history_ns)
+        return d, advance(state, d.objects, extra, f.t_ns, self._gap_ns)
 
     def links(self, context: DescribeContext) -> tuple[PerceptionLink, ...]:
         return self.source.links(context)

@@ -29,8 +29,9 @@ or without a previous box are not judged (no ``motion`` attribute: unknown, neve
 compensate and no motion is derived.
 
 ``attributes["motion"]`` holds the state, and ``attributes["<state>_s"]`` for how many
-seconds of the track it has held it (``static_s``: stood still, ``moving_s``, ``carried_s``):
-one frame pair's verdict can be box noise, a state held for seconds is not.
+seconds of the track it has held it, up to ``hold_s`` (``static_s``: stood still,
+``moving_s``, ``carried_s``): one frame pair's verdict can be box noise, a state held for
+seconds is not.
 """
 
 from __future__ import annotations
@@ -224,6 +225,9 @@ class MotionRule:
     noise_px: float = 1.0
     #: A displacement counts as motion only this many noise deviations from static.
     sigmas: float = 3.0
+    #: How long a held motion counts up to (seconds): a description depends on a bounded
+    #: stretch of the log before it.
+    hold_s: float = 10.0
 
 
 def _reference(state: TrackState, t_ns: int, baseline_s: float) -> tuple[int, dict[str, Box]]:
@@ -282,7 +286,7 @@ def motions(
         word = out[i].get("motion")
         if word:  # static_s / moving_s / carried_s: how long it has held
             since = state.since.get(word, {}).get(o.track_id or "", state.t_ns)
-            out[i][f"{word}_s"] = f"{(t_ns - since) / 1e9:.1f}"
+            out[i][f"{word}_s"] = f"{min((t_ns - since) / 1e9, rule.hold_s):.1f}"
     return out, kappa
 
 

@@ -49,7 +49,13 @@ from logscan.detectors.text import (
     THRESHOLD_FLOOR,
 )
 from logscan.detectors.text_detector import TextDetector
-from logscan.detectors.things import fit_states, head_phrase, state_of, what_text
+from logscan.detectors.things import (
+    DEFAULT_PERSIST_S,
+    fit_states,
+    head_phrase,
+    state_of,
+    what_text,
+)
 from logscan.errors import DetectorError
 from logscan.records import Reason, SceneDescription
 
@@ -77,7 +83,7 @@ class CombinationDetector(TextDetector):
         *,
         pairs: bool = True,
         states: bool = False,
-        persist_s: float = 1.0,
+        persist_s: float = DEFAULT_PERSIST_S,
         familiar: float = 0.2,
         reactive_gate: float = 0.5,
         reactive: Sequence[str] = CONTEXT_REACTIVE,
@@ -371,7 +377,7 @@ class StateDetector(CombinationDetector):
         *,
         pairs: bool = False,
         states: bool = True,
-        persist_s: float = 1.0,
+        persist_s: float = DEFAULT_PERSIST_S,
         familiar: float = 0.2,
         reactive_gate: float = 0.5,
         reactive: Sequence[str] = CONTEXT_REACTIVE,

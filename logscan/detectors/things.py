@@ -56,6 +56,9 @@ def head_phrase(label: str) -> str:
 
 
 IN_LANE = "in the ego lane"
+#: How long (seconds) a motion must have been held before the context detectors judge it
+#: (``persist_s``); the relations stage counts held seconds up to its ``hold_s``.
+DEFAULT_PERSIST_S = 1.0
 
 
 def state_of(obj: SceneObject, persist_s: float = 0.0) -> str | None:
@@ -95,4 +98,4 @@ def fit_states(obj: SceneObject, persist_s: float = 0.0) -> tuple[str, ...]:
     return (st, motion) if st != motion else (st,)
 
 
-__all__ = ["IN_LANE", "fit_states", "head_phrase", "state_of", "what_text"]
+__all__ = ["DEFAULT_PERSIST_S", "IN_LANE", "fit_states", "head_phrase", "state_of", "what_text"]

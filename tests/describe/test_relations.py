@@ -258,21 +258,22 @@ def test_relate_frame_the_lanes_beside_the_ego_lane_are_on_the_road() -> None:
 
 def test_relations_motion_ignores_a_previous_frame_older_than_the_gap(tmp_path: Path) -> None:
     """The motion rule compares with the previous described frame only ``motion_gap_s`` back,
-    so a description depends on at most ``history_ns`` of the log before it."""
+    and held seconds count up to ``hold_s``, so a description depends on at most
+    ``history_ns`` (their sum) of the log before it."""
     path = _label_only_log(tmp_path, carried=True)
     near = RelationsDescriber(make_describer("annotations"))
-    assert near.history_ns == 2_000_000_000
+    assert near.history_ns == 12_000_000_000  # 2 s gap + 10 s held
     tight = RelationsDescriber(
         make_describer("annotations"), RelationsOptions(source="annotations", motion_gap_s=0.3)
     )
-    assert tight.history_ns == 300_000_000 and tight.fingerprint != near.fingerprint
+    assert tight.history_ns == 10_300_000_000 and tight.fingerprint != near.fingerprint
     lights = _phrases(_describe(path, tight), "traffic light")  # 2 Hz frames: 0.5 s apart
     assert lights and all(p == "traffic light on the truck" for p in lights)
     with pytest.raises(ConfigError, match="motion_gap_s"):
         RelationsOptions(motion_gap_s=0)
     from logscan.describe.base import history_ns
 
-    assert history_ns(make_describer("annotations")) == 0 and history_ns(near) == 2_000_000_000
+    assert history_ns(make_describer("annotations")) == 0 and history_ns(near) == 12_000_000_000
 
 
 def test_relations_over_a_cached_source_relates_cache_hits_too(tmp_path: Path) -> None:

@@ -149,6 +149,18 @@ def test_a_carried_object_counts_its_seconds_as_the_other_motions_do() -> None:
     assert held == [(None, None)] + [("carried", s) for s in ("0.5", "1.0", "1.5", "2.0")]
 
 
+def test_held_seconds_count_up_to_hold_s_so_a_description_looks_back_a_bounded_span() -> None:
+    stage = RelationsDescriber.__new__(RelationsDescriber)
+    stage.options = RelationsOptions(motion_min_px=4, hold_s=1.0)
+    stage.source = None  # type: ignore[assignment]
+    frames, descs = _sequence(ids=True, ego_speed=0.0)
+    out = stage.relate(frames, descs, _context())
+    hydrant = [next(o for o in d.objects if o.track_id == "hydrant") for d in out]
+    assert [o.attributes.get("static_s") for o in hydrant[1:5]] == ["0.5", "1.0", "1.0", "1.0"]
+    # a window task describes motion_gap_s + hold_s before its window
+    assert stage.history_ns == round((stage.options.motion_gap_s + 1.0) * 1e9)
+
+
 def test_kappa_needs_two_ground_objects_and_speed_is_zero_for_a_static_one() -> None:
     b0, b1 = project(6, 12, 0.5, 1), project(6, 9, 0.5, 1)
     assert estimate_kappa([(b0, b1)], CAM) is None
