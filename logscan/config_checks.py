@@ -7,7 +7,6 @@ file, or ``config`` for defaults and the command line) and the key.
 from __future__ import annotations
 
 from logscan.describe.registry import DESCRIBERS
-from logscan.detectors.things import DEFAULT_PERSIST_S
 from logscan.errors import ConfigError, DetectorError
 from logscan.llm.registry import BACKENDS, NO_BACKEND, uses_llm
 from logscan.registry import check_required
@@ -52,9 +51,16 @@ def validate_sections(
 def _check_persistence(describe: DescribeConfig, detect: DetectConfig, where: str) -> None:
     """A state must be able to be held as long as the context detectors wait for it: the
     relations stage counts held seconds up to its ``hold_s``."""
+    written = describe.describer in describe.plugins or any(
+        "persist_s" in detect.detectors.get(n, {}) for n in ("state", "combination")
+    )
+    if not written:
+        return  # the defaults agree (tests/test_config_checks.py); no detector is imported
     hold = getattr(describe.plugin_options(), "hold_s", None)
     if hold is None:
         return
+    from logscan.detectors.things import DEFAULT_PERSIST_S
+
     for name in ("state", "combination"):
         table = detect.detectors.get(name, {})
         if name == "combination" and not table.get("states"):

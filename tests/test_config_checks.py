@@ -58,3 +58,9 @@ def test_a_state_must_be_holdable_as_long_as_the_detectors_wait_for_it() -> None
     both = replace(waits, detectors={"state": {"persist_s": 0.5}, "combination": {"states": True}})
     with pytest.raises(ConfigError, match=r"\[detect\.combination\] persist_s"):
         validate_sections(cfg.llm, short, both, "x.toml")
+
+
+def test_the_default_hold_covers_the_default_persistence() -> None:
+    from logscan.detectors.things import DEFAULT_PERSIST_S
+
+    assert RelationsOptions().hold_s >= DEFAULT_PERSIST_S
