@@ -47,14 +47,8 @@ from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any, ClassVar
 
 from logscan.cache import make_key
-from logscan.describe.tracking import (
-    Camera,
-    MotionRule,
-    TrackState,
-    advance,
-    motions,
-    with_tracks,
-)
+from logscan.describe.association import with_tracks
+from logscan.describe.tracking import Camera, MotionRule, TrackState, advance, motions
 from logscan.errors import ConfigError, DescribeError
 from logscan.records import Box, Frame, LogInfo, PerceptionLink, SceneDescription, SceneObject
 
@@ -63,7 +57,7 @@ if TYPE_CHECKING:
     from logscan.sections import DescribeConfig
 
 #: Bump when the relation rules or their wording change (part of the fingerprint).
-RELATIONS_VERSION = 9
+RELATIONS_VERSION = 10
 #: Context keys that mark a manipulation (table-top) scene: no ego lane there.
 TASK_KEYS = ("task", "block_color", "bowl_color")
 
@@ -93,7 +87,7 @@ class RelationsOptions:
     lane_width: float = 0.35
     #: Add lane relations ("auto": only to frames without task context).
     lane: str = "auto"
-    #: Associate detections without a logged track id across frames (``tracking``).
+    #: Associate detections without a logged track id across frames (``association``).
     associate: bool = True
     #: Above this speed over the ground, in camera heights per second, an object is moving.
     motion_speed: float = 0.4
@@ -427,7 +421,7 @@ class RelationsDescriber:
         rule = MotionRule(
             o.motion_speed, o.motion_min_px, o.motion_baseline_s, o.box_noise_px, hold_s=o.hold_s
         )
-        extra, _kappa = motions(d.objects, hosts, state, f.t_ns, cam, rule)
+        extra, ego_rate = motions(d.objects, hosts, state, f.t_ns, cam, rule)
         if any(extra):
             d = replace(
                 d,
@@ -436,7 +430,9 @@ class RelationsDescriber:
                     for ob, x in zip(d.objects, extra, strict=True)
                 ),
             )
-        return d, advance(state, d.objects, extra, f.t_ns, self._gap_ns)
+        return d, advance(
+            state, d.objects, extra, f.t_ns, self._gap_ns, camera=cam, ego_rate=ego_rate
+        )
 
     def links(self, context: DescribeContext) -> tuple[PerceptionLink, ...]:
         return self.source.links(context)

@@ -1,15 +1,8 @@
-"""Tracks and motion for the ``relations`` stage, also where the stack logs no track ids.
+"""Motion for the ``relations`` stage: what moves, what stands still, and for how long.
 
-**Association.** Where perception logs no track id, detections of consecutive described
-frames of one camera are associated by class and box overlap: the cost of a pair is
-``1 - IoU`` plus the distance between the boxes' centres in box heights, a pair of
-different classes or further apart than ``max_jump`` box heights (or whose sizes differ
-by more than ``max_scale``) is never matched, and the Hungarian assignment
-(:func:`scipy.optimize.linear_sum_assignment`) picks the cheapest set. A matched
-detection keeps its track's id; an unmatched one starts a new track, named by the frame it
-was first seen in and its place there (``~<ms>.<k>``: the log time in milliseconds and the
-object's index), so the same frames give the same ids wherever a pass starts. The object
-says so (``attributes["track_source"] = "associated"``); a logged id is never replaced.
+Tracks come from the logged ids, or where a stack logs none from
+:mod:`logscan.describe.association` (their state between frames, :class:`TrackState`,
+is kept here: boxes, velocities, the ego motion, and what motion each track has held).
 
 **Motion.** A forward camera moving along the road sees a static point on the ground move
 away from the focus of expansion (the image centre column on the horizon row), and its
@@ -25,8 +18,11 @@ another one that moves with it are ``carried`` (its motion is its carrier's); ob
 above the horizon (a signal on its pole: its ground contact is not in view) are judged by
 their own scale alone; boxes touching the image border, smaller than ``motion_min_px``,
 or without a previous box are not judged (no ``motion`` attribute: unknown, never
-``static`` by default). Seen from above (a table top) there is no ego motion to
-compensate and no motion is derived.
+``static`` by default). Motion is measured over a ``motion_baseline_s`` baseline (less
+box noise per metre); one the baseline calls static is ``moving`` where the latest frame
+pair alone shows it stepping sideways (:func:`sideways_step`), since a baseline mostly
+spent standing lags a start by up to its length. Seen from above (a table top) there is
+no ego motion to compensate and no motion is derived.
 
 ``attributes["motion"]`` holds the state, and ``attributes["<state>_s"]`` for how many
 seconds of the track it has held it, up to ``hold_s`` (``static_s``: stood still,
@@ -44,13 +40,6 @@ from typing import Any
 
 from logscan.records import Box, SceneObject
 
-#: The id prefix of associated tracks (never a logged id's: those are kept as they are).
-ASSOCIATED = "~"
-_NO_MATCH = 1e6
-#: A jump is measured in box heights, but never in fewer pixels than this (a far object's
-#: few-pixel box jitters by about its own height).
-MIN_GATE_PX = 10.0
-
 
 @dataclass
 class TrackState:
@@ -63,81 +52,30 @@ class TrackState:
     since: dict[str, dict[str, int]] = field(default_factory=dict)
     #: The recent described frames' boxes by track id, oldest first (motion's baselines).
     history: list[tuple[int, dict[str, Box]]] = field(default_factory=list)
+    #: track id -> its box's velocity in the image (centre x, centre y in pixels per second,
+    #: log height per second), from its last two frames: where association looks for it.
+    velocity: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+    #: The camera and the ego motion of the last judged frame pair (``kappa`` per second):
+    #: where the ego motion carries a static thing, for association (None: unknown).
+    camera: Camera | None = None
+    ego_rate: float | None = None
 
 
-def _iou(a: Box, b: Box) -> float:
-    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
-    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
-    inter = ix * iy
-    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
-    return inter / union if union > 0 else 0.0
+def _velocity(b0: Box, b1: Box, dt_s: float) -> tuple[float, float, float]:
+    (x0, y0), (x1, y1) = _centre(b0), _centre(b1)
+    return (
+        (x1 - x0) / dt_s,
+        (y1 - y0) / dt_s,
+        math.log(_height(b1) / _height(b0)) / dt_s,
+    )
+
+
+def _centre(b: Box) -> tuple[float, float]:
+    return (b[0] + b[2]) / 2.0, (b[1] + b[3]) / 2.0
 
 
 def _height(b: Box) -> float:
     return max(1e-6, b[3] - b[1])
-
-
-def association_cost(a: Box, b: Box, max_jump: float, max_scale: float) -> float:
-    """The cost of continuing box ``a`` as box ``b`` (``_NO_MATCH`` where never matched)."""
-    h = max(_height(a), _height(b), MIN_GATE_PX)
-    scale = _height(b) / _height(a)
-    if not 1.0 / max_scale <= scale <= max_scale:
-        return _NO_MATCH
-    jump = math.hypot((a[0] + a[2] - b[0] - b[2]) / 2.0, (a[1] + a[3] - b[1] - b[3]) / 2.0) / h
-    if jump > max_jump:
-        return _NO_MATCH
-    return 1.0 - _iou(a, b) + jump
-
-
-def associate(
-    previous: Mapping[str, tuple[str, Box]],
-    current: Sequence[tuple[str, Box]],
-    *,
-    max_jump: float = 1.5,
-    max_scale: float = 2.5,
-) -> list[str | None]:
-    """For each current ``(label, box)``: the id of the previous track it continues, or None.
-
-    Only tracks of the same label are candidates; the assignment minimises the total cost
-    (:func:`association_cost`) and never pairs what the gate rules out."""
-    import numpy as np  # here, not at import: a rescan that reuses every log loads neither
-    from scipy.optimize import linear_sum_assignment
-
-    ids = list(previous)
-    out: list[str | None] = [None] * len(current)
-    if not ids or not current:
-        return out
-    cost = np.full((len(current), len(ids)), _NO_MATCH)
-    for i, (label, box) in enumerate(current):
-        for j, tid in enumerate(ids):
-            plabel, pbox = previous[tid]
-            if plabel == label:
-                cost[i, j] = association_cost(pbox, box, max_jump, max_scale)
-    rows, cols = linear_sum_assignment(cost)
-    for i, j in zip(rows, cols, strict=True):
-        if cost[i, j] < _NO_MATCH:
-            out[i] = ids[j]
-    return out
-
-
-def with_tracks(
-    objs: Sequence[SceneObject], state: TrackState | None, t_ns: int
-) -> list[SceneObject]:
-    """``objs`` (a frame at ``t_ns``) with an associated track id on every boxed object that
-    logged none: the id of the previous frame's track it continues (``state``), else a new
-    one. Objects with a logged id keep it."""
-    if not any(o.box is not None and not o.track_id for o in objs):
-        return list(objs)
-    prev = state.boxes if state is not None else {}
-    free = {k: v for k, v in prev.items() if k.startswith(ASSOCIATED)}
-    todo = [i for i, o in enumerate(objs) if o.box is not None and not o.track_id]
-    matched = associate(free, [(objs[i].label, objs[i].box) for i in todo])  # type: ignore[misc]
-    out = list(objs)
-    for i, tid in zip(todo, matched, strict=True):
-        attrs = {**out[i].attributes, "track_source": "associated"}
-        tid = tid or f"{ASSOCIATED}{t_ns // 1_000_000}.{i}"
-        out[i] = SceneObject(out[i].label, out[i].predicate, out[i].box, out[i].score, attrs, tid)
-    return out
 
 
 @dataclass(frozen=True)
@@ -237,25 +175,36 @@ def _reference(state: TrackState, t_ns: int, baseline_s: float) -> tuple[int, di
     return old[-1] if old else state.history[0]
 
 
-def motions(
+def sideways_step(
+    b0: Box, b1: Box, kappa: float, dt_s: float, cam: Camera, rule: MotionRule
+) -> float | None:
+    """The speed (camera heights per second) of a ground object that moved sideways over
+    one short frame pair, or None where it did not: its centre column's offset from where
+    the ego motion (``kappa``) takes a static point is above ``rule.speed`` and ``sigmas``
+    deviations of the box noise plus of the ego motion's (``kappa`` taken as uncertain
+    by its own size). The sideways offset hardly depends on the ego motion near the lane
+    centre, where setting off matters; the scale and the ground contact do, and a short
+    pair's ego motion is the least sure."""
+    fx = cam.foe[0]
+    depth1 = max(b1[3] - cam.horizon, 1e-6)
+    c0, c1 = (b0[0] + b0[2]) / 2.0, (b1[0] + b1[2]) / 2.0
+    x_static = fx + (1.0 + kappa * depth1) * (c0 - fx)
+    sigma = math.hypot(math.sqrt(2.0) * rule.noise_px, kappa * depth1 * (c0 - fx))
+    offset = abs(c1 - x_static)
+    speed = offset / depth1 / dt_s
+    return speed if speed > rule.speed and offset > rule.sigmas * sigma else None
+
+
+def _judge(
     objs: Sequence[SceneObject],
     hosts: Sequence[int | None],
-    state: TrackState | None,
-    t_ns: int,
-    cam: Camera | None,
+    ref: Mapping[str, Box],
+    dt: float,
+    cam: Camera,
     rule: MotionRule,
-) -> tuple[list[dict[str, str]], float | None]:
-    """Per object, the motion attributes to add (``{}`` where not judged), and the kappa of
-    the frame pair measured on.
-
-    ``hosts[i]``: the object ``i`` is on and moves with (None for none): it is ``carried``
-    where that host moves, else judged itself. ``state`` holds the recent frames' boxes
-    by track id (tracks must be set: :func:`with_tracks`)."""
-    out: list[dict[str, str]] = [{} for _ in objs]
-    if state is None or cam is None or not state.history or t_ns <= state.history[0][0]:
-        return out, None
-    t_ref, ref = _reference(state, t_ns, rule.baseline_s)
-    dt = (t_ns - t_ref) / 1e9
+) -> tuple[dict[int, tuple[bool, float]], float | None]:
+    """Per judged object index, (moving, speed) against the boxes ``ref`` of ``dt`` seconds
+    before; and the frame pair's kappa."""
     pairs: dict[int, tuple[Box, Box]] = {}
     for i, o in enumerate(objs):
         b0 = ref.get(o.track_id or "")
@@ -268,16 +217,63 @@ def motions(
         pairs[i] = (b0, o.box)
     ground = [p for i, p in pairs.items() if hosts[i] is None and p[1][3] > cam.horizon + 2.0]
     kappa = estimate_kappa(ground, cam)
+    out: dict[int, tuple[bool, float]] = {}
     for i, (b0, b1) in pairs.items():
         if b1[3] > cam.horizon + 2.0:
             if kappa is None:
                 continue
             v = ground_speed(b0, b1, kappa, dt, cam)
             z = ground_significance(b0, b1, kappa, cam, rule.noise_px)
-            moving = v > rule.speed and z > rule.sigmas
+            out[i] = (v > rule.speed and z > rule.sigmas, v)
         else:
             v = own_scale_speed(b0, b1, dt, cam)
-            moving = v > rule.speed
+            out[i] = (v > rule.speed, v)
+    return out, kappa
+
+
+def motions(
+    objs: Sequence[SceneObject],
+    hosts: Sequence[int | None],
+    state: TrackState | None,
+    t_ns: int,
+    cam: Camera | None,
+    rule: MotionRule,
+) -> tuple[list[dict[str, str]], float | None]:
+    """Per object, the motion attributes to add (``{}`` where not judged), and the ego
+    motion: the kappa of the frame pair measured on, per second of it (None: unknown).
+
+    ``hosts[i]``: the object ``i`` is on and moves with (None for none): it is ``carried``
+    where that host moves, else judged itself. ``state`` holds the recent frames' boxes
+    by track id (tracks must be set: :func:`logscan.describe.association.with_tracks`).
+
+    Motion is measured over the ``baseline_s`` baseline (less box noise per metre); an
+    object that baseline calls static is ``moving`` after all where the latest frame pair
+    alone shows it stepping sideways (:func:`sideways_step`): it has just set off, and
+    the long baseline, most of which it stood still in, lags its first step by up to
+    ``baseline_s`` (a person who stood in the lane and walks off is no longer standing
+    there)."""
+    out: list[dict[str, str]] = [{} for _ in objs]
+    if state is None or cam is None or not state.history or t_ns <= state.history[0][0]:
+        return out, None
+    t_ref, ref = _reference(state, t_ns, rule.baseline_s)
+    dt = (t_ns - t_ref) / 1e9
+    verdicts, kappa = _judge(objs, hosts, ref, dt, cam, rule)
+    t_last, last = state.history[-1]
+    if t_last > t_ref and kappa is not None:
+        # the ego motion over the latest pair: the baseline's share of it (a few boxes'
+        # scale over half a second says little); uncertain while the ego car brakes
+        dt_last = (t_ns - t_last) / 1e9
+        k_last = kappa * dt_last / dt
+        for i, (moving, _v) in verdicts.items():
+            o, b0 = objs[i], last.get(objs[i].track_id or "")
+            if moving or b0 is None or o.box is None or o.box[3] <= cam.horizon + 2.0:
+                continue
+            if min(_height(o.box), _height(b0)) < rule.min_px or _touches_border(b0, cam):
+                continue
+            v_last = sideways_step(b0, o.box, k_last, dt_last, cam, rule)
+            if v_last is not None:
+                verdicts[i] = (True, v_last)
+    for i, (moving, v) in verdicts.items():
         out[i] = {"motion": "moving" if moving else "static", "motion_speed": f"{v:.2f}"}
     for i, h in enumerate(hosts):  # riding on a moving host: its motion is the host's
         if h is not None and out[h].get("motion") == "moving":
@@ -287,7 +283,7 @@ def motions(
         if word:  # static_s / moving_s / carried_s: how long it has held
             since = state.since.get(word, {}).get(o.track_id or "", state.t_ns)
             out[i][f"{word}_s"] = f"{min((t_ns - since) / 1e9, rule.hold_s):.1f}"
-    return out, kappa
+    return out, None if kappa is None else kappa / dt
 
 
 def advance(
@@ -296,15 +292,25 @@ def advance(
     attrs: Sequence[Mapping[str, Any]],
     t_ns: int,
     keep_ns: int,
+    *,
+    camera: Camera | None = None,
+    ego_rate: float | None = None,
 ) -> TrackState:
-    """The camera's track state after a frame: its boxes, since when each has held its
-    motion, and the frames of the last ``keep_ns``."""
+    """The camera's track state after a frame: its boxes and velocities, since when each
+    has held its motion, the frames of the last ``keep_ns``, and the ``camera`` and its
+    ego motion (``ego_rate``, from :func:`motions`; where None, the previous frame's)."""
     start = state.t_ns if state is not None else t_ns
-    nxt = TrackState(t_ns)
+    if ego_rate is None and state is not None and camera == state.camera:
+        ego_rate = state.ego_rate
+    nxt = TrackState(t_ns, camera=camera, ego_rate=ego_rate)
+    dt = (t_ns - state.t_ns) / 1e9 if state is not None else 0.0
     for o, a in zip(objs, attrs, strict=True):
         if not o.track_id or o.box is None:
             continue
         nxt.boxes[o.track_id] = (o.label, o.box)
+        before_box = state.boxes.get(o.track_id) if state is not None else None
+        if before_box is not None and dt > 0:
+            nxt.velocity[o.track_id] = _velocity(before_box[1], o.box, dt)
         word = a.get("motion")
         if word:
             before = state.since.get(word, {}) if state is not None else {}
@@ -316,17 +322,14 @@ def advance(
 
 
 __all__ = [
-    "ASSOCIATED",
     "Camera",
     "MotionRule",
     "TrackState",
     "advance",
-    "associate",
-    "association_cost",
     "estimate_kappa",
     "ground_significance",
     "ground_speed",
     "motions",
     "own_scale_speed",
-    "with_tracks",
+    "sideways_step",
 ]

@@ -1,4 +1,4 @@
-"""Tracks without logged ids, and motion with the ego motion taken out (``describe.tracking``)."""
+"""Motion with the ego motion taken out, with logged and associated tracks (``describe.tracking``)."""
 
 from __future__ import annotations
 
@@ -8,24 +8,33 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from ground_world import (
+    CAM,
+    CAM_H,
+    HORIZON,
+    LABELS,
+    STREET,
+    F,
+    H,
+    W,
+    World,
+    context,
+    objects,
+    project,
+)
 
 from logscan.describe.base import DescribeContext
 from logscan.describe.relations import RelationsDescriber, RelationsOptions
 from logscan.describe.tracking import (
-    Camera,
     MotionRule,
     TrackState,
     advance,
-    associate,
     estimate_kappa,
     ground_speed,
     motions,
-    with_tracks,
 )
-from logscan.records import Frame, LogInfo, SceneDescription, SceneObject
+from logscan.records import Frame, SceneDescription
 
-W, H, HORIZON, F, CAM_H = 192, 128, 0.4 * 128, 150.0, 1.4
-CAM = Camera(W, H, HORIZON, F)
 RULE = MotionRule(min_px=4)
 
 
@@ -38,64 +47,13 @@ def _state(
     )
 
 
-def project(x: float, z: float, width: float, height: float) -> tuple[float, float, float, float]:
-    """The image box of an upright object standing on the ground at lateral ``x``, depth ``z``."""
-    bottom = HORIZON + F * CAM_H / z
-    cx = W / 2 + F * x / z
-    w, h = F * width / z, F * height / z
-    return (cx - w / 2, bottom - h, cx + w / 2, bottom)
-
-
-class World:
-    """Objects on a ground plane seen by a forward camera at ``ego_z`` (metres)."""
-
-    def __init__(self, things: dict[str, tuple[float, float, float, float, float, float]]):
-        # id -> (x, z, width, height, vx, vz)
-        self.things = things
-
-    def boxes(self, t: float, ego_speed: float) -> dict[str, tuple[float, float, float, float]]:
-        ego = ego_speed * t
-        out = {}
-        for tid, (x, z, w, h, vx, vz) in self.things.items():
-            if z + vz * t - ego > 2.0:
-                out[tid] = project(x + vx * t, z + vz * t - ego, w, h)
-        return out
-
-
-def _objs(boxes: dict[str, tuple[float, ...]], labels: dict[str, str], ids: bool) -> tuple:
-    return tuple(
-        SceneObject(labels[k], "", b, 0.9, {}, k if ids else None)  # type: ignore[arg-type]
-        for k, b in boxes.items()
-    )
-
-
-STREET = World(
-    {
-        "tree": (-5.0, 26.0, 1.5, 4.0, 0.0, 0.0),
-        "lamp": (4.5, 22.0, 0.3, 4.5, 0.0, 0.0),
-        "hydrant": (4.0, 18.0, 0.4, 0.7, 0.0, 0.0),
-        "bin": (-4.5, 20.0, 0.6, 1.0, 0.0, 0.0),
-        "walker": (4.5, 16.0, 0.5, 1.7, 0.0, -1.4),  # along the kerb, towards the car
-        "crosser": (2.0, 20.0, 0.5, 1.7, -1.4, 0.0),  # across the road
-    }
-)
-LABELS = {
-    "tree": "tree",
-    "lamp": "lamp post",
-    "hydrant": "fire hydrant",
-    "bin": "trash can",
-    "walker": "pedestrian",
-    "crosser": "pedestrian",
-}
-
-
 @pytest.mark.parametrize("ego_speed", [0.0, 6.0])
 def test_static_objects_are_static_and_walkers_move_whatever_the_ego_speed(
     ego_speed: float,
 ) -> None:
     b0, b1 = STREET.boxes(0.0, ego_speed), STREET.boxes(1.0, ego_speed)
     state = _state(b0, LABELS)
-    objs = _objs(b1, LABELS, ids=True)
+    objs = objects(b1, LABELS, ids=True)
     got, kappa = motions(objs, [None] * len(objs), state, 1_000_000_000, CAM, RULE)
     motion = {o.track_id: g.get("motion") for o, g in zip(objs, got, strict=True)}
     assert motion == {
@@ -121,7 +79,7 @@ def test_a_lead_car_at_the_ego_speed_moves_though_its_box_stands_still() -> None
     b0, b1 = world.boxes(0.0, 8.0), world.boxes(1.0, 8.0)
     assert b0["car"] == pytest.approx(b1["car"])
     state = _state(b0, {"tree": "x", "lamp": "x", "car": "x"})
-    objs = _objs(b1, {"tree": "x", "lamp": "x", "car": "x"}, ids=True)
+    objs = objects(b1, {"tree": "x", "lamp": "x", "car": "x"}, ids=True)
     got, _ = motions(objs, [None] * 3, state, 1_000_000_000, CAM, RULE)
     assert [g["motion"] for g in got] == ["static", "static", "moving"]
 
@@ -140,7 +98,7 @@ def test_a_carried_object_counts_its_seconds_as_the_other_motions_do() -> None:
     state, held = None, []
     for k in range(5):
         t_ns = k * 500_000_000
-        objs = _objs(world.boxes(k * 0.5, 8.0), labels, ids=True)
+        objs = objects(world.boxes(k * 0.5, 8.0), labels, ids=True)
         hosts = [2 if o.track_id == "cone" else None for o in objs]
         got, _ = motions(objs, hosts, state, t_ns, CAM, RULE)
         held.append((got[3].get("motion"), got[3].get("carried_s")))
@@ -154,7 +112,7 @@ def test_held_seconds_count_up_to_hold_s_so_a_description_looks_back_a_bounded_s
     stage.options = RelationsOptions(motion_min_px=4, hold_s=1.0)
     stage.source = None  # type: ignore[assignment]
     frames, descs = _sequence(ids=True, ego_speed=0.0)
-    out = stage.relate(frames, descs, _context())
+    out = stage.relate(frames, descs, context())
     hydrant = [next(o for o in d.objects if o.track_id == "hydrant") for d in out]
     assert [o.attributes.get("static_s") for o in hydrant[1:5]] == ["0.5", "1.0", "1.0", "1.0"]
     # a window task describes motion_gap_s + hold_s before its window
@@ -171,7 +129,7 @@ def test_kappa_needs_two_ground_objects_and_speed_is_zero_for_a_static_one() -> 
 def test_unjudged_objects_get_no_motion_rather_than_a_guess() -> None:
     b0, b1 = STREET.boxes(0.0, 6.0), STREET.boxes(0.5, 6.0)
     state = _state({k: b for k, b in b0.items() if k != "tree"}, LABELS)
-    objs = _objs(b1, LABELS, ids=True)
+    objs = objects(b1, LABELS, ids=True)
     got, _ = motions(objs, [None] * len(objs), state, 500_000_000, CAM, RULE)
     assert got[0] == {}  # the tree has no previous box
     # too small to judge
@@ -180,32 +138,6 @@ def test_unjudged_objects_get_no_motion_rather_than_a_guess() -> None:
     # no previous frame at all, or no camera model (a table top)
     assert motions(objs, [None] * 6, None, 1, CAM, RULE)[0] == [{}] * 6
     assert motions(objs, [None] * 6, state, 500_000_000, None, RULE)[0] == [{}] * 6
-
-
-def test_association_keeps_identities_by_class_and_overlap_not_by_order() -> None:
-    prev = {"~1": ("car", (10.0, 50, 40, 70)), "~2": ("car", (100.0, 50, 130, 70))}
-    cur = [("car", (104.0, 51, 134, 71)), ("car", (12.0, 50, 42, 70)), ("bus", (10.0, 50, 40, 70))]
-    assert associate(prev, cur) == ["~2", "~1", None]  # the bus never continues a car
-    # a jump of many box heights starts a new track
-    assert associate(prev, [("car", (160.0, 10, 190, 30))]) == [None]
-
-
-def test_with_tracks_names_new_tracks_by_birth_and_never_replaces_a_logged_id() -> None:
-    state = TrackState(0, boxes={"~0.0": ("car", (10.0, 50, 40, 70))})
-    objs = (
-        SceneObject("car", "", (11.0, 50, 41, 70)),
-        SceneObject("tree", "", (150.0, 10, 170, 60)),
-        SceneObject("bus", "", (60.0, 40, 90, 70), track_id="77"),
-    )
-    out = with_tracks(objs, state, 1_500_000_000)
-    assert [o.track_id for o in out] == ["~0.0", "~1500.1", "77"]
-    assert out[0].attributes["track_source"] == "associated"
-    assert "track_source" not in out[2].attributes
-    assert with_tracks(objs, None, 7_000_000)[0].track_id == "~7.0"
-
-
-def _context() -> DescribeContext:
-    return DescribeContext(LogInfo("log.mcap", "mcap-ros2", 0, 10**10, ()))
 
 
 def _sequence(ids: bool, ego_speed: float = 4.0) -> tuple[list[Frame], list[SceneDescription]]:
@@ -219,7 +151,7 @@ def _sequence(ids: bool, ego_speed: float = 4.0) -> tuple[list[Frame], list[Scen
         }
         t_ns = int(t * 1e9)
         frames.append(Frame("log", "/cam", t_ns, img, f"d{k}"))
-        descs.append(SceneDescription(_objs(visible, LABELS, ids), "annotations"))
+        descs.append(SceneDescription(objects(visible, LABELS, ids), "annotations"))
     return frames, descs
 
 
@@ -227,8 +159,8 @@ def test_the_tracker_gives_the_motion_the_logged_ids_give() -> None:
     stage = RelationsDescriber.__new__(RelationsDescriber)
     stage.options = RelationsOptions(motion_min_px=4)
     stage.source = None  # type: ignore[assignment]
-    with_ids = stage.relate(*_sequence(ids=True), _context())
-    without = stage.relate(*_sequence(ids=False), _context())
+    with_ids = stage.relate(*_sequence(ids=True), context())
+    without = stage.relate(*_sequence(ids=False), context())
     a = [[(o.label, o.attributes.get("motion")) for o in d.objects] for d in with_ids]
     b = [[(o.label, o.attributes.get("motion")) for o in d.objects] for d in without]
     assert a == b
@@ -242,7 +174,7 @@ def test_a_static_track_counts_its_seconds_and_a_gap_starts_afresh() -> None:
     stage.options = RelationsOptions(motion_min_px=4)
     stage.source = None  # type: ignore[assignment]
     frames, descs = _sequence(ids=True, ego_speed=0.0)
-    out = stage.relate(frames, descs, _context())
+    out = stage.relate(frames, descs, context())
     hydrant = [next(o for o in d.objects if o.track_id == "hydrant") for d in out]
     assert [o.attributes.get("static_s") for o in hydrant[1:4]] == ["0.5", "1.0", "1.5"]
     assert all("moving_s" not in o.attributes for o in hydrant)
@@ -252,7 +184,7 @@ def test_a_static_track_counts_its_seconds_and_a_gap_starts_afresh() -> None:
     assert held[:3] == ["0.5", "1.0", "1.5"], held
     # a frame more than motion_gap_s after the last one is not compared with it
     late = [replace(frames[-1], t_ns=frames[-1].t_ns + 10**10)]
-    again = stage.relate(late, [descs[-1]], _context())
+    again = stage.relate(late, [descs[-1]], context())
     assert all("motion" not in o.attributes for o in again[0].objects)
 
 
@@ -261,9 +193,9 @@ def test_motion_words_put_the_motion_into_the_phrase_only_when_asked() -> None:
     stage.source = None  # type: ignore[assignment]
     frames, descs = _sequence(ids=True, ego_speed=0.0)
     stage.options = RelationsOptions(motion_min_px=4)
-    quiet = stage.relate(frames[:3], descs[:3], _context())
+    quiet = stage.relate(frames[:3], descs[:3], context())
     stage.options = RelationsOptions(motion_min_px=4, motion_words=True)
-    worded = stage.relate(frames[:3], descs[:3], _context())
+    worded = stage.relate(frames[:3], descs[:3], context())
     hydrant = next(o for o in worded[2].objects if o.track_id == "hydrant")
     crosser = next(o for o in worded[2].objects if o.track_id == "crosser")
     assert hydrant.phrase.endswith("standing still for 1.0 s") and crosser.phrase.endswith("moving")
@@ -271,7 +203,7 @@ def test_motion_words_put_the_motion_into_the_phrase_only_when_asked() -> None:
     assert all("moving" not in o.phrase and "still" not in o.phrase for o in quiet[2].objects)
 
 
-def test_on_a_logged_drive_the_tracker_agrees_with_the_logged_ids(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_on_a_logged_drive_the_tracker_agrees_with_the_logged_ids(tmp_path: Path) -> None:
     """A junction drive of the evaluation corpus (a pinhole world, ids logged): its
     descriptions related with the logged ids and with the ids removed give the same motion."""
     import sys
@@ -311,3 +243,32 @@ def test_on_a_logged_drive_the_tracker_agrees_with_the_logged_ids(tmp_path) -> N
     # (a dropped detection can end an associated track a frame early)
     assert sum(x == y for x, y in both) / len(both) >= 0.97, Counter(both)
     assert len(both) / len(judged) >= 0.9
+
+
+def test_a_person_who_stood_in_the_lane_is_moving_from_the_first_step_off() -> None:
+    # the long baseline (1.5 s) is mostly standing still; the latest frame pair is not
+    img = np.zeros((H, W, 3), np.uint8)
+    static = STREET.boxes(0.0, 0.0)
+    frames, descs = [], []
+    for k in range(10):
+        t = 0.5 * k
+        x = 0.0 if t <= 3.0 else 1.4 * (t - 3.0)
+        jitter = 1.0 if k % 2 else -1.0  # box noise on the standing person, 2 px apart
+        b = project(x, 7.0, 0.5, 1.7)
+        boxes = {
+            "tree": static["tree"],
+            "lamp": static["lamp"],
+            "bin": static["bin"],
+            "person": (b[0] + jitter, b[1], b[2] + jitter, b[3]),
+        }
+        labels = {"tree": "tree", "lamp": "lamp post", "bin": "trash can", "person": "person"}
+        frames.append(Frame("log", "/cam", int(t * 1e9), img, f"d{k}"))
+        descs.append(SceneDescription(objects(boxes, labels, ids=True), "annotations"))
+    stage = RelationsDescriber.__new__(RelationsDescriber)
+    stage.options = RelationsOptions(motion_min_px=4)
+    stage.source = None  # type: ignore[assignment]
+    out = stage.relate(frames, descs, context())
+    person = [next(o for o in d.objects if o.track_id == "person") for d in out]
+    motion = [o.attributes.get("motion") for o in person]
+    assert motion[1:7] == ["static"] * 6  # the jitter is not a step
+    assert motion[7] == "moving" and person[7].attributes["moving_s"] == "0.5"
