@@ -52,8 +52,8 @@ def test_split_is_fixed_and_fit_logs_show_only_fitting_classes() -> None:
 
 def test_half_of_the_contextual_drives_log_no_track_ids() -> None:
     ctx = [d for d in (*drives(), *dev_drives()) if isinstance(d, CtxDrive)]
-    assert len(ctx) == 23
-    assert 10 <= sum(d.track_ids for d in ctx) <= 13
+    assert len(ctx) == 26
+    assert 11 <= sum(d.track_ids for d in ctx) <= 15
     for split in ("fit", "eval", "dev"):
         flags = {d.track_ids for d in ctx if d.split == split}
         assert flags == {True, False}, split
@@ -151,7 +151,7 @@ def test_dev_and_eval_contextual_logs_share_no_seed_and_no_distractor() -> None:
 
     ev = [d for d in drives() if isinstance(d, CtxDrive) and d.split == "eval"]
     dev = [d for d in dev_drives() if isinstance(d, CtxDrive)]
-    assert len(ev) == 9 and len(dev) == 11
+    assert len(ev) == 9 and len(dev) == 14
     assert {d.seed for d in ev}.isdisjoint({d.seed for d in dev})
     assert sum(bool(d.anomaly_spans) for d in dev) >= 8
     # every contextual kind eval holds is on dev too, so fusion is chosen on each of them

@@ -282,27 +282,53 @@ def _shifted(k: int) -> tuple[int, ...]:
     return tuple((i + k) % len(EVAL_V31) for i in range(len(EVAL_V31)))
 
 
-#: Each corpus version's evaluated drives as (order, seed offset) for :func:`fresh`. v4
-#: (each drive in the setting of the one 4 places on) and v5 (2 on) were each read; v6
-#: takes the first order, lexicographically, in which no drive has a setting that v3.1,
-#: v4 or v5 read it in (no shift does: each repeats one).
-FRESH: dict[str, tuple[tuple[int, ...], int]] = {
+Setting = tuple[Style, Convention, bool]  # style, convention, track ids
+
+#: v7's settings: no permutation of v3.1's settings gives every drive one it was not read
+#: in (v3.1 holds 8 distinct settings of the 12), so v7 draws from all 12 -- the first
+#: assignment, in order, where no drive repeats a setting v3.1 to v6 read it in, each
+#: style is used 3 times, each convention at least 4, and track ids are logged by 4 or 5
+#: drives, 3 of them among the 6 anomalous ones.
+V7_SETTINGS: tuple[Setting, ...] = (
+    ("labels", "json", True),
+    ("labels", "json", True),
+    ("labels", "vision_msgs", True),
+    ("short", "json", False),
+    ("short", "json", False),
+    ("short", "json", False),
+    ("long", "vision_msgs", True),
+    ("long", "vision_msgs", True),
+    ("long", "vision_msgs", False),
+)
+
+#: Each corpus version's evaluated drives as (order or settings, seed offset) for
+#: :func:`fresh`. v4 (each drive in the setting of the one 4 places on), v5 (2 on) and v6
+#: were each read; v6 takes the first order, lexicographically, in which no drive has a
+#: setting that v3.1, v4 or v5 read it in (no shift does: each repeats one); v7 takes
+#: :data:`V7_SETTINGS`.
+FRESH: dict[str, tuple[tuple[int, ...] | tuple[Setting, ...], int]] = {
     "v4": (_shifted(4), 5000),
     "v5": (_shifted(2), 10000),
     "v6": ((1, 0, 3, 2, 5, 6, 4, 8, 7), 15000),
+    "v7": (V7_SETTINGS, 20000),
 }
 #: The version written.
-EVAL_VERSION = "v6"
+EVAL_VERSION = "v7"
 
 
-def fresh(logs: Sequence[Log], order: Sequence[int], seed_offset: int) -> list[Log]:
+def fresh(
+    logs: Sequence[Log], order: Sequence[int] | Sequence[Setting], seed_offset: int
+) -> list[Log]:
     """A corpus version's evaluated drives: v3.1's scenarios with new seeds (other fill and
     noise draws), the drive ``i`` taking the style, convention and track-id setting of
-    the drive ``order[i]``, so no drive is read in the wording or the tracking path an
-    earlier version read it in."""
+    the drive ``order[i]`` (or the setting ``order[i]`` itself), so no drive is read in
+    the wording or the tracking path an earlier version read it in."""
     out = []
     for (name, _style, _conv, seed, _ids, slot), j in zip(logs, order, strict=True):
-        _n, style, conv, _s, ids, _sl = logs[j]
+        if isinstance(j, int):
+            _n, style, conv, _s, ids, _sl = logs[j]
+        else:
+            style, conv, ids = j
         out.append((name, style, conv, seed + seed_offset, ids, slot))
     return out
 
@@ -547,6 +573,47 @@ def _dev() -> list[CtxDrive]:
             t_off=21.0,
             dur=34.0,
             walk_off=True,
+        ),
+        # corpus v7: what dev lacked to show the state detector's false alarms of the v6
+        # read -- a person walking off after standing in the lane (in the other tracking
+        # path), and waiting and crossing people at a busier junction without track ids
+        _lane_blocker(
+            ("ctx_static_person_lane_b", "long", "json", 1411, True, 43),
+            "dev",
+            "ctx_static_person_lane",
+            PED_LANE,
+            x=-0.4,
+            zebra=False,
+            t_brake=9.0,
+            t_stop=13.0,
+            t_go=26.0,
+            t_off=23.0,
+            dur=36.0,
+            walk_off=True,
+        ),
+        _junction_drive(
+            ("hn_waiting_person_b", "long", "vision_msgs", 1412, False, 44),
+            "dev",
+            "nominal_hn_waiting_person",
+            dur=34.0,
+            t_brake=7.0,
+            t_stop=11.0,
+            t_go=23.0,
+            lights=((0.0, "green"), (5.0, "red"), (22.0, "green")),
+            crossing=[8.0, 9.5, 11.0, 12.5],
+            waiting=3,
+        ),
+        _junction_drive(
+            ("hn_waiting_person_c", "labels", "json", 1413, False, 45),
+            "dev",
+            "nominal_hn_waiting_person",
+            dur=34.0,
+            t_brake=8.0,
+            t_stop=12.0,
+            t_go=24.0,
+            lights=((0.0, "green"), (6.0, "red"), (23.0, "green")),
+            crossing=[9.5, 10.5, 12.0, 14.0],
+            waiting=4,
         ),
     ]
 
