@@ -57,7 +57,7 @@ if TYPE_CHECKING:
     from logscan.sections import DescribeConfig
 
 #: Bump when the relation rules or their wording change (part of the fingerprint).
-RELATIONS_VERSION = 10
+RELATIONS_VERSION = 12
 #: Context keys that mark a manipulation (table-top) scene: no ego lane there.
 TASK_KEYS = ("task", "block_color", "bowl_color")
 
@@ -91,7 +91,8 @@ class RelationsOptions:
     associate: bool = True
     #: Above this speed over the ground, in camera heights per second, an object is moving.
     motion_speed: float = 0.4
-    #: Boxes lower than this many pixels (now or in the previous frame) are not judged.
+    #: Boxes lower than this many pixels (now or in the previous frame) are not judged, nor
+    #: things on the ground whose contact is fewer rows than this below the horizon.
     motion_min_px: float = 8.0
     #: Motion is measured against the described frame this many seconds back (or the
     #: oldest within ``motion_gap_s``): a longer baseline, less box noise per metre.

@@ -100,13 +100,26 @@ def estimate_kappa(pairs: Sequence[tuple[Box, Box]], cam: Camera) -> float | Non
     """The frame pair's ``kappa``: the median over ground objects of ``(s - 1) / depth``
     (``s``: the box height ratio, ``depth``: ground contact rows below the horizon); None
     with fewer than two ground objects."""
+    got = kappa_estimate(pairs, cam)
+    return None if got is None else got[0]
+
+
+def kappa_estimate(pairs: Sequence[tuple[Box, Box]], cam: Camera) -> tuple[float, float] | None:
+    """:func:`estimate_kappa` and its standard error: the median's, from the objects'
+    spread (``1.253 * 1.4826 * MAD / sqrt(n)``). Far objects' few-pixel boxes and things
+    that move scatter the estimates; a near object's static prediction carries the error
+    times its depth."""
     ks = []
     for b0, b1 in pairs:
         depth = b1[3] - cam.horizon
         if depth <= 2.0:
             continue
         ks.append((_height(b1) / _height(b0) - 1.0) / depth)
-    return float(statistics.median(ks)) if len(ks) >= 2 else None
+    if len(ks) < 2:
+        return None
+    med = float(statistics.median(ks))
+    mad = float(statistics.median(abs(k - med) for k in ks))
+    return med, 1.253 * 1.4826 * mad / math.sqrt(len(ks))
 
 
 def ground_speed(b0: Box, b1: Box, kappa: float, dt_s: float, cam: Camera) -> float:
@@ -129,17 +142,23 @@ def _ground_offsets(b0: Box, b1: Box, kappa: float, cam: Camera) -> tuple[float,
     return across, along, contact
 
 
-def ground_significance(b0: Box, b1: Box, kappa: float, cam: Camera, noise_px: float) -> float:
+def ground_significance(
+    b0: Box, b1: Box, kappa: float, cam: Camera, noise_px: float, kappa_se: float = 0.0
+) -> float:
     """How many noise deviations an object's displacement from the static prediction is:
-    each component of :func:`_ground_offsets` divided by the deviation box coordinates
-    jittering by ``noise_px`` alone cause, combined as a root sum of squares. The scale
-    term is the noisy one far away (its deviation grows with the distance), so a walk
-    along the road is seen near the camera, a walk across it far out too."""
+    each component of :func:`_ground_offsets` divided by the deviation that box
+    coordinates jittering by ``noise_px`` and ``kappa``'s standard error ``kappa_se``
+    cause, combined as a root sum of squares. The scale term is the noisy one far away
+    (its deviation grows with the distance), so a walk along the road is seen near the
+    camera, a walk across it far out too; ``kappa``'s error weighs on the near ones."""
+    depth0 = max(b0[3] - cam.horizon, 1e-6)
     depth1 = max(b1[3] - cam.horizon, 1e-6)
     across, along, contact = _ground_offsets(b0, b1, kappa, cam)
-    s_across = math.sqrt(2.0) * noise_px / depth1
-    s_along = 2.0 * noise_px / _height(b1) * cam.focal / depth1
-    return math.sqrt((across / s_across) ** 2 + (along / s_along) ** 2 + (contact / s_across) ** 2)
+    c0 = (b0[0] + b0[2]) / 2.0 - cam.foe[0]
+    s_across = math.hypot(math.sqrt(2.0) * noise_px / depth1, kappa_se * c0)
+    s_along = math.hypot(2.0 * noise_px / _height(b1) * cam.focal / depth1, kappa_se * cam.focal)
+    s_contact = math.hypot(math.sqrt(2.0) * noise_px / depth1, kappa_se * depth0)
+    return math.sqrt((across / s_across) ** 2 + (along / s_along) ** 2 + (contact / s_contact) ** 2)
 
 
 def own_scale_speed(b0: Box, b1: Box, dt_s: float, cam: Camera) -> float:
@@ -151,6 +170,21 @@ def own_scale_speed(b0: Box, b1: Box, dt_s: float, cam: Camera) -> float:
     c1 = ((b1[0] + b1[2]) / 2.0, (b1[1] + b1[3]) / 2.0)
     px, py = fx + s * (c0[0] - fx), fy + s * (c0[1] - fy)
     return math.hypot(c1[0] - px, c1[1] - py) / _height(b1) / dt_s
+
+
+def own_scale_significance(b0: Box, b1: Box, cam: Camera, noise_px: float) -> float:
+    """How many noise deviations the displacement :func:`own_scale_speed` measures is: box
+    coordinates jittering by ``noise_px`` move the centre, and the scale they give moves
+    the predicted point by the scale's error times its distance from the focus of
+    expansion (a small signal far out to the side: several pixels)."""
+    fx, fy = cam.foe
+    s = _height(b1) / _height(b0)
+    c0 = ((b0[0] + b0[2]) / 2.0, (b0[1] + b0[3]) / 2.0)
+    c1 = ((b1[0] + b1[2]) / 2.0, (b1[1] + b1[3]) / 2.0)
+    dist = math.hypot(c1[0] - fx - s * (c0[0] - fx), c1[1] - fy - s * (c0[1] - fy))
+    s_rel = math.sqrt(2.0) * noise_px * math.hypot(1.0 / _height(b0), 1.0 / _height(b1))
+    sigma = math.hypot(math.hypot(c0[0] - fx, c0[1] - fy) * s * s_rel, math.sqrt(2.0) * noise_px)
+    return dist / sigma
 
 
 @dataclass(frozen=True)
@@ -216,18 +250,20 @@ def _judge(
             continue
         pairs[i] = (b0, o.box)
     ground = [p for i, p in pairs.items() if hosts[i] is None and p[1][3] > cam.horizon + 2.0]
-    kappa = estimate_kappa(ground, cam)
+    est = kappa_estimate(ground, cam)
+    kappa, kappa_se = est if est is not None else (None, 0.0)
     out: dict[int, tuple[bool, float]] = {}
     for i, (b0, b1) in pairs.items():
         if b1[3] > cam.horizon + 2.0:
-            if kappa is None:
-                continue
+            if kappa is None or min(b0[3], b1[3]) - cam.horizon < rule.min_px:
+                continue  # (far out on the ground: a pixel is most of its distance)
             v = ground_speed(b0, b1, kappa, dt, cam)
-            z = ground_significance(b0, b1, kappa, cam, rule.noise_px)
+            z = ground_significance(b0, b1, kappa, cam, rule.noise_px, kappa_se)
             out[i] = (v > rule.speed and z > rule.sigmas, v)
         else:
             v = own_scale_speed(b0, b1, dt, cam)
-            out[i] = (v > rule.speed, v)
+            z = own_scale_significance(b0, b1, cam, rule.noise_px)
+            out[i] = (v > rule.speed and z > rule.sigmas, v)
     return out, kappa
 
 
@@ -329,7 +365,9 @@ __all__ = [
     "estimate_kappa",
     "ground_significance",
     "ground_speed",
+    "kappa_estimate",
     "motions",
+    "own_scale_significance",
     "own_scale_speed",
     "sideways_step",
 ]

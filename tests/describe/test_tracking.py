@@ -30,7 +30,9 @@ from logscan.describe.tracking import (
     TrackState,
     advance,
     estimate_kappa,
+    ground_significance,
     ground_speed,
+    kappa_estimate,
     motions,
 )
 from logscan.records import Frame, SceneDescription
@@ -86,12 +88,16 @@ def test_a_lead_car_at_the_ego_speed_moves_though_its_box_stands_still() -> None
 
 def test_a_carried_object_counts_its_seconds_as_the_other_motions_do() -> None:
     # a cone riding on a lead car at the ego speed: carried for as long as the car moves
+    # (static things enough for kappa throughout: with one beside the car, the two
+    # disagree, and kappa's error leaves nothing near judged moving)
     world = World(
         {
             "tree": (-5.0, 26.0, 1.5, 4.0, 0.0, 0.0),
             "lamp": (4.5, 22.0, 0.3, 4.5, 0.0, 0.0),
             "car": (0.0, 12.0, 1.8, 1.5, 0.0, 8.0),
             "cone": (0.0, 12.0, 0.4, 0.7, 0.0, 8.0),
+            "bin": (-4.5, 40.0, 0.6, 1.0, 0.0, 0.0),
+            "wall": (6.0, 45.0, 3.0, 2.0, 0.0, 0.0),
         }
     )
     labels = {k: k for k in world.things}
@@ -272,3 +278,49 @@ def test_a_person_who_stood_in_the_lane_is_moving_from_the_first_step_off() -> N
     motion = [o.attributes.get("motion") for o in person]
     assert motion[1:7] == ["static"] * 6  # the jitter is not a step
     assert motion[7] == "moving" and person[7].attributes["moving_s"] == "0.5"
+
+
+def test_kappa_carries_its_standard_error_into_the_static_prediction_of_near_things() -> None:
+    # exact pinhole boxes: every ground object gives the same kappa, and no error
+    b0, b1 = STREET.boxes(0.0, 6.0), STREET.boxes(0.5, 6.0)
+    pairs = [(b0[k], b1[k]) for k in ("tree", "lamp", "hydrant", "bin")]
+    kappa, se = kappa_estimate(pairs, CAM)  # type: ignore[misc]
+    assert kappa == pytest.approx(3.0 / (F * CAM_H), rel=0.05) and se == pytest.approx(0, abs=1e-9)
+    # far boxes a pixel off scatter the estimates: the median's error is no longer 0
+    off = [(a, (b[0], b[1] - 1.0, b[2], b[3])) for a, b in pairs[2:]]
+    assert kappa_estimate(pairs[:2] + off, CAM)[1] > 0  # type: ignore[index]
+    # a near static thing judged with kappa 30 % off: many deviations of the box noise
+    # alone, within a few of the box noise and the error together
+    near0, near1 = project(1.0, 8.0, 0.5, 1.7), project(1.0, 5.0, 0.5, 1.7)
+    k = 3.0 / (F * CAM_H)
+    assert ground_significance(near0, near1, 1.3 * k, CAM, 1.0) > 3.0
+    assert ground_significance(near0, near1, 1.3 * k, CAM, 1.0, kappa_se=0.3 * k) < 3.0
+
+
+def test_a_thing_far_out_on_the_ground_is_not_judged_but_counts_for_kappa() -> None:
+    # a building 40 m out: its box is tall, but its ground contact is 5 px below the
+    # horizon, where a pixel is a fifth of its distance
+    world = World({**STREET.things, "building": (-9.0, 40.0, 8.0, 10.0, 0.0, 0.0)})
+    labels = {**LABELS, "building": "building"}
+    b0, b1 = world.boxes(0.0, 6.0), world.boxes(1.0, 6.0)
+    assert b1["building"][3] - HORIZON < 8 and b1["building"][3] - b1["building"][1] > 30
+    state = _state(b0, labels)
+    objs = objects(b1, labels, ids=True)
+    got, _ = motions(objs, [None] * len(objs), state, 1_000_000_000, CAM, MotionRule(min_px=8))
+    motion = {o.track_id: g.get("motion") for o, g in zip(objs, got, strict=True)}
+    assert motion["building"] is None
+    assert motion["tree"] == "static" and motion["crosser"] == "moving"
+
+
+def test_a_signal_above_the_road_is_moving_only_beyond_its_scale_noise() -> None:
+    # judged by its own scale: a pixel more of height, 60 px out from the focus of
+    # expansion, moves the predicted point by 7 px
+    sign0 = (150.0, 20.0, 156.0, 38.0)
+    state = _state({"sign": sign0}, {"sign": "traffic light"})
+
+    def judged(b1: tuple[float, float, float, float]) -> str | None:
+        obj = objects({"sign": b1}, {"sign": "traffic light"}, ids=True)
+        return motions(obj, [None], state, 500_000_000, CAM, RULE)[0][0].get("motion")
+
+    assert judged((150.0, 19.0, 156.0, 39.0)) == "static"  # box noise (speed 0.68 > 0.4)
+    assert judged((175.0, 20.0, 181.0, 38.0)) == "moving"  # 25 px sideways
