@@ -63,7 +63,7 @@ def _described(path: Path) -> list:  # type: ignore[type-arg]
     [
         ("junction_01", "vision_msgs", True),
         ("junction_03", "vision_msgs", False),
-        ("ctx_officer_stop_green", "json", True),
+        ("ctx_cone_crossing", "json", True),
         ("junction_02", "json", False),
     ],
 )

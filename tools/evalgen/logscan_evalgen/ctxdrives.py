@@ -301,19 +301,47 @@ V7_SETTINGS: tuple[Setting, ...] = (
     ("long", "vision_msgs", False),
 )
 
+#: v8's settings, by v7's rule with v7's read added to those each drive may not repeat.
+V8_SETTINGS: tuple[Setting, ...] = (
+    ("labels", "vision_msgs", True),
+    ("labels", "json", False),
+    ("labels", "vision_msgs", False),
+    ("short", "json", True),
+    ("short", "json", True),
+    ("long", "json", False),
+    ("short", "vision_msgs", True),
+    ("long", "vision_msgs", False),
+    ("long", "json", True),
+)
+
+#: v9's settings, by the same rule with v8's read added.
+V9_SETTINGS: tuple[Setting, ...] = (
+    ("short", "json", False),
+    ("labels", "vision_msgs", True),
+    ("short", "json", True),
+    ("labels", "json", True),
+    ("labels", "json", False),
+    ("long", "vision_msgs", False),
+    ("long", "vision_msgs", False),
+    ("long", "json", True),
+    ("short", "vision_msgs", True),
+)
+
 #: Each corpus version's evaluated drives as (order or settings, seed offset) for
 #: :func:`fresh`. v4 (each drive in the setting of the one 4 places on), v5 (2 on) and v6
 #: were each read; v6 takes the first order, lexicographically, in which no drive has a
-#: setting that v3.1, v4 or v5 read it in (no shift does: each repeats one); v7 takes
-#: :data:`V7_SETTINGS`.
+#: setting that v3.1, v4 or v5 read it in (no shift does: each repeats one); v7 and v8
+#: (both read) and v9 take :data:`V7_SETTINGS`, :data:`V8_SETTINGS`, :data:`V9_SETTINGS`.
 FRESH: dict[str, tuple[tuple[int, ...] | tuple[Setting, ...], int]] = {
     "v4": (_shifted(4), 5000),
     "v5": (_shifted(2), 10000),
     "v6": ((1, 0, 3, 2, 5, 6, 4, 8, 7), 15000),
     "v7": (V7_SETTINGS, 20000),
+    "v8": (V8_SETTINGS, 25000),
+    "v9": (V9_SETTINGS, 30000),
 }
 #: The version written.
-EVAL_VERSION = "v7"
+EVAL_VERSION = "v9"
 
 
 def fresh(

@@ -104,9 +104,9 @@ def ctx_episodes() -> list[Episode]:
         ("orange", "teal", "red", "yellow"),
         ("white", "blue", "green", "red"),
     ]
-    # seeds 900+ until corpus v4, 10900+ in v5, 15900+ in v6; each version draws them
-    # afresh, as it does the drives
-    evaluated = _eps("eval", 20900, LOOKALIKE, NEUTRAL_CTX, tasks)
+    # seeds 900+ until corpus v4, then 10900+, 15900+, 20900+ and 25900+ in v5 to v8;
+    # each version draws them afresh, as it does the drives
+    evaluated = _eps("eval", 30900, LOOKALIKE, NEUTRAL_CTX, tasks)
     return with_instructions([fit, *evaluated], offset=2)
 
 

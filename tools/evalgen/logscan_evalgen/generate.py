@@ -85,9 +85,9 @@ what it looks like. Half of these drives log no track ids (`"track_ids": false`:
   standing still in the ego lane while the ego car waits in front of it)
 - eval/drive, hard negatives (scenario `nominal_hn_*`, no interval): `hn_officer_red`,
   `hn_cone_truck` (cones on a moving truck bed), `hn_waiting_person` (static at the kerb)
-- corpus v7: these 9 drives are v3.1's scenarios with new seeds, each in a style,
+- corpus v9: these 9 drives are v3.1's scenarios with new seeds, each in a style,
   convention and track-id setting that no earlier version read it in (`ctxdrives.FRESH`;
-  v4, v5 and v6 had been read), and the 4 label-only episodes below take new seeds too
+  v4 to v8 had been read), and the 4 label-only episodes below take new seeds too
 - eval/manip, label-only: `ctx_lookalike_01`/`_02` (a "mug" / "teacup" in the bowl's
   colour: semantic), `ctx_neutral_01`/`_02` ("stapler", "scissors": neutral)
 
