@@ -13,12 +13,14 @@ same for every static ground object of a frame pair). The stage estimates ``kapp
 frame pair as the median over the ground objects, predicts where each object's ground
 contact would be had it stood still, and turns the difference into a speed over the ground
 in camera heights per second (``focal``, as a share of the image width, converts the scale
-difference): above ``motion_speed`` an object is ``moving``, else ``static``. Objects on
-another one that moves with it are ``carried`` (its motion is its carrier's); objects
+difference): above ``motion_speed``, and 3 deviations of the box noise and of
+``kappa``'s standard error from static, an object is ``moving``, else ``static``. Objects
+on another one that moves with it are ``carried`` (its motion is its carrier's); objects
 above the horizon (a signal on its pole: its ground contact is not in view) are judged by
-their own scale alone; boxes touching the image border, smaller than ``motion_min_px``,
-or without a previous box are not judged (no ``motion`` attribute: unknown, never
-``static`` by default). Motion is measured over a ``motion_baseline_s`` baseline (less
+their own scale alone, with its noise; boxes touching the image border, lower than
+``motion_min_px``, with their ground contact fewer than ``motion_min_px`` rows below the
+horizon (a pixel is most of their distance), or without a previous box are not judged (no
+``motion`` attribute: unknown, never ``static`` by default). Motion is measured over a ``motion_baseline_s`` baseline (less
 box noise per metre); one the baseline calls static is ``moving`` where the latest frame
 pair alone shows it stepping sideways (:func:`sideways_step`), since a baseline mostly
 spent standing lags a start by up to its length. Seen from above (a table top) there is
