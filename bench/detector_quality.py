@@ -157,7 +157,7 @@ def fused_flags(
 ) -> np.ndarray:
     """The fused flag of every step, as a scan fuses it (unobserved steps count as not flagged)."""
     from logscan.config import ScanConfig
-    from logscan.pipeline.stages import fuse_scored
+    from logscan.pipeline.policies import fuse_scored
 
     cfg = ScanConfig()
     fused = [d for d in ScanConfigFused(domain) if d in bundle.detectors]

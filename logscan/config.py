@@ -38,7 +38,7 @@ else:  # pragma: no cover
 @dataclass(frozen=True)
 class FusionConfig:
     """``[fusion]``: how the fused detectors' flags become one flag per frame (the scan
-    fuses with it as it is: :func:`logscan.pipeline.stages.fuse_scored`)."""
+    fuses with it as it is: :func:`logscan.pipeline.policies.fuse_scored`)."""
 
     mode: Literal["any", "k_of_n", "weighted"] = "any"
     k: int = 2

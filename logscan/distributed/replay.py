@@ -10,9 +10,10 @@ from typing import TYPE_CHECKING
 from logscan.errors import LogscanError
 from logscan.models import profile_of
 from logscan.pipeline._batching import batched
+from logscan.pipeline.cached import cached_map
 from logscan.pipeline.context import ScanContext
 from logscan.pipeline.log_scan import cameras_of
-from logscan.pipeline.stages import DescribeStage, cached_map
+from logscan.pipeline.stages import DescribeStage
 
 if TYPE_CHECKING:
     from logscan.outputs.sinks import OutputSink

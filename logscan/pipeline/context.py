@@ -2,7 +2,7 @@
 
 :meth:`ScanContext.from_config` is the only reader of ``ScanConfig`` in the
 scan: it turns the config into typed settings (:class:`ScanSettings`,
-:class:`~logscan.config.FusionConfig`, :class:`~logscan.pipeline.stages.Cascade`)
+:class:`~logscan.config.FusionConfig`, :class:`~logscan.pipeline.policies.Cascade`)
 and builds the stage objects — describer, LLM backend (wrapped in a shared
 rate limiter where one is given) and monitors, detector bundles — lazily, so a
 scan of zero logs loads no model. ``scan_log`` and the executors read the
@@ -22,8 +22,9 @@ from logscan.config import FusionConfig, ScanConfig
 from logscan.errors import ConfigError
 from logscan.logs.policy import SamplingPolicy
 from logscan.models import ModelStore
+from logscan.pipeline.policies import Cascade
 from logscan.pipeline.run import NullProgress, Progress
-from logscan.pipeline.stages import Cascade, describe_fingerprint
+from logscan.pipeline.stages import describe_fingerprint
 
 if TYPE_CHECKING:
     from logscan.describe.base import Describer

@@ -4,7 +4,7 @@ Pure of output concerns: frames stream to the given sinks (``on_frame``) and
 the log's :class:`~logscan.pipeline.records.LogResult` comes back; which outputs
 exist, and when a log is done, is the executor's business. Frames are streamed
 in batches so memory does not grow with log length; every stage goes through
-:func:`~logscan.pipeline.stages.cached_map`.
+:func:`~logscan.pipeline.cached.cached_map`.
 """
 
 from __future__ import annotations
@@ -27,8 +27,10 @@ from logscan.intervals import flag_reasons
 from logscan.llm.streaming import totals
 from logscan.models import profile_of
 from logscan.pipeline._batching import TRIM, batched
+from logscan.pipeline.cached import cached_map
 from logscan.pipeline.context import ScanContext
 from logscan.pipeline.outcomes import skip_of
+from logscan.pipeline.policies import fuse_scored
 from logscan.pipeline.records import LogOutcome, LogResult, LogSkipped, LogStats, ScoredFrame
 from logscan.pipeline.run import verdict_progress
 from logscan.pipeline.stages import (
@@ -37,8 +39,6 @@ from logscan.pipeline.stages import (
     DetectStage,
     FeatureStage,
     JudgeStage,
-    cached_map,
-    fuse_scored,
     threshold_of,
 )
 from logscan.records import FrameResult, LogInfo, PerceptionLink, Reason, TopicInfo, Verdict

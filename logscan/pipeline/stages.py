@@ -1,4 +1,4 @@
-"""The scan's stages behind one protocol, one cache policy, and the cascade and fusion policies.
+"""The scan's stages behind one protocol and one cache policy.
 
 A :class:`Stage` maps a batch of items to outputs. It names its cache
 namespace, a fingerprint of what computes (describer, detector bundle, monitor),
@@ -7,35 +7,31 @@ the content keys an item's output is stored under, and ``compute``.
 whose keys all hit is decoded, the rest are computed in one call and stored.
 describe (:class:`DescribeStage`), detect (:class:`DetectStage`, one per
 detector kind so image detectors share one backbone pass) and judge
-(:class:`JudgeStage`) all run through it.
+(:class:`JudgeStage`) all run through it. The cascade and fusion policies that decide
+between them are in :mod:`logscan.pipeline.policies`.
 """
 
 from __future__ import annotations
 
 import dataclasses
 import json
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Literal, Protocol, TypeVar, runtime_checkable
+from typing import TYPE_CHECKING, Literal, Protocol, runtime_checkable
 
 from logscan import __version__
-from logscan.cache import Cache, make_key
+from logscan.cache import make_key
 from logscan.codec import description_from_json, description_to_json
-from logscan.records import DetectorScore, Frame, Reason, SceneDescription, Verdict
+from logscan.records import Frame, Reason, SceneDescription, Verdict
 
 if TYPE_CHECKING:
     import numpy as np
 
-    from logscan.config import FusionConfig
     from logscan.describe.base import DescribeContext, Describer
     from logscan.detectors import DetectorBundle
     from logscan.detectors.base import BaseDetector
     from logscan.detectors.features import FeatureExtractor
     from logscan.llm import Monitor
-
-In = TypeVar("In", contravariant=True)
-Out = TypeVar("Out")
 
 #: Namespaces of the shared cache.
 NS_DESCRIBE = "describe"
@@ -49,90 +45,6 @@ def threshold_of(det: BaseDetector) -> float:
     A score flags when ``score - offset_ > 0``, i.e. ``score > threshold_of(det)``.
     """
     return float(det.offset_)
-
-
-class Stage(Protocol[In, Out]):
-    """One step of the scan over a batch of items."""
-
-    #: The cache namespace its outputs are stored in.
-    namespace: str
-
-    @property
-    def fingerprint(self) -> str:
-        """What computes the outputs (model, settings): part of every content key."""
-        ...
-
-    def keys(self, item: In) -> tuple[str, ...] | None:
-        """The content keys ``item``'s output is stored under; ``None``: never cached here."""
-        ...
-
-    def compute(self, items: Sequence[In]) -> list[Out]:
-        """The outputs of ``items``, one each, in order."""
-        ...
-
-    def encode(self, out: Out) -> tuple[bytes, ...]:
-        """``out`` as one value per key of :meth:`keys`."""
-        ...
-
-    def decode(self, values: Sequence[bytes]) -> Out:
-        """The output stored as ``values`` (one per key)."""
-        ...
-
-    # Optional: ``finish(items, outputs) -> outputs``, applied by :func:`cached_map` to every
-    # batch's outputs, computed or read from the cache (what depends on the items' order).
-
-
-@dataclass(frozen=True)
-class MapCount:
-    """What one :func:`cached_map` call did, counted per stored value (key)."""
-
-    computed: int = 0
-    hits: int = 0
-
-
-def cached_map(
-    stage: Stage[In, Out], items: Sequence[In], cache: Cache
-) -> tuple[list[Out], MapCount]:
-    """``stage.compute`` over ``items`` through ``cache``: hits decoded, misses computed and stored.
-
-    An item counts as a hit only when every one of its keys is stored. Items
-    without keys (``None``) are always computed (and count one computation each).
-    A stage's optional ``finish(items, outputs)`` then runs over the whole batch, hits
-    included.
-    """
-    out: list[Out | None] = [None] * len(items)
-    missing: list[int] = []
-    keys: list[tuple[str, ...] | None] = [stage.keys(it) for it in items]
-    hits = 0
-    for i, ks in enumerate(keys):
-        if ks is None:
-            missing.append(i)
-            continue
-        values = [cache.get(stage.namespace, k) for k in ks]
-        if any(v is None for v in values):
-            missing.append(i)
-            continue
-        out[i] = stage.decode([v for v in values if v is not None])
-        hits += len(ks)
-    computed = 0
-    if missing:
-        fresh = stage.compute([items[i] for i in missing])
-        entries: list[tuple[str, bytes]] = []
-        for i, value in zip(missing, fresh, strict=True):
-            out[i] = value
-            ks = keys[i]
-            if ks is None:
-                computed += 1
-                continue
-            computed += len(ks)
-            entries.extend(zip(ks, stage.encode(value), strict=True))
-        if entries:
-            cache.put_many(stage.namespace, entries)
-    done = [o for o in out if o is not None]
-    finish = getattr(stage, "finish", None)
-    if finish is not None:
-        done = finish(items, done)
-    return done, MapCount(computed, hits)
 
 
 # --------------------------------------------------------------------------- describe
@@ -444,76 +356,16 @@ class JudgeStage:
         raise NotImplementedError("JudgeStage outputs are cached by the monitor")
 
 
-# --------------------------------------------------------------------------- policies
-@dataclass(frozen=True)
-class Cascade:
-    """Which frames the LLM is asked about: only those the fast detectors find worth it.
-
-    A frame is worth asking when any detector did not score it, any score is past
-    its threshold, or a text detector's score is past ``margin`` x its threshold.
-    """
-
-    margin: float = 0.8
-
-    def worth_asking(
-        self, scores: Mapping[str, float], detectors: Mapping[str, BaseDetector]
-    ) -> bool:
-        for name, score in scores.items():
-            det = detectors[name]
-            thr = threshold_of(det)
-            if math.isnan(score):
-                return True
-            if score > thr:
-                return True
-            if det.kind == "text" and score > self.margin * thr:
-                return True
-        return False
-
-
-def fuse_scored(
-    fusion: FusionConfig,
-    scores: Sequence[Mapping[str, float]],
-    no_source: Sequence[bool],
-    verdicts: Sequence[Verdict | None],
-    detectors: Mapping[str, BaseDetector],
-    *,
-    fused: Sequence[str],
-    known: Sequence[str],
-) -> tuple[list[tuple[DetectorScore, ...]], list[bool | None]]:
-    """Per frame, its detector scores and fused flag (``None``: no fused detector observed it),
-    fused the way ``[fusion]`` says."""
-    from logscan.fuse import fuse_frames  # numpy: not loaded by a rescan that reuses every log
-
-    return fuse_frames(
-        scores,
-        no_source,
-        verdicts,
-        {d: threshold_of(det) for d, det in detectors.items()},
-        fused=fused,
-        image_detectors=[d for d, det in detectors.items() if det.kind == "image"],
-        known=known,
-        mode=fusion.mode,
-        k=fusion.k,
-        weights=dict(fusion.weights) or None,
-        weighted_threshold=fusion.weighted_threshold,
-    )
-
-
 __all__ = [
     "NS_DESCRIBE",
     "NS_DETECT",
     "NS_FEATURES",
-    "Cascade",
     "DescribeStage",
     "DetectItem",
     "DetectStage",
     "FeatureStage",
     "JudgeStage",
-    "MapCount",
     "Scored",
-    "Stage",
-    "cached_map",
     "describe_fingerprint",
-    "fuse_scored",
     "threshold_of",
 ]

@@ -4,7 +4,7 @@ Work is already done at three levels, each keyed by content:
 
 * **stage results** (a frame's description, a detector's score, an LLM answer) live in
   the content-keyed :class:`~logscan.cache.Cache`, which every stage reaches through
-  :func:`~logscan.pipeline.stages.cached_map`;
+  :func:`~logscan.pipeline.cached.cached_map`;
 * **logs**: a log whose content fingerprint and the scan settings are unchanged is not
   opened again; its stored part (:mod:`~logscan.pipeline.incremental`) is its outcome;
 * **outputs**: when every log was reused or skipped and the run's inputs are unchanged,

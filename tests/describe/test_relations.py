@@ -282,7 +282,8 @@ def test_relations_over_a_cached_source_relates_cache_hits_too(tmp_path: Path) -
     a full scan then reads that half from the cache and must still relate its first frame
     to the one before it, as a scan without a cache does."""
     from logscan.cache import Cache
-    from logscan.pipeline.stages import DescribeStage, cached_map
+    from logscan.pipeline.cached import cached_map
+    from logscan.pipeline.stages import DescribeStage
 
     path = _label_only_log(tmp_path, carried=True)
     source = make_describer("annotations")

@@ -25,7 +25,8 @@ from logscan.outputs.tables import (
     results_frame,
     results_from_frame,
 )
-from logscan.pipeline.stages import DetectItem, DetectStage, cached_map, threshold_of
+from logscan.pipeline.cached import cached_map
+from logscan.pipeline.stages import DetectItem, DetectStage, threshold_of
 from logscan.records import (
     DetectorScore,
     Frame,

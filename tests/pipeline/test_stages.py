@@ -1,94 +1,13 @@
-"""cached_map, the Stage protocol's one cache policy; the cascade policy; LogStats addition."""
+"""LogStats addition; the describe stage's cache keys (``pipeline.stages``)."""
 
 from __future__ import annotations
 
-import json
-from collections.abc import Sequence
-from dataclasses import dataclass, field
-
-import numpy as np
 import pytest
 
 from logscan.cache import Cache
+from logscan.pipeline.cached import cached_map
 from logscan.pipeline.records import LogResult, LogStats
-from logscan.pipeline.stages import Cascade, cached_map
 from logscan.records import FrameResult, Interval
-
-
-@dataclass
-class Squares:
-    """A toy stage: n -> n*n, stored under one key per item (two for ``pair``)."""
-
-    namespace: str = "toy"
-    pair: bool = False
-    calls: list[list[int]] = field(default_factory=list)
-
-    @property
-    def fingerprint(self) -> str:
-        return "sq-v1"
-
-    def keys(self, item: int) -> tuple[str, ...] | None:
-        if item < 0:
-            return None
-        return (f"{item}", f"{item}b") if self.pair else (f"{item}",)
-
-    def compute(self, items: Sequence[int]) -> list[int]:
-        self.calls.append(list(items))
-        return [i * i for i in items]
-
-    def encode(self, out: int) -> tuple[bytes, ...]:
-        return tuple(json.dumps(out).encode() for _ in range(2 if self.pair else 1))
-
-    def decode(self, values: Sequence[bytes]) -> int:
-        return int(json.loads(values[0]))
-
-
-def test_cached_map_computes_misses_once_and_reads_hits_back() -> None:
-    cache, stage = Cache(None), Squares()
-    out, count = cached_map(stage, [3, 1, 3], cache)
-    assert out == [9, 1, 9] and count.computed == 3 and count.hits == 0
-    out, count = cached_map(stage, [1, 2, 3], cache)
-    assert out == [1, 4, 9] and stage.calls[-1] == [2]
-    assert count.computed == 1 and count.hits == 2
-
-
-def test_cached_map_counts_per_key_and_recomputes_a_partial_hit() -> None:
-    cache, stage = Cache(None), Squares(pair=True)
-    cached_map(stage, [5], cache)
-    cache.clear("toy")
-    cache.put("toy", "5", b"25")  # one of the item's two keys only
-    out, count = cached_map(stage, [5], cache)
-    assert out == [25] and stage.calls[-1] == [5]
-    assert count.computed == 2 and count.hits == 0
-
-
-def test_cached_map_never_caches_items_without_keys() -> None:
-    cache, stage = Cache(None), Squares()
-    for _ in range(2):
-        out, count = cached_map(stage, [-2, 4], cache)
-    assert out == [4, 16] and stage.calls[-1] == [-2]
-    assert count.computed == 1 and count.hits == 1
-    assert {s.namespace: s.entries for s in cache.stats()} == {"toy": 1}
-
-
-def test_cached_map_of_nothing_computes_nothing() -> None:
-    stage = Squares()
-    assert cached_map(stage, [], Cache(None))[0] == [] and stage.calls == []
-
-
-@dataclass
-class Det:
-    offset_: float
-    kind: str
-
-
-def test_cascade_asks_about_unscored_past_threshold_and_near_text_scores() -> None:
-    dets = {"img": Det(1.0, "image"), "txt": Det(1.0, "text")}
-    c = Cascade(margin=0.8)
-    assert c.worth_asking({"img": np.nan, "txt": 0.1}, dets)  # type: ignore[arg-type]
-    assert c.worth_asking({"img": 1.5, "txt": 0.1}, dets)  # type: ignore[arg-type]
-    assert c.worth_asking({"img": 0.1, "txt": 0.85}, dets)  # type: ignore[arg-type]
-    assert not c.worth_asking({"img": 0.85, "txt": 0.5}, dets)  # type: ignore[arg-type]
 
 
 def test_log_stats_add_up_counters_lines_and_models() -> None:
