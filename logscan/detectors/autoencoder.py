@@ -35,9 +35,9 @@ from logscan.detectors.base import (
     DEFAULT_QUANTILE,
     BaseDetector,
     InputKind,
-    as_images,
     ratio_text,
 )
+from logscan.detectors.inputs import as_images
 from logscan.errors import DetectorError
 from logscan.records import Reason
 

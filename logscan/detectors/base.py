@@ -31,6 +31,7 @@ import numpy as np
 
 from logscan._io import atomic_path, atomic_write_bytes, atomic_write_text
 from logscan.detectors.calibration import calibration_folds, calibration_split
+from logscan.detectors.inputs import take
 from logscan.detectors.options import check_fraction, check_quantile, options_type
 from logscan.errors import DetectorError
 from logscan.records import Reason
@@ -408,35 +409,6 @@ def _count(X: Any) -> int:
     return len(X)
 
 
-def take(X: Any, idx: np.ndarray) -> Any:
-    """Rows ``idx`` of validated input: an array, features (``.take``) or a list."""
-    if isinstance(X, np.ndarray):
-        return X[idx]
-    if hasattr(X, "take"):
-        return X.take(idx)
-    return [X[int(i)] for i in idx]
-
-
-def as_images(batch: Any, who: str) -> list[np.ndarray]:
-    """Validate uint8 RGB frames: an ``(N, H, W, 3)`` array or a list of ``(H, W, 3)``."""
-    if isinstance(batch, np.ndarray) and batch.ndim == 3:
-        batch = batch[None]
-    frames = list(batch)
-    for i, img in enumerate(frames):
-        if (
-            not isinstance(img, np.ndarray)
-            or img.ndim != 3
-            or img.shape[-1] != 3
-            or img.dtype != np.uint8
-        ):
-            shape = getattr(img, "shape", None)
-            raise DetectorError(
-                f"detector {who!r}: frame {i} is not uint8 RGB (H, W, 3): "
-                f"{getattr(img, 'dtype', type(img))} {shape}"
-            )
-    return frames
-
-
 __all__ = [
     "CALIBRATION_BINS",
     "DEFAULT_CALIBRATION_FRACTION",
@@ -446,7 +418,5 @@ __all__ = [
     "Detector",
     "DetectorKind",
     "InputKind",
-    "as_images",
     "ratio_text",
-    "take",
 ]

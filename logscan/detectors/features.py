@@ -26,7 +26,8 @@ from torch import nn
 
 from logscan._io import sha256_file
 from logscan.detectors._nets.efficientnet import FEATURE_DIM, EfficientNetLite0
-from logscan.detectors.base import BaseDetector, InputKind, as_images
+from logscan.detectors.base import BaseDetector, InputKind
+from logscan.detectors.inputs import as_images
 from logscan.detectors.onnx_runtime import BackboneSession, resolve_runtime
 from logscan.errors import DetectorError
 

@@ -17,8 +17,9 @@ from conftest import frames, gaussian_features
 
 from logscan.config import DEFAULT_PROFILES, PROFILES
 from logscan.detectors import DETECTORS, Detector, get_detector
-from logscan.detectors.base import BaseDetector, take
+from logscan.detectors.base import BaseDetector
 from logscan.detectors.calibration import calibration_split
+from logscan.detectors.inputs import take
 from logscan.errors import DetectorError
 from logscan.records import Reason, SceneDescription, SceneObject
 from logscan.sections import DetectConfig
