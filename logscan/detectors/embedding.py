@@ -39,7 +39,7 @@ the same noun in another colour (nominal or basic).
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import Any, ClassVar, NamedTuple
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -47,6 +47,7 @@ from logscan.detectors.base import (
     DEFAULT_CALIBRATION_FRACTION,
     DEFAULT_QUANTILE,
 )
+from logscan.detectors.embedding_reasons import TargetHead, novelty_reasons, target_reasons
 from logscan.detectors.embedding_relevance import (
     BASIC_COLOUR_TERMS,
     DRIVING_REACTIVE,
@@ -72,27 +73,6 @@ from logscan.detectors.text import (
 from logscan.detectors.text_detector import TextDetector
 from logscan.errors import DetectorError
 from logscan.records import Reason, SceneDescription, SceneObject
-
-#: At most this many object reasons per description (the most distant first).
-MAX_REASONS = 5
-
-
-class _TargetHead(NamedTuple):
-    """The target score's view of one description: its task ``targets``, the candidate
-    objects (a logged colour, not a task object) with their texts and novelty, the indices
-    of the ``novel`` ones (novelty above ``novelty_gate``) and each target's contrast for
-    those (targets x novel objects; no columns where none is novel)."""
-
-    targets: tuple[str, ...]
-    objs: list[SceneObject]
-    texts: list[str]
-    nov: np.ndarray
-    novel: list[int]
-    contrast: np.ndarray
-
-
-def _num(x: float) -> str:
-    return f"{x:.3g}"
 
 
 class EmbeddingDetector(TextDetector):
@@ -288,11 +268,11 @@ class EmbeddingDetector(TextDetector):
             total += sim
         return total
 
-    def _target_head(self, desc: SceneDescription) -> _TargetHead:
-        """What the target score judges in one description (see :class:`_TargetHead`)."""
+    def target_head(self, desc: SceneDescription) -> TargetHead:
+        """What the target score judges in one description (see :class:`TargetHead`)."""
         targets = task_targets(desc.context)
         if not targets or not desc.objects:
-            return _TargetHead(targets, [], [], np.zeros(0), [], np.zeros((len(targets), 0)))
+            return TargetHead(targets, [], [], np.zeros(0), [], np.zeros((len(targets), 0)))
         # Task objects (their label names a target) are what the task is about, never
         # distractors; an object without a logged colour has no colour to contrast
         # (the resemblance detector judges its class).
@@ -301,15 +281,15 @@ class EmbeddingDetector(TextDetector):
         nov = self.object_novelty(texts) if texts else np.zeros(0)
         novel = [j for j in range(len(texts)) if nov[j] > self.novelty_gate]
         if not novel:
-            return _TargetHead(targets, objs, texts, nov, novel, np.zeros((len(targets), 0)))
+            return TargetHead(targets, objs, texts, nov, novel, np.zeros((len(targets), 0)))
         emb = self.encoder().encode([texts[j] for j in novel]).astype(np.float64)
         contrast = np.stack([self._contrast(emb, t) for t in targets])
-        return _TargetHead(targets, objs, texts, nov, novel, contrast)
+        return TargetHead(targets, objs, texts, nov, novel, contrast)
 
     def _target_scores(self, descs: Sequence[SceneDescription]) -> np.ndarray:
         out = np.zeros(len(descs), dtype=np.float64)
         for i, d in enumerate(descs):
-            contrast = self._target_head(d).contrast
+            contrast = self.target_head(d).contrast
             if contrast.size:
                 out[i] = max(0.0, float(contrast.max()))
         return out
@@ -345,8 +325,8 @@ class EmbeddingDetector(TextDetector):
         out: list[list[Reason]] = []
         for i in idx:
             d = descs[i]
-            explain_one = self._explain_target if self._uses_targets(d) else self._explain_novelty
-            reasons = explain_one(d)
+            explain_one = target_reasons if self._uses_targets(d) else novelty_reasons
+            reasons = explain_one(self, d)
             if not reasons:
                 score = float(self._score([d])[0])
                 what = "no objects" if not d.objects else "nothing unlike the nominal scenes"
@@ -360,114 +340,6 @@ class EmbeddingDetector(TextDetector):
                 ]
             out.append(reasons)
         return out
-
-    def _explain_novelty(self, desc: SceneDescription) -> list[Reason]:
-        """Object reasons (level ``object``/``both``) and a scene reason (``scene``/``both``)."""
-        off = self.offset_
-        out: list[Reason] = []
-        if self.level in ("object", "both") and desc.objects:
-            texts = [object_text(o) for o in desc.objects]
-            raw = self.object_novelty(texts, background=True)
-            weight = self.relevance(desc.objects)
-            dist = raw * weight
-            nominal_dist = self.object_novelty(texts)
-            near = self.nearest(texts, self.object_bank_, self.object_texts_)
-            bg_near = self.nearest(texts, self.background_bank_, self.background_texts_)
-            order = [int(j) for j in np.argsort(-dist, kind="stable")]
-            # In object mode the score is the largest distance: every object above the
-            # threshold would flag the frame alone. Otherwise name the largest contributor.
-            over = [j for j in order if dist[j] > off] or order[:1]
-            for j in over[:MAX_REASONS]:
-                if raw[j] < nominal_dist[j] and bg_near[j] is not None:
-                    text = (
-                        f'"{texts[j]}" — {_num(raw[j])} from the ordinary "{bg_near[j]}" '
-                        f'(background vocabulary; nearest nominal "{near[j]}")'
-                    )
-                elif near[j] is None:
-                    text = f'"{texts[j]}": no nominal object phrases to compare with'
-                else:
-                    text = f'"{texts[j]}" — {_num(raw[j])} from nearest nominal "{near[j]}"'
-                if weight[j] < 0.995:  # a weight that prints as 1 is not worth a word
-                    text += f", weighed {_num(weight[j])} off the ego lane (score {_num(dist[j])})"
-                text += f", threshold {_num(off)}"
-                out.append(
-                    Reason(
-                        self.name,
-                        text,
-                        float(dist[j]),
-                        off,
-                        phrase=texts[j],
-                        nearest=near[j],
-                        box=desc.objects[j].box,
-                    )
-                )
-        if self.level in ("scene", "both"):
-            scene = scene_text(desc)
-            emb = self.encoder().encode([scene])
-            dist_s = float(knn_distance(emb, self.scene_bank_, self.k_scene)[0])
-            near_s = self.nearest([scene], self.scene_bank_, self.scene_texts_)[0]
-            part = " (added to the object distance)" if self.level == "both" else ""
-            out.append(
-                Reason(
-                    self.name,
-                    f'scene "{scene}" — {_num(dist_s)} from nearest nominal scene "{near_s}"{part}, '
-                    f"threshold {_num(off)}",
-                    dist_s,
-                    off,
-                    phrase=scene,
-                    nearest=near_s,
-                )
-            )
-        return out
-
-    def _explain_target(self, desc: SceneDescription) -> list[Reason]:
-        """The unfamiliar objects that resemble a task target more than its other colours do."""
-        off = self.offset_
-        targets, objs, texts, nov, novel, contrast = self._target_head(desc)
-        if not targets or not desc.objects:
-            return []
-        if not novel:
-            return [
-                Reason(
-                    self.name,
-                    f"no object unlike the nominal ones (novelty above {_num(self.novelty_gate)}) "
-                    f"besides the task's {', '.join(targets)}: score 0, threshold {_num(off)}",
-                    0.0,
-                    off,
-                )
-            ]
-        near = self.nearest([texts[j] for j in novel], self.object_bank_, self.object_texts_)
-        best = np.round(np.clip(contrast.max(axis=0), 0.0, None), DISTANCE_DECIMALS)
-        which = contrast.argmax(axis=0)
-        order = [int(j) for j in np.argsort(-best, kind="stable")]
-        over = [j for j in order if best[j] > off] or order[:1]
-        out = []
-        for j in over[:MAX_REASONS]:
-            target, text = targets[int(which[j])], texts[novel[j]]
-            out.append(
-                Reason(
-                    self.name,
-                    f'"{text}" resembles the task target "{target}" by {_num(float(best[j]))} more '
-                    f"than the same noun in other colours (nearest nominal "
-                    f'"{near[j]}", novelty {_num(float(nov[novel[j]]))}), threshold {_num(off)}',
-                    float(best[j]),
-                    off,
-                    phrase=text,
-                    nearest=near[j],
-                    target=target,
-                    box=objs[novel[j]].box,
-                )
-            )
-        return out
-
-    def nearest(
-        self, texts: Sequence[str], bank: np.ndarray, names: Sequence[str]
-    ) -> list[str | None]:
-        """The nominal text nearest to each of ``texts`` in a bank (None for an empty bank)."""
-        if not texts or bank.shape[0] == 0:
-            return [None] * len(texts)
-        sims = self.encoder().encode(list(texts)).astype(np.float64) @ bank.T.astype(np.float64)
-        return [names[j] for j in np.argmax(sims, axis=1)]
 
     # -- persistence --------------------------------------------------------
     def _state_arrays(self) -> dict[str, np.ndarray]:
@@ -515,7 +387,6 @@ def _candidate(obj: SceneObject, targets: Sequence[str]) -> bool:
 __all__ = [
     "BASIC_COLOUR_TERMS",
     "DISTANCE_DECIMALS",
-    "MAX_REASONS",
     "TARGET_KEYS",
     "THRESHOLD_FLOOR",
     "EmbeddingDetector",
