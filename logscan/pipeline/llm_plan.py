@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from logscan.pipeline.records import ScoredFrame
-from logscan.pipeline.run import NullProgress, verdict_progress
+from logscan.pipeline.run import NullProgress, monitor_work, verdict_progress
 from logscan.records import SceneDescription, Verdict
 
 if TYPE_CHECKING:
@@ -32,6 +32,9 @@ if TYPE_CHECKING:
 CHUNK = 64
 #: Frames listed by name in run.json (the counts are always complete).
 LISTED = 5000
+#: The monitor's counters the ranked pass hands to the first log asked about (each log
+#: counts its own undetermined verdicts).
+_PLAN_COUNTERS = ("requests", "retried", "failed", "skipped_by_breaker", "cache_hits")
 
 
 @dataclass
@@ -92,12 +95,13 @@ class LLMPlan:
             if monitor is None:
                 continue
             todo = [(k, c) for k, c in ranked if c.profile == profile]
-            before = dataclasses.asdict(monitor.stats)
-            start = len(monitor.records())
             monitor.budget = meter
             ctx.progress.stage("llm", len(todo))
             try:
-                with verdict_progress(monitor, ctx.progress):
+                with (
+                    monitor_work(monitor, _PLAN_COUNTERS) as work,
+                    verdict_progress(monitor, ctx.progress),
+                ):
                     for at in range(0, len(todo), CHUNK):
                         chunk = todo[at : at + CHUNK]
                         got = monitor.judge([c.description for _, c in chunk])
@@ -111,10 +115,9 @@ class LLMPlan:
             finally:
                 monitor.budget = None
                 meter.pause()
-            after = dataclasses.asdict(monitor.stats)
-            for k in ("requests", "retried", "failed", "skipped_by_breaker", "cache_hits"):
-                counters[f"llm_{k}"] = counters.get(f"llm_{k}", 0) + after[k] - before[k]
-            self.records.extend(monitor.records()[start:])
+            for k, n in work.counters.items():
+                counters[k] = counters.get(k, 0) + n
+            self.records.extend(work.records)
         from logscan.llm.streaming import totals
 
         self.work = {**counters, **totals(self.records)}

@@ -9,7 +9,6 @@ in batches so memory does not grow with log length; every stage goes through
 
 from __future__ import annotations
 
-import dataclasses
 import logging
 from collections.abc import Sequence
 from pathlib import Path
@@ -24,22 +23,26 @@ from logscan.coverage import (
 )
 from logscan.errors import LogReadError, LogscanError
 from logscan.intervals import flag_reasons
-from logscan.llm.streaming import totals
 from logscan.models import profile_of
 from logscan.pipeline._batching import TRIM, batched
 from logscan.pipeline.cached import cached_map
 from logscan.pipeline.context import ScanContext
+from logscan.pipeline.judging import judge_rows
 from logscan.pipeline.outcomes import skip_of
 from logscan.pipeline.policies import fuse_scored
-from logscan.pipeline.records import LogOutcome, LogResult, LogSkipped, LogStats, ScoredFrame
-from logscan.pipeline.run import verdict_progress
+from logscan.pipeline.records import (
+    LogOutcome,
+    LogResult,
+    LogSkipped,
+    LogStats,
+    LogTally,
+    ScoredFrame,
+)
 from logscan.pipeline.stages import (
     DescribeStage,
     DetectItem,
     DetectStage,
     FeatureStage,
-    JudgeStage,
-    threshold_of,
 )
 from logscan.records import FrameResult, LogInfo, PerceptionLink, Reason, TopicInfo, Verdict
 
@@ -50,32 +53,6 @@ if TYPE_CHECKING:
     from logscan.outputs.sinks import OutputSink
 
 log = logging.getLogger("logscan")
-
-#: MonitorStats fields summed into LogStats as ``llm_<field>``.
-_LLM_COUNTERS = ("requests", "retried", "failed", "skipped_by_breaker", "cache_hits", "undetermined")  # fmt: skip
-
-
-class _Tally:
-    """The counters and lines of one log while it is scanned (frozen into LogStats at the end)."""
-
-    def __init__(self) -> None:
-        self.counts: dict[str, int] = {}
-        self.warnings: list[str] = []
-        self.notes: list[str] = []
-        self.llm_models: set[str] = set()
-        self.llm_breaker = ""
-
-    def add(self, name: str, n: int) -> None:
-        self.counts[name] = self.counts.get(name, 0) + int(n)
-
-    def stats(self) -> LogStats:
-        return LogStats(
-            **self.counts,
-            warnings=tuple(self.warnings),
-            notes=tuple(self.notes),
-            llm_models=frozenset(self.llm_models),
-            llm_breaker=self.llm_breaker,
-        )
 
 
 def cameras_of(ctx: ScanContext, info: LogInfo) -> list[TopicInfo]:
@@ -96,7 +73,7 @@ class _LogScan:
         window: tuple[int, int] | None = None,
     ) -> None:
         self.ctx, self.path, self.name, self.sinks = ctx, Path(path), name, tuple(sinks)
-        self.tally = _Tally()
+        self.tally = LogTally()
         #: The backbone features the last batch's image detectors computed (by backbone key).
         self._computed: dict[tuple[object, ...], dict[str, object]] = {}
         #: Only the frames of this time window (``sample_frames``): a Ray window task.
@@ -144,7 +121,7 @@ class _LogScan:
             if infos:  # the perception pipeline that produced the descriptions, where logged
                 extra["vision_info"] = infos
                 tally.notes.extend(f"{name}: perception pipeline {i}" for i in infos)
-            verdicts = self._judge(profile, bundle, rows)
+            verdicts = judge_rows(self.ctx, self.tally, self.name, profile, bundle, rows)
             fused = self._fuse(profile, bundle, det_names, rows, verdicts)
             results, intervals = build_intervals(
                 fused,
@@ -322,69 +299,7 @@ class _LogScan:
             extra["judged_from"] = "images"
         return extra
 
-    # -- judge and fuse ---------------------------------------------------------------------
-    def _judge(
-        self, profile: str, bundle: DetectorBundle | None, rows: Sequence[ScoredFrame]
-    ) -> list[Verdict | None]:
-        """Ask the LLM about the observed frames (behind the cascade, where it is on).
-
-        An unobserved frame is never sent: the LLM would judge an empty text as a
-        normal scene. It keeps no verdict and counts in ``llm_skipped_unobserved``.
-        """
-        ctx, tally, plan = self.ctx, self.tally, self.ctx.llm_plan
-        if not ctx.judges or not rows:
-            return [None] * len(rows)
-        ask = [i for i, row in enumerate(rows) if row.description.observed]
-        tally.add("llm_skipped_unobserved", len(rows) - len(ask))
-        if ctx.cascade is not None and bundle is not None:
-            worth = [i for i in ask if ctx.cascade.worth_asking(rows[i].scores, bundle.detectors)]
-            tally.add("llm_skipped_by_cascade", len(ask) - len(worth))
-            ask = worth
-        verdicts: list[Verdict | None] = [None] * len(rows)
-        if plan is not None:  # llm.budget: ranked over every log, asked ahead (llm_plan.py)
-            if plan.collecting:
-                dets = bundle.detectors if bundle is not None else {}
-                plan.collect(profile, rows, ask, {d: threshold_of(x) for d, x in dets.items()})
-                return verdicts
-            planned, counts = plan.verdicts_for(self.name, profile, rows, ask)
-            for i, pv in zip(ask, planned, strict=True):
-                verdicts[i] = pv
-                if pv is not None and pv.model:
-                    tally.llm_models.add(f"{pv.backend}:{pv.model}")
-            for k, n in counts.items():
-                tally.add(k, n)
-            monitor = ctx.monitor(profile)
-            tally.llm_breaker = (monitor.tripped or "") if monitor is not None else ""
-            return verdicts
-        monitor = ctx.monitor(profile)
-        if monitor is None:
-            return verdicts
-        before = dataclasses.asdict(monitor.stats)
-        warned = len(monitor.warnings)
-        sent = len(monitor.records())
-        ctx.progress.stage("llm", len(ask))
-        stage = JudgeStage(monitor)
-        answered: list[Verdict] = []
-        with verdict_progress(monitor, ctx.progress) as judged:
-            for chunk in batched(iter(ask), max(64, 8 * ctx.settings.llm_concurrency)):
-                was = judged[0]
-                got, _ = cached_map(stage, [rows[i].description for i in chunk], ctx.cache)
-                answered.extend(got)
-                # frames answered from the cache, or sharing a description, never reach it
-                ctx.progress.frames_done(max(0, len(chunk) - (judged[0] - was)))
-        for i, v in zip(ask, answered, strict=True):
-            verdicts[i] = v
-            if v.model:
-                tally.llm_models.add(f"{v.backend}:{v.model}")
-        after = dataclasses.asdict(monitor.stats)
-        for k in _LLM_COUNTERS:
-            tally.add(f"llm_{k}", int(after[k]) - int(before[k]))
-        for k, n in totals(monitor.records()[sent:]).items():
-            tally.add(k, n)
-        tally.warnings.extend(monitor.warnings[warned:])
-        tally.llm_breaker = monitor.tripped or ""
-        return verdicts
-
+    # -- fuse -------------------------------------------------------------------------------
     def _fuse(
         self,
         profile: str,

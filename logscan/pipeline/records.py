@@ -190,6 +190,29 @@ def stats_from_json(d: Mapping[str, Any]) -> LogStats:
     return LogStats(**kw)
 
 
+class LogTally:
+    """The counters and lines of one log while it is scanned (frozen into LogStats at the end)."""
+
+    def __init__(self) -> None:
+        self.counts: dict[str, int] = {}
+        self.warnings: list[str] = []
+        self.notes: list[str] = []
+        self.llm_models: set[str] = set()
+        self.llm_breaker = ""
+
+    def add(self, name: str, n: int) -> None:
+        self.counts[name] = self.counts.get(name, 0) + int(n)
+
+    def stats(self) -> LogStats:
+        return LogStats(
+            **self.counts,
+            warnings=tuple(self.warnings),
+            notes=tuple(self.notes),
+            llm_models=frozenset(self.llm_models),
+            llm_breaker=self.llm_breaker,
+        )
+
+
 __all__ = [
     "SKIP_KINDS",
     "LogOutcome",
@@ -197,6 +220,7 @@ __all__ = [
     "LogSkipped",
     "LogState",
     "LogStats",
+    "LogTally",
     "ScoredFrame",
     "stats_from_json",
     "stats_to_json",

@@ -69,6 +69,35 @@ def verdict_progress(monitor: Any, progress: Progress) -> Iterator[list[int]]:
         monitor.on_verdict = None
 
 
+@dataclass
+class MonitorWork:
+    """What a monitor did over a stretch of a scan (:func:`monitor_work`): the increase of
+    each of its named counters (as ``llm_<name>``), the requests it sent and the warnings
+    it added."""
+
+    counters: dict[str, int] = field(default_factory=dict)
+    records: list[Any] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)
+
+
+@contextlib.contextmanager
+def monitor_work(monitor: Any, counters: Sequence[str]) -> Iterator[MonitorWork]:
+    """Measure ``monitor``'s work inside the block: filled in when the block ends, also
+    when it ends by an exception."""
+    import dataclasses
+
+    before = dataclasses.asdict(monitor.stats)
+    start, warned = len(monitor.records()), len(monitor.warnings)
+    work = MonitorWork()
+    try:
+        yield work
+    finally:
+        after = dataclasses.asdict(monitor.stats)
+        work.counters = {f"llm_{k}": int(after[k]) - int(before[k]) for k in counters}
+        work.records = monitor.records()[start:]
+        work.warnings = monitor.warnings[warned:]
+
+
 def log_id(path: Path, root: Path) -> str:
     """A log's name in results: its path relative to the scanned root (POSIX)."""
     try:
@@ -337,6 +366,7 @@ def run_meta(
 
 __all__ = [
     "LLM_NOTES",
+    "MonitorWork",
     "NullProgress",
     "Progress",
     "Run",
@@ -344,6 +374,7 @@ __all__ = [
     "default_out",
     "inside",
     "log_id",
+    "monitor_work",
     "run_meta",
     "verdict_progress",
 ]
