@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 
-from logscan.describe.tracking import Camera, TrackState
+from logscan.describe.tracking import Camera, TrackState, box_height
 from logscan.records import Box, SceneObject
 
 #: The id prefix of associated tracks (never a logged id's: those are kept as they are).
@@ -39,10 +39,6 @@ _NO_MATCH = 1e6
 #: A jump is measured in box heights, but never in fewer pixels than this (a far object's
 #: few-pixel box jitters by about its own height).
 MIN_GATE_PX = 10.0
-
-
-def _height(b: Box) -> float:
-    return max(1e-6, b[3] - b[1])
 
 
 def predicted(box: Box, v: tuple[float, float, float], dt_s: float) -> Box:
@@ -83,8 +79,8 @@ def _iou(a: Box, b: Box) -> float:
 
 def association_cost(a: Box, b: Box, max_jump: float, max_scale: float) -> float:
     """The cost of continuing box ``a`` as box ``b`` (``_NO_MATCH`` where never matched)."""
-    h = max(_height(a), _height(b), MIN_GATE_PX)
-    scale = _height(b) / _height(a)
+    h = max(box_height(a), box_height(b), MIN_GATE_PX)
+    scale = box_height(b) / box_height(a)
     if not 1.0 / max_scale <= scale <= max_scale:
         return _NO_MATCH
     jump = math.hypot((a[0] + a[2] - b[0] - b[2]) / 2.0, (a[1] + a[3] - b[1] - b[3]) / 2.0) / h

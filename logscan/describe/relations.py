@@ -48,7 +48,14 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 from logscan.cache import make_key
 from logscan.describe.association import with_tracks
-from logscan.describe.tracking import Camera, MotionRule, TrackState, advance, motions
+from logscan.describe.tracking import (
+    Camera,
+    MotionRule,
+    TrackState,
+    advance,
+    box_centre,
+    motions,
+)
 from logscan.errors import ConfigError, DescribeError
 from logscan.records import Box, Frame, LogInfo, PerceptionLink, SceneDescription, SceneObject
 
@@ -150,10 +157,6 @@ def _inside_share(a: Box, b: Box) -> float:
     return ix * iy / area if area > 0 else 0.0
 
 
-def _centre(b: Box) -> tuple[float, float]:
-    return (b[0] + b[2]) / 2.0, (b[1] + b[3]) / 2.0
-
-
 def _the(label: str) -> str:
     return f"the {label}"
 
@@ -249,8 +252,8 @@ def _moves_with(
     a0, h0 = previous.get(o.track_id), previous.get(host.track_id)
     if a0 is None or h0 is None:
         return False
-    (ax, ay), (ax0, ay0) = _centre(o.box), _centre(a0)
-    (hx, hy), (hx0, hy0) = _centre(host.box), _centre(h0)
+    (ax, ay), (ax0, ay0) = box_centre(o.box), box_centre(a0)
+    (hx, hy), (hx0, hy0) = box_centre(host.box), box_centre(h0)
     width = max(1.0, host.box[2] - host.box[0])
     da = (ax - ax0, ay - ay0)
     dh = (hx - hx0, hy - hy0)

@@ -64,19 +64,21 @@ class TrackState:
 
 
 def _velocity(b0: Box, b1: Box, dt_s: float) -> tuple[float, float, float]:
-    (x0, y0), (x1, y1) = _centre(b0), _centre(b1)
+    (x0, y0), (x1, y1) = box_centre(b0), box_centre(b1)
     return (
         (x1 - x0) / dt_s,
         (y1 - y0) / dt_s,
-        math.log(_height(b1) / _height(b0)) / dt_s,
+        math.log(box_height(b1) / box_height(b0)) / dt_s,
     )
 
 
-def _centre(b: Box) -> tuple[float, float]:
+def box_centre(b: Box) -> tuple[float, float]:
+    """A box's centre (x, y)."""
     return (b[0] + b[2]) / 2.0, (b[1] + b[3]) / 2.0
 
 
-def _height(b: Box) -> float:
+def box_height(b: Box) -> float:
+    """A box's height, never 0 (scale ratios divide by it)."""
     return max(1e-6, b[3] - b[1])
 
 
@@ -98,17 +100,19 @@ def _touches_border(b: Box, cam: Camera) -> bool:
     return b[0] <= 1.0 or b[1] <= 1.0 or b[2] >= cam.width - 2.0 or b[3] >= cam.height - 2.0
 
 
-def estimate_kappa(pairs: Sequence[tuple[Box, Box]], cam: Camera) -> float | None:
-    """The frame pair's ``kappa``: the median over ground objects of ``(s - 1) / depth``
-    (``s``: the box height ratio, ``depth``: ground contact rows below the horizon); None
-    with fewer than two ground objects."""
-    got = kappa_estimate(pairs, cam)
-    return None if got is None else got[0]
+def _measurable(b0: Box, b1: Box, cam: Camera, rule: MotionRule) -> bool:
+    """Whether a box pair can be judged at all: neither box cut by the image border, both
+    at least ``rule.min_px`` high."""
+    if _touches_border(b0, cam) or _touches_border(b1, cam):
+        return False
+    return min(box_height(b0), box_height(b1)) >= rule.min_px
 
 
 def kappa_estimate(pairs: Sequence[tuple[Box, Box]], cam: Camera) -> tuple[float, float] | None:
-    """:func:`estimate_kappa` and its standard error: the median's, from the objects'
-    spread (``1.253 * 1.4826 * MAD / sqrt(n)``). Far objects' few-pixel boxes and things
+    """The frame pair's ``kappa`` and its standard error: the median over ground objects of
+    ``(s - 1) / depth`` (``s``: the box height ratio, ``depth``: ground contact rows below
+    the horizon), None with fewer than two of them; the error is the median's, from the
+    objects' spread (``1.253 * 1.4826 * MAD / sqrt(n)``). Far objects' few-pixel boxes and things
     that move scatter the estimates; a near object's static prediction carries the error
     times its depth."""
     ks = []
@@ -116,7 +120,7 @@ def kappa_estimate(pairs: Sequence[tuple[Box, Box]], cam: Camera) -> tuple[float
         depth = b1[3] - cam.horizon
         if depth <= 2.0:
             continue
-        ks.append((_height(b1) / _height(b0) - 1.0) / depth)
+        ks.append((box_height(b1) / box_height(b0) - 1.0) / depth)
     if len(ks) < 2:
         return None
     med = float(statistics.median(ks))
@@ -135,10 +139,10 @@ def _ground_offsets(b0: Box, b1: Box, kappa: float, cam: Camera) -> tuple[float,
     camera heights: sideways, along the road (from the scale), and of the ground contact."""
     fx = cam.foe[0]
     depth0, depth1 = b0[3] - cam.horizon, b1[3] - cam.horizon
-    s = _height(b1) / _height(b0)
+    s = box_height(b1) / box_height(b0)
     s_static = 1.0 + kappa * depth1
-    x_static = fx + s_static * ((b0[0] + b0[2]) / 2.0 - fx)
-    across = ((b1[0] + b1[2]) / 2.0 - x_static) / depth1
+    x_static = fx + s_static * (box_centre(b0)[0] - fx)
+    across = (box_centre(b1)[0] - x_static) / depth1
     along = (s - s_static) * cam.focal / max(depth1, 1e-6)
     contact = (depth1 - s_static * depth0) / depth1
     return across, along, contact
@@ -156,9 +160,9 @@ def ground_significance(
     depth0 = max(b0[3] - cam.horizon, 1e-6)
     depth1 = max(b1[3] - cam.horizon, 1e-6)
     across, along, contact = _ground_offsets(b0, b1, kappa, cam)
-    c0 = (b0[0] + b0[2]) / 2.0 - cam.foe[0]
+    c0 = box_centre(b0)[0] - cam.foe[0]
     s_across = math.hypot(math.sqrt(2.0) * noise_px / depth1, kappa_se * c0)
-    s_along = math.hypot(2.0 * noise_px / _height(b1) * cam.focal / depth1, kappa_se * cam.focal)
+    s_along = math.hypot(2.0 * noise_px / box_height(b1) * cam.focal / depth1, kappa_se * cam.focal)
     s_contact = math.hypot(math.sqrt(2.0) * noise_px / depth1, kappa_se * depth0)
     return math.sqrt((across / s_across) ** 2 + (along / s_along) ** 2 + (contact / s_contact) ** 2)
 
@@ -167,11 +171,10 @@ def own_scale_speed(b0: Box, b1: Box, dt_s: float, cam: Camera) -> float:
     """For an object whose ground contact is not in view (above the horizon): its centre's
     distance from where its own scale change moves a static point, in box heights per s."""
     fx, fy = cam.foe
-    s = _height(b1) / _height(b0)
-    c0 = ((b0[0] + b0[2]) / 2.0, (b0[1] + b0[3]) / 2.0)
-    c1 = ((b1[0] + b1[2]) / 2.0, (b1[1] + b1[3]) / 2.0)
+    s = box_height(b1) / box_height(b0)
+    c0, c1 = box_centre(b0), box_centre(b1)
     px, py = fx + s * (c0[0] - fx), fy + s * (c0[1] - fy)
-    return math.hypot(c1[0] - px, c1[1] - py) / _height(b1) / dt_s
+    return math.hypot(c1[0] - px, c1[1] - py) / box_height(b1) / dt_s
 
 
 def own_scale_significance(b0: Box, b1: Box, cam: Camera, noise_px: float) -> float:
@@ -180,11 +183,10 @@ def own_scale_significance(b0: Box, b1: Box, cam: Camera, noise_px: float) -> fl
     the predicted point by the scale's error times its distance from the focus of
     expansion (a small signal far out to the side: several pixels)."""
     fx, fy = cam.foe
-    s = _height(b1) / _height(b0)
-    c0 = ((b0[0] + b0[2]) / 2.0, (b0[1] + b0[3]) / 2.0)
-    c1 = ((b1[0] + b1[2]) / 2.0, (b1[1] + b1[3]) / 2.0)
+    s = box_height(b1) / box_height(b0)
+    c0, c1 = box_centre(b0), box_centre(b1)
     dist = math.hypot(c1[0] - fx - s * (c0[0] - fx), c1[1] - fy - s * (c0[1] - fy))
-    s_rel = math.sqrt(2.0) * noise_px * math.hypot(1.0 / _height(b0), 1.0 / _height(b1))
+    s_rel = math.sqrt(2.0) * noise_px * math.hypot(1.0 / box_height(b0), 1.0 / box_height(b1))
     sigma = math.hypot(math.hypot(c0[0] - fx, c0[1] - fy) * s * s_rel, math.sqrt(2.0) * noise_px)
     return dist / sigma
 
@@ -223,7 +225,7 @@ def sideways_step(
     pair's ego motion is the least sure."""
     fx = cam.foe[0]
     depth1 = max(b1[3] - cam.horizon, 1e-6)
-    c0, c1 = (b0[0] + b0[2]) / 2.0, (b1[0] + b1[2]) / 2.0
+    c0, c1 = box_centre(b0)[0], box_centre(b1)[0]
     x_static = fx + (1.0 + kappa * depth1) * (c0 - fx)
     sigma = math.hypot(math.sqrt(2.0) * rule.noise_px, kappa * depth1 * (c0 - fx))
     offset = abs(c1 - x_static)
@@ -246,11 +248,8 @@ def _judge(
         b0 = ref.get(o.track_id or "")
         if o.box is None or b0 is None:
             continue
-        if _touches_border(o.box, cam) or _touches_border(b0, cam):
-            continue
-        if min(_height(o.box), _height(b0)) < rule.min_px:
-            continue
-        pairs[i] = (b0, o.box)
+        if _measurable(b0, o.box, cam, rule):
+            pairs[i] = (b0, o.box)
     ground = [p for i, p in pairs.items() if hosts[i] is None and p[1][3] > cam.horizon + 2.0]
     est = kappa_estimate(ground, cam)
     kappa, kappa_se = est if est is not None else (None, 0.0)
@@ -306,7 +305,7 @@ def motions(
             o, b0 = objs[i], last.get(objs[i].track_id or "")
             if moving or b0 is None or o.box is None or o.box[3] <= cam.horizon + 2.0:
                 continue
-            if min(_height(o.box), _height(b0)) < rule.min_px or _touches_border(b0, cam):
+            if not _measurable(b0, o.box, cam, rule):
                 continue
             v_last = sideways_step(b0, o.box, k_last, dt_last, cam, rule)
             if v_last is not None:
@@ -364,7 +363,8 @@ __all__ = [
     "MotionRule",
     "TrackState",
     "advance",
-    "estimate_kappa",
+    "box_centre",
+    "box_height",
     "ground_significance",
     "ground_speed",
     "kappa_estimate",

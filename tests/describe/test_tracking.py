@@ -29,7 +29,6 @@ from logscan.describe.tracking import (
     MotionRule,
     TrackState,
     advance,
-    estimate_kappa,
     ground_significance,
     ground_speed,
     kappa_estimate,
@@ -127,9 +126,9 @@ def test_held_seconds_count_up_to_hold_s_so_a_description_looks_back_a_bounded_s
 
 def test_kappa_needs_two_ground_objects_and_speed_is_zero_for_a_static_one() -> None:
     b0, b1 = project(6, 12, 0.5, 1), project(6, 9, 0.5, 1)
-    assert estimate_kappa([(b0, b1)], CAM) is None
-    kappa = estimate_kappa([(b0, b1), (project(-6, 20, 1, 3), project(-6, 17, 1, 3))], CAM)
-    assert kappa is not None and ground_speed(b0, b1, kappa, 0.5, CAM) < 0.05
+    assert kappa_estimate([(b0, b1)], CAM) is None
+    got = kappa_estimate([(b0, b1), (project(-6, 20, 1, 3), project(-6, 17, 1, 3))], CAM)
+    assert got is not None and ground_speed(b0, b1, got[0], 0.5, CAM) < 0.05
 
 
 def test_unjudged_objects_get_no_motion_rather_than_a_guess() -> None:
