@@ -340,7 +340,16 @@ FRESH: dict[str, tuple[tuple[int, ...] | tuple[Setting, ...], int]] = {
     "v8": (V8_SETTINGS, 25000),
     "v9": (V9_SETTINGS, 30000),
 }
-#: The version written.
+#: The first seed of each version's evaluated label-only episodes (900+ until v4).
+EPISODE_SEEDS: dict[str, int] = {
+    "v4": 900,
+    "v5": 10900,
+    "v6": 15900,
+    "v7": 20900,
+    "v8": 25900,
+    "v9": 30900,
+}
+#: The version written: any version in :data:`FRESH` is written by setting it.
 EVAL_VERSION = "v9"
 
 

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 from typing import Literal
 
+from logscan_evalgen.ctxdrives import EPISODE_SEEDS, EVAL_VERSION
 from logscan_evalgen.tasks import Episode, Thing, as_neutral, imitated, with_instructions
 
 #: Lookalike containers (each imitates the bowl in its colour) and neutral things.
@@ -104,9 +105,8 @@ def ctx_episodes() -> list[Episode]:
         ("orange", "teal", "red", "yellow"),
         ("white", "blue", "green", "red"),
     ]
-    # seeds 900+ until corpus v4, then 10900+, 15900+, 20900+ and 25900+ in v5 to v8;
-    # each version draws them afresh, as it does the drives
-    evaluated = _eps("eval", 30900, LOOKALIKE, NEUTRAL_CTX, tasks)
+    # each version draws them afresh, as it does the drives (ctxdrives.EPISODE_SEEDS)
+    evaluated = _eps("eval", EPISODE_SEEDS[EVAL_VERSION], LOOKALIKE, NEUTRAL_CTX, tasks)
     return with_instructions([fit, *evaluated], offset=2)
 
 
