@@ -68,7 +68,9 @@ class NominalSamples:
     """
 
     #: The running digest (a ``hashlib`` object): frame digests, and of each observed
-    #: description its digest.
+    #: description what the text detectors read of it (its text, and the motion the
+    #: relations stage gave each object: ``detector_digest``), so a bundle fitted on
+    #: other motion verdicts is not reused.
     digest: Any
     #: Whether each frame's description state is digested too (a nominal folder's
     #: fingerprint has it, the accepted intervals' has not: both stay as they were).
@@ -91,7 +93,7 @@ class NominalSamples:
             if desc.observed:
                 self.descriptions.append(desc)
                 self.description_groups.append(group)
-                self.digest.update(desc.digest().encode())
+                self.digest.update(desc.detector_digest().encode())
 
 
 @dataclass

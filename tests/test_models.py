@@ -89,3 +89,27 @@ def test_calibration_groups_decide_what_is_held_out_whole(
     assert set(data.description_groups) <= set(data.groups)
     default = collect_nominal(load_config(None), tmp_path / "nominal", "driving").fingerprint
     assert (data.fingerprint == default) == (by == "log")
+
+
+def test_the_nominal_digest_covers_the_motion_the_detectors_read_not_only_the_text() -> None:
+    """A bundle fitted on other motion verdicts (a new relations version, the same phrases)
+    must not be taken from the model cache."""
+    import hashlib
+
+    import numpy as np
+
+    from logscan.models import NominalSamples
+    from logscan.records import Frame, SceneDescription, SceneObject
+
+    frame = Frame("log", "/cam", 0, np.zeros((8, 8, 3), np.uint8), "d0")
+
+    def digest(motion: dict[str, str]) -> str:
+        samples = NominalSamples(hashlib.sha256())
+        person = SceneObject("person", "in the lane", (1.0, 1.0, 4.0, 7.0), 0.9, motion)
+        samples.add([frame], [SceneDescription((person,), "relations")], "log")
+        return str(samples.digest.hexdigest())
+
+    standing = digest({"motion": "static", "static_s": "5.0", "lane": "ego lane"})
+    assert standing != digest({"motion": "moving", "moving_s": "5.0", "lane": "ego lane"})
+    assert standing != digest({"motion": "static", "static_s": "0.5", "lane": "ego lane"})
+    assert standing == digest({"motion": "static", "static_s": "5.0", "lane": "ego lane"})
